@@ -1,0 +1,107 @@
+#include "fogcal/sim/in_process_bench.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <type_traits>
+
+namespace fogcal::sim {
+
+namespace {
+
+class Runner {
+ public:
+  Runner(World& world, calib::Observations& obs) : w_(world), obs_(obs) {}
+
+  void operator()(const calib::StaticStep& s) {
+    pose(s.up, s.heading);
+    wait(s.settle);
+    calib::StaticAccumulator acc;
+    calib::StaticPoint p;
+    p.up = s.up;
+    p.heading = s.heading;
+    p.start_time = w_.time();
+    p.encoder = encoders();
+    for (std::size_t k = 0; k < s.dwell_frames; ++k) {
+      const Frame f = w_.next_frame();
+      acc.add(w_.sample_period(), f.gyro_counts, f.accel_counts, f.temperature);
+    }
+    acc.finish(p);
+    obs_.points.push_back(p);
+  }
+
+  void operator()(const calib::TurnStep& t) {
+    pose(t.up, std::nullopt);
+    wait(t.settle);
+    const auto& dyn = w_.config().stand.dynamics[kAzimuth];
+    const double rate = std::min(t.rate, dyn.max_rate), accel = std::min(t.accel, dyn.max_accel);
+    // The window is the same number of frames for every turn of this size and profile, so that
+    // bias and the vertical earth rate cancel between opposite turns (docs/model.md §Rate turns).
+    const double d = std::abs(t.angle);
+    const double t_acc = d < rate * rate / accel ? std::sqrt(d / accel) : rate / accel;
+    const double motion = 2.0 * t_acc + std::max(0.0, (d - rate * rate / accel) / rate);
+    const auto motion_frames = static_cast<std::size_t>(std::ceil(motion / w_.sample_period()));
+    const std::size_t window = motion_frames + 2 * t.margin_frames + 1;
+
+    calib::RateTurn r;
+    r.up = t.up;
+    r.start_time = w_.time();
+    const double start = w_.encoder(kAzimuth);
+    for (std::size_t k = 0; k < window; ++k) {
+      if (k == t.margin_frames) w_.move_by(kAzimuth, t.angle, rate, accel);
+      const Frame f = w_.next_frame();
+      r.gyro_counts += f.gyro_counts;
+      r.accel_counts += f.accel_counts;
+    }
+    if (w_.moving()) throw std::logic_error("rate turn window ended before the stand stopped");
+    r.samples = window;
+    r.duration = static_cast<double>(window) * w_.sample_period();
+    r.angle = w_.encoder(kAzimuth) - start;
+    obs_.turns.push_back(r);
+  }
+
+ private:
+  void pose(model::UpAxis up, std::optional<double> heading) {
+    if (w_.config().stand.axis_count == 3) {
+      const StandPose p = stand_pose_for(up);
+      if (std::abs(w_.encoder(kInclination) - p.inclination) > 1e-3) w_.move_to(kInclination, p.inclination);
+      if (std::abs(w_.encoder(kToolface) - p.toolface) > 1e-3) w_.move_to(kToolface, p.toolface);
+    } else if (current_up_ != up) {
+      w_.mount(up);  // the operator's hand flip
+    }
+    current_up_ = up;
+    if (heading && std::abs(w_.encoder(kAzimuth) - *heading) > 1e-3) w_.move_to(kAzimuth, *heading);
+    while (w_.moving()) w_.next_frame();
+  }
+
+  void wait(double seconds) {
+    const auto frames = static_cast<std::size_t>(std::ceil(seconds / w_.sample_period()));
+    for (std::size_t k = 0; k < frames; ++k) w_.next_frame();
+  }
+
+  calib::StandAngles encoders() const {
+    calib::StandAngles a;
+    a.azimuth = w_.encoder(kAzimuth);
+    if (w_.config().stand.axis_count == 3) {
+      a.inclination = w_.encoder(kInclination);
+      a.toolface = w_.encoder(kToolface);
+    }
+    return a;
+  }
+
+  World& w_;
+  calib::Observations& obs_;
+  std::optional<model::UpAxis> current_up_;
+};
+
+}  // namespace
+
+calib::Observations run_plan(World& world, const calib::Plan& plan) {
+  calib::Observations obs;
+  obs.site = world.config().site;
+  obs.nominal = world.config().probe.coefficients.nominal;
+  Runner runner(world, obs);
+  for (const calib::PlanStep& step : plan.steps) std::visit(runner, step);
+  return obs;
+}
+
+}  // namespace fogcal::sim

@@ -1,0 +1,168 @@
+#include "fogcal/bench/plan_file.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <toml++/toml.h>
+
+#include "fogcal/model/units.hpp"
+
+namespace fogcal::bench {
+
+namespace {
+
+using fogcal::units::kDeg;
+
+class Reader {
+ public:
+  explicit Reader(std::string source) : source_(std::move(source)) {}
+
+  [[noreturn]] void fail(const toml::node* node, const std::string& field, const std::string& what) const {
+    std::ostringstream m;
+    m << source_;
+    if (node && node->source().begin.line > 0) m << ":" << node->source().begin.line;
+    m << ": " << field << ": " << what;
+    throw InputError(m.str());
+  }
+
+  void only_keys(const toml::table& t, const std::string& where, std::set<std::string> allowed) const {
+    for (const auto& [key, value] : t)
+      if (!allowed.count(std::string(key.str())))
+        fail(&value, where + "." + std::string(key.str()), "unknown field");
+  }
+
+  const toml::table& table(const toml::table& parent, const std::string& key, const std::string& where) const {
+    const toml::node* n = parent.get(key);
+    if (!n) fail(&parent, where.empty() ? key : where + "." + key, "missing table");
+    if (!n->is_table()) fail(n, key, "must be a table");
+    return *n->as_table();
+  }
+
+  double number(const toml::table& t, const std::string& key, const std::string& where, std::optional<double> fallback,
+                double min, double max) const {
+    const toml::node* n = t.get(key);
+    const std::string field = where + "." + key;
+    if (!n) {
+      if (!fallback) fail(&t, field, "missing");
+      return *fallback;
+    }
+    std::optional<double> v = n->value<double>();
+    if (!v || !(n->is_floating_point() || n->is_integer())) fail(n, field, "must be a number");
+    if (!std::isfinite(*v) || *v < min || *v > max)
+      fail(n, field, "must be between " + fmt(min) + " and " + fmt(max) + ", got " + fmt(*v));
+    return *v;
+  }
+
+  std::size_t count(const toml::table& t, const std::string& key, const std::string& where,
+                    std::optional<std::size_t> fallback, std::size_t min) const {
+    const toml::node* n = t.get(key);
+    const std::string field = where + "." + key;
+    if (!n) {
+      if (!fallback) fail(&t, field, "missing");
+      return *fallback;
+    }
+    if (!n->is_integer()) fail(n, field, "must be an integer");
+    const std::int64_t v = *n->value<std::int64_t>();
+    if (v < static_cast<std::int64_t>(min) || v > 100'000'000)
+      fail(n, field, "must be an integer from " + std::to_string(min) + " to 100000000, got " + std::to_string(v));
+    return static_cast<std::size_t>(v);
+  }
+
+ private:
+  static std::string fmt(double v) {
+    std::ostringstream s;
+    s << v;
+    return s.str();
+  }
+  std::string source_;
+};
+
+}  // namespace
+
+calib::Plan parse_plan(const std::string& text, const std::string& source) {
+  toml::table root;
+  try {
+    root = toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream m;
+    m << source << ":" << e.source().begin.line << ": " << e.description();
+    throw InputError(m.str());
+  }
+  Reader r(source);
+  r.only_keys(root, "", {"plan", "turns", "position"});
+  calib::Plan plan;
+  plan.source = source;
+
+  const toml::table& head = r.table(root, "plan", "");
+  r.only_keys(head, "plan", {"name", "description", "sample_rate_hz", "settle_s", "dwell_frames"});
+  const toml::node* name = head.get("name");
+  if (!name || !name->is_string()) r.fail(name ? name : &head, "plan.name", "missing or not a string");
+  plan.name = *name->value<std::string>();
+  plan.sample_rate = r.number(head, "sample_rate_hz", "plan", 10.0, 0.1, 100000.0);
+  const double settle = r.number(head, "settle_s", "plan", 0.0, 0.0, 3600.0);
+  const std::size_t dwell = r.count(head, "dwell_frames", "plan", std::nullopt, 1);
+
+  const toml::table* turns = root.get_as<toml::table>("turns");
+  double turn_rate = 0.0, turn_accel = 0.0, turn_settle = 0.0;
+  std::size_t margin = 0;
+  if (turns) {
+    r.only_keys(*turns, "turns", {"rate_deg_per_s", "accel_deg_per_s2", "settle_s", "margin_frames"});
+    turn_rate = r.number(*turns, "rate_deg_per_s", "turns", std::nullopt, 0.01, 1000.0) * kDeg;
+    turn_accel = r.number(*turns, "accel_deg_per_s2", "turns", std::nullopt, 0.01, 10000.0) * kDeg;
+    turn_settle = r.number(*turns, "settle_s", "turns", settle, 0.0, 3600.0);
+    margin = r.count(*turns, "margin_frames", "turns", 10, 0);
+  } else if (root.get("turns")) {
+    r.fail(root.get("turns"), "turns", "must be a table");
+  }
+
+  const toml::node* positions_node = root.get("position");
+  if (!positions_node) r.fail(&root, "position", "missing: the plan needs [[position]] entries");
+  const toml::array* positions = positions_node->as_array();
+  if (!positions || positions->empty() || !positions->is_array_of_tables())
+    r.fail(positions_node, "position", "must be a non-empty array of tables ([[position]])");
+
+  for (std::size_t k = 0; k < positions->size(); ++k) {
+    const toml::table& p = *positions->get(k)->as_table();
+    const std::string where = "position[" + std::to_string(k) + "]";
+    r.only_keys(p, where, {"up", "headings_deg", "turns", "dwell_frames", "settle_s"});
+    const toml::node* up_node = p.get("up");
+    if (!up_node) r.fail(&p, where + ".up", "missing (one of +X, +Y, +Z, -X, -Y, -Z)");
+    const std::optional<std::string> up_text = up_node->value<std::string>();
+    const auto up = up_text ? model::parse_up_axis(*up_text) : std::nullopt;
+    if (!up) r.fail(up_node, where + ".up", "must be one of +X, +Y, +Z, -X, -Y, -Z");
+    const double p_settle = r.number(p, "settle_s", where, settle, 0.0, 3600.0);
+    const std::size_t p_dwell = r.count(p, "dwell_frames", where, dwell, 1);
+
+    const toml::node* headings_node = p.get("headings_deg");
+    if (!headings_node) r.fail(&p, where + ".headings_deg", "missing");
+    const toml::array* headings = headings_node->as_array();
+    if (!headings || headings->empty()) r.fail(headings_node, where + ".headings_deg", "must be a non-empty array");
+    for (const toml::node& h : *headings) {
+      const std::optional<double> v = h.value<double>();
+      if (!v || !std::isfinite(*v) || *v < -720.0 || *v > 720.0)
+        r.fail(&h, where + ".headings_deg", "each heading must be a number of degrees in [-720, 720]");
+      plan.steps.push_back(calib::StaticStep{*up, *v * kDeg, p_settle, p_dwell});
+    }
+
+    if (const toml::node* t = p.get("turns")) {
+      if (!t->is_boolean()) r.fail(t, where + ".turns", "must be true or false");
+      if (*t->value<bool>()) {
+        if (!turns) r.fail(t, where + ".turns", "is true but the plan has no [turns] table");
+        for (double sense : {+1.0, -1.0})
+          plan.steps.push_back(calib::TurnStep{*up, sense * 2.0 * units::kPi, turn_rate, turn_accel, turn_settle, margin});
+      }
+    }
+  }
+  return plan;
+}
+
+calib::Plan load_plan(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot open plan file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  return parse_plan(text.str(), path);
+}
+
+}  // namespace fogcal::bench

@@ -1,0 +1,70 @@
+#pragma once
+// What a bench measures: static points and rate turns. Input to every solver.
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <vector>
+
+#include "fogcal/model/earth.hpp"
+#include "fogcal/model/positions.hpp"
+#include "fogcal/model/sensor_model.hpp"
+
+namespace fogcal::calib {
+
+/// Stand angles read from the encoders, rad.
+struct StandAngles {
+  double azimuth = 0.0;
+  double inclination = 0.0;
+  double toolface = 0.0;
+};
+
+struct StaticPoint {
+  model::UpAxis up = model::UpAxis::PlusZ;  // the position
+  double heading = 0.0;                     // nominal heading of the plan, rad
+  StandAngles encoder;                      // actual angles during the dwell
+  Eigen::Vector3d accel_rate = Eigen::Vector3d::Zero();    // mean counts/s
+  Eigen::Vector3d gyro_rate = Eigen::Vector3d::Zero();     // mean counts/s
+  Eigen::Vector3d accel_spread = Eigen::Vector3d::Zero();  // std dev of one frame's count rate, counts/s
+  Eigen::Vector3d gyro_spread = Eigen::Vector3d::Zero();
+  std::size_t samples = 0;                  // frames averaged
+  double duration = 0.0;                    // s, probe clock
+  double start_time = 0.0;                  // s, probe clock
+  double temperature = 0.0;                 // °C, mean
+};
+
+struct RateTurn {
+  model::UpAxis up = model::UpAxis::PlusZ;
+  double angle = 0.0;                       // rad, signed stand azimuth angle turned (encoder)
+  double duration = 0.0;                    // s, probe clock, of the integration window
+  Eigen::Vector3d gyro_counts = Eigen::Vector3d::Zero();   // integrated over the window
+  Eigen::Vector3d accel_counts = Eigen::Vector3d::Zero();
+  std::size_t samples = 0;
+  double start_time = 0.0;
+};
+
+struct Observations {
+  model::Site site;
+  model::NominalScales nominal;
+  std::vector<StaticPoint> points;
+  std::vector<RateTurn> turns;
+};
+
+/// Accumulates frames into a StaticPoint (Welford, so long dwells lose nothing to rounding).
+class StaticAccumulator {
+ public:
+  void add(double frame_period, const Eigen::Vector3d& gyro_counts, const Eigen::Vector3d& accel_counts,
+           double temperature);
+  /// Fills the rate, spread, sample count, duration and temperature fields of `point`.
+  void finish(StaticPoint& point) const;
+  std::size_t samples() const { return n_; }
+
+ private:
+  std::size_t n_ = 0;
+  double duration_ = 0.0;
+  Eigen::Vector3d sum_gyro_ = Eigen::Vector3d::Zero(), sum_accel_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d mean_g_ = Eigen::Vector3d::Zero(), m2_g_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d mean_a_ = Eigen::Vector3d::Zero(), m2_a_ = Eigen::Vector3d::Zero();
+  double temperature_sum_ = 0.0;
+};
+
+}  // namespace fogcal::calib

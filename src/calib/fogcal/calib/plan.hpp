@@ -1,0 +1,44 @@
+#pragma once
+// A calibration plan: the ordered steps a bench executes. Read from TOML by bench/plan_file.
+
+#include <cstddef>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "fogcal/model/positions.hpp"
+
+namespace fogcal::calib {
+
+/// Hold still with `up` up at `heading` (stand azimuth, rad), settle, then average `dwell_frames`.
+struct StaticStep {
+  model::UpAxis up = model::UpAxis::PlusZ;
+  double heading = 0.0;          // rad, stand azimuth axis
+  double settle = 0.0;           // s after the stand reports in position
+  std::size_t dwell_frames = 0;  // probe frames averaged
+};
+
+/// Turn the azimuth axis by `angle` (±2π) at `rate` with `up` up, integrating the gyro counts
+/// from standstill to standstill.
+struct TurnStep {
+  model::UpAxis up = model::UpAxis::PlusZ;
+  double angle = 0.0;            // rad, signed: positive is the azimuth axis's positive sense
+  double rate = 0.0;             // rad/s, peak
+  double accel = 0.0;            // rad/s²
+  double settle = 0.0;           // s before the turn starts
+  std::size_t margin_frames = 0; // frames of standstill integrated before and after the motion
+};
+
+using PlanStep = std::variant<StaticStep, TurnStep>;
+
+struct Plan {
+  std::string name;
+  std::string source;            // file it came from, for messages
+  double sample_rate = 10.0;     // Hz the dwell counts assume (checked against the probe)
+  std::vector<PlanStep> steps;
+
+  std::size_t static_count() const;
+  std::size_t turn_count() const;
+};
+
+}  // namespace fogcal::calib

@@ -1,0 +1,45 @@
+#include "fogcal/calib/observations.hpp"
+
+#include <cmath>
+
+#include "fogcal/calib/plan.hpp"
+
+namespace fogcal::calib {
+
+std::size_t Plan::static_count() const {
+  std::size_t n = 0;
+  for (const auto& s : steps) n += std::holds_alternative<StaticStep>(s);
+  return n;
+}
+
+std::size_t Plan::turn_count() const { return steps.size() - static_count(); }
+
+void StaticAccumulator::add(double period, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double temperature) {
+  ++n_;
+  duration_ += period;
+  sum_gyro_ += g;
+  sum_accel_ += a;
+  const Eigen::Vector3d rg = g / period, ra = a / period;
+  const double k = static_cast<double>(n_);
+  const Eigen::Vector3d dg = rg - mean_g_, da = ra - mean_a_;
+  mean_g_ += dg / k;
+  mean_a_ += da / k;
+  m2_g_ += dg.cwiseProduct(rg - mean_g_);
+  m2_a_ += da.cwiseProduct(ra - mean_a_);
+  temperature_sum_ += temperature;
+}
+
+void StaticAccumulator::finish(StaticPoint& p) const {
+  p.samples = n_;
+  p.duration = duration_;
+  if (n_ == 0) return;
+  // Count rates from exact count sums over the probe-clock duration.
+  p.gyro_rate = sum_gyro_ / duration_;
+  p.accel_rate = sum_accel_ / duration_;
+  const double dof = n_ > 1 ? static_cast<double>(n_ - 1) : 1.0;
+  p.gyro_spread = (m2_g_ / dof).cwiseSqrt();
+  p.accel_spread = (m2_a_ / dof).cwiseSqrt();
+  p.temperature = temperature_sum_ / static_cast<double>(n_);
+}
+
+}  // namespace fogcal::calib

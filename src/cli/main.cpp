@@ -1,0 +1,28 @@
+// fogcal: calibration bench for fibre-optic-gyro inclinometer probes.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+
+#include "fogcal/bench/plan_file.hpp"
+#include "simulate_command.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"fogcal: calibration bench for fibre-optic-gyro inclinometer probes"};
+  app.set_version_flag("--version", FOGCAL_VERSION);
+  app.require_subcommand(1);
+  fogcal::cli::add_simulate_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code
+    return e.get_exit_code();
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const fogcal::bench::InputError& e) {
+    std::fprintf(stderr, "fogcal: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "fogcal: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
