@@ -1,0 +1,97 @@
+// Plan files: the default plan, and one-line errors naming file, line and field.
+#include <gtest/gtest.h>
+
+#include "fogcal/bench/plan_file.hpp"
+#include "fogcal/model/units.hpp"
+
+namespace {
+
+using namespace fogcal;
+
+TEST(PlanFile, DefaultPlanIsSixPositionsTwentyFourPointsAndSixTurns) {
+  const calib::Plan p = bench::load_plan(FOGCAL_SOURCE_DIR "/plans/six-position-24.toml");
+  EXPECT_EQ(p.name, "six-position-24");
+  EXPECT_EQ(p.static_count(), 24u);
+  EXPECT_EQ(p.turn_count(), 6u);
+  const auto& first = std::get<calib::StaticStep>(p.steps.front());
+  EXPECT_EQ(first.up, model::UpAxis::PlusX);
+  EXPECT_EQ(first.dwell_frames, 600u);
+  EXPECT_DOUBLE_EQ(first.settle, 5.0);
+  const auto& turn = std::get<calib::TurnStep>(p.steps[4]);
+  EXPECT_EQ(turn.up, model::UpAxis::PlusX);
+  EXPECT_DOUBLE_EQ(turn.angle, 2.0 * units::kPi);
+  EXPECT_DOUBLE_EQ(std::get<calib::TurnStep>(p.steps[5]).angle, -2.0 * units::kPi);
+  EXPECT_NEAR(turn.rate, 10.0 * units::kDeg, 1e-15);
+}
+
+const char* kGood = R"(
+[plan]
+name = "p"
+dwell_frames = 10
+[turns]
+rate_deg_per_s = 10
+accel_deg_per_s2 = 10
+[[position]]
+up = "+Z"
+headings_deg = [0, 90]
+turns = true
+[[position]]
+up = "-Z"
+headings_deg = [45]
+dwell_frames = 20
+)";
+
+TEST(PlanFile, PerPositionOverridesAndOrder) {
+  const calib::Plan p = bench::parse_plan(kGood, "good.toml");
+  ASSERT_EQ(p.steps.size(), 5u);
+  EXPECT_NEAR(std::get<calib::StaticStep>(p.steps[1]).heading, 90.0 * units::kDeg, 1e-15);
+  EXPECT_TRUE(std::holds_alternative<calib::TurnStep>(p.steps[2]));
+  EXPECT_EQ(std::get<calib::StaticStep>(p.steps[4]).dwell_frames, 20u);
+  EXPECT_EQ(std::get<calib::TurnStep>(p.steps[2]).margin_frames, 10u);
+}
+
+std::string error_of(const std::string& text) {
+  try {
+    bench::parse_plan(text, "bad.toml");
+  } catch (const bench::InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(PlanFile, ErrorsNameFileLineAndField) {
+  struct Case {
+    std::string text, expected;
+  } cases[] = {
+      {"[plan]\nname = \"p\"\ndwell_frames = 0\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n",
+       "bad.toml:3: plan.dwell_frames: must be an integer from 1"},
+      {"[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+W\"\nheadings_deg = [0]\n",
+       "bad.toml:5: position[0].up: must be one of"},
+      {"[plan]\nname = \"p\"\ndwell_frames = 5\ndwel = 3\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n",
+       "bad.toml:4: plan.dwel: unknown field"},
+      {"[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\nturns = true\n",
+       "bad.toml:7: position[0].turns: is true but the plan has no [turns] table"},
+      {"[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0, \"north\"]\n",
+       "bad.toml:6: position[0].headings_deg: each heading must be"},
+      {"[plan]\nname = \"p\"\ndwell_frames = 5\n", "bad.toml:1: position: missing"},
+      {"[plan\nname = 3\n", "bad.toml:1: "},
+      {"[plan]\nname = \"p\"\nsettle_s = -1\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n",
+       "bad.toml:3: plan.settle_s: must be between 0 and 3600, got -1"},
+  };
+  for (const Case& c : cases) {
+    const std::string e = error_of(c.text);
+    EXPECT_EQ(e.rfind(c.expected, 0), 0u) << "got: " << e << "\nexpected to start with: " << c.expected;
+    EXPECT_EQ(e.find('\n'), std::string::npos) << "error is not one line: " << e;
+  }
+}
+
+TEST(PlanFile, MissingFileIsNamed) {
+  try {
+    bench::load_plan("/nonexistent/plan.toml");
+    FAIL();
+  } catch (const bench::InputError& e) {
+    EXPECT_STREQ(e.what(), "/nonexistent/plan.toml: cannot open plan file");
+  }
+}
+
+}  // namespace

@@ -1,0 +1,77 @@
+// The fogcal command line as scripts see it: the JSON contract of `fogcal simulate`, exit codes,
+// one-line errors.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <sys/wait.h>
+
+namespace {
+
+struct Result {
+  int exit_code = -1;
+  std::string out;
+};
+
+Result run(const std::string& args) {
+  const std::string cmd = std::string(FOGCAL_BINARY) + " " + args;
+  Result r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf{};
+  std::size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = pclose(p);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+const std::string kPlan = std::string(" --plan ") + FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
+
+TEST(Simulate, JsonContract) {
+  const Result r = run("simulate" + kPlan + " --noise none --seed 3 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_TRUE(j.contains("coefficients"));
+  ASSERT_EQ(j["coefficients"].size(), 33u);
+  for (const auto& c : j["coefficients"]) {
+    for (const char* key : {"name", "unit", "truth", "estimate"}) EXPECT_TRUE(c.contains(key)) << key;
+    EXPECT_FALSE(c.contains("rms_error"));
+  }
+  EXPECT_EQ(j["coefficients"][0]["name"], "accel.x.bias");
+  EXPECT_EQ(j["coefficients"][0]["unit"], "ug");
+}
+
+TEST(Simulate, RunsAddRmsError) {
+  const Result r = run("simulate" + kPlan + " --runs 3 --dwell-frames 50 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["runs"], 3);
+  for (const auto& c : j["coefficients"]) {
+    ASSERT_TRUE(c.contains("rms_error"));
+    EXPECT_GT(c["rms_error"].get<double>(), 0.0) << c["name"];
+  }
+}
+
+TEST(Simulate, SameSeedSameResult) {
+  const Result a = run("simulate" + kPlan + " --seed 11 --dwell-frames 50 --json");
+  const Result b = run("simulate" + kPlan + " --seed 11 --dwell-frames 50 --json");
+  ASSERT_EQ(a.exit_code, 0);
+  EXPECT_EQ(a.out, b.out);
+}
+
+TEST(Simulate, BadPlanIsOneLineAndExitTwo) {
+  const Result r = run("simulate --plan /nonexistent.toml 2>&1");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(r.out, "fogcal: /nonexistent.toml: cannot open plan file\n");
+}
+
+TEST(Simulate, BadNoisePresetIsRefused) {
+  const Result r = run("simulate" + kPlan + " --noise loud 2>&1");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.out.find("--noise"), std::string::npos) << r.out;
+}
+
+}  // namespace
