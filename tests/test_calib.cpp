@@ -5,6 +5,7 @@
 
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/calib/closed_form.hpp"
+#include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/rotation.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
@@ -159,6 +160,47 @@ TEST(ClosedFormInput, UnpairedTurnIsNamed) {
   sim::World w(sim::random_world({}));
   const calib::Observations obs = sim::run_plan(w, plan);
   EXPECT_THROW(calib::solve_closed_form(obs), std::invalid_argument);
+}
+
+}  // namespace
+
+namespace {
+
+// The noise model's predicted error against the RMS error over seeds, on a perfect stand (no tilt,
+// no positioning error) so that only noise is left. With n independent runs and Gaussian errors,
+// n·(rms/σ)² is χ²(n): for n = 100, (rms/σ)² = 1 ± 4·√(2/n) at a 4σ level, i.e. rms/σ within
+// [0.66, 1.25]. Every one of the 33 coefficients must pass; a wrong term in the covariance (a
+// factor 2 in a variance, a missing correlation) breaks several.
+TEST(ErrorPrediction, MatchesRmsErrorOverSeeds) {
+  calib::Plan plan = default_plan();
+  for (auto& st : plan.steps)
+    if (auto* s = std::get_if<calib::StaticStep>(&st)) s->dwell_frames = 100;
+  constexpr int kRuns = 100;
+  std::vector<double> sq_err, sq_pred;
+  for (int k = 0; k < kRuns; ++k) {
+    sim::WorldOptions o;
+    o.seed = 5000 + static_cast<std::uint64_t>(k);
+    o.tilt = 0.0;
+    o.positioning_error = 0.0;
+    sim::World w(sim::random_world(o));
+    const calib::Observations obs = sim::run_plan(w, plan);
+    const auto truth = model::engineering_values(w.config().probe.coefficients);
+    const auto est = model::engineering_values(calib::solve_closed_form(obs));
+    const auto pred = calib::predict_errors(obs, sim::noise_model_of(w.config()), w.config().probe.coefficients,
+                                            calib::solve_closed_form);
+    sq_err.resize(truth.size(), 0.0);
+    sq_pred.resize(truth.size(), 0.0);
+    for (std::size_t i = 0; i < truth.size(); ++i) {
+      sq_err[i] += std::pow(est[i].value - truth[i].value, 2) / kRuns;
+      sq_pred[i] += pred[i] * pred[i] / kRuns;
+    }
+  }
+  const auto names = model::engineering_values(model::CoefficientSet::ideal());
+  for (std::size_t i = 0; i < sq_err.size(); ++i) {
+    const double ratio = std::sqrt(sq_err[i] / sq_pred[i]);
+    EXPECT_GT(ratio, 0.66) << names[i].name;
+    EXPECT_LT(ratio, 1.25) << names[i].name;
+  }
 }
 
 }  // namespace

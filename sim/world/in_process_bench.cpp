@@ -104,4 +104,13 @@ calib::Observations run_plan(World& world, const calib::Plan& plan) {
   return obs;
 }
 
+calib::ProbeNoiseModel noise_model_of(const WorldConfig& config) {
+  calib::ProbeNoiseModel n;
+  n.gyro = config.probe.noise.gyro;
+  n.accel = config.probe.noise.accel;
+  n.sample_period = 1.0 / config.probe.sample_rate;
+  n.quantized = config.probe.noise.quantize;
+  return n;
+}
+
 }  // namespace fogcal::sim

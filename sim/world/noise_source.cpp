@@ -10,16 +10,11 @@ double gauss(std::mt19937_64& rng) { return std::normal_distribution<double>(0.0
 }  // namespace
 
 FlickerProcess::FlickerProcess(double b, double dt, std::mt19937_64& rng) {
-  if (b <= 0.0) return;
-  // A stage of variance σ² and correlation time τ has PSD 2σ²τ/(1 + (2πfτ)²). Stages spaced by a
-  // factor r in τ add up to σ²/(2 f ln r) between the extreme corners. IEEE 952 flicker rate noise
-  // has PSD B²/(2π f), hence σ² = B² ln r / π for every stage.
-  const double sigma = b * std::sqrt(std::log(kRatio) / std::numbers::pi);
-  for (double tau = 10.0 * dt; tau <= kLongestCorrelation; tau *= kRatio) {
+  for (const model::MarkovStage& m : model::flicker_stages(b, dt)) {
     Stage s;
-    s.phi = std::exp(-dt / tau);
-    s.drive = sigma * std::sqrt(1.0 - s.phi * s.phi);
-    s.state = sigma * gauss(rng);  // start stationary: no warm-up transient
+    s.phi = std::exp(-dt / m.tau);
+    s.drive = m.sigma * std::sqrt(1.0 - s.phi * s.phi);
+    s.state = m.sigma * gauss(rng);  // start stationary: no warm-up transient
     stages_.push_back(s);
   }
 }

@@ -10,6 +10,7 @@
 
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/calib/closed_form.hpp"
+#include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
 
@@ -32,6 +33,7 @@ struct SimulateOptions {
 
 struct RunResult {
   std::vector<model::EngineeringValue> truth, estimate;
+  std::vector<double> predicted_sigma;  // from the noise model, for this run's plan and truth
 };
 
 RunResult simulate_one(const SimulateOptions& o, const calib::Plan& plan, std::uint64_t seed) {
@@ -43,8 +45,9 @@ RunResult simulate_one(const SimulateOptions& o, const calib::Plan& plan, std::u
   w.positioning_error = o.positioning_error_arcsec * units::kArcsec;
   sim::World world(sim::random_world(w));
   const calib::Observations obs = sim::run_plan(world, plan);
-  return {model::engineering_values(world.config().probe.coefficients),
-          model::engineering_values(calib::solve_closed_form(obs))};
+  const model::CoefficientSet& truth = world.config().probe.coefficients;
+  return {model::engineering_values(truth), model::engineering_values(calib::solve_closed_form(obs)),
+          calib::predict_errors(obs, sim::noise_model_of(world.config()), truth, calib::solve_closed_form)};
 }
 
 int run(const SimulateOptions& o) {
@@ -78,13 +81,15 @@ int run(const SimulateOptions& o) {
   }
 
   const std::size_t n = results.front().truth.size();
-  std::vector<double> rms(n, 0.0);
+  std::vector<double> rms(n, 0.0), predicted(n, 0.0);  // RMS over the runs of errors and of predictions
   for (const RunResult& r : results)
     for (std::size_t i = 0; i < n; ++i) {
       const double e = r.estimate[i].value - r.truth[i].value;
       rms[i] += e * e;
+      predicted[i] += r.predicted_sigma[i] * r.predicted_sigma[i];
     }
   for (double& v : rms) v = std::sqrt(v / static_cast<double>(results.size()));
+  for (double& v : predicted) v = std::sqrt(v / static_cast<double>(results.size()));
 
   const RunResult& first = results.front();
   if (o.json) {
@@ -100,7 +105,8 @@ int run(const SimulateOptions& o) {
                        {"unit", first.truth[i].unit},
                        {"truth", first.truth[i].value},
                        {"estimate", first.estimate[i].value},
-                       {"error", first.estimate[i].value - first.truth[i].value}};
+                       {"error", first.estimate[i].value - first.truth[i].value},
+                       {"predicted_sigma", predicted[i]}};
       if (o.runs > 1) c["rms_error"] = rms[i];
       j["coefficients"].push_back(c);
     }
@@ -109,15 +115,18 @@ int run(const SimulateOptions& o) {
   }
   std::printf("fogcal simulate: plan %s, noise %s, seed %llu, %d run%s, closed form\n", plan.name.c_str(),
               o.noise.c_str(), static_cast<unsigned long long>(o.seed), o.runs, o.runs == 1 ? "" : "s");
-  std::printf("%-24s %-16s %14s %14s %12s", "coefficient", "unit", "truth", "estimate", "error");
+  std::printf("%-24s %-16s %14s %14s %12s %12s", "coefficient", "unit", "truth", "estimate", "error",
+              "predicted_σ");
   if (o.runs > 1) std::printf(" %12s", "rms_error");
   std::printf("\n");
   for (std::size_t i = 0; i < n; ++i) {
-    std::printf("%-24s %-16s %14.4f %14.4f %12.4f", first.truth[i].name.c_str(), first.truth[i].unit.c_str(),
-                first.truth[i].value, first.estimate[i].value, first.estimate[i].value - first.truth[i].value);
+    std::printf("%-24s %-16s %14.4f %14.4f %12.4f %12.4f", first.truth[i].name.c_str(),
+                first.truth[i].unit.c_str(), first.truth[i].value, first.estimate[i].value,
+                first.estimate[i].value - first.truth[i].value, predicted[i]);
     if (o.runs > 1) std::printf(" %12.4f", rms[i]);
     std::printf("\n");
   }
+  std::printf("(predicted_σ: RMS error the noise model predicts for this plan, docs/model.md)\n");
   if (o.runs > 1) std::printf("(truth, estimate and error of the first run; rms_error over all %d runs)\n", o.runs);
   return 0;
 }

@@ -11,17 +11,14 @@
 
 namespace fogcal::sim {
 
-/// 1/f ("flicker") rate noise of Allan floor (2 ln2/π)·B², as a sum of Gauss-Markov processes
-/// whose correlation times run from 10 sample periods to 1e5 s in steps of `kRatio`.
+/// 1/f ("flicker") rate noise of Allan floor (2 ln2/π)·B², as the sum of the Gauss-Markov
+/// stages of model::flicker_stages.
 class FlickerProcess {
  public:
   FlickerProcess() = default;
   FlickerProcess(double bias_instability, double sample_period, std::mt19937_64& rng);
   /// Mean of the process over the next sample period (its value at the period's start).
   double next(std::mt19937_64& rng);
-
-  static constexpr double kRatio = 3.0;
-  static constexpr double kLongestCorrelation = 1e5;  // s
 
  private:
   struct Stage {

@@ -1,0 +1,45 @@
+#pragma once
+// What a solver's errors should be, from the noise model: linear propagation of the covariance of
+// the observations' errors through the solver (docs/model.md §Predicted errors).
+
+#include <Eigen/Core>
+#include <array>
+#include <functional>
+#include <vector>
+
+#include "fogcal/calib/observations.hpp"
+#include "fogcal/model/noise_model.hpp"
+#include "fogcal/model/sensor_model.hpp"
+
+namespace fogcal::calib {
+
+struct ProbeNoiseModel {
+  std::array<model::GyroNoise, 3> gyro{};
+  std::array<model::AccelNoise, 3> accel{};
+  double sample_period = 0.1;  // s
+  bool quantized = false;      // whole counts with the remainder carried: ±1 count at each window end
+};
+
+/// The observations as one vector: per point accel_rate(3), gyro_rate(3); then per turn
+/// gyro_counts(3), accel_counts(3).
+Eigen::VectorXd observation_vector(const Observations& obs);
+Observations with_observation_vector(const Observations& obs, const Eigen::VectorXd& v);
+
+/// Mean and covariance of the observation errors (in counts/s for points, counts for turns),
+/// given the times and durations the observations carry and the sensors' scale factors.
+/// Rate random walk and the rate ramp start at time 0 of the observations' clock.
+struct ObservationErrors {
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd covariance;
+};
+ObservationErrors observation_errors(const Observations& obs, const ProbeNoiseModel& noise,
+                                     const model::CoefficientSet& coefficients);
+
+using Solver = std::function<model::CoefficientSet(const Observations&)>;
+
+/// Predicted RMS error of every engineering value (model::engineering_values order) of `solver`:
+/// sqrt(J Σ Jᵀ + (J μ)²) with J the solver's Jacobian by central differences of one σ.
+std::vector<double> predict_errors(const Observations& obs, const ProbeNoiseModel& noise,
+                                   const model::CoefficientSet& coefficients, const Solver& solver);
+
+}  // namespace fogcal::calib
