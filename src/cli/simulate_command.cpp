@@ -116,7 +116,7 @@ int run(const SimulateOptions& o) {
   std::printf("fogcal simulate: plan %s, noise %s, seed %llu, %d run%s, closed form\n", plan.name.c_str(),
               o.noise.c_str(), static_cast<unsigned long long>(o.seed), o.runs, o.runs == 1 ? "" : "s");
   std::printf("%-24s %-16s %14s %14s %12s %12s", "coefficient", "unit", "truth", "estimate", "error",
-              "predicted_σ");
+              "pred_sigma");
   if (o.runs > 1) std::printf(" %12s", "rms_error");
   std::printf("\n");
   for (std::size_t i = 0; i < n; ++i) {
@@ -126,7 +126,7 @@ int run(const SimulateOptions& o) {
     if (o.runs > 1) std::printf(" %12.4f", rms[i]);
     std::printf("\n");
   }
-  std::printf("(predicted_σ: RMS error the noise model predicts for this plan, docs/model.md)\n");
+  std::printf("(pred_sigma: RMS error the noise model predicts for this plan, docs/model.md)\n");
   if (o.runs > 1) std::printf("(truth, estimate and error of the first run; rms_error over all %d runs)\n", o.runs);
   return 0;
 }
