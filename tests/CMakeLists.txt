@@ -4,3 +4,9 @@ function(fogcal_test name)
   target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
+
+fogcal_test(test_model test_model.cpp)
+target_link_libraries(test_model PRIVATE fogcal_model)
+
+fogcal_test(test_world test_world.cpp)
+target_link_libraries(test_world PRIVATE fogcal_world)
