@@ -192,13 +192,15 @@ Eigen::Vector3d integrate(F f, double a, double b, int pieces) {
 /// A ±2π relative move of one stand axis, from standstill to standstill, with the probe at the
 /// pose that puts `up` up. Gyro bias and g-sensitivity are zeroed so that only the turn and the
 /// earth rate remain; scale factors and axis misalignments stay random.
-void check_full_turn(int axis, UpAxis up, double delta) {
+void check_full_turn(int axis, UpAxis up, double delta,
+                     const Eigen::Matrix3d& mount = Eigen::Matrix3d::Identity()) {
   SCOPED_TRACE("axis " + std::to_string(axis) + " " + model::to_string(up) + (delta > 0 ? " +360" : " -360"));
   WorldConfig cfg = clean_config(11);
   cfg.probe.coefficients.gyro.bias.setZero();
   cfg.probe.coefficients.gyro.g_sensitivity.setZero();
   const model::CoefficientSet& cs = cfg.probe.coefficients;
   World w(cfg);
+  w.mount_matrix(mount);
   const sim::StandPose pose = sim::stand_pose_for(up);
   const double az0 = 0.4;
   w.move_to(sim::kAzimuth, az0);
@@ -238,11 +240,15 @@ void check_full_turn(int axis, UpAxis up, double delta) {
   auto attitude = [&](double t) -> Eigen::Matrix3d {
     double a[3] = {az0, pose.inclination, pose.toolface};
     a[axis] += tr.angle(t);
-    return rot_z(cfg.stand.north_offset + a[0]) * rot_y(a[1]) * rot_z(a[2]);
+    return rot_z(cfg.stand.north_offset + a[0]) * rot_y(a[1]) * rot_z(a[2]) * mount;
   };
-  const Eigen::Vector3d axis_body[3] = {-model::up_vector(up),
-                                        rot_z(pose.toolface).transpose() * Eigen::Vector3d::UnitY(),
-                                        Eigen::Vector3d::UnitZ()};
+  const Eigen::Vector3d axis_body[3] = {
+      (rot_y(pose.inclination) * rot_z(pose.toolface) * mount).transpose() * Eigen::Vector3d::UnitZ(),
+      (rot_z(pose.toolface) * mount).transpose() * Eigen::Vector3d::UnitY(),
+      mount.transpose() * Eigen::Vector3d::UnitZ()};
+  if (mount == Eigen::Matrix3d::Identity()) {
+    EXPECT_LT((axis_body[0] + model::up_vector(up)).norm(), 1e-15);
+  }
   const Eigen::Vector3d w_n = model::earth_rate_ned(cfg.site.latitude);
   auto earth_b = [&](double t) -> Eigen::Vector3d { return attitude(t).transpose() * w_n; };
   const double knots[] = {t_begin, t_start, t_start + tr.t_acc(), t_start + tr.t_acc() + tr.t_flat(),
@@ -270,6 +276,9 @@ TEST(World, FullTurnOfInclinationAndToolfaceAxes) {
   for (int axis : {sim::kInclination, sim::kToolface})
     for (UpAxis up : {UpAxis::MinusZ, UpAxis::PlusX, UpAxis::MinusY})
       for (double delta : {kTwoPi, -kTwoPi}) check_full_turn(axis, up, delta);
+  // A fixture mounted on the toolface axis (body to stand top not the identity).
+  for (int axis : {sim::kAzimuth, sim::kInclination, sim::kToolface})
+    check_full_turn(axis, UpAxis::PlusX, kTwoPi, sim::fixture_mount_for(UpAxis::MinusY));
 }
 
 // ---------------------------------------------------------------------------------------------
