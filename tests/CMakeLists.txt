@@ -18,3 +18,9 @@ target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_cli PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                             FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(test_cli fogcal)
+
+fogcal_test(test_model test_model.cpp)
+target_link_libraries(test_model PRIVATE fogcal_model)
+
+fogcal_test(test_world test_world.cpp)
+target_link_libraries(test_world PRIVATE fogcal_world)
