@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <sys/wait.h>
@@ -72,6 +74,34 @@ TEST(Simulate, BadNoisePresetIsRefused) {
   const Result r = run("simulate" + kPlan + " --noise loud 2>&1");
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.out.find("--noise"), std::string::npos) << r.out;
+}
+
+}  // namespace
+
+namespace {
+
+// A probe truth read from a file: the JSON `fogcal simulate --json` prints is itself a truth file,
+// so another seed (another stand) with the same truth must report the same truth values.
+TEST(Simulate, TruthFileRoundTrip) {
+  const std::string file = testing::TempDir() + "fogcal_truth.json";
+  const Result first = run("simulate" + kPlan + " --noise none --seed 7 --json > " + file);
+  ASSERT_EQ(first.exit_code, 0);
+  const Result again = run("simulate" + kPlan + " --noise none --seed 99 --truth " + file + " --json");
+  ASSERT_EQ(again.exit_code, 0) << again.out;
+  std::ifstream in(file);
+  const auto a = nlohmann::json::parse(in), b = nlohmann::json::parse(again.out);
+  for (std::size_t k = 0; k < a["coefficients"].size(); ++k)
+    EXPECT_NEAR(a["coefficients"][k]["truth"].get<double>(), b["coefficients"][k]["truth"].get<double>(),
+                1e-9 * (1.0 + std::abs(a["coefficients"][k]["truth"].get<double>())))
+        << a["coefficients"][k]["name"];
+}
+
+TEST(Simulate, BadTruthFileIsOneLineAndExitTwo) {
+  const std::string file = testing::TempDir() + "fogcal_bad_truth.json";
+  std::ofstream(file) << R"({"coefficients": [{"name": "accel.x.bias", "unit": "mg", "truth": 1}]})";
+  const Result r = run("simulate" + kPlan + " --truth " + file + " 2>&1");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(r.out, "fogcal: " + file + ": accel.x.bias is in mg, expected ug\n");
 }
 
 }  // namespace

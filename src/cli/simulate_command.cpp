@@ -5,10 +5,12 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <thread>
 
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/truth_file.hpp"
 #include "fogcal/calib/closed_form.hpp"
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/units.hpp"
@@ -29,6 +31,8 @@ struct SimulateOptions {
   double positioning_error_arcsec = 10.0;
   std::size_t dwell_frames = 0;  // 0: as in the plan
   int threads = 0;
+  std::string truth_path;  // coefficients of the simulated probe; random from the seed when empty
+  std::optional<model::CoefficientSet> truth;
 };
 
 struct RunResult {
@@ -43,6 +47,7 @@ RunResult simulate_one(const SimulateOptions& o, const calib::Plan& plan, std::u
   w.stand_axes = o.stand_axes;
   w.tilt = o.tilt_arcmin * units::kArcmin;
   w.positioning_error = o.positioning_error_arcsec * units::kArcsec;
+  w.coefficients = o.truth;
   sim::World world(sim::random_world(w));
   const calib::Observations obs = sim::run_plan(world, plan);
   const model::CoefficientSet& truth = world.config().probe.coefficients;
@@ -50,7 +55,8 @@ RunResult simulate_one(const SimulateOptions& o, const calib::Plan& plan, std::u
           calib::predict_errors(obs, sim::noise_model_of(world.config()), truth, calib::solve_closed_form)};
 }
 
-int run(const SimulateOptions& o) {
+int run(SimulateOptions& o) {
+  if (!o.truth_path.empty()) o.truth = bench::load_truth_coefficients(o.truth_path);
   calib::Plan plan = bench::load_plan(o.plan_path);
   if (o.dwell_frames > 0)
     for (auto& s : plan.steps)
@@ -149,6 +155,8 @@ void add_simulate_command(CLI::App& app) {
       ->check(CLI::Range(0.0, 3600.0));
   c->add_option("--dwell-frames", o->dwell_frames, "Override the plan's dwell of every static point, frames")
       ->check(CLI::PositiveNumber);
+  c->add_option("--truth", o->truth_path,
+                 "Probe coefficients to simulate (JSON, docs/truth-file.md); random from the seed if not given");
   c->add_option("--threads", o->threads, "Worker threads for --runs (default: all cores)")->check(CLI::NonNegativeNumber);
   c->callback([o] { throw CLI::RuntimeError(run(*o)); });
 }
