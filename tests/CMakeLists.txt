@@ -4,3 +4,7 @@ function(fogcal_test name)
   target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
+
+fogcal_test(test_allan test_allan.cpp)
+target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_world)
+target_compile_definitions(test_allan PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,0 +1,338 @@
+// Overlapping and modified Allan variance in one blocked pass; EDF, χ² intervals. docs/allan.md.
+#include "fogcal/calib/allan.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <stdexcept>
+
+namespace fogcal::calib {
+
+void SpanPhaseSource::read(std::int64_t first, std::span<double> out) const {
+  std::copy_n(x_.begin() + first, out.size(), out.begin());
+}
+
+std::vector<double> phase_from_rate(std::span<const double> rate, double dt) {
+  long double sum = 0.0L;
+  for (double y : rate) sum += y;
+  const long double mean = rate.empty() ? 0.0L : sum / static_cast<long double>(rate.size());
+  std::vector<double> x(rate.size() + 1);
+  long double acc = 0.0L;  // 64-bit mantissa: the rounding of the running sum stays below double's
+  x[0] = 0.0;
+  for (std::size_t i = 0; i < rate.size(); ++i) {
+    acc += (static_cast<long double>(rate[i]) - mean) * dt;
+    x[i + 1] = static_cast<double>(acc);
+  }
+  return x;
+}
+
+std::vector<double> phase_from_counts(std::span<const std::int64_t> counts) {
+  long double total = 0.0L;  // only to choose the integer trend: any integer is exact
+  for (std::int64_t c : counts) total += c;
+  const std::int64_t n = static_cast<std::int64_t>(counts.size());
+  const std::int64_t trend = n ? static_cast<std::int64_t>(std::llround(static_cast<double>(total) / static_cast<double>(n))) : 0;
+  constexpr std::int64_t kExact = std::int64_t{1} << 53;
+  std::vector<double> x(counts.size() + 1);
+  std::int64_t acc = 0;  // Σ (c − trend): a linear trend leaves every second difference unchanged
+  x[0] = 0.0;
+  for (std::size_t i = 0; i < counts.size(); ++i) {
+    acc += counts[i] - trend;
+    if (acc >= kExact || acc <= -kExact) throw std::range_error("cumulative count exceeds 2^53");
+    x[i + 1] = static_cast<double>(acc);
+  }
+  return x;
+}
+
+std::vector<std::int64_t> averaging_factors(std::int64_t samples, TauSpacing spacing) {
+  std::vector<std::int64_t> m;
+  const std::int64_t top = samples / 4;
+  switch (spacing) {
+    case TauSpacing::octave:
+      for (std::int64_t k = 1; k <= top; k *= 2) m.push_back(k);
+      break;
+    case TauSpacing::decade:
+      for (std::int64_t d = 1; d <= top; d *= 10)
+        for (std::int64_t f : {1, 2, 4})
+          if (f * d <= top) m.push_back(f * d);
+      break;
+    case TauSpacing::all:
+      for (std::int64_t k = 1; k <= top; ++k) m.push_back(k);
+      break;
+  }
+  return m;
+}
+
+TauSpacing parse_tau_spacing(const std::string& s) {
+  if (s == "octave") return TauSpacing::octave;
+  if (s == "decade") return TauSpacing::decade;
+  if (s == "all") return TauSpacing::all;
+  throw std::invalid_argument("tau spacing must be octave, decade or all, not '" + s + "'");
+}
+
+namespace {
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define FOGCAL_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define FOGCAL_CLONES
+#endif
+
+// Σ (c_i − 2 b_i + a_i)², eight independent lanes so that it vectorizes without reassociation flags.
+FOGCAL_CLONES double sum_sq_second_difference(const double* a, const double* b, const double* c, std::int64_t n) {
+  double s[8] = {};
+  std::int64_t i = 0;
+  for (; i + 8 <= n; i += 8)
+    for (int k = 0; k < 8; ++k) {
+      const double d = c[i + k] - 2.0 * b[i + k] + a[i + k];
+      s[k] += d * d;
+    }
+  for (; i < n; ++i) {
+    const double d = c[i] - 2.0 * b[i] + a[i];
+    s[0] += d * d;
+  }
+  return ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+}
+
+// e_j = x_{j+3m} − 3x_{j+2m} + 3x_{j+m} − x_j: the step of the modified-Allan window sum.
+FOGCAL_CLONES void third_difference(const double* a, const double* b, const double* c, const double* d,
+                                    std::int64_t n, double* e) {
+  for (std::int64_t i = 0; i < n; ++i) e[i] = (d[i] - 3.0 * c[i]) + (3.0 * b[i] - a[i]);
+}
+
+// Adds Σ_j W_j² for the window sums W_j, W_{j+1} = W_j + e_j, j over n steps, starting at w.
+// Four segments run as independent chains; Σ(Ws + E)² = n Ws² + 2 Ws ΣE + ΣE² joins them.
+double sum_sq_running(const double* e, std::int64_t n, double& w) {
+  const std::int64_t seg = n / 4;
+  double E[4] = {}, S1[4] = {}, S2[4] = {};
+  for (std::int64_t t = 0; t < seg; ++t)
+    for (int k = 0; k < 4; ++k) {
+      S1[k] += E[k];
+      S2[k] += E[k] * E[k];
+      E[k] += e[k * seg + t];
+    }
+  const std::int64_t last = n - 3 * seg;  // the fourth segment takes the remainder
+  for (std::int64_t t = seg; t < last; ++t) {
+    S1[3] += E[3];
+    S2[3] += E[3] * E[3];
+    E[3] += e[3 * seg + t];
+  }
+  double total = 0.0;
+  for (int k = 0; k < 4; ++k) {
+    const double cnt = static_cast<double>(k < 3 ? seg : last);
+    total += cnt * w * w + 2.0 * w * S1[k] + S2[k];
+    w += E[k];
+  }
+  return total;
+}
+
+struct Cluster {
+  std::int64_t first_offset = 0, last_offset = 0;
+  std::vector<double> buffer;
+  const double* base = nullptr;  // x at i0 + first_offset
+};
+
+}  // namespace
+
+AllanResult allan_deviation(const PhaseSource& phase, std::span<const std::int64_t> factors_in,
+                            const DeviationOptions& o) {
+  const std::int64_t N = phase.size();
+  AllanResult r;
+  r.phase_points = N;
+  r.sample_period = o.sample_period;
+  r.confidence = o.confidence;
+  std::vector<std::int64_t> factors(factors_in.begin(), factors_in.end());
+  std::sort(factors.begin(), factors.end());
+  factors.erase(std::unique(factors.begin(), factors.end()), factors.end());
+  std::erase_if(factors, [N](std::int64_t m) { return m < 1 || N - 2 * m < 1; });
+  const std::int64_t L = std::max<std::int64_t>(64, o.block);
+
+  // Distinct lags, grouped into clusters whose windows [o, o+L) overlap: one read per cluster.
+  std::vector<std::int64_t> offsets{0};
+  for (std::int64_t m : factors) {
+    offsets.push_back(m);
+    offsets.push_back(2 * m);
+    if (o.modified && N - 3 * m >= 1) offsets.push_back(3 * m);
+  }
+  std::sort(offsets.begin(), offsets.end());
+  offsets.erase(std::unique(offsets.begin(), offsets.end()), offsets.end());
+  std::vector<Cluster> clusters;
+  std::vector<std::size_t> cluster_of(offsets.size());
+  for (std::size_t k = 0; k < offsets.size(); ++k) {
+    if (clusters.empty() || offsets[k] > clusters.back().last_offset + L)
+      clusters.push_back({offsets[k], offsets[k], {}, nullptr});
+    clusters.back().last_offset = offsets[k];
+    cluster_of[k] = clusters.size() - 1;
+  }
+  const double* whole = phase.data();
+  auto at = [&](std::int64_t offset) {
+    const auto k = static_cast<std::size_t>(std::lower_bound(offsets.begin(), offsets.end(), offset) - offsets.begin());
+    const Cluster& c = clusters[cluster_of[k]];
+    return c.base + (offset - c.first_offset);
+  };
+
+  std::vector<double> sum_a(factors.size(), 0.0), sum_m(factors.size(), 0.0), w(factors.size(), 0.0);
+  std::vector<long double> total_a(factors.size(), 0.0L), total_m(factors.size(), 0.0L);
+  // W_0 = Σ_{i<m} d_i for the modified variance, read in chunks (bounded memory).
+  if (o.modified) {
+    std::vector<double> a, b, c;
+    for (std::size_t f = 0; f < factors.size(); ++f) {
+      const std::int64_t m = factors[f];
+      if (N - 3 * m < 0) continue;
+      long double s = 0.0L;
+      for (std::int64_t i0 = 0; i0 < m; i0 += L) {
+        const std::int64_t n = std::min(L, m - i0);
+        a.resize(n); b.resize(n); c.resize(n);
+        phase.read(i0, a); phase.read(i0 + m, b); phase.read(i0 + 2 * m, c);
+        for (std::int64_t i = 0; i < n; ++i) s += (c[i] - 2.0 * b[i]) + a[i];
+      }
+      w[f] = static_cast<double>(s);
+    }
+  }
+  std::vector<double> e(static_cast<std::size_t>(L));
+  for (std::int64_t i0 = 0; i0 < N - 2; i0 += L) {
+    for (Cluster& c : clusters) {
+      const std::int64_t begin = i0 + c.first_offset;
+      if (begin >= N) { c.base = nullptr; continue; }
+      const std::int64_t len = std::min(N, i0 + c.last_offset + L) - begin;
+      if (whole) {
+        c.base = whole + begin;
+      } else {
+        c.buffer.resize(static_cast<std::size_t>(len));
+        phase.read(begin, c.buffer);
+        c.base = c.buffer.data();
+      }
+    }
+    for (std::size_t f = 0; f < factors.size(); ++f) {
+      const std::int64_t m = factors[f];
+      const std::int64_t na = std::min(L, N - 2 * m - i0);
+      if (na > 0) sum_a[f] = sum_sq_second_difference(at(0), at(m), at(2 * m), na);
+      else sum_a[f] = 0.0;
+      total_a[f] += sum_a[f];
+      if (o.modified) {
+        const std::int64_t nm = std::min(L, N - 3 * m - i0);
+        if (nm > 0) {
+          third_difference(at(0), at(m), at(2 * m), at(3 * m), nm, e.data());
+          total_m[f] += sum_sq_running(e.data(), nm, w[f]);
+        }
+      }
+    }
+  }
+  const double tau0 = o.sample_period, s2 = o.phase_scale * o.phase_scale;
+  for (std::size_t f = 0; f < factors.size(); ++f) {
+    const std::int64_t m = factors[f];
+    AllanPoint p;
+    p.m = m;
+    p.tau = static_cast<double>(m) * tau0;
+    p.terms = N - 2 * m;
+    const double md = static_cast<double>(m);
+    p.avar = static_cast<double>(total_a[f]) * s2 / (2.0 * md * md * tau0 * tau0 * static_cast<double>(p.terms));
+    p.adev = std::sqrt(p.avar);
+    if (o.modified && N - 3 * m >= 0) {
+      const double sm = static_cast<double>(total_m[f]) + w[f] * w[f];  // the last window W_{N−3m}
+      p.mvar = sm * s2 / (2.0 * md * md * md * md * tau0 * tau0 * static_cast<double>(N - 3 * m + 1));
+      p.mdev = std::sqrt(p.mvar);
+    }
+    r.points.push_back(p);
+  }
+  return r;
+}
+
+// ---- EDF and χ² ----
+
+double edf_overlapping(PowerLaw type, std::int64_t phase_points, std::int64_t m_int) {
+  const double N = static_cast<double>(phase_points), m = static_cast<double>(m_int);
+  double edf = 0.0;
+  switch (type) {
+    case PowerLaw::white_pm:
+      edf = (N + 1.0) * (N - 2.0 * m) / (2.0 * (N - m));
+      break;
+    case PowerLaw::flicker_pm:
+      edf = std::exp(std::sqrt(std::log((N - 1.0) / m) * std::log((2.0 * m + 1.0) * (N - 1.0) / 4.0)));
+      break;
+    case PowerLaw::white_fm:
+      edf = (3.0 * (N - 1.0) / (2.0 * m) - 2.0 * (N - 2.0) / N) * 4.0 * m * m / (4.0 * m * m + 5.0);
+      break;
+    case PowerLaw::flicker_fm:
+      edf = m_int == 1 ? 2.0 * (N - 2.0) / (2.3 * N - 4.9) : 5.0 * N * N / (4.0 * m * (N + 3.0 * m));
+      break;
+    case PowerLaw::random_walk_fm:
+      edf = (N - 2.0) / m * ((N - 1.0) * (N - 1.0) - 3.0 * m * (N - 1.0) + 4.0 * m * m) / ((N - 3.0) * (N - 3.0));
+      break;
+  }
+  // The formulas lose meaning at the very longest τ; one degree of freedom is the floor.
+  return std::max(edf, 1.0);
+}
+
+double gamma_p(double a, double x) {
+  if (x <= 0.0) return 0.0;
+  const double lead = std::exp(a * std::log(x) - x - std::lgamma(a));
+  if (x < a + 1.0) {  // series
+    double term = 1.0 / a, sum = term;
+    for (int n = 1; n < 1000; ++n) {
+      term *= x / (a + n);
+      sum += term;
+      if (std::abs(term) < std::abs(sum) * 1e-16) break;
+    }
+    return std::min(1.0, sum * lead);
+  }
+  // Continued fraction for Q (modified Lentz).
+  const double tiny = 1e-300;
+  double b = x + 1.0 - a, c = 1.0 / tiny, d = 1.0 / b, h = d;
+  for (int i = 1; i < 1000; ++i) {
+    const double an = -i * (i - a);
+    b += 2.0;
+    d = an * d + b;
+    if (std::abs(d) < tiny) d = tiny;
+    c = b + an / c;
+    if (std::abs(c) < tiny) c = tiny;
+    d = 1.0 / d;
+    const double del = d * c;
+    h *= del;
+    if (std::abs(del - 1.0) < 1e-16) break;
+  }
+  return std::max(0.0, 1.0 - lead * h);
+}
+
+double chi2_quantile(double p, double dof) {
+  if (!(p > 0.0 && p < 1.0) || !(dof > 0.0)) throw std::invalid_argument("chi2_quantile: p in (0,1), dof > 0");
+  const double a = dof / 2.0;
+  double lo = 0.0, hi = std::max(1.0, dof);
+  while (gamma_p(a, hi / 2.0) < p) hi *= 2.0;
+  for (int i = 0; i < 200 && hi - lo > 1e-14 * hi; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (gamma_p(a, mid / 2.0) < p ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+namespace {
+// Each term's σ² at τ and its power-law type (the ramp, deterministic, is given the RW FM EDF).
+struct Share { PowerLaw type; double var; };
+std::vector<Share> shares(const model::GyroNoise& n, double tau) {
+  const double c = 2.0 * std::numbers::ln2 / std::numbers::pi;
+  return {{PowerLaw::white_pm, 3.0 * n.quantization * n.quantization / (tau * tau)},
+          {PowerLaw::white_fm, n.angle_random_walk * n.angle_random_walk / tau},
+          {PowerLaw::flicker_fm, c * n.bias_instability * n.bias_instability},
+          {PowerLaw::random_walk_fm, n.rate_random_walk * n.rate_random_walk * tau / 3.0},
+          {PowerLaw::random_walk_fm, n.rate_ramp * n.rate_ramp * tau * tau / 2.0}};
+}
+}  // namespace
+
+void attach_confidence(AllanResult& r, const model::GyroNoise& model) {
+  const double tail = (1.0 - r.confidence) / 2.0;
+  for (AllanPoint& p : r.points) {
+    // var(σ̂²) = 2σ⁴/edf; with independent components var = Σ 2 v_k²/edf_k, so
+    // edf = (Σ v_k)² / Σ (v_k²/edf_k). With no model yet, white FM.
+    double total = 0.0, inv = 0.0;
+    for (const Share& s : shares(model, p.tau)) {
+      total += s.var;
+      inv += s.var * s.var / edf_overlapping(s.type, r.phase_points, p.m);
+    }
+    p.edf = total > 0.0 && inv > 0.0 ? total * total / inv : edf_overlapping(PowerLaw::white_fm, r.phase_points, p.m);
+    p.adev_lo = std::sqrt(p.avar * p.edf / chi2_quantile(1.0 - tail, p.edf));
+    p.adev_hi = std::sqrt(p.avar * p.edf / chi2_quantile(tail, p.edf));
+  }
+}
+
+}  // namespace fogcal::calib

@@ -1,0 +1,127 @@
+#pragma once
+// Allan analysis of a static record (the paper's §5; docs/allan.md): overlapping and modified
+// Allan deviation from phase (angle), confidence intervals from equivalent degrees of freedom,
+// and identification of the IEEE Std 952 terms Q, N, B, K, R. Pure computation: the phase comes
+// from a PhaseSource, which may be memory or a file (src/bench).
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "fogcal/model/noise_model.hpp"
+
+namespace fogcal::calib {
+
+/// Random-access phase (angle) samples x_0 … x_{n−1}, one sample period apart.
+class PhaseSource {
+ public:
+  virtual ~PhaseSource() = default;
+  virtual std::int64_t size() const = 0;
+  /// The whole record, when it is in memory (nullptr otherwise).
+  virtual const double* data() const { return nullptr; }
+  /// Copies x_first … x_{first+out.size()−1} into out.
+  virtual void read(std::int64_t first, std::span<double> out) const = 0;
+};
+
+/// A PhaseSource over memory the caller owns.
+class SpanPhaseSource final : public PhaseSource {
+ public:
+  explicit SpanPhaseSource(std::span<const double> x) : x_(x) {}
+  std::int64_t size() const override { return static_cast<std::int64_t>(x_.size()); }
+  const double* data() const override { return x_.data(); }
+  void read(std::int64_t first, std::span<double> out) const override;
+
+ private:
+  std::span<const double> x_;
+};
+
+/// Phase (rad, exactly as the cumulative sum x_{i+1} = x_i + τ0·(y_i − ȳ)) of a rate record y (rad/s).
+std::vector<double> phase_from_rate(std::span<const double> rate, double sample_period);
+/// Phase in counts of integer angle-increment counts: an exact 64-bit cumulative sum, less the
+/// integer trend round(mean)·i so that it stays within ±2^53 (where doubles are exact integers).
+/// Throws std::range_error if it cannot.
+std::vector<double> phase_from_counts(std::span<const std::int64_t> counts);
+
+enum class TauSpacing { octave, decade, all };
+/// Averaging factors m (τ = m·τ0) for a record of `samples` rate samples (samples+1 phase points),
+/// m ≤ samples/4 (Stable32's limit): octave 1,2,4,…; decade 1,2,4,10,20,40,…; all 1,2,3,….
+std::vector<std::int64_t> averaging_factors(std::int64_t samples, TauSpacing spacing);
+TauSpacing parse_tau_spacing(const std::string& name);  // throws std::invalid_argument
+
+struct DeviationOptions {
+  double sample_period = 1.0;  // τ0, s
+  double phase_scale = 1.0;    // SI (rad) per unit of the phase samples
+  bool modified = true;        // also the modified Allan deviation
+  double confidence = 0.683;   // two-sided, for the χ² intervals
+  std::int64_t block = 1 << 14;  // samples per block of the one-pass kernel
+};
+
+/// Power-law noise types by α (S_y ∝ f^α): the types the EDF formulas know.
+enum class PowerLaw { white_pm = 2, flicker_pm = 1, white_fm = 0, flicker_fm = -1, random_walk_fm = -2 };
+
+struct AllanPoint {
+  std::int64_t m = 0;     // averaging factor
+  double tau = 0.0;       // s
+  double avar = 0.0;      // overlapping Allan variance, (rad/s)²
+  double adev = 0.0;      // rad/s
+  std::int64_t terms = 0; // second differences summed
+  double mvar = 0.0;      // modified Allan variance, (rad/s)² (0 when not computed)
+  double mdev = 0.0;
+  // Filled by attach_confidence():
+  double edf = 0.0;       // equivalent degrees of freedom of avar
+  double adev_lo = 0.0, adev_hi = 0.0;  // χ² confidence interval of adev
+};
+
+struct AllanResult {
+  std::int64_t phase_points = 0;  // N
+  double sample_period = 0.0;
+  double confidence = 0.683;
+  std::vector<AllanPoint> points;
+};
+
+/// Overlapping (and modified) Allan variance at the given factors, all in one pass over the phase:
+/// O(N · factors) work, memory O(block · distinct far lags), exact integer arithmetic when the phase
+/// holds integers below 2^53.
+AllanResult allan_deviation(const PhaseSource& phase, std::span<const std::int64_t> factors,
+                            const DeviationOptions& options = {});
+
+// ---- Degrees of freedom and χ² ----
+
+/// Equivalent degrees of freedom of the overlapping AVAR at factor m of N phase points for one
+/// power-law type: NIST SP 1065 §5.2.3 (Howe, Allan & Barnes 1981) "simple" formulas.
+double edf_overlapping(PowerLaw type, std::int64_t phase_points, std::int64_t m);
+/// Lower regularized incomplete gamma P(a, x).
+double gamma_p(double a, double x);
+/// χ² quantile: x with P(χ²_ν ≤ x) = p, for real ν > 0.
+double chi2_quantile(double p, double dof);
+/// Fills edf and the χ² interval of every point, with the EDF of a mix of noise types
+/// (`model` is the identified noise: each τ's EDF combines the types by their share of σ²).
+void attach_confidence(AllanResult& result, const model::GyroNoise& model);
+
+// ---- Identification of Q, N, B, K, R ----
+
+struct Term {
+  std::string name;       // "Q", "N", "B", "K", "R"
+  double value = 0.0;     // SI (rad, rad/√s, rad/s, rad/s^1.5, rad/s²)
+  double sigma = 0.0;     // 1σ uncertainty, SI
+  std::string unit_si;
+  double paper_value = 0.0, paper_sigma = 0.0;  // in the paper's Table 1 units
+  std::string paper_unit;  // µrad, °/√h, °/h, °/h^1.5, °/h²
+  bool at_bound = false;   // the fit put the term at zero; sigma is then a 1σ upper limit
+};
+
+struct NoiseFit {
+  model::GyroNoise noise;  // SI
+  std::vector<Term> terms; // Q, N, B, K, R
+  double chi2 = 0.0;       // weighted residual sum at the solution
+  int dof = 0;             // points − free terms
+  int iterations = 0;
+};
+
+/// Weighted non-negative least squares of σ²(τ) = 3Q²/τ² + N²/τ + (2 ln2/π)B² + K²τ/3 + R²τ²/2
+/// (linear in the squares), weights 1/var(σ̂²) = edf/(2 σ_model⁴), iterated: weights and EDF come
+/// from the previous fit. Updates the result's EDF and confidence intervals to the final model.
+NoiseFit fit_noise_terms(AllanResult& result, int max_iterations = 12);
+
+}  // namespace fogcal::calib
