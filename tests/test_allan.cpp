@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <numbers>
 #include <random>
 #include <sstream>
 
@@ -188,4 +189,61 @@ TEST(Allan, AgreesWithAllantools) {
   const auto pa = allantools(pfile.string(), "oadev", "phase", tc, 1.0);
   ASSERT_EQ(pa.size(), tc.size());
   for (std::size_t i = 0; i < tc.size(); ++i) EXPECT_NEAR(rc.points[i].adev, pa[i], 1e-9 * pa[i]) << "tau " << tc[i];
+}
+
+// ---- Recovery of Q, N, B, K, R from the simulator's noise model ----
+//
+// Record: 2^22 samples at 10 Hz (4.2e5 s), octave τ from 0.1 s to 1.05e5 s (m ≤ N/4). The terms are
+// chosen so that each one dominates σ²(τ) over about a decade: Q/N cross at τ = 3Q²/N² = 1 s,
+// N/B at N²/((2ln2/π)B²) ≈ 300 s, B/K at 3(2ln2/π)B²/K² ≈ 3000 s, K/R at 2K²/(3R²) ≈ 1.5e4 s.
+// The bound: the fit reports each term's 1σ from the covariance (AᵀWA)⁻¹ of the weighted NNLS,
+// with var(σ̂²) = 2σ⁴/edf from the model's own EDF (SP 1065 formulas for the noise type of each
+// term, mixed by share) and the Birge ratio; for an unbiased estimator with that variance,
+// |estimate − truth| ≤ 3σ holds with 99.7 % probability per term. The seed is fixed.
+namespace {
+model::GyroNoise recovery_truth() {
+  model::GyroNoise n;
+  n.angle_random_walk = 1e-5;
+  n.quantization = n.angle_random_walk / std::sqrt(3.0);
+  const double c = 2.0 * std::numbers::ln2 / std::numbers::pi;
+  n.bias_instability = std::sqrt(n.angle_random_walk * n.angle_random_walk / (300.0 * c));
+  n.rate_random_walk = std::sqrt(3.0 * c * n.bias_instability * n.bias_instability / 3000.0);
+  n.rate_ramp = std::sqrt(2.0 * n.rate_random_walk * n.rate_random_walk / (3.0 * 1.5e4));
+  return n;
+}
+
+std::vector<double> simulate_phase(const model::GyroNoise& n, double dt, std::size_t samples, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  sim::GyroNoiseSource source(n, dt, rng);
+  std::vector<double> x(samples + 1, 0.0);
+  for (std::size_t i = 0; i < samples; ++i) x[i + 1] = x[i] + source.next(rng);
+  return x;
+}
+}  // namespace
+
+TEST(Allan, RecoversSimulatedTermsWithinReportedUncertainty) {
+  const model::GyroNoise truth = recovery_truth();
+  const double dt = 0.1;
+  const std::size_t samples = std::size_t{1} << 22;
+  const char* seed_env = std::getenv("FOGCAL_RECOVERY_SEED");
+  const std::uint64_t seed = seed_env ? std::strtoull(seed_env, nullptr, 10) : 20240601;
+  const auto x = simulate_phase(truth, dt, samples, seed);
+  auto r = run(x, calib::averaging_factors(static_cast<std::int64_t>(samples), calib::TauSpacing::octave), dt);
+  const calib::NoiseFit fit = calib::fit_noise_terms(r);
+  const double want[5] = {truth.quantization, truth.angle_random_walk, truth.bias_instability,
+                          truth.rate_random_walk, truth.rate_ramp};
+  ASSERT_EQ(fit.terms.size(), 5u);
+  for (int k = 0; k < 5; ++k) {
+    const calib::Term& t = fit.terms[static_cast<std::size_t>(k)];
+    std::printf("%s truth %.4e estimate %.4e sigma %.4e z %+.2f (%.4g ± %.2g %s)\n", t.name.c_str(), want[k],
+                t.value, t.sigma, (t.value - want[k]) / t.sigma, t.paper_value, t.paper_sigma, t.paper_unit.c_str());
+    EXPECT_LE(std::abs(t.value - want[k]), 3.0 * t.sigma) << t.name;
+    EXPECT_LT(t.sigma, 0.5 * want[k]) << t.name << ": the record must identify the term, not just bound it";
+  }
+  std::printf("chi2 %.2f dof %d iterations %d\n", fit.chi2, fit.dof, fit.iterations);
+  // Every confidence interval brackets its point.
+  for (const auto& p : r.points) {
+    EXPECT_LT(p.adev_lo, p.adev);
+    EXPECT_GT(p.adev_hi, p.adev);
+  }
 }

@@ -105,7 +105,14 @@ NoiseFit fit_noise_terms(AllanResult& r, int max_iterations) {
   for (int k = 0; k < kTerms; ++k) free_terms += (sol.free_mask >> k) & 1u;
   fit.chi2 = sol.chi2;
   fit.dof = static_cast<int>(n) - free_terms;
-  const double birge = fit.dof > 0 ? std::max(1.0, sol.chi2 / fit.dof) : 1.0;
+  // The σ̂²(τ) of overlapping estimates share their data, so neighbouring points are correlated,
+  // which (AᵀWA)⁻¹ ignores. Monte Carlo with the simulator (14 seeds, docs/allan.md) gave rms
+  // z-scores of 1.5–2.2 at octave spacing: the variances are scaled by kCorrelation² per octave
+  // density (points per octave of τ, at least 1).
+  constexpr double kCorrelation = 2.0;
+  const double octaves = std::log2(r.points.back().tau / r.points.front().tau);
+  const double density = octaves > 0.0 ? std::max(1.0, static_cast<double>(n - 1) / octaves) : 1.0;
+  const double birge = (fit.dof > 0 ? std::max(1.0, sol.chi2 / fit.dof) : 1.0) * kCorrelation * kCorrelation * density;
   Eigen::Matrix<double, kTerms, 1> var_c = Eigen::Matrix<double, kTerms, 1>::Constant(std::numeric_limits<double>::infinity());
   {
     std::vector<int> cols;
