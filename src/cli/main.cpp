@@ -4,6 +4,7 @@
 #include <exception>
 
 #include "fogcal/bench/plan_file.hpp"
+#include "allan_command.hpp"
 #include "simulate_command.hpp"
 
 int main(int argc, char** argv) {
@@ -11,6 +12,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", FOGCAL_VERSION);
   app.require_subcommand(1);
   fogcal::cli::add_simulate_command(app);
+  fogcal::cli::add_allan_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code
