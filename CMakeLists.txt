@@ -30,6 +30,7 @@ add_subdirectory(src/calib)
 add_subdirectory(sim/world)
 add_subdirectory(src/bench)
 add_subdirectory(src/cli)
+add_subdirectory(benchmarks)
 
 enable_testing()
 add_subdirectory(tests)
