@@ -6,5 +6,5 @@ function(fogcal_test name)
 endfunction()
 
 fogcal_test(test_allan test_allan.cpp)
-target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_world)
+target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_world fogcal_bench)
 target_compile_definitions(test_allan PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -10,6 +10,8 @@
 #include <random>
 #include <sstream>
 
+#include "fogcal/bench/allan_input.hpp"
+#include "fogcal/bench/plan_file.hpp"
 #include "fogcal/calib/allan.hpp"
 #include "fogcal/calib/allan_psd.hpp"
 #include "fogcal/model/units.hpp"
@@ -245,5 +247,32 @@ TEST(Allan, RecoversSimulatedTermsWithinReportedUncertainty) {
   for (const auto& p : r.points) {
     EXPECT_LT(p.adev_lo, p.adev);
     EXPECT_GT(p.adev_hi, p.adev);
+  }
+}
+
+TEST(AllanInput, ReadsChannelsAndNamesTheBadLine) {
+  const auto dir = std::filesystem::path(testing::TempDir());
+  const auto good = (dir / "fogcal_allan_in.csv").string();
+  std::ofstream(good) << "# bench record\nt,gx,gy\n0,1.5,10\n0.1,2.5,11\n0.2,3.5,12\n0.3,4.5,13\n0.4,5.5,14\n"
+                         "0.5,6.5,15\n0.6,7.5,16\n0.7,8.5,17\n";
+  bench::AllanInputOptions o;
+  o.channel = "gy";
+  o.kind = bench::AllanInputKind::counts;
+  o.memory_values = 1;  // force the spill to the temporary file
+  const auto in = bench::load_allan_input(good, o);
+  EXPECT_EQ(in.samples, 8);
+  EXPECT_TRUE(in.phase->spilled());
+  std::vector<double> x(9);
+  in.phase->read(0, x);
+  EXPECT_EQ(x[8], (10 + 11 + 12 + 13 + 14 + 15 + 16 + 17) - 8 * 14);  // exact sum less the trend 14·i
+  const auto bad = (dir / "fogcal_allan_bad.csv").string();
+  std::ofstream(bad) << "gx\n1\n2\n2.5\n";
+  try {
+    bench::AllanInputOptions c;
+    c.kind = bench::AllanInputKind::counts;
+    bench::load_allan_input(bad, c);
+    FAIL() << "no error";
+  } catch (const bench::InputError& e) {
+    EXPECT_EQ(std::string(e.what()), bad + ":4: expected an integer count, got '2.5'");
   }
 }

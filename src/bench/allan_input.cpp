@@ -12,7 +12,7 @@
 
 namespace fogcal::bench {
 
-SpillStore::SpillStore(std::int64_t memory_values) : limit_(std::max<std::int64_t>(1024, memory_values)) {}
+SpillStore::SpillStore(std::int64_t memory_values) : limit_(std::max<std::int64_t>(1, memory_values)) {}
 SpillStore::~SpillStore() {
   if (file_) std::fclose(file_);
 }
