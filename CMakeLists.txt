@@ -25,6 +25,7 @@ pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
 
 add_compile_definitions(FOGCAL_VERSION="${PROJECT_VERSION}")
 
+add_subdirectory(src/bench/wire)
 add_subdirectory(src/model)
 add_subdirectory(src/calib)
 add_subdirectory(sim/world)

@@ -1,0 +1,143 @@
+#pragma once
+// The probe's serial protocol, docs/probe-protocol.md: framed packets with a CRC, streamed data
+// frames and host commands. One codec for the application, the simulator and the tests.
+//
+//   0xA5 0x5A | type u8 | length u8 | payload (length bytes) | CRC-16 u16 (little-endian)
+//
+// The CRC is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, xorout 0) over type,
+// length and payload. Every multi-byte field is little-endian.
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace fogcal::wire::probe {
+
+inline constexpr std::uint8_t kSync0 = 0xA5;
+inline constexpr std::uint8_t kSync1 = 0x5A;
+inline constexpr std::size_t kHeaderSize = 4;   // sync, sync, type, length
+inline constexpr std::size_t kTrailerSize = 2;  // CRC
+inline constexpr std::size_t kMaxPayload = 255;
+inline constexpr std::uint8_t kProtocolVersion = 1;
+
+enum class Type : std::uint8_t {
+  // probe -> host
+  Data = 0x01,
+  Ack = 0x80,          // u8 command type, u8 Result
+  Identity = 0x90,     // reply to Identify
+  CoeffData = 0xA2,    // reply to CoeffRead: u32 offset, bytes
+  // host -> probe
+  Identify = 0x10,
+  StartStream = 0x11,
+  StopStream = 0x12,
+  SetRate = 0x13,      // u16 output rate, Hz
+  CoeffWrite = 0x20,   // u32 offset, bytes (reserved for the coefficient-file issue)
+  CoeffCommit = 0x21,  // u32 total length, u32 CRC-32 of the file
+  CoeffRead = 0x22,    // u32 offset, u8 count
+};
+
+enum class Result : std::uint8_t { Ok = 0, BadLength = 1, BadValue = 2, Unsupported = 3, Busy = 4, BadCrc = 5 };
+
+/// CRC-16/CCITT-FALSE; crc16("123456789") == 0x29B1.
+std::uint16_t crc16(std::span<const std::uint8_t> bytes, std::uint16_t crc = 0xFFFF);
+/// CRC-32 (IEEE 802.3, reflected, as zlib); crc32("123456789") == 0xCBF43926.
+std::uint32_t crc32(std::span<const std::uint8_t> bytes);
+
+struct Packet {
+  std::uint8_t type = 0;
+  std::vector<std::uint8_t> payload;
+};
+
+/// The whole packet on the wire. Throws std::length_error for a payload over 255 bytes.
+std::vector<std::uint8_t> encode_packet(std::uint8_t type, std::span<const std::uint8_t> payload);
+inline std::vector<std::uint8_t> encode_packet(Type type, std::span<const std::uint8_t> payload = {}) {
+  return encode_packet(static_cast<std::uint8_t>(type), payload);
+}
+
+/// One streamed sample period: counts accumulated over the period (integers on the wire).
+struct DataFrame {
+  std::uint32_t sequence = 0;         // +1 per sample period, wraps at 2^32
+  std::uint64_t time_us = 0;          // probe clock at the end of the period, µs
+  std::array<std::int32_t, 3> gyro{};   // gyro counts in the period (x, y, z)
+  std::array<std::int32_t, 3> accel{};  // accelerometer counts in the period
+  std::int16_t gyro_temperature_cdeg = 0;   // 0.01 °C
+  std::int16_t accel_temperature_cdeg = 0;  // 0.01 °C
+  std::uint16_t status = 0;           // DataStatus bits
+  bool operator==(const DataFrame&) const = default;
+};
+inline constexpr std::size_t kDataPayloadSize = 42;
+
+namespace data_status {
+inline constexpr std::uint16_t kGyroOverrange = 1u << 0;
+inline constexpr std::uint16_t kAccelOverrange = 1u << 1;
+inline constexpr std::uint16_t kCoefficientsInvalid = 1u << 2;
+}  // namespace data_status
+
+std::vector<std::uint8_t> encode_data(const DataFrame& frame);
+/// Refuses (nullopt) anything but a Data packet of exactly kDataPayloadSize bytes.
+std::optional<DataFrame> decode_data(const Packet& packet);
+
+struct Identity {
+  std::uint8_t protocol_version = kProtocolVersion;
+  std::uint16_t base_rate_hz = 0;     // internal sample rate; output rates divide it
+  std::uint16_t sample_rate_hz = 0;   // current output rate
+  std::string serial_number;          // ≤ 64 bytes
+  std::string firmware;               // ≤ 64 bytes
+  bool operator==(const Identity&) const = default;
+};
+std::vector<std::uint8_t> encode_identity(const Identity& identity);
+std::optional<Identity> decode_identity(const Packet& packet);
+
+struct Ack {
+  std::uint8_t command = 0;
+  Result result = Result::Ok;
+};
+std::vector<std::uint8_t> encode_ack(std::uint8_t command, Result result);
+std::optional<Ack> decode_ack(const Packet& packet);
+
+std::vector<std::uint8_t> encode_set_rate(std::uint16_t rate_hz);
+
+// Little-endian field helpers.
+void put_u16(std::vector<std::uint8_t>& out, std::uint16_t v);
+void put_u32(std::vector<std::uint8_t>& out, std::uint32_t v);
+void put_u64(std::vector<std::uint8_t>& out, std::uint64_t v);
+std::uint16_t get_u16(const std::uint8_t* p);
+std::uint32_t get_u32(const std::uint8_t* p);
+std::uint64_t get_u64(const std::uint8_t* p);
+
+struct DecoderStats {
+  std::uint64_t packets = 0;          // packets with a good CRC
+  std::uint64_t data_frames = 0;      // well-formed data frames among them
+  std::uint64_t crc_errors = 0;       // candidate packets whose CRC failed
+  std::uint64_t malformed = 0;        // good CRC but a data frame of the wrong length
+  std::uint64_t bytes_discarded = 0;  // bytes skipped while searching for a sync
+  std::uint64_t sequence_gaps = 0;    // data frames whose sequence was not the previous + 1
+  std::uint64_t frames_missing = 0;   // sample periods lost in forward gaps
+};
+
+/// Streaming decoder: feed it bytes as they arrive, take packets out. After garbage, a bad CRC
+/// or a truncated packet it resynchronises on the next sync pattern, dropping one byte at a
+/// time so that a good packet right after a bad one is never lost. Corrupted packets are
+/// counted, never returned.
+class StreamDecoder {
+ public:
+  void feed(std::span<const std::uint8_t> bytes);
+  std::optional<Packet> next();
+  /// Forget the last sequence number (after StartStream, or after a reconnect).
+  void reset_sequence() { have_sequence_ = false; }
+  const DecoderStats& stats() const { return stats_; }
+  std::size_t buffered() const { return buffer_.size() - start_; }
+
+ private:
+  std::vector<std::uint8_t> buffer_;
+  std::size_t start_ = 0;
+  DecoderStats stats_;
+  bool have_sequence_ = false;
+  std::uint32_t last_sequence_ = 0;
+};
+
+}  // namespace fogcal::wire::probe

@@ -1,0 +1,197 @@
+#include "fogcal/wire/probe_protocol.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <stdexcept>
+
+namespace fogcal::wire::probe {
+
+std::uint16_t crc16(std::span<const std::uint8_t> bytes, std::uint16_t crc) {
+  for (std::uint8_t b : bytes) {
+    crc = static_cast<std::uint16_t>(crc ^ (static_cast<std::uint16_t>(b) << 8));
+    for (int i = 0; i < 8; ++i)
+      crc = static_cast<std::uint16_t>((crc & 0x8000u) ? (crc << 1) ^ 0x1021u : (crc << 1));
+  }
+  return crc;
+}
+
+std::uint32_t crc32(std::span<const std::uint8_t> bytes) {
+  std::uint32_t crc = 0xFFFFFFFFu;
+  for (std::uint8_t b : bytes) {
+    crc ^= b;
+    for (int i = 0; i < 8; ++i) crc = (crc & 1u) ? (crc >> 1) ^ 0xEDB88320u : (crc >> 1);
+  }
+  return ~crc;
+}
+
+void put_u16(std::vector<std::uint8_t>& out, std::uint16_t v) {
+  out.push_back(static_cast<std::uint8_t>(v & 0xFF));
+  out.push_back(static_cast<std::uint8_t>(v >> 8));
+}
+void put_u32(std::vector<std::uint8_t>& out, std::uint32_t v) {
+  for (int i = 0; i < 4; ++i) out.push_back(static_cast<std::uint8_t>((v >> (8 * i)) & 0xFF));
+}
+void put_u64(std::vector<std::uint8_t>& out, std::uint64_t v) {
+  for (int i = 0; i < 8; ++i) out.push_back(static_cast<std::uint8_t>((v >> (8 * i)) & 0xFF));
+}
+std::uint16_t get_u16(const std::uint8_t* p) { return static_cast<std::uint16_t>(p[0] | (p[1] << 8)); }
+std::uint32_t get_u32(const std::uint8_t* p) {
+  std::uint32_t v = 0;
+  for (int i = 3; i >= 0; --i) v = (v << 8) | p[i];
+  return v;
+}
+std::uint64_t get_u64(const std::uint8_t* p) {
+  std::uint64_t v = 0;
+  for (int i = 7; i >= 0; --i) v = (v << 8) | p[i];
+  return v;
+}
+
+std::vector<std::uint8_t> encode_packet(std::uint8_t type, std::span<const std::uint8_t> payload) {
+  if (payload.size() > kMaxPayload) throw std::length_error("probe packet payload over 255 bytes");
+  std::vector<std::uint8_t> out;
+  out.reserve(kHeaderSize + payload.size() + kTrailerSize);
+  out.push_back(kSync0);
+  out.push_back(kSync1);
+  out.push_back(type);
+  out.push_back(static_cast<std::uint8_t>(payload.size()));
+  out.insert(out.end(), payload.begin(), payload.end());
+  put_u16(out, crc16(std::span(out).subspan(2)));
+  return out;
+}
+
+std::vector<std::uint8_t> encode_data(const DataFrame& f) {
+  std::vector<std::uint8_t> p;
+  p.reserve(kDataPayloadSize);
+  put_u32(p, f.sequence);
+  put_u64(p, f.time_us);
+  for (std::int32_t v : f.gyro) put_u32(p, std::bit_cast<std::uint32_t>(v));
+  for (std::int32_t v : f.accel) put_u32(p, std::bit_cast<std::uint32_t>(v));
+  put_u16(p, std::bit_cast<std::uint16_t>(f.gyro_temperature_cdeg));
+  put_u16(p, std::bit_cast<std::uint16_t>(f.accel_temperature_cdeg));
+  put_u16(p, f.status);
+  return encode_packet(Type::Data, p);
+}
+
+std::optional<DataFrame> decode_data(const Packet& packet) {
+  if (packet.type != static_cast<std::uint8_t>(Type::Data) || packet.payload.size() != kDataPayloadSize)
+    return std::nullopt;
+  const std::uint8_t* p = packet.payload.data();
+  DataFrame f;
+  f.sequence = get_u32(p);
+  f.time_us = get_u64(p + 4);
+  for (int i = 0; i < 3; ++i) f.gyro[i] = std::bit_cast<std::int32_t>(get_u32(p + 12 + 4 * i));
+  for (int i = 0; i < 3; ++i) f.accel[i] = std::bit_cast<std::int32_t>(get_u32(p + 24 + 4 * i));
+  f.gyro_temperature_cdeg = std::bit_cast<std::int16_t>(get_u16(p + 36));
+  f.accel_temperature_cdeg = std::bit_cast<std::int16_t>(get_u16(p + 38));
+  f.status = get_u16(p + 40);
+  return f;
+}
+
+std::vector<std::uint8_t> encode_identity(const Identity& id) {
+  if (id.serial_number.size() > 64 || id.firmware.size() > 64)
+    throw std::length_error("probe identity strings are limited to 64 bytes");
+  std::vector<std::uint8_t> p;
+  p.push_back(id.protocol_version);
+  put_u16(p, id.base_rate_hz);
+  put_u16(p, id.sample_rate_hz);
+  p.push_back(static_cast<std::uint8_t>(id.serial_number.size()));
+  p.insert(p.end(), id.serial_number.begin(), id.serial_number.end());
+  p.push_back(static_cast<std::uint8_t>(id.firmware.size()));
+  p.insert(p.end(), id.firmware.begin(), id.firmware.end());
+  return encode_packet(Type::Identity, p);
+}
+
+std::optional<Identity> decode_identity(const Packet& packet) {
+  if (packet.type != static_cast<std::uint8_t>(Type::Identity)) return std::nullopt;
+  const auto& p = packet.payload;
+  if (p.size() < 6) return std::nullopt;
+  Identity id;
+  id.protocol_version = p[0];
+  id.base_rate_hz = get_u16(&p[1]);
+  id.sample_rate_hz = get_u16(&p[3]);
+  std::size_t at = 5;
+  const std::size_t serial_len = p[at++];
+  if (at + serial_len + 1 > p.size()) return std::nullopt;
+  id.serial_number.assign(p.begin() + static_cast<std::ptrdiff_t>(at),
+                          p.begin() + static_cast<std::ptrdiff_t>(at + serial_len));
+  at += serial_len;
+  const std::size_t fw_len = p[at++];
+  if (at + fw_len != p.size()) return std::nullopt;
+  id.firmware.assign(p.begin() + static_cast<std::ptrdiff_t>(at), p.end());
+  return id;
+}
+
+std::vector<std::uint8_t> encode_ack(std::uint8_t command, Result result) {
+  const std::uint8_t p[2] = {command, static_cast<std::uint8_t>(result)};
+  return encode_packet(Type::Ack, p);
+}
+
+std::optional<Ack> decode_ack(const Packet& packet) {
+  if (packet.type != static_cast<std::uint8_t>(Type::Ack) || packet.payload.size() != 2) return std::nullopt;
+  if (packet.payload[1] > static_cast<std::uint8_t>(Result::BadCrc)) return std::nullopt;
+  return Ack{packet.payload[0], static_cast<Result>(packet.payload[1])};
+}
+
+std::vector<std::uint8_t> encode_set_rate(std::uint16_t rate_hz) {
+  std::vector<std::uint8_t> p;
+  put_u16(p, rate_hz);
+  return encode_packet(Type::SetRate, p);
+}
+
+void StreamDecoder::feed(std::span<const std::uint8_t> bytes) {
+  if (start_ > 0 && start_ >= buffer_.size() / 2) {  // compact now and then, amortised O(1)
+    buffer_.erase(buffer_.begin(), buffer_.begin() + static_cast<std::ptrdiff_t>(start_));
+    start_ = 0;
+  }
+  buffer_.insert(buffer_.end(), bytes.begin(), bytes.end());
+}
+
+std::optional<Packet> StreamDecoder::next() {
+  for (;;) {
+    // Find a sync pattern.
+    std::size_t i = start_;
+    while (i + 1 < buffer_.size() && !(buffer_[i] == kSync0 && buffer_[i + 1] == kSync1)) ++i;
+    if (i + 1 >= buffer_.size() && !(i < buffer_.size() && buffer_[i] == kSync0)) i = buffer_.size();
+    stats_.bytes_discarded += i - start_;
+    start_ = i;
+    if (buffer_.size() - start_ < kHeaderSize) return std::nullopt;
+    const std::size_t length = buffer_[start_ + 3];
+    const std::size_t total = kHeaderSize + length + kTrailerSize;
+    if (buffer_.size() - start_ < total) return std::nullopt;
+    const std::span<const std::uint8_t> covered(buffer_.data() + start_ + 2, 2 + length);
+    const std::uint16_t crc = get_u16(buffer_.data() + start_ + kHeaderSize + length);
+    if (crc16(covered) != crc) {
+      ++stats_.crc_errors;
+      ++start_;  // drop one byte: the next sync may start inside this candidate
+      ++stats_.bytes_discarded;
+      continue;
+    }
+    Packet packet;
+    packet.type = buffer_[start_ + 2];
+    packet.payload.assign(buffer_.begin() + static_cast<std::ptrdiff_t>(start_ + kHeaderSize),
+                          buffer_.begin() + static_cast<std::ptrdiff_t>(start_ + kHeaderSize + length));
+    start_ += total;
+    ++stats_.packets;
+    if (packet.type == static_cast<std::uint8_t>(Type::Data)) {
+      const auto frame = decode_data(packet);
+      if (!frame) {
+        ++stats_.malformed;
+        continue;
+      }
+      ++stats_.data_frames;
+      if (have_sequence_) {
+        const std::uint32_t expected = last_sequence_ + 1u;
+        if (frame->sequence != expected) {
+          ++stats_.sequence_gaps;
+          const std::uint32_t skipped = frame->sequence - expected;
+          if (skipped < 0x80000000u) stats_.frames_missing += skipped;
+        }
+      }
+      have_sequence_ = true;
+      last_sequence_ = frame->sequence;
+    }
+    return packet;
+  }
+}
+
+}  // namespace fogcal::wire::probe

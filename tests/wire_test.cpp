@@ -1,0 +1,227 @@
+// Wire codecs: 32-bit register values in every word order, probe packets, the streaming decoder.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+#include <string_view>
+
+#include "fogcal/wire/probe_protocol.hpp"
+#include "fogcal/wire/word32.hpp"
+
+namespace fogcal::wire {
+namespace {
+
+using probe::DataFrame;
+using probe::StreamDecoder;
+
+std::span<const std::uint8_t> bytes_of(std::string_view s) {
+  return {reinterpret_cast<const std::uint8_t*>(s.data()), s.size()};
+}
+
+TEST(Word32, FixedVectorsFloat) {
+  // 123456.0f = 0x47F12000
+  EXPECT_EQ(encode_f32(123456.0f, WordOrder::ABCD), (RegisterPair{0x47F1, 0x2000}));
+  EXPECT_EQ(encode_f32(123456.0f, WordOrder::CDAB), (RegisterPair{0x2000, 0x47F1}));
+  EXPECT_EQ(encode_f32(123456.0f, WordOrder::BADC), (RegisterPair{0xF147, 0x0020}));
+  EXPECT_EQ(encode_f32(123456.0f, WordOrder::DCBA), (RegisterPair{0x0020, 0xF147}));
+  EXPECT_EQ(decode_f32({0x47F1, 0x2000}, WordOrder::ABCD), 123456.0f);
+  EXPECT_EQ(decode_f32({0x0020, 0xF147}, WordOrder::DCBA), 123456.0f);
+  // -1.5f = 0xBFC00000
+  EXPECT_EQ(encode_f32(-1.5f, WordOrder::ABCD), (RegisterPair{0xBFC0, 0x0000}));
+  EXPECT_EQ(encode_f32(-1.5f, WordOrder::DCBA), (RegisterPair{0x0000, 0xC0BF}));
+}
+
+TEST(Word32, FixedVectorsInt) {
+  // -1000 = 0xFFFFFC18
+  EXPECT_EQ(encode_i32(-1000, WordOrder::ABCD), (RegisterPair{0xFFFF, 0xFC18}));
+  EXPECT_EQ(encode_i32(-1000, WordOrder::CDAB), (RegisterPair{0xFC18, 0xFFFF}));
+  EXPECT_EQ(encode_i32(-1000, WordOrder::BADC), (RegisterPair{0xFFFF, 0x18FC}));
+  EXPECT_EQ(encode_i32(-1000, WordOrder::DCBA), (RegisterPair{0x18FC, 0xFFFF}));
+  EXPECT_EQ(encode_u32(0x12345678u, WordOrder::ABCD), (RegisterPair{0x1234, 0x5678}));
+  EXPECT_EQ(encode_u32(0x12345678u, WordOrder::CDAB), (RegisterPair{0x5678, 0x1234}));
+  EXPECT_EQ(encode_u32(0x12345678u, WordOrder::BADC), (RegisterPair{0x3412, 0x7856}));
+  EXPECT_EQ(encode_u32(0x12345678u, WordOrder::DCBA), (RegisterPair{0x7856, 0x3412}));
+  EXPECT_EQ(decode_i32({0xFFFF, 0xFC18}, WordOrder::ABCD), -1000);
+  EXPECT_EQ(decode_i32({0x18FC, 0xFFFF}, WordOrder::DCBA), -1000);
+}
+
+TEST(Word32, RoundTripEveryOrder) {
+  std::mt19937 rng(7);
+  for (WordOrder o : {WordOrder::ABCD, WordOrder::CDAB, WordOrder::BADC, WordOrder::DCBA}) {
+    for (int k = 0; k < 1000; ++k) {
+      const auto u = static_cast<std::uint32_t>(rng());
+      EXPECT_EQ(decode_u32(encode_u32(u, o), o), u);
+      const auto i = static_cast<std::int32_t>(u);
+      EXPECT_EQ(decode_i32(encode_i32(i, o), o), i);
+    }
+    EXPECT_TRUE(std::isnan(decode_f32(encode_f32(std::numeric_limits<float>::quiet_NaN(), o), o)));
+    EXPECT_EQ(decode_f32(encode_f32(-359.99f, o), o), -359.99f);
+  }
+}
+
+TEST(Word32, ParseWordOrder) {
+  EXPECT_EQ(parse_word_order("cdab"), WordOrder::CDAB);
+  EXPECT_EQ(parse_word_order("DCBA"), WordOrder::DCBA);
+  EXPECT_FALSE(parse_word_order("ABDC"));
+  EXPECT_STREQ(to_string(WordOrder::BADC), "BADC");
+}
+
+TEST(ProbeCrc, CheckValues) {
+  EXPECT_EQ(probe::crc16(bytes_of("123456789")), 0x29B1);
+  EXPECT_EQ(probe::crc32(bytes_of("123456789")), 0xCBF43926u);
+}
+
+DataFrame sample_frame(std::uint32_t seq) {
+  DataFrame f;
+  f.sequence = seq;
+  f.time_us = 100000ull * (seq + 1ull);
+  f.gyro = {151, -72000, 3};
+  f.accel = {-9999, 10001, static_cast<std::int32_t>(seq)};
+  f.gyro_temperature_cdeg = 2501;
+  f.accel_temperature_cdeg = -40;
+  f.status = probe::data_status::kGyroOverrange;
+  return f;
+}
+
+TEST(ProbeFrame, FixedLayout) {
+  DataFrame f;
+  f.sequence = 0x01020304;
+  f.time_us = 0x1122334455667788ull;
+  f.gyro = {-1, 0, 0};
+  const auto bytes = probe::encode_data(f);
+  ASSERT_EQ(bytes.size(), probe::kHeaderSize + probe::kDataPayloadSize + probe::kTrailerSize);
+  EXPECT_EQ(bytes[0], 0xA5);
+  EXPECT_EQ(bytes[1], 0x5A);
+  EXPECT_EQ(bytes[2], 0x01);
+  EXPECT_EQ(bytes[3], 42);
+  EXPECT_EQ(bytes[4], 0x04);  // little-endian sequence
+  EXPECT_EQ(bytes[7], 0x01);
+  EXPECT_EQ(bytes[8], 0x88);  // little-endian time
+  EXPECT_EQ(bytes[16], 0xFF);  // gyro x = -1
+  EXPECT_EQ(bytes[19], 0xFF);
+  const std::uint16_t crc = probe::crc16(std::span(bytes).subspan(2, 44));
+  EXPECT_EQ(bytes[46], crc & 0xFF);
+  EXPECT_EQ(bytes[47], crc >> 8);
+}
+
+TEST(ProbeFrame, RoundTrip) {
+  StreamDecoder d;
+  const DataFrame f = sample_frame(41);
+  d.feed(probe::encode_data(f));
+  const auto p = d.next();
+  ASSERT_TRUE(p);
+  EXPECT_EQ(probe::decode_data(*p), f);
+  EXPECT_FALSE(d.next());
+}
+
+TEST(ProbeFrame, IdentityAndAckRoundTrip) {
+  probe::Identity id{1, 100, 10, "FOG-0042", "sim 0.1.0"};
+  StreamDecoder d;
+  d.feed(probe::encode_identity(id));
+  d.feed(probe::encode_ack(0x11, probe::Result::Unsupported));
+  auto p = d.next();
+  ASSERT_TRUE(p);
+  EXPECT_EQ(probe::decode_identity(*p), id);
+  p = d.next();
+  ASSERT_TRUE(p);
+  const auto ack = probe::decode_ack(*p);
+  ASSERT_TRUE(ack);
+  EXPECT_EQ(ack->command, 0x11);
+  EXPECT_EQ(ack->result, probe::Result::Unsupported);
+}
+
+TEST(StreamDecoder, ByteAtATimeAndGarbage) {
+  StreamDecoder d;
+  std::vector<std::uint8_t> stream = {0x00, 0xA5, 0x13, 0xA5, 0xA5};  // garbage, false syncs
+  for (std::uint32_t s = 0; s < 5; ++s) {
+    const auto b = probe::encode_data(sample_frame(s));
+    stream.insert(stream.end(), b.begin(), b.end());
+  }
+  std::vector<DataFrame> out;
+  for (std::uint8_t b : stream) {
+    d.feed(std::span(&b, 1));
+    while (auto p = d.next()) out.push_back(*probe::decode_data(*p));
+  }
+  ASSERT_EQ(out.size(), 5u);
+  for (std::uint32_t s = 0; s < 5; ++s) EXPECT_EQ(out[s], sample_frame(s));
+  EXPECT_EQ(d.stats().crc_errors, 0u);
+  EXPECT_EQ(d.stats().bytes_discarded, 5u);
+  EXPECT_EQ(d.stats().sequence_gaps, 0u);
+}
+
+TEST(StreamDecoder, CorruptedFramesCountedNeverDecoded) {
+  // Corrupt one byte (anywhere after the sync, the length byte included) in every third frame.
+  std::mt19937 rng(3);
+  StreamDecoder d;
+  std::vector<std::uint8_t> stream;
+  int corrupted = 0;
+  const std::uint32_t n = 300;
+  for (std::uint32_t s = 0; s < n; ++s) {
+    auto b = probe::encode_data(sample_frame(s));
+    if (s % 3 == 1) {
+      const std::size_t at = 2 + rng() % (b.size() - 2);
+      b[at] = static_cast<std::uint8_t>(b[at] ^ (1 + rng() % 255));
+      ++corrupted;
+    }
+    stream.insert(stream.end(), b.begin(), b.end());
+  }
+  // Feed in irregular chunks.
+  std::size_t at = 0;
+  std::vector<DataFrame> out;
+  while (at < stream.size()) {
+    const std::size_t chunk = std::min<std::size_t>(1 + rng() % 97, stream.size() - at);
+    d.feed(std::span(stream).subspan(at, chunk));
+    at += chunk;
+    while (auto p = d.next()) out.push_back(*probe::decode_data(*p));
+  }
+  ASSERT_EQ(out.size(), n - static_cast<std::uint32_t>(corrupted));
+  for (const DataFrame& f : out) {
+    EXPECT_NE(f.sequence % 3, 1u);
+    EXPECT_EQ(f, sample_frame(f.sequence));  // never a corrupted number
+  }
+  EXPECT_GE(d.stats().crc_errors, static_cast<std::uint64_t>(corrupted));
+  EXPECT_EQ(d.stats().frames_missing, static_cast<std::uint64_t>(corrupted));
+  EXPECT_EQ(d.stats().sequence_gaps, static_cast<std::uint64_t>(corrupted));
+}
+
+TEST(StreamDecoder, TruncatedFrameThenGoodFrame) {
+  StreamDecoder d;
+  auto a = probe::encode_data(sample_frame(0));
+  a.resize(20);  // the line dropped the rest
+  const auto b = probe::encode_data(sample_frame(1));
+  d.feed(a);
+  d.feed(b);
+  auto p = d.next();
+  ASSERT_TRUE(p);
+  EXPECT_EQ(probe::decode_data(*p), sample_frame(1));
+  EXPECT_GE(d.stats().crc_errors, 1u);
+}
+
+TEST(StreamDecoder, SequenceGapsAndWrap) {
+  StreamDecoder d;
+  for (std::uint32_t s : {0xFFFFFFFEu, 0xFFFFFFFFu, 0u, 1u, 5u, 6u}) d.feed(probe::encode_data(sample_frame(s)));
+  int n = 0;
+  while (d.next()) ++n;
+  EXPECT_EQ(n, 6);
+  EXPECT_EQ(d.stats().sequence_gaps, 1u);
+  EXPECT_EQ(d.stats().frames_missing, 3u);
+  d.reset_sequence();
+  d.feed(probe::encode_data(sample_frame(100)));
+  EXPECT_TRUE(d.next());
+  EXPECT_EQ(d.stats().sequence_gaps, 1u);
+}
+
+TEST(StreamDecoder, WrongLengthDataFrameIsMalformed) {
+  StreamDecoder d;
+  const std::uint8_t payload[10] = {};
+  d.feed(probe::encode_packet(probe::Type::Data, payload));
+  d.feed(probe::encode_data(sample_frame(9)));
+  auto p = d.next();
+  ASSERT_TRUE(p);
+  EXPECT_EQ(probe::decode_data(*p), sample_frame(9));
+  EXPECT_EQ(d.stats().malformed, 1u);
+}
+
+}  // namespace
+}  // namespace fogcal::wire
