@@ -29,6 +29,7 @@ add_subdirectory(src/bench/wire)
 add_subdirectory(src/model)
 add_subdirectory(src/calib)
 add_subdirectory(sim/world)
+add_subdirectory(sim/turntable)
 add_subdirectory(src/bench)
 add_subdirectory(src/cli)
 

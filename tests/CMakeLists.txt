@@ -7,3 +7,8 @@ endfunction()
 
 fogcal_test(wire_test wire_test.cpp)
 target_link_libraries(wire_test PRIVATE fogcal_wire)
+
+fogcal_test(sim_modbus_test sim_modbus_test.cpp)
+target_link_libraries(sim_modbus_test PRIVATE fogcal_wire PkgConfig::MODBUS nlohmann_json::nlohmann_json)
+target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(sim_modbus_test fogcal-sim)

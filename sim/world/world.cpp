@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "fogcal/model/rotation.hpp"
@@ -120,7 +121,32 @@ Eigen::Matrix3d fixture_mount_for(UpAxis up) {
   return (rot_y(p.inclination) * rot_z(p.toolface)).array().round().matrix();
 }
 
+double World::Profile::end_time() const {
+  if (ramp) return v1 != 0.0 ? std::numeric_limits<double>::infinity() : t0 + t_acc;
+  return t0 + 2.0 * t_acc + t_flat;
+}
+
+double World::Profile::velocity(double t) const {
+  if (ramp) {
+    const double s = std::max(t - t0, 0.0);
+    if (s >= t_acc) return v1;
+    return v0 + (v1 > v0 ? accel : -accel) * s;
+  }
+  const double s = t - t0;
+  if (s <= 0.0 || s >= 2.0 * t_acc + t_flat) return 0.0;
+  const double sign = delta < 0.0 ? -1.0 : 1.0;
+  if (s <= t_acc) return sign * accel * s;
+  if (s <= t_acc + t_flat) return sign * accel * t_acc;
+  return sign * accel * (2.0 * t_acc + t_flat - s);
+}
+
 double World::Profile::position(double t) const {
+  if (ramp) {
+    const double s = std::max(t - t0, 0.0);
+    const double a = v1 > v0 ? accel : -accel;
+    if (s <= t_acc) return p0 + v0 * s + 0.5 * a * s * s;
+    return p0 + v0 * t_acc + 0.5 * a * t_acc * t_acc + v1 * (s - t_acc);
+  }
   const double s = std::clamp(t - t0, 0.0, 2.0 * t_acc + t_flat);
   const double sign = delta < 0.0 ? -1.0 : 1.0;
   const double peak = accel * t_acc;
@@ -179,6 +205,24 @@ void World::move_to(int axis, double target) {
   const auto& dyn = config_.stand.dynamics[axis];
   move_by(axis, target - axis_position(axis, time_), dyn.max_rate, dyn.max_accel);
 }
+
+void World::run_at(int axis, double rate, double accel) {
+  if (axis < 0 || axis >= config_.stand.axis_count) throw std::invalid_argument("no such stand axis");
+  if (!std::isfinite(rate) || !(accel > 0.0)) throw std::invalid_argument("rate must be finite, acceleration positive");
+  Profile p;
+  p.ramp = true;
+  p.t0 = time_;
+  p.p0 = axis_position(axis, time_);
+  p.v0 = profile_[axis].velocity(time_);
+  p.v1 = rate;
+  p.accel = accel;
+  p.t_acc = std::abs(p.v1 - p.v0) / accel;
+  profile_[axis] = p;
+}
+
+double World::velocity(int axis) const { return profile_[axis].velocity(time_); }
+
+bool World::moving(int axis) const { return time_ < profile_[axis].end_time(); }
 
 bool World::moving() const {
   for (int a = 0; a < 3; ++a)

@@ -103,6 +103,15 @@ class World {
   /// acceleration (rad/s, rad/s²); ends within the positioning error of the nominal end.
   void move_by(int axis, double delta, double rate, double accel);
   bool moving() const;
+  /// Whether one axis is moving now.
+  bool moving(int axis) const;
+  /// Continuous rate: ramp `axis` from its present velocity to `rate` (rad/s, signed) at `accel`
+  /// (rad/s², > 0) and hold that rate until told otherwise (the ±360° turns of a rate table).
+  void run_at(int axis, double rate, double accel);
+  /// Decelerate `axis` from its present velocity to rest at `decel` (rad/s², > 0).
+  void stop(int axis, double decel) { run_at(axis, 0.0, decel); }
+  /// Actual axis rate, rad/s.
+  double velocity(int axis) const;
   /// Actual axis angle (what the encoder reads), rad.
   double encoder(int axis) const;
 
@@ -121,8 +130,12 @@ class World {
  private:
   struct Profile {  // trapezoidal move from p0 by delta starting at t0
     double t0 = 0.0, p0 = 0.0, delta = 0.0, rate = 0.0, accel = 0.0, t_acc = 0.0, t_flat = 0.0;
-    double end_time() const { return t0 + 2.0 * t_acc + t_flat; }
+    // ramp: velocity v0 -> v1 at constant |accel| over t_acc, then v1 held (delta, t_flat unused)
+    bool ramp = false;
+    double v0 = 0.0, v1 = 0.0;
+    double end_time() const;
     double position(double t) const;
+    double velocity(double t) const;
   };
   Eigen::Matrix3d body_to_table_at(double t) const;
   Eigen::Matrix3d body_to_ned_at(double t) const;

@@ -1,0 +1,538 @@
+#include "simulator.hpp"
+
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
+
+#include "fogcal/model/positions.hpp"
+#include "net.hpp"
+
+namespace fogcal::sim {
+
+namespace probe = wire::probe;
+
+namespace {
+constexpr std::size_t kMaxBacklog = 16 * 1024;  // bytes queued per probe endpoint
+
+bool hung_up(int fd) {
+  pollfd p{fd, POLLIN, 0};
+  return ::poll(&p, 1, 0) > 0 && (p.revents & POLLHUP);
+}
+}  // namespace
+
+Simulator::Simulator(const SimOptions& o)
+    : options_(o), world_(o.world), stand_(world_, o.stand) {
+  const double base = world_.config().probe.sample_rate;
+  const double ratio = base / o.output_rate_hz;
+  if (o.output_rate_hz <= 0 || std::abs(ratio - std::round(ratio)) > 1e-9 || ratio < 1.0)
+    throw std::invalid_argument("probe output rate " + std::to_string(o.output_rate_hz) +
+                                " Hz must divide the base rate " + std::to_string(base) + " Hz");
+  base_per_output_ = static_cast<int>(std::lround(ratio));
+  modbus_listen_ = listen_tcp(o.host, o.modbus_port);
+  probe_listen_ = listen_tcp(o.host, o.probe_port);
+  control_listen_ = listen_tcp(o.host, o.control_port);
+  rtu_master_ = open_pty(rtu_path_, rtu_slave_);
+  probe_master_ = open_pty(probe_path_, probe_slave_);
+  ::close(rtu_slave_);  // without a client the master then reports a hang-up
+  ::close(probe_slave_);
+  if (::pipe(wake_) != 0) throw std::runtime_error("pipe failed");
+  set_nonblocking(wake_[0]);
+  set_nonblocking(wake_[1]);
+  auto pty = std::make_unique<Output>();
+  pty->fd = probe_master_;
+  pty->is_pty = true;
+  probe_outputs_.push_back(std::move(pty));
+  mapping_ = modbus_mapping_new(0, 0, StandController::kRegisterCount, 0);
+  fault_rng_.seed(o.world.seed ^ 0xC0FFEEull);
+}
+
+Simulator::~Simulator() {
+  stop_ = true;
+  threads_.clear();
+  for (auto& out : probe_outputs_)
+    if (out->fd >= 0) ::close(out->fd);
+  for (int fd : {modbus_listen_, probe_listen_, control_listen_, rtu_master_, wake_[0], wake_[1]})
+    if (fd >= 0) ::close(fd);
+  if (mapping_) modbus_mapping_free(mapping_);
+}
+
+std::string Simulator::endpoints_json() const {
+  nlohmann::json j;
+  j["modbus_tcp"] = options_.host + ":" + std::to_string(bound_port(modbus_listen_));
+  j["modbus_rtu"] = rtu_path_;
+  j["probe_tty"] = probe_path_;
+  j["probe_tcp"] = options_.host + ":" + std::to_string(bound_port(probe_listen_));
+  j["control"] = options_.host + ":" + std::to_string(bound_port(control_listen_));
+  return j.dump();
+}
+
+void Simulator::run() {
+  threads_.emplace_back([this] { world_loop(); });
+  threads_.emplace_back([this] { modbus_loop(); });
+  threads_.emplace_back([this] { probe_loop(); });
+  control_loop();
+  stop_ = true;
+  threads_.clear();  // joins
+}
+
+// ---------------------------------------------------------------- the clock
+void Simulator::world_loop() {
+  const auto start = Clock::now();
+  const double dt = world_.sample_period();
+  const double scale = options_.time_scale;
+  std::uint64_t produced = 0;
+  while (!stop_) {
+    const auto now = Clock::now();
+    const auto due = static_cast<std::uint64_t>(std::chrono::duration<double>(now - start).count() * scale / dt);
+    for (int n = 0; produced < due && n < 2000; ++n, ++produced) {
+      std::lock_guard lock(lock_);
+      const Frame f = world_.next_frame();
+      stand_.tick(now);
+      emit_frame(f);
+    }
+    const auto next = start + std::chrono::duration_cast<Clock::duration>(
+                                  std::chrono::duration<double>(static_cast<double>(produced + 1) * dt / scale));
+    std::this_thread::sleep_until(std::min(next, Clock::now() + std::chrono::milliseconds(10)));
+  }
+}
+
+// ---------------------------------------------------------------- the probe
+void Simulator::emit_frame(const Frame& f) {
+  std::lock_guard lock(probe_mutex_);
+  for (int i = 0; i < 3; ++i) sums_[i] += f.gyro_counts[i];
+  for (int i = 0; i < 3; ++i) sums_[3 + i] += f.accel_counts[i];
+  temperature_sum_ += f.temperature;
+  if (++accumulated_ < base_per_output_) return;
+  probe::DataFrame out;
+  out.sequence = output_sequence_++;
+  out.time_us = static_cast<std::uint64_t>(std::llround(f.time * 1e6));
+  for (int i = 0; i < 6; ++i) {  // whole counts, the remainder carried (a pulse output)
+    const double total = remainders_[i] + sums_[i];
+    const double whole = std::floor(total);
+    remainders_[i] = total - whole;
+    sums_[i] = 0.0;
+    (i < 3 ? out.gyro[i] : out.accel[i - 3]) = static_cast<std::int32_t>(whole);
+  }
+  const auto cdeg = static_cast<std::int16_t>(std::lround(temperature_sum_ / accumulated_ * 100.0));
+  out.gyro_temperature_cdeg = out.accel_temperature_cdeg = cdeg;
+  temperature_sum_ = 0.0;
+  accumulated_ = 0;
+  if (!streaming_) return;
+  if (Clock::now() < stall_until_) {
+    ++frames_stalled_;
+    return;
+  }
+  auto bytes = probe::encode_data(out);
+  if (corrupt_rate_ > 0.0 && std::uniform_real_distribution<double>(0.0, 1.0)(fault_rng_) < corrupt_rate_) {
+    const std::size_t at = 2 + fault_rng_() % (bytes.size() - 2);
+    bytes[at] = static_cast<std::uint8_t>(bytes[at] ^ (1 + fault_rng_() % 255));
+    ++frames_corrupted_;
+  }
+  ++frames_sent_;
+  queue_packet(bytes, true);
+}
+
+void Simulator::queue_packet(const std::vector<std::uint8_t>& packet, bool is_frame) {
+  bool overrun = false;
+  for (auto& o : probe_outputs_) {
+    if (o->out.size() + packet.size() > kMaxBacklog) {
+      overrun = true;
+      continue;
+    }
+    o->out.insert(o->out.end(), packet.begin(), packet.end());
+  }
+  if (overrun && is_frame) ++frames_overrun_;
+  wake_probe();
+}
+
+void Simulator::wake_probe() {
+  const char c = 1;
+  [[maybe_unused]] auto n = ::write(wake_[1], &c, 1);
+}
+
+void Simulator::probe_command(Output& from, const probe::Packet& p) {
+  const auto type = static_cast<probe::Type>(p.type);
+  auto reply = [&](const std::vector<std::uint8_t>& bytes) {
+    if (from.out.size() + bytes.size() <= kMaxBacklog) from.out.insert(from.out.end(), bytes.begin(), bytes.end());
+  };
+  auto ack = [&](probe::Result r) { reply(probe::encode_ack(p.type, r)); };
+  switch (type) {
+    case probe::Type::Identify: {
+      probe::Identity id;
+      id.base_rate_hz = static_cast<std::uint16_t>(std::lround(world_.config().probe.sample_rate));
+      id.sample_rate_hz = static_cast<std::uint16_t>(id.base_rate_hz / base_per_output_);
+      id.serial_number = "SIM-" + std::to_string(options_.world.seed);
+      id.firmware = std::string("fogcal-sim ") + FOGCAL_VERSION;
+      reply(probe::encode_identity(id));
+      return;
+    }
+    case probe::Type::StartStream:
+      if (!p.payload.empty()) return ack(probe::Result::BadLength);
+      streaming_ = true;
+      return ack(probe::Result::Ok);
+    case probe::Type::StopStream:
+      if (!p.payload.empty()) return ack(probe::Result::BadLength);
+      streaming_ = false;
+      return ack(probe::Result::Ok);
+    case probe::Type::SetRate: {
+      if (p.payload.size() != 2) return ack(probe::Result::BadLength);
+      const int rate = probe::get_u16(p.payload.data());
+      const int base = static_cast<int>(std::lround(world_.config().probe.sample_rate));
+      if (rate <= 0 || rate > base || base % rate != 0) return ack(probe::Result::BadValue);
+      base_per_output_ = base / rate;
+      accumulated_ = 0;
+      sums_.fill(0.0);
+      temperature_sum_ = 0.0;
+      return ack(probe::Result::Ok);
+    }
+    default:  // the coefficient-file commands are reserved for their own issue
+      return ack(probe::Result::Unsupported);
+  }
+}
+
+void Simulator::probe_loop() {
+  std::vector<pollfd> fds;
+  while (!stop_) {
+    fds.clear();
+    fds.push_back({probe_listen_, POLLIN, 0});
+    fds.push_back({wake_[0], POLLIN, 0});
+    {
+      std::lock_guard lock(probe_mutex_);
+      for (auto& o : probe_outputs_) {
+        if (o->is_pty && hung_up(o->fd)) {  // nobody on the line: bytes fall on the floor
+          o->out.clear();
+          fds.push_back({-1, 0, 0});
+          continue;
+        }
+        fds.push_back({o->fd, static_cast<short>(POLLIN | (o->out.empty() ? 0 : POLLOUT)), 0});
+      }
+    }
+    ::poll(fds.data(), fds.size(), 20);
+    std::lock_guard lock(probe_mutex_);
+    if (fds[1].revents & POLLIN) {
+      char buf[256];
+      while (::read(wake_[0], buf, sizeof buf) > 0) {
+      }
+    }
+    for (std::size_t k = 0; k < probe_outputs_.size() && k + 2 < fds.size(); ++k) {
+      Output& o = *probe_outputs_[k];
+      const short ev = fds[k + 2].revents;
+      if (fds[k + 2].fd < 0) continue;
+      bool dead = (ev & (POLLERR | POLLNVAL)) || (!o.is_pty && (ev & POLLHUP));
+      if (!dead && (ev & POLLIN)) {
+        std::uint8_t buf[512];
+        const ssize_t n = ::read(o.fd, buf, sizeof buf);
+        if (n > 0) {
+          o.in.feed(std::span(buf, static_cast<std::size_t>(n)));
+          while (auto p = o.in.next()) probe_command(o, *p);
+        } else if (n == 0 || (errno != EAGAIN && errno != EINTR && errno != EIO)) {
+          dead = !o.is_pty;
+        }
+      }
+      if (!dead && !o.out.empty()) {
+        const ssize_t n = ::write(o.fd, o.out.data(), o.out.size());
+        if (n > 0) o.out.erase(o.out.begin(), o.out.begin() + n);
+        else if (n < 0 && errno != EAGAIN && errno != EINTR && errno != EIO) dead = !o.is_pty;
+      }
+      if (dead) o.out.clear(), ::close(o.fd), o.fd = -1;
+    }
+    if (probe_disconnect_) {
+      for (auto& o : probe_outputs_)
+        if (!o->is_pty && o->fd >= 0) ::close(o->fd), o->fd = -1;
+      probe_disconnect_ = false;
+    }
+    std::erase_if(probe_outputs_, [](const auto& o) { return o->fd < 0; });
+    if (fds[0].revents & POLLIN) {
+      const int fd = ::accept4(probe_listen_, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
+      if (fd >= 0) {
+        const int one = 1;
+        ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+        auto o = std::make_unique<Output>();
+        o->fd = fd;
+        probe_outputs_.push_back(std::move(o));
+      }
+    }
+  }
+}
+
+// ---------------------------------------------------------------- Modbus
+void Simulator::modbus_loop() {
+  modbus_t* tcp = modbus_new_tcp("127.0.0.1", 0);  // a codec only: the sockets are ours
+  modbus_t* rtu = modbus_new_rtu(rtu_path_.c_str(), 115200, 'N', 8, 1);
+  if (!tcp || !rtu) throw std::runtime_error("libmodbus: cannot create a context");
+  modbus_set_slave(rtu, wire::stand::kDefaultUnitId);
+  modbus_set_indication_timeout(tcp, 1, 0);
+  modbus_set_indication_timeout(rtu, 1, 0);
+  std::vector<int> clients;
+  Clock::time_point restart_until{};
+  std::uint8_t query[MODBUS_TCP_MAX_ADU_LENGTH];
+
+  // Serve one request on `ctx` whose socket is `fd`; false when the connection is gone.
+  auto serve = [&](modbus_t* ctx, bool is_rtu) {
+    const int rc = modbus_receive(ctx, query);
+    if (rc <= 0) return rc == 0;
+    ++mb_requests_;
+    const int header = modbus_get_header_length(ctx);
+    const int pdu_length = rc - header - (is_rtu ? 2 : 0);
+    if (mb_drop_count_ > 0) {
+      --mb_drop_count_;
+      ++mb_dropped_;
+      return true;
+    }
+    int exception;
+    {
+      std::lock_guard lock(lock_);
+      exception = stand_.handle(query + header, pdu_length, Clock::now());
+    }
+    if (mb_delay_count_ > 0) {
+      --mb_delay_count_;
+      ++mb_delayed_;
+      std::this_thread::sleep_for(std::chrono::milliseconds(mb_delay_ms_.load()));
+    }
+    std::lock_guard lock(lock_);
+    stand_.fill(mapping_->tab_registers);
+    if (exception != 0) {
+      ++mb_exceptions_;
+      modbus_reply_exception(ctx, query, static_cast<unsigned>(exception));
+    } else {
+      modbus_reply(ctx, query, rc, mapping_);
+    }
+    return true;
+  };
+
+  std::vector<pollfd> fds;
+  while (!stop_) {
+    if (mb_disconnect_.exchange(false)) {
+      for (int fd : clients) ::close(fd);
+      clients.clear();
+    }
+    if (const int ms = mb_restart_ms_.exchange(-1); ms >= 0) {
+      for (int fd : clients) ::close(fd);
+      clients.clear();
+      restart_until = Clock::now() + std::chrono::milliseconds(ms);
+    }
+    fds.clear();
+    fds.push_back({modbus_listen_, POLLIN, 0});
+    const bool rtu_connected = !hung_up(rtu_master_);
+    fds.push_back({rtu_connected ? rtu_master_ : -1, POLLIN, 0});
+    for (int fd : clients) fds.push_back({fd, POLLIN, 0});
+    ::poll(fds.data(), fds.size(), 20);
+    if (fds[0].revents & POLLIN) {
+      const int fd = ::accept4(modbus_listen_, nullptr, nullptr, SOCK_CLOEXEC);
+      if (fd >= 0) {
+        if (Clock::now() < restart_until) {
+          ::close(fd);  // still booting
+        } else {
+          const int one = 1;
+          ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+          clients.push_back(fd);
+        }
+      }
+    }
+    if (fds[1].fd >= 0 && (fds[1].revents & POLLIN) && Clock::now() >= restart_until) {
+      modbus_set_socket(rtu, rtu_master_);
+      if (!serve(rtu, true)) modbus_flush(rtu);
+    }
+    std::vector<int> gone;
+    for (std::size_t k = 2; k < fds.size(); ++k) {
+      if (!(fds[k].revents & (POLLIN | POLLHUP | POLLERR))) continue;
+      modbus_set_socket(tcp, fds[k].fd);
+      if (!serve(tcp, false)) gone.push_back(fds[k].fd);
+    }
+    for (int fd : gone) {
+      ::close(fd);
+      std::erase(clients, fd);
+    }
+  }
+  for (int fd : clients) ::close(fd);
+  modbus_set_socket(tcp, -1);
+  modbus_set_socket(rtu, -1);
+  modbus_free(tcp);
+  modbus_free(rtu);
+}
+
+// ---------------------------------------------------------------- control
+std::string Simulator::control(const std::string& line) {
+  std::istringstream in(line);
+  std::string cmd;
+  in >> cmd;
+  auto need_axis = [&](int& axis) {
+    if (!(in >> axis) || axis < 0 || axis >= stand_.axis_count())
+      throw std::invalid_argument("expected an axis 0.." + std::to_string(stand_.axis_count() - 1));
+  };
+  try {
+    if (cmd == "status") {
+      nlohmann::json j;
+      {
+        std::lock_guard lock(lock_);
+        j["time"] = world_.time();
+        j["estop"] = stand_.estop_latched();
+        for (int a = 0; a < stand_.axis_count(); ++a)
+          j["axes"].push_back({{"status", stand_.status(a)}, {"fault", stand_.fault(a)},
+                               {"position_deg", world_.encoder(a) * 180.0 / std::numbers::pi}});
+        j["mounted"] = mounted_;
+      }
+      {
+        std::lock_guard lock(probe_mutex_);
+        j["frames_sent"] = frames_sent_;
+        j["frames_corrupted"] = frames_corrupted_;
+        j["frames_stalled"] = frames_stalled_;
+        j["frames_overrun"] = frames_overrun_;
+        j["streaming"] = streaming_;
+        j["probe_tcp_clients"] = probe_outputs_.size() - 1;
+      }
+      j["modbus_requests"] = mb_requests_.load();
+      j["modbus_dropped"] = mb_dropped_.load();
+      j["modbus_delayed"] = mb_delayed_.load();
+      j["modbus_exceptions"] = mb_exceptions_.load();
+      return "ok " + j.dump();
+    }
+    if (cmd == "modbus-delay") {
+      int ms = 0, n = 1;
+      if (!(in >> ms) || ms < 0) throw std::invalid_argument("expected a delay in ms");
+      in >> n;
+      mb_delay_ms_ = ms;
+      mb_delay_count_ = n;
+      return "ok";
+    }
+    if (cmd == "modbus-drop") {
+      int n = 1;
+      in >> n;
+      mb_drop_count_ = n;
+      return "ok";
+    }
+    if (cmd == "modbus-disconnect") {
+      mb_disconnect_ = true;
+      return "ok";
+    }
+    if (cmd == "modbus-restart") {
+      int ms = 500;
+      in >> ms;
+      {
+        std::lock_guard lock(lock_);
+        stand_.power_cycle(Clock::now());
+      }
+      mb_restart_ms_ = std::max(ms, 0);
+      return "ok";
+    }
+    if (cmd == "fault") {
+      int axis = 0, code = 0;
+      need_axis(axis);
+      if (!(in >> code) || code <= 0 || code > 0xFFFF) throw std::invalid_argument("expected a fault code 1..65535");
+      std::lock_guard lock(lock_);
+      stand_.latch_fault(axis, static_cast<std::uint16_t>(code));
+      return "ok";
+    }
+    if (cmd == "estop") {
+      std::lock_guard lock(lock_);
+      stand_.estop();
+      return "ok";
+    }
+    if (cmd == "no-settle") {
+      int axis = 0;
+      need_axis(axis);
+      std::lock_guard lock(lock_);
+      stand_.never_settle_next_move(axis);
+      return "ok";
+    }
+    if (cmd == "probe-corrupt") {
+      double rate = -1;
+      if (!(in >> rate) || !(rate >= 0.0 && rate <= 1.0)) throw std::invalid_argument("expected a rate 0..1");
+      std::lock_guard lock(probe_mutex_);
+      corrupt_rate_ = rate;
+      return "ok";
+    }
+    if (cmd == "probe-stall") {
+      int ms = 0;
+      if (!(in >> ms) || ms < 0) throw std::invalid_argument("expected a stall in ms");
+      std::lock_guard lock(probe_mutex_);
+      stall_until_ = Clock::now() + std::chrono::milliseconds(ms);
+      return "ok";
+    }
+    if (cmd == "probe-disconnect") {
+      std::lock_guard lock(probe_mutex_);
+      probe_disconnect_ = true;
+      wake_probe();
+      return "ok";
+    }
+    if (cmd == "wrong-flip") {
+      std::lock_guard lock(lock_);
+      wrong_flip_next_ = true;
+      return "ok";
+    }
+    if (cmd == "flip") {
+      std::string up_text;
+      in >> up_text;
+      auto up = model::parse_up_axis(up_text);
+      if (!up) throw std::invalid_argument("expected an up axis such as +X or -Z");
+      std::lock_guard lock(lock_);
+      if (world_.moving()) throw std::invalid_argument("the stand is moving");
+      if (wrong_flip_next_) {  // the operator turned the fixture the wrong way: the next axis round
+        const model::UpAxis all[6] = {model::UpAxis::PlusX,  model::UpAxis::PlusY,  model::UpAxis::PlusZ,
+                                      model::UpAxis::MinusX, model::UpAxis::MinusY, model::UpAxis::MinusZ};
+        up = all[(static_cast<int>(*up) + 1) % 6];
+        wrong_flip_next_ = false;
+      }
+      world_.mount(*up);
+      mounted_ = model::to_string(*up);
+      return "ok mounted " + mounted_;
+    }
+    if (cmd == "quit") {
+      stop_ = true;
+      return "ok";
+    }
+    return "error unknown command '" + cmd + "'";
+  } catch (const std::exception& e) {
+    return "error " + cmd + ": " + e.what();
+  }
+}
+
+void Simulator::control_loop() {
+  struct Client {
+    int fd;
+    std::string in;
+  };
+  std::vector<Client> clients;
+  std::vector<pollfd> fds;
+  while (!stop_) {
+    fds.clear();
+    fds.push_back({control_listen_, POLLIN, 0});
+    for (auto& c : clients) fds.push_back({c.fd, POLLIN, 0});
+    ::poll(fds.data(), fds.size(), 50);
+    if (fds[0].revents & POLLIN) {
+      const int fd = ::accept4(control_listen_, nullptr, nullptr, SOCK_CLOEXEC);
+      if (fd >= 0) clients.push_back({fd, {}});
+    }
+    for (std::size_t k = 1; k < fds.size(); ++k) {
+      if (!(fds[k].revents & (POLLIN | POLLHUP | POLLERR))) continue;
+      Client& c = clients[k - 1];
+      char buf[512];
+      const ssize_t n = ::read(c.fd, buf, sizeof buf);
+      if (n <= 0) {
+        ::close(c.fd);
+        c.fd = -1;
+        continue;
+      }
+      c.in.append(buf, static_cast<std::size_t>(n));
+      for (auto nl = c.in.find('\n'); nl != std::string::npos; nl = c.in.find('\n')) {
+        std::string line = c.in.substr(0, nl);
+        c.in.erase(0, nl + 1);
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        const std::string reply = control(line) + "\n";
+        [[maybe_unused]] auto w = ::write(c.fd, reply.data(), reply.size());
+      }
+    }
+    std::erase_if(clients, [](const Client& c) { return c.fd < 0; });
+  }
+  for (auto& c : clients) ::close(c.fd);
+}
+
+}  // namespace fogcal::sim

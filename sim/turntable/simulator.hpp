@@ -1,0 +1,107 @@
+#pragma once
+// fogcal-sim: one World, the stand controller on Modbus (TCP and RTU on a pty), the probe on a
+// pty and TCP, and a line-based control interface for fault injection.
+
+#include <modbus/modbus.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "fogcal/sim/world.hpp"
+#include "fogcal/wire/probe_protocol.hpp"
+#include "stand_controller.hpp"
+
+namespace fogcal::sim {
+
+struct SimOptions {
+  WorldConfig world;
+  StandOptions stand;
+  double time_scale = 1.0;
+  std::string host = "127.0.0.1";
+  int modbus_port = 0;
+  int probe_port = 0;
+  int control_port = 0;
+  int output_rate_hz = 10;  // probe output rate; the World runs at its own (base) rate
+};
+
+class Simulator {
+ public:
+  explicit Simulator(const SimOptions& options);
+  ~Simulator();
+  /// The one JSON line of endpoints.
+  std::string endpoints_json() const;
+  /// Runs until stop() (from a signal handler thread or the control interface).
+  void run();
+  void stop() { stop_ = true; }
+  /// One control-interface command; returns the one-line reply ("ok ..." or "error ...").
+  std::string control(const std::string& line);
+  const World& world() const { return world_; }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  struct Output {
+    int fd = -1;
+    std::vector<std::uint8_t> out;
+    wire::probe::StreamDecoder in;
+    bool is_pty = false;
+  };
+  void world_loop();
+  void modbus_loop();
+  void probe_loop();
+  void control_loop();
+  void emit_frame(const Frame& base);  // decimates base frames; lock_ held
+  void queue_packet(const std::vector<std::uint8_t>& packet, bool is_frame);  // probe_mutex_ held
+  void probe_command(Output& from, const wire::probe::Packet& p);               // probe_mutex_ held
+  void wake_probe();
+
+  SimOptions options_;
+  std::atomic<bool> stop_{false};
+
+  // World and stand: one mutex around both (and around the Modbus register image).
+  std::mutex lock_;
+  World world_;
+  StandController stand_;
+  std::atomic<int> base_per_output_{1};
+
+  // Modbus.
+  int modbus_listen_ = -1, rtu_master_ = -1, rtu_slave_ = -1;
+  std::string rtu_path_;
+  modbus_mapping_t* mapping_ = nullptr;
+  std::atomic<int> mb_delay_ms_{0}, mb_delay_count_{0}, mb_drop_count_{0};
+  std::atomic<bool> mb_disconnect_{false};
+  std::atomic<int> mb_restart_ms_{-1};
+  std::atomic<std::uint64_t> mb_requests_{0}, mb_dropped_{0}, mb_delayed_{0}, mb_exceptions_{0};
+
+  // Probe.
+  std::mutex probe_mutex_;
+  int probe_listen_ = -1, probe_master_ = -1, probe_slave_ = -1, wake_[2] = {-1, -1};
+  std::string probe_path_;
+  std::vector<std::unique_ptr<Output>> probe_outputs_;  // the pty first, then TCP clients
+  bool streaming_ = true;
+  int accumulated_ = 0;
+  std::array<double, 6> sums_{}, remainders_{};
+  double temperature_sum_ = 0.0;
+  std::uint32_t output_sequence_ = 0;
+  double corrupt_rate_ = 0.0;
+  Clock::time_point stall_until_{};
+  bool probe_disconnect_ = false;
+  std::mt19937_64 fault_rng_{12345};
+  std::uint64_t frames_sent_ = 0, frames_corrupted_ = 0, frames_stalled_ = 0, frames_overrun_ = 0;
+
+  // Control.
+  int control_listen_ = -1;
+  bool wrong_flip_next_ = false;
+  std::string mounted_ = "-Z";
+
+  std::vector<std::jthread> threads_;
+};
+
+}  // namespace fogcal::sim
