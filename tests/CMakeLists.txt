@@ -12,3 +12,8 @@ fogcal_test(sim_modbus_test sim_modbus_test.cpp)
 target_link_libraries(sim_modbus_test PRIVATE fogcal_wire PkgConfig::MODBUS nlohmann_json::nlohmann_json)
 target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(sim_modbus_test fogcal-sim)
+
+fogcal_test(sim_probe_test sim_probe_test.cpp)
+target_link_libraries(sim_probe_test PRIVATE fogcal_wire nlohmann_json::nlohmann_json)
+target_compile_definitions(sim_probe_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(sim_probe_test fogcal-sim)
