@@ -17,3 +17,13 @@ fogcal_test(sim_probe_test sim_probe_test.cpp)
 target_link_libraries(sim_probe_test PRIVATE fogcal_wire nlohmann_json::nlohmann_json)
 target_compile_definitions(sim_probe_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(sim_probe_test fogcal-sim)
+
+# The independent Modbus peer: pymodbus in the repo's .venv (scripts/setup installs it).
+set(FOGCAL_VENV_PYTHON ${PROJECT_SOURCE_DIR}/.venv/bin/python)
+if(EXISTS ${FOGCAL_VENV_PYTHON})
+  add_test(NAME pymodbus_stand
+           COMMAND ${FOGCAL_VENV_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/pymodbus_stand_test.py $<TARGET_FILE:fogcal-sim>)
+  set_tests_properties(pymodbus_stand PROPERTIES TIMEOUT 30)
+else()
+  message(WARNING "no ${FOGCAL_VENV_PYTHON}: run scripts/setup to enable the pymodbus test")
+endif()
