@@ -27,3 +27,6 @@ if(EXISTS ${FOGCAL_VENV_PYTHON})
 else()
   message(WARNING "no ${FOGCAL_VENV_PYTHON}: run scripts/setup to enable the pymodbus test")
 endif()
+
+fogcal_test(world_motion_test world_motion_test.cpp)
+target_link_libraries(world_motion_test PRIVATE fogcal_world)
