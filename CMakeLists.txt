@@ -25,9 +25,11 @@ pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
 
 add_compile_definitions(FOGCAL_VERSION="${PROJECT_VERSION}")
 
+add_subdirectory(src/bench/wire)
 add_subdirectory(src/model)
 add_subdirectory(src/calib)
 add_subdirectory(sim/world)
+add_subdirectory(sim/turntable)
 add_subdirectory(src/bench)
 add_subdirectory(src/cli)
 add_subdirectory(benchmarks)

@@ -28,3 +28,29 @@ target_link_libraries(test_world PRIVATE fogcal_world)
 fogcal_test(test_allan test_allan.cpp)
 target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_world fogcal_bench)
 target_compile_definitions(test_allan PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+fogcal_test(wire_test wire_test.cpp)
+target_link_libraries(wire_test PRIVATE fogcal_wire)
+
+fogcal_test(sim_modbus_test sim_modbus_test.cpp)
+target_link_libraries(sim_modbus_test PRIVATE fogcal_wire PkgConfig::MODBUS nlohmann_json::nlohmann_json)
+target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(sim_modbus_test fogcal-sim)
+
+fogcal_test(sim_probe_test sim_probe_test.cpp)
+target_link_libraries(sim_probe_test PRIVATE fogcal_wire nlohmann_json::nlohmann_json)
+target_compile_definitions(sim_probe_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(sim_probe_test fogcal-sim)
+
+# The independent Modbus peer: pymodbus in the repo's .venv (scripts/setup installs it).
+set(FOGCAL_VENV_PYTHON ${PROJECT_SOURCE_DIR}/.venv/bin/python)
+if(EXISTS ${FOGCAL_VENV_PYTHON})
+  add_test(NAME pymodbus_stand
+           COMMAND ${FOGCAL_VENV_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/pymodbus_stand_test.py $<TARGET_FILE:fogcal-sim>)
+  set_tests_properties(pymodbus_stand PROPERTIES TIMEOUT 30)
+else()
+  message(WARNING "no ${FOGCAL_VENV_PYTHON}: run scripts/setup to enable the pymodbus test")
+endif()
+
+fogcal_test(world_motion_test world_motion_test.cpp)
+target_link_libraries(world_motion_test PRIVATE fogcal_world)
