@@ -44,6 +44,10 @@ class Runner {
     calib::RateTurn r;
     r.up = t.up;
     r.start_time = w_.time();
+    r.encoder = encoders();
+    r.motion_start = static_cast<double>(t.margin_frames) * w_.sample_period();
+    r.peak_rate = rate;
+    r.accel = accel;
     const double start = w_.encoder(kAzimuth);
     for (std::size_t k = 0; k < window; ++k) {
       if (k == t.margin_frames) w_.move_by(kAzimuth, t.angle, rate, accel);

@@ -32,10 +32,17 @@ struct StaticPoint {
   double temperature = 0.0;                 // °C, mean
 };
 
+/// A ±360° turn of the azimuth axis, integrated from standstill to standstill. The motion is
+/// described by its trapezoidal profile so that a solver can integrate the earth rate and gravity
+/// seen by the rotating body exactly (docs/model.md §Rate turns).
 struct RateTurn {
   model::UpAxis up = model::UpAxis::PlusZ;
   double angle = 0.0;                       // rad, signed stand azimuth angle turned (encoder)
   double duration = 0.0;                    // s, probe clock, of the integration window
+  StandAngles encoder;                      // stand angles at the start of the window
+  double motion_start = 0.0;                // s after the window start when the motion began
+  double peak_rate = 0.0;                   // rad/s (> 0) of the trapezoidal profile
+  double accel = 0.0;                       // rad/s² (> 0) of the profile
   Eigen::Vector3d gyro_counts = Eigen::Vector3d::Zero();   // integrated over the window
   Eigen::Vector3d accel_counts = Eigen::Vector3d::Zero();
   std::size_t samples = 0;

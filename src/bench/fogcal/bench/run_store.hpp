@@ -1,0 +1,97 @@
+#pragma once
+// The run store: one SQLite file per bench (or per campaign) holding every run, its steps and
+// every raw frame acquired, committed before the sequencer advances (docs/run-store.md).
+// WAL mode, synchronous=FULL: a crash loses at most the frames not yet handed to append_frames.
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "fogcal/calib/observations.hpp"
+#include "fogcal/wire/probe_protocol.hpp"
+
+namespace fogcal::bench {
+
+/// Any store failure; the message is one line naming the file and what is wrong.
+class StoreError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct RunHeader {
+  std::int64_t id = 0;               // assigned by begin_run
+  std::string status = "running";    // running, held, aborted, complete
+  std::string started_at;            // ISO 8601 UTC, set by begin_run when empty
+  std::string software_version;
+  std::string probe_serial;
+  std::string probe_firmware;
+  std::string plan_name;
+  std::string plan_text;             // the plan file as read
+  std::string plan_hash;             // SHA-256 of plan_text, hex
+  std::string bench_text;            // the bench file as read
+  std::string turntable;             // Turntable::describe()
+  std::string probe_link;            // ProbeLink::describe()
+  model::Site site;
+  model::NominalScales nominal;
+  double sample_rate = 0.0;          // Hz, the probe's output rate during the run
+  std::size_t step_count = 0;        // steps in the plan
+};
+
+/// A completed step: its summary (what the solver uses) and the acquisition's health.
+struct StepRecord {
+  std::size_t index = 0;             // plan step index, 0-based
+  int attempt = 0;                   // which attempt's frames the summary came from
+  std::variant<calib::StaticPoint, calib::RateTurn> summary;
+  std::uint64_t first_sequence = 0;  // probe sequence numbers of the summarised frames
+  std::uint64_t last_sequence = 0;
+  std::uint64_t crc_errors = 0;      // during this attempt
+  std::uint64_t frames_missing = 0;  // sequence gaps during this attempt
+  std::string completed_at;          // ISO 8601 UTC, set by complete_step when empty
+};
+
+class RunStore {
+ public:
+  /// Opens or creates the store. Throws StoreError naming `path` (not a fogcal store, newer
+  /// schema, unwritable, locked).
+  static std::unique_ptr<RunStore> open(const std::string& path);
+  virtual ~RunStore() = default;
+
+  virtual const std::string& path() const = 0;
+
+  virtual std::int64_t begin_run(RunHeader header) = 0;
+  virtual std::vector<RunHeader> runs() const = 0;
+  virtual RunHeader run(std::int64_t id) const = 0;          // throws StoreError if none
+  virtual std::optional<std::int64_t> latest_run() const = 0;
+  virtual void set_status(std::int64_t run, const std::string& status) = 0;
+
+  /// Raw frames of one attempt at a step, in arrival order, committed on return. Every frame
+  /// acquired goes here, also those of attempts that are later re-acquired.
+  virtual void append_frames(std::int64_t run, std::size_t step, int attempt,
+                             std::span<const wire::probe::DataFrame> frames) = 0;
+  /// Streams the raw frames of (run, step, attempt) in order; attempt −1: the completed attempt.
+  virtual void for_each_frame(std::int64_t run, std::size_t step, int attempt,
+                              const std::function<void(const wire::probe::DataFrame&)>& visit) const = 0;
+  /// The number of attempts started at a step (the next attempt's number).
+  virtual int attempts(std::int64_t run, std::size_t step) const = 0;
+
+  /// Commits a step's summary atomically. A step is completed at most once: a second call for
+  /// the same (run, index) throws StoreError.
+  virtual void complete_step(std::int64_t run, const StepRecord& record) = 0;
+  virtual std::vector<StepRecord> steps(std::int64_t run) const = 0;  // completed, by index
+  /// The first plan step with no completed record (step_count when the run is complete).
+  virtual std::size_t first_incomplete_step(std::int64_t run) const = 0;
+
+  /// One line per sequencer transition or operator message, with its time.
+  virtual void log_event(std::int64_t run, const std::string& text) = 0;
+
+  /// The completed steps as the solvers' input.
+  virtual calib::Observations observations(std::int64_t run) const = 0;
+};
+
+}  // namespace fogcal::bench
