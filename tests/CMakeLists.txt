@@ -54,3 +54,7 @@ endif()
 
 fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)
+
+fogcal_test(sequencer_test sequencer_test.cpp)
+target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_world)
+target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -104,23 +104,6 @@ WorldConfig random_world(const WorldOptions& o) {
   return w;
 }
 
-StandPose stand_pose_for(UpAxis up) {
-  switch (up) {
-    case UpAxis::PlusX: return {kPi / 2, 0.0};
-    case UpAxis::MinusX: return {kPi / 2, kPi};
-    case UpAxis::PlusY: return {kPi / 2, 1.5 * kPi};
-    case UpAxis::MinusY: return {kPi / 2, kPi / 2};
-    case UpAxis::PlusZ: return {kPi, 0.0};
-    case UpAxis::MinusZ: return {0.0, 0.0};
-  }
-  return {};
-}
-
-Eigen::Matrix3d fixture_mount_for(UpAxis up) {
-  const StandPose p = stand_pose_for(up);
-  return (rot_y(p.inclination) * rot_z(p.toolface)).array().round().matrix();
-}
-
 double World::Profile::end_time() const {
   if (ramp) return v1 != 0.0 ? std::numeric_limits<double>::infinity() : t0 + t_acc;
   return t0 + 2.0 * t_acc + t_flat;

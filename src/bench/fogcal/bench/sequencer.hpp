@@ -1,0 +1,93 @@
+#pragma once
+// The sequencer: executes a plan on a stand and a probe, step by step, committing each step to
+// the run store before it advances (docs/sequencer.md). An explicit state machine; every
+// transition is logged to the store's event log and to the log sink.
+
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+
+#include "fogcal/bench/probe_link.hpp"
+#include "fogcal/bench/run_store.hpp"
+#include "fogcal/bench/turntable.hpp"
+#include "fogcal/calib/plan.hpp"
+#include "fogcal/model/positions.hpp"
+
+namespace fogcal::bench {
+
+enum class RunState {
+  Idle, Connecting, Homing, Moving, Settling, Acquiring, Turning, AwaitingOperator, Held, Faulted,
+  Aborted, Complete,
+};
+const char* to_string(RunState state);
+
+/// The person at the bench (or a script standing in for them).
+class Operator {
+ public:
+  virtual ~Operator() = default;
+  /// Mount the fixture with `up` up (single-axis table). Returns once done; false aborts the run.
+  virtual bool request_flip(model::UpAxis up, const std::string& instructions) = 0;
+  /// The run is held for `problem`: true to try again now, false to stop (the run stays resumable).
+  virtual bool request_recovery(const std::string& problem) = 0;
+};
+
+struct Progress {
+  RunState state = RunState::Idle;
+  std::size_t step = 0;          // 0-based index of the step under way
+  std::size_t step_count = 0;
+  std::string position;          // "+X" …
+  std::optional<double> heading_deg;
+  double table_angle_deg = 0.0;  // azimuth encoder
+  std::size_t frames = 0;        // frames acquired for the step so far
+  std::size_t frames_wanted = 0;
+  double elapsed_s = 0.0;        // wall time since the sequencer started
+  double eta_s = 0.0;            // wall time left, estimated from the probe-time still to run
+};
+
+struct SequencerOptions {
+  std::chrono::milliseconds command_timeout{3000};  // probe command replies
+  std::chrono::milliseconds probe_timeout{3000};    // no frame for this long: the probe stalled
+  std::chrono::milliseconds poll_period{100};       // stand polled and its watchdog fed this often
+  double move_timeout_s = 600.0;         // probe time a move may take before the stand is faulted
+  double home_timeout_s = 600.0;
+  int max_attempts = 3;                  // acquisitions of one step before the run is held
+  std::uint64_t max_crc_errors_per_point = 0;  // more than this many and the point is re-acquired
+  std::size_t check_frames = 10;         // frames averaged for the orientation check
+  double orientation_tolerance = 0.05;   // fraction of g, for the up axis and the other two
+  std::size_t turn_slack_frames = 20;    // window frames beyond the planned profile
+  double stand_still_tolerance = 1e-4;   // rad an axis may creep during a static dwell
+  std::size_t flush_frames = 100;        // raw frames are committed at least this often
+};
+
+class Sequencer {
+ public:
+  using ProgressSink = std::function<void(const Progress&)>;
+  using LogSink = std::function<void(const std::string&)>;
+
+  Sequencer(Turntable& stand, ProbeLink& probe, RunStore& store, Operator& op, SequencerOptions options,
+            ProgressSink progress = {}, LogSink log = {});
+
+  /// Executes `plan` into `run` from its first incomplete step; a step half acquired when the
+  /// run stopped is acquired again. Returns Complete, Held (stopped, resumable) or Aborted.
+  /// The store's run status follows ("complete", "held", "aborted").
+  RunState run(const calib::Plan& plan, std::int64_t run, const model::Site& site);
+
+  RunState state() const { return state_; }
+
+ private:
+  class Impl;
+  Turntable& stand_;
+  ProbeLink& probe_;
+  RunStore& store_;
+  Operator& operator_;
+  SequencerOptions options_;
+  ProgressSink progress_;
+  LogSink log_;
+  RunState state_ = RunState::Idle;
+  friend class Impl;
+};
+
+}  // namespace fogcal::bench
