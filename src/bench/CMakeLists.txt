@@ -1,3 +1,3 @@
-add_library(fogcal_bench plan_file.cpp truth_file.cpp allan_input.cpp sequencer.cpp)
+add_library(fogcal_bench plan_file.cpp truth_file.cpp allan_input.cpp sequencer.cpp operators.cpp)
 target_include_directories(fogcal_bench PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fogcal_bench PUBLIC fogcal_calib fogcal_wire PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)

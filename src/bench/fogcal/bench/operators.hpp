@@ -1,0 +1,48 @@
+#pragma once
+// The two operators of `fogcal run --operator console|auto` (docs/sequencer.md).
+
+#include <chrono>
+#include <iosfwd>
+#include <memory>
+#include <string>
+
+#include "fogcal/bench/sequencer.hpp"
+
+namespace fogcal::bench {
+
+/// A person at a terminal: prompts on `out`, reads the answer from `in` (Enter = done / retry,
+/// "q" = stop). End of input counts as "q".
+class ConsoleOperator : public Operator {
+ public:
+  ConsoleOperator(std::istream& in, std::ostream& out) : in_(in), out_(out) {}
+  bool request_flip(model::UpAxis up, const std::string& instructions) override;
+  bool request_recovery(const std::string& problem) override;
+
+ private:
+  bool ask(const std::string& prompt);
+  std::istream& in_;
+  std::ostream& out_;
+};
+
+/// A script for tests and demos against fogcal-sim: flips the fixture through the simulator's
+/// control port ("flip +X", docs/turntable-modbus.md) and agrees to `max_recoveries` recoveries
+/// (waiting `backoff` before each), then stops the run.
+class SimulatorOperator : public Operator {
+ public:
+  /// `control` is "HOST:PORT" (or "tcp://HOST:PORT") of fogcal-sim's control port; may be empty
+  /// on a 3-axis stand (no flips). Throws std::invalid_argument for a malformed address.
+  SimulatorOperator(std::string control, int max_recoveries, std::chrono::milliseconds backoff);
+  ~SimulatorOperator() override;
+  bool request_flip(model::UpAxis up, const std::string& instructions) override;
+  bool request_recovery(const std::string& problem) override;
+
+ private:
+  std::string command(const std::string& line);
+  std::string host_;
+  int port_ = 0;
+  int fd_ = -1;
+  int recoveries_left_;
+  std::chrono::milliseconds backoff_;
+};
+
+}  // namespace fogcal::bench
