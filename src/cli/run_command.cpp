@@ -1,0 +1,235 @@
+// fogcal run: execute a plan on a stand and a probe, into a run store (docs/sequencer.md).
+#include "run_command.hpp"
+
+#include <spdlog/sinks/basic_file_sink.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "fogcal/bench/bench_file.hpp"
+#include "fogcal/bench/modbus_turntable.hpp"
+#include "fogcal/bench/operators.hpp"
+#include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/probe_link.hpp"
+#include "fogcal/bench/run_store.hpp"
+#include "fogcal/bench/sequencer.hpp"
+#include "fogcal/bench/sha256.hpp"
+
+namespace fogcal::cli {
+
+namespace {
+
+struct RunOptions {
+  std::string bench_path, plan_path, store_path, turntable_uri, probe_uri, operator_kind = "console", sim_control;
+  bool resume = false;
+  std::int64_t run_id = 0;
+};
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw bench::InputError(path + ": cannot read");
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+/// One line refreshed in place on a terminal; plain lines at most every 10 s otherwise.
+class ProgressDisplay {
+ public:
+  explicit ProgressDisplay(std::shared_ptr<spdlog::logger> log) : log_(std::move(log)), tty_(::isatty(STDERR_FILENO) == 1) {}
+  ~ProgressDisplay() { clear(); }
+
+  void operator()(const bench::Progress& p) {
+    const auto now = std::chrono::steady_clock::now();
+    const auto period = tty_ ? std::chrono::milliseconds(200) : std::chrono::milliseconds(10000);
+    if (now - last_ < period && p.state == last_state_) return;
+    last_ = now;
+    last_state_ = p.state;
+    char line[256];
+    std::snprintf(line, sizeof line, "step %zu/%zu  %-10s %-3s %s table %8.3f deg  frames %zu/%zu  elapsed %s  ETA %s",
+                  p.step + 1, p.step_count, bench::to_string(p.state), p.position.c_str(),
+                  p.heading_deg ? ("heading " + fixed(*p.heading_deg, 0) + " deg").c_str() : "", p.table_angle_deg, p.frames,
+                  p.frames_wanted, clock(p.elapsed_s).c_str(), clock(p.eta_s).c_str());
+    if (tty_) {
+      std::fprintf(stderr, "\r\033[K%s", line);
+      std::fflush(stderr);
+      shown_ = true;
+    } else {
+      log_->info("{}", line);
+    }
+  }
+  /// Before a log line on a terminal: take the progress line away.
+  void clear() {
+    if (tty_ && shown_) {
+      std::fprintf(stderr, "\r\033[K");
+      std::fflush(stderr);
+      shown_ = false;
+    }
+  }
+
+ private:
+  static std::string fixed(double v, int digits) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.*f", digits, v);
+    return b;
+  }
+  static std::string clock(double s) {
+    const long t = std::lround(std::max(0.0, s));
+    char b[32];
+    std::snprintf(b, sizeof b, "%ld:%02ld:%02ld", t / 3600, (t / 60) % 60, t % 60);
+    return b;
+  }
+  std::shared_ptr<spdlog::logger> log_;
+  bool tty_;
+  bool shown_ = false;
+  std::chrono::steady_clock::time_point last_{};
+  bench::RunState last_state_ = bench::RunState::Idle;
+};
+
+std::shared_ptr<spdlog::logger> make_logger(const std::string& store_path) {
+  auto console = std::make_shared<spdlog::sinks::stderr_color_sink_mt>();
+  auto file = std::make_shared<spdlog::sinks::basic_file_sink_mt>(store_path + ".log", /*truncate=*/false);
+  console->set_pattern("%H:%M:%S %^%l%$ %v");
+  file->set_pattern("%Y-%m-%dT%H:%M:%S.%e%z %l %v");
+  auto log = std::make_shared<spdlog::logger>("fogcal", spdlog::sinks_init_list{console, file});
+  log->flush_on(spdlog::level::info);
+  return log;
+}
+
+int run(const RunOptions& o) {
+  bench::BenchFile bench_file = bench::load_bench(o.bench_path);
+  const std::string bench_text = read_text(o.bench_path);
+  if (!o.turntable_uri.empty()) bench_file.turntable.uri = o.turntable_uri;
+  if (!o.probe_uri.empty()) bench_file.probe.uri = o.probe_uri;
+
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(o.store_path);
+
+  // The run: a new one, or the one to resume (whose own plan is used, so a resume can never mix
+  // two plans).
+  std::int64_t id = 0;
+  calib::Plan plan;
+  std::string plan_text;
+  std::optional<bench::RunHeader> resumed;
+  if (o.resume) {
+    if (o.run_id > 0) {
+      resumed = store->run(o.run_id);
+    } else {
+      for (const bench::RunHeader& h : store->runs())
+        if (h.status != "complete") resumed = h;
+      if (!resumed) throw bench::InputError(o.store_path + ": no unfinished run to resume");
+    }
+    if (resumed->status == "complete") throw bench::InputError(o.store_path + ": run " + std::to_string(resumed->id) + " is already complete");
+    id = resumed->id;
+    plan_text = resumed->plan_text;
+    plan = bench::parse_plan(plan_text, o.store_path + " (plan of run " + std::to_string(id) + ")");
+    if (!o.plan_path.empty() && bench::sha256_hex(read_text(o.plan_path)) != resumed->plan_hash)
+      throw bench::InputError(o.plan_path + ": differs from the plan run " + std::to_string(id) + " was started with (" +
+                              resumed->plan_name + "); resume without --plan or with the same file");
+  } else {
+    if (o.plan_path.empty()) throw bench::InputError("fogcal run: --plan FILE is required (or --resume)");
+    plan_text = read_text(o.plan_path);
+    plan = bench::parse_plan(plan_text, o.plan_path);
+  }
+  if (std::abs(plan.sample_rate - bench_file.probe.sample_rate_hz) > 1e-9)
+    throw bench::InputError(plan.source + ": sample_rate_hz " + std::to_string(plan.sample_rate) + " but " + o.bench_path +
+                            " sets the probe to " + std::to_string(bench_file.probe.sample_rate_hz) + " Hz");
+
+  bench::ModbusTurntable stand(bench_file.turntable);
+  const std::unique_ptr<bench::ProbeLink> probe = bench::make_probe_link(bench_file.probe.uri);
+  const auto log = make_logger(o.store_path);
+
+  // Which probe is on the bench: recorded in a new run, checked on a resume.
+  probe->open();
+  const wire::probe::Identity identity = probe->identify(bench_file.probe.command_timeout);
+  if (resumed && resumed->probe_serial != identity.serial_number)
+    throw bench::InputError(o.store_path + ": run " + std::to_string(id) + " was of probe " + resumed->probe_serial +
+                            ", the probe on " + probe->describe() + " is " + identity.serial_number);
+  if (!resumed) {
+    bench::RunHeader h;
+    h.software_version = FOGCAL_VERSION;
+    h.probe_serial = identity.serial_number;
+    h.probe_firmware = identity.firmware;
+    h.plan_name = plan.name;
+    h.plan_text = plan_text;
+    h.plan_hash = bench::sha256_hex(plan_text);
+    h.bench_text = bench_text;
+    h.turntable = stand.describe();
+    h.probe_link = probe->describe();
+    h.site = bench_file.site;
+    h.sample_rate = plan.sample_rate;
+    h.step_count = plan.steps.size();
+    id = store->begin_run(h);
+  }
+  log->info("run {} in {}: plan '{}' ({} steps), probe {} ({}), stand {}", id, o.store_path, plan.name, plan.steps.size(),
+            identity.serial_number, probe->describe(), stand.describe());
+
+  std::unique_ptr<bench::Operator> op;
+  if (o.operator_kind == "auto")
+    op = std::make_unique<bench::SimulatorOperator>(o.sim_control, 3, std::chrono::milliseconds(1000));
+  else
+    op = std::make_unique<bench::ConsoleOperator>(std::cin, std::cerr);
+
+  bench::SequencerOptions so;
+  so.command_timeout = bench_file.probe.command_timeout;
+  so.probe_timeout = bench_file.probe.frame_timeout;
+  so.max_crc_errors_per_point = bench_file.probe.max_crc_errors_per_point;
+  ProgressDisplay display(log);
+  bench::Sequencer sequencer(
+      stand, *probe, *store, *op, so, [&](const bench::Progress& p) { display(p); },
+      [&](const std::string& line) {
+        display.clear();
+        log->info("{}", line);
+      });
+
+  bench::RunState end;
+  try {
+    end = sequencer.run(plan, id, bench_file.site);
+  } catch (const std::exception& e) {
+    display.clear();
+    stand.quick_stop_all();
+    store->set_status(id, "held");
+    store->log_event(id, std::string("stopped: ") + e.what());
+    log->error("run {} stopped: {}", id, e.what());
+    log->error("resume with: fogcal run --bench {} --store {} --resume --run {}", o.bench_path, o.store_path, id);
+    return 3;
+  }
+  display.clear();
+  if (end == bench::RunState::Complete) {
+    log->info("run {} complete; solve with: fogcal solve --store {} --run {}", id, o.store_path, id);
+    return 0;
+  }
+  log->warn("run {} {}; resume with: fogcal run --bench {} --store {} --resume --run {}", id,
+            end == bench::RunState::Aborted ? "aborted" : "held", o.bench_path, o.store_path, id);
+  return 3;
+}
+
+}  // namespace
+
+void add_run_command(CLI::App& app) {
+  auto o = std::make_shared<RunOptions>();
+  CLI::App* cmd = app.add_subcommand("run", "Run a plan on a stand and a probe into a run store");
+  cmd->add_option("--bench", o->bench_path, "Bench file (TOML, docs/bench-file.md)")->required();
+  cmd->add_option("--plan", o->plan_path, "Plan file (TOML, docs/plan-format.md); with --resume, optional and checked");
+  cmd->add_option("--store", o->store_path, "Run store (SQLite), created if missing; the log goes to STORE.log")->required();
+  cmd->add_option("--turntable", o->turntable_uri, "Stand URI, e.g. tcp://127.0.0.1:1502 or rtu:///dev/pts/5?baud=115200");
+  cmd->add_option("--probe", o->probe_uri, "Probe URI, e.g. tcp://127.0.0.1:4001 or serial:///dev/pts/6?baud=115200");
+  cmd->add_flag("--resume", o->resume, "Continue an unfinished run from its first incomplete step");
+  cmd->add_option("--run", o->run_id, "With --resume: the run to continue (default: the latest unfinished)");
+  cmd->add_option("--operator", o->operator_kind, "console (a person at the terminal) or auto (script for fogcal-sim)")
+      ->check(CLI::IsMember({"console", "auto"}));
+  cmd->add_option("--sim-control", o->sim_control, "fogcal-sim's control port HOST:PORT, for --operator auto");
+  cmd->callback([o] {
+    const int rc = run(*o);
+    if (rc != 0) throw CLI::RuntimeError(rc);
+  });
+}
+
+}  // namespace fogcal::cli
