@@ -58,3 +58,10 @@ target_link_libraries(world_motion_test PRIVATE fogcal_world)
 fogcal_test(sequencer_test sequencer_test.cpp)
 target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_world)
 target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+fogcal_test(run_e2e_test run_e2e_test.cpp)
+target_link_libraries(run_e2e_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_compile_definitions(run_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
+                                                FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(run_e2e_test fogcal fogcal-sim)
