@@ -89,6 +89,10 @@ class Sequencer::Impl {
       return finish(RunState::Held, "stopped by the operator; continue with --resume");
     }
     s_.stand_.quick_stop_all();
+    const double total = static_cast<double>(frames_seen_) * dt_, acquired = dwell_time_ + turn_time_;
+    log("probe time " + format(total, 1) + " s: static dwell " + format(dwell_time_, 1) + " s, turn windows " + format(turn_time_, 1) +
+        " s; bench overhead ratio " + format(acquired > 0 ? total / acquired : 0.0, 3) + " (to the static dwell alone " +
+        format(dwell_time_ > 0 ? total / dwell_time_ : 0.0, 3) + ")");
     return finish(RunState::Complete, "all " + std::to_string(step_count_) + " steps complete");
   }
 
@@ -290,6 +294,8 @@ class Sequencer::Impl {
       try {
         StepRecord record = execute(step);
         s_.store_.complete_step(run_, record);
+        if (const auto* p = std::get_if<calib::StaticPoint>(&record.summary)) dwell_time_ += p->duration;
+        else turn_time_ += std::get<calib::RateTurn>(record.summary).duration;
         log("step " + std::to_string(step + 1) + " complete (attempt " + std::to_string(attempt_) + ")");
         return true;
       } catch (const Reacquire& r) {
@@ -340,7 +346,13 @@ class Sequencer::Impl {
     if (s_.stand_.axis_count() == 3) {
       const model::StandPose p = model::stand_pose_for(up);
       if (std::abs(cache_.axes[1].position - p.inclination) > 1e-3) targets.emplace_back(1, p.inclination);
-      if (std::abs(cache_.axes[2].position - p.toolface) > 1e-3) targets.emplace_back(2, p.toolface);
+      // The toolface turns freely: take the equivalent angle nearest to where it is, within one
+      // turn of zero (least motion, no cable wind-up).
+      const double here = cache_.axes[2].position;
+      double toolface = p.toolface + 2.0 * kPi * std::round((here - p.toolface) / (2.0 * kPi));
+      if (toolface > 2.0 * kPi) toolface -= 2.0 * kPi;
+      if (toolface < -2.0 * kPi) toolface += 2.0 * kPi;
+      if (std::abs(here - toolface) > 1e-3) targets.emplace_back(2, toolface);
     }
     if (heading && std::abs(cache_.axes[0].position - *heading) > 1e-3) targets.emplace_back(0, *heading);
     if (!targets.empty()) {
@@ -352,7 +364,7 @@ class Sequencer::Impl {
     if (s_.stand_.axis_count() == 1) {
       flip_to(up);
     } else {
-      const std::string seen = check_orientation(up);
+      const std::string seen = check_orientation(up, false);
       if (!seen.empty())
         throw TurntableError(TurntableError::Kind::Fault, "the stand's pose for " + model::to_string(up) + " up has " + seen +
                                                               ": check the probe's mounting on the stand");
@@ -361,20 +373,20 @@ class Sequencer::Impl {
   }
 
   void flip_to(model::UpAxis up) {
-    std::string seen = check_orientation(up);
+    std::string seen = check_orientation(up, true);
     while (!seen.empty()) {
       const std::string instructions = "mount the fixture with the probe's " + model::to_string(up) +
                                        " axis up (the accelerometers see " + seen + ")";
       enter(RunState::AwaitingOperator, instructions);
       if (!s_.operator_.request_flip(up, instructions)) throw OperatorStopped{};
-      seen = check_orientation(up);
+      seen = check_orientation(up, true);
       if (!seen.empty()) log("wrong flip: expected " + model::to_string(up) + " up, the accelerometers see " + seen);
     }
   }
 
   /// Empty if the accelerometers agree `up` is up; otherwise what they see ("−Y up", "no axis up").
-  std::string check_orientation(model::UpAxis up) {
-    settle_frames(static_cast<std::size_t>(std::ceil(1.0 / dt_)));  // let the hand (or the stand) come to rest
+  std::string check_orientation(model::UpAxis up, bool after_hand_flip) {
+    if (after_hand_flip) settle_frames(static_cast<std::size_t>(std::ceil(1.0 / dt_)));  // let the fixture come to rest
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     for (std::size_t k = 0; k < s_.options_.check_frames; ++k) {
       const DataFrame f = pump();
@@ -553,6 +565,7 @@ class Sequencer::Impl {
   std::size_t frames_seen_ = 0, step_frames_ = 0, step_frames_wanted_ = 0;
   std::string position_;
   std::optional<double> heading_deg_;
+  double dwell_time_ = 0.0, turn_time_ = 0.0;  // probe time of the kept acquisitions
 };
 
 Sequencer::Sequencer(Turntable& stand, ProbeLink& probe, RunStore& store, Operator& op, SequencerOptions options,
