@@ -60,6 +60,9 @@ class RunStore {
   /// Opens or creates the store. Throws StoreError naming `path` (not a fogcal store, newer
   /// schema, unwritable, locked).
   static std::unique_ptr<RunStore> open(const std::string& path);
+  /// Opens a store that must already exist (the offline commands): a missing or empty file is
+  /// refused with StoreError instead of being created.
+  static std::unique_ptr<RunStore> open_existing(const std::string& path);
   virtual ~RunStore() = default;
 
   virtual const std::string& path() const = 0;

@@ -1,0 +1,23 @@
+#pragma once
+// Points CSV, docs/points-csv.md: calib::Observations as a spreadsheet opens them, one row per
+// static point and per rate turn, units in the column names, exact on a round trip.
+
+#include <iosfwd>
+#include <string>
+
+#include "fogcal/calib/observations.hpp"
+
+namespace fogcal::bench {
+
+inline constexpr int kPointsCsvFormat = 1;
+
+void write_points_csv(std::ostream& out, const calib::Observations& observations);
+/// Writes through a temporary beside `path`, renamed into place; "-" writes to stdout.
+/// Throws std::runtime_error naming the file if it cannot be written.
+void save_points_csv(const std::string& path, const calib::Observations& observations);
+
+/// Throws InputError (fogcal/bench/plan_file.hpp): one line `SOURCE:LINE: column: what`.
+calib::Observations parse_points_csv(std::istream& in, const std::string& source_name);
+calib::Observations load_points_csv(const std::string& path);
+
+}  // namespace fogcal::bench

@@ -1,0 +1,359 @@
+// Points CSV (docs/points-csv.md).
+#include "fogcal/bench/points_csv.hpp"
+
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <numbers>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+#include "fogcal/bench/plan_file.hpp"
+
+namespace fogcal::bench {
+
+namespace {
+
+// Degrees go through long double both ways, so that rad -> text -> rad is exact for every double
+// (the relative error of the two conversions, ~2^-63, is far below half an ulp of a double).
+static_assert(std::numeric_limits<long double>::digits >= 64, "points CSV needs an extended long double");
+constexpr long double kDegL = std::numbers::pi_v<long double> / 180.0L;
+
+enum class Applies { Static, Turn, Both };
+enum class Scale { None, Deg };
+
+struct Column {
+  const char* name;
+  Applies applies;
+  Scale scale;
+  double* (*point)(calib::StaticPoint&);
+  double* (*turn)(calib::RateTurn&);
+};
+
+using P = calib::StaticPoint;
+using T = calib::RateTurn;
+constexpr auto kNoPoint = static_cast<double* (*)(P&)>(nullptr);
+constexpr auto kNoTurn = static_cast<double* (*)(T&)>(nullptr);
+
+// After `kind`, `up` and before/after `samples` (see kSamplesAfter): the real-valued columns.
+const std::vector<Column>& real_columns() {
+  static const std::vector<Column> c = {
+      {"heading_deg", Applies::Static, Scale::Deg, +[](P& p) { return &p.heading; }, kNoTurn},
+      {"azimuth_deg", Applies::Both, Scale::Deg, +[](P& p) { return &p.encoder.azimuth; },
+       +[](T& t) { return &t.encoder.azimuth; }},
+      {"inclination_deg", Applies::Both, Scale::Deg, +[](P& p) { return &p.encoder.inclination; },
+       +[](T& t) { return &t.encoder.inclination; }},
+      {"toolface_deg", Applies::Both, Scale::Deg, +[](P& p) { return &p.encoder.toolface; },
+       +[](T& t) { return &t.encoder.toolface; }},
+      {"accel_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_rate[0]; }, kNoTurn},
+      {"accel_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_rate[1]; }, kNoTurn},
+      {"accel_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_rate[2]; }, kNoTurn},
+      {"gyro_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_rate[0]; }, kNoTurn},
+      {"gyro_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_rate[1]; }, kNoTurn},
+      {"gyro_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_rate[2]; }, kNoTurn},
+      {"accel_spread_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_spread[0]; }, kNoTurn},
+      {"accel_spread_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_spread[1]; }, kNoTurn},
+      {"accel_spread_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_spread[2]; }, kNoTurn},
+      {"gyro_spread_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_spread[0]; }, kNoTurn},
+      {"gyro_spread_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_spread[1]; }, kNoTurn},
+      {"gyro_spread_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_spread[2]; }, kNoTurn},
+      // samples goes here
+      {"duration_s", Applies::Both, Scale::None, +[](P& p) { return &p.duration; }, +[](T& t) { return &t.duration; }},
+      {"start_time_s", Applies::Both, Scale::None, +[](P& p) { return &p.start_time; },
+       +[](T& t) { return &t.start_time; }},
+      {"temperature_degC", Applies::Static, Scale::None, +[](P& p) { return &p.temperature; }, kNoTurn},
+      {"turn_angle_deg", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.angle; }},
+      {"gyro_x_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[0]; }},
+      {"gyro_y_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[1]; }},
+      {"gyro_z_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[2]; }},
+      {"accel_x_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.accel_counts[0]; }},
+      {"accel_y_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.accel_counts[1]; }},
+      {"accel_z_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.accel_counts[2]; }},
+      {"motion_start_s", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.motion_start; }},
+      {"peak_rate_deg_per_s", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.peak_rate; }},
+      {"accel_deg_per_s2", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.accel; }},
+  };
+  return c;
+}
+constexpr std::size_t kSamplesAfter = 16;  // index in real_columns() before which `samples` sits
+
+std::vector<std::string> header_names() {
+  std::vector<std::string> names = {"kind", "up"};
+  const auto& c = real_columns();
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    if (i == kSamplesAfter) names.emplace_back("samples");
+    names.emplace_back(c[i].name);
+  }
+  return names;
+}
+
+std::string format_real(double v, Scale scale) {
+  char buf[64];
+  if (scale == Scale::Deg)
+    std::snprintf(buf, sizeof buf, "%.21Lg", static_cast<long double>(v) / kDegL);
+  else
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+std::string format_site_real(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+class Reader {
+ public:
+  explicit Reader(const std::string& source) : source_(source) {}
+
+  [[noreturn]] void fail(std::size_t line, const std::string& column, const std::string& what) const {
+    throw InputError(source_ + ":" + std::to_string(line) + ": " + column + ": " + what);
+  }
+
+  double real(const std::string& text, Scale scale, std::size_t line, const std::string& column) const {
+    if (text.empty()) fail(line, column, "missing value");
+    errno = 0;
+    char* end = nullptr;
+    double v;
+    if (scale == Scale::Deg) {
+      const long double d = std::strtold(text.c_str(), &end);
+      v = static_cast<double>(d * kDegL);
+    } else {
+      v = std::strtod(text.c_str(), &end);
+    }
+    if (end != text.c_str() + text.size()) fail(line, column, "'" + text + "' is not a number");
+    if (errno == ERANGE && std::isinf(v)) fail(line, column, "'" + text + "' is out of range");
+    return v;
+  }
+
+  std::size_t count(const std::string& text, std::size_t line, const std::string& column) const {
+    if (text.empty()) fail(line, column, "missing value");
+    if (text.find_first_not_of("0123456789") != std::string::npos)
+      fail(line, column, "'" + text + "' is not a non-negative integer");
+    errno = 0;
+    const unsigned long long v = std::strtoull(text.c_str(), nullptr, 10);
+    if (errno == ERANGE) fail(line, column, "'" + text + "' is out of range");
+    return static_cast<std::size_t>(v);
+  }
+
+ private:
+  const std::string& source_;
+};
+
+std::vector<std::string> split(const std::string& line) {
+  std::vector<std::string> out;
+  std::string field;
+  for (char ch : line) {
+    if (ch == ',') {
+      out.push_back(field);
+      field.clear();
+    } else {
+      field += ch;
+    }
+  }
+  out.push_back(field);
+  for (std::string& f : out) {  // a spreadsheet may quote or pad fields
+    while (!f.empty() && (f.front() == ' ' || f.front() == '\t')) f.erase(f.begin());
+    while (!f.empty() && (f.back() == ' ' || f.back() == '\t')) f.pop_back();
+    if (f.size() >= 2 && f.front() == '"' && f.back() == '"') f = f.substr(1, f.size() - 2);
+  }
+  return out;
+}
+
+}  // namespace
+
+void write_points_csv(std::ostream& out, const calib::Observations& obs) {
+  out << "# fogcal-points," << kPointsCsvFormat << "\n";
+  out << "# latitude_deg," << format_real(obs.site.latitude, Scale::Deg) << "\n";
+  out << "# height_m," << format_site_real(obs.site.height) << "\n";
+  out << "# gravity_m_per_s2," << (obs.site.surveyed_gravity ? format_site_real(*obs.site.surveyed_gravity) : "normal")
+      << "\n";
+  out << "# nominal_accel_counts_per_s_per_m_per_s2," << format_site_real(obs.nominal.accel) << "\n";
+  out << "# nominal_gyro_counts_per_rad," << format_site_real(obs.nominal.gyro) << "\n";
+  const auto names = header_names();
+  for (std::size_t i = 0; i < names.size(); ++i) out << (i ? "," : "") << names[i];
+  out << "\n";
+  const auto& cols = real_columns();
+  const auto row = [&](const char* kind, model::UpAxis up, std::size_t samples, auto&& value_of) {
+    out << kind << "," << model::to_string(up);
+    for (std::size_t i = 0; i < cols.size(); ++i) {
+      if (i == kSamplesAfter) out << "," << samples;
+      out << ",";
+      if (const double* v = value_of(cols[i])) out << format_real(*v, cols[i].scale);
+    }
+    out << "\n";
+  };
+  for (calib::StaticPoint p : obs.points)
+    row("static", p.up, p.samples, [&](const Column& c) { return c.point ? c.point(p) : nullptr; });
+  for (calib::RateTurn t : obs.turns)
+    row("turn", t.up, t.samples, [&](const Column& c) { return c.turn ? c.turn(t) : nullptr; });
+}
+
+void save_points_csv(const std::string& path, const calib::Observations& obs) {
+  if (path == "-") {
+    write_points_csv(std::cout, obs);
+    std::cout.flush();
+    if (!std::cout) throw std::runtime_error("stdout: cannot write the points CSV");
+    return;
+  }
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  {
+    std::ofstream f(tmp, std::ios::binary);
+    if (f) write_points_csv(f, obs);
+    f.close();
+    if (!f) {
+      std::error_code ec;
+      std::filesystem::remove(tmp, ec);
+      throw std::runtime_error(path + ": cannot write the points CSV");
+    }
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::filesystem::remove(tmp, ec);
+    throw std::runtime_error(path + ": cannot write the points CSV");
+  }
+}
+
+calib::Observations parse_points_csv(std::istream& in, const std::string& source) {
+  const Reader r(source);
+  calib::Observations obs;
+  std::map<std::string, std::string> meta;
+  std::map<std::string, std::size_t> meta_line;
+  std::vector<std::string> header;
+  std::vector<int> real_index;  // per header column: index into real_columns(), -1 kind, -2 up, -3 samples
+  std::string line;
+  std::size_t n = 0;
+  bool format_seen = false;
+  const auto& cols = real_columns();
+  while (std::getline(in, line)) {
+    ++n;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (n == 1 && line.starts_with("\xEF\xBB\xBF")) line.erase(0, 3);  // a spreadsheet's BOM
+    if (line.find_first_not_of(" \t,") == std::string::npos) continue;  // blank (or only commas)
+    if (line.front() == '#') {
+      if (!header.empty()) continue;  // comments after the header are ignored
+      auto f = split(line.substr(1));
+      while (f.size() > 2 && f.back().empty()) f.pop_back();
+      if (f.empty() || f[0].empty()) continue;
+      if (!format_seen) {
+        if (f[0] != "fogcal-points") r.fail(n, "format", "not a fogcal points CSV (expected '# fogcal-points,1')");
+        if (f.size() != 2 || f[1] != std::to_string(kPointsCsvFormat))
+          r.fail(n, "format", "unsupported format '" + (f.size() > 1 ? f[1] : "") + "', this fogcal reads " +
+                                  std::to_string(kPointsCsvFormat));
+        format_seen = true;
+        continue;
+      }
+      if (f.size() != 2) r.fail(n, f[0], "expected '# key,value'");
+      if (meta.count(f[0])) r.fail(n, f[0], "given twice");
+      meta[f[0]] = f[1];
+      meta_line[f[0]] = n;
+      continue;
+    }
+    if (!format_seen) r.fail(n, "format", "not a fogcal points CSV (expected '# fogcal-points,1' first)");
+    auto fields = split(line);
+    if (header.empty()) {
+      while (fields.size() > 1 && fields.back().empty()) fields.pop_back();
+      header = fields;
+      std::map<std::string, int> known;
+      known["kind"] = -1;
+      known["up"] = -2;
+      known["samples"] = -3;
+      for (std::size_t i = 0; i < cols.size(); ++i) known[cols[i].name] = static_cast<int>(i);
+      std::map<std::string, bool> seen;
+      for (const std::string& h : header) {
+        const auto it = known.find(h);
+        if (it == known.end()) r.fail(n, h.empty() ? "(empty)" : h, "unknown column");
+        if (seen[h]) r.fail(n, h, "column given twice");
+        seen[h] = true;
+        real_index.push_back(it->second);
+      }
+      for (const auto& name : header_names())
+        if (!seen[name]) r.fail(n, name, "column missing");
+      // Site and scales, now that the header block is complete.
+      const auto need = [&](const char* key) -> const std::string& {
+        const auto it = meta.find(key);
+        if (it == meta.end()) r.fail(n, key, "missing from the comment block before the header");
+        return it->second;
+      };
+      for (const auto& [key, value] : meta)
+        if (key != "latitude_deg" && key != "height_m" && key != "gravity_m_per_s2" &&
+            key != "nominal_accel_counts_per_s_per_m_per_s2" && key != "nominal_gyro_counts_per_rad")
+          r.fail(meta_line[key], key, "unknown key");
+      obs.site.latitude = r.real(need("latitude_deg"), Scale::Deg, meta_line["latitude_deg"], "latitude_deg");
+      obs.site.height = r.real(need("height_m"), Scale::None, meta_line["height_m"], "height_m");
+      const std::string& g = need("gravity_m_per_s2");
+      if (g != "normal") {
+        obs.site.surveyed_gravity = r.real(g, Scale::None, meta_line["gravity_m_per_s2"], "gravity_m_per_s2");
+        if (!(*obs.site.surveyed_gravity > 0.0))
+          r.fail(meta_line["gravity_m_per_s2"], "gravity_m_per_s2", "must be positive or 'normal'");
+      }
+      obs.nominal.accel = r.real(need("nominal_accel_counts_per_s_per_m_per_s2"), Scale::None,
+                                 meta_line["nominal_accel_counts_per_s_per_m_per_s2"],
+                                 "nominal_accel_counts_per_s_per_m_per_s2");
+      obs.nominal.gyro = r.real(need("nominal_gyro_counts_per_rad"), Scale::None,
+                                meta_line["nominal_gyro_counts_per_rad"], "nominal_gyro_counts_per_rad");
+      if (!(obs.nominal.accel > 0.0))
+        r.fail(meta_line["nominal_accel_counts_per_s_per_m_per_s2"], "nominal_accel_counts_per_s_per_m_per_s2",
+               "must be positive");
+      if (!(obs.nominal.gyro > 0.0))
+        r.fail(meta_line["nominal_gyro_counts_per_rad"], "nominal_gyro_counts_per_rad", "must be positive");
+      continue;
+    }
+    while (fields.size() > header.size() && fields.back().empty()) fields.pop_back();
+    if (fields.size() != header.size())
+      r.fail(n, "row", std::to_string(fields.size()) + " fields, the header has " + std::to_string(header.size()));
+    std::string kind;
+    for (std::size_t i = 0; i < header.size(); ++i)
+      if (real_index[i] == -1) kind = fields[i];
+    if (kind != "static" && kind != "turn") r.fail(n, "kind", "'" + kind + "' is neither static nor turn");
+    const bool is_static = kind == "static";
+    calib::StaticPoint p;
+    calib::RateTurn t;
+    for (std::size_t i = 0; i < header.size(); ++i) {
+      const std::string& v = fields[i];
+      const int k = real_index[i];
+      if (k == -1) continue;
+      if (k == -2) {
+        const auto up = model::parse_up_axis(v);
+        if (!up) r.fail(n, "up", "'" + v + "' is not a position (+X, -X, +Y, -Y, +Z, -Z)");
+        p.up = t.up = *up;
+      } else if (k == -3) {
+        p.samples = t.samples = r.count(v, n, "samples");
+      } else {
+        const Column& c = cols[static_cast<std::size_t>(k)];
+        const bool applies = c.applies == Applies::Both || (c.applies == Applies::Static) == is_static;
+        if (!applies) {
+          if (!v.empty()) r.fail(n, c.name, "must be empty in a " + kind + " row");
+          continue;
+        }
+        *(is_static ? c.point(p) : c.turn(t)) = r.real(v, c.scale, n, c.name);
+      }
+    }
+    if (is_static)
+      obs.points.push_back(p);
+    else
+      obs.turns.push_back(t);
+  }
+  if (in.bad()) throw InputError(source + ": cannot read");
+  if (!format_seen) throw InputError(source + ":1: format: not a fogcal points CSV (empty file)");
+  if (header.empty()) throw InputError(source + ":" + std::to_string(n) + ": header: missing");
+  return obs;
+}
+
+calib::Observations load_points_csv(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw InputError(path + ": cannot open points CSV");
+  return parse_points_csv(f, path);
+}
+
+}  // namespace fogcal::bench

@@ -1,0 +1,635 @@
+// The run store on SQLite (docs/run-store.md).
+#include "fogcal/bench/run_store.hpp"
+
+#include <sqlite3.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <limits>
+
+#include "fogcal/bench/sha256.hpp"
+
+namespace fogcal::bench {
+
+namespace {
+
+constexpr std::int32_t kApplicationId = 0x46474331;  // "FGC1"
+constexpr int kSchemaVersion = 1;
+constexpr std::size_t kMaxFramesPerChunk = 4096;     // bounds the memory a streaming read needs
+
+const char* const kSchema = R"sql(
+CREATE TABLE runs (
+  id INTEGER PRIMARY KEY,
+  status TEXT NOT NULL CHECK (status IN ('running', 'held', 'aborted', 'complete')),
+  started_at TEXT NOT NULL,
+  software_version TEXT NOT NULL,
+  probe_serial TEXT NOT NULL,
+  probe_firmware TEXT NOT NULL,
+  plan_name TEXT NOT NULL,
+  plan_text TEXT NOT NULL,
+  plan_sha256 TEXT NOT NULL,
+  bench_text TEXT NOT NULL,
+  turntable TEXT NOT NULL,
+  probe_link TEXT NOT NULL,
+  latitude_rad REAL NOT NULL,
+  height_m REAL NOT NULL,
+  surveyed_gravity_m_per_s2 REAL,
+  nominal_accel_counts_per_s_per_m_per_s2 REAL NOT NULL,
+  nominal_gyro_counts_per_rad REAL NOT NULL,
+  sample_rate_hz REAL NOT NULL,
+  step_count INTEGER NOT NULL CHECK (step_count >= 0)
+) STRICT;
+CREATE TABLE steps (
+  run INTEGER NOT NULL REFERENCES runs(id),
+  step INTEGER NOT NULL CHECK (step >= 0),
+  attempt INTEGER NOT NULL CHECK (attempt >= 0),
+  kind TEXT NOT NULL CHECK (kind IN ('static', 'turn')),
+  up TEXT NOT NULL,
+  heading_rad REAL,
+  azimuth_rad REAL, inclination_rad REAL, toolface_rad REAL,
+  samples INTEGER NOT NULL,
+  duration_s REAL, start_time_s REAL,
+  accel_x_counts_per_s REAL, accel_y_counts_per_s REAL, accel_z_counts_per_s REAL,
+  gyro_x_counts_per_s REAL, gyro_y_counts_per_s REAL, gyro_z_counts_per_s REAL,
+  accel_spread_x_counts_per_s REAL, accel_spread_y_counts_per_s REAL, accel_spread_z_counts_per_s REAL,
+  gyro_spread_x_counts_per_s REAL, gyro_spread_y_counts_per_s REAL, gyro_spread_z_counts_per_s REAL,
+  temperature_degc REAL,
+  angle_rad REAL, motion_start_s REAL, peak_rate_rad_per_s REAL, accel_rad_per_s2 REAL,
+  gyro_x_counts REAL, gyro_y_counts REAL, gyro_z_counts REAL,
+  accel_x_counts REAL, accel_y_counts REAL, accel_z_counts REAL,
+  first_sequence INTEGER NOT NULL, last_sequence INTEGER NOT NULL,
+  crc_errors INTEGER NOT NULL, frames_missing INTEGER NOT NULL,
+  completed_at TEXT NOT NULL,
+  PRIMARY KEY (run, step)
+) STRICT;
+CREATE TABLE frame_chunks (
+  id INTEGER PRIMARY KEY,
+  run INTEGER NOT NULL REFERENCES runs(id),
+  step INTEGER NOT NULL CHECK (step >= 0),
+  attempt INTEGER NOT NULL CHECK (attempt >= 0),
+  frame_count INTEGER NOT NULL CHECK (frame_count > 0),
+  first_sequence INTEGER NOT NULL,
+  last_sequence INTEGER NOT NULL,
+  encoding TEXT NOT NULL CHECK (encoding IN ('raw', 'zlib')),
+  raw_bytes INTEGER NOT NULL,
+  data BLOB NOT NULL,
+  written_at TEXT NOT NULL
+) STRICT;
+CREATE INDEX frame_chunks_by_attempt ON frame_chunks (run, step, attempt, id);
+CREATE TABLE events (
+  id INTEGER PRIMARY KEY,
+  run INTEGER NOT NULL REFERENCES runs(id),
+  at TEXT NOT NULL,
+  text TEXT NOT NULL
+) STRICT;
+)sql";
+
+// Column order of the summary columns of `steps` (bound and read in this order).
+const char* const kStepColumns =
+    "run, step, attempt, kind, up, heading_rad, azimuth_rad, inclination_rad, toolface_rad, samples, duration_s, "
+    "start_time_s, accel_x_counts_per_s, accel_y_counts_per_s, accel_z_counts_per_s, gyro_x_counts_per_s, "
+    "gyro_y_counts_per_s, gyro_z_counts_per_s, accel_spread_x_counts_per_s, accel_spread_y_counts_per_s, "
+    "accel_spread_z_counts_per_s, gyro_spread_x_counts_per_s, gyro_spread_y_counts_per_s, "
+    "gyro_spread_z_counts_per_s, temperature_degc, angle_rad, motion_start_s, peak_rate_rad_per_s, "
+    "accel_rad_per_s2, gyro_x_counts, gyro_y_counts, gyro_z_counts, accel_x_counts, accel_y_counts, "
+    "accel_z_counts, first_sequence, last_sequence, crc_errors, frames_missing, completed_at";
+constexpr int kStepColumnCount = 40;
+
+const char* const kRunColumns =
+    "id, status, started_at, software_version, probe_serial, probe_firmware, plan_name, plan_text, plan_sha256, "
+    "bench_text, turntable, probe_link, latitude_rad, height_m, surveyed_gravity_m_per_s2, "
+    "nominal_accel_counts_per_s_per_m_per_s2, nominal_gyro_counts_per_rad, sample_rate_hz, step_count";
+
+std::string now_iso8601() {
+  const auto now = std::chrono::system_clock::now();
+  const std::time_t t = std::chrono::system_clock::to_time_t(now);
+  const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()).count() % 1000;
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday,
+                tm.tm_hour, tm.tm_min, tm.tm_sec, static_cast<int>(ms));
+  return buf;
+}
+
+bool valid_status(const std::string& s) {
+  return s == "running" || s == "held" || s == "aborted" || s == "complete";
+}
+
+class Statement {
+ public:
+  Statement(sqlite3* db, const std::string& path, const char* sql) : db_(db), path_(path) {
+    if (sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr) != SQLITE_OK) fail("cannot prepare a query");
+  }
+  ~Statement() { sqlite3_finalize(stmt_); }
+  Statement(const Statement&) = delete;
+  Statement& operator=(const Statement&) = delete;
+
+  Statement& bind(int i, std::int64_t v) {
+    check(sqlite3_bind_int64(stmt_, i, v));
+    return *this;
+  }
+  Statement& bind(int i, double v) {
+    check(std::isnan(v) ? sqlite3_bind_null(stmt_, i) : sqlite3_bind_double(stmt_, i, v));
+    return *this;
+  }
+  Statement& bind(int i, const std::string& v) {
+    check(sqlite3_bind_text(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT));
+    return *this;
+  }
+  Statement& bind(int i, std::span<const std::uint8_t> v) {
+    check(sqlite3_bind_blob(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT));
+    return *this;
+  }
+  Statement& bind_null(int i) {
+    check(sqlite3_bind_null(stmt_, i));
+    return *this;
+  }
+  /// true: a row is ready; false: done.
+  bool step() {
+    const int rc = sqlite3_step(stmt_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    fail(nullptr);
+  }
+  void run() {
+    while (step()) {
+    }
+  }
+  std::int64_t integer(int c) const { return sqlite3_column_int64(stmt_, c); }
+  double real(int c) const {
+    return sqlite3_column_type(stmt_, c) == SQLITE_NULL ? std::numeric_limits<double>::quiet_NaN()
+                                                        : sqlite3_column_double(stmt_, c);
+  }
+  bool is_null(int c) const { return sqlite3_column_type(stmt_, c) == SQLITE_NULL; }
+  std::string text(int c) const {
+    const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(stmt_, c));
+    return p ? std::string(p, static_cast<std::size_t>(sqlite3_column_bytes(stmt_, c))) : std::string();
+  }
+  std::span<const std::uint8_t> blob(int c) const {
+    const auto* p = static_cast<const std::uint8_t*>(sqlite3_column_blob(stmt_, c));
+    return {p, static_cast<std::size_t>(sqlite3_column_bytes(stmt_, c))};
+  }
+  void reset() {
+    sqlite3_reset(stmt_);
+    sqlite3_clear_bindings(stmt_);
+  }
+
+  [[noreturn]] void fail(const char* what) const {
+    throw StoreError(path_ + ": " + (what ? std::string(what) + ": " : std::string()) + sqlite3_errmsg(db_));
+  }
+
+ private:
+  void check(int rc) const {
+    if (rc != SQLITE_OK) fail("cannot bind a value");
+  }
+  sqlite3* db_;
+  const std::string& path_;
+  sqlite3_stmt* stmt_ = nullptr;
+};
+
+// 42-byte payloads, concatenated.
+void append_payload(std::vector<std::uint8_t>& out, const wire::probe::DataFrame& f) {
+  const std::vector<std::uint8_t> packet = wire::probe::encode_data(f);
+  out.insert(out.end(), packet.begin() + static_cast<std::ptrdiff_t>(wire::probe::kHeaderSize),
+             packet.end() - static_cast<std::ptrdiff_t>(wire::probe::kTrailerSize));
+}
+
+class SqliteRunStore final : public RunStore {
+ public:
+  SqliteRunStore(const std::string& path, bool create) : path_(path) {
+    if (!create) {
+      std::error_code ec;
+      if (!std::filesystem::exists(path, ec)) throw StoreError(path + ": no such run store");
+      if (std::filesystem::file_size(path, ec) == 0 && !ec)
+        throw StoreError(path + ": not a fogcal run store (empty file)");
+    }
+    const int flags = SQLITE_OPEN_READWRITE | (create ? SQLITE_OPEN_CREATE : 0) | SQLITE_OPEN_NOMUTEX;
+    if (sqlite3_open_v2(path.c_str(), &db_, flags, nullptr) != SQLITE_OK) {
+      const std::string msg = db_ ? sqlite3_errmsg(db_) : "out of memory";
+      sqlite3_close(db_);
+      db_ = nullptr;
+      throw StoreError(path + ": cannot open run store: " + msg);
+    }
+    try {
+      sqlite3_busy_timeout(db_, 5000);
+      sqlite3_extended_result_codes(db_, 1);
+      check_or_create_schema();
+      exec("PRAGMA foreign_keys = ON");
+      exec("PRAGMA synchronous = FULL");
+      Statement wal(db_, path_, "PRAGMA journal_mode = WAL");
+      if (!wal.step() || wal.text(0) != "wal") throw StoreError(path_ + ": cannot switch the run store to WAL mode");
+    } catch (...) {
+      sqlite3_close(db_);
+      db_ = nullptr;
+      throw;
+    }
+  }
+  ~SqliteRunStore() override { sqlite3_close(db_); }
+
+  const std::string& path() const override { return path_; }
+
+  std::int64_t begin_run(RunHeader h) override {
+    if (!valid_status(h.status)) throw StoreError(path_ + ": unknown run status '" + h.status + "'");
+    const std::string hash = sha256_hex(h.plan_text);
+    if (h.plan_hash.empty()) h.plan_hash = hash;
+    if (h.plan_hash != hash)
+      throw StoreError(path_ + ": plan hash " + h.plan_hash + " is not the SHA-256 of the plan text (" + hash + ")");
+    if (h.started_at.empty()) h.started_at = now_iso8601();
+    Transaction tx(*this);
+    Statement s(db_, path_,
+                "INSERT INTO runs (status, started_at, software_version, probe_serial, probe_firmware, plan_name, "
+                "plan_text, plan_sha256, bench_text, turntable, probe_link, latitude_rad, height_m, "
+                "surveyed_gravity_m_per_s2, nominal_accel_counts_per_s_per_m_per_s2, nominal_gyro_counts_per_rad, "
+                "sample_rate_hz, step_count) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, "
+                "?15, ?16, ?17, ?18)");
+    s.bind(1, h.status).bind(2, h.started_at).bind(3, h.software_version).bind(4, h.probe_serial);
+    s.bind(5, h.probe_firmware).bind(6, h.plan_name).bind(7, h.plan_text).bind(8, h.plan_hash);
+    s.bind(9, h.bench_text).bind(10, h.turntable).bind(11, h.probe_link).bind(12, h.site.latitude);
+    s.bind(13, h.site.height);
+    if (h.site.surveyed_gravity)
+      s.bind(14, *h.site.surveyed_gravity);
+    else
+      s.bind_null(14);
+    s.bind(15, h.nominal.accel).bind(16, h.nominal.gyro).bind(17, h.sample_rate);
+    s.bind(18, static_cast<std::int64_t>(h.step_count));
+    s.run();
+    const std::int64_t id = sqlite3_last_insert_rowid(db_);
+    tx.commit();
+    return id;
+  }
+
+  std::vector<RunHeader> runs() const override {
+    std::vector<RunHeader> out;
+    Statement s(db_, path_, (std::string("SELECT ") + kRunColumns + " FROM runs ORDER BY id").c_str());
+    while (s.step()) out.push_back(read_run(s));
+    return out;
+  }
+
+  RunHeader run(std::int64_t id) const override {
+    Statement s(db_, path_, (std::string("SELECT ") + kRunColumns + " FROM runs WHERE id = ?1").c_str());
+    s.bind(1, id);
+    if (!s.step()) throw StoreError(path_ + ": no run " + std::to_string(id));
+    return read_run(s);
+  }
+
+  std::optional<std::int64_t> latest_run() const override {
+    Statement s(db_, path_, "SELECT max(id) FROM runs");
+    if (!s.step() || s.is_null(0)) return std::nullopt;
+    return s.integer(0);
+  }
+
+  void set_status(std::int64_t id, const std::string& status) override {
+    if (!valid_status(status)) throw StoreError(path_ + ": unknown run status '" + status + "'");
+    Transaction tx(*this);
+    Statement s(db_, path_, "UPDATE runs SET status = ?1 WHERE id = ?2");
+    s.bind(1, status).bind(2, id);
+    s.run();
+    if (sqlite3_changes(db_) != 1) throw StoreError(path_ + ": no run " + std::to_string(id));
+    tx.commit();
+  }
+
+  void append_frames(std::int64_t run_id, std::size_t step, int attempt,
+                     std::span<const wire::probe::DataFrame> frames) override {
+    if (attempt < 0) throw StoreError(path_ + ": attempt " + std::to_string(attempt) + " is negative");
+    if (frames.empty()) return;
+    Transaction tx(*this);
+    check_step(run_id, step);
+    if (completed(run_id, step))
+      throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(step) +
+                       " is already completed; no more frames can be added to it");
+    const std::string at = now_iso8601();
+    Statement s(db_, path_,
+                "INSERT INTO frame_chunks (run, step, attempt, frame_count, first_sequence, last_sequence, "
+                "encoding, raw_bytes, data, written_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)");
+    std::vector<std::uint8_t> raw, packed;
+    for (std::size_t begin = 0; begin < frames.size(); begin += kMaxFramesPerChunk) {
+      const auto chunk = frames.subspan(begin, std::min(kMaxFramesPerChunk, frames.size() - begin));
+      raw.clear();
+      raw.reserve(chunk.size() * wire::probe::kDataPayloadSize);
+      for (const auto& f : chunk) append_payload(raw, f);
+      uLongf packed_size = compressBound(static_cast<uLong>(raw.size()));
+      packed.resize(packed_size);
+      const bool zipped = compress2(packed.data(), &packed_size, raw.data(), static_cast<uLong>(raw.size()), 6) == Z_OK &&
+                          packed_size < raw.size();
+      packed.resize(zipped ? packed_size : 0);
+      s.reset();
+      s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{attempt});
+      s.bind(4, static_cast<std::int64_t>(chunk.size())).bind(5, std::int64_t{chunk.front().sequence});
+      s.bind(6, std::int64_t{chunk.back().sequence}).bind(7, std::string(zipped ? "zlib" : "raw"));
+      s.bind(8, static_cast<std::int64_t>(raw.size()));
+      s.bind(9, zipped ? std::span<const std::uint8_t>(packed) : std::span<const std::uint8_t>(raw));
+      s.bind(10, at);
+      s.run();
+    }
+    tx.commit();
+  }
+
+  void for_each_frame(std::int64_t run_id, std::size_t step, int attempt,
+                      const std::function<void(const wire::probe::DataFrame&)>& visit) const override {
+    if (attempt < 0) {
+      Statement a(db_, path_, "SELECT attempt FROM steps WHERE run = ?1 AND step = ?2");
+      a.bind(1, run_id).bind(2, static_cast<std::int64_t>(step));
+      if (!a.step())
+        throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(step) +
+                         " is not completed");
+      attempt = static_cast<int>(a.integer(0));
+    }
+    Statement s(db_, path_,
+                "SELECT frame_count, encoding, raw_bytes, data FROM frame_chunks "
+                "WHERE run = ?1 AND step = ?2 AND attempt = ?3 ORDER BY id");
+    s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{attempt});
+    std::vector<std::uint8_t> raw;
+    wire::probe::Packet packet;
+    packet.type = static_cast<std::uint8_t>(wire::probe::Type::Data);
+    while (s.step()) {
+      const auto count = static_cast<std::size_t>(s.integer(0));
+      const std::string encoding = s.text(1);
+      const auto raw_bytes = static_cast<std::size_t>(s.integer(2));
+      const auto data = s.blob(3);
+      if (raw_bytes != count * wire::probe::kDataPayloadSize) corrupt("a frame chunk of the wrong size");
+      if (encoding == "zlib") {
+        raw.resize(raw_bytes);
+        uLongf size = static_cast<uLongf>(raw_bytes);
+        if (uncompress(raw.data(), &size, data.data(), static_cast<uLong>(data.size())) != Z_OK || size != raw_bytes)
+          corrupt("a frame chunk that does not decompress");
+      } else {
+        if (data.size() != raw_bytes) corrupt("a frame chunk of the wrong size");
+        raw.assign(data.begin(), data.end());
+      }
+      for (std::size_t k = 0; k < count; ++k) {
+        const auto* p = raw.data() + k * wire::probe::kDataPayloadSize;
+        packet.payload.assign(p, p + wire::probe::kDataPayloadSize);
+        const auto frame = wire::probe::decode_data(packet);
+        if (!frame) corrupt("an undecodable frame");
+        visit(*frame);
+      }
+    }
+  }
+
+  int attempts(std::int64_t run_id, std::size_t step) const override {
+    Statement s(db_, path_,
+                "SELECT max(a) FROM (SELECT max(attempt) AS a FROM frame_chunks WHERE run = ?1 AND step = ?2 "
+                "UNION ALL SELECT attempt FROM steps WHERE run = ?1 AND step = ?2)");
+    s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step));
+    if (!s.step() || s.is_null(0)) return 0;
+    return static_cast<int>(s.integer(0)) + 1;
+  }
+
+  void complete_step(std::int64_t run_id, const StepRecord& r) override {
+    if (r.attempt < 0) throw StoreError(path_ + ": attempt " + std::to_string(r.attempt) + " is negative");
+    Transaction tx(*this);
+    check_step(run_id, r.index);
+    if (completed(run_id, r.index))
+      throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(r.index) +
+                       " is already completed");
+    std::string sql = std::string("INSERT INTO steps (") + kStepColumns + ") VALUES (";
+    for (int i = 1; i <= kStepColumnCount; ++i) sql += (i > 1 ? ", ?" : "?") + std::to_string(i);
+    sql += ")";
+    Statement s(db_, path_, sql.c_str());
+    for (int i = 1; i <= kStepColumnCount; ++i) s.bind_null(i);
+    s.bind(1, run_id).bind(2, static_cast<std::int64_t>(r.index)).bind(3, std::int64_t{r.attempt});
+    const auto bind3 = [&](int first, const Eigen::Vector3d& v) {
+      for (int k = 0; k < 3; ++k) s.bind(first + k, v[k]);
+    };
+    const auto bind_encoder = [&](const calib::StandAngles& a) {
+      s.bind(7, a.azimuth).bind(8, a.inclination).bind(9, a.toolface);
+    };
+    if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary)) {
+      s.bind(4, std::string("static")).bind(5, model::to_string(p->up)).bind(6, p->heading);
+      bind_encoder(p->encoder);
+      s.bind(10, static_cast<std::int64_t>(p->samples)).bind(11, p->duration).bind(12, p->start_time);
+      bind3(13, p->accel_rate);
+      bind3(16, p->gyro_rate);
+      bind3(19, p->accel_spread);
+      bind3(22, p->gyro_spread);
+      s.bind(25, p->temperature);
+    } else {
+      const auto& t = std::get<calib::RateTurn>(r.summary);
+      s.bind(4, std::string("turn")).bind(5, model::to_string(t.up));
+      bind_encoder(t.encoder);
+      s.bind(10, static_cast<std::int64_t>(t.samples)).bind(11, t.duration).bind(12, t.start_time);
+      s.bind(26, t.angle).bind(27, t.motion_start).bind(28, t.peak_rate).bind(29, t.accel);
+      bind3(30, t.gyro_counts);
+      bind3(33, t.accel_counts);
+    }
+    s.bind(36, static_cast<std::int64_t>(r.first_sequence)).bind(37, static_cast<std::int64_t>(r.last_sequence));
+    s.bind(38, static_cast<std::int64_t>(r.crc_errors)).bind(39, static_cast<std::int64_t>(r.frames_missing));
+    s.bind(40, r.completed_at.empty() ? now_iso8601() : r.completed_at);
+    s.run();
+    tx.commit();
+  }
+
+  std::vector<StepRecord> steps(std::int64_t run_id) const override {
+    Statement s(db_, path_, (std::string("SELECT ") + kStepColumns + " FROM steps WHERE run = ?1 ORDER BY step").c_str());
+    s.bind(1, run_id);
+    std::vector<StepRecord> out;
+    while (s.step()) {
+      StepRecord r;
+      r.index = static_cast<std::size_t>(s.integer(1));
+      r.attempt = static_cast<int>(s.integer(2));
+      const std::string kind = s.text(3);
+      const auto up = model::parse_up_axis(s.text(4));
+      if (!up) corrupt("a step with an unknown position '" + s.text(4) + "'");
+      const auto read3 = [&](int first) { return Eigen::Vector3d(s.real(first), s.real(first + 1), s.real(first + 2)); };
+      const calib::StandAngles encoder{s.real(6), s.real(7), s.real(8)};
+      if (kind == "static") {
+        calib::StaticPoint p;
+        p.up = *up;
+        p.heading = s.real(5);
+        p.encoder = encoder;
+        p.samples = static_cast<std::size_t>(s.integer(9));
+        p.duration = s.real(10);
+        p.start_time = s.real(11);
+        p.accel_rate = read3(12);
+        p.gyro_rate = read3(15);
+        p.accel_spread = read3(18);
+        p.gyro_spread = read3(21);
+        p.temperature = s.real(24);
+        r.summary = p;
+      } else {
+        calib::RateTurn t;
+        t.up = *up;
+        t.encoder = encoder;
+        t.samples = static_cast<std::size_t>(s.integer(9));
+        t.duration = s.real(10);
+        t.start_time = s.real(11);
+        t.angle = s.real(25);
+        t.motion_start = s.real(26);
+        t.peak_rate = s.real(27);
+        t.accel = s.real(28);
+        t.gyro_counts = read3(29);
+        t.accel_counts = read3(32);
+        r.summary = t;
+      }
+      r.first_sequence = static_cast<std::uint64_t>(s.integer(35));
+      r.last_sequence = static_cast<std::uint64_t>(s.integer(36));
+      r.crc_errors = static_cast<std::uint64_t>(s.integer(37));
+      r.frames_missing = static_cast<std::uint64_t>(s.integer(38));
+      r.completed_at = s.text(39);
+      out.push_back(std::move(r));
+    }
+    return out;
+  }
+
+  std::size_t first_incomplete_step(std::int64_t run_id) const override {
+    const RunHeader h = run(run_id);
+    Statement s(db_, path_, "SELECT step FROM steps WHERE run = ?1 ORDER BY step");
+    s.bind(1, run_id);
+    std::size_t expected = 0;
+    while (s.step() && static_cast<std::size_t>(s.integer(0)) == expected) ++expected;
+    return std::min(expected, h.step_count);
+  }
+
+  void log_event(std::int64_t run_id, const std::string& text) override {
+    Transaction tx(*this);
+    run(run_id);
+    Statement s(db_, path_, "INSERT INTO events (run, at, text) VALUES (?1, ?2, ?3)");
+    s.bind(1, run_id).bind(2, now_iso8601()).bind(3, text);
+    s.run();
+    tx.commit();
+  }
+
+  calib::Observations observations(std::int64_t run_id) const override {
+    const RunHeader h = run(run_id);
+    calib::Observations obs;
+    obs.site = h.site;
+    obs.nominal = h.nominal;
+    for (const StepRecord& r : steps(run_id)) {
+      if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary))
+        obs.points.push_back(*p);
+      else
+        obs.turns.push_back(std::get<calib::RateTurn>(r.summary));
+    }
+    return obs;
+  }
+
+ private:
+  class Transaction {
+   public:
+    explicit Transaction(SqliteRunStore& store) : store_(store) { store_.exec("BEGIN IMMEDIATE"); }
+    ~Transaction() {
+      if (!done_) sqlite3_exec(store_.db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    }
+    Transaction(const Transaction&) = delete;
+    Transaction& operator=(const Transaction&) = delete;
+    void commit() {
+      store_.exec("COMMIT");
+      done_ = true;
+    }
+
+   private:
+    SqliteRunStore& store_;
+    bool done_ = false;
+  };
+
+  void exec(const char* sql) const {
+    char* err = nullptr;
+    if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
+      const std::string msg = err ? err : sqlite3_errmsg(db_);
+      sqlite3_free(err);
+      throw StoreError(path_ + ": " + msg);
+    }
+  }
+
+  [[noreturn]] void corrupt(const std::string& what) const {
+    throw StoreError(path_ + ": corrupt run store: " + what);
+  }
+
+  void check_or_create_schema() {
+    std::int64_t app_id = 0, version = 0, objects = 0;
+    try {
+      Statement s(db_, path_, "PRAGMA application_id");
+      s.step();
+      app_id = s.integer(0);
+    } catch (const StoreError&) {
+      if ((sqlite3_extended_errcode(db_) & 0xff) == SQLITE_NOTADB)
+        throw StoreError(path_ + ": not a fogcal run store (not an SQLite database)");
+      throw;
+    }
+    {
+      Statement s(db_, path_, "PRAGMA user_version");
+      s.step();
+      version = s.integer(0);
+    }
+    {
+      Statement s(db_, path_, "SELECT count(*) FROM sqlite_schema");
+      s.step();
+      objects = s.integer(0);
+    }
+    if (app_id == 0 && version == 0 && objects == 0) {
+      Transaction tx(*this);
+      exec(kSchema);
+      exec(("PRAGMA application_id = " + std::to_string(kApplicationId)).c_str());
+      exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
+      tx.commit();
+      return;
+    }
+    if (app_id != kApplicationId) {
+      char buf[16];
+      std::snprintf(buf, sizeof buf, "0x%08x", static_cast<unsigned>(app_id));
+      throw StoreError(path_ + ": not a fogcal run store (SQLite application_id " + buf + ")");
+    }
+    if (version > kSchemaVersion)
+      throw StoreError(path_ + ": run store schema version " + std::to_string(version) +
+                       " is newer than this fogcal reads (" + std::to_string(kSchemaVersion) + ")");
+    if (version < 1) throw StoreError(path_ + ": corrupt run store: schema version " + std::to_string(version));
+  }
+
+  RunHeader read_run(const Statement& s) const {
+    RunHeader h;
+    h.id = s.integer(0);
+    h.status = s.text(1);
+    h.started_at = s.text(2);
+    h.software_version = s.text(3);
+    h.probe_serial = s.text(4);
+    h.probe_firmware = s.text(5);
+    h.plan_name = s.text(6);
+    h.plan_text = s.text(7);
+    h.plan_hash = s.text(8);
+    h.bench_text = s.text(9);
+    h.turntable = s.text(10);
+    h.probe_link = s.text(11);
+    h.site.latitude = s.real(12);
+    h.site.height = s.real(13);
+    if (!s.is_null(14)) h.site.surveyed_gravity = s.real(14);
+    h.nominal.accel = s.real(15);
+    h.nominal.gyro = s.real(16);
+    h.sample_rate = s.real(17);
+    h.step_count = static_cast<std::size_t>(s.integer(18));
+    return h;
+  }
+
+  void check_step(std::int64_t run_id, std::size_t step) const {
+    const RunHeader h = run(run_id);
+    if (step >= h.step_count)
+      throw StoreError(path_ + ": run " + std::to_string(run_id) + " has " + std::to_string(h.step_count) +
+                       " steps, no step " + std::to_string(step));
+  }
+
+  bool completed(std::int64_t run_id, std::size_t step) const {
+    Statement s(db_, path_, "SELECT 1 FROM steps WHERE run = ?1 AND step = ?2");
+    s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step));
+    return s.step();
+  }
+
+  std::string path_;
+  sqlite3* db_ = nullptr;
+};
+
+}  // namespace
+
+std::unique_ptr<RunStore> RunStore::open(const std::string& path) {
+  return std::make_unique<SqliteRunStore>(path, true);
+}
+
+std::unique_ptr<RunStore> RunStore::open_existing(const std::string& path) {
+  return std::make_unique<SqliteRunStore>(path, false);
+}
+
+}  // namespace fogcal::bench
