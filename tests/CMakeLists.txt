@@ -54,3 +54,10 @@ endif()
 
 fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)
+
+fogcal_test(run_store_test run_store_test.cpp)
+target_link_libraries(run_store_test PRIVATE fogcal_bench fogcal_world PkgConfig::SQLITE3)
+target_compile_definitions(run_store_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+fogcal_test(points_csv_test points_csv_test.cpp)
+target_link_libraries(points_csv_test PRIVATE fogcal_bench)

@@ -9,7 +9,9 @@ namespace {
 
 class Runner {
  public:
-  Runner(World& world, calib::Observations& obs) : w_(world), obs_(obs) {}
+  Runner(World& world, calib::Observations& obs, const FrameObserver& observer)
+      : w_(world), obs_(obs), observer_(observer) {}
+  std::size_t step = 0;
 
   void operator()(const calib::StaticStep& s) {
     pose(s.up, s.heading);
@@ -21,7 +23,7 @@ class Runner {
     p.start_time = w_.time();
     p.encoder = encoders();
     for (std::size_t k = 0; k < s.dwell_frames; ++k) {
-      const Frame f = w_.next_frame();
+      const Frame f = frame(true);
       acc.add(w_.sample_period(), f.gyro_counts, f.accel_counts, f.temperature);
     }
     acc.finish(p);
@@ -51,7 +53,7 @@ class Runner {
     const double start = w_.encoder(kAzimuth);
     for (std::size_t k = 0; k < window; ++k) {
       if (k == t.margin_frames) w_.move_by(kAzimuth, t.angle, rate, accel);
-      const Frame f = w_.next_frame();
+      const Frame f = frame(true);
       r.gyro_counts += f.gyro_counts;
       r.accel_counts += f.accel_counts;
     }
@@ -63,6 +65,12 @@ class Runner {
   }
 
  private:
+  Frame frame(bool summarised) {
+    const Frame f = w_.next_frame();
+    if (observer_) observer_(step, f, summarised);
+    return f;
+  }
+
   void pose(model::UpAxis up, std::optional<double> heading) {
     if (w_.config().stand.axis_count == 3) {
       const StandPose p = stand_pose_for(up);
@@ -73,12 +81,12 @@ class Runner {
     }
     current_up_ = up;
     if (heading && std::abs(w_.encoder(kAzimuth) - *heading) > 1e-3) w_.move_to(kAzimuth, *heading);
-    while (w_.moving()) w_.next_frame();
+    while (w_.moving()) frame(false);
   }
 
   void wait(double seconds) {
     const auto frames = static_cast<std::size_t>(std::ceil(seconds / w_.sample_period()));
-    for (std::size_t k = 0; k < frames; ++k) w_.next_frame();
+    for (std::size_t k = 0; k < frames; ++k) frame(false);
   }
 
   calib::StandAngles encoders() const {
@@ -93,17 +101,21 @@ class Runner {
 
   World& w_;
   calib::Observations& obs_;
+  const FrameObserver& observer_;
   std::optional<model::UpAxis> current_up_;
 };
 
 }  // namespace
 
-calib::Observations run_plan(World& world, const calib::Plan& plan) {
+calib::Observations run_plan(World& world, const calib::Plan& plan, const FrameObserver& observer) {
   calib::Observations obs;
   obs.site = world.config().site;
   obs.nominal = world.config().probe.coefficients.nominal;
-  Runner runner(world, obs);
-  for (const calib::PlanStep& step : plan.steps) std::visit(runner, step);
+  Runner runner(world, obs, observer);
+  for (const calib::PlanStep& step : plan.steps) {
+    std::visit(runner, step);
+    ++runner.step;
+  }
   return obs;
 }
 

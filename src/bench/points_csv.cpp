@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <bit>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -96,20 +97,27 @@ std::vector<std::string> header_names() {
   return names;
 }
 
+double from_text(const char* text, Scale scale, char** end) {
+  if (scale == Scale::Deg) return static_cast<double>(std::strtold(text, end) * kDegL);
+  return std::strtod(text, end);
+}
+
+// The shortest text (15 to 17 significant digits, up to 21 for degrees) that reads back exactly.
 std::string format_real(double v, Scale scale) {
   char buf[64];
-  if (scale == Scale::Deg)
-    std::snprintf(buf, sizeof buf, "%.21Lg", static_cast<long double>(v) / kDegL);
-  else
-    std::snprintf(buf, sizeof buf, "%.17g", v);
+  const int max_digits = scale == Scale::Deg ? 21 : 17;
+  for (int digits = 15; digits <= max_digits; ++digits) {
+    if (scale == Scale::Deg)
+      std::snprintf(buf, sizeof buf, "%.*Lg", digits, static_cast<long double>(v) / kDegL);
+    else
+      std::snprintf(buf, sizeof buf, "%.*g", digits, v);
+    const double back = from_text(buf, scale, nullptr);
+    if (std::bit_cast<std::uint64_t>(back) == std::bit_cast<std::uint64_t>(v) || std::isnan(v)) break;
+  }
   return buf;
 }
 
-std::string format_site_real(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.17g", v);
-  return buf;
-}
+std::string format_site_real(double v) { return format_real(v, Scale::None); }
 
 class Reader {
  public:
@@ -123,13 +131,7 @@ class Reader {
     if (text.empty()) fail(line, column, "missing value");
     errno = 0;
     char* end = nullptr;
-    double v;
-    if (scale == Scale::Deg) {
-      const long double d = std::strtold(text.c_str(), &end);
-      v = static_cast<double>(d * kDegL);
-    } else {
-      v = std::strtod(text.c_str(), &end);
-    }
+    const double v = from_text(text.c_str(), scale, &end);
     if (end != text.c_str() + text.size()) fail(line, column, "'" + text + "' is not a number");
     if (errno == ERANGE && std::isinf(v)) fail(line, column, "'" + text + "' is out of range");
     return v;

@@ -1,0 +1,557 @@
+// The run store: SHA-256 vectors, round trips of header, steps and frames, the one-completion
+// rule, crash safety (a SIGKILLed writer loses nothing it committed), refusal of foreign files.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <bit>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/run_store.hpp"
+#include "fogcal/bench/sha256.hpp"
+#include "store_fixture.hpp"
+
+namespace fs = std::filesystem;
+using namespace fogcal;
+using bench::RunStore;
+using bench::StoreError;
+
+namespace {
+
+class TempDir {
+ public:
+  TempDir() {
+    std::string t = (fs::temp_directory_path() / "fogcal-store-XXXXXX").string();
+    if (!mkdtemp(t.data())) throw std::runtime_error("mkdtemp");
+    path_ = t;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+
+ private:
+  fs::path path_;
+};
+
+std::string read_text(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+bench::RunHeader sample_header(std::size_t steps) {
+  bench::RunHeader h;
+  h.software_version = "0.1.0";
+  h.probe_serial = "FOG-0042";
+  h.probe_firmware = "2.3.1";
+  h.plan_name = "six-position-24";
+  h.plan_text = "[plan]\nname = \"six-position-24\"\n";
+  h.bench_text = "[stand]\nhost = \"127.0.0.1\"\n";
+  h.turntable = "modbus-tcp 127.0.0.1:1502";
+  h.probe_link = "tcp 127.0.0.1:4000";
+  h.site.latitude = 0.5352924;
+  h.site.height = 512.25;
+  h.site.surveyed_gravity = 9.7912345678901234;
+  h.nominal.accel = 10197.162129779282;
+  h.nominal.gyro = 2062648.0624709637;
+  h.sample_rate = 10.0;
+  h.step_count = steps;
+  return h;
+}
+
+// A finite double over a wide range of magnitudes with every mantissa bit random.
+double random_double(std::mt19937_64& rng) {
+  const std::uint64_t sign = (rng() & 1) << 63;
+  const std::uint64_t exponent = static_cast<std::uint64_t>(1023 - 30 + static_cast<int>(rng() % 61)) << 52;
+  return std::bit_cast<double>(sign | exponent | (rng() & 0x000FFFFFFFFFFFFFull));
+}
+
+Eigen::Vector3d random_vector(std::mt19937_64& rng) {
+  return {random_double(rng), random_double(rng), random_double(rng)};
+}
+
+calib::StaticPoint random_point(std::mt19937_64& rng) {
+  calib::StaticPoint p;
+  p.up = static_cast<model::UpAxis>(rng() % 6);
+  p.heading = random_double(rng);
+  p.encoder = {random_double(rng), random_double(rng), random_double(rng)};
+  p.accel_rate = random_vector(rng);
+  p.gyro_rate = random_vector(rng);
+  p.accel_spread = random_vector(rng);
+  p.gyro_spread = random_vector(rng);
+  p.samples = rng() % 100000;
+  p.duration = random_double(rng);
+  p.start_time = random_double(rng);
+  p.temperature = random_double(rng);
+  return p;
+}
+
+calib::RateTurn random_turn(std::mt19937_64& rng) {
+  calib::RateTurn t;
+  t.up = static_cast<model::UpAxis>(rng() % 6);
+  t.angle = random_double(rng);
+  t.duration = random_double(rng);
+  t.encoder = {random_double(rng), random_double(rng), random_double(rng)};
+  t.motion_start = random_double(rng);
+  t.peak_rate = random_double(rng);
+  t.accel = random_double(rng);
+  t.gyro_counts = random_vector(rng);
+  t.accel_counts = random_vector(rng);
+  t.samples = rng() % 100000;
+  t.start_time = random_double(rng);
+  return t;
+}
+
+bool same_bits(double a, double b) { return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b); }
+bool same_bits(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return same_bits(a[0], b[0]) && same_bits(a[1], b[1]) && same_bits(a[2], b[2]);
+}
+bool same_bits(const calib::StandAngles& a, const calib::StandAngles& b) {
+  return same_bits(a.azimuth, b.azimuth) && same_bits(a.inclination, b.inclination) &&
+         same_bits(a.toolface, b.toolface);
+}
+
+void expect_same(const calib::StaticPoint& a, const calib::StaticPoint& b) {
+  EXPECT_EQ(a.up, b.up);
+  EXPECT_TRUE(same_bits(a.heading, b.heading));
+  EXPECT_TRUE(same_bits(a.encoder, b.encoder));
+  EXPECT_TRUE(same_bits(a.accel_rate, b.accel_rate));
+  EXPECT_TRUE(same_bits(a.gyro_rate, b.gyro_rate));
+  EXPECT_TRUE(same_bits(a.accel_spread, b.accel_spread));
+  EXPECT_TRUE(same_bits(a.gyro_spread, b.gyro_spread));
+  EXPECT_EQ(a.samples, b.samples);
+  EXPECT_TRUE(same_bits(a.duration, b.duration));
+  EXPECT_TRUE(same_bits(a.start_time, b.start_time));
+  EXPECT_TRUE(same_bits(a.temperature, b.temperature));
+}
+
+void expect_same(const calib::RateTurn& a, const calib::RateTurn& b) {
+  EXPECT_EQ(a.up, b.up);
+  EXPECT_TRUE(same_bits(a.angle, b.angle));
+  EXPECT_TRUE(same_bits(a.duration, b.duration));
+  EXPECT_TRUE(same_bits(a.encoder, b.encoder));
+  EXPECT_TRUE(same_bits(a.motion_start, b.motion_start));
+  EXPECT_TRUE(same_bits(a.peak_rate, b.peak_rate));
+  EXPECT_TRUE(same_bits(a.accel, b.accel));
+  EXPECT_TRUE(same_bits(a.gyro_counts, b.gyro_counts));
+  EXPECT_TRUE(same_bits(a.accel_counts, b.accel_counts));
+  EXPECT_EQ(a.samples, b.samples);
+  EXPECT_TRUE(same_bits(a.start_time, b.start_time));
+}
+
+std::vector<wire::probe::DataFrame> random_frames(std::mt19937_64& rng, std::uint32_t first, std::size_t n) {
+  std::vector<wire::probe::DataFrame> out(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    auto& f = out[k];
+    f.sequence = first + static_cast<std::uint32_t>(k);
+    f.time_us = rng();
+    for (auto& v : f.gyro) v = static_cast<std::int32_t>(rng());
+    for (auto& v : f.accel) v = static_cast<std::int32_t>(rng() % 2000) + 98000;  // compressible, like real data
+    f.gyro_temperature_cdeg = static_cast<std::int16_t>(rng());
+    f.accel_temperature_cdeg = 2500;
+    f.status = static_cast<std::uint16_t>(rng() % 8);
+  }
+  return out;
+}
+
+std::vector<wire::probe::DataFrame> read_frames(const RunStore& s, std::int64_t run, std::size_t step, int attempt) {
+  std::vector<wire::probe::DataFrame> out;
+  s.for_each_frame(run, step, attempt, [&](const wire::probe::DataFrame& f) { out.push_back(f); });
+  return out;
+}
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const StoreError& e) {
+    return e.what();
+  }
+  return "(no StoreError)";
+}
+
+// ------------------------------------------------------------------------------- SHA-256
+TEST(Sha256, Fips180Vectors) {
+  EXPECT_EQ(bench::sha256_hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  EXPECT_EQ(bench::sha256_hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  EXPECT_EQ(bench::sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"),
+            "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+  EXPECT_EQ(bench::sha256_hex("abcdefghbcdefghicdefghijdefghijkefghijklfghijklmghijklmnhijklmnoijklmnopjklmnopqklmnopqr"
+                              "lmnopqrsmnopqrstnopqrstu"),
+            "cf5b16a778af8380036ce59e7b0492370b249b11e8f07a51afac45037afee9d1");
+  EXPECT_EQ(bench::sha256_hex(std::string(1000000, 'a')),
+            "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+}
+
+TEST(Sha256, PiecewiseEqualsWhole) {
+  std::string text;
+  for (int i = 0; i < 1000; ++i) text += static_cast<char>('a' + i * 7 % 26);
+  for (std::size_t piece : {1u, 3u, 55u, 56u, 63u, 64u, 65u, 200u}) {
+    bench::Sha256 s;
+    for (std::size_t i = 0; i < text.size(); i += piece) s.update(std::string_view(text).substr(i, piece));
+    const auto d = s.finish();
+    std::string hex;
+    char buf[3];
+    for (auto b : d) {
+      std::snprintf(buf, sizeof buf, "%02x", b);
+      hex += buf;
+    }
+    EXPECT_EQ(hex, bench::sha256_hex(text)) << piece;
+  }
+}
+
+// ------------------------------------------------------------------------------- store
+TEST(RunStore, HeaderRoundTrip) {
+  TempDir d;
+  const bench::RunHeader h = sample_header(36);
+  std::int64_t id = 0, id2 = 0;
+  {
+    auto s = RunStore::open(d.file("runs.db"));
+    EXPECT_FALSE(s->latest_run());
+    id = s->begin_run(h);
+    bench::RunHeader normal = h;
+    normal.site.surveyed_gravity.reset();
+    id2 = s->begin_run(normal);
+  }
+  auto s = RunStore::open_existing(d.file("runs.db"));
+  EXPECT_EQ(s->latest_run(), id2);
+  const bench::RunHeader r = s->run(id);
+  EXPECT_EQ(r.id, id);
+  EXPECT_EQ(r.status, "running");
+  EXPECT_FALSE(r.started_at.empty());
+  EXPECT_EQ(r.started_at.back(), 'Z');
+  for (auto [a, b] : std::vector<std::pair<std::string, std::string>>{
+           {r.software_version, h.software_version}, {r.probe_serial, h.probe_serial},
+           {r.probe_firmware, h.probe_firmware}, {r.plan_name, h.plan_name}, {r.plan_text, h.plan_text},
+           {r.bench_text, h.bench_text}, {r.turntable, h.turntable}, {r.probe_link, h.probe_link}})
+    EXPECT_EQ(a, b);
+  EXPECT_EQ(r.plan_hash, bench::sha256_hex(h.plan_text));
+  EXPECT_TRUE(same_bits(r.site.latitude, h.site.latitude));
+  EXPECT_TRUE(same_bits(r.site.height, h.site.height));
+  ASSERT_TRUE(r.site.surveyed_gravity);
+  EXPECT_TRUE(same_bits(*r.site.surveyed_gravity, *h.site.surveyed_gravity));
+  EXPECT_TRUE(same_bits(r.nominal.accel, h.nominal.accel));
+  EXPECT_TRUE(same_bits(r.nominal.gyro, h.nominal.gyro));
+  EXPECT_EQ(r.sample_rate, 10.0);
+  EXPECT_EQ(r.step_count, 36u);
+  EXPECT_FALSE(s->run(id2).site.surveyed_gravity);
+  EXPECT_EQ(s->runs().size(), 2u);
+  s->set_status(id, "held");
+  EXPECT_EQ(s->run(id).status, "held");
+  EXPECT_THROW(s->set_status(id, "finished"), StoreError);
+  EXPECT_EQ(error_of([&] { s->run(99); }), d.file("runs.db") + ": no run 99");
+}
+
+TEST(RunStore, WrongPlanHashIsRefused) {
+  TempDir d;
+  auto s = RunStore::open(d.file("runs.db"));
+  bench::RunHeader h = sample_header(3);
+  h.plan_hash = bench::sha256_hex("another plan");
+  EXPECT_THROW(s->begin_run(h), StoreError);
+  EXPECT_TRUE(s->runs().empty());
+}
+
+TEST(RunStore, StepsRoundTripBitForBit) {
+  TempDir d;
+  std::mt19937_64 rng(7);
+  std::vector<bench::StepRecord> written;
+  std::int64_t id = 0;
+  {
+    auto s = RunStore::open(d.file("runs.db"));
+    id = s->begin_run(sample_header(40));
+    for (std::size_t i = 0; i < 40; i += 2) {  // every other step, out of order
+      bench::StepRecord r;
+      r.index = (i * 7) % 40;
+      r.attempt = static_cast<int>(rng() % 3);
+      if (rng() % 2)
+        r.summary = random_point(rng);
+      else
+        r.summary = random_turn(rng);
+      r.first_sequence = rng();
+      r.last_sequence = rng();
+      r.crc_errors = rng();
+      r.frames_missing = rng() % 1000;
+      r.completed_at = "2024-05-01T12:00:00.000Z";
+      s->complete_step(id, r);
+      written.push_back(r);
+    }
+  }
+  auto s = RunStore::open(d.file("runs.db"));
+  const auto read = s->steps(id);
+  ASSERT_EQ(read.size(), written.size());
+  std::sort(written.begin(), written.end(), [](auto& a, auto& b) { return a.index < b.index; });
+  for (std::size_t k = 0; k < read.size(); ++k) {
+    const auto &a = read[k], &b = written[k];
+    EXPECT_EQ(a.index, b.index);
+    EXPECT_EQ(a.attempt, b.attempt);
+    EXPECT_EQ(a.first_sequence, b.first_sequence);
+    EXPECT_EQ(a.last_sequence, b.last_sequence);
+    EXPECT_EQ(a.crc_errors, b.crc_errors);
+    EXPECT_EQ(a.frames_missing, b.frames_missing);
+    EXPECT_EQ(a.completed_at, b.completed_at);
+    ASSERT_EQ(a.summary.index(), b.summary.index());
+    if (const auto* p = std::get_if<calib::StaticPoint>(&a.summary))
+      expect_same(*p, std::get<calib::StaticPoint>(b.summary));
+    else
+      expect_same(std::get<calib::RateTurn>(a.summary), std::get<calib::RateTurn>(b.summary));
+  }
+  EXPECT_EQ(s->first_incomplete_step(id), 1u);  // 0 was written (i = 0), 1 never: (i·7) mod 40 is even
+}
+
+TEST(RunStore, CompletingAStepTwiceThrows) {
+  TempDir d;
+  auto s = RunStore::open(d.file("runs.db"));
+  const auto id = s->begin_run(sample_header(2));
+  bench::StepRecord r;
+  r.index = 1;
+  s->complete_step(id, r);
+  EXPECT_EQ(error_of([&] { s->complete_step(id, r); }), d.file("runs.db") + ": run 1 step 1 is already completed");
+  r.index = 2;
+  EXPECT_THROW(s->complete_step(id, r), StoreError);  // beyond the plan
+  EXPECT_THROW(s->complete_step(id + 1, r), StoreError);  // no such run
+  EXPECT_EQ(s->steps(id).size(), 1u);
+  EXPECT_EQ(s->first_incomplete_step(id), 0u);
+  r.index = 0;
+  s->complete_step(id, r);
+  EXPECT_EQ(s->first_incomplete_step(id), 2u);
+}
+
+TEST(RunStore, FramesOfSeveralAttemptsStreamInOrder) {
+  TempDir d;
+  std::mt19937_64 rng(3);
+  auto s = RunStore::open(d.file("runs.db"));
+  const auto id = s->begin_run(sample_header(5));
+  EXPECT_EQ(s->attempts(id, 2), 0);
+  const auto a0 = random_frames(rng, 100, 250), a0b = random_frames(rng, 350, 10);
+  const auto a1 = random_frames(rng, 500, 5000), a1b = random_frames(rng, 5500, 1), a1c = random_frames(rng, 5501, 77);
+  s->append_frames(id, 2, 0, a0);
+  s->append_frames(id, 2, 0, a0b);
+  EXPECT_EQ(s->attempts(id, 2), 1);
+  s->append_frames(id, 2, 1, a1);
+  s->append_frames(id, 2, 1, a1b);
+  s->append_frames(id, 2, 1, a1c);
+  s->append_frames(id, 3, 0, a0);  // another step, not mixed in
+  EXPECT_EQ(s->attempts(id, 2), 2);
+
+  std::vector<wire::probe::DataFrame> want0 = a0, want1 = a1;
+  want0.insert(want0.end(), a0b.begin(), a0b.end());
+  want1.insert(want1.end(), a1b.begin(), a1b.end());
+  want1.insert(want1.end(), a1c.begin(), a1c.end());
+  EXPECT_EQ(read_frames(*s, id, 2, 0), want0);
+  EXPECT_EQ(read_frames(*s, id, 2, 1), want1);
+  EXPECT_TRUE(read_frames(*s, id, 2, 2).empty());
+  EXPECT_THROW(read_frames(*s, id, 2, -1), StoreError);  // not completed yet
+
+  bench::StepRecord r;
+  r.index = 2;
+  r.attempt = 1;
+  s->complete_step(id, r);
+  EXPECT_EQ(read_frames(*s, id, 2, -1), want1);
+  EXPECT_THROW(s->append_frames(id, 2, 2, a0b), StoreError);
+  EXPECT_THROW(s->append_frames(id, 9, 0, a0b), StoreError);
+}
+
+// A multi-hour record (here 10 h at 10 Hz = 360 000 frames) streams through the visitor one
+// chunk at a time; the chunks are bounded (docs/run-store.md), so this does not hold it all.
+TEST(RunStore, LongRecordStreams) {
+  TempDir d;
+  std::mt19937_64 rng(5);
+  auto s = RunStore::open(d.file("runs.db"));
+  const auto id = s->begin_run(sample_header(1));
+  const std::size_t total = 360000, per_call = 36000;
+  for (std::size_t k = 0; k < total; k += per_call)
+    s->append_frames(id, 0, 0, random_frames(rng, static_cast<std::uint32_t>(k), per_call));
+  std::size_t n = 0;
+  bool in_order = true;
+  s->for_each_frame(id, 0, 0, [&](const wire::probe::DataFrame& f) {
+    in_order = in_order && f.sequence == n;
+    ++n;
+  });
+  EXPECT_EQ(n, total);
+  EXPECT_TRUE(in_order);
+}
+
+TEST(RunStore, EventsAndObservationsFollowTheSteps) {
+  TempDir d;
+  std::mt19937_64 rng(11);
+  auto s = RunStore::open(d.file("runs.db"));
+  const auto id = s->begin_run(sample_header(4));
+  const auto p0 = random_point(rng), p1 = random_point(rng);
+  const auto t0 = random_turn(rng);
+  bench::StepRecord r;
+  r.index = 2, r.summary = p1;
+  s->complete_step(id, r);
+  r.index = 0, r.summary = p0;
+  s->complete_step(id, r);
+  r.index = 1, r.summary = t0;
+  s->complete_step(id, r);
+  s->log_event(id, "operator: fixture reseated");
+  EXPECT_THROW(s->log_event(id + 5, "nobody"), StoreError);
+  const auto obs = s->observations(id);
+  ASSERT_EQ(obs.points.size(), 2u);
+  ASSERT_EQ(obs.turns.size(), 1u);
+  expect_same(obs.points[0], p0);  // in step order
+  expect_same(obs.points[1], p1);
+  expect_same(obs.turns[0], t0);
+  EXPECT_TRUE(same_bits(obs.site.latitude, sample_header(4).site.latitude));
+  EXPECT_EQ(s->first_incomplete_step(id), 3u);
+}
+
+// The fixture a sequencer's tests reuse: the store holds exactly run_plan's observations, and
+// each step's frames are the ones its summary was made of.
+TEST(RunStore, FilledFromRunPlan) {
+  TempDir d;
+  const std::string plan_path = FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
+  const std::string text = read_text(plan_path);
+  calib::Plan plan = bench::parse_plan(text, plan_path);
+  for (auto& st : plan.steps)
+    if (auto* p = std::get_if<calib::StaticStep>(&st)) p->dwell_frames = 40;
+  sim::WorldOptions o;
+  o.seed = 21;
+  sim::World world(sim::random_world(o));
+  auto s = RunStore::open(d.file("runs.db"));
+  const auto filled = test_fixture::fill_store(*s, world, plan, text);
+  const auto obs = s->observations(filled.run);
+  ASSERT_EQ(obs.points.size(), filled.observations.points.size());
+  ASSERT_EQ(obs.turns.size(), filled.observations.turns.size());
+  for (std::size_t k = 0; k < obs.points.size(); ++k) expect_same(obs.points[k], filled.observations.points[k]);
+  for (std::size_t k = 0; k < obs.turns.size(); ++k) expect_same(obs.turns[k], filled.observations.turns[k]);
+  EXPECT_EQ(s->run(filled.run).status, "complete");
+  EXPECT_EQ(s->first_incomplete_step(filled.run), plan.steps.size());
+
+  std::size_t point = 0, turn = 0;
+  for (std::size_t i = 0; i < plan.steps.size(); ++i) {
+    const auto frames = read_frames(*s, filled.run, i, -1);
+    EXPECT_EQ(frames, filled.frames[i]);
+    Eigen::Vector3d gyro = Eigen::Vector3d::Zero();
+    for (const auto& f : frames)
+      for (int k = 0; k < 3; ++k) gyro[k] += f.gyro[k];
+    if (std::holds_alternative<calib::StaticStep>(plan.steps[i])) {
+      const auto& p = obs.points[point++];
+      ASSERT_EQ(frames.size(), p.samples);
+      // Whole counts with the remainder carried: the sum is within one count of the true sum.
+      EXPECT_LE((gyro - p.gyro_rate * p.duration).cwiseAbs().maxCoeff(), 1.0 + 1e-6) << "step " << i;
+    } else {
+      const auto& t = obs.turns[turn++];
+      ASSERT_EQ(frames.size(), t.samples);
+      EXPECT_LE((gyro - t.gyro_counts).cwiseAbs().maxCoeff(), 1.0 + 1e-6) << "step " << i;
+    }
+  }
+}
+
+// A writer SIGKILLed mid-run: everything it reported committed is there after reopening, and
+// the store opens cleanly.
+TEST(RunStore, SurvivesAKilledWriter) {
+  TempDir d;
+  const std::string path = d.file("runs.db");
+  int pipe_fd[2];
+  ASSERT_EQ(pipe(pipe_fd), 0);
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    close(pipe_fd[0]);
+    try {
+      std::mt19937_64 rng(99);
+      auto s = RunStore::open(path);
+      const auto id = s->begin_run(sample_header(1000000));
+      for (std::uint32_t step = 0;; ++step) {
+        s->append_frames(id, step, 0, random_frames(rng, step * 100, 100));
+        bench::StepRecord r;
+        r.index = step;
+        r.summary = random_point(rng);
+        s->complete_step(id, r);
+        if (write(pipe_fd[1], &step, sizeof step) != sizeof step) _exit(3);
+      }
+    } catch (...) {
+      _exit(2);
+    }
+  }
+  close(pipe_fd[1]);
+  std::uint32_t last = 0;
+  for (int k = 0; k < 30; ++k) ASSERT_EQ(read(pipe_fd[0], &last, sizeof last), static_cast<ssize_t>(sizeof last));
+  kill(child, SIGKILL);
+  int status = 0;
+  waitpid(child, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status)) << "the writer ended by itself, status " << status;
+  // Drain what it reported before the kill landed.
+  std::uint32_t v;
+  while (read(pipe_fd[0], &v, sizeof v) == static_cast<ssize_t>(sizeof v)) last = v;
+  close(pipe_fd[0]);
+
+  auto s = RunStore::open_existing(path);
+  const auto id = *s->latest_run();
+  const auto steps = s->steps(id);
+  ASSERT_GE(steps.size(), static_cast<std::size_t>(last) + 1);
+  // Whatever is there is whole: each completed step has all 100 of its frames.
+  for (const auto& r : steps) {
+    std::size_t n = 0;
+    s->for_each_frame(id, r.index, 0, [&](const wire::probe::DataFrame& f) {
+      EXPECT_EQ(f.sequence, r.index * 100 + n);
+      ++n;
+    });
+    EXPECT_EQ(n, 100u) << "step " << r.index;
+  }
+  EXPECT_EQ(s->first_incomplete_step(id), steps.size());
+}
+
+TEST(RunStore, SchemaIsVersionedWalAndIdentified) {
+  TempDir d;
+  const std::string path = d.file("runs.db");
+  RunStore::open(path);
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  const auto pragma = [&](const char* sql) {
+    sqlite3_stmt* st = nullptr;
+    EXPECT_EQ(sqlite3_prepare_v2(db, sql, -1, &st, nullptr), SQLITE_OK);
+    EXPECT_EQ(sqlite3_step(st), SQLITE_ROW);
+    std::string v = reinterpret_cast<const char*>(sqlite3_column_text(st, 0));
+    sqlite3_finalize(st);
+    return v;
+  };
+  EXPECT_EQ(pragma("PRAGMA application_id"), std::to_string(0x46474331));
+  EXPECT_EQ(pragma("PRAGMA user_version"), "1");
+  EXPECT_EQ(pragma("PRAGMA journal_mode"), "wal");
+  EXPECT_EQ(pragma("SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE type = 'table' "
+                   "ORDER BY name)"),
+            "events,frame_chunks,runs,steps");
+  // A newer schema is refused, naming the file.
+  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 2", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  EXPECT_EQ(error_of([&] { RunStore::open(path); }),
+            path + ": run store schema version 2 is newer than this fogcal reads (1)");
+}
+
+TEST(RunStore, ForeignFilesAreRefused) {
+  TempDir d;
+  {
+    std::ofstream(d.file("notes.db")) << "kind,up\nstatic,+X\n";
+  }
+  EXPECT_EQ(error_of([&] { RunStore::open(d.file("notes.db")); }),
+            d.file("notes.db") + ": not a fogcal run store (not an SQLite database)");
+  EXPECT_EQ(read_text(d.file("notes.db")), "kind,up\nstatic,+X\n");  // untouched
+
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(d.file("other.db").c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "CREATE TABLE t (x); INSERT INTO t VALUES (1)", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  EXPECT_EQ(error_of([&] { RunStore::open(d.file("other.db")); }),
+            d.file("other.db") + ": not a fogcal run store (SQLite application_id 0x00000000)");
+
+  EXPECT_EQ(error_of([&] { RunStore::open_existing(d.file("missing.db")); }),
+            d.file("missing.db") + ": no such run store");
+  EXPECT_FALSE(fs::exists(d.file("missing.db")));
+  { std::ofstream(d.file("empty.db")); }
+  EXPECT_EQ(error_of([&] { RunStore::open_existing(d.file("empty.db")); }),
+            d.file("empty.db") + ": not a fogcal run store (empty file)");
+}
+
+}  // namespace

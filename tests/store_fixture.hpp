@@ -1,0 +1,100 @@
+#pragma once
+// A run store filled as a sequencer fills it, from sim::run_plan on an in-process World: the
+// header, every summarised frame of each step (as the probe's integer wire frames) and each
+// step's summary. For the store and command tests until the real sequencer exists, and for the
+// sequencer's tests afterwards (compare what it stores with what this stores for the same world).
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fogcal/bench/run_store.hpp"
+#include "fogcal/sim/in_process_bench.hpp"
+#include "fogcal/wire/probe_protocol.hpp"
+
+namespace fogcal::test_fixture {
+
+/// The probe's wire frame from the world's: whole counts with the remainder carried to the next
+/// frame (a pulse output, as fogcal-sim's probe), time in µs, temperature in 0.01 °C.
+class FrameQuantizer {
+ public:
+  wire::probe::DataFrame operator()(const sim::Frame& f) {
+    wire::probe::DataFrame out;
+    out.sequence = static_cast<std::uint32_t>(f.sequence);
+    out.time_us = static_cast<std::uint64_t>(std::llround(f.time * 1e6));
+    for (int i = 0; i < 6; ++i) {
+      const double total = remainder_[i] + (i < 3 ? f.gyro_counts[i] : f.accel_counts[i - 3]);
+      const double whole = std::floor(total);
+      remainder_[i] = total - whole;
+      (i < 3 ? out.gyro[i] : out.accel[i - 3]) = static_cast<std::int32_t>(whole);
+    }
+    out.gyro_temperature_cdeg = out.accel_temperature_cdeg =
+        static_cast<std::int16_t>(std::lround(f.temperature * 100.0));
+    return out;
+  }
+
+ private:
+  std::array<double, 6> remainder_{};
+};
+
+struct FilledRun {
+  std::int64_t run = 0;
+  calib::Observations observations;  // what run_plan returned (all steps)
+  std::vector<std::vector<wire::probe::DataFrame>> frames;  // the summarised frames per plan step
+};
+
+/// Runs `plan` on `world` and records it in `store`. Steps from `complete_steps` on (all when
+/// empty) get their frames but no summary, as a run interrupted there would.
+inline FilledRun fill_store(bench::RunStore& store, sim::World& world, const calib::Plan& plan,
+                            const std::string& plan_text, std::optional<std::size_t> complete_steps = {}) {
+  FilledRun filled;
+  filled.frames.resize(plan.steps.size());
+  FrameQuantizer quantize;
+  filled.observations = sim::run_plan(world, plan, [&](std::size_t step, const sim::Frame& f, bool summarised) {
+    const wire::probe::DataFrame frame = quantize(f);
+    if (summarised) filled.frames[step].push_back(frame);
+  });
+
+  bench::RunHeader h;
+  h.software_version = "test";
+  h.probe_serial = "SIM-" + std::to_string(world.config().seed);
+  h.probe_firmware = "sim";
+  h.plan_name = plan.name;
+  h.plan_text = plan_text;
+  h.bench_text = "[bench]\nsimulated = true\n";
+  h.turntable = "in-process world";
+  h.probe_link = "in-process world";
+  h.site = filled.observations.site;
+  h.nominal = filled.observations.nominal;
+  h.sample_rate = world.config().probe.sample_rate;
+  h.step_count = plan.steps.size();
+  filled.run = store.begin_run(h);
+
+  std::size_t point = 0, turn = 0;
+  const std::size_t complete = complete_steps.value_or(plan.steps.size());
+  for (std::size_t i = 0; i < plan.steps.size(); ++i) {
+    store.append_frames(filled.run, i, 0, filled.frames[i]);
+    bench::StepRecord r;
+    r.index = i;
+    r.attempt = 0;
+    if (std::holds_alternative<calib::StaticStep>(plan.steps[i]))
+      r.summary = filled.observations.points.at(point++);
+    else
+      r.summary = filled.observations.turns.at(turn++);
+    if (!filled.frames[i].empty()) {
+      r.first_sequence = filled.frames[i].front().sequence;
+      r.last_sequence = filled.frames[i].back().sequence;
+    }
+    if (i < complete) {
+      store.complete_step(filled.run, r);
+      store.log_event(filled.run, "step " + std::to_string(i) + " complete");
+    }
+  }
+  store.set_status(filled.run, complete >= plan.steps.size() ? "complete" : "aborted");
+  return filled;
+}
+
+}  // namespace fogcal::test_fixture
