@@ -61,3 +61,9 @@ target_compile_definitions(run_store_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_S
 
 fogcal_test(points_csv_test points_csv_test.cpp)
 target_link_libraries(points_csv_test PRIVATE fogcal_bench)
+
+fogcal_test(store_cli_test store_cli_test.cpp)
+target_link_libraries(store_cli_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_compile_definitions(store_cli_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                  FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
+add_dependencies(store_cli_test fogcal)

@@ -4,8 +4,12 @@
 #include <exception>
 
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/run_store.hpp"
 #include "allan_command.hpp"
+#include "points_command.hpp"
+#include "runs_command.hpp"
 #include "simulate_command.hpp"
+#include "solve_command.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"fogcal: calibration bench for fibre-optic-gyro inclinometer probes"};
@@ -13,6 +17,9 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   fogcal::cli::add_simulate_command(app);
   fogcal::cli::add_allan_command(app);
+  fogcal::cli::add_runs_command(app);
+  fogcal::cli::add_points_command(app);
+  fogcal::cli::add_solve_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code
@@ -20,6 +27,9 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const fogcal::bench::InputError& e) {
+    std::fprintf(stderr, "fogcal: %s\n", e.what());
+    return 2;
+  } catch (const fogcal::bench::StoreError& e) {
     std::fprintf(stderr, "fogcal: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {

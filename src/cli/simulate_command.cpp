@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "coefficients_json.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/truth_file.hpp"
 #include "fogcal/calib/closed_form.hpp"
@@ -107,12 +108,8 @@ int run(SimulateOptions& o) {
     j["runs"] = o.runs;
     j["coefficients"] = nlohmann::json::array();
     for (std::size_t i = 0; i < n; ++i) {
-      nlohmann::json c{{"name", first.truth[i].name},
-                       {"unit", first.truth[i].unit},
-                       {"truth", first.truth[i].value},
-                       {"estimate", first.estimate[i].value},
-                       {"error", first.estimate[i].value - first.truth[i].value},
-                       {"predicted_sigma", predicted[i]}};
+      nlohmann::json c = coefficient_json(first.estimate[i], &first.truth[i]);
+      c["predicted_sigma"] = predicted[i];
       if (o.runs > 1) c["rms_error"] = rms[i];
       j["coefficients"].push_back(c);
     }

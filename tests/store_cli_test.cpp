@@ -1,0 +1,238 @@
+// The offline commands on a store filled from sim::run_plan: fogcal runs, points, solve.
+// Estimates are compared with the simulator's truth and with the closed form on the very same
+// observations; errors are one line with exit code 2.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <bit>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/points_csv.hpp"
+#include "fogcal/bench/run_store.hpp"
+#include "fogcal/calib/closed_form.hpp"
+#include "store_fixture.hpp"
+
+namespace fs = std::filesystem;
+using namespace fogcal;
+
+namespace {
+
+struct Result {
+  int exit_code = -1;
+  std::string out;
+};
+
+Result run(const std::string& args) {
+  const std::string cmd = std::string(FOGCAL_BINARY) + " " + args;
+  Result r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf{};
+  std::size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = pclose(p);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+std::string read_text(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+// One noise-free world with a level stand and exact stops: the closed form is exact there
+// (tests/test_calib.cpp ClosedForm.ExactWithoutNoiseTiltOrPositioningError), so the commands'
+// estimates must equal the truth to rounding.
+class StoreCommands : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() / ("fogcal-store-cli-" + std::to_string(getpid())));
+    fs::create_directories(*dir_);
+    const std::string plan_path = FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
+    const std::string text = read_text(plan_path);
+    calib::Plan plan = bench::parse_plan(text, plan_path);
+    for (auto& st : plan.steps)
+      if (auto* p = std::get_if<calib::StaticStep>(&st)) p->dwell_frames = 30;
+    step_count_ = plan.steps.size();
+    sim::WorldOptions o;
+    o.seed = 17;
+    o.noise = sim::NoisePreset::None;
+    o.tilt = 0.0;
+    o.positioning_error = 0.0;
+    {
+      auto store = bench::RunStore::open(file("runs.db"));
+      sim::World world(sim::random_world(o));
+      observations_ = new calib::Observations(test_fixture::fill_store(*store, world, plan, text).observations);
+      truth_ = new std::vector<model::EngineeringValue>(model::engineering_values(world.config().probe.coefficients));
+    }
+    {
+      auto store = bench::RunStore::open(file("partial.db"));
+      o.seed = 18;
+      sim::World world(sim::random_world(o));
+      test_fixture::fill_store(*store, world, plan, text, 10);  // steps 10.. never completed
+    }
+    nlohmann::json t;
+    for (const auto& v : *truth_) t["coefficients"].push_back({{"name", v.name}, {"unit", v.unit}, {"truth", v.value}});
+    std::ofstream(file("truth.json")) << t.dump(2);
+    bench::save_points_csv(file("points.csv"), *observations_);
+  }
+  static void TearDownTestSuite() {
+    std::error_code ec;
+    fs::remove_all(*dir_, ec);
+    delete dir_;
+    delete observations_;
+    delete truth_;
+  }
+  static std::string file(const std::string& name) { return (*dir_ / name).string(); }
+
+  static fs::path* dir_;
+  static calib::Observations* observations_;
+  static std::vector<model::EngineeringValue>* truth_;
+  static std::size_t step_count_;
+};
+fs::path* StoreCommands::dir_ = nullptr;
+calib::Observations* StoreCommands::observations_ = nullptr;
+std::vector<model::EngineeringValue>* StoreCommands::truth_ = nullptr;
+std::size_t StoreCommands::step_count_ = 0;
+
+TEST_F(StoreCommands, RunsListsTheRun) {
+  const Result r = run("runs --store " + file("runs.db"));
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("SIM-17"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("six-position-24"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("complete"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(std::to_string(step_count_) + "/" + std::to_string(step_count_)), std::string::npos) << r.out;
+
+  const Result j = run("runs --store " + file("partial.db") + " --json");
+  ASSERT_EQ(j.exit_code, 0) << j.out;
+  const auto runs = nlohmann::json::parse(j.out)["runs"];
+  ASSERT_EQ(runs.size(), 1u);
+  EXPECT_EQ(runs[0]["id"], 1);
+  EXPECT_EQ(runs[0]["steps_completed"], 10);
+  EXPECT_EQ(runs[0]["step_count"], step_count_);
+  EXPECT_EQ(runs[0]["status"], "aborted");
+  EXPECT_EQ(runs[0]["probe_serial"], "SIM-18");
+  EXPECT_EQ(runs[0]["plan_sha256"].get<std::string>().size(), 64u);
+}
+
+TEST_F(StoreCommands, PointsExportIsTheStoredObservationsExactly) {
+  const std::string out = file("export.csv");
+  const Result r = run("points --store " + file("runs.db") + " --run 1 --csv " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_EQ(read_text(out), read_text(file("points.csv")));  // the same observations, written alike
+  const calib::Observations back = bench::load_points_csv(out);
+  ASSERT_EQ(back.points.size(), observations_->points.size());
+  for (std::size_t k = 0; k < back.points.size(); ++k)
+    for (int i = 0; i < 3; ++i)
+      EXPECT_EQ(std::bit_cast<std::uint64_t>(back.points[k].gyro_rate[i]),
+                std::bit_cast<std::uint64_t>(observations_->points[k].gyro_rate[i]));
+  const Result stdout_export = run("points --store " + file("runs.db") + " --csv");
+  ASSERT_EQ(stdout_export.exit_code, 0);
+  EXPECT_EQ(stdout_export.out, read_text(out));
+}
+
+TEST_F(StoreCommands, SolvePointsIsTheClosedFormAndMatchesTheTruth) {
+  const Result r = run("solve --points " + file("points.csv") + " --truth " + file("truth.json") + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["method"], "closed-form");
+  const auto direct = model::engineering_values(calib::solve_closed_form(*observations_));
+  const auto& c = j["coefficients"];
+  ASSERT_EQ(c.size(), truth_->size());
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    EXPECT_EQ(c[i]["name"], (*truth_)[i].name);
+    EXPECT_EQ(c[i]["unit"], (*truth_)[i].unit);
+    // Bit for bit the closed form on the in-memory observations: the CSV lost nothing.
+    EXPECT_EQ(c[i]["estimate"].get<double>(), direct[i].value) << c[i]["name"];
+    // The truth, to rounding: 1e-6 of the unit (µg, ppm, ″, °/h, °/h/g) is far below any real
+    // error source (the 6′ tilt floor alone is 1.5 ppm, docs/model.md §Tilt).
+    EXPECT_NEAR(c[i]["estimate"].get<double>(), (*truth_)[i].value, 1e-6) << c[i]["name"];
+    EXPECT_NEAR(c[i]["truth"].get<double>(), (*truth_)[i].value, 1e-9 * (1.0 + std::abs((*truth_)[i].value)));
+    EXPECT_DOUBLE_EQ(c[i]["error"].get<double>(), c[i]["estimate"].get<double>() - c[i]["truth"].get<double>());
+  }
+}
+
+TEST_F(StoreCommands, SolveStoreEqualsSolvePointsWithSimulateKeys) {
+  const Result s = run("solve --store " + file("runs.db") + " --json");
+  const Result p = run("solve --points " + file("points.csv") + " --json --method closed-form");
+  ASSERT_EQ(s.exit_code, 0) << s.out;
+  ASSERT_EQ(p.exit_code, 0) << p.out;
+  const auto js = nlohmann::json::parse(s.out), jp = nlohmann::json::parse(p.out);
+  EXPECT_EQ(js["run"], 1);
+  EXPECT_EQ(js["coefficients"], jp["coefficients"]);
+  for (const auto& c : js["coefficients"]) {
+    EXPECT_EQ(c.size(), 3u) << c.dump();  // name, unit, estimate: no truth without --truth
+    EXPECT_FALSE(c.contains("truth"));
+  }
+  // The keys are those of `fogcal simulate --json`.
+  const Result sim = run(std::string("simulate --plan ") + FOGCAL_SOURCE_DIR "/plans/six-position-24.toml" +
+                         " --noise none --dwell-frames 10 --json");
+  ASSERT_EQ(sim.exit_code, 0) << sim.out;
+  const auto jsim = nlohmann::json::parse(sim.out);
+  const Result t = run("solve --store " + file("runs.db") + " --truth " + file("truth.json") + " --json");
+  const auto jt = nlohmann::json::parse(t.out);
+  ASSERT_EQ(jt["coefficients"].size(), jsim["coefficients"].size());
+  for (std::size_t i = 0; i < jt["coefficients"].size(); ++i) {
+    EXPECT_EQ(jt["coefficients"][i]["name"], jsim["coefficients"][i]["name"]);
+    EXPECT_EQ(jt["coefficients"][i]["unit"], jsim["coefficients"][i]["unit"]);
+    for (const auto& [key, value] : jt["coefficients"][i].items())
+      EXPECT_TRUE(jsim["coefficients"][i].contains(key)) << key;
+  }
+  const Result text = run("solve --store " + file("runs.db"));
+  ASSERT_EQ(text.exit_code, 0);
+  EXPECT_NE(text.out.find("gyro.z.scale_error"), std::string::npos);
+}
+
+void expect_one_line_error(const Result& r, const std::string& line) {
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_EQ(r.out, "fogcal: " + line + "\n");
+}
+
+TEST_F(StoreCommands, ErrorsAreOneLineWithExitTwo) {
+  const std::string missing = file("missing.db");
+  expect_one_line_error(run("solve --store " + missing + " 2>&1"), missing + ": no such run store");
+  expect_one_line_error(run("runs --store " + missing + " 2>&1"), missing + ": no such run store");
+  expect_one_line_error(run("points --store " + missing + " --csv " + file("never.csv") + " 2>&1"),
+                        missing + ": no such run store");
+  EXPECT_FALSE(fs::exists(missing));
+  EXPECT_FALSE(fs::exists(file("never.csv")));
+  expect_one_line_error(run("solve --store " + file("runs.db") + " --run 7 2>&1"), file("runs.db") + ": no run 7");
+  expect_one_line_error(run("points --store " + file("runs.db") + " --run 7 --csv 2>&1"),
+                        file("runs.db") + ": no run 7");
+  expect_one_line_error(run("solve --store " + file("partial.db") + " 2>&1"),
+                        file("partial.db") + ": run 1 is incomplete: steps 10-" + std::to_string(step_count_ - 1) +
+                            " of " + std::to_string(step_count_) + " not completed");
+  expect_one_line_error(run("solve --points " + file("points.csv") + " --method full 2>&1"),
+                        "--method full: not available in this build");
+  expect_one_line_error(run("solve --store " + file("points.csv") + " 2>&1"),
+                        file("points.csv") + ": not a fogcal run store (not an SQLite database)");
+
+  std::string csv = read_text(file("points.csv"));
+  const std::size_t row = csv.find("\nstatic,");
+  csv.replace(csv.find(",", row + 9), 1, ",x");  // heading_deg of the first point (line 8)
+  std::ofstream(file("corrupt.csv")) << csv;
+  const Result c = run("solve --points " + file("corrupt.csv") + " 2>&1");
+  EXPECT_EQ(c.exit_code, 2) << c.out;
+  EXPECT_TRUE(c.out.starts_with("fogcal: " + file("corrupt.csv") + ":8: heading_deg: 'x")) << c.out;
+  EXPECT_EQ(std::count(c.out.begin(), c.out.end(), '\n'), 1);
+
+  // A CSV that reads but cannot be solved (no turns): named, one line.
+  calib::Observations no_turns = *observations_;
+  no_turns.turns.clear();
+  bench::save_points_csv(file("no-turns.csv"), no_turns);
+  const Result n = run("solve --points " + file("no-turns.csv") + " 2>&1");
+  EXPECT_EQ(n.exit_code, 2) << n.out;
+  EXPECT_TRUE(n.out.starts_with("fogcal: " + file("no-turns.csv") + ": cannot solve: ")) << n.out;
+  EXPECT_EQ(std::count(n.out.begin(), n.out.end(), '\n'), 1);
+}
+
+}  // namespace
