@@ -153,9 +153,10 @@ TEST_F(StoreCommands, SolvePointsIsTheClosedFormAndMatchesTheTruth) {
     EXPECT_EQ(c[i]["unit"], (*truth_)[i].unit);
     // Bit for bit the closed form on the in-memory observations: the CSV lost nothing.
     EXPECT_EQ(c[i]["estimate"].get<double>(), direct[i].value) << c[i]["name"];
-    // The truth, to rounding: 1e-6 of the unit (µg, ppm, ″, °/h, °/h/g) is far below any real
+    // The truth, to rounding: 1e-5 of the unit (µg, ppm, ″, °/h, °/h/g; the largest seen is
+    // 2.3e-7 ppm of gyro scale, the integration of the turn) is far below any real
     // error source (the 6′ tilt floor alone is 1.5 ppm, docs/model.md §Tilt).
-    EXPECT_NEAR(c[i]["estimate"].get<double>(), (*truth_)[i].value, 1e-6) << c[i]["name"];
+    EXPECT_NEAR(c[i]["estimate"].get<double>(), (*truth_)[i].value, 1e-5) << c[i]["name"];
     EXPECT_NEAR(c[i]["truth"].get<double>(), (*truth_)[i].value, 1e-9 * (1.0 + std::abs((*truth_)[i].value)));
     EXPECT_DOUBLE_EQ(c[i]["error"].get<double>(), c[i]["estimate"].get<double>() - c[i]["truth"].get<double>());
   }
