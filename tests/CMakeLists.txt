@@ -37,8 +37,9 @@ target_link_libraries(sim_modbus_test PRIVATE fogcal_wire PkgConfig::MODBUS nloh
 target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(sim_modbus_test fogcal-sim)
 
+find_package(ZLIB REQUIRED)  # an independent CRC-32 for the coefficient-file test
 fogcal_test(sim_probe_test sim_probe_test.cpp)
-target_link_libraries(sim_probe_test PRIVATE fogcal_wire nlohmann_json::nlohmann_json)
+target_link_libraries(sim_probe_test PRIVATE fogcal_wire nlohmann_json::nlohmann_json ZLIB::ZLIB)
 target_compile_definitions(sim_probe_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(sim_probe_test fogcal-sim)
 

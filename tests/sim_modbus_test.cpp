@@ -3,6 +3,8 @@
 #include <modbus/modbus.h>
 
 #include <cerrno>
+#include <cstdio>
+#include <sys/wait.h>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -372,6 +374,145 @@ TEST(SimModbus, OtherWordOrder) {
   std::uint16_t v[2];
   ASSERT_EQ(modbus_read_registers(stand.ctx(), reg::axis_base(1) + reg::kSoftLimitMax, 2, v), 2);
   EXPECT_EQ(wire::decode_f32({v[0], v[1]}, wire::WordOrder::CDAB), 190.0f);
+}
+
+// A late reply is late for its own connection only: another client is answered at once, the
+// probe keeps streaming and the world clock keeps running meanwhile.
+TEST(SimModbus, ALateReplyDelaysOnlyItsOwnConnection) {
+  test::SimProcess sim(fast_args());
+  Stand slow(sim.endpoints["modbus_tcp"], 2.0), quick(sim.endpoints["modbus_tcp"], 0.2);
+  ASSERT_TRUE(slow.connected() && quick.connected());
+  test::Link probe_link(test::connect_tcp(sim.endpoints["probe_tcp"]));
+  ASSERT_TRUE(probe_link.next_frame());
+  ASSERT_EQ(sim.control("modbus-delay 600 1"), "ok");
+  const double world0 = sim.status()["time"];
+  std::atomic<bool> done{false};
+  std::uint16_t slow_value = 0;
+  Clock::duration slow_took{};
+  std::jthread slow_client([&] {
+    const auto t = Clock::now();
+    slow_value = slow.read(0);
+    slow_took = Clock::now() - t;
+    done = true;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // the slow request is in
+  int quick_reads = 0, frames = 0;
+  Clock::duration worst{};
+  while (!done) {
+    const auto t = Clock::now();
+    ASSERT_EQ(quick.read(0), 0xF0CA);
+    worst = std::max(worst, Clock::now() - t);
+    ++quick_reads;
+    while (probe_link.next_frame(0)) ++frames;
+    if (!done) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  slow_client.join();
+  EXPECT_EQ(slow_value, 0xF0CA);
+  EXPECT_GE(slow_took, std::chrono::milliseconds(590));
+  EXPECT_GT(quick_reads, 20);                            // ~550 ms of 10 ms rounds
+  EXPECT_LT(worst, std::chrono::milliseconds(100));      // none waited for the slow one
+  EXPECT_GT(frames, 200);                                // 550 ms at x100 and 10 Hz: ~550 frames
+  EXPECT_EQ(probe_link.decoder.stats().sequence_gaps, 0u);
+  EXPECT_GT(sim.status()["time"].get<double>() - world0, 40.0);  // 600 ms at x100 is 60 s
+  EXPECT_EQ(sim.status()["modbus_delayed"], 1);
+}
+
+// Faults given on the command line act from the start; a bad one is a one-line error and exit 2.
+TEST(SimModbus, FaultsFromTheCommandLine) {
+  {
+    test::SimProcess sim(fast_args({"--fault", "modbus-drop 1", "--fault", "estop"}));
+    Stand stand(sim.endpoints["modbus_tcp"], 0.2);
+    ASSERT_TRUE(stand.connected());
+    std::uint16_t v;
+    EXPECT_EQ(modbus_read_registers(stand.ctx(), 0, 1, &v), -1);
+    EXPECT_EQ(errno, ETIMEDOUT);
+    modbus_flush(stand.ctx());
+    EXPECT_EQ(stand.read(reg::kGlobalStatus) & wire::stand::global_status::kEStop, wire::stand::global_status::kEStop);
+  }
+  const std::string cmd = std::string(FOGCAL_SIM_PATH) + " --fault 'probe-corrupt 2' 2>&1";
+  FILE* p = ::popen(cmd.c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  std::string out;
+  char buf[256];
+  while (std::fgets(buf, sizeof buf, p)) out += buf;
+  const int status = ::pclose(p);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 2);
+  EXPECT_EQ(out, "fogcal-sim: --fault 'probe-corrupt 2': error probe-corrupt: expected a rate 0..1\n");
+}
+
+struct TimeScaleRun {
+  std::int32_t homed_counts = 0, turned_counts = 0;
+  std::array<std::int64_t, 6> dwell{}, turn{};  // gyro x y z, accel x y z summed over the windows
+  std::array<std::int32_t, 6> last{};            // the turn window's last frame (at rest again)
+};
+
+std::int32_t encoder_counts(Stand& stand, int axis) {
+  std::uint16_t e[2];
+  if (modbus_read_registers(stand.ctx(), reg::axis_base(axis) + reg::kEncoderCounts, 2, e) != 2) return 0;
+  return wire::decode_i32({e[0], e[1]}, kOrder);
+}
+
+// Sums over `n` output frames (0.1 s) from world time `t` (s): from the first period that starts
+// at or after t, or with `from_period_of_t` from the period that holds t (t is a base-frame
+// boundary, not an output-period one; a move commanded after t starts in that period).
+void sum_frames_after(test::Link& link, double t, int n, std::array<std::int64_t, 6>& sum,
+                      std::array<std::int32_t, 6>* last = nullptr, bool from_period_of_t = false) {
+  int taken = 0;
+  while (taken < n) {
+    auto f = link.next_frame(5000);
+    ASSERT_TRUE(f) << "frames stopped after " << taken;
+    const double end = static_cast<double>(f->time_us) * 1e-6;
+    if (from_period_of_t ? end <= t + 1e-9 : end - 0.1 < t - 1e-9) continue;
+    for (int i = 0; i < 3; ++i) sum[i] += f->gyro[i], sum[3 + i] += f->accel[i];
+    if (last)
+      for (int i = 0; i < 3; ++i) (*last)[i] = f->gyro[i], (*last)[3 + i] = f->accel[i];
+    ++taken;
+  }
+}
+
+TimeScaleRun run_at_time_scale(const std::string& scale) {
+  TimeScaleRun r;
+  test::SimProcess sim({"--time-scale", scale, "--noise", "none", "--seed", "5"});
+  Stand stand(sim.endpoints["modbus_tcp"]);
+  test::Link link(test::connect_tcp(sim.endpoints["probe_tcp"]));
+  EXPECT_TRUE(stand.connected() && link.ok());
+  stand.home(0);
+  EXPECT_TRUE(stand.wait_for([&] { return (stand.status(0) & st::kMoving) == 0; }));
+  r.homed_counts = encoder_counts(stand, 0);
+  // A static dwell of 100 frames (10 s), all after the homing ended.
+  sum_frames_after(link, sim.status()["time"], 100, r.dwell);
+  // A +360° position move (19 s at 20°/s, 20°/s²) inside a 400-frame window that starts before it.
+  const double t_turn = sim.status()["time"];
+  EXPECT_EQ(stand.command(0, Mode::Position, ctl::kEnable | ctl::kExecute, 360.0f), 0);
+  sum_frames_after(link, t_turn, 400, r.turn, &r.last, true);
+  EXPECT_TRUE(stand.status(0) & st::kInPosition);
+  r.turned_counts = encoder_counts(stand, 0);
+  return r;
+}
+
+// The same moves and acquisition at x20 and x200 give the same encoder readings and the same
+// frame sums: frames integrate whole sample periods, so when a command lands in wall time only
+// shifts a turn inside a window, never changes what the window holds. Tolerance: the output is
+// whole counts with the remainder carried, so a window's sum is within 1 count of the integral
+// (< 1 count each end, the same integral in both runs); the encoder is deterministic (same seed,
+// same draws of the positioning error).
+TEST(SimModbus, ResultsDoNotDependOnTheTimeScale) {
+  const TimeScaleRun slow = run_at_time_scale("20");
+  const TimeScaleRun fast = run_at_time_scale("200");
+  EXPECT_EQ(slow.homed_counts, fast.homed_counts);
+  EXPECT_EQ(slow.turned_counts, fast.turned_counts);
+  // One turn: two stops, each within the positioning error (10" = 129 counts of 2^24 per turn).
+  EXPECT_NEAR(fast.turned_counts - fast.homed_counts, 1 << 24, 260);
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_LE(std::abs(slow.dwell[i] - fast.dwell[i]), 1) << "dwell channel " << i;
+    EXPECT_LE(std::abs(slow.turn[i] - fast.turn[i]), 1) << "turn channel " << i;
+  }
+  // The window held the whole turn: at rest at its end (the last frame like a dwell frame), and
+  // the tool-axis gyro saw 360° (10 counts per arcsec, scale errors ~100 ppm) beyond earth rate.
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(fast.last[i], static_cast<double>(fast.dwell[i]) / 100.0, 2.0) << "gyro " << i;
+  const double turn_z = static_cast<double>(fast.turn[2]) - 4.0 * static_cast<double>(fast.dwell[2]);
+  EXPECT_NEAR(std::abs(turn_z), 360.0 * 3600.0 * 10.0, 360.0 * 3600.0 * 10.0 * 2e-3);
 }
 
 }  // namespace

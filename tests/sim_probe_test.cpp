@@ -5,8 +5,12 @@
 #include <termios.h>
 #include <unistd.h>
 
+#include <sys/stat.h>
+#include <zlib.h>
+
 #include <chrono>
 #include <cmath>
+#include <thread>
 
 #include "fogcal/wire/probe_protocol.hpp"
 #include "sim_process.hpp"
@@ -17,47 +21,7 @@ namespace {
 namespace probe = wire::probe;
 using Clock = std::chrono::steady_clock;
 
-class Link {
- public:
-  explicit Link(int fd) : fd_(fd) {}
-  ~Link() { if (fd_ >= 0) ::close(fd_); }
-  bool ok() const { return fd_ >= 0; }
-  void send(const std::vector<std::uint8_t>& bytes) { ASSERT_EQ(::write(fd_, bytes.data(), bytes.size()), static_cast<ssize_t>(bytes.size())); }
-  /// Next packet within `timeout_ms`; nullopt on timeout or end of stream (eof() tells).
-  std::optional<probe::Packet> next(int timeout_ms = 2000) {
-    const auto deadline = Clock::now() + std::chrono::milliseconds(timeout_ms);
-    for (;;) {
-      if (auto p = decoder.next()) return p;
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
-      pollfd pfd{fd_, POLLIN, 0};
-      if (left <= 0 || ::poll(&pfd, 1, static_cast<int>(left)) <= 0) return std::nullopt;
-      std::uint8_t buf[1024];
-      const ssize_t n = ::read(fd_, buf, sizeof buf);
-      if (n <= 0) {
-        eof_ = true;
-        return std::nullopt;
-      }
-      decoder.feed(std::span(buf, static_cast<std::size_t>(n)));
-    }
-  }
-  std::optional<probe::DataFrame> next_frame(int timeout_ms = 2000) {
-    while (auto p = next(timeout_ms))
-      if (auto f = probe::decode_data(*p)) return f;
-    return std::nullopt;
-  }
-  std::optional<probe::Ack> command(const std::vector<std::uint8_t>& bytes) {
-    send(bytes);
-    while (auto p = next())
-      if (auto a = probe::decode_ack(*p)) return a;
-    return std::nullopt;
-  }
-  bool eof() const { return eof_; }
-  probe::StreamDecoder decoder;
-
- private:
-  int fd_;
-  bool eof_ = false;
-};
+using test::Link;
 
 std::vector<std::string> fast_args(std::vector<std::string> extra = {}) {
   std::vector<std::string> a = {"--time-scale", "50", "--noise", "none", "--seed", "9"};
@@ -82,7 +46,7 @@ TEST(SimProbe, TcpStreamIdentifyAndRate) {
     EXPECT_NEAR(g, 1.0e4, 20.0);
     EXPECT_EQ(f->gyro_temperature_cdeg, 2500);
   }
-  link.send(probe::encode_packet(probe::Type::Identify));
+  ASSERT_TRUE(link.send(probe::encode_packet(probe::Type::Identify)));
   std::optional<probe::Identity> id;
   while (auto p = link.next())
     if ((id = probe::decode_identity(*p))) break;
@@ -99,8 +63,9 @@ TEST(SimProbe, TcpStreamIdentifyAndRate) {
   auto a = link.next_frame(), b = link.next_frame();
   ASSERT_TRUE(a && b);
   EXPECT_EQ(b->time_us - a->time_us, 40000u);
-  ack = link.command(probe::encode_packet(probe::Type::CoeffRead));
+  ack = link.command(probe::encode_packet(std::uint8_t{0x3F}, {}));  // no such command
   ASSERT_TRUE(ack);
+  EXPECT_EQ(ack->command, 0x3F);
   EXPECT_EQ(ack->result, probe::Result::Unsupported);
 }
 
@@ -220,6 +185,186 @@ TEST(SimProbe, FlipAndWrongFlipOnASingleAxisTable) {
   EXPECT_EQ(sim.control("flip +X"), "ok mounted +Y");  // the operator turned it the wrong way
   EXPECT_EQ(up_axis(10), 2);
   EXPECT_EQ(sim.control("flip sideways"), "error flip: expected an up axis such as +X or -Z");
+}
+
+// The pty line hung up (a USB-serial adapter unplugged): the reader holding it open sees the
+// hang-up; the stable link vanishes while unplugged and comes back on a new pty; the TCP stream
+// and the probe's sequence carry on.
+TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
+  test::SimProcess sim(fast_args());
+  const std::string link_path = sim.endpoints["probe_tty_link"];
+  const std::string old_path = sim.endpoints["probe_tty"];
+  const int fd = ::open(link_path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  ASSERT_GE(fd, 0) << link_path;
+  termios tio{};
+  ::tcgetattr(fd, &tio);
+  ::cfmakeraw(&tio);
+  ::tcsetattr(fd, TCSANOW, &tio);
+  Link pty(fd);
+  Link tcp(test::connect_tcp(sim.endpoints["probe_tcp"]));
+  ASSERT_TRUE(tcp.ok());
+  const auto before = pty.next_frame();
+  ASSERT_TRUE(before);
+  ASSERT_TRUE(tcp.next_frame());
+  tcp.decoder.reset_sequence();
+  ASSERT_EQ(sim.control("probe-hangup 400"), "ok");
+  // The reader sees the hang-up: POLLHUP, then end of file (or EIO), within a second.
+  const auto t0 = Clock::now();
+  bool hung_up = false;
+  while (!hung_up && Clock::now() - t0 < std::chrono::seconds(1)) {
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, 100) > 0 && (p.revents & POLLHUP)) {
+      std::uint8_t buf[4096];
+      ssize_t n;
+      while ((n = ::read(fd, buf, sizeof buf)) > 0) {  // frames already on the line first
+      }
+      hung_up = n == 0 || errno == EIO;
+    }
+  }
+  ASSERT_TRUE(hung_up);
+  const std::uint8_t byte = 0;
+  EXPECT_EQ(::write(fd, &byte, 1), -1);
+  EXPECT_EQ(errno, EIO);
+  // Unplugged: no link, no pty path in the status.
+  struct stat st_link{};
+  EXPECT_NE(::lstat(link_path.c_str(), &st_link), 0);
+  EXPECT_EQ(sim.status()["probe_tty"], "");
+  // The TCP stream was not touched: no gap while the line was unplugged.
+  for (int k = 0; k < 50; ++k) ASSERT_TRUE(tcp.next_frame());
+  EXPECT_EQ(tcp.decoder.stats().sequence_gaps, 0u);
+  // Replugged: a new pty (the old one is still held open here), the link points at it.
+  const auto deadline = Clock::now() + std::chrono::seconds(3);
+  while (::lstat(link_path.c_str(), &st_link) != 0 && Clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_GE(Clock::now() - t0, std::chrono::milliseconds(350));
+  const auto status = sim.status();
+  EXPECT_EQ(status["probe_tty_replugs"], 1);
+  const std::string new_path = status["probe_tty"];
+  EXPECT_NE(new_path, old_path);
+  char target[256] = {};
+  ASSERT_GT(::readlink(link_path.c_str(), target, sizeof target - 1), 0);
+  EXPECT_EQ(std::string(target), new_path);
+  const int fd2 = ::open(link_path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  ASSERT_GE(fd2, 0);
+  ::tcgetattr(fd2, &tio);
+  ::cfmakeraw(&tio);
+  ::tcsetattr(fd2, TCSANOW, &tio);
+  Link again(fd2);
+  const auto after = again.next_frame();
+  ASSERT_TRUE(after);
+  // The probe kept running: 400 ms at x50 and 10 Hz is about 200 periods.
+  EXPECT_GT(after->sequence, before->sequence + 150u);
+  auto ack = again.command(probe::encode_packet(probe::Type::StopStream));
+  ASSERT_TRUE(ack);
+  EXPECT_EQ(ack->result, probe::Result::Ok);
+}
+
+std::optional<probe::CoeffData> coeff_read(Link& link, std::uint32_t offset, std::uint8_t count,
+                                           std::optional<probe::Ack>* refused = nullptr) {
+  if (!link.send(probe::encode_coeff_read(offset, count))) return std::nullopt;
+  while (auto p = link.next()) {
+    if (auto d = probe::decode_coeff_data(*p)) return d;
+    if (auto a = probe::decode_ack(*p); a && a->command == static_cast<std::uint8_t>(probe::Type::CoeffRead)) {
+      if (refused) *refused = a;
+      return std::nullopt;
+    }
+  }
+  return std::nullopt;
+}
+
+std::vector<std::uint8_t> read_file(Link& link, std::uint8_t chunk) {
+  std::vector<std::uint8_t> file;
+  for (;;) {
+    auto d = coeff_read(link, static_cast<std::uint32_t>(file.size()), chunk);
+    if (!d) {
+      ADD_FAILURE() << "CoeffRead at " << file.size() << " got no CoeffData";
+      return file;
+    }
+    EXPECT_EQ(d->offset, file.size());
+    file.insert(file.end(), d->bytes.begin(), d->bytes.end());
+    if (d->bytes.size() < chunk) return file;
+  }
+}
+
+probe::Result write_file(Link& link, const std::vector<std::uint8_t>& file, std::size_t chunk) {
+  // Back to front, so the offsets matter.
+  std::vector<std::size_t> starts;
+  for (std::size_t at = 0; at < file.size(); at += chunk) starts.push_back(at);
+  for (auto it = starts.rbegin(); it != starts.rend(); ++it) {
+    const std::size_t n = std::min(chunk, file.size() - *it);
+    auto ack = link.command(probe::encode_coeff_write(static_cast<std::uint32_t>(*it),
+                                                      std::span(file.data() + *it, n)));
+    if (!ack) return probe::Result::Busy;
+    if (ack->result != probe::Result::Ok) return ack->result;
+  }
+  return probe::Result::Ok;
+}
+
+std::uint32_t zlib_crc(const std::vector<std::uint8_t>& bytes) {
+  return static_cast<std::uint32_t>(::crc32(::crc32(0L, Z_NULL, 0), bytes.data(), static_cast<uInt>(bytes.size())));
+}
+
+TEST(SimProbe, CoefficientFileRoundTripAndBadCrc) {
+  test::SimProcess sim(fast_args());
+  Link link(test::connect_tcp(sim.endpoints["probe_tcp"]));
+  ASSERT_TRUE(link.ok());
+  std::vector<std::uint8_t> file(1000), other(300);
+  for (std::size_t i = 0; i < file.size(); ++i) file[i] = static_cast<std::uint8_t>((i * 37 + 11) ^ (i >> 3));
+  for (std::size_t i = 0; i < other.size(); ++i) other[i] = static_cast<std::uint8_t>(255 - i % 199);
+  // No file yet: a read at 0 is empty.
+  auto empty = coeff_read(link, 0, 100);
+  ASSERT_TRUE(empty);
+  EXPECT_TRUE(empty->bytes.empty());
+  // Round trip, while streaming.
+  ASSERT_EQ(write_file(link, file, probe::kCoeffChunkMax), probe::Result::Ok);
+  auto ack = link.command(probe::encode_coeff_commit(static_cast<std::uint32_t>(file.size()), zlib_crc(file)));
+  ASSERT_TRUE(ack);
+  ASSERT_EQ(ack->result, probe::Result::Ok);
+  EXPECT_EQ(read_file(link, 200), file);
+  EXPECT_EQ(read_file(link, 100), file);  // 1000 = 10 x 100: the last read is empty
+  EXPECT_EQ(sim.status()["coeff_file_bytes"], 1000);
+  // Kept across stream stop and start, and the same file on the pty: one probe.
+  ASSERT_EQ(link.command(probe::encode_packet(probe::Type::StopStream))->result, probe::Result::Ok);
+  ASSERT_EQ(link.command(probe::encode_packet(probe::Type::StartStream))->result, probe::Result::Ok);
+  EXPECT_EQ(read_file(link, 251), file);
+  {
+    const int fd = ::open(sim.endpoints["probe_tty"].get<std::string>().c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+    ASSERT_GE(fd, 0);
+    termios tio{};
+    ::tcgetattr(fd, &tio);
+    ::cfmakeraw(&tio);
+    ::tcsetattr(fd, TCSANOW, &tio);
+    Link pty(fd);
+    EXPECT_EQ(read_file(pty, 250), file);
+  }
+  // A bad CRC: refused, the stored file unchanged.
+  ASSERT_EQ(write_file(link, other, 64), probe::Result::Ok);
+  ack = link.command(probe::encode_coeff_commit(static_cast<std::uint32_t>(other.size()), zlib_crc(other) ^ 1u));
+  ASSERT_TRUE(ack);
+  EXPECT_EQ(ack->result, probe::Result::BadCrc);
+  EXPECT_EQ(read_file(link, 200), file);
+  // The staging buffer survives a failed commit: the right CRC then commits it.
+  ack = link.command(probe::encode_coeff_commit(static_cast<std::uint32_t>(other.size()), zlib_crc(other)));
+  ASSERT_TRUE(ack);
+  EXPECT_EQ(ack->result, probe::Result::Ok);
+  EXPECT_EQ(read_file(link, 200), other);
+  // Bad requests.
+  std::optional<probe::Ack> refused;
+  EXPECT_FALSE(coeff_read(link, 301, 10, &refused));
+  ASSERT_TRUE(refused);
+  EXPECT_EQ(refused->result, probe::Result::BadValue);  // past the end of the file
+  const std::uint8_t chunk[8] = {};
+  ack = link.command(probe::encode_coeff_write(probe::kCoeffFileMax - 4, chunk));
+  ASSERT_TRUE(ack);
+  EXPECT_EQ(ack->result, probe::Result::BadValue);  // beyond the capacity
+  const std::uint8_t short_commit[7] = {};
+  ack = link.command(probe::encode_packet(probe::Type::CoeffCommit, short_commit));
+  ASSERT_TRUE(ack);
+  EXPECT_EQ(ack->result, probe::Result::BadLength);
+  ack = link.command(probe::encode_coeff_commit(probe::kCoeffFileMax + 1, 0));
+  ASSERT_TRUE(ack);
+  EXPECT_EQ(ack->result, probe::Result::BadValue);
+  EXPECT_EQ(read_file(link, 200), other);
 }
 
 }  // namespace

@@ -9,12 +9,16 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include "fogcal/wire/probe_protocol.hpp"
 
 namespace fogcal::test {
 
@@ -33,6 +37,55 @@ inline int connect_tcp(const std::string& host_port) {
 }
 
 inline int port_of(const std::string& host_port) { return std::stoi(host_port.substr(host_port.rfind(':') + 1)); }
+
+/// A probe line (pty or TCP) read with the shared decoder.
+class Link {
+ public:
+  explicit Link(int fd) : fd_(fd) {}
+  Link(const Link&) = delete;
+  Link& operator=(const Link&) = delete;
+  ~Link() { if (fd_ >= 0) ::close(fd_); }
+  bool ok() const { return fd_ >= 0; }
+  bool send(const std::vector<std::uint8_t>& bytes) {
+    return ::write(fd_, bytes.data(), bytes.size()) == static_cast<ssize_t>(bytes.size());
+  }
+  /// Next packet within `timeout_ms` (0: only what has arrived); nullopt on timeout or end of
+  /// stream (eof() tells).
+  std::optional<wire::probe::Packet> next(int timeout_ms = 2000) {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+    for (;;) {
+      if (auto p = decoder.next()) return p;
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+      pollfd pfd{fd_, POLLIN, 0};
+      if (::poll(&pfd, 1, static_cast<int>(std::max<long long>(left, 0))) <= 0) return std::nullopt;
+      std::uint8_t buf[1024];
+      const ssize_t n = ::read(fd_, buf, sizeof buf);
+      if (n <= 0) {
+        eof_ = true;
+        return std::nullopt;
+      }
+      decoder.feed(std::span(buf, static_cast<std::size_t>(n)));
+    }
+  }
+  std::optional<wire::probe::DataFrame> next_frame(int timeout_ms = 2000) {
+    while (auto p = next(timeout_ms))
+      if (auto f = wire::probe::decode_data(*p)) return f;
+    return std::nullopt;
+  }
+  std::optional<wire::probe::Ack> command(const std::vector<std::uint8_t>& bytes) {
+    if (!send(bytes)) return std::nullopt;
+    while (auto p = next())
+      if (auto a = wire::probe::decode_ack(*p)) return a;
+    return std::nullopt;
+  }
+  bool eof() const { return eof_; }
+  int fd() const { return fd_; }
+  wire::probe::StreamDecoder decoder;
+
+ private:
+  int fd_;
+  bool eof_ = false;
+};
 
 class SimProcess {
  public:

@@ -8,6 +8,8 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdlib>
+#include <deque>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
@@ -52,6 +54,19 @@ Simulator::Simulator(const SimOptions& o)
   probe_outputs_.push_back(std::move(pty));
   mapping_ = modbus_mapping_new(0, 0, StandController::kRegisterCount, 0);
   fault_rng_.seed(o.world.seed ^ 0xC0FFEEull);
+  const char* tmp = std::getenv("TMPDIR");
+  std::string dir = std::string(tmp && *tmp ? tmp : "/tmp") + "/fogcal-sim-XXXXXX";
+  if (!::mkdtemp(dir.data())) throw std::runtime_error("cannot create a directory for the probe's link in " + dir);
+  link_dir_ = dir;
+  probe_link_ = link_dir_ + "/probe";
+  link_probe_tty();
+}
+
+void Simulator::link_probe_tty() {
+  const std::string next = probe_link_ + ".new";
+  ::unlink(next.c_str());
+  if (::symlink(probe_path_.c_str(), next.c_str()) != 0 || ::rename(next.c_str(), probe_link_.c_str()) != 0)
+    throw std::runtime_error("cannot link " + probe_link_ + " to " + probe_path_);
 }
 
 Simulator::~Simulator() {
@@ -62,6 +77,11 @@ Simulator::~Simulator() {
   for (int fd : {modbus_listen_, probe_listen_, control_listen_, rtu_master_, wake_[0], wake_[1]})
     if (fd >= 0) ::close(fd);
   if (mapping_) modbus_mapping_free(mapping_);
+  if (!link_dir_.empty()) {
+    ::unlink(probe_link_.c_str());
+    ::unlink((probe_link_ + ".new").c_str());
+    ::rmdir(link_dir_.c_str());
+  }
 }
 
 std::string Simulator::endpoints_json() const {
@@ -69,6 +89,7 @@ std::string Simulator::endpoints_json() const {
   j["modbus_tcp"] = options_.host + ":" + std::to_string(bound_port(modbus_listen_));
   j["modbus_rtu"] = rtu_path_;
   j["probe_tty"] = probe_path_;
+  j["probe_tty_link"] = probe_link_;
   j["probe_tcp"] = options_.host + ":" + std::to_string(bound_port(probe_listen_));
   j["control"] = options_.host + ":" + std::to_string(bound_port(control_listen_));
   return j.dump();
@@ -143,6 +164,7 @@ void Simulator::emit_frame(const Frame& f) {
 void Simulator::queue_packet(const std::vector<std::uint8_t>& packet, bool is_frame) {
   bool overrun = false;
   for (auto& o : probe_outputs_) {
+    if (o->fd < 0) continue;  // the pty while unplugged
     if (o->out.size() + packet.size() > kMaxBacklog) {
       overrun = true;
       continue;
@@ -193,8 +215,97 @@ void Simulator::probe_command(Output& from, const probe::Packet& p) {
       temperature_sum_ = 0.0;
       return ack(probe::Result::Ok);
     }
-    default:  // the coefficient-file commands are reserved for their own issue
+    case probe::Type::CoeffWrite:
+    case probe::Type::CoeffCommit:
+    case probe::Type::CoeffRead:
+      return coeff_command(from, p);
+    default:
       return ack(probe::Result::Unsupported);
+  }
+}
+
+void Simulator::coeff_command(Output& from, const probe::Packet& p) {
+  auto ack = [&](probe::Result r) {
+    const auto bytes = probe::encode_ack(p.type, r);
+    if (from.out.size() + bytes.size() <= kMaxBacklog) from.out.insert(from.out.end(), bytes.begin(), bytes.end());
+  };
+  const std::uint8_t* d = p.payload.data();
+  const std::size_t n = p.payload.size();
+  switch (static_cast<probe::Type>(p.type)) {
+    case probe::Type::CoeffWrite: {  // u32 offset, data: into the staging buffer
+      if (n < 4) return ack(probe::Result::BadLength);
+      const std::uint64_t offset = probe::get_u32(d), end = offset + (n - 4);
+      if (end > probe::kCoeffFileMax) return ack(probe::Result::BadValue);
+      if (coeff_staging_.size() < end) coeff_staging_.resize(end, 0);
+      std::copy(d + 4, d + n, coeff_staging_.begin() + static_cast<std::ptrdiff_t>(offset));
+      return ack(probe::Result::Ok);
+    }
+    case probe::Type::CoeffCommit: {  // u32 length, u32 CRC-32 of staging[0, length)
+      if (n != 8) return ack(probe::Result::BadLength);
+      const std::uint32_t length = probe::get_u32(d), crc = probe::get_u32(d + 4);
+      if (length == 0 || length > probe::kCoeffFileMax) return ack(probe::Result::BadValue);
+      if (coeff_staging_.size() < length) coeff_staging_.resize(length, 0);
+      const std::span<const std::uint8_t> file(coeff_staging_.data(), length);
+      if (probe::crc32(file) != crc) return ack(probe::Result::BadCrc);  // the stored file is unchanged
+      coeff_file_.assign(file.begin(), file.end());
+      coeff_staging_.clear();
+      return ack(probe::Result::Ok);
+    }
+    case probe::Type::CoeffRead: {  // u32 offset, u8 count: from the stored file
+      if (n != 5) return ack(probe::Result::BadLength);
+      const std::uint32_t offset = probe::get_u32(d);
+      const std::size_t count = d[4];
+      if (count == 0 || count > probe::kCoeffChunkMax || offset > coeff_file_.size())
+        return ack(probe::Result::BadValue);
+      probe::CoeffData out;
+      out.offset = offset;
+      const auto first = coeff_file_.begin() + static_cast<std::ptrdiff_t>(offset);
+      out.bytes.assign(first, first + static_cast<std::ptrdiff_t>(std::min(count, coeff_file_.size() - offset)));
+      const auto bytes = probe::encode_coeff_data(out);
+      if (from.out.size() + bytes.size() <= kMaxBacklog) from.out.insert(from.out.end(), bytes.begin(), bytes.end());
+      return;
+    }
+    default:
+      return ack(probe::Result::Unsupported);
+  }
+}
+
+// The probe's USB-serial adapter unplugged: the pty's master is closed, so whoever holds the line
+// open sees a hang-up (POLLHUP, read() 0, write() EIO), and the stable link goes away, as udev
+// removes /dev/serial/by-id/... . Replugged after the given time: a new pty (a new /dev/pts/N, as
+// a replugged adapter may come back as ttyUSB1 while ttyUSB0 is still held), the link points at
+// it again. The probe itself kept running: its sequence goes on, the host sees a gap.
+void Simulator::pty_unplug_and_replug() {
+  Output& pty = *probe_outputs_.front();
+  const auto now = Clock::now();
+  if (pty_hangup_ms_ >= 0) {
+    if (pty.fd >= 0) ::close(pty.fd);
+    pty.fd = -1;
+    pty.out.clear();
+    pty.in = probe::StreamDecoder{};
+    ::unlink(probe_link_.c_str());
+    pty_unplugged_ = true;
+    pty_replug_at_ = now + std::chrono::milliseconds(pty_hangup_ms_);
+    pty_hangup_ms_ = -1;
+  }
+  if (pty_unplugged_ && now >= pty_replug_at_) {
+    int slave = -1;
+    std::string path;
+    try {
+      pty.fd = open_pty(path, slave);
+    } catch (const std::exception&) {
+      pty_replug_at_ = now + std::chrono::milliseconds(100);  // try again
+      return;
+    }
+    ::close(slave);
+    probe_master_ = pty.fd;
+    probe_path_ = path;
+    pty_unplugged_ = false;
+    ++pty_replugs_;
+    try {
+      link_probe_tty();
+    } catch (const std::exception&) {  // the line works; only its stable name is missing
+    }
   }
 }
 
@@ -217,6 +328,8 @@ void Simulator::probe_loop() {
     }
     ::poll(fds.data(), fds.size(), 20);
     std::lock_guard lock(probe_mutex_);
+    const bool pty_changed = pty_hangup_ms_ >= 0 || pty_unplugged_;
+    if (pty_changed) pty_unplug_and_replug();
     if (fds[1].revents & POLLIN) {
       char buf[256];
       while (::read(wake_[0], buf, sizeof buf) > 0) {
@@ -225,8 +338,8 @@ void Simulator::probe_loop() {
     for (std::size_t k = 0; k < probe_outputs_.size() && k + 2 < fds.size(); ++k) {
       Output& o = *probe_outputs_[k];
       const short ev = fds[k + 2].revents;
-      if (fds[k + 2].fd < 0) continue;
-      bool dead = (ev & (POLLERR | POLLNVAL)) || (!o.is_pty && (ev & POLLHUP));
+      if (fds[k + 2].fd < 0 || (o.is_pty && pty_changed)) continue;
+      bool dead = !o.is_pty && (ev & (POLLERR | POLLNVAL | POLLHUP));
       if (!dead && (ev & POLLIN)) {
         std::uint8_t buf[512];
         const ssize_t n = ::read(o.fd, buf, sizeof buf);
@@ -249,7 +362,7 @@ void Simulator::probe_loop() {
         if (!o->is_pty && o->fd >= 0) ::close(o->fd), o->fd = -1;
       probe_disconnect_ = false;
     }
-    std::erase_if(probe_outputs_, [](const auto& o) { return o->fd < 0; });
+    std::erase_if(probe_outputs_, [](const auto& o) { return o->fd < 0 && !o->is_pty; });
     if (fds[0].revents & POLLIN) {
       const int fd = ::accept4(probe_listen_, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
       if (fd >= 0) {
@@ -264,99 +377,167 @@ void Simulator::probe_loop() {
 }
 
 // ---------------------------------------------------------------- Modbus
+// One poll loop serves every connection. libmodbus decodes each request and encodes its reply;
+// the reply is captured (through a socket pair) and written to the connection at once or, when
+// `modbus-delay` asks for it, queued with its due time. A connection with a late reply pending
+// is not read (the controller answers one request at a time per connection) while the others,
+// the probe and the world clock carry on.
 void Simulator::modbus_loop() {
-  modbus_t* tcp = modbus_new_tcp("127.0.0.1", 0);  // a codec only: the sockets are ours
+  modbus_t* tcp = modbus_new_tcp("127.0.0.1", 0);  // codecs only: the sockets are ours
   modbus_t* rtu = modbus_new_rtu(rtu_path_.c_str(), 115200, 'N', 8, 1);
+  int capture[2] = {-1, -1};
   if (!tcp || !rtu) throw std::runtime_error("libmodbus: cannot create a context");
+  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, capture) != 0) throw std::runtime_error("socketpair failed");
+  set_nonblocking(capture[1]);
   modbus_set_slave(rtu, wire::stand::kDefaultUnitId);
   modbus_set_indication_timeout(tcp, 1, 0);
   modbus_set_indication_timeout(rtu, 1, 0);
-  std::vector<int> clients;
+
+  struct Pending {
+    Clock::time_point due;
+    std::vector<std::uint8_t> bytes;
+  };
+  struct Connection {
+    int fd = -1;
+    bool is_rtu = false;
+    std::deque<Pending> pending;
+  };
+  Connection line;  // the RTU line (its fd is the pty master while a client holds it open)
+  line.is_rtu = true;
+  std::vector<Connection> clients;
   Clock::time_point restart_until{};
   std::uint8_t query[MODBUS_TCP_MAX_ADU_LENGTH];
 
-  // Serve one request on `ctx` whose socket is `fd`; false when the connection is gone.
-  auto serve = [&](modbus_t* ctx, bool is_rtu) {
+  auto send_bytes = [](const Connection& c, const std::vector<std::uint8_t>& bytes) {
+    const ssize_t n = c.is_rtu ? ::write(c.fd, bytes.data(), bytes.size())
+                               : ::send(c.fd, bytes.data(), bytes.size(), MSG_NOSIGNAL);
+    return n == static_cast<ssize_t>(bytes.size()) || c.is_rtu;  // a pty client may have gone: not fatal
+  };
+  // Serve one request on `c`; false when the (TCP) connection is gone.
+  auto serve = [&](Connection& c) {
+    modbus_t* ctx = c.is_rtu ? rtu : tcp;
+    modbus_set_socket(ctx, c.fd);
     const int rc = modbus_receive(ctx, query);
-    if (rc <= 0) return rc == 0;
+    if (rc < 0 && c.is_rtu) modbus_flush(ctx);
+    if (rc <= 0) return rc == 0 || c.is_rtu;
     ++mb_requests_;
     const int header = modbus_get_header_length(ctx);
-    const int pdu_length = rc - header - (is_rtu ? 2 : 0);
+    const int pdu_length = rc - header - (c.is_rtu ? 2 : 0);
     if (mb_drop_count_ > 0) {
       --mb_drop_count_;
       ++mb_dropped_;
       return true;
     }
-    int exception;
+    const auto now = Clock::now();
     {
       std::lock_guard lock(lock_);
-      exception = stand_.handle(query + header, pdu_length, Clock::now());
+      const int exception = stand_.handle(query + header, pdu_length, now);
+      stand_.fill(mapping_->tab_registers);
+      modbus_set_socket(ctx, capture[0]);
+      if (exception != 0) {
+        ++mb_exceptions_;
+        modbus_reply_exception(ctx, query, static_cast<unsigned>(exception));
+      } else {
+        modbus_reply(ctx, query, rc, mapping_);
+      }
     }
+    Pending reply{now, {}};
+    std::uint8_t buf[MODBUS_TCP_MAX_ADU_LENGTH];
+    for (ssize_t n; (n = ::read(capture[1], buf, sizeof buf)) > 0;) reply.bytes.insert(reply.bytes.end(), buf, buf + n);
     if (mb_delay_count_ > 0) {
       --mb_delay_count_;
       ++mb_delayed_;
-      std::this_thread::sleep_for(std::chrono::milliseconds(mb_delay_ms_.load()));
+      reply.due += std::chrono::milliseconds(mb_delay_ms_.load());
     }
-    std::lock_guard lock(lock_);
-    stand_.fill(mapping_->tab_registers);
-    if (exception != 0) {
-      ++mb_exceptions_;
-      modbus_reply_exception(ctx, query, static_cast<unsigned>(exception));
-    } else {
-      modbus_reply(ctx, query, rc, mapping_);
+    if (reply.due > now || !c.pending.empty()) {
+      c.pending.push_back(std::move(reply));
+      return true;
     }
-    return true;
+    return send_bytes(c, reply.bytes);
+  };
+  auto close_clients = [&] {
+    for (auto& c : clients) ::close(c.fd);
+    clients.clear();
+    line.pending.clear();
   };
 
   std::vector<pollfd> fds;
   while (!stop_) {
-    if (mb_disconnect_.exchange(false)) {
-      for (int fd : clients) ::close(fd);
-      clients.clear();
-    }
+    if (mb_disconnect_.exchange(false)) close_clients();
     if (const int ms = mb_restart_ms_.exchange(-1); ms >= 0) {
-      for (int fd : clients) ::close(fd);
-      clients.clear();
+      close_clients();
       restart_until = Clock::now() + std::chrono::milliseconds(ms);
     }
+    // Wake for the listener, the line, readable connections and the next due reply.
+    auto wake = Clock::now() + std::chrono::milliseconds(20);
+    line.fd = hung_up(rtu_master_) ? -1 : rtu_master_;
+    if (line.fd < 0) line.pending.clear();
     fds.clear();
     fds.push_back({modbus_listen_, POLLIN, 0});
-    const bool rtu_connected = !hung_up(rtu_master_);
-    fds.push_back({rtu_connected ? rtu_master_ : -1, POLLIN, 0});
-    for (int fd : clients) fds.push_back({fd, POLLIN, 0});
-    ::poll(fds.data(), fds.size(), 20);
+    for (Connection* c : {&line}) {
+      fds.push_back({c->fd, static_cast<short>(c->pending.empty() ? POLLIN : 0), 0});
+      if (!c->pending.empty()) wake = std::min(wake, c->pending.front().due);
+    }
+    for (auto& c : clients) {
+      fds.push_back({c.fd, static_cast<short>(c.pending.empty() ? POLLIN : 0), 0});
+      if (!c.pending.empty()) wake = std::min(wake, c.pending.front().due);
+    }
+    const auto wait = std::chrono::duration_cast<std::chrono::milliseconds>(wake - Clock::now()).count() + 1;
+    ::poll(fds.data(), fds.size(), static_cast<int>(std::clamp<long long>(wait, 0, 20)));
+    const auto now = Clock::now();
+    const bool restarting = now < restart_until;
     if (fds[0].revents & POLLIN) {
       const int fd = ::accept4(modbus_listen_, nullptr, nullptr, SOCK_CLOEXEC);
       if (fd >= 0) {
-        if (Clock::now() < restart_until) {
+        if (restarting) {
           ::close(fd);  // still booting
         } else {
           const int one = 1;
           ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-          clients.push_back(fd);
+          clients.push_back({fd, false, {}});
         }
       }
     }
-    if (fds[1].fd >= 0 && (fds[1].revents & POLLIN) && Clock::now() >= restart_until) {
-      modbus_set_socket(rtu, rtu_master_);
-      if (!serve(rtu, true)) modbus_flush(rtu);
-    }
+    // Late replies that are due.
+    auto flush_due = [&](Connection& c) {
+      while (!c.pending.empty() && c.pending.front().due <= now) {
+        if (!send_bytes(c, c.pending.front().bytes)) return false;
+        c.pending.pop_front();
+      }
+      return true;
+    };
+    if (line.fd >= 0) flush_due(line);
     std::vector<int> gone;
-    for (std::size_t k = 2; k < fds.size(); ++k) {
-      if (!(fds[k].revents & (POLLIN | POLLHUP | POLLERR))) continue;
-      modbus_set_socket(tcp, fds[k].fd);
-      if (!serve(tcp, false)) gone.push_back(fds[k].fd);
+    for (std::size_t k = 0; k < clients.size(); ++k) {
+      const short ev = fds[k + 2].revents;
+      Connection& c = clients[k];
+      if (!flush_due(c) || (ev & (POLLERR | POLLNVAL)) || (!c.pending.empty() && (ev & POLLHUP))) {
+        gone.push_back(c.fd);
+        continue;
+      }
+      if (c.pending.empty() && (ev & (POLLIN | POLLHUP)) && !serve(c)) gone.push_back(c.fd);
+    }
+    if (line.fd >= 0 && (fds[1].revents & POLLIN) && line.pending.empty()) {
+      if (restarting) {  // a booting controller hears nothing
+        std::uint8_t buf[512];
+        while (::read(line.fd, buf, sizeof buf) > 0) {
+        }
+      } else {
+        serve(line);
+      }
     }
     for (int fd : gone) {
       ::close(fd);
-      std::erase(clients, fd);
+      std::erase_if(clients, [fd](const Connection& c) { return c.fd == fd; });
     }
   }
-  for (int fd : clients) ::close(fd);
+  for (auto& c : clients) ::close(c.fd);
   modbus_set_socket(tcp, -1);
   modbus_set_socket(rtu, -1);
   modbus_free(tcp);
   modbus_free(rtu);
+  ::close(capture[0]);
+  ::close(capture[1]);
 }
 
 // ---------------------------------------------------------------- control
@@ -388,6 +569,10 @@ std::string Simulator::control(const std::string& line) {
         j["frames_overrun"] = frames_overrun_;
         j["streaming"] = streaming_;
         j["probe_tcp_clients"] = probe_outputs_.size() - 1;
+        j["probe_tty"] = pty_unplugged_ ? "" : probe_path_;
+        j["probe_tty_link"] = probe_link_;
+        j["probe_tty_replugs"] = pty_replugs_;
+        j["coeff_file_bytes"] = coeff_file_.size();
       }
       j["modbus_requests"] = mb_requests_.load();
       j["modbus_dropped"] = mb_dropped_.load();
@@ -460,6 +645,14 @@ std::string Simulator::control(const std::string& line) {
     if (cmd == "probe-disconnect") {
       std::lock_guard lock(probe_mutex_);
       probe_disconnect_ = true;
+      wake_probe();
+      return "ok";
+    }
+    if (cmd == "probe-hangup") {
+      int ms = 500;
+      if ((in >> std::ws).peek() != EOF && (!(in >> ms) || ms < 0)) throw std::invalid_argument("expected a replug time in ms");
+      std::lock_guard lock(probe_mutex_);
+      pty_hangup_ms_ = ms;
       wake_probe();
       return "ok";
     }

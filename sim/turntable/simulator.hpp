@@ -60,6 +60,9 @@ class Simulator {
   void emit_frame(const Frame& base);  // decimates base frames; lock_ held
   void queue_packet(const std::vector<std::uint8_t>& packet, bool is_frame);  // probe_mutex_ held
   void probe_command(Output& from, const wire::probe::Packet& p);               // probe_mutex_ held
+  void coeff_command(Output& from, const wire::probe::Packet& p);               // probe_mutex_ held
+  void pty_unplug_and_replug();                                                 // probe_mutex_ held
+  void link_probe_tty();  // points probe_link_ at probe_path_ (atomically)
   void wake_probe();
 
   SimOptions options_;
@@ -84,6 +87,14 @@ class Simulator {
   std::mutex probe_mutex_;
   int probe_listen_ = -1, probe_master_ = -1, probe_slave_ = -1, wake_[2] = {-1, -1};
   std::string probe_path_;
+  std::string link_dir_, probe_link_;  // a stable name for the probe's line, like /dev/serial/by-id
+  int pty_hangup_ms_ = -1;             // a pending unplug: replug after this many ms
+  bool pty_unplugged_ = false;
+  Clock::time_point pty_replug_at_{};
+  std::uint64_t pty_replugs_ = 0;
+  // The coefficient file: chunks are written into the staging buffer, a commit with the right
+  // length and CRC-32 makes them the stored file. Kept in memory: lost when the sim stops.
+  std::vector<std::uint8_t> coeff_staging_, coeff_file_;
   std::vector<std::unique_ptr<Output>> probe_outputs_;  // the pty first, then TCP clients
   bool streaming_ = true;
   int accumulated_ = 0;

@@ -138,6 +138,48 @@ std::vector<std::uint8_t> encode_set_rate(std::uint16_t rate_hz) {
   return encode_packet(Type::SetRate, p);
 }
 
+std::vector<std::uint8_t> encode_coeff_write(std::uint32_t offset, std::span<const std::uint8_t> data) {
+  if (data.size() > kCoeffChunkMax)
+    throw std::length_error("coefficient chunk of " + std::to_string(data.size()) + " bytes (at most " +
+                            std::to_string(kCoeffChunkMax) + ")");
+  std::vector<std::uint8_t> p;
+  put_u32(p, offset);
+  p.insert(p.end(), data.begin(), data.end());
+  return encode_packet(Type::CoeffWrite, p);
+}
+
+std::vector<std::uint8_t> encode_coeff_commit(std::uint32_t length, std::uint32_t crc) {
+  std::vector<std::uint8_t> p;
+  put_u32(p, length);
+  put_u32(p, crc);
+  return encode_packet(Type::CoeffCommit, p);
+}
+
+std::vector<std::uint8_t> encode_coeff_read(std::uint32_t offset, std::uint8_t count) {
+  std::vector<std::uint8_t> p;
+  put_u32(p, offset);
+  p.push_back(count);
+  return encode_packet(Type::CoeffRead, p);
+}
+
+std::vector<std::uint8_t> encode_coeff_data(const CoeffData& data) {
+  if (data.bytes.size() > kCoeffChunkMax)
+    throw std::length_error("coefficient chunk of " + std::to_string(data.bytes.size()) + " bytes (at most " +
+                            std::to_string(kCoeffChunkMax) + ")");
+  std::vector<std::uint8_t> p;
+  put_u32(p, data.offset);
+  p.insert(p.end(), data.bytes.begin(), data.bytes.end());
+  return encode_packet(Type::CoeffData, p);
+}
+
+std::optional<CoeffData> decode_coeff_data(const Packet& packet) {
+  if (packet.type != static_cast<std::uint8_t>(Type::CoeffData) || packet.payload.size() < 4) return std::nullopt;
+  CoeffData d;
+  d.offset = get_u32(packet.payload.data());
+  d.bytes.assign(packet.payload.begin() + 4, packet.payload.end());
+  return d;
+}
+
 void StreamDecoder::feed(std::span<const std::uint8_t> bytes) {
   if (start_ > 0 && start_ >= buffer_.size() / 2) {  // compact now and then, amortised O(1)
     buffer_.erase(buffer_.begin(), buffer_.begin() + static_cast<std::ptrdiff_t>(start_));

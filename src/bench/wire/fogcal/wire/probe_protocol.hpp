@@ -35,7 +35,7 @@ enum class Type : std::uint8_t {
   StartStream = 0x11,
   StopStream = 0x12,
   SetRate = 0x13,      // u16 output rate, Hz
-  CoeffWrite = 0x20,   // u32 offset, bytes (reserved for the coefficient-file issue)
+  CoeffWrite = 0x20,   // u32 offset, bytes (at most kCoeffChunkMax)
   CoeffCommit = 0x21,  // u32 total length, u32 CRC-32 of the file
   CoeffRead = 0x22,    // u32 offset, u8 count
 };
@@ -100,6 +100,23 @@ std::vector<std::uint8_t> encode_ack(std::uint8_t command, Result result);
 std::optional<Ack> decode_ack(const Packet& packet);
 
 std::vector<std::uint8_t> encode_set_rate(std::uint16_t rate_hz);
+
+// The coefficient file (docs/probe-protocol.md): written in chunks into the probe's staging
+// buffer, committed with its length and CRC-32, read back in chunks from the committed file.
+inline constexpr std::size_t kCoeffChunkMax = kMaxPayload - 4;  // 251 data bytes per packet
+inline constexpr std::uint32_t kCoeffFileMax = 65536;           // the probe's file capacity, bytes
+/// Throws std::length_error for more than kCoeffChunkMax bytes.
+std::vector<std::uint8_t> encode_coeff_write(std::uint32_t offset, std::span<const std::uint8_t> data);
+std::vector<std::uint8_t> encode_coeff_commit(std::uint32_t length, std::uint32_t crc);
+std::vector<std::uint8_t> encode_coeff_read(std::uint32_t offset, std::uint8_t count);
+struct CoeffData {
+  std::uint32_t offset = 0;
+  std::vector<std::uint8_t> bytes;  // fewer than asked (or none) at the end of the file
+  bool operator==(const CoeffData&) const = default;
+};
+std::vector<std::uint8_t> encode_coeff_data(const CoeffData& data);
+/// Refuses (nullopt) anything but a CoeffData packet of 4 to 255 bytes.
+std::optional<CoeffData> decode_coeff_data(const Packet& packet);
 
 // Little-endian field helpers.
 void put_u16(std::vector<std::uint8_t>& out, std::uint16_t v);
