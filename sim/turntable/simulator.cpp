@@ -279,11 +279,11 @@ void Simulator::pty_unplug_and_replug() {
   Output& pty = *probe_outputs_.front();
   const auto now = Clock::now();
   if (pty_hangup_ms_ >= 0) {
+    ::unlink(probe_link_.c_str());  // first: whoever sees the hang-up finds no link
     if (pty.fd >= 0) ::close(pty.fd);
     pty.fd = -1;
     pty.out.clear();
     pty.in = probe::StreamDecoder{};
-    ::unlink(probe_link_.c_str());
     pty_unplugged_ = true;
     pty_replug_at_ = now + std::chrono::milliseconds(pty_hangup_ms_);
     pty_hangup_ms_ = -1;
