@@ -230,13 +230,18 @@ TEST(SimModbus, DroppedReplyAndDisconnect) {
   test::SimProcess sim(fast_args());
   Stand stand(sim.endpoints["modbus_tcp"], 0.2);
   ASSERT_TRUE(stand.connected());
-  ASSERT_EQ(sim.control("modbus-drop 1"), "ok");
+  ASSERT_EQ(sim.control("modbus-drop 2"), "ok");
   std::uint16_t v;
   EXPECT_EQ(modbus_read_registers(stand.ctx(), 0, 1, &v), -1);
   EXPECT_EQ(errno, ETIMEDOUT);
   modbus_flush(stand.ctx());
+  // A dropped write is not applied either (the request never reached the controller).
+  EXPECT_EQ(modbus_write_register(stand.ctx(), reg::kWatchdogMs, 1234), -1);
+  EXPECT_EQ(errno, ETIMEDOUT);
+  modbus_flush(stand.ctx());
+  EXPECT_EQ(stand.read(reg::kWatchdogMs), 0);
   EXPECT_EQ(stand.read(0), 0xF0CA);
-  EXPECT_EQ(sim.status()["modbus_dropped"], 1);
+  EXPECT_EQ(sim.status()["modbus_dropped"], 2);
   ASSERT_EQ(sim.control("modbus-disconnect"), "ok");
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_EQ(modbus_read_registers(stand.ctx(), 0, 1, &v), -1);

@@ -125,7 +125,10 @@ class SimProcess {
     control_fd_ = connect_tcp(endpoints["control"]);
     if (control_fd_ < 0) throw std::runtime_error("cannot reach the control port");
   }
-  ~SimProcess() { kill_now(); }
+  ~SimProcess() {  // cleanly first: the simulator removes its probe link
+    terminate(std::chrono::milliseconds(2000));
+    kill_now();
+  }
   SimProcess(const SimProcess&) = delete;
   SimProcess& operator=(const SimProcess&) = delete;
 
