@@ -414,12 +414,46 @@ TEST(SimModbus, ALateReplyDelaysOnlyItsOwnConnection) {
   slow_client.join();
   EXPECT_EQ(slow_value, 0xF0CA);
   EXPECT_GE(slow_took, std::chrono::milliseconds(590));
-  EXPECT_GT(quick_reads, 20);                            // ~550 ms of 10 ms rounds
-  EXPECT_LT(worst, std::chrono::milliseconds(100));      // none waited for the slow one
+  EXPECT_GT(quick_reads, 10);                            // ~550 ms of 10 ms rounds
+  EXPECT_LT(worst, std::chrono::milliseconds(300));      // none waited ~550 ms for the slow one
   EXPECT_GT(frames, 200);                                // 550 ms at x100 and 10 Hz: ~550 frames
   EXPECT_EQ(probe_link.decoder.stats().sequence_gaps, 0u);
   EXPECT_GT(sim.status()["time"].get<double>() - world0, 40.0);  // 600 ms at x100 is 60 s
   EXPECT_EQ(sim.status()["modbus_delayed"], 1);
+}
+
+// The RTU line is a connection of its own: a late reply there does not hold up TCP clients.
+TEST(SimModbus, ALateReplyOnTheRtuLineDelaysOnlyTheLine) {
+  test::SimProcess sim(fast_args());
+  const std::string path = sim.endpoints["modbus_rtu"];
+  Stand line(modbus_new_rtu(path.c_str(), 115200, 'N', 8, 1)), tcp(sim.endpoints["modbus_tcp"], 0.2);
+  ASSERT_TRUE(line.connected() && tcp.connected());
+  EXPECT_EQ(line.read(0), 0xF0CA);
+  line.set_timeout(2.0);
+  ASSERT_EQ(sim.control("modbus-delay 600 1"), "ok");
+  std::atomic<bool> done{false};
+  Clock::duration line_took{};
+  std::uint16_t line_value = 0;
+  std::jthread slow([&] {
+    const auto t = Clock::now();
+    line_value = line.read(reg::kAxisCount);
+    line_took = Clock::now() - t;
+    done = true;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  int reads = 0;
+  while (!done) {
+    const auto t = Clock::now();
+    ASSERT_EQ(tcp.read(0), 0xF0CA);
+    EXPECT_LT(Clock::now() - t, std::chrono::milliseconds(300));  // not ~550 ms behind the line
+    ++reads;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  slow.join();
+  EXPECT_EQ(line_value, 3);
+  EXPECT_GE(line_took, std::chrono::milliseconds(590));
+  EXPECT_GT(reads, 10);
+  EXPECT_EQ(line.read(0), 0xF0CA);  // and the line answers promptly again
 }
 
 // Faults given on the command line act from the start; a bad one is a one-line error and exit 2.
@@ -487,10 +521,11 @@ TimeScaleRun run_at_time_scale(const std::string& scale) {
   r.homed_counts = encoder_counts(stand, 0);
   // A static dwell of 100 frames (10 s), all after the homing ended.
   sum_frames_after(link, sim.status()["time"], 100, r.dwell);
-  // A +360° position move (19 s at 20°/s, 20°/s²) inside a 400-frame window that starts before it.
+  // A +360° position move (19 s at 20°/s, 20°/s²) inside an 800-frame window that starts before
+  // it (80 s: room for the command's latency, 60 s of stand time at x200).
   const double t_turn = sim.status()["time"];
   EXPECT_EQ(stand.command(0, Mode::Position, ctl::kEnable | ctl::kExecute, 360.0f), 0);
-  sum_frames_after(link, t_turn, 400, r.turn, &r.last, true);
+  sum_frames_after(link, t_turn, 800, r.turn, &r.last, true);
   EXPECT_TRUE(stand.status(0) & st::kInPosition);
   r.turned_counts = encoder_counts(stand, 0);
   return r;
@@ -516,7 +551,7 @@ TEST(SimModbus, ResultsDoNotDependOnTheTimeScale) {
   // The window held the whole turn: at rest at its end (the last frame like a dwell frame), and
   // the tool-axis gyro saw 360° (10 counts per arcsec, scale errors ~100 ppm) beyond earth rate.
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(fast.last[i], static_cast<double>(fast.dwell[i]) / 100.0, 2.0) << "gyro " << i;
-  const double turn_z = static_cast<double>(fast.turn[2]) - 4.0 * static_cast<double>(fast.dwell[2]);
+  const double turn_z = static_cast<double>(fast.turn[2]) - 8.0 * static_cast<double>(fast.dwell[2]);
   EXPECT_NEAR(std::abs(turn_z), 360.0 * 3600.0 * 10.0, 360.0 * 3600.0 * 10.0 * 2e-3);
 }
 

@@ -207,6 +207,8 @@ TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
   ASSERT_TRUE(before);
   ASSERT_TRUE(tcp.next_frame());
   tcp.decoder.reset_sequence();
+  EXPECT_EQ(sim.control("probe-hangup -5"), "error probe-hangup: expected a replug time in ms");
+  EXPECT_EQ(sim.control("probe-hangup soon"), "error probe-hangup: expected a replug time in ms");
   ASSERT_EQ(sim.control("probe-hangup 400"), "ok");
   // The reader sees the hang-up: POLLHUP, then end of file (or EIO), within a second.
   const auto t0 = Clock::now();
