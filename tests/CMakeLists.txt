@@ -37,8 +37,9 @@ target_link_libraries(sim_modbus_test PRIVATE fogcal_wire PkgConfig::MODBUS nloh
 target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(sim_modbus_test fogcal-sim)
 
+find_package(ZLIB REQUIRED)  # an independent CRC-32 for the coefficient-file test
 fogcal_test(sim_probe_test sim_probe_test.cpp)
-target_link_libraries(sim_probe_test PRIVATE fogcal_wire nlohmann_json::nlohmann_json)
+target_link_libraries(sim_probe_test PRIVATE fogcal_wire nlohmann_json::nlohmann_json ZLIB::ZLIB)
 target_compile_definitions(sim_probe_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(sim_probe_test fogcal-sim)
 
@@ -54,6 +55,19 @@ endif()
 
 fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)
+
+fogcal_test(run_store_test run_store_test.cpp)
+target_link_libraries(run_store_test PRIVATE fogcal_bench fogcal_world PkgConfig::SQLITE3)
+target_compile_definitions(run_store_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+fogcal_test(points_csv_test points_csv_test.cpp)
+target_link_libraries(points_csv_test PRIVATE fogcal_bench)
+
+fogcal_test(store_cli_test store_cli_test.cpp)
+target_link_libraries(store_cli_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_compile_definitions(store_cli_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                  FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
+add_dependencies(store_cli_test fogcal)
 
 fogcal_test(sequencer_test sequencer_test.cpp)
 target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_world)
