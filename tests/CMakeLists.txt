@@ -54,3 +54,7 @@ endif()
 
 fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)
+
+fogcal_test(test_full_fit test_full_fit.cpp)
+target_link_libraries(test_full_fit PRIVATE fogcal_calib fogcal_world fogcal_bench)
+target_compile_definitions(test_full_fit PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

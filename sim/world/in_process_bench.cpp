@@ -101,6 +101,7 @@ class Runner {
 calib::Observations run_plan(World& world, const calib::Plan& plan) {
   calib::Observations obs;
   obs.site = world.config().site;
+  obs.stand_axes = world.config().stand.axis_count;
   obs.nominal = world.config().probe.coefficients.nominal;
   Runner runner(world, obs);
   for (const calib::PlanStep& step : plan.steps) std::visit(runner, step);

@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "fogcal/model/rotation.hpp"
+#include "fogcal/model/stand.hpp"
 #include "fogcal/model/units.hpp"
 
 namespace fogcal::sim {
@@ -104,23 +105,6 @@ WorldConfig random_world(const WorldOptions& o) {
   return w;
 }
 
-StandPose stand_pose_for(UpAxis up) {
-  switch (up) {
-    case UpAxis::PlusX: return {kPi / 2, 0.0};
-    case UpAxis::MinusX: return {kPi / 2, kPi};
-    case UpAxis::PlusY: return {kPi / 2, 1.5 * kPi};
-    case UpAxis::MinusY: return {kPi / 2, kPi / 2};
-    case UpAxis::PlusZ: return {kPi, 0.0};
-    case UpAxis::MinusZ: return {0.0, 0.0};
-  }
-  return {};
-}
-
-Eigen::Matrix3d fixture_mount_for(UpAxis up) {
-  const StandPose p = stand_pose_for(up);
-  return (rot_y(p.inclination) * rot_z(p.toolface)).array().round().matrix();
-}
-
 double World::Profile::end_time() const {
   if (ramp) return v1 != 0.0 ? std::numeric_limits<double>::infinity() : t0 + t_acc;
   return t0 + 2.0 * t_acc + t_flat;
@@ -166,8 +150,7 @@ World::World(const WorldConfig& config) : config_(config), rng_(config.seed) {
   if (config_.stand.axis_count != 1 && config_.stand.axis_count != 3)
     throw std::invalid_argument("stand axis_count must be 1 or 3");
   if (!(config_.probe.sample_rate > 0.0)) throw std::invalid_argument("probe sample_rate must be positive");
-  const double psi = config_.stand.tilt_direction;
-  tilt_ = model::rot_vec(config_.stand.tilt * Eigen::Vector3d(-std::sin(psi), std::cos(psi), 0.0));
+  tilt_ = model::stand_tilt(config_.stand.tilt, config_.stand.tilt_direction);
   const double dt = sample_period();
   for (int i = 0; i < 3; ++i) gyro_noise_[i] = GyroNoiseSource(config_.probe.noise.gyro[i], dt, rng_);
   for (int i = 0; i < 3; ++i) accel_noise_[i] = AccelNoiseSource(config_.probe.noise.accel[i], dt, rng_);
@@ -243,7 +226,7 @@ bool World::axis_moving_during(int axis, double t0, double t1) const {
 
 Eigen::Matrix3d World::body_to_table_at(double t) const {
   if (config_.stand.axis_count == 1) return mount_;
-  return rot_y(axis_position(kInclination, t)) * rot_z(axis_position(kToolface, t)) * mount_;
+  return model::body_to_table(axis_position(kInclination, t), axis_position(kToolface, t), mount_);
 }
 
 Eigen::Matrix3d World::body_to_ned_at(double t) const {

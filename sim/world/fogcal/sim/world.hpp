@@ -13,6 +13,7 @@
 #include "fogcal/model/noise_model.hpp"
 #include "fogcal/model/positions.hpp"
 #include "fogcal/model/sensor_model.hpp"
+#include "fogcal/model/stand.hpp"
 #include "fogcal/sim/noise_source.hpp"
 
 namespace fogcal::sim {
@@ -155,13 +156,9 @@ class World {
   Eigen::Vector3d accel_remainder_ = Eigen::Vector3d::Zero();
 };
 
-/// Stand angles (inclination, toolface) of a 3-axis stand that put `up` up, and the signed
-/// permutation matrix (body to table) of a fixture mounted with `up` up on a single-axis table.
-struct StandPose {
-  double inclination = 0.0;
-  double toolface = 0.0;
-};
-StandPose stand_pose_for(UpAxis up);
-Eigen::Matrix3d fixture_mount_for(UpAxis up);
+/// Stand geometry lives in the model (the solvers use it too): fogcal/model/stand.hpp.
+using model::fixture_mount_for;
+using model::stand_pose_for;
+using model::StandPose;
 
 }  // namespace fogcal::sim

@@ -51,6 +51,10 @@ struct RateTurn {
 
 struct Observations {
   model::Site site;
+  /// 3: a 3-axis stand whose inclination and toolface encoders pose the probe (fixture mount =
+  /// identity); 1: an azimuth table on which the fixture is flipped by hand to put `up` up
+  /// (mount = model::fixture_mount_for(up), inclination and toolface encoders read 0).
+  int stand_axes = 3;
   model::NominalScales nominal;
   std::vector<StaticPoint> points;
   std::vector<RateTurn> turns;

@@ -1,0 +1,124 @@
+#pragma once
+// The full-model fit (docs/model.md §Full fit): one generalised least-squares problem over every
+// static point and rate turn, with the stand's north offset and tilt as nuisance parameters, the
+// earth rate and gravity integrated exactly over each turn's motion profile, residuals whitened by
+// the full covariance of the observation errors, uncertainties from ceres::Covariance, and a
+// normalised residual of every point and turn.
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "fogcal/calib/error_prediction.hpp"
+#include "fogcal/calib/observations.hpp"
+#include "fogcal/model/sensor_model.hpp"
+
+namespace fogcal::calib {
+
+enum class RobustLoss { None, Huber, Cauchy };
+
+struct FullFitOptions {
+  /// With a noise model: generalised least squares with the full covariance of the observation
+  /// errors from observation_errors() (correlated across points); its mean is subtracted from the
+  /// observations. Without: each observation weighted by its own sample spread, the covariance
+  /// scaled by max(1, χ²/ν).
+  std::optional<ProbeNoiseModel> noise;
+  /// Estimate a linear drift of each gyro bias over the run time (°/h per hour, from time 0).
+  bool bias_drift = false;
+  /// Robust loss on the whitened residuals (iteratively reweighted); scale in whitened units.
+  RobustLoss robust_loss = RobustLoss::None;
+  double robust_scale = 3.0;
+  /// A point or turn whose normalised residual exceeds this is flagged to be re-acquired.
+  double reacquire_threshold = 4.0;
+  /// Refit without the flagged observations (the coefficients then rest on the others; the flagged
+  /// ones should be re-acquired). Otherwise the coefficients use every observation.
+  bool exclude_flagged = true;
+  int max_iterations = 50;
+};
+
+/// One engineering value with its uncertainty (same name, unit and order as
+/// model::engineering_values).
+struct EstimatedValue {
+  std::string name;
+  std::string unit;
+  double value = 0.0;
+  double sigma = 0.0;     // 1σ standard uncertainty
+  double expanded = 0.0;  // k = 2 expanded uncertainty
+};
+
+/// The stand as the fit sees it: bench information for the operator.
+struct StandEstimate {
+  double north_offset = 0.0;        // rad, [0, 2π): heading of azimuth zero, clockwise from north
+  double north_offset_sigma = 0.0;  // rad
+  double tilt = 0.0;                // rad, lean of the azimuth axis from the vertical
+  double tilt_sigma = 0.0;          // rad
+  double tilt_direction = 0.0;      // rad, [0, 2π): azimuth towards which the axis leans
+  double tilt_direction_sigma = 0.0;
+  double tilt_north = 0.0, tilt_east = 0.0;  // rad: the tilt rotation vector's N and E components
+  double tilt_north_sigma = 0.0, tilt_east_sigma = 0.0;  // rad
+};
+
+/// Normalised residual of one static point or rate turn (docs/model.md §Diagnostics).
+struct ObservationDiagnostic {
+  enum class Kind { StaticPoint, RateTurn };
+  Kind kind = Kind::StaticPoint;
+  std::size_t index = 0;        // into Observations::points or ::turns
+  model::UpAxis up = model::UpAxis::PlusZ;
+  double heading = 0.0;         // rad (static points: nominal heading; turns: the angle turned)
+  double statistic = 0.0;       // outlier-shift χ² of its 6 components
+  int dof = 0;                  // degrees of freedom of that χ²
+  double normalised = 0.0;      // equivalent normal deviate of the χ² tail (Wilson–Hilferty), σ
+  bool reacquire = false;       // normalised > FullFitOptions::reacquire_threshold
+};
+
+struct FullFitResult {
+  model::CoefficientSet coefficients;
+  std::vector<EstimatedValue> values;     // 33, model::engineering_values order
+  Eigen::MatrixXd covariance;             // 33×33, engineering units
+  Eigen::MatrixXd correlation;            // 33×33
+  StandEstimate stand;
+  std::optional<Eigen::Vector3d> bias_drift;        // rad/s², when estimated
+  std::optional<Eigen::Vector3d> bias_drift_sigma;  // rad/s²
+  double chi2 = 0.0;                      // whitened residual sum of squares at the solution
+  int dof = 0;                            // residuals − parameters
+  double chi2_per_dof = 0.0;
+  bool noise_model_weights = false;       // weights from the noise model (else sample spreads)
+  double covariance_scale = 1.0;          // factor applied to the covariance (see options)
+  std::vector<ObservationDiagnostic> diagnostics;  // points first, then turns
+  int iterations = 0;
+  std::string solver_report;              // ceres::Solver::Summary::BriefReport()
+  /// Indices of `diagnostics` flagged for re-acquisition.
+  std::vector<std::size_t> flagged() const;
+};
+
+/// Thrown when the observations do not determine every parameter; names them.
+class UnobservableError : public std::runtime_error {
+ public:
+  UnobservableError(const std::string& message, std::vector<std::string> parameters)
+      : std::runtime_error(message), parameters_(std::move(parameters)) {}
+  const std::vector<std::string>& parameters() const { return parameters_; }
+
+ private:
+  std::vector<std::string> parameters_;
+};
+
+/// Fits the full model. Throws std::invalid_argument for unusable input (no observations, zero
+/// spread without a noise model, a turn without a motion profile), UnobservableError for a
+/// rank-deficient problem, std::runtime_error when the solver fails.
+FullFitResult fit_full(const Observations& observations, const FullFitOptions& options);
+
+/// fit_full's coefficients only, for predict_errors and tests.
+model::CoefficientSet solve_full(const Observations& observations, const FullFitOptions& options);
+
+/// Integrals over a turn's window of cos and sin of the azimuth encoder angle, ∫cos a(t) dt and
+/// ∫sin a(t) dt, from its trapezoidal profile by piecewise Gauss–Legendre quadrature (exact to
+/// rounding). Exposed for tests.
+struct TurnIntegrals {
+  double cos_integral = 0.0, sin_integral = 0.0;
+};
+TurnIntegrals turn_integrals(const RateTurn& turn);
+
+}  // namespace fogcal::calib

@@ -1,0 +1,581 @@
+// The full-model fit (docs/model.md §Full fit). Ceres is behind full_fit_ceres.hpp.
+#include "fogcal/calib/full_fit.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/QR>
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <memory>
+#include <numbers>
+#include <sstream>
+
+#include "fogcal/calib/closed_form.hpp"
+#include "fogcal/model/rotation.hpp"
+#include "fogcal/model/stand.hpp"
+#include "fogcal/model/units.hpp"
+#include "full_fit_ceres.hpp"
+#include "full_fit_model.hpp"
+
+namespace fogcal::calib {
+
+using namespace detail;
+using namespace fogcal::units;
+
+std::vector<std::size_t> FullFitResult::flagged() const {
+  std::vector<std::size_t> out;
+  for (std::size_t k = 0; k < diagnostics.size(); ++k)
+    if (diagnostics[k].reacquire) out.push_back(k);
+  return out;
+}
+
+namespace {
+
+// Gauss–Legendre nodes and weights on [−1, 1] (Newton on P_n from the Chebyshev guesses).
+struct GaussLegendre {
+  static constexpr int kNodes = 20;
+  std::array<double, kNodes> x{}, w{};
+  GaussLegendre() {
+    for (int i = 0; i < kNodes; ++i) {
+      double z = std::cos(std::numbers::pi * (i + 0.75) / (kNodes + 0.5)), dp = 0.0;
+      for (int it = 0; it < 100; ++it) {
+        double p0 = 1.0, p1 = z;
+        for (int k = 2; k <= kNodes; ++k) {
+          const double p2 = ((2.0 * k - 1.0) * z * p1 - (k - 1.0) * p0) / k;
+          p0 = p1;
+          p1 = p2;
+        }
+        dp = kNodes * (z * p1 - p0) / (z * z - 1.0);
+        const double dz = p1 / dp;
+        z -= dz;
+        if (std::abs(dz) < 1e-16) break;
+      }
+      x[i] = z;
+      w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
+    }
+  }
+};
+
+const GaussLegendre& gauss_legendre() {
+  static const GaussLegendre rule;
+  return rule;
+}
+
+std::string describe_point(const StaticPoint& p, std::size_t k) {
+  std::ostringstream s;
+  s << "static point " << k << " (" << model::to_string(p.up) << " up, heading " << p.heading / kDeg << " deg)";
+  return s.str();
+}
+
+std::string describe_turn(const RateTurn& t, std::size_t k) {
+  std::ostringstream s;
+  s << "rate turn " << k << " (" << model::to_string(t.up) << " up, " << t.angle / kDeg << " deg)";
+  return s.str();
+}
+
+std::vector<std::string> parameter_names(int count) {
+  std::vector<std::string> names;
+  for (const auto& v : model::engineering_values(model::CoefficientSet::ideal())) names.push_back(v.name);
+  names.push_back("stand.north_offset");
+  names.push_back("stand.tilt_north");
+  names.push_back("stand.tilt_east");
+  for (const char* a : {"x", "y", "z"}) names.push_back(std::string("gyro.") + a + ".bias_drift");
+  names.resize(static_cast<std::size_t>(count));
+  return names;
+}
+
+Eigen::Matrix3d mount_of(const Observations& obs, model::UpAxis up) {
+  return obs.stand_axes == 1 ? model::fixture_mount_for(up) : Eigen::Matrix3d::Identity();
+}
+
+void validate(const Observations& obs) {
+  if (obs.points.empty() && obs.turns.empty()) throw std::invalid_argument("full fit: no static points and no rate turns");
+  if (obs.stand_axes != 1 && obs.stand_axes != 3)
+    throw std::invalid_argument("full fit: stand_axes is " + std::to_string(obs.stand_axes) + ", expected 1 or 3");
+  for (std::size_t k = 0; k < obs.points.size(); ++k) {
+    const StaticPoint& p = obs.points[k];
+    if (p.samples == 0 || !(p.duration > 0.0))
+      throw std::invalid_argument("full fit: " + describe_point(p, k) + " has no samples");
+    if (!p.accel_rate.allFinite() || !p.gyro_rate.allFinite())
+      throw std::invalid_argument("full fit: " + describe_point(p, k) + " has a non-finite count rate");
+  }
+  for (std::size_t k = 0; k < obs.turns.size(); ++k) {
+    const RateTurn& t = obs.turns[k];
+    if (!(t.peak_rate > 0.0) || !(t.accel > 0.0) || !(t.duration > 0.0) || t.motion_start < 0.0)
+      throw std::invalid_argument("full fit: " + describe_turn(t, k) +
+                                  " has no motion profile (peak_rate, accel, duration, motion_start)");
+    if (!t.gyro_counts.allFinite() || !t.accel_counts.allFinite())
+      throw std::invalid_argument("full fit: " + describe_turn(t, k) + " has non-finite counts");
+  }
+}
+
+// Observation covariance without a noise model: each observation's own sample spread (white),
+// a turn's from the mean per-frame spread of the static points scaled to its window.
+Eigen::MatrixXd spread_covariance(const Observations& obs) {
+  const std::size_t n = 6 * (obs.points.size() + obs.turns.size());
+  Eigen::VectorXd var(static_cast<Eigen::Index>(n));
+  Eigen::Vector3d frame_var_gyro = Eigen::Vector3d::Zero(), frame_var_accel = Eigen::Vector3d::Zero();
+  const char* axis = "xyz";
+  for (std::size_t k = 0; k < obs.points.size(); ++k) {
+    const StaticPoint& p = obs.points[k];
+    const double n_samples = static_cast<double>(p.samples);
+    for (int j = 0; j < 3; ++j) {
+      const double va = p.accel_spread[j] * p.accel_spread[j], vg = p.gyro_spread[j] * p.gyro_spread[j];
+      if (!(va > 0.0) || !(vg > 0.0))
+        throw std::invalid_argument("full fit: " + describe_point(p, k) + " has zero sample spread on " +
+                                    (va > 0.0 ? "gyro." : "accel.") + axis[j] +
+                                    "; give a noise model to weight it");
+      var[static_cast<Eigen::Index>(6 * k + j)] = va / n_samples;
+      var[static_cast<Eigen::Index>(6 * k + 3 + j)] = vg / n_samples;
+      frame_var_accel[j] += va / static_cast<double>(obs.points.size());
+      frame_var_gyro[j] += vg / static_cast<double>(obs.points.size());
+    }
+  }
+  if (!obs.turns.empty() && obs.points.empty())
+    throw std::invalid_argument("full fit: rate turns without static points carry no spread; give a noise model");
+  for (std::size_t k = 0; k < obs.turns.size(); ++k) {
+    const RateTurn& t = obs.turns[k];
+    if (t.samples == 0) throw std::invalid_argument("full fit: " + describe_turn(t, k) + " has no samples");
+    const double dt = t.duration / static_cast<double>(t.samples);
+    const Eigen::Index o = static_cast<Eigen::Index>(6 * (obs.points.size() + k));
+    for (int j = 0; j < 3; ++j) {
+      var[o + j] = frame_var_gyro[j] * dt * dt * static_cast<double>(t.samples);
+      var[o + 3 + j] = frame_var_accel[j] * dt * dt * static_cast<double>(t.samples);
+    }
+  }
+  return var.asDiagonal();
+}
+
+// Start: the closed form where the plan allows it, else the ideal probe; the north offset by
+// gyrocompassing the static points with those coefficients; no tilt, no drift.
+Eigen::VectorXd starting_point(const Observations& obs, int parameters, model::CoefficientSet& start) {
+  try {
+    start = solve_closed_form(obs);
+  } catch (const std::invalid_argument&) {
+    start = model::CoefficientSet::ideal(obs.nominal);
+  }
+  start.nominal = obs.nominal;
+  Eigen::VectorXd p = Eigen::VectorXd::Zero(parameters);
+  const auto ev = model::engineering_values(start);
+  for (int k = 0; k < kEngineeringCount; ++k) p[k] = ev[static_cast<std::size_t>(k)].value;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (const StaticPoint& pt : obs.points) {
+    const Eigen::Vector3d w_b = start.motion({pt.accel_rate, pt.gyro_rate}).rate;
+    const Eigen::Matrix3d b =
+        model::body_to_table(pt.encoder.inclination, pt.encoder.toolface, mount_of(obs, pt.up));
+    sum += model::rot_z(pt.encoder.azimuth) * b * w_b;  // ≈ Rz(−offset) · earth rate
+  }
+  p[kNorthOffset] = model::wrap_two_pi(std::atan2(-sum.y(), sum.x())) / kDeg;
+  return p;
+}
+
+FitModel prepare(const Observations& obs, int parameters) {
+  FitModel m;
+  m.specific_force_ned = obs.site.specific_force_ned();
+  m.earth_rate_ned = obs.site.earth_rate();
+  m.nominal_accel = obs.nominal.accel;
+  m.nominal_gyro = obs.nominal.gyro;
+  m.parameters = parameters;
+  for (const StaticPoint& p : obs.points) {
+    PreparedPoint q;
+    q.table_to_body =
+        model::body_to_table(p.encoder.inclination, p.encoder.toolface, mount_of(obs, p.up)).transpose();
+    q.azimuth = p.encoder.azimuth;
+    q.mid_time = p.start_time + 0.5 * p.duration;
+    m.points.push_back(q);
+  }
+  for (const RateTurn& t : obs.turns) {
+    PreparedTurn q;
+    q.table_to_body =
+        model::body_to_table(t.encoder.inclination, t.encoder.toolface, mount_of(obs, t.up)).transpose();
+    const TurnIntegrals i = turn_integrals(t);
+    q.cos_integral = i.cos_integral;
+    q.sin_integral = i.sin_integral;
+    q.duration = t.duration;
+    q.time_integral = 0.5 * ((t.start_time + t.duration) * (t.start_time + t.duration) - t.start_time * t.start_time);
+    q.angle = t.angle;
+    m.turns.push_back(q);
+  }
+  return m;
+}
+
+// Equivalent normal deviate of a χ²(k) value (Wilson–Hilferty).
+double normal_equivalent(double chi2, int k) {
+  if (k <= 0) return 0.0;
+  const double c = 2.0 / (9.0 * k);
+  return (std::cbrt(chi2 / k) - (1.0 - c)) / std::sqrt(c);
+}
+
+// Null space of the whitened Jacobian (columns scaled to unit norm): the parameters that take part
+// in it. Empty when the problem has full rank.
+std::vector<std::string> unobservable_parameters(const Eigen::MatrixXd& jacobian, double relative_threshold) {
+  Eigen::VectorXd norms = jacobian.colwise().norm().transpose();
+  std::vector<std::string> names = parameter_names(static_cast<int>(jacobian.cols())), out;
+  for (Eigen::Index k = 0; k < norms.size(); ++k)
+    if (!(norms[k] > 0.0)) out.push_back(names[static_cast<std::size_t>(k)]);
+  if (!out.empty()) return out;
+  const Eigen::MatrixXd scaled = jacobian * norms.cwiseInverse().asDiagonal();
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(scaled, Eigen::ComputeFullV);
+  const Eigen::VectorXd& s = svd.singularValues();
+  Eigen::VectorXd participation = Eigen::VectorXd::Zero(norms.size());
+  for (Eigen::Index j = 0; j < s.size(); ++j)
+    if (s[j] <= relative_threshold * s[0]) participation += svd.matrixV().col(j).cwiseAbs2();
+  if (s.size() < norms.size())
+    for (Eigen::Index j = s.size(); j < norms.size(); ++j) participation += svd.matrixV().col(j).cwiseAbs2();
+  for (Eigen::Index k = 0; k < norms.size(); ++k)
+    if (std::sqrt(participation[k]) > 0.1) out.push_back(names[static_cast<std::size_t>(k)]);
+  return out;
+}
+
+[[noreturn]] void throw_unobservable(std::vector<std::string> names, const std::string& why) {
+  std::string list;
+  for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+  throw UnobservableError("full fit: the observations cannot determine " + list + " (" + why +
+                              "); the plan needs more positions, headings or turns",
+                          std::move(names));
+}
+
+}  // namespace
+
+TurnIntegrals turn_integrals(const RateTurn& t) {
+  const double d = std::abs(t.angle), v = t.peak_rate, a = t.accel;
+  const double sign = t.angle < 0.0 ? -1.0 : 1.0;
+  double t_acc, t_flat;
+  if (d < v * v / a) {
+    t_acc = std::sqrt(d / a);
+    t_flat = 0.0;
+  } else {
+    t_acc = v / a;
+    t_flat = (d - v * v / a) / v;
+  }
+  const double a0 = t.encoder.azimuth, peak = a * t_acc;
+  const double s1 = t.motion_start, s2 = s1 + t_acc, s3 = s2 + t_flat, s4 = s3 + t_acc;
+  if (s4 > t.duration * (1.0 + 1e-12))
+    throw std::invalid_argument("full fit: a rate turn's motion (" + std::to_string(s4) +
+                                " s from the window start) outlasts its window (" + std::to_string(t.duration) + " s)");
+  auto angle_at = [&](double s) {  // the World's trapezoidal profile (sim/world/world.cpp)
+    if (s <= s1) return a0;
+    if (s <= s2) return a0 + sign * 0.5 * a * (s - s1) * (s - s1);
+    if (s <= s3) return a0 + sign * (0.5 * a * t_acc * t_acc + peak * (s - s2));
+    if (s <= s4) return a0 + sign * (d - 0.5 * a * (s4 - s) * (s4 - s));
+    return a0 + t.angle;
+  };
+  TurnIntegrals out;
+  // Standstill before and after: constant angle.
+  out.cos_integral = s1 * std::cos(a0) + (t.duration - s4) * std::cos(a0 + t.angle);
+  out.sin_integral = s1 * std::sin(a0) + (t.duration - s4) * std::sin(a0 + t.angle);
+  const GaussLegendre& gl = gauss_legendre();
+  const double edges[4] = {s1, s2, s3, s4};
+  for (int phase = 0; phase < 3; ++phase) {
+    const double lo = edges[phase], hi = edges[phase + 1];
+    if (!(hi > lo)) continue;
+    // Split long phases so that each piece turns by at most ~1 rad: 20 nodes are then exact to rounding.
+    const double turned = std::abs(angle_at(hi) - angle_at(lo));
+    const int pieces = std::max(1, static_cast<int>(std::ceil(turned)));
+    const double h = (hi - lo) / pieces;
+    for (int piece = 0; piece < pieces; ++piece) {
+      const double b0 = lo + piece * h, half = 0.5 * h;
+      for (int k = 0; k < GaussLegendre::kNodes; ++k) {
+        const double s = b0 + half * (1.0 + gl.x[static_cast<std::size_t>(k)]);
+        const double wgt = half * gl.w[static_cast<std::size_t>(k)];
+        const double ang = angle_at(s);
+        out.cos_integral += wgt * std::cos(ang);
+        out.sin_integral += wgt * std::sin(ang);
+      }
+    }
+  }
+  return out;
+}
+
+namespace {
+
+// One whitened problem over a set of observations.
+struct Setup {
+  FitModel model;
+  WhitenedProblem problem;
+};
+
+std::unique_ptr<Setup> set_up(const Observations& obs, const FullFitOptions& options,
+                              const model::CoefficientSet& scales, int n) {
+  auto s = std::make_unique<Setup>();
+  s->model = prepare(obs, n);
+  const int m = s->model.residuals();
+  if (m <= n)
+    throw_unobservable(parameter_names(n), std::to_string(m) + " observations for " + std::to_string(n) + " parameters");
+  s->problem.model = &s->model;
+  const Eigen::VectorXd y = observation_vector(obs);
+  Eigen::MatrixXd sigma;
+  if (options.noise) {
+    const ObservationErrors e = observation_errors(obs, *options.noise, scales);
+    s->problem.target = y - e.mean;  // the noise model's mean error (rate ramp) is a known systematic
+    sigma = e.covariance;
+  } else {
+    s->problem.target = y;
+    sigma = spread_covariance(obs);
+  }
+  Eigen::LLT<Eigen::MatrixXd> llt(sigma);
+  if (llt.info() != Eigen::Success)
+    throw std::invalid_argument(
+        "full fit: the observation covariance is not positive definite (a noise model with no noise?); "
+        "weight by a noise model that has some");
+  s->problem.lower = llt.matrixL();
+  s->problem.weights = Eigen::VectorXd::Ones(m);
+  return s;
+}
+
+// Least squares, then (optionally) iteratively reweighted for the robust loss.
+SolveReport solve(Setup& s, Eigen::VectorXd& p, const FullFitOptions& options, int& iterations) {
+  WhitenedProblem& problem = s.problem;
+  SolveReport report = solve_least_squares(problem, p, options.max_iterations);
+  iterations += report.iterations;
+  if (options.robust_loss == RobustLoss::None) return report;
+  const int m = s.model.residuals();
+  for (int pass = 0; pass < 20 && report.usable; ++pass) {
+    const Eigen::VectorXd previous = problem.weights;
+    Eigen::VectorXd r;
+    problem.weights.setOnes();
+    problem.evaluate(p.data(), r, nullptr);
+    Eigen::VectorXd w(m);
+    const double c = options.robust_scale;
+    for (int i = 0; i < m; ++i) {
+      const double a = std::abs(r[i]);
+      const double wi =
+          options.robust_loss == RobustLoss::Huber ? (a <= c ? 1.0 : c / a) : 1.0 / (1.0 + (a / c) * (a / c));
+      w[i] = std::sqrt(wi);
+    }
+    problem.weights = w;
+    report = solve_least_squares(problem, p, options.max_iterations);
+    iterations += report.iterations;
+    if ((w - previous).cwiseAbs().maxCoeff() < 1e-6) break;
+  }
+  return report;
+}
+
+Observations without(const Observations& obs, const std::vector<bool>& excluded) {
+  Observations out = obs;
+  out.points.clear();
+  out.turns.clear();
+  for (std::size_t k = 0; k < obs.points.size(); ++k)
+    if (!excluded[k]) out.points.push_back(obs.points[k]);
+  for (std::size_t k = 0; k < obs.turns.size(); ++k)
+    if (!excluded[obs.points.size() + k]) out.turns.push_back(obs.turns[k]);
+  return out;
+}
+
+// Outlier-shift χ² of one observation (6 components, whitened columns `e`) against the residual
+// `resid` of the design with orthonormal basis `q`: bᵀ (AᵀA)⁺ b, A = (I − QQᵀ) e, b = Aᵀ resid.
+std::pair<double, int> shift_statistic(const Eigen::MatrixXd& q, const Eigen::VectorXd& resid, const Eigen::MatrixXd& e) {
+  const Eigen::MatrixXd a = e - q * (q.transpose() * e);
+  const Eigen::VectorXd b = a.transpose() * resid;
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(a.transpose() * a);
+  const Eigen::VectorXd& lambda = eig.eigenvalues();
+  const double top = lambda.maxCoeff();
+  const Eigen::VectorXd proj = eig.eigenvectors().transpose() * b;
+  double stat = 0.0;
+  int k = 0;
+  for (Eigen::Index i = 0; i < lambda.size(); ++i)
+    if (top > 0.0 && lambda[i] > 1e-10 * top) {
+      stat += proj[i] * proj[i] / lambda[i];
+      ++k;
+    }
+  return {stat, k};
+}
+
+Eigen::MatrixXd orthonormal_basis(const Eigen::MatrixXd& design) {
+  Eigen::HouseholderQR<Eigen::MatrixXd> qr(design);
+  return qr.householderQ() * Eigen::MatrixXd::Identity(design.rows(), design.cols());
+}
+
+}  // namespace
+
+FullFitResult fit_full(const Observations& obs, const FullFitOptions& options) {
+  validate(obs);
+  const int n = options.bias_drift ? kMaxParameters : kDrift;
+  model::CoefficientSet start;
+  Eigen::VectorXd p = starting_point(obs, n, start);
+  const std::unique_ptr<Setup> all = set_up(obs, options, start, n);
+  const int m_all = all->model.residuals();
+  const std::size_t groups = obs.points.size() + obs.turns.size();
+
+  FullFitResult result;
+  result.noise_model_weights = options.noise.has_value();
+  SolveReport report = solve(*all, p, options, result.iterations);
+  if (!report.usable) throw std::runtime_error("full fit: the solver failed: " + report.brief);
+
+  // Diagnostics (docs/model.md §Diagnostics): the outlier-shift χ² of each observation in the
+  // whitened problem of all observations at the current solution. The worst beyond the threshold
+  // is flagged and the fit repeated without it (equivalent to giving it a free shift) until no
+  // other stands out.
+  const Eigen::MatrixXd lower_inverse =
+      all->problem.lower.triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(m_all, m_all));
+  auto columns = [&](std::size_t g) { return lower_inverse.middleCols(static_cast<Eigen::Index>(6 * g), 6); };
+  std::vector<bool> flagged(groups, false);
+  std::unique_ptr<Setup> subset;
+  Setup* final_setup = all.get();
+  std::vector<std::pair<double, int>> stats(groups);
+  for (;;) {
+    Eigen::VectorXd r;
+    Eigen::MatrixXd jacobian;
+    all->problem.weights.setOnes();
+    all->problem.evaluate(p.data(), r, &jacobian);
+    auto statistics_with_shifts = [&](const std::vector<bool>& shifted, std::size_t only) {
+      Eigen::Index extra = 0;
+      for (std::size_t g = 0; g < groups; ++g) extra += shifted[g] ? 6 : 0;
+      Eigen::MatrixXd design(m_all, jacobian.cols() + extra);
+      design.leftCols(jacobian.cols()) = jacobian;
+      Eigen::Index col = jacobian.cols();
+      for (std::size_t g = 0; g < groups; ++g)
+        if (shifted[g]) {
+          design.middleCols(col, 6) = columns(g);
+          col += 6;
+        }
+      const Eigen::MatrixXd q = orthonormal_basis(design);
+      const Eigen::VectorXd resid = r - q * (q.transpose() * r);
+      for (std::size_t g = 0; g < groups; ++g)
+        if ((only == groups && !shifted[g]) || g == only) stats[g] = shift_statistic(q, resid, columns(g));
+    };
+    statistics_with_shifts(flagged, groups);
+    // Scale of the statistics: 1 with a noise model; with sample-spread weights a robust χ²/ν
+    // (median of stat/k over the median of χ²(k)/k), so that one bad point cannot hide itself.
+    double scale = 1.0;
+    if (!options.noise) {
+      std::vector<double> ratios;
+      for (std::size_t g = 0; g < groups; ++g)
+        if (!flagged[g] && stats[g].second > 0) {
+          const double k = stats[g].second, c = 1.0 - 2.0 / (9.0 * k);
+          ratios.push_back(stats[g].first / k / (c * c * c));
+        }
+      if (!ratios.empty()) {
+        std::nth_element(ratios.begin(), ratios.begin() + static_cast<std::ptrdiff_t>(ratios.size() / 2), ratios.end());
+        scale = std::max(1.0, ratios[ratios.size() / 2]);
+      }
+    }
+    double worst = -1e300;
+    std::size_t worst_g = groups;
+    for (std::size_t g = 0; g < groups; ++g) {
+      if (flagged[g]) continue;
+      const double z = normal_equivalent(stats[g].first / scale, stats[g].second);
+      if (z > worst) {
+        worst = z;
+        worst_g = g;
+      }
+    }
+    const bool more = worst_g < groups && worst > options.reacquire_threshold;
+    if (more) flagged[worst_g] = true;
+    if (!more || !options.exclude_flagged) {
+      // Final statistics of the flagged ones: each against the others' shifts.
+      for (std::size_t g = 0; g < groups; ++g)
+        if (flagged[g]) {
+          std::vector<bool> others = flagged;
+          others[g] = false;
+          statistics_with_shifts(others, g);
+        }
+      result.diagnostics.clear();
+      for (std::size_t g = 0; g < groups; ++g) {
+        ObservationDiagnostic d;
+        if (g < obs.points.size()) {
+          d.kind = ObservationDiagnostic::Kind::StaticPoint;
+          d.index = g;
+          d.up = obs.points[g].up;
+          d.heading = obs.points[g].heading;
+        } else {
+          d.kind = ObservationDiagnostic::Kind::RateTurn;
+          d.index = g - obs.points.size();
+          d.up = obs.turns[d.index].up;
+          d.heading = obs.turns[d.index].angle;
+        }
+        d.statistic = stats[g].first / scale;
+        d.dof = stats[g].second;
+        d.normalised = normal_equivalent(d.statistic, d.dof);
+        d.reacquire = flagged[g];
+        result.diagnostics.push_back(d);
+      }
+      if (!more) break;
+      // Not excluding: keep flagging on the same solution.
+      continue;
+    }
+    // Refit without the flagged observations.
+    const Observations kept = without(obs, flagged);
+    model::CoefficientSet kept_start;
+    p = starting_point(kept, n, kept_start);
+    subset = set_up(kept, options, start, n);
+    final_setup = subset.get();
+    report = solve(*subset, p, options, result.iterations);
+    if (!report.usable) throw std::runtime_error("full fit: the solver failed: " + report.brief);
+  }
+  result.solver_report = report.brief;
+
+  WhitenedProblem& problem = final_setup->problem;
+  const int m = final_setup->model.residuals();
+  Eigen::VectorXd r;
+  Eigen::MatrixXd jacobian;
+  problem.evaluate(p.data(), r, &jacobian);
+  result.chi2 = r.squaredNorm();
+  result.dof = m - n;
+  result.chi2_per_dof = result.chi2 / result.dof;
+  result.covariance_scale = options.noise ? 1.0 : std::max(1.0, result.chi2_per_dof);
+
+  // Rank: our own SVD names what is missing; Ceres' DENSE_SVD covariance must agree.
+  if (auto missing = unobservable_parameters(jacobian, 1e-10); !missing.empty())
+    throw_unobservable(std::move(missing), "the Jacobian is rank-deficient");
+  const std::optional<Eigen::MatrixXd> cov = parameter_covariance(problem, p);
+  if (!cov) {
+    auto weakest = unobservable_parameters(jacobian, 1e-7);
+    if (weakest.empty()) weakest = parameter_names(n);
+    throw_unobservable(std::move(weakest), "ceres::Covariance found the problem ill-conditioned");
+  }
+  const Eigen::MatrixXd c = *cov * result.covariance_scale;
+  // Coefficients and engineering values (the parameters are the engineering values).
+  std::vector<model::EngineeringValue> ev = model::engineering_values(start);
+  for (int k = 0; k < kEngineeringCount; ++k) ev[static_cast<std::size_t>(k)].value = p[k];
+  result.coefficients = model::from_engineering_values(ev, obs.nominal);
+  result.covariance = c.topLeftCorner(kEngineeringCount, kEngineeringCount);
+  const Eigen::VectorXd sd = result.covariance.diagonal().cwiseSqrt();
+  result.correlation = sd.cwiseInverse().asDiagonal() * result.covariance * sd.cwiseInverse().asDiagonal();
+  for (int k = 0; k < kEngineeringCount; ++k) {
+    const auto& e = ev[static_cast<std::size_t>(k)];
+    result.values.push_back({e.name, e.unit, e.value, sd[k], 2.0 * sd[k]});
+  }
+
+  StandEstimate& s = result.stand;
+  s.north_offset = model::wrap_two_pi(p[kNorthOffset] * kDeg);
+  s.north_offset_sigma = std::sqrt(c(kNorthOffset, kNorthOffset)) * kDeg;
+  s.tilt_north = p[kTiltNorth] * kArcmin;
+  s.tilt_east = p[kTiltEast] * kArcmin;
+  s.tilt = std::hypot(s.tilt_north, s.tilt_east);
+  s.tilt_direction = model::wrap_two_pi(std::atan2(-s.tilt_north, s.tilt_east));
+  {
+    const Eigen::Matrix2d ct = c.block<2, 2>(kTiltNorth, kTiltNorth) * (kArcmin * kArcmin);
+    s.tilt_north_sigma = std::sqrt(ct(0, 0));
+    s.tilt_east_sigma = std::sqrt(ct(1, 1));
+    const double g2 = s.tilt * s.tilt;
+    if (g2 > 0.0) {
+      const Eigen::Vector2d d_tilt(s.tilt_north / s.tilt, s.tilt_east / s.tilt);
+      const Eigen::Vector2d d_dir(-s.tilt_east / g2, s.tilt_north / g2);
+      s.tilt_sigma = std::sqrt(d_tilt.dot(ct * d_tilt));
+      s.tilt_direction_sigma = std::sqrt(d_dir.dot(ct * d_dir));
+    } else {
+      s.tilt_sigma = std::sqrt(0.5 * ct.trace());
+      s.tilt_direction_sigma = std::numbers::pi;
+    }
+  }
+  if (options.bias_drift) {
+    Eigen::Vector3d d, ds;
+    for (int j = 0; j < 3; ++j) {
+      d[j] = p[kDrift + j] * (kDegPerHour / kHour);
+      ds[j] = std::sqrt(c(kDrift + j, kDrift + j)) * (kDegPerHour / kHour);
+    }
+    result.bias_drift = d;
+    result.bias_drift_sigma = ds;
+  }
+
+  return result;
+}
+
+model::CoefficientSet solve_full(const Observations& obs, const FullFitOptions& options) {
+  return fit_full(obs, options).coefficients;
+}
+
+}  // namespace fogcal::calib
