@@ -418,8 +418,9 @@ FullFitResult fit_full(const Observations& obs, const FullFitOptions& options) {
   for (;;) {
     Eigen::VectorXd r;
     Eigen::MatrixXd jacobian;
-    all->problem.weights.setOnes();
-    all->problem.evaluate(p.data(), r, &jacobian);
+    WhitenedProblem unweighted = all->problem;  // the diagnostics ignore the robust weights
+    unweighted.weights.setOnes();
+    unweighted.evaluate(p.data(), r, &jacobian);
     auto statistics_with_shifts = [&](const std::vector<bool>& shifted, std::size_t only) {
       Eigen::Index extra = 0;
       for (std::size_t g = 0; g < groups; ++g) extra += shifted[g] ? 6 : 0;
