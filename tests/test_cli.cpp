@@ -57,6 +57,35 @@ TEST(Simulate, RunsAddRmsError) {
   }
 }
 
+// --method full (the default) adds coverage and the stand as the fit sees it; --method closed-form
+// keeps the old output. Both: a top-level coverage_k2 and, with --runs, one per coefficient.
+TEST(Simulate, MethodSelectsTheSolver) {
+  const Result full = run("simulate" + kPlan + " --runs 2 --dwell-frames 50 --json");
+  ASSERT_EQ(full.exit_code, 0) << full.out;
+  const auto f = nlohmann::json::parse(full.out);
+  EXPECT_EQ(f["method"], "full");
+  ASSERT_TRUE(f.contains("coverage_k2"));
+  EXPECT_GE(f["coverage_k2"].get<double>(), 0.0);
+  EXPECT_LE(f["coverage_k2"].get<double>(), 1.0);
+  for (const char* key : {"tilt_arcmin", "tilt_direction_deg", "north_offset_deg"}) {
+    ASSERT_TRUE(f["stand"].contains(key)) << key;
+    for (const char* k : {"truth", "estimate", "error", "sigma", "rms_error", "coverage_k2"})
+      EXPECT_TRUE(f["stand"][key].contains(k)) << key << "." << k;
+  }
+  EXPECT_DOUBLE_EQ(f["stand"]["tilt_arcmin"]["truth"].get<double>(), 6.0);
+  for (const auto& c : f["coefficients"]) {
+    ASSERT_TRUE(c.contains("coverage_k2")) << c["name"];
+    EXPECT_GT(c["predicted_sigma"].get<double>(), 0.0) << c["name"];
+  }
+  const Result closed = run("simulate" + kPlan + " --runs 2 --dwell-frames 50 --method closed-form --json");
+  ASSERT_EQ(closed.exit_code, 0) << closed.out;
+  const auto c = nlohmann::json::parse(closed.out);
+  EXPECT_EQ(c["method"], "closed-form");
+  EXPECT_FALSE(c.contains("stand"));
+  EXPECT_TRUE(c.contains("coverage_k2"));
+  EXPECT_NE(run("simulate" + kPlan + " --method fancy 2>&1").exit_code, 0);
+}
+
 TEST(Simulate, SameSeedSameResult) {
   const Result a = run("simulate" + kPlan + " --seed 11 --dwell-frames 50 --json");
   const Result b = run("simulate" + kPlan + " --seed 11 --dwell-frames 50 --json");
