@@ -68,3 +68,7 @@ target_link_libraries(store_cli_test PRIVATE fogcal_bench fogcal_world nlohmann_
 target_compile_definitions(store_cli_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                   FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(store_cli_test fogcal)
+
+fogcal_test(test_full_fit test_full_fit.cpp)
+target_link_libraries(test_full_fit PRIVATE fogcal_calib fogcal_world fogcal_bench)
+target_compile_definitions(test_full_fit PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -110,6 +110,7 @@ class Runner {
 calib::Observations run_plan(World& world, const calib::Plan& plan, const FrameObserver& observer) {
   calib::Observations obs;
   obs.site = world.config().site;
+  obs.stand_axes = world.config().stand.axis_count;
   obs.nominal = world.config().probe.coefficients.nominal;
   Runner runner(world, obs, observer);
   for (const calib::PlanStep& step : plan.steps) {
