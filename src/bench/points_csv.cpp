@@ -181,6 +181,7 @@ void write_points_csv(std::ostream& out, const calib::Observations& obs) {
       << "\n";
   out << "# nominal_accel_counts_per_s_per_m_per_s2," << format_site_real(obs.nominal.accel) << "\n";
   out << "# nominal_gyro_counts_per_rad," << format_site_real(obs.nominal.gyro) << "\n";
+  out << "# stand_axes," << obs.stand_axes << "\n";
   const auto names = header_names();
   for (std::size_t i = 0; i < names.size(); ++i) out << (i ? "," : "") << names[i];
   out << "\n";
@@ -289,7 +290,8 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
       };
       for (const auto& [key, value] : meta)
         if (key != "latitude_deg" && key != "height_m" && key != "gravity_m_per_s2" &&
-            key != "nominal_accel_counts_per_s_per_m_per_s2" && key != "nominal_gyro_counts_per_rad")
+            key != "nominal_accel_counts_per_s_per_m_per_s2" && key != "nominal_gyro_counts_per_rad" &&
+            key != "stand_axes")
           r.fail(meta_line[key], key, "unknown key");
       obs.site.latitude = r.real(need("latitude_deg"), Scale::Deg, meta_line["latitude_deg"], "latitude_deg");
       obs.site.height = r.real(need("height_m"), Scale::None, meta_line["height_m"], "height_m");
@@ -304,6 +306,12 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
                                  "nominal_accel_counts_per_s_per_m_per_s2");
       obs.nominal.gyro = r.real(need("nominal_gyro_counts_per_rad"), Scale::None,
                                 meta_line["nominal_gyro_counts_per_rad"], "nominal_gyro_counts_per_rad");
+      // Optional (default 3): a single-axis table's fixture poses differ from a 3-axis stand's.
+      if (const auto it = meta.find("stand_axes"); it != meta.end()) {
+        if (it->second == "1") obs.stand_axes = 1;
+        else if (it->second == "3") obs.stand_axes = 3;
+        else r.fail(meta_line["stand_axes"], "stand_axes", "must be 1 or 3, not '" + it->second + "'");
+      }
       if (!(obs.nominal.accel > 0.0))
         r.fail(meta_line["nominal_accel_counts_per_s_per_m_per_s2"], "nominal_accel_counts_per_s_per_m_per_s2",
                "must be positive");

@@ -42,7 +42,8 @@ CREATE TABLE runs (
   nominal_accel_counts_per_s_per_m_per_s2 REAL NOT NULL,
   nominal_gyro_counts_per_rad REAL NOT NULL,
   sample_rate_hz REAL NOT NULL,
-  step_count INTEGER NOT NULL CHECK (step_count >= 0)
+  step_count INTEGER NOT NULL CHECK (step_count >= 0),
+  stand_axes INTEGER NOT NULL CHECK (stand_axes IN (1, 3))
 ) STRICT;
 CREATE TABLE steps (
   run INTEGER NOT NULL REFERENCES runs(id),
@@ -103,7 +104,7 @@ constexpr int kStepColumnCount = 40;
 const char* const kRunColumns =
     "id, status, started_at, software_version, probe_serial, probe_firmware, plan_name, plan_text, plan_sha256, "
     "bench_text, turntable, probe_link, latitude_rad, height_m, surveyed_gravity_m_per_s2, "
-    "nominal_accel_counts_per_s_per_m_per_s2, nominal_gyro_counts_per_rad, sample_rate_hz, step_count";
+    "nominal_accel_counts_per_s_per_m_per_s2, nominal_gyro_counts_per_rad, sample_rate_hz, step_count, stand_axes";
 
 std::string now_iso8601() {
   const auto now = std::chrono::system_clock::now();
@@ -246,8 +247,8 @@ class SqliteRunStore final : public RunStore {
                 "INSERT INTO runs (status, started_at, software_version, probe_serial, probe_firmware, plan_name, "
                 "plan_text, plan_sha256, bench_text, turntable, probe_link, latitude_rad, height_m, "
                 "surveyed_gravity_m_per_s2, nominal_accel_counts_per_s_per_m_per_s2, nominal_gyro_counts_per_rad, "
-                "sample_rate_hz, step_count) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, "
-                "?15, ?16, ?17, ?18)");
+                "sample_rate_hz, step_count, stand_axes) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, "
+                "?13, ?14, ?15, ?16, ?17, ?18, ?19)");
     s.bind(1, h.status).bind(2, h.started_at).bind(3, h.software_version).bind(4, h.probe_serial);
     s.bind(5, h.probe_firmware).bind(6, h.plan_name).bind(7, h.plan_text).bind(8, h.plan_hash);
     s.bind(9, h.bench_text).bind(10, h.turntable).bind(11, h.probe_link).bind(12, h.site.latitude);
@@ -258,6 +259,9 @@ class SqliteRunStore final : public RunStore {
       s.bind_null(14);
     s.bind(15, h.nominal.accel).bind(16, h.nominal.gyro).bind(17, h.sample_rate);
     s.bind(18, static_cast<std::int64_t>(h.step_count));
+    if (h.stand_axes != 1 && h.stand_axes != 3)
+      throw StoreError(path_ + ": a run's stand has 1 or 3 axes, not " + std::to_string(h.stand_axes));
+    s.bind(19, static_cast<std::int64_t>(h.stand_axes));
     s.run();
     const std::int64_t id = sqlite3_last_insert_rowid(db_);
     tx.commit();
@@ -500,6 +504,7 @@ class SqliteRunStore final : public RunStore {
     calib::Observations obs;
     obs.site = h.site;
     obs.nominal = h.nominal;
+    obs.stand_axes = h.stand_axes;
     for (const StepRecord& r : steps(run_id)) {
       if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary))
         obs.points.push_back(*p);
@@ -602,6 +607,7 @@ class SqliteRunStore final : public RunStore {
     h.nominal.gyro = s.real(16);
     h.sample_rate = s.real(17);
     h.step_count = static_cast<std::size_t>(s.integer(18));
+    h.stand_axes = static_cast<int>(s.integer(19));
     return h;
   }
 

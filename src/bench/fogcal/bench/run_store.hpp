@@ -41,6 +41,7 @@ struct RunHeader {
   model::NominalScales nominal;
   double sample_rate = 0.0;          // Hz, the probe's output rate during the run
   std::size_t step_count = 0;        // steps in the plan
+  int stand_axes = 3;                // 3: full stand; 1: table, the fixture flipped by hand
 };
 
 /// A completed step: its summary (what the solver uses) and the acquisition's health.
