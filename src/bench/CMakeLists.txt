@@ -1,3 +1,4 @@
-add_library(fogcal_bench plan_file.cpp truth_file.cpp allan_input.cpp)
+add_library(fogcal_bench plan_file.cpp truth_file.cpp allan_input.cpp bench_file.cpp modbus_turntable.cpp probe_link.cpp)
 target_include_directories(fogcal_bench PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(fogcal_bench PUBLIC fogcal_calib PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)
+target_link_libraries(fogcal_bench PUBLIC fogcal_calib fogcal_wire
+                                   PRIVATE PkgConfig::TOMLPP PkgConfig::MODBUS nlohmann_json::nlohmann_json)

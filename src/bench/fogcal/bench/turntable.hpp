@@ -21,6 +21,8 @@ class TurntableError : public std::runtime_error {
     Fault,           // the stand reports a latched fault or e-stop
     BadValue,        // a value read from the stand is not finite or out of range
     Protocol,        // not the stand we expect (magic, map version, axis count)
+    NotHomed,        // the axis is not homed (e.g. found so after a reconnect: the controller
+                     // restarted and lost its encoder zero); home it before moving
   };
   TurntableError(Kind kind, const std::string& what) : std::runtime_error(what), kind_(kind) {}
   Kind kind() const { return kind_; }
@@ -42,12 +44,14 @@ struct AxisState {
   std::uint16_t fault_code = 0;
   double position = 0.0;  // rad, multi-turn, from the encoder
   double velocity = 0.0;  // rad/s
+  std::int32_t encoder_counts = 0;  // raw encoder counts, wraps modulo 2^32 (exact, for turns)
 };
 
 struct TurntableState {
   std::vector<AxisState> axes;  // axis_count() entries: 0 azimuth, 1 inclination, 2 toolface
   bool estop = false;
   bool watchdog_tripped = false;
+  std::uint32_t counts_per_rev = 0;  // of the raw encoder counts; 0 if the stand does not say
 };
 
 class Turntable {

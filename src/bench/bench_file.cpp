@@ -1,0 +1,302 @@
+#include "fogcal/bench/bench_file.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <toml++/toml.h>
+
+#include "fogcal/model/units.hpp"
+
+namespace fogcal::bench {
+
+namespace {
+
+using namespace fogcal::units;
+
+std::string fmt(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
+class Reader {
+ public:
+  explicit Reader(std::string source) : source_(std::move(source)) {}
+
+  [[noreturn]] void fail(const toml::node* node, const std::string& field, const std::string& what) const {
+    std::ostringstream m;
+    m << source_;
+    if (node && node->source().begin.line > 0) m << ":" << node->source().begin.line;
+    m << ": " << field << ": " << what;
+    throw InputError(m.str());
+  }
+
+  void only_keys(const toml::table& t, const std::string& where, const std::set<std::string>& allowed) const {
+    for (const auto& [key, value] : t)
+      if (!allowed.count(std::string(key.str())))
+        fail(&value, (where.empty() ? "" : where + ".") + std::string(key.str()), "unknown field");
+  }
+
+  const toml::table* table(const toml::table& parent, const std::string& key, const std::string& where,
+                           bool required) const {
+    const std::string field = where.empty() ? key : where + "." + key;
+    const toml::node* n = parent.get(key);
+    if (!n) {
+      if (required) fail(&parent, field, "missing table [" + field + "]");
+      return nullptr;
+    }
+    if (!n->is_table()) fail(n, field, "must be a table");
+    return n->as_table();
+  }
+
+  std::optional<double> number(const toml::table& t, const std::string& key, const std::string& where, double min,
+                               double max) const {
+    const toml::node* n = t.get(key);
+    if (!n) return std::nullopt;
+    const std::string field = where + "." + key;
+    if (!(n->is_floating_point() || n->is_integer())) fail(n, field, "must be a number");
+    const double v = *n->value<double>();
+    if (!std::isfinite(v) || v < min || v > max)
+      fail(n, field, "must be between " + fmt(min) + " and " + fmt(max) + ", got " + fmt(v));
+    return v;
+  }
+  double number(const toml::table& t, const std::string& key, const std::string& where, double fallback, double min,
+                double max) const {
+    return number(t, key, where, min, max).value_or(fallback);
+  }
+  double required_number(const toml::table& t, const std::string& key, const std::string& where, double min,
+                         double max) const {
+    if (!t.get(key)) fail(&t, where + "." + key, "missing");
+    return *number(t, key, where, min, max);
+  }
+
+  std::optional<std::int64_t> integer(const toml::table& t, const std::string& key, const std::string& where,
+                                      std::int64_t min, std::int64_t max) const {
+    const toml::node* n = t.get(key);
+    if (!n) return std::nullopt;
+    const std::string field = where + "." + key;
+    if (!n->is_integer()) fail(n, field, "must be an integer");
+    const std::int64_t v = *n->value<std::int64_t>();
+    if (v < min || v > max)
+      fail(n, field, "must be an integer from " + std::to_string(min) + " to " + std::to_string(max) + ", got " +
+                         std::to_string(v));
+    return v;
+  }
+
+  std::optional<std::string> string(const toml::table& t, const std::string& key, const std::string& where) const {
+    const toml::node* n = t.get(key);
+    if (!n) return std::nullopt;
+    if (!n->is_string()) fail(n, where + "." + key, "must be a string");
+    return *n->value<std::string>();
+  }
+  std::string required_string(const toml::table& t, const std::string& key, const std::string& where) const {
+    auto s = string(t, key, where);
+    if (!s) fail(&t, where + "." + key, "missing");
+    if (s->empty()) fail(t.get(key), where + "." + key, "must not be empty");
+    return *s;
+  }
+
+  std::optional<wire::WordOrder> word_order(const toml::table& t, const std::string& key,
+                                            const std::string& where) const {
+    const auto s = string(t, key, where);
+    if (!s) return std::nullopt;
+    const auto order = wire::parse_word_order(*s);
+    if (!order) fail(t.get(key), where + "." + key, "must be ABCD, CDAB, BADC or DCBA, got '" + *s + "'");
+    return order;
+  }
+
+  /// A number for all three axes, or an array of three: x, y, z.
+  std::optional<std::array<double, 3>> triple(const toml::table& t, const std::string& key, const std::string& where,
+                                              double max) const {
+    const toml::node* n = t.get(key);
+    if (!n) return std::nullopt;
+    const std::string field = where + "." + key;
+    std::array<double, 3> out{};
+    auto check = [&](const toml::node& v) {
+      if (!(v.is_floating_point() || v.is_integer())) fail(&v, field, "must be a number or an array of 3 numbers");
+      const double x = *v.value<double>();
+      if (!std::isfinite(x) || x < 0.0 || x > max)
+        fail(&v, field, "must be between 0 and " + fmt(max) + ", got " + fmt(x));
+      return x;
+    };
+    if (const toml::array* a = n->as_array()) {
+      if (a->size() != 3) fail(n, field, "must be a number or an array of 3 numbers (x, y, z)");
+      for (std::size_t i = 0; i < 3; ++i) out[i] = check(*a->get(i));
+    } else {
+      out.fill(check(*n));
+    }
+    return out;
+  }
+
+ private:
+  std::string source_;
+};
+
+void read_site(const Reader& r, const toml::table& t, model::Site& site) {
+  r.only_keys(t, "site", {"latitude_deg", "height_m", "gravity_m_per_s2"});
+  site.latitude = r.required_number(t, "latitude_deg", "site", -90.0, 90.0) * kDeg;
+  site.height = r.required_number(t, "height_m", "site", -1000.0, 10000.0);
+  if (auto g = r.number(t, "gravity_m_per_s2", "site", 9.7, 9.9)) site.surveyed_gravity = *g;
+}
+
+void read_travel(const Reader& r, const toml::table& t, const std::string& where, AxisTravel& travel) {
+  r.only_keys(t, where, {"min_deg", "max_deg"});
+  if (auto v = r.number(t, "min_deg", where, -1e6, 1e6)) travel.min = *v * kDeg;
+  if (auto v = r.number(t, "max_deg", where, -1e6, 1e6)) travel.max = *v * kDeg;
+  if (!(travel.min < travel.max)) r.fail(&t, where, "min_deg must be below max_deg");
+}
+
+void read_turntable(const Reader& r, const toml::table& t, TurntableConfig& c) {
+  static const char* axis_names[3] = {"azimuth", "inclination", "toolface"};
+  r.only_keys(t, "turntable",
+              {"protocol", "uri", "unit_id", "word_order", "axes", "timeout_ms", "retries", "backoff_ms",
+               "reconnect_attempts", "watchdog_ms", "global_base", "axis_base", "units_per_deg", "azimuth",
+               "inclination", "toolface"});
+  const std::string protocol = r.string(t, "protocol", "turntable").value_or("modbus");
+  if (protocol != "modbus") r.fail(t.get("protocol"), "turntable.protocol", "must be \"modbus\", got '" + protocol + "'");
+  c.protocol = protocol;
+  c.uri = r.required_string(t, "uri", "turntable");
+  if (c.uri.rfind("tcp://", 0) != 0 && c.uri.rfind("rtu://", 0) != 0)
+    r.fail(t.get("uri"), "turntable.uri", "must start with tcp:// or rtu://, got '" + c.uri + "'");
+  c.unit_id = static_cast<int>(r.integer(t, "unit_id", "turntable", 0, 247).value_or(c.unit_id));
+  c.word_order = r.word_order(t, "word_order", "turntable").value_or(c.word_order);
+  const toml::node* axes = t.get("axes");
+  c.axes = static_cast<int>(r.integer(t, "axes", "turntable", 1, 3).value_or(3));
+  if (c.axes == 2) r.fail(axes, "turntable.axes", "must be 1 or 3");
+  c.timeout = std::chrono::milliseconds(r.integer(t, "timeout_ms", "turntable", 10, 60000).value_or(c.timeout.count()));
+  c.retries = static_cast<int>(r.integer(t, "retries", "turntable", 0, 20).value_or(c.retries));
+  c.backoff = std::chrono::milliseconds(r.integer(t, "backoff_ms", "turntable", 1, 60000).value_or(c.backoff.count()));
+  c.reconnect_attempts =
+      static_cast<int>(r.integer(t, "reconnect_attempts", "turntable", 1, 100).value_or(c.reconnect_attempts));
+  c.watchdog_ms = static_cast<std::uint16_t>(r.integer(t, "watchdog_ms", "turntable", 0, 65535).value_or(0));
+  c.global_base = static_cast<int>(r.integer(t, "global_base", "turntable", 0, 65535 - 11).value_or(c.global_base));
+  if (const toml::node* n = t.get("axis_base")) {
+    const toml::array* a = n->as_array();
+    if (!a || a->size() != static_cast<std::size_t>(c.axes))
+      r.fail(n, "turntable.axis_base", "must be an array of " + std::to_string(c.axes) + " register addresses");
+    for (std::size_t i = 0; i < a->size(); ++i) {
+      const auto v = a->get(i)->value<std::int64_t>();
+      if (!a->get(i)->is_integer() || *v < 0 || *v > 65535 - wire::stand::reg::kAxisBlockSize)
+        r.fail(a->get(i), "turntable.axis_base", "each must be a register address from 0 to 65505");
+      c.axis_base[i] = static_cast<int>(*v);
+    }
+  }
+  c.units_per_deg = r.number(t, "units_per_deg", "turntable", 1.0, 1e-6, 1e6);
+  if (c.units_per_deg <= 0.0) r.fail(t.get("units_per_deg"), "turntable.units_per_deg", "must be positive");
+  for (int a = 0; a < 3; ++a) {
+    const toml::table* lim = r.table(t, axis_names[a], "turntable", false);
+    if (!lim) continue;
+    if (a >= c.axes)
+      r.fail(lim, std::string("turntable.") + axis_names[a],
+             "the turntable has " + std::to_string(c.axes) + " axis; only [turntable.azimuth] applies");
+    read_travel(r, *lim, std::string("turntable.") + axis_names[a], c.travel[a]);
+  }
+}
+
+void read_noise(const Reader& r, const toml::table& t, double sample_rate, calib::ProbeNoiseModel& n) {
+  r.only_keys(t, "probe.noise",
+              {"quantized", "gyro_quantization_urad", "gyro_angle_random_walk_deg_per_root_h",
+               "gyro_bias_instability_deg_per_h", "gyro_rate_random_walk_deg_per_h_pow1_5", "gyro_rate_ramp_deg_per_h2",
+               "accel_white_ug_per_root_hz", "accel_bias_instability_ug"});
+  n.sample_period = 1.0 / sample_rate;
+  if (const toml::node* q = t.get("quantized")) {
+    if (!q->is_boolean()) r.fail(q, "probe.noise.quantized", "must be true or false");
+    n.quantized = *q->value<bool>();
+  }
+  auto set = [&](const char* key, double max, double unit, auto member) {
+    if (auto v = r.triple(t, key, "probe.noise", max))
+      for (int i = 0; i < 3; ++i) member(i) = (*v)[i] * unit;
+  };
+  set("gyro_quantization_urad", 1e6, kMicroRad, [&](int i) -> double& { return n.gyro[i].quantization; });
+  set("gyro_angle_random_walk_deg_per_root_h", 100.0, kDegPerRootHour,
+      [&](int i) -> double& { return n.gyro[i].angle_random_walk; });
+  set("gyro_bias_instability_deg_per_h", 1000.0, kDegPerHour,
+      [&](int i) -> double& { return n.gyro[i].bias_instability; });
+  set("gyro_rate_random_walk_deg_per_h_pow1_5", 1000.0, kDegPerHourPow1_5,
+      [&](int i) -> double& { return n.gyro[i].rate_random_walk; });
+  set("gyro_rate_ramp_deg_per_h2", 1000.0, kDegPerHour2, [&](int i) -> double& { return n.gyro[i].rate_ramp; });
+  set("accel_white_ug_per_root_hz", 1e6, kMicroG, [&](int i) -> double& { return n.accel[i].white; });
+  set("accel_bias_instability_ug", 1e6, kMicroG, [&](int i) -> double& { return n.accel[i].bias_instability; });
+}
+
+void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
+  r.only_keys(t, "probe",
+              {"uri", "sample_rate_hz", "command_timeout_ms", "frame_timeout_ms", "max_crc_errors_per_point", "noise"});
+  p.uri = r.required_string(t, "uri", "probe");
+  if (p.uri.rfind("tcp://", 0) != 0 && p.uri.rfind("serial://", 0) != 0)
+    r.fail(t.get("uri"), "probe.uri", "must start with tcp:// or serial://, got '" + p.uri + "'");
+  p.sample_rate_hz = r.number(t, "sample_rate_hz", "probe", 10.0, 0.01, 10000.0);
+  p.command_timeout =
+      std::chrono::milliseconds(r.integer(t, "command_timeout_ms", "probe", 10, 60000).value_or(p.command_timeout.count()));
+  p.frame_timeout =
+      std::chrono::milliseconds(r.integer(t, "frame_timeout_ms", "probe", 10, 600000).value_or(p.frame_timeout.count()));
+  p.max_crc_errors_per_point =
+      static_cast<std::uint64_t>(r.integer(t, "max_crc_errors_per_point", "probe", 0, 1'000'000'000).value_or(0));
+  if (const toml::table* noise = r.table(t, "noise", "probe", false)) {
+    p.noise.emplace();
+    read_noise(r, *noise, p.sample_rate_hz, *p.noise);
+  }
+}
+
+void read_simulator(const Reader& r, const toml::table& t, SimulatorConfig& s) {
+  r.only_keys(t, "simulator", {"seed", "noise", "time_scale", "stand_axes", "word_order", "base_rate_hz", "faults"});
+  if (auto v = r.integer(t, "seed", "simulator", 0, std::numeric_limits<std::int64_t>::max()))
+    s.seed = static_cast<std::uint64_t>(*v);
+  if (auto v = r.string(t, "noise", "simulator")) {
+    if (*v != "none" && *v != "default" && *v != "table1")
+      r.fail(t.get("noise"), "simulator.noise", "must be none, default or table1, got '" + *v + "'");
+    s.noise = *v;
+  }
+  s.time_scale = r.number(t, "time_scale", "simulator", 0.01, 10000.0);
+  if (auto v = r.integer(t, "stand_axes", "simulator", 1, 3)) {
+    if (*v == 2) r.fail(t.get("stand_axes"), "simulator.stand_axes", "must be 1 or 3");
+    s.stand_axes = static_cast<int>(*v);
+  }
+  s.word_order = r.word_order(t, "word_order", "simulator");
+  if (auto v = r.integer(t, "base_rate_hz", "simulator", 1, 1000)) s.base_rate_hz = static_cast<int>(*v);
+  if (const toml::node* n = t.get("faults")) {
+    const toml::array* a = n->as_array();
+    if (!a) r.fail(n, "simulator.faults", "must be an array of strings");
+    for (const toml::node& f : *a) {
+      if (!f.is_string()) r.fail(&f, "simulator.faults", "each must be a string (a control command)");
+      s.faults.push_back(*f.value<std::string>());
+    }
+  }
+}
+
+}  // namespace
+
+BenchFile parse_bench(const std::string& text, const std::string& source) {
+  toml::table root;
+  try {
+    root = toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream m;
+    m << source << ":" << e.source().begin.line << ": " << e.description();
+    throw InputError(m.str());
+  }
+  Reader r(source);
+  r.only_keys(root, "", {"bench", "site", "turntable", "probe", "simulator"});
+  BenchFile b;
+  b.source = source;
+  const toml::table& bench = *r.table(root, "bench", "", true);
+  r.only_keys(bench, "bench", {"name"});
+  b.name = r.required_string(bench, "name", "bench");
+  read_site(r, *r.table(root, "site", "", true), b.site);
+  b.turntable.name = b.name;
+  read_turntable(r, *r.table(root, "turntable", "", true), b.turntable);
+  read_probe(r, *r.table(root, "probe", "", true), b.probe);
+  if (const toml::table* sim = r.table(root, "simulator", "", false)) read_simulator(r, *sim, b.simulator);
+  return b;
+}
+
+BenchFile load_bench(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot open bench file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  return parse_bench(text.str(), path);
+}
+
+}  // namespace fogcal::bench

@@ -1,0 +1,84 @@
+#pragma once
+// The bench file (TOML), docs/bench-file.md: which stand and probe, where, and how to talk to
+// them. One file per physical bench; `benches/sim.toml` describes fogcal-sim.
+
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <limits>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fogcal/bench/plan_file.hpp"  // InputError
+#include "fogcal/calib/error_prediction.hpp"
+#include "fogcal/model/earth.hpp"
+#include "fogcal/model/noise_model.hpp"
+#include "fogcal/wire/stand_registers.hpp"
+#include "fogcal/wire/word32.hpp"
+
+namespace fogcal::bench {
+
+/// Bench-side travel limits of one axis, rad. They narrow the stand's own soft limits: a target
+/// outside them is refused before anything is sent.
+struct AxisTravel {
+  double min = -std::numeric_limits<double>::infinity();
+  double max = std::numeric_limits<double>::infinity();
+};
+
+/// [turntable]: the stand's controller and how to reach it (protocol "modbus").
+struct TurntableConfig {
+  std::string name;        // the bench's name, for messages ("stand 'lab-2'")
+  std::string protocol = "modbus";
+  std::string uri;         // tcp://127.0.0.1:1502 or rtu:///dev/ttyUSB0?baud=115200&parity=N&data=8&stop=1
+  int unit_id = wire::stand::kDefaultUnitId;
+  wire::WordOrder word_order = wire::WordOrder::ABCD;
+  int axes = 3;            // 1 (table, hand flips) or 3
+  std::chrono::milliseconds timeout{500};   // response timeout of every request
+  int retries = 3;         // further attempts of one request after a timeout or a lost link
+  std::chrono::milliseconds backoff{100};   // first pause before a reconnect, doubled each attempt
+  int reconnect_attempts = 5;               // modbus_connect attempts per reconnect
+  std::uint16_t watchdog_ms = 0;            // written to register 5 at connect; 0 = leave off
+  int global_base = 0;                      // address of the global block
+  std::array<int, 3> axis_base{wire::stand::reg::axis_base(0), wire::stand::reg::axis_base(1),
+                               wire::stand::reg::axis_base(2)};
+  double units_per_deg = 1.0;  // register units of angle per degree (the map is in degrees)
+  std::array<AxisTravel, 3> travel{};
+};
+
+/// [probe]: the probe link and acquisition limits.
+struct ProbeConfig {
+  std::string uri;  // tcp://HOST:PORT or serial:///dev/ttyX?baud=115200&parity=none
+  double sample_rate_hz = 10.0;
+  std::chrono::milliseconds command_timeout{1000};  // for an Ack / Identity
+  std::chrono::milliseconds frame_timeout{2000};    // no frame for this long: a stall
+  std::uint64_t max_crc_errors_per_point = 0;
+  /// [probe.noise], if given: the probe's random errors (SI), for solvers' noise models.
+  std::optional<calib::ProbeNoiseModel> noise;
+};
+
+/// [simulator]: read only by fogcal-sim (`fogcal-sim --bench FILE`); the application ignores it.
+struct SimulatorConfig {
+  std::optional<std::uint64_t> seed;
+  std::optional<std::string> noise;       // none | default | table1
+  std::optional<double> time_scale;
+  std::optional<int> stand_axes;          // overrides [turntable].axes for the simulated stand
+  std::optional<wire::WordOrder> word_order;  // overrides [turntable].word_order for the stand
+  std::optional<int> base_rate_hz;
+  std::vector<std::string> faults;        // control commands applied at start
+};
+
+struct BenchFile {
+  std::string source;  // the path it was read from
+  std::string name;    // [bench] name
+  model::Site site;    // [site]: latitude (rad), height (m), surveyed gravity (m/s²) if given
+  TurntableConfig turntable;
+  ProbeConfig probe;
+  SimulatorConfig simulator;
+};
+
+/// Reads and checks a bench file. Throws InputError ("FILE:LINE: field: what").
+BenchFile load_bench(const std::string& path);
+BenchFile parse_bench(const std::string& text, const std::string& source_name);
+
+}  // namespace fogcal::bench

@@ -1,0 +1,118 @@
+#pragma once
+// The stand over Modbus TCP or RTU (libmodbus), on the register map of docs/turntable-modbus.md.
+// Robust the way field hardware needs (docs/turntable-driver.md): a response timeout on every
+// request; after a timeout a flush (RTU) or reconnect (TCP) before the next request; after a
+// lost link modbus_close + modbus_connect with bounded, doubling backoff; after any reconnect
+// the identity, homed state, position and faults are read again before anything moves; every
+// command is one FC16 write with a new sequence number, confirmed by the stand's echo, and a
+// retry repeats the same number so it can never start a move twice.
+//
+// Not thread-safe: one ModbusTurntable (one libmodbus context) per thread.
+
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "fogcal/bench/bench_file.hpp"
+#include "fogcal/bench/turntable.hpp"
+
+typedef struct _modbus modbus_t;
+
+namespace fogcal::bench {
+
+/// Counters since construction, for logs and tests.
+struct ModbusCounters {
+  std::uint64_t requests = 0;     // requests sent (each attempt counts)
+  std::uint64_t timeouts = 0;     // requests that timed out (or got an out-of-step reply)
+  std::uint64_t reconnects = 0;   // successful reconnects after the first connect
+  std::uint64_t retries = 0;      // repeated attempts of a request
+  std::uint64_t commands = 0;     // commands confirmed by their sequence echo
+};
+
+class ModbusTurntable final : public Turntable {
+ public:
+  /// `config.uri` is `tcp://HOST:PORT` or `rtu://DEVICE?baud=115200&parity=N&data=8&stop=1`
+  /// (parity N|E|O, also none|even|odd). Throws std::invalid_argument naming the URI. Does not
+  /// connect: call connect().
+  explicit ModbusTurntable(TurntableConfig config);
+  ~ModbusTurntable() override;
+  ModbusTurntable(const ModbusTurntable&) = delete;
+  ModbusTurntable& operator=(const ModbusTurntable&) = delete;
+
+  std::string describe() const override;
+  void connect() override;
+  void disconnect() override;
+  int axis_count() const override { return config_.axes; }
+
+  TurntableState read_state() override;
+  void enable(int axis) override;
+  void home(int axis) override;
+  void move_to(int axis, double target, double rate = 0.0, double accel = 0.0) override;
+  void run_at(int axis, double rate, double accel = 0.0) override;
+  void stop(int axis) override;
+  void quick_stop_all() noexcept override;
+  void reset_fault(int axis) override;
+  void kick_watchdog() override;
+
+  /// Presses the e-stop over Modbus (global command 1) / releases it (global command 2; each
+  /// axis then needs reset_fault and enable).
+  void estop();
+  void release_estop();
+
+  /// The stand's limits of `axis` as read at connect (rad, rad/s, rad/s²).
+  struct AxisLimits {
+    double min = 0.0, max = 0.0, max_rate = 0.0, max_accel = 0.0;
+  };
+  const AxisLimits& limits(int axis) const { return limits_.at(static_cast<std::size_t>(axis)); }
+  std::uint32_t counts_per_rev() const { return counts_per_rev_; }
+  const ModbusCounters& counters() const { return counters_; }
+  const TurntableConfig& config() const { return config_; }
+
+ private:
+  struct Setpoints {
+    float target = 0.0f, velocity = 0.0f, accel = 0.0f, rate = 0.0f;  // register units
+    std::uint16_t mode = 0;
+  };
+  enum class Link { Ok, Timeout, Lost, Exception };
+
+  void open_context();
+  void check_axis(int axis, const char* what) const;
+  std::string axis_name(int axis) const;
+  std::string stand() const;
+  [[noreturn]] void throw_exception(int axis, const std::string& what, int err);
+  // Connects until the identity reads back; bounded attempts with backoff. Throws.
+  void establish(bool reconnect);
+  void read_identity_and_axes(bool reconnect);
+  void recover(Link why);
+  // Runs `request` (returns libmodbus' rc, < 0 on error) with retries and recovery.
+  int transact(int axis, const std::string& what, const std::function<int()>& request);
+  Link classify(int err) const;
+  void read_regs(int addr, int count, std::uint16_t* out, int axis, const std::string& what);
+  void write_reg(int addr, std::uint16_t value, int axis, const std::string& what);
+  void command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what);
+  AxisState decode_axis(int axis, const std::uint16_t* r, bool check_values);
+  float to_reg_angle(double rad) const;
+  double from_reg_angle(float units) const;
+
+  TurntableConfig config_;
+  bool rtu_ = false;
+  std::string host_, device_;
+  int port_ = 0, baud_ = 115200, data_bits_ = 8, stop_bits_ = 1;
+  char parity_ = 'N';
+
+  modbus_t* ctx_ = nullptr;
+  bool connected_ = false;   // modbus_connect succeeded and the identity matched
+  bool needs_reset_ = false; // a timeout or lost link: flush / reconnect before the next request
+  bool ever_connected_ = false;
+
+  std::uint32_t counts_per_rev_ = 0;
+  std::array<AxisLimits, 3> limits_{};
+  std::array<Setpoints, 3> setpoints_{};
+  std::array<std::uint16_t, 3> ack_{};      // the last acknowledged sequence number
+  std::array<bool, 3> homed_{};             // as last read
+  ModbusCounters counters_;
+};
+
+}  // namespace fogcal::bench

@@ -1,0 +1,611 @@
+#include "fogcal/bench/modbus_turntable.hpp"
+
+#include <modbus/modbus.h>
+#include <poll.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <sstream>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+#include "fogcal/model/units.hpp"
+#include "fogcal/wire/stand_registers.hpp"
+#include "fogcal/wire/word32.hpp"
+
+namespace fogcal::bench {
+
+namespace {
+
+namespace reg = wire::stand::reg;
+namespace st = wire::stand::status;
+namespace ctl = wire::stand::control;
+using Mode = wire::stand::Mode;
+using units::kDeg;
+using Clock = std::chrono::steady_clock;
+
+const char* kAxisNames[3] = {"azimuth", "inclination", "toolface"};
+
+/// A link failure while (re)connecting: the caller tries again.
+struct LinkFailure {
+  int err;
+};
+
+std::string exception_name(int err) {
+  switch (err) {
+    case EMBXILFUN: return "ILLEGAL FUNCTION (exception 01)";
+    case EMBXILADD: return "ILLEGAL DATA ADDRESS (exception 02)";
+    case EMBXILVAL: return "ILLEGAL DATA VALUE (exception 03)";
+    case EMBXSFAIL: return "SERVER DEVICE FAILURE (exception 04)";
+    case EMBXACK: return "ACKNOWLEDGE (exception 05)";
+    case EMBXSBUSY: return "SERVER DEVICE BUSY (exception 06)";
+    case EMBXNACK: return "NEGATIVE ACKNOWLEDGE (exception 07)";
+    case EMBXMEMPAR: return "MEMORY PARITY ERROR (exception 08)";
+    case EMBXGPATH: return "GATEWAY PATH UNAVAILABLE (exception 0A)";
+    case EMBXGTAR: return "GATEWAY TARGET FAILED TO RESPOND (exception 0B)";
+    default: return modbus_strerror(err);
+  }
+}
+
+bool is_exception(int err) { return err >= EMBXILFUN && err <= EMBXGTAR; }
+
+std::string fmt(double v) {
+  std::ostringstream s;
+  s.precision(6);
+  s << v;
+  return s.str();
+}
+
+// rtu:///dev/ttyUSB0?baud=115200&parity=N&data=8&stop=1
+void parse_query(const std::string& uri, const std::string& query, int& baud, char& parity, int& data, int& stop) {
+  std::size_t at = 0;
+  while (at < query.size()) {
+    const std::size_t amp = query.find('&', at);
+    const std::string item = query.substr(at, amp == std::string::npos ? std::string::npos : amp - at);
+    at = amp == std::string::npos ? query.size() : amp + 1;
+    if (item.empty()) continue;
+    const std::size_t eq = item.find('=');
+    if (eq == std::string::npos) throw std::invalid_argument(uri + ": '" + item + "' is not KEY=VALUE");
+    const std::string key = item.substr(0, eq), value = item.substr(eq + 1);
+    auto as_int = [&](int lo, int hi) {
+      std::size_t used = 0;
+      int v = 0;
+      try {
+        v = std::stoi(value, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used != value.size() || value.empty() || v < lo || v > hi)
+        throw std::invalid_argument(uri + ": " + key + " must be an integer from " + std::to_string(lo) + " to " +
+                                    std::to_string(hi) + ", got '" + value + "'");
+      return v;
+    };
+    if (key == "baud") {
+      baud = as_int(50, 4'000'000);
+    } else if (key == "parity") {
+      if (value == "N" || value == "n" || value == "none") parity = 'N';
+      else if (value == "E" || value == "e" || value == "even") parity = 'E';
+      else if (value == "O" || value == "o" || value == "odd") parity = 'O';
+      else throw std::invalid_argument(uri + ": parity must be N, E or O (none, even, odd), got '" + value + "'");
+    } else if (key == "data") {
+      data = as_int(5, 8);
+    } else if (key == "stop") {
+      stop = as_int(1, 2);
+    } else {
+      throw std::invalid_argument(uri + ": unknown parameter '" + key + "' (baud, parity, data, stop)");
+    }
+  }
+}
+
+}  // namespace
+
+ModbusTurntable::ModbusTurntable(TurntableConfig config) : config_(std::move(config)) {
+  const std::string& uri = config_.uri;
+  if (config_.axes != 1 && config_.axes != 3)
+    throw std::invalid_argument("turntable '" + config_.name + "': axes must be 1 or 3");
+  if (uri.rfind("tcp://", 0) == 0) {
+    const std::string hp = uri.substr(6);
+    const std::size_t colon = hp.rfind(':');
+    if (colon == std::string::npos || colon == 0)
+      throw std::invalid_argument(uri + ": expected tcp://HOST:PORT (e.g. tcp://127.0.0.1:1502)");
+    host_ = hp.substr(0, colon);
+    if (host_ == "localhost") host_ = "127.0.0.1";  // libmodbus 3.1.6 and localhost do not mix
+    std::size_t used = 0;
+    try {
+      port_ = std::stoi(hp.substr(colon + 1), &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != hp.size() - colon - 1 || port_ < 1 || port_ > 65535)
+      throw std::invalid_argument(uri + ": the port must be a number from 1 to 65535");
+  } else if (uri.rfind("rtu://", 0) == 0) {
+    rtu_ = true;
+    const std::string rest = uri.substr(6);
+    const std::size_t q = rest.find('?');
+    device_ = rest.substr(0, q);
+    if (device_.empty() || device_[0] != '/')
+      throw std::invalid_argument(uri + ": expected rtu:///dev/DEVICE?baud=115200&parity=N&data=8&stop=1");
+    if (q != std::string::npos) parse_query(uri, rest.substr(q + 1), baud_, parity_, data_bits_, stop_bits_);
+  } else {
+    throw std::invalid_argument(uri + ": the turntable URI must be tcp://HOST:PORT or rtu:///dev/DEVICE?baud=…");
+  }
+  open_context();
+}
+
+ModbusTurntable::~ModbusTurntable() {
+  if (ctx_) {
+    modbus_close(ctx_);
+    modbus_free(ctx_);
+  }
+}
+
+void ModbusTurntable::open_context() {
+  ctx_ = rtu_ ? modbus_new_rtu(device_.c_str(), baud_, parity_, data_bits_, stop_bits_)
+              : modbus_new_tcp(host_.c_str(), port_);
+  if (!ctx_) throw std::invalid_argument(config_.uri + ": libmodbus cannot make a context: " + modbus_strerror(errno));
+  modbus_set_slave(ctx_, config_.unit_id);
+  modbus_set_error_recovery(ctx_, MODBUS_ERROR_RECOVERY_NONE);  // never ..._LINK: it retries forever
+  const auto ms = config_.timeout.count();
+  modbus_set_response_timeout(ctx_, static_cast<std::uint32_t>(ms / 1000), static_cast<std::uint32_t>(ms % 1000) * 1000);
+  if (rtu_) modbus_set_byte_timeout(ctx_, 0, 50'000);
+}
+
+std::string ModbusTurntable::describe() const {
+  return "modbus " + config_.uri + " unit " + std::to_string(config_.unit_id);
+}
+
+std::string ModbusTurntable::stand() const {
+  return "stand '" + config_.name + "' (" + describe() + ")";
+}
+
+std::string ModbusTurntable::axis_name(int axis) const {
+  return "axis " + std::to_string(axis) + " (" + kAxisNames[axis] + ")";
+}
+
+void ModbusTurntable::check_axis(int axis, const char* what) const {
+  if (axis < 0 || axis >= config_.axes)
+    throw TurntableError(TurntableError::Kind::Refused, stand() + ": " + what + ": no axis " + std::to_string(axis) +
+                                                            " on a " + std::to_string(config_.axes) + "-axis stand");
+}
+
+float ModbusTurntable::to_reg_angle(double rad) const {
+  return static_cast<float>(rad / kDeg * config_.units_per_deg);
+}
+double ModbusTurntable::from_reg_angle(float value) const {
+  return static_cast<double>(value) / config_.units_per_deg * kDeg;
+}
+
+ModbusTurntable::Link ModbusTurntable::classify(int err) const {
+  if (is_exception(err)) return Link::Exception;
+  switch (err) {
+    case ETIMEDOUT:
+    case EMBBADCRC:
+    case EMBBADDATA:
+    case EMBBADEXC:
+    case EMBUNKEXC:
+    case EMBMDATA:
+    case EMBBADSLAVE:
+      return Link::Timeout;  // no reply, or one out of step: flush or reconnect
+    default:
+      return Link::Lost;     // ECONNRESET, EPIPE, ECONNREFUSED, EBADF, EIO, ...
+  }
+}
+
+void ModbusTurntable::recover(Link why) {
+  if (why == Link::Timeout) ++counters_.timeouts;
+  if (rtu_ && why == Link::Timeout && connected_) {
+    // A late reply must not be taken for the next one: discard input until the line is quiet
+    // for one response timeout (at most four).
+    const int fd = modbus_get_socket(ctx_);
+    const auto deadline = Clock::now() + 4 * config_.timeout;
+    for (;;) {
+      modbus_flush(ctx_);
+      pollfd p{fd, POLLIN, 0};
+      if (fd < 0 || ::poll(&p, 1, static_cast<int>(config_.timeout.count())) <= 0) break;
+      if (p.revents & (POLLHUP | POLLERR | POLLNVAL)) {
+        modbus_close(ctx_);
+        connected_ = false;
+        break;
+      }
+      if (Clock::now() > deadline) break;
+    }
+    modbus_flush(ctx_);
+    return;
+  }
+  // TCP after a timeout, or any lost link: a fresh connection (a late reply goes to the old one).
+  modbus_close(ctx_);
+  connected_ = false;
+}
+
+void ModbusTurntable::connect() {
+  if (connected_) modbus_close(ctx_);
+  connected_ = false;
+  establish(ever_connected_);
+}
+
+void ModbusTurntable::disconnect() {
+  if (ctx_) modbus_close(ctx_);
+  connected_ = false;
+}
+
+void ModbusTurntable::establish(bool reconnect) {
+  auto backoff = config_.backoff;
+  int last = 0;
+  for (int attempt = 1; attempt <= config_.reconnect_attempts; ++attempt) {
+    modbus_close(ctx_);
+    if (modbus_connect(ctx_) == 0) {
+      try {
+        read_identity_and_axes(reconnect);
+        if (reconnect) ++counters_.reconnects;
+        ever_connected_ = true;
+        return;
+      } catch (const LinkFailure& f) {
+        last = f.err;
+      } catch (const TurntableError& e) {
+        if (e.kind() != TurntableError::Kind::NotHomed) {
+          modbus_close(ctx_);
+          connected_ = false;
+        } else {
+          if (reconnect) ++counters_.reconnects;
+          ever_connected_ = true;
+        }
+        throw;
+      }
+    } else {
+      last = errno;
+    }
+    modbus_close(ctx_);
+    connected_ = false;
+    if (attempt < config_.reconnect_attempts) {
+      std::this_thread::sleep_for(backoff);
+      backoff = std::min(backoff * 2, std::chrono::milliseconds(5000));
+    }
+  }
+  throw TurntableError(TurntableError::Kind::ConnectionLost,
+                       stand() + ": cannot connect after " + std::to_string(config_.reconnect_attempts) +
+                           " attempts: " + modbus_strerror(last));
+}
+
+void ModbusTurntable::read_identity_and_axes(bool reconnect) {
+  using Kind = TurntableError::Kind;
+  auto raw_read = [&](int addr, int count, std::uint16_t* out, const std::string& what) {
+    ++counters_.requests;
+    if (modbus_read_registers(ctx_, addr, count, out) == count) return;
+    const int err = errno;
+    if (is_exception(err))
+      throw TurntableError(Kind::Protocol, stand() + ": not the configured stand: reading " + what + " at " +
+                                               std::to_string(addr) + ": " + exception_name(err));
+    if (classify(err) == Link::Timeout) ++counters_.timeouts;
+    throw LinkFailure{err};
+  };
+  std::uint16_t g[reg::kGlobalEnd];
+  raw_read(config_.global_base, reg::kGlobalEnd, g, "the global block");
+  if (g[reg::kMagic] != wire::stand::kMagic) {
+    std::ostringstream m;
+    m << stand() << ": not the configured stand: magic 0x" << std::hex << g[reg::kMagic] << ", expected 0xf0ca";
+    throw TurntableError(Kind::Protocol, m.str());
+  }
+  if (g[reg::kMapVersion] != wire::stand::kMapVersion)
+    throw TurntableError(Kind::Protocol, stand() + ": register map version " + std::to_string(g[reg::kMapVersion]) +
+                                             ", this fogcal speaks version 1");
+  if (g[reg::kAxisCount] != config_.axes)
+    throw TurntableError(Kind::Protocol, stand() + ": the stand has " + std::to_string(g[reg::kAxisCount]) +
+                                             " axes, the bench file says " + std::to_string(config_.axes));
+  if (g[reg::kWordOrder] != static_cast<std::uint16_t>(config_.word_order)) {
+    const std::string found = g[reg::kWordOrder] <= 3 ? wire::to_string(static_cast<wire::WordOrder>(g[reg::kWordOrder]))
+                                                      : std::to_string(g[reg::kWordOrder]);
+    throw TurntableError(Kind::Protocol, stand() + ": the stand's word order is " + found +
+                                             ", the bench file says " + wire::to_string(config_.word_order));
+  }
+  counts_per_rev_ = wire::decode_u32(wire::pair_at(g + reg::kCountsPerRev), config_.word_order);
+  if (config_.watchdog_ms > 0) {
+    ++counters_.requests;
+    if (modbus_write_register(ctx_, config_.global_base + reg::kWatchdogMs, config_.watchdog_ms) != 1) {
+      const int err = errno;
+      if (is_exception(err))
+        throw TurntableError(Kind::Refused, stand() + ": setting the watchdog to " +
+                                                std::to_string(config_.watchdog_ms) + " ms: " + exception_name(err));
+      throw LinkFailure{err};
+    }
+  }
+  std::vector<int> lost;
+  for (int a = 0; a < config_.axes; ++a) {
+    std::uint16_t r[reg::kAxisBlockSize];
+    raw_read(config_.axis_base[a], reg::kAxisBlockSize, r, axis_name(a) + "'s block");
+    auto f32 = [&](int off) { return wire::decode_f32(wire::pair_at(r + off), config_.word_order); };
+    AxisLimits lim;
+    lim.min = from_reg_angle(f32(reg::kSoftLimitMin));
+    lim.max = from_reg_angle(f32(reg::kSoftLimitMax));
+    lim.max_rate = from_reg_angle(f32(reg::kMaxVelocity));
+    lim.max_accel = from_reg_angle(f32(reg::kMaxAcceleration));
+    if (!std::isfinite(lim.min) || !std::isfinite(lim.max) || !(lim.min < lim.max) || !std::isfinite(lim.max_rate) ||
+        !(lim.max_rate > 0.0) || !std::isfinite(lim.max_accel) || !(lim.max_accel > 0.0))
+      throw TurntableError(Kind::BadValue, stand() + ": " + axis_name(a) + ": limits read are not usable (soft limits " +
+                                               fmt(lim.min / kDeg) + "…" + fmt(lim.max / kDeg) + "°, max rate " +
+                                               fmt(lim.max_rate / kDeg) + "°/s, max accel " +
+                                               fmt(lim.max_accel / kDeg) + "°/s²)");
+    limits_[a] = lim;
+    const AxisState s = decode_axis(a, r + reg::kCommandAck, true);
+    ack_[a] = r[reg::kCommandAck];
+    if (reconnect && homed_[a] && !s.homed) lost.push_back(a);
+    homed_[a] = s.homed;
+    Setpoints sp;
+    sp.target = to_reg_angle(std::clamp(s.position, lim.min, lim.max));
+    sp.mode = r[reg::kMode] <= static_cast<std::uint16_t>(Mode::Home) ? r[reg::kMode] : 0;
+    setpoints_[a] = sp;
+  }
+  connected_ = true;
+  needs_reset_ = false;
+  if (!lost.empty()) {
+    std::string which;
+    for (int a : lost) which += (which.empty() ? "" : ", ") + axis_name(a);
+    throw TurntableError(Kind::NotHomed, stand() + ": after reconnecting, " + which +
+                                             " is no longer homed (the controller restarted?): home it before moving");
+  }
+}
+
+AxisState ModbusTurntable::decode_axis(int axis, const std::uint16_t* r, bool check_values) {
+  // r points at +11: ack, status, fault, position (2), velocity (2), encoder (2).
+  AxisState s;
+  const std::uint16_t status = r[1];
+  s.enabled = status & st::kEnabled;
+  s.moving = status & st::kMoving;
+  s.in_position = status & st::kInPosition;
+  s.homed = status & st::kHomed;
+  s.homing = status & st::kHoming;
+  s.fault = status & st::kFault;
+  s.estop = status & st::kEStop;
+  s.rate_stable = status & st::kRateStable;
+  s.watchdog_tripped = status & st::kWatchdogTripped;
+  s.fault_code = r[2];
+  const float pos = wire::decode_f32(wire::pair_at(r + 3), config_.word_order);
+  const float vel = wire::decode_f32(wire::pair_at(r + 5), config_.word_order);
+  s.position = from_reg_angle(pos);
+  s.velocity = from_reg_angle(vel);
+  s.encoder_counts = wire::decode_i32(wire::pair_at(r + 7), config_.word_order);
+  if (check_values) {
+    const AxisLimits& lim = limits_[axis];
+    // Past a soft limit by more than the stopping distance at full speed is not a position.
+    const double margin = lim.max_rate * lim.max_rate / (2.0 * lim.max_accel) + 1.0 * kDeg;
+    if (!std::isfinite(pos) || s.position < lim.min - margin || s.position > lim.max + margin)
+      throw TurntableError(TurntableError::Kind::BadValue,
+                           stand() + ": " + axis_name(axis) + ": actual position read " + fmt(pos) +
+                               " is not finite or beyond the soft limits " + fmt(lim.min / kDeg) + "…" +
+                               fmt(lim.max / kDeg) + "°");
+    if (!std::isfinite(vel) || std::abs(s.velocity) > 1.5 * lim.max_rate + 0.1 * kDeg)
+      throw TurntableError(TurntableError::Kind::BadValue,
+                           stand() + ": " + axis_name(axis) + ": actual velocity read " + fmt(vel) +
+                               " is not finite or beyond the axis maximum " + fmt(lim.max_rate / kDeg) + "°/s");
+  }
+  return s;
+}
+
+int ModbusTurntable::transact(int axis, const std::string& what, const std::function<int()>& request) {
+  int err = 0;
+  Link last = Link::Timeout;
+  for (int attempt = 0; attempt <= config_.retries; ++attempt) {
+    if (attempt > 0) ++counters_.retries;
+    if (!connected_) establish(true);
+    ++counters_.requests;
+    const int rc = request();
+    if (rc >= 0) return rc;
+    err = errno;
+    last = classify(err);
+    if (last == Link::Exception) throw_exception(axis, what, err);
+    recover(last);
+  }
+  const std::string where = axis >= 0 ? axis_name(axis) + ": " : "";
+  throw TurntableError(last == Link::Timeout ? TurntableError::Kind::Timeout : TurntableError::Kind::ConnectionLost,
+                       stand() + ": " + where + what + ": " +
+                           (last == Link::Timeout ? "no reply within " + std::to_string(config_.timeout.count()) + " ms"
+                                                  : std::string("link lost")) +
+                           " after " + std::to_string(config_.retries + 1) + " attempts (" + modbus_strerror(err) + ")");
+}
+
+void ModbusTurntable::throw_exception(int axis, const std::string& what, int err) {
+  using Kind = TurntableError::Kind;
+  const std::string where = stand() + ": " + (axis >= 0 ? axis_name(axis) + ": " : "") + what + ": refused: " +
+                            exception_name(err);
+  if (err == EMBXSFAIL && axis >= 0) {
+    // Say why, from the axis' status, so the sequencer can act: reset, re-home or abort.
+    std::uint16_t r[3];
+    ++counters_.requests;
+    if (modbus_read_registers(ctx_, config_.axis_base[axis] + reg::kCommandAck, 3, r) == 3) {
+      homed_[axis] = r[1] & st::kHomed;
+      if (r[1] & st::kEStop) throw TurntableError(Kind::Fault, where + "; the e-stop is latched");
+      if (r[1] & st::kFault)
+        throw TurntableError(Kind::Fault, where + "; fault code " + std::to_string(r[2]) + " is latched");
+      if (!(r[1] & st::kHomed) && what.rfind("move", 0) == 0)
+        throw TurntableError(Kind::NotHomed, where + "; the axis is not homed");
+      if (!(r[1] & st::kEnabled)) throw TurntableError(Kind::Refused, where + "; the axis is not enabled");
+    }
+  }
+  throw TurntableError(Kind::Refused, where);
+}
+
+void ModbusTurntable::read_regs(int addr, int count, std::uint16_t* out, int axis, const std::string& what) {
+  transact(axis, what, [&] { return modbus_read_registers(ctx_, addr, count, out) == count ? count : -1; });
+}
+
+void ModbusTurntable::write_reg(int addr, std::uint16_t value, int axis, const std::string& what) {
+  transact(axis, what, [&] { return modbus_write_register(ctx_, addr, value) == 1 ? 1 : -1; });
+}
+
+void ModbusTurntable::command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what) {
+  using Kind = TurntableError::Kind;
+  if (!connected_) establish(true);
+  const int base = config_.axis_base[axis];
+  const std::uint16_t before = ack_[axis];
+  const std::uint16_t seq = static_cast<std::uint16_t>(before + 1);
+  std::uint16_t w[reg::kWritableEnd];
+  auto put = [&](int at, float v) {
+    const auto p = wire::encode_f32(v, config_.word_order);
+    w[at] = p[0];
+    w[at + 1] = p[1];
+  };
+  put(reg::kTarget, sp.target);
+  put(reg::kVelocity, sp.velocity);
+  put(reg::kAcceleration, sp.accel);
+  put(reg::kRateDemand, sp.rate);
+  w[reg::kMode] = sp.mode;
+  w[reg::kControl] = control;
+  w[reg::kCommandSeq] = seq;
+
+  int err = 0;
+  Link last = Link::Timeout;
+  bool accepted = false;
+  for (int attempt = 0; attempt <= config_.retries && !accepted; ++attempt) {
+    if (attempt > 0) ++counters_.retries;
+    if (!connected_) establish(true);  // NotHomed etc. abort the command: the stand changed
+    ++counters_.requests;
+    if (modbus_write_registers(ctx_, base, reg::kWritableEnd, w) == reg::kWritableEnd) {
+      accepted = true;
+      break;
+    }
+    err = errno;
+    last = classify(err);
+    if (last == Link::Exception) throw_exception(axis, what, err);
+    recover(last);
+    // Was it accepted before the reply was lost? The echo says; the same number again is a no-op.
+    std::uint16_t ack = 0;
+    read_regs(base + reg::kCommandAck, 1, &ack, axis, what + " (reading the acknowledge)");
+    if (ack == seq) {
+      accepted = true;
+      break;
+    }
+    if (ack != before)
+      throw TurntableError(Kind::ConnectionLost, stand() + ": " + axis_name(axis) + ": " + what +
+                                                     ": the acknowledge changed from " + std::to_string(before) +
+                                                     " to " + std::to_string(ack) +
+                                                     " while reconnecting (the controller restarted or another "
+                                                     "client commands it); read the state again");
+  }
+  if (!accepted)
+    throw TurntableError(last == Link::Timeout ? Kind::Timeout : Kind::ConnectionLost,
+                         stand() + ": " + axis_name(axis) + ": " + what + ": not acknowledged after " +
+                             std::to_string(config_.retries + 1) + " attempts (" + modbus_strerror(err) + ")");
+  // Confirm by the echo.
+  std::uint16_t ack = 0;
+  read_regs(base + reg::kCommandAck, 1, &ack, axis, what + " (reading the acknowledge)");
+  if (ack != seq)
+    throw TurntableError(Kind::Protocol, stand() + ": " + axis_name(axis) + ": " + what + ": the stand replied but " +
+                                             "acknowledges " + std::to_string(ack) + ", not " + std::to_string(seq));
+  ack_[axis] = seq;
+  setpoints_[axis] = sp;
+  ++counters_.commands;
+}
+
+TurntableState ModbusTurntable::read_state() {
+  if (!connected_) establish(true);
+  TurntableState out;
+  out.counts_per_rev = counts_per_rev_;
+  std::uint16_t g = 0;
+  read_regs(config_.global_base + reg::kGlobalStatus, 1, &g, -1, "reading the global status");
+  out.estop = g & wire::stand::global_status::kEStop;
+  out.watchdog_tripped = g & wire::stand::global_status::kWatchdogTripped;
+  for (int a = 0; a < config_.axes; ++a) {
+    std::uint16_t r[9];
+    read_regs(config_.axis_base[a] + reg::kCommandAck, 9, r, a, "reading the state");
+    out.axes.push_back(decode_axis(a, r, true));
+    homed_[a] = out.axes.back().homed;
+  }
+  return out;
+}
+
+void ModbusTurntable::enable(int axis) {
+  check_axis(axis, "enable");
+  command(axis, setpoints_[axis], ctl::kEnable, "enable");
+}
+
+void ModbusTurntable::home(int axis) {
+  check_axis(axis, "home");
+  Setpoints sp = setpoints_[axis];
+  sp.mode = static_cast<std::uint16_t>(Mode::Home);
+  command(axis, sp, ctl::kEnable | ctl::kExecute, "home");
+}
+
+void ModbusTurntable::move_to(int axis, double target, double rate, double accel) {
+  check_axis(axis, "move");
+  const std::string what = "move to " + fmt(target / kDeg) + "°";
+  if (!std::isfinite(target) || !std::isfinite(rate) || rate < 0.0 || !std::isfinite(accel) || accel < 0.0)
+    throw TurntableError(TurntableError::Kind::Refused, stand() + ": " + axis_name(axis) + ": " + what + " at " +
+                                                            fmt(rate / kDeg) + "°/s, " + fmt(accel / kDeg) +
+                                                            "°/s²: not a finite target and non-negative rate and "
+                                                            "acceleration");
+  const AxisTravel& travel = config_.travel[axis];
+  if (target < travel.min || target > travel.max)
+    throw TurntableError(TurntableError::Kind::Refused, stand() + ": " + axis_name(axis) + ": " + what +
+                                                            ": outside the bench file's travel " +
+                                                            fmt(travel.min / kDeg) + "…" + fmt(travel.max / kDeg) + "°");
+  Setpoints sp;
+  sp.target = to_reg_angle(target);
+  sp.velocity = to_reg_angle(rate);
+  sp.accel = to_reg_angle(accel);
+  sp.rate = 0.0f;
+  sp.mode = static_cast<std::uint16_t>(Mode::Position);
+  command(axis, sp, ctl::kEnable | ctl::kExecute, what);
+}
+
+void ModbusTurntable::run_at(int axis, double rate, double accel) {
+  check_axis(axis, "turn");
+  const std::string what = "turn at " + fmt(rate / kDeg) + "°/s";
+  if (!std::isfinite(rate) || !std::isfinite(accel) || accel < 0.0)
+    throw TurntableError(TurntableError::Kind::Refused,
+                         stand() + ": " + axis_name(axis) + ": " + what + ": not a finite rate and acceleration");
+  Setpoints sp = setpoints_[axis];
+  sp.rate = to_reg_angle(rate);
+  sp.accel = to_reg_angle(accel);
+  sp.velocity = 0.0f;
+  sp.mode = static_cast<std::uint16_t>(Mode::Rate);
+  command(axis, sp, ctl::kEnable | ctl::kExecute, what);
+}
+
+void ModbusTurntable::stop(int axis) {
+  check_axis(axis, "stop");
+  try {
+    command(axis, setpoints_[axis], ctl::kEnable | ctl::kStop, "stop");
+  } catch (const TurntableError& e) {
+    if (e.kind() != TurntableError::Kind::Fault) throw;
+    // A faulted or e-stopped axis is already quick-stopped and disabled: stop without enable.
+    command(axis, setpoints_[axis], ctl::kStop, "stop");
+  }
+}
+
+void ModbusTurntable::quick_stop_all() noexcept {
+  for (int a = 0; a < config_.axes; ++a) {
+    try {
+      command(a, setpoints_[a], ctl::kEnable | ctl::kQuickStop, "quick stop");
+    } catch (...) {
+      try {
+        command(a, setpoints_[a], ctl::kQuickStop, "quick stop");
+      } catch (...) {
+      }
+    }
+  }
+}
+
+void ModbusTurntable::reset_fault(int axis) {
+  check_axis(axis, "reset fault");
+  command(axis, setpoints_[axis], ctl::kFaultReset, "fault reset");
+}
+
+void ModbusTurntable::kick_watchdog() {
+  static_assert(reg::kWatchdogKick == 6);
+  write_reg(config_.global_base + reg::kWatchdogKick, static_cast<std::uint16_t>(counters_.requests), -1,
+            "feeding the watchdog");
+}
+
+void ModbusTurntable::estop() {
+  write_reg(config_.global_base + reg::kGlobalCommand, static_cast<std::uint16_t>(wire::stand::GlobalCommand::EStop),
+            -1, "e-stop");
+}
+
+void ModbusTurntable::release_estop() {
+  write_reg(config_.global_base + reg::kGlobalCommand,
+            static_cast<std::uint16_t>(wire::stand::GlobalCommand::EStopReset), -1, "e-stop reset");
+}
+
+}  // namespace fogcal::bench
