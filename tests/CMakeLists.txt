@@ -54,3 +54,18 @@ endif()
 
 fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)
+
+# The application's stand driver and probe link against fogcal-sim over loopback.
+fogcal_test(turntable_test turntable_test.cpp)
+target_link_libraries(turntable_test PRIVATE fogcal_bench PkgConfig::MODBUS nlohmann_json::nlohmann_json)
+target_compile_definitions(turntable_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(turntable_test fogcal-sim)
+
+fogcal_test(probe_link_test probe_link_test.cpp)
+target_link_libraries(probe_link_test PRIVATE fogcal_bench nlohmann_json::nlohmann_json util)
+target_compile_definitions(probe_link_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(probe_link_test fogcal-sim)
+
+fogcal_test(bench_file_test bench_file_test.cpp)
+target_link_libraries(bench_file_test PRIVATE fogcal_bench)
+target_compile_definitions(bench_file_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

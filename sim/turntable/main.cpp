@@ -3,11 +3,14 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
+#include <cmath>
 #include <iostream>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <pthread.h>
 #include <thread>
 
+#include "fogcal/bench/bench_file.hpp"
 #include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/units.hpp"
 #include "simulator.hpp"
@@ -61,6 +64,10 @@ int main(int argc, char** argv) {
   double time_scale = 1.0;
   int modbus_port = 0, probe_port = 0, control_port = 0, stand_axes = 3, rate = 10, base_rate = 50;
   std::vector<std::string> faults;
+  std::string bench_path;
+  app.add_option("--bench", bench_path,
+                 "Bench file (docs/bench-file.md): site, stand axes, word order, probe rate and [simulator]; "
+                 "options given here override it");
   app.add_option("--seed", seed, "Seed of the world");
   app.add_option("--noise", noise, "Noise preset: none, default, table1")
       ->check(CLI::IsMember({"none", "default", "table1"}));
@@ -78,15 +85,38 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   try {
+    std::optional<model::Site> site;
+    if (!bench_path.empty()) {
+      const bench::BenchFile b = bench::load_bench(bench_path);
+      const bench::SimulatorConfig& s = b.simulator;
+      auto given = [&](const char* option) { return app.count(option) > 0; };
+      site = b.site;
+      if (!given("--seed") && s.seed) seed = *s.seed;
+      if (!given("--noise") && s.noise) noise = *s.noise;
+      if (!given("--time-scale") && s.time_scale) time_scale = *s.time_scale;
+      if (!given("--stand-axes")) stand_axes = s.stand_axes.value_or(b.turntable.axes);
+      if (!given("--word-order")) word_order = wire::to_string(s.word_order.value_or(b.turntable.word_order));
+      if (!given("--probe-rate")) rate = static_cast<int>(std::lround(b.probe.sample_rate_hz));
+      if (!given("--base-rate") && s.base_rate_hz) base_rate = *s.base_rate_hz;
+      faults.insert(faults.begin(), s.faults.begin(), s.faults.end());
+      if (rate <= 0 || base_rate % rate != 0)
+        throw std::invalid_argument(bench_path + ": probe.sample_rate_hz " + std::to_string(rate) +
+                                    " must divide the simulator's base rate " + std::to_string(base_rate));
+    }
     const auto order = wire::parse_word_order(word_order);
     if (!order) throw std::invalid_argument("--word-order: '" + word_order + "' is not ABCD, CDAB, BADC or DCBA");
     sim::WorldOptions wo;
     wo.seed = seed;
     wo.noise = sim::parse_noise_preset(noise);
     wo.stand_axes = stand_axes;
+    if (site) {
+      wo.latitude = site->latitude;
+      wo.height = site->height;
+    }
     sim::SimOptions o;
     o.world = sim::random_world(wo);
     o.world.probe.sample_rate = base_rate;
+    if (site) o.world.site.surveyed_gravity = site->surveyed_gravity;
     o.stand.word_order = *order;
     o.stand.seed = seed;
     o.time_scale = time_scale;

@@ -1,0 +1,465 @@
+// bench::ModbusTurntable against fogcal-sim over loopback (TCP, and RTU on the pty), with the
+// simulator's faults driven through its control port; and against a tiny in-test Modbus server
+// that serves values no real stand should (NaN, out of range, wrong magic).
+#include <gtest/gtest.h>
+#include <modbus/modbus.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <thread>
+
+#include "fogcal/bench/modbus_turntable.hpp"
+#include "fogcal/model/units.hpp"
+#include "fogcal/wire/stand_registers.hpp"
+#include "fogcal/wire/word32.hpp"
+#include "sim_process.hpp"
+
+namespace fogcal {
+namespace {
+
+using bench::ModbusTurntable;
+using bench::TurntableConfig;
+using bench::TurntableError;
+using Kind = TurntableError::Kind;
+using Clock = std::chrono::steady_clock;
+using namespace std::chrono_literals;
+using units::kArcsec;
+using units::kDeg;
+namespace reg = wire::stand::reg;
+
+std::vector<std::string> fast_args(std::vector<std::string> extra = {}) {
+  std::vector<std::string> a = {"--time-scale", "100", "--noise", "none", "--seed", "3"};
+  a.insert(a.end(), extra.begin(), extra.end());
+  return a;
+}
+
+TurntableConfig config_for(const std::string& uri, int axes = 3) {
+  TurntableConfig c;
+  c.name = "sim";
+  c.uri = uri;
+  c.axes = axes;
+  c.timeout = 200ms;
+  c.retries = 3;
+  c.backoff = 20ms;
+  c.reconnect_attempts = 10;
+  return c;
+}
+TurntableConfig tcp_config(test::SimProcess& sim, int axes = 3) {
+  return config_for("tcp://" + sim.endpoints["modbus_tcp"].get<std::string>(), axes);
+}
+
+bool wait_for(const std::function<bool()>& done, std::chrono::milliseconds timeout = 5000ms) {
+  const auto deadline = Clock::now() + timeout;
+  while (Clock::now() < deadline) {
+    if (done()) return true;
+    std::this_thread::sleep_for(5ms);
+  }
+  return false;
+}
+
+void home(ModbusTurntable& t, int axis) {
+  t.home(axis);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[axis].homed; }));
+}
+
+/// The acknowledged sequence number of `axis`, read by a separate client.
+std::uint16_t ack_of(test::SimProcess& sim, int axis) {
+  modbus_t* ctx = modbus_new_tcp("127.0.0.1", test::port_of(sim.endpoints["modbus_tcp"]));
+  std::uint16_t v = 0xFFFF;
+  if (modbus_connect(ctx) == 0) modbus_read_registers(ctx, reg::axis_base(axis) + reg::kCommandAck, 1, &v);
+  modbus_close(ctx);
+  modbus_free(ctx);
+  return v;
+}
+
+std::string message_of(const std::function<void()>& f, Kind expected) {
+  try {
+    f();
+  } catch (const TurntableError& e) {
+    EXPECT_EQ(static_cast<int>(e.kind()), static_cast<int>(expected)) << e.what();
+    return e.what();
+  }
+  ADD_FAILURE() << "no TurntableError";
+  return {};
+}
+
+TEST(Turntable, ConnectReadsIdentityLimitsAndState) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(tcp_config(sim));
+  EXPECT_EQ(t.describe(), "modbus tcp://" + sim.endpoints["modbus_tcp"].get<std::string>() + " unit 1");
+  t.connect();
+  EXPECT_EQ(t.axis_count(), 3);
+  EXPECT_EQ(t.counts_per_rev(), 1u << 24);
+  EXPECT_NEAR(t.limits(1).min, -10.0 * kDeg, 1e-9);
+  EXPECT_NEAR(t.limits(1).max, 190.0 * kDeg, 1e-9);
+  EXPECT_NEAR(t.limits(0).max_rate, 20.0 * kDeg, 1e-6);
+  const auto s = t.read_state();
+  ASSERT_EQ(s.axes.size(), 3u);
+  EXPECT_FALSE(s.estop);
+  EXPECT_EQ(s.counts_per_rev, 1u << 24);
+  for (const auto& a : s.axes) {
+    EXPECT_FALSE(a.homed);
+    EXPECT_FALSE(a.moving);
+    EXPECT_TRUE(std::isfinite(a.position));
+  }
+}
+
+TEST(Turntable, WrongAxisCountOrWordOrderIsProtocol) {
+  test::SimProcess sim(fast_args({"--word-order", "CDAB"}));
+  ModbusTurntable one(tcp_config(sim, 1));
+  EXPECT_NE(message_of([&] { one.connect(); }, Kind::Protocol).find("the stand has 3 axes, the bench file says 1"),
+            std::string::npos);
+  ModbusTurntable abcd(tcp_config(sim));
+  EXPECT_NE(message_of([&] { abcd.connect(); }, Kind::Protocol).find("word order is CDAB"), std::string::npos);
+  auto c = tcp_config(sim);
+  c.word_order = wire::WordOrder::CDAB;
+  ModbusTurntable cdab(c);
+  cdab.connect();
+  EXPECT_NEAR(cdab.limits(1).max, 190.0 * kDeg, 1e-9);  // decoded in the stand's word order
+}
+
+TEST(Turntable, HomeMoveInPositionTcp) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(tcp_config(sim));
+  t.connect();
+  const int ax = 1;
+  EXPECT_NE(message_of([&] { t.move_to(ax, 45.0 * kDeg); }, Kind::NotHomed).find("not homed"), std::string::npos);
+  home(t, ax);
+  t.move_to(ax, 45.0 * kDeg);
+  EXPECT_TRUE(t.read_state().axes[ax].moving);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[ax].in_position; }));
+  const auto s = t.read_state().axes[ax];
+  EXPECT_NEAR(s.position, 45.0 * kDeg, 30.0 * kArcsec);  // the in-position window
+  EXPECT_NEAR(s.encoder_counts / double(1u << 24) * 2.0 * units::kPi, s.position, 1e-5);
+  EXPECT_NEAR(sim.status()["axes"][ax]["position_deg"].get<double>(), 45.0, 30.0 / 3600.0);
+  EXPECT_EQ(ack_of(sim, ax), 2);  // home, move: one sequence number each
+}
+
+TEST(Turntable, RateModeAndStop) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(tcp_config(sim));
+  t.connect();
+  home(t, 0);
+  t.run_at(0, -10.0 * kDeg, 20.0 * kDeg);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].rate_stable; }));
+  EXPECT_NEAR(t.read_state().axes[0].velocity, -10.0 * kDeg, 1e-4 * kDeg);
+  t.stop(0);
+  ASSERT_TRUE(wait_for([&] { return !t.read_state().axes[0].moving; }));
+  EXPECT_EQ(t.read_state().axes[0].velocity, 0.0);
+}
+
+TEST(Turntable, BadTargetsAreRefused) {
+  test::SimProcess sim(fast_args());
+  auto c = tcp_config(sim);
+  c.travel[0] = {-30.0 * kDeg, 30.0 * kDeg};
+  ModbusTurntable t(c);
+  t.connect();
+  home(t, 1);
+  const auto exceptions = sim.status()["modbus_exceptions"].get<int>();
+  // The stand's soft limit: ILLEGAL DATA VALUE, named with the stand and axis.
+  const std::string m = message_of([&] { t.move_to(1, 500.0 * kDeg); }, Kind::Refused);
+  EXPECT_NE(m.find("stand 'sim'"), std::string::npos) << m;
+  EXPECT_NE(m.find("axis 1 (inclination)"), std::string::npos) << m;
+  EXPECT_NE(m.find("ILLEGAL DATA VALUE"), std::string::npos) << m;
+  message_of([&] { t.run_at(1, 1000.0 * kDeg); }, Kind::Refused);
+  EXPECT_EQ(sim.status()["modbus_exceptions"].get<int>(), exceptions + 2);
+  EXPECT_EQ(ack_of(sim, 1), 1);  // only the home was accepted
+  // Refused here, never sent: not finite, beyond the bench file's travel, no such axis.
+  const auto requests = t.counters().requests;
+  message_of([&] { t.move_to(1, std::numeric_limits<double>::quiet_NaN()); }, Kind::Refused);
+  message_of([&] { t.move_to(1, 10.0 * kDeg, -1.0); }, Kind::Refused);
+  EXPECT_NE(message_of([&] { t.move_to(0, 40.0 * kDeg); }, Kind::Refused).find("travel"), std::string::npos);
+  message_of([&] { t.move_to(3, 0.0); }, Kind::Refused);
+  EXPECT_EQ(t.counters().requests, requests);
+  EXPECT_FALSE(t.read_state().axes[1].moving);
+}
+
+TEST(Turntable, RtuOnThePty) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(config_for("rtu://" + sim.endpoints["modbus_rtu"].get<std::string>() +
+                               "?baud=115200&parity=N&data=8&stop=1"));
+  t.connect();
+  home(t, 0);
+  t.move_to(0, -12.5 * kDeg);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
+  EXPECT_NEAR(t.read_state().axes[0].position, -12.5 * kDeg, 30.0 * kArcsec);
+  message_of([&] { t.move_to(0, 1e9 * kDeg); }, Kind::Refused);
+}
+
+TEST(Turntable, LateReplyTcpNeitherDesynchronisesNorRepeatsTheCommand) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(tcp_config(sim));
+  t.connect();
+  home(t, 0);
+  const auto exceptions = sim.status()["modbus_exceptions"].get<int>();
+  // The move's reply comes 500 ms late (the timeout is 200 ms): applied at once, reply lost.
+  ASSERT_EQ(sim.control("modbus-delay 500 1"), "ok");
+  t.move_to(0, 30.0 * kDeg);
+  EXPECT_GE(t.counters().timeouts, 1u);
+  EXPECT_GE(t.counters().reconnects, 1u);
+  EXPECT_EQ(sim.status()["modbus_delayed"], 1);
+  EXPECT_EQ(ack_of(sim, 0), 2);  // once
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
+  EXPECT_NEAR(t.read_state().axes[0].position, 30.0 * kDeg, 30.0 * kArcsec);
+  EXPECT_EQ(sim.status()["modbus_exceptions"].get<int>(), exceptions);  // no BUSY from a second execute
+  // The next command and reads are in step.
+  t.move_to(0, -5.0 * kDeg);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
+  EXPECT_NEAR(t.read_state().axes[0].position, -5.0 * kDeg, 30.0 * kArcsec);
+  EXPECT_EQ(ack_of(sim, 0), 3);
+}
+
+TEST(Turntable, DroppedCommandIsRetriedWithTheSameSequenceNumber) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(tcp_config(sim));
+  t.connect();
+  home(t, 2);
+  ASSERT_EQ(sim.control("modbus-drop 1"), "ok");  // the request is lost: not applied, no reply
+  t.move_to(2, 20.0 * kDeg);
+  EXPECT_GE(t.counters().retries, 1u);
+  EXPECT_EQ(sim.status()["modbus_dropped"], 1);
+  EXPECT_EQ(ack_of(sim, 2), 2);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[2].in_position; }));
+  EXPECT_NEAR(t.read_state().axes[2].position, 20.0 * kDeg, 30.0 * kArcsec);
+}
+
+TEST(Turntable, LateReplyRtuIsFlushed) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(config_for("rtu://" + sim.endpoints["modbus_rtu"].get<std::string>()));
+  t.connect();
+  home(t, 0);
+  t.move_to(0, 15.0 * kDeg);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
+  ASSERT_EQ(sim.control("modbus-delay 300 1"), "ok");
+  const auto s = t.read_state();  // the first read times out; its late reply is discarded
+  EXPECT_GE(t.counters().timeouts, 1u);
+  EXPECT_NEAR(s.axes[0].position, 15.0 * kDeg, 30.0 * kArcsec);
+  EXPECT_TRUE(s.axes[0].homed);
+  EXPECT_FALSE(s.axes[1].homed);
+  t.move_to(0, 25.0 * kDeg);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
+  EXPECT_NEAR(t.read_state().axes[0].position, 25.0 * kDeg, 30.0 * kArcsec);
+  EXPECT_EQ(ack_of(sim, 0), 3);
+}
+
+TEST(Turntable, DisconnectIsReconnectedTransparently) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(tcp_config(sim));
+  t.connect();
+  home(t, 0);
+  ASSERT_EQ(sim.control("modbus-disconnect"), "ok");
+  std::this_thread::sleep_for(50ms);
+  const auto s = t.read_state();
+  EXPECT_TRUE(s.axes[0].homed);
+  EXPECT_EQ(t.counters().reconnects, 1u);
+  t.move_to(0, 10.0 * kDeg);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
+}
+
+TEST(Turntable, RestartThatLosesHomingIsReported) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(tcp_config(sim));
+  t.connect();
+  home(t, 2);
+  ASSERT_EQ(sim.control("modbus-restart 200"), "ok");
+  std::this_thread::sleep_for(30ms);
+  const std::string m = message_of([&] { t.read_state(); }, Kind::NotHomed);
+  EXPECT_NE(m.find("axis 2 (toolface) is no longer homed"), std::string::npos) << m;
+  // Still connected; the stand refuses a move, and we say why.
+  EXPECT_FALSE(t.read_state().axes[2].homed);
+  message_of([&] { t.move_to(2, 10.0 * kDeg); }, Kind::NotHomed);
+  home(t, 2);
+  t.move_to(2, 10.0 * kDeg);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[2].in_position; }));
+  EXPECT_NEAR(t.read_state().axes[2].position, 10.0 * kDeg, 30.0 * kArcsec);
+}
+
+TEST(Turntable, StandGoneIsConnectionLost) {
+  auto sim = std::make_unique<test::SimProcess>(fast_args());
+  auto c = tcp_config(*sim);
+  c.reconnect_attempts = 3;
+  ModbusTurntable t(c);
+  t.connect();
+  ASSERT_EQ(sim->terminate(), 0);
+  const auto t0 = Clock::now();
+  message_of([&] { t.read_state(); }, Kind::ConnectionLost);
+  EXPECT_LT(Clock::now() - t0, 3s);  // bounded: never retries forever
+}
+
+TEST(Turntable, EStopIsReportedAndRefusesMotion) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(tcp_config(sim));
+  t.connect();
+  home(t, 0);
+  t.run_at(0, 15.0 * kDeg);
+  ASSERT_EQ(sim.control("estop"), "ok");
+  auto s = t.read_state();
+  EXPECT_TRUE(s.estop);
+  EXPECT_TRUE(s.axes[0].estop);
+  EXPECT_EQ(s.axes[0].fault_code, 4);
+  EXPECT_FALSE(s.axes[0].enabled);
+  ASSERT_TRUE(wait_for([&] { return !t.read_state().axes[0].moving; }));
+  EXPECT_NE(message_of([&] { t.run_at(0, 5.0 * kDeg); }, Kind::Fault).find("e-stop"), std::string::npos);
+  t.stop(0);  // must work on a stopped, e-stopped axis
+  t.release_estop();
+  EXPECT_FALSE(t.read_state().estop);
+  t.run_at(0, 5.0 * kDeg);
+  t.estop();  // by Modbus
+  EXPECT_TRUE(t.read_state().axes[0].estop);
+  t.quick_stop_all();  // never throws
+}
+
+TEST(Turntable, LatchedFaultUntilReset) {
+  test::SimProcess sim(fast_args());
+  ModbusTurntable t(tcp_config(sim));
+  t.connect();
+  home(t, 0);
+  ASSERT_EQ(sim.control("fault 0 17"), "ok");
+  const auto s = t.read_state().axes[0];
+  EXPECT_TRUE(s.fault);
+  EXPECT_EQ(s.fault_code, 17);
+  EXPECT_NE(message_of([&] { t.move_to(0, 10.0 * kDeg); }, Kind::Fault).find("fault code 17"), std::string::npos);
+  t.reset_fault(0);
+  EXPECT_FALSE(t.read_state().axes[0].fault);
+  t.move_to(0, 10.0 * kDeg);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
+}
+
+TEST(Turntable, WatchdogConfiguredAtConnectAndFed) {
+  test::SimProcess sim(fast_args());
+  auto c = tcp_config(sim);
+  c.watchdog_ms = 150;
+  ModbusTurntable t(c);
+  t.connect();
+  home(t, 0);
+  t.run_at(0, 10.0 * kDeg);
+  for (int i = 0; i < 6; ++i) {
+    std::this_thread::sleep_for(50ms);
+    t.kick_watchdog();
+  }
+  EXPECT_FALSE(t.read_state().watchdog_tripped);
+  EXPECT_TRUE(t.read_state().axes[0].moving);
+  std::this_thread::sleep_for(300ms);  // starved (reads do not feed it)
+  const auto s = t.read_state();
+  EXPECT_TRUE(s.watchdog_tripped);
+  EXPECT_EQ(s.axes[0].fault_code, 3);
+}
+
+TEST(Turntable, UriErrors) {
+  auto make = [](const std::string& uri) { ModbusTurntable t(config_for(uri)); };
+  EXPECT_THROW(make("tcp://127.0.0.1"), std::invalid_argument);
+  EXPECT_THROW(make("tcp://127.0.0.1:99999"), std::invalid_argument);
+  EXPECT_THROW(make("rtu://dev/ttyS0"), std::invalid_argument);
+  EXPECT_THROW(make("rtu:///dev/ttyS0?baud=fast"), std::invalid_argument);
+  EXPECT_THROW(make("rtu:///dev/ttyS0?parity=X"), std::invalid_argument);
+  EXPECT_THROW(make("serial:///dev/ttyS0"), std::invalid_argument);
+  EXPECT_NO_THROW(make("rtu:///dev/ttyS0?baud=9600&parity=even&data=8&stop=2"));
+}
+
+// ------------------------------------------------ a stand that serves impossible values
+
+class FakeStand {
+ public:
+  /// Registers as a stand of one axis would have them, then `edit` changes some.
+  explicit FakeStand(const std::function<void(std::uint16_t*)>& edit) {
+    ctx_ = modbus_new_tcp("127.0.0.1", 0);
+    map_ = modbus_mapping_new(0, 0, 400, 0);
+    auto f32 = [&](int at, float v) {
+      const auto p = wire::encode_f32(v, wire::WordOrder::ABCD);
+      map_->tab_registers[at] = p[0];
+      map_->tab_registers[at + 1] = p[1];
+    };
+    std::uint16_t* r = map_->tab_registers;
+    r[reg::kMagic] = wire::stand::kMagic;
+    r[reg::kMapVersion] = 1;
+    r[reg::kAxisCount] = 1;
+    const int b = reg::axis_base(0);
+    f32(b + reg::kSoftLimitMin, -360.0f);
+    f32(b + reg::kSoftLimitMax, 360.0f);
+    f32(b + reg::kMaxVelocity, 20.0f);
+    f32(b + reg::kMaxAcceleration, 20.0f);
+    f32(b + reg::kActualPosition, 12.0f);
+    edit(r);
+    modbus_set_indication_timeout(ctx_, 2, 0);  // the serving loop ends by itself
+    listen_ = modbus_tcp_listen(ctx_, 1);
+    sockaddr_in addr{};
+    socklen_t len = sizeof addr;
+    ::getsockname(listen_, reinterpret_cast<sockaddr*>(&addr), &len);
+    port_ = ntohs(addr.sin_port);
+    thread_ = std::jthread([this] {
+      int s = listen_;
+      const int fd = modbus_tcp_accept(ctx_, &s);
+      if (fd < 0) return;
+      std::uint8_t q[MODBUS_TCP_MAX_ADU_LENGTH];
+      for (;;) {
+        const int rc = modbus_receive(ctx_, q);
+        if (rc <= 0) break;
+        modbus_reply(ctx_, q, rc, map_);
+      }
+    });
+  }
+  ~FakeStand() {
+    ::shutdown(listen_, SHUT_RDWR);  // wakes an accept that never got a client
+    thread_ = {};                    // the client has gone: the serving loop has ended
+    modbus_close(ctx_);
+    ::close(listen_);
+    modbus_mapping_free(map_);
+    modbus_free(ctx_);
+  }
+  std::string uri() const { return "tcp://127.0.0.1:" + std::to_string(port_); }
+
+ private:
+  modbus_t* ctx_;
+  modbus_mapping_t* map_;
+  int listen_ = -1, port_ = 0;
+  std::jthread thread_;
+};
+
+void put_f32(std::uint16_t* r, int at, float v) {
+  const auto p = wire::encode_f32(v, wire::WordOrder::ABCD);
+  r[at] = p[0];
+  r[at + 1] = p[1];
+}
+
+TEST(Turntable, ImpossibleValuesAreBadValueNeverTargets) {
+  const int b = reg::axis_base(0);
+  {
+    FakeStand good([](std::uint16_t*) {});
+    ModbusTurntable t(config_for(good.uri(), 1));
+    t.connect();
+    EXPECT_NEAR(t.read_state().axes[0].position, 12.0 * kDeg, 1e-9);
+  }
+  {
+    FakeStand nan([&](std::uint16_t* r) { put_f32(r, b + reg::kActualPosition, std::nanf("")); });
+    ModbusTurntable t(config_for(nan.uri(), 1));
+    EXPECT_NE(message_of([&] { t.connect(); }, Kind::BadValue).find("actual position"), std::string::npos);
+  }
+  {
+    FakeStand far([&](std::uint16_t* r) { put_f32(r, b + reg::kActualPosition, 5000.0f); });
+    ModbusTurntable t(config_for(far.uri(), 1));
+    message_of([&] { t.connect(); }, Kind::BadValue);
+  }
+  {
+    FakeStand fast([&](std::uint16_t* r) { put_f32(r, b + reg::kActualVelocity, 1e6f); });
+    ModbusTurntable t(config_for(fast.uri(), 1));
+    message_of([&] { t.connect(); }, Kind::BadValue);
+  }
+  {
+    FakeStand limits([&](std::uint16_t* r) { put_f32(r, b + reg::kSoftLimitMax, std::numeric_limits<float>::infinity()); });
+    ModbusTurntable t(config_for(limits.uri(), 1));
+    message_of([&] { t.connect(); }, Kind::BadValue);
+  }
+  {
+    FakeStand other([](std::uint16_t* r) { r[reg::kMagic] = 0x1234; });
+    ModbusTurntable t(config_for(other.uri(), 1));
+    EXPECT_NE(message_of([&] { t.connect(); }, Kind::Protocol).find("magic 0x1234"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace fogcal
