@@ -439,10 +439,19 @@ TEST(Turntable, ImpossibleValuesAreBadValueNeverTargets) {
     ModbusTurntable t(config_for(nan.uri(), 1));
     EXPECT_NE(message_of([&] { t.connect(); }, Kind::BadValue).find("actual position"), std::string::npos);
   }
-  {
+  {  // un-homed, the encoder zero is arbitrary: far is not wrong; homed, it is
     FakeStand far([&](std::uint16_t* r) { put_f32(r, b + reg::kActualPosition, 5000.0f); });
     ModbusTurntable t(config_for(far.uri(), 1));
-    message_of([&] { t.connect(); }, Kind::BadValue);
+    t.connect();
+    EXPECT_NEAR(t.read_state().axes[0].position, 5000.0 * kDeg, 1e-6);
+  }
+  {
+    FakeStand far([&](std::uint16_t* r) {
+      put_f32(r, b + reg::kActualPosition, 5000.0f);
+      r[b + reg::kStatus] = wire::stand::status::kHomed;
+    });
+    ModbusTurntable t(config_for(far.uri(), 1));
+    EXPECT_NE(message_of([&] { t.connect(); }, Kind::BadValue).find("beyond the soft limits"), std::string::npos);
   }
   {
     FakeStand fast([&](std::uint16_t* r) { put_f32(r, b + reg::kActualVelocity, 1e6f); });

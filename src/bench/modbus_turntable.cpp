@@ -368,9 +368,11 @@ AxisState ModbusTurntable::decode_axis(int axis, const std::uint16_t* r, bool ch
   s.encoder_counts = wire::decode_i32(wire::pair_at(r + 7), config_.word_order);
   if (check_values) {
     const AxisLimits& lim = limits_[axis];
-    // Past a soft limit by more than the stopping distance at full speed is not a position.
+    // Past a soft limit by more than the stopping distance at full speed is not a position. Before
+    // homing the encoder zero is arbitrary, so only finiteness is checked then.
     const double margin = lim.max_rate * lim.max_rate / (2.0 * lim.max_accel) + 1.0 * kDeg;
-    if (!std::isfinite(pos) || s.position < lim.min - margin || s.position > lim.max + margin)
+    const bool beyond = s.homed && (s.position < lim.min - margin || s.position > lim.max + margin);
+    if (!std::isfinite(pos) || beyond)
       throw TurntableError(TurntableError::Kind::BadValue,
                            stand() + ": " + axis_name(axis) + ": actual position read " + fmt(pos) +
                                " is not finite or beyond the soft limits " + fmt(lim.min / kDeg) + "…" +
