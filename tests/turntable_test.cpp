@@ -7,6 +7,9 @@
 #include <sys/socket.h>
 
 #include <atomic>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -350,6 +353,26 @@ TEST(Turntable, WatchdogConfiguredAtConnectAndFed) {
   EXPECT_EQ(s.axes[0].fault_code, 3);
 }
 
+TEST(Turntable, QuickStopAllStopsEveryAxisAndFailsFastWithoutAStand) {
+  auto sim = std::make_unique<test::SimProcess>(fast_args());
+  ModbusTurntable t(tcp_config(*sim));
+  t.connect();
+  home(t, 0);
+  home(t, 2);
+  t.run_at(0, 10.0 * kDeg);
+  t.run_at(2, -10.0 * kDeg);
+  ASSERT_EQ(sim->control("fault 1 16"), "ok");  // a faulted axis does not stop the others' stop
+  t.quick_stop_all();
+  ASSERT_TRUE(wait_for([&] {
+    const auto s = t.read_state();
+    return !s.axes[0].moving && !s.axes[2].moving;
+  }));
+  ASSERT_EQ(sim->terminate(), 0);
+  const auto t0 = Clock::now();
+  t.quick_stop_all();
+  EXPECT_LT(Clock::now() - t0, 1s);  // one attempt, not retries × reconnects × axes
+}
+
 TEST(Turntable, UriErrors) {
   auto make = [](const std::string& uri) { ModbusTurntable t(config_for(uri)); };
   EXPECT_THROW(make("tcp://127.0.0.1"), std::invalid_argument);
@@ -426,6 +449,17 @@ void put_f32(std::uint16_t* r, int at, float v) {
   r[at + 1] = p[1];
 }
 
+TEST(Turntable, AngleScalingOfTheRegisters) {
+  FakeStand centidegrees([](std::uint16_t*) {});  // the same numbers, read as 0.01°
+  auto c = config_for(centidegrees.uri(), 1);
+  c.units_per_deg = 100.0;
+  ModbusTurntable t(c);
+  t.connect();
+  EXPECT_NEAR(t.limits(0).max, 3.6 * kDeg, 1e-9);
+  EXPECT_NEAR(t.limits(0).max_rate, 0.2 * kDeg, 1e-9);
+  EXPECT_NEAR(t.read_state().axes[0].position, 0.12 * kDeg, 1e-9);
+}
+
 TEST(Turntable, ImpossibleValuesAreBadValueNeverTargets) {
   const int b = reg::axis_base(0);
   {
@@ -468,6 +502,68 @@ TEST(Turntable, ImpossibleValuesAreBadValueNeverTargets) {
     ModbusTurntable t(config_for(other.uri(), 1));
     EXPECT_NE(message_of([&] { t.connect(); }, Kind::Protocol).find("magic 0x1234"), std::string::npos);
   }
+}
+
+}  // namespace
+}  // namespace fogcal
+
+namespace fogcal {
+namespace {
+
+// fogcal-sim --bench FILE: the simulated bench is the one the file describes, and the driver
+// is built from the same file.
+TEST(SimBench, SimulatorAndDriverFromOneBenchFile) {
+  const std::string path = ::testing::TempDir() + "/one-axis.toml";
+  {
+    std::ofstream f(path);
+    f << "[bench]\nname = \"bench-test\"\n[site]\nlatitude_deg = -33.5\nheight_m = 20\n"
+         "gravity_m_per_s2 = 9.7963\n[turntable]\nuri = \"tcp://127.0.0.1:1\"\naxes = 1\n"
+         "word_order = \"DCBA\"\ntimeout_ms = 200\n[probe]\nuri = \"tcp://127.0.0.1:1\"\nsample_rate_hz = 25\n"
+         "[simulator]\nseed = 77\nnoise = \"none\"\ntime_scale = 100\n";
+  }
+  const std::string truth = ::testing::TempDir() + "/one-axis-truth.json";
+  test::SimProcess sim({"--bench", path, "--truth-out", truth});
+  std::ifstream in(truth);
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["seed"], 77);
+  EXPECT_EQ(j["stand"]["axis_count"], 1);
+  EXPECT_NEAR(j["site"]["latitude_deg"].get<double>(), -33.5, 1e-12);
+  EXPECT_NEAR(j["site"]["gravity_m_per_s2"].get<double>(), 9.7963, 1e-12);
+  EXPECT_EQ(j["noise"]["preset"], "none");
+
+  auto b = bench::load_bench(path);
+  b.turntable.uri = "tcp://" + sim.endpoints["modbus_tcp"].get<std::string>();  // as --turntable does
+  ModbusTurntable t(b.turntable);
+  t.connect();  // axis count 1 and word order DCBA both match
+  EXPECT_EQ(t.axis_count(), 1);
+  EXPECT_EQ(t.read_state().axes.size(), 1u);
+  home(t, 0);
+  t.move_to(0, 33.0 * kDeg);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
+  EXPECT_NEAR(t.read_state().axes[0].position, 33.0 * kDeg, 30.0 * kArcsec);
+  // The command line wins over the file.
+  test::SimProcess three({"--bench", path, "--stand-axes", "3"});
+  auto c = b.turntable;
+  c.uri = "tcp://" + three.endpoints["modbus_tcp"].get<std::string>();
+  ModbusTurntable wrong(c);
+  message_of([&] { wrong.connect(); }, Kind::Protocol);
+}
+
+TEST(SimBench, BadBenchFileIsOneLineAndExit2) {
+  const std::string path = ::testing::TempDir() + "/bad-bench.toml";
+  const std::string err = ::testing::TempDir() + "/bad-bench.err";
+  {
+    std::ofstream f(path);
+    f << "[bench]\nname = \"x\"\n[site]\nlatitude_deg = 0\nheight_m = 0\n[turntable]\nuri = \"tcp://127.0.0.1:1\"\n"
+         "[probe]\nuri = \"tcp://127.0.0.1:2\"\n[simulator]\nseed = 1\nspeed = 3\n";
+  }
+  const int rc = std::system((std::string(FOGCAL_SIM_PATH) + " --bench " + path + " >/dev/null 2>" + err).c_str());
+  ASSERT_TRUE(WIFEXITED(rc));
+  EXPECT_EQ(WEXITSTATUS(rc), 2);
+  std::ifstream in(err);
+  std::stringstream text;
+  text << in.rdbuf();
+  EXPECT_EQ(text.str(), "fogcal-sim: " + path + ":12: simulator.speed: unknown field\n");
 }
 
 }  // namespace

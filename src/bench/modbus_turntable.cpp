@@ -577,16 +577,25 @@ void ModbusTurntable::stop(int axis) {
 }
 
 void ModbusTurntable::quick_stop_all() noexcept {
+  // On the way to Held: fail fast. One attempt per request and per connect, and give up on the
+  // first link failure (the stand's own watchdog is the backstop then).
+  const int retries = config_.retries, attempts = config_.reconnect_attempts;
+  config_.retries = 0;
+  config_.reconnect_attempts = 1;
   for (int a = 0; a < config_.axes; ++a) {
     try {
       command(a, setpoints_[a], ctl::kEnable | ctl::kQuickStop, "quick stop");
-    } catch (...) {
-      try {
+    } catch (const TurntableError& e) {
+      if (e.kind() == TurntableError::Kind::Timeout || e.kind() == TurntableError::Kind::ConnectionLost) break;
+      try {  // refused with ENABLE (faulted, e-stopped): quick stop without it
         command(a, setpoints_[a], ctl::kQuickStop, "quick stop");
       } catch (...) {
       }
+    } catch (...) {
     }
   }
+  config_.retries = retries;
+  config_.reconnect_attempts = attempts;
 }
 
 void ModbusTurntable::reset_fault(int axis) {
