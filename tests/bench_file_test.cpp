@@ -95,6 +95,8 @@ TEST(BenchFile, BadFilesGiveOneLineNamingFileLineAndField) {
   EXPECT_EQ(error_of(good + "bogus = 1\n"), "bad.toml:10: probe.bogus: unknown field");
   EXPECT_EQ(error_of(good + "[extra]\n"), "bad.toml:10: extra: unknown field");
   EXPECT_EQ(error_of(good + "sample_rate_hz = \"fast\"\n"), "bad.toml:10: probe.sample_rate_hz: must be a number");
+  EXPECT_EQ(error_of(good + "sample_rate_hz = 12.5\n"),
+            "bad.toml:10: probe.sample_rate_hz: must be a whole number of Hz, got 12.5");
   EXPECT_EQ(error_of(good + "[probe.noise]\ngyro_bias_instability_deg_per_h = [1, 2]\n"),
             "bad.toml:11: probe.noise.gyro_bias_instability_deg_per_h: must be a number or an array of 3 numbers (x, y, z)");
   EXPECT_EQ(error_of(good + "[probe.noise]\naccel_white_ug_per_root_hz = -1\n"),

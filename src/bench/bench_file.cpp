@@ -226,7 +226,9 @@ void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
   p.uri = r.required_string(t, "uri", "probe");
   if (p.uri.rfind("tcp://", 0) != 0 && p.uri.rfind("serial://", 0) != 0)
     r.fail(t.get("uri"), "probe.uri", "must start with tcp:// or serial://, got '" + p.uri + "'");
-  p.sample_rate_hz = r.number(t, "sample_rate_hz", "probe", 10.0, 0.01, 10000.0);
+  p.sample_rate_hz = r.number(t, "sample_rate_hz", "probe", 10.0, 1.0, 65535.0);
+  if (p.sample_rate_hz != std::floor(p.sample_rate_hz))  // the probe's SetRate takes whole Hz
+    r.fail(t.get("sample_rate_hz"), "probe.sample_rate_hz", "must be a whole number of Hz, got " + fmt(p.sample_rate_hz));
   p.command_timeout =
       std::chrono::milliseconds(r.integer(t, "command_timeout_ms", "probe", 10, 60000).value_or(p.command_timeout.count()));
   p.frame_timeout =
