@@ -116,7 +116,7 @@ class RunEndToEnd : public ::testing::Test {
 
     const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
     const calib::Observations obs = store->observations(*store->latest_run());
-    const model::CoefficientSet truth = bench::load_truth(truth_);
+    const model::CoefficientSet truth = bench::load_truth_coefficients(truth_);
     sim::WorldConfig w;
     w.probe.noise = sim::ProbeNoise::preset(sim::NoisePreset::Default);
     w.probe.sample_rate = 10.0;

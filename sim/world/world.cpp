@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "fogcal/model/rotation.hpp"
+#include "fogcal/model/stand.hpp"
 #include "fogcal/model/units.hpp"
 
 namespace fogcal::sim {
@@ -149,8 +150,7 @@ World::World(const WorldConfig& config) : config_(config), rng_(config.seed) {
   if (config_.stand.axis_count != 1 && config_.stand.axis_count != 3)
     throw std::invalid_argument("stand axis_count must be 1 or 3");
   if (!(config_.probe.sample_rate > 0.0)) throw std::invalid_argument("probe sample_rate must be positive");
-  const double psi = config_.stand.tilt_direction;
-  tilt_ = model::rot_vec(config_.stand.tilt * Eigen::Vector3d(-std::sin(psi), std::cos(psi), 0.0));
+  tilt_ = model::stand_tilt(config_.stand.tilt, config_.stand.tilt_direction);
   const double dt = sample_period();
   for (int i = 0; i < 3; ++i) gyro_noise_[i] = GyroNoiseSource(config_.probe.noise.gyro[i], dt, rng_);
   for (int i = 0; i < 3; ++i) accel_noise_[i] = AccelNoiseSource(config_.probe.noise.accel[i], dt, rng_);
@@ -226,7 +226,7 @@ bool World::axis_moving_during(int axis, double t0, double t1) const {
 
 Eigen::Matrix3d World::body_to_table_at(double t) const {
   if (config_.stand.axis_count == 1) return mount_;
-  return rot_y(axis_position(kInclination, t)) * rot_z(axis_position(kToolface, t)) * mount_;
+  return model::body_to_table(axis_position(kInclination, t), axis_position(kToolface, t), mount_);
 }
 
 Eigen::Matrix3d World::body_to_ned_at(double t) const {

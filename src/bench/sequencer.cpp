@@ -221,7 +221,7 @@ class Sequencer::Impl {
 
   void bring_up() {
     enter(RunState::Connecting, s_.stand_.describe() + ", probe " + s_.probe_.describe());
-    s_.stand_.connect();
+    connect_stand();
     if (s_.stand_.axis_count() != 1 && s_.stand_.axis_count() != 3)
       throw TurntableError(TurntableError::Kind::Protocol, "stand reports " + std::to_string(s_.stand_.axis_count()) + " axes (1 or 3 expected)");
     s_.probe_.open();
@@ -233,6 +233,16 @@ class Sequencer::Impl {
     if (id.sample_rate_hz != rate) s_.probe_.set_rate(rate, s_.options_.command_timeout);
     s_.probe_.start_stream(s_.options_.command_timeout);
     home_all();
+  }
+
+  /// Connects the stand; one that lost its homing (a controller restart) is re-homed next anyway.
+  void connect_stand() {
+    try {
+      s_.stand_.connect();
+    } catch (const TurntableError& e) {
+      if (e.kind() != TurntableError::Kind::NotHomed) throw;
+      log(std::string("stand: ") + e.what() + "; homing again");
+    }
   }
 
   void home_all() {
@@ -268,7 +278,7 @@ class Sequencer::Impl {
       try {
         enter(RunState::Connecting, "reconnecting after: " + problem);
         s_.stand_.disconnect();
-        s_.stand_.connect();
+        connect_stand();
         s_.probe_.close();
         s_.probe_.open();
         (void)s_.probe_.identify(s_.options_.command_timeout);

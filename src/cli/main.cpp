@@ -6,6 +6,7 @@
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "allan_command.hpp"
+#include "run_command.hpp"
 #include "points_command.hpp"
 #include "runs_command.hpp"
 #include "simulate_command.hpp"
@@ -20,6 +21,7 @@ int main(int argc, char** argv) {
   fogcal::cli::add_runs_command(app);
   fogcal::cli::add_points_command(app);
   fogcal::cli::add_solve_command(app);
+  fogcal::cli::add_run_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code

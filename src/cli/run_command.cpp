@@ -50,7 +50,9 @@ class ProgressDisplay {
   void operator()(const bench::Progress& p) {
     const auto now = std::chrono::steady_clock::now();
     const auto period = tty_ ? std::chrono::milliseconds(200) : std::chrono::milliseconds(10000);
-    if (now - last_ < period && p.state == last_state_) return;
+    // On a terminal the line follows every change of state; in a log, one line every 10 s (the
+    // transitions are logged anyway).
+    if (now - last_ < period && (!tty_ || p.state == last_state_)) return;
     last_ = now;
     last_state_ = p.state;
     char line[256];
@@ -181,6 +183,7 @@ int run(const RunOptions& o) {
   so.command_timeout = bench_file.probe.command_timeout;
   so.probe_timeout = bench_file.probe.frame_timeout;
   so.max_crc_errors_per_point = bench_file.probe.max_crc_errors_per_point;
+  so.poll_period = bench_file.turntable.poll;
   ProgressDisplay display(log);
   bench::Sequencer sequencer(
       stand, *probe, *store, *op, so, [&](const bench::Progress& p) { display(p); },

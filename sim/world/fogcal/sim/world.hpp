@@ -156,8 +156,9 @@ class World {
   Eigen::Vector3d accel_remainder_ = Eigen::Vector3d::Zero();
 };
 
+/// Stand geometry lives in the model (the solvers use it too): fogcal/model/stand.hpp.
 using model::fixture_mount_for;
-using model::StandPose;
 using model::stand_pose_for;
+using model::StandPose;
 
 }  // namespace fogcal::sim
