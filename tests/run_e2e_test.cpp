@@ -100,10 +100,14 @@ class RunEndToEnd : public ::testing::Test {
         std::to_string(time_scale), "--stand-axes", std::to_string(stand_axes), "--truth-out", truth_});
   }
 
-  std::vector<std::string> run_args(const test::SimProcess& sim, const std::string& plan, bool rtu) {
+  static std::string bench_file(int stand_axes) {
+    return stand_axes == 3 ? FOGCAL_SOURCE_DIR "/benches/sim.toml" : FOGCAL_SOURCE_DIR "/benches/sim-single-axis.toml";
+  }
+
+  std::vector<std::string> run_args(const test::SimProcess& sim, const std::string& plan, bool rtu, int stand_axes = 3) {
     const std::string stand = rtu ? "rtu://" + sim.endpoints["modbus_rtu"].get<std::string>() + "?baud=115200"
                                   : "tcp://" + sim.endpoints["modbus_tcp"].get<std::string>();
-    return {FOGCAL_BINARY, "run", "--bench", FOGCAL_SOURCE_DIR "/benches/sim.toml", "--plan", plan, "--store", store_,
+    return {FOGCAL_BINARY, "run", "--bench", bench_file(stand_axes), "--plan", plan, "--store", store_,
             "--turntable", stand, "--probe", "tcp://" + sim.endpoints["probe_tcp"].get<std::string>(), "--operator", "auto",
             "--sim-control", sim.endpoints["control"].get<std::string>()};
   }
@@ -154,7 +158,7 @@ TEST_F(RunEndToEnd, FullPlanOverModbusTcpMatchesTheTruth) {
 
 TEST_F(RunEndToEnd, SingleAxisTableOverRtuWithHandFlips) {
   auto sim = start_sim(1, 100.0);
-  Child run = spawn(run_args(*sim, short_plan(200), true), (dir_ / "run.log").string());
+  Child run = spawn(run_args(*sim, short_plan(200), true, 1), (dir_ / "run.log").string());
   ASSERT_EQ(wait_for(run, std::chrono::seconds(240)), 0) << slurp(run.output_path);
   const std::string log = slurp(run.output_path);
   EXPECT_NE(log.find("AwaitingOperator"), std::string::npos) << log;

@@ -148,7 +148,14 @@ int run(const RunOptions& o) {
   const std::unique_ptr<bench::ProbeLink> probe = bench::make_probe_link(bench_file.probe.uri);
   const auto log = make_logger(o.store_path);
 
-  // Which probe is on the bench: recorded in a new run, checked on a resume.
+  // The stand must be the one the bench file describes, and which probe is on the bench is
+  // recorded in a new run (checked on a resume): both before anything is written.
+  try {
+    stand.connect();
+  } catch (const bench::TurntableError& e) {
+    if (e.kind() == bench::TurntableError::Kind::Protocol) throw bench::InputError(o.bench_path + ": " + e.what());
+    if (e.kind() != bench::TurntableError::Kind::NotHomed) throw;
+  }
   probe->open();
   const wire::probe::Identity identity = probe->identify(bench_file.probe.command_timeout);
   if (resumed && resumed->probe_serial != identity.serial_number)
@@ -168,6 +175,7 @@ int run(const RunOptions& o) {
     h.site = bench_file.site;
     h.sample_rate = plan.sample_rate;
     h.step_count = plan.steps.size();
+    h.stand_axes = stand.axis_count();
     id = store->begin_run(h);
   }
   log->info("run {} in {}: plan '{}' ({} steps), probe {} ({}), stand {}", id, o.store_path, plan.name, plan.steps.size(),
