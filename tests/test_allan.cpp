@@ -2,6 +2,8 @@
 // simulator's noise model, EDF/χ² sanity.
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -198,9 +200,9 @@ TEST(Allan, AgreesWithAllantools) {
 // Record: 2^22 samples at 10 Hz (4.2e5 s), octave τ from 0.1 s to 1.05e5 s (m ≤ N/4). The terms are
 // chosen so that each one dominates σ²(τ) over about a decade: Q/N cross at τ = 3Q²/N² = 1 s,
 // N/B at N²/((2ln2/π)B²) ≈ 300 s, B/K at 3(2ln2/π)B²/K² ≈ 3000 s, K/R at 2K²/(3R²) ≈ 1.5e4 s.
-// The bound: the fit reports each term's 1σ from the covariance (AᵀWA)⁻¹ of the weighted NNLS,
-// with var(σ̂²) = 2σ⁴/edf from the model's own EDF (SP 1065 formulas for the noise type of each
-// term, mixed by share) and the Birge ratio; for an unbiased estimator with that variance,
+// The bound: the fit reports each term's 1σ from the covariance (AᵀΣ⁻¹A)⁻¹ of the generalized
+// NNLS, Σ the covariance of the σ̂² between τ at the fitted terms (calibrated over records in
+// ReportedUncertaintiesAreCalibratedOverRecords); for an unbiased estimator with that variance,
 // |estimate − truth| ≤ 3σ holds with 99.7 % probability per term. The seed is fixed.
 namespace {
 model::GyroNoise recovery_truth() {
@@ -274,5 +276,171 @@ TEST(AllanInput, ReadsChannelsAndNamesTheBadLine) {
     FAIL() << "no error";
   } catch (const bench::InputError& e) {
     EXPECT_EQ(std::string(e.what()), bad + ":4: expected an integer count, got '2.5'");
+  }
+}
+
+// ---- Calibration of the reported uncertainties over many records ----
+//
+// 32 records of 2^18 samples at 100 Hz (44 min each), fixed seeds, from the simulator's noise
+// model (sim::GyroNoiseSource: white angle, white rate, the Gauss-Markov flicker bank, rate random
+// walk, ramp). The terms are chosen so that each dominates σ²(τ) over one to ten octaves of the
+// record's m = 1 … 65536 (τ = 0.01 … 655 s): Q/N cross at m = 2, N/B at m = 2048, B/K at 8192, K/R
+// at 32768. (The simulator's flicker bank starts at 10 sample periods, so its Allan variance
+// reaches the IEEE plateau only from m ≈ 256 (0.94 at 128, 0.62 at 16): B must not matter below
+// that at the precision reached for Q and N, or the bias shows as a model error, not as a wrong σ.)
+//
+// The fit is the unconstrained GLS (nonnegative = false) so that no estimate is truncated at zero:
+// each fitted square c_k is then (to first order) a linear function of the σ̂²(τ), and if the
+// covariance of the σ̂² between τ (AvarCovariance) is right, z = (c_k − c_true)/σ_c with
+// σ_c² = [(AᵀΣ⁻¹A)⁻¹]_kk at the true terms has unit variance; Σ z² over M independent records is
+// ≈ χ²_M. Bound: RMS(z) in [√(χ²_M(0.0005)/M), √(χ²_M(0.9995)/M)] = [0.61, 1.43] for M = 32, a
+// two-sided 0.1 % test per term (the σ̂² at the longest τ are skewed, which widens the true spread
+// of Σ z² a little beyond χ²_M). The earlier ×2 inflation gives RMS ≈ 0.5 and ignoring the
+// correlation between τ gives ≈ 1.5–2.2: both fail.
+// The reported σ is the same covariance at the fitted terms (a plug-in): for the well-identified
+// terms (mean σ_c/c < 0.25: here Q, N, B) the reported σ of the value must pass the same RMS
+// bound and match the true σ_c to ±20 %. (For K and R, identified to 60–90 % by this short
+// record, the plug-in is lower on average, 0.88 and 0.70 of the true σ_c here: a record whose K
+// or R comes out low also reports a low σ. docs/allan.md says so.)
+TEST(Allan, ReportedUncertaintiesAreCalibratedOverRecords) {
+  const double dt = 0.01;
+  const std::size_t samples = std::size_t{1} << 18;
+  const int records = 32;
+  const double c = 2.0 * std::numbers::ln2 / std::numbers::pi;
+  model::GyroNoise truth;
+  truth.angle_random_walk = 2e-5;
+  const double n2 = truth.angle_random_walk * truth.angle_random_walk;
+  const double cross[4] = {2 * dt, 2048 * dt, 8192 * dt, 32768 * dt};  // s
+  truth.quantization = std::sqrt(n2 * cross[0] / 3.0);                     // 3Q²/τ² = N²/τ
+  truth.bias_instability = std::sqrt(n2 / (cross[1] * c));                 // N²/τ = cB²
+  const double b2c = c * truth.bias_instability * truth.bias_instability;
+  truth.rate_random_walk = std::sqrt(3.0 * b2c / cross[2]);                 // cB² = K²τ/3
+  truth.rate_ramp = std::sqrt(2.0 * truth.rate_random_walk * truth.rate_random_walk / (3.0 * cross[3]));  // K²τ/3 = R²τ²/2
+  const double want[5] = {truth.quantization, truth.angle_random_walk, truth.bias_instability,
+                          truth.rate_random_walk, truth.rate_ramp};
+  double sum_z2[5] = {}, sum_zv2[5] = {}, sum_rel[5] = {}, sum_ratio[5] = {};
+  const auto m = calib::averaging_factors(static_cast<std::int64_t>(samples), calib::TauSpacing::octave);
+  for (int rec = 0; rec < records; ++rec) {
+    const auto x = simulate_phase(truth, dt, samples, 9000 + static_cast<std::uint64_t>(rec));
+    auto r = run(x, m, dt);
+    const calib::NoiseFit fit = calib::fit_noise_terms(r, 12, false);
+    // The GLS covariance of the squares at the true terms, computed here from AvarCovariance:
+    // V = (AᵀΣ⁻¹A)⁻¹, A the IEEE 952 basis at the record's τ.
+    const calib::AvarCovariance cov(r);
+    const auto S = cov.at(truth);
+    const Eigen::Index n = static_cast<Eigen::Index>(r.points.size());
+    Eigen::MatrixXd Sigma(n, n), A(n, 5);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const double tau = r.points[static_cast<std::size_t>(i)].tau;
+      A.row(i) << 3.0 / (tau * tau), 1.0 / tau, c, tau / 3.0, tau * tau / 2.0;
+      for (Eigen::Index j = 0; j < n; ++j) Sigma(i, j) = S[static_cast<std::size_t>(i * n + j)];
+    }
+    const Eigen::VectorXd d = Sigma.diagonal().cwiseSqrt().cwiseInverse();
+    const Eigen::MatrixXd An = d.asDiagonal() * A;
+    const Eigen::MatrixXd V = (An.transpose() * (d.asDiagonal() * Sigma * d.asDiagonal()).ldlt().solve(An)).inverse();
+    for (int k = 0; k < 5; ++k) {
+      const calib::Term& t = fit.terms[static_cast<std::size_t>(k)];
+      const double z = (t.square - want[k] * want[k]) / std::sqrt(V(k, k));
+      sum_z2[k] += z * z;
+      sum_rel[k] += t.square_sigma / (want[k] * want[k]);
+      sum_ratio[k] += t.square_sigma / std::sqrt(V(k, k));
+      sum_zv2[k] += std::pow((t.value - want[k]) / t.sigma, 2);
+    }
+  }
+  const double lo = std::sqrt(calib::chi2_quantile(0.0005, records) / records);
+  const double hi = std::sqrt(calib::chi2_quantile(0.9995, records) / records);
+  const char* names[5] = {"Q", "N", "B", "K", "R"};
+  for (int k = 0; k < 5; ++k) {
+    const double rms = std::sqrt(sum_z2[k] / records), rms_value = std::sqrt(sum_zv2[k] / records);
+    std::printf("%s²: rms z %.3f (bounds %.2f–%.2f), mean σ_c/c %.3f, reported/true σ_c %.3f; %s: rms z %.3f\n",
+                names[k], rms, lo, hi, sum_rel[k] / records, sum_ratio[k] / records, names[k], rms_value);
+    EXPECT_GE(rms, lo) << names[k] << ": reported uncertainty too large";
+    EXPECT_LE(rms, hi) << names[k] << ": reported uncertainty too small";
+    if (sum_rel[k] / records < 0.25) {
+      EXPECT_GE(rms_value, lo) << names[k];
+      EXPECT_LE(rms_value, hi) << names[k];
+      EXPECT_NEAR(sum_ratio[k] / records, 1.0, 0.2) << names[k];
+    }
+  }
+}
+
+// The diagonal of AvarCovariance for a single power-law type, as an EDF 2σ⁴/var(σ̂²), against
+// Greenhall & Riley's asymptotic form for the overlapping AVAR (their Table 2, d = 2, and case 4
+// for white PM): 1/edf = (a0 − a1/r)/r with r = (N − 2m)/m, an independent derivation of the same
+// quantity. Valid for J = 3m > 100 and r > 3; their tabulated a0, a1 have 3–4 digits: 1.5 %.
+TEST(AvarCovariance, DiagonalMatchesGreenhallRiley) {
+  const std::int64_t samples = 1 << 16;
+  calib::AllanResult r;
+  r.phase_points = samples + 1;
+  r.sample_period = 0.5;
+  for (std::int64_t m : calib::averaging_factors(samples, calib::TauSpacing::octave)) {
+    calib::AllanPoint p;
+    p.m = m;
+    p.tau = 0.5 * static_cast<double>(m);
+    p.terms = r.phase_points - 2 * m;
+    r.points.push_back(p);
+  }
+  const calib::AvarCovariance cov(r, true);
+  struct Case { int type; double a0, a1; };
+  const Case cases[] = {{0, 35.0 / 18.0, 1.0}, {1, 2.0 / 3.0, 1.0 / 3.0}, {2, 0.852, 0.375}, {3, 1.079, 0.368}};
+  for (const Case& k : cases) {
+    model::GyroNoise n{};
+    (k.type == 0 ? n.quantization : k.type == 1 ? n.angle_random_walk : k.type == 2 ? n.bias_instability
+                                                                                      : n.rate_random_walk) = 1.0;
+    const auto S = cov.at(n);
+    for (std::size_t i = 0; i < r.points.size(); ++i) {
+      const auto& p = r.points[i];
+      const double rr = static_cast<double>(p.terms) / static_cast<double>(p.m);
+      if (3 * p.m <= 100 || rr <= 3.0) continue;
+      const double level = model::allan_variance(n, p.tau);
+      const double edf = 2.0 * level * level / S[i * r.points.size() + i];
+      // White PM (case 4) has M = N − 2m terms in place of r.
+      const double inv = k.type == 0 ? (k.a0 - k.a1 / rr) / static_cast<double>(p.terms) : (k.a0 - k.a1 / rr) / rr;
+      EXPECT_NEAR(edf * inv, 1.0, 0.015) << "type " << k.type << " m " << p.m;
+    }
+  }
+}
+
+// Greenhall & Riley EDF of the modified AVAR against allantools' implementation (ci.edf_greenhall,
+// modified=True), the three branches: J ≤ 100, the Table 1 asymptote, and the long-m sum.
+TEST(Allan, ModifiedEdfAgreesWithAllantools) {
+  if (!std::filesystem::exists(python())) GTEST_SKIP() << "no allantools venv at " << python();
+  struct Case { calib::PowerLaw type; std::int64_t n, m; };
+  const std::vector<Case> cases = {{calib::PowerLaw::white_pm, 1025, 4},    {calib::PowerLaw::white_fm, 1025, 8},
+                                   {calib::PowerLaw::flicker_fm, 1025, 16}, {calib::PowerLaw::random_walk_fm, 1025, 2},
+                                   {calib::PowerLaw::white_fm, 100001, 64}, {calib::PowerLaw::flicker_fm, 100001, 1024},
+                                   {calib::PowerLaw::random_walk_fm, 4097, 1024}, {calib::PowerLaw::white_pm, 100001, 512}};
+  std::ostringstream script;
+  script << "from allantools import ci\n";
+  for (const Case& c : cases)
+    script << "print(repr(float(ci.edf_greenhall(alpha=" << static_cast<int>(c.type) << ", d=2, m=" << c.m << ", N=" << c.n
+           << ", overlapping=True, modified=True))))\n";
+  const auto path = std::filesystem::path(testing::TempDir()) / "fogcal_edf.py";
+  std::ofstream(path) << script.str();
+  FILE* p = popen((python() + " " + path.string()).c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  std::vector<double> want;
+  double v;
+  while (std::fscanf(p, "%lf", &v) == 1) want.push_back(v);
+  pclose(p);
+  ASSERT_EQ(want.size(), cases.size());
+  for (std::size_t i = 0; i < cases.size(); ++i)
+    EXPECT_NEAR(calib::edf_modified(cases[i].type, cases[i].n, cases[i].m), want[i], 1e-9 * want[i]) << i;
+}
+
+// MDEV intervals bracket their points and are wider than the AVAR ones at the same τ (fewer terms).
+TEST(Allan, ModifiedDeviationHasIntervals) {
+  model::GyroNoise truth;
+  truth.angle_random_walk = 1e-5;
+  const auto x = simulate_phase(truth, 0.1, 1 << 14, 5);
+  auto r = run(x, calib::averaging_factors(1 << 14, calib::TauSpacing::octave), 0.1);
+  calib::fit_noise_terms(r);
+  for (const auto& p : r.points) {
+    EXPECT_LT(p.mdev_lo, p.mdev) << p.m;
+    EXPECT_GT(p.mdev_hi, p.mdev) << p.m;
+    EXPECT_GT(p.mdev_edf, 0.0);
+    if (p.m > 1) {
+      EXPECT_LT(p.mdev_edf, p.edf) << p.m;
+    }
   }
 }

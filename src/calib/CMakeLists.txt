@@ -1,3 +1,3 @@
-add_library(fogcal_calib observations.cpp closed_form.cpp error_prediction.cpp allan.cpp allan_fit.cpp allan_psd.cpp)
+add_library(fogcal_calib observations.cpp closed_form.cpp error_prediction.cpp allan.cpp allan_fit.cpp allan_covariance.cpp allan_psd.cpp)
 target_include_directories(fogcal_calib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fogcal_calib PUBLIC fogcal_model)

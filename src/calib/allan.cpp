@@ -5,6 +5,8 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <tuple>
+#include <utility>
 #include <stdexcept>
 
 namespace fogcal::calib {
@@ -319,20 +321,109 @@ std::vector<Share> shares(const model::GyroNoise& n, double tau) {
 }
 }  // namespace
 
-void attach_confidence(AllanResult& r, const model::GyroNoise& model) {
-  const double tail = (1.0 - r.confidence) / 2.0;
-  for (AllanPoint& p : r.points) {
-    // var(σ̂²) = 2σ⁴/edf; with independent components var = Σ 2 v_k²/edf_k, so
-    // edf = (Σ v_k)² / Σ (v_k²/edf_k). With no model yet, white FM.
-    double total = 0.0, inv = 0.0;
-    for (const Share& s : shares(model, p.tau)) {
-      total += s.var;
-      inv += s.var * s.var / edf_overlapping(s.type, r.phase_points, p.m);
-    }
-    p.edf = total > 0.0 && inv > 0.0 ? total * total / inv : edf_overlapping(PowerLaw::white_fm, r.phase_points, p.m);
-    p.adev_lo = std::sqrt(p.avar * p.edf / chi2_quantile(1.0 - tail, p.edf));
-    p.adev_hi = std::sqrt(p.avar * p.edf / chi2_quantile(tail, p.edf));
+namespace {
+// Mod σ² / σ² of each term for large m (white PM exactly 1/m); the ramp's second differences are
+// constant, so its ratio is 1.
+double modified_ratio(int term, std::int64_t m) {
+  switch (term) {
+    case 0: return 1.0 / static_cast<double>(m);
+    case 1: return 0.5;
+    case 2: return 0.674;
+    case 3: return 0.824;
+    default: return 1.0;
   }
+}
+
+std::pair<double, double> chi2_interval(double var, double edf, double confidence) {
+  const double tail = (1.0 - confidence) / 2.0;
+  return {std::sqrt(var * edf / chi2_quantile(1.0 - tail, edf)), std::sqrt(var * edf / chi2_quantile(tail, edf))};
+}
+}  // namespace
+
+void attach_confidence(AllanResult& r, const model::GyroNoise& model) {
+  const bool have_model = model.quantization > 0.0 || model.angle_random_walk > 0.0 || model.bias_instability > 0.0 ||
+                          model.rate_random_walk > 0.0 || model.rate_ramp > 0.0;
+  // AVAR: with a model, edf = 2σ⁴/var(σ̂²) from the exact Gaussian variance of the mixture
+  // (AvarCovariance's diagonal, which includes the correlation between the terms' parts); without
+  // one, SP 1065's white FM.
+  std::vector<double> var;
+  if (have_model) var = AvarCovariance(r, true).at(model);
+  const std::size_t n = r.points.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    AllanPoint& p = r.points[i];
+    const double level = model::allan_variance(model, p.tau);
+    const double v = have_model ? var[i * n + i] : 0.0;
+    p.edf = have_model && v > 0.0 && level > 0.0 ? std::max(1.0, 2.0 * level * level / v)
+                                                 : edf_overlapping(PowerLaw::white_fm, r.phase_points, p.m);
+    std::tie(p.adev_lo, p.adev_hi) = chi2_interval(p.avar, p.edf, r.confidence);
+    if (!(p.mvar > 0.0)) continue;
+    // MDEV: Greenhall & Riley EDF per type; the mixture with the standard deviations of the
+    // terms' parts added linearly, sd = Σ v_k √(2/edf_k) (their parts are positively correlated;
+    // by Cauchy–Schwarz this is the upper bound of the variance, and for AVAR it is within a few
+    // per cent of the exact value where two terms cross). Without a model: white FM.
+    double total = 0.0, sd = 0.0;
+    if (have_model) {
+      const auto parts = shares(model, p.tau);
+      for (std::size_t k = 0; k < parts.size(); ++k) {
+        const double vk = parts[k].var * modified_ratio(static_cast<int>(k), p.m);
+        total += vk;
+        sd += vk / std::sqrt(edf_modified(parts[k].type, r.phase_points, p.m));
+      }
+    }
+    p.mdev_edf = total > 0.0 && sd > 0.0 ? std::max(1.0, total * total / (sd * sd))
+                                         : edf_modified(PowerLaw::white_fm, r.phase_points, p.m);
+    std::tie(p.mdev_lo, p.mdev_hi) = chi2_interval(p.mvar, p.mdev_edf, r.confidence);
+  }
+}
+
+// ---- Greenhall & Riley EDF, modified variances (d = 2, F = 1, S = m) ----
+
+namespace {
+double gh_sw(double t, int alpha) {
+  const double a = std::abs(t);
+  switch (alpha) {
+    case 2: return -a;
+    case 1: return t == 0.0 ? 0.0 : t * t * std::log(a);
+    case 0: return a * a * a;
+    case -1: return t == 0.0 ? 0.0 : t * t * t * t * std::log(a);
+    case -2: return a * a * a * a * a;
+    default: throw std::invalid_argument("edf_modified: unsupported noise type");
+  }
+}
+double gh_sx(double t, double F, int alpha) { return F * F * (2.0 * gh_sw(t, alpha) - gh_sw(t - 1.0 / F, alpha) - gh_sw(t + 1.0 / F, alpha)); }
+double gh_sz(double t, double F, int alpha) {
+  return 6.0 * gh_sx(t, F, alpha) - 4.0 * gh_sx(t - 1.0, F, alpha) - 4.0 * gh_sx(t + 1.0, F, alpha) +
+         gh_sx(t - 2.0, F, alpha) + gh_sx(t + 2.0, F, alpha);
+}
+double gh_basic_sum(double J, double M, double S, double F, int alpha) {
+  const double s0 = gh_sz(0.0, F, alpha);
+  double sum = s0 * s0 + (1.0 - J / M) * std::pow(gh_sz(J / S, F, alpha), 2);
+  for (int j = 1; j < static_cast<int>(J); ++j) sum += 2.0 * (1.0 - j / M) * std::pow(gh_sz(j / S, F, alpha), 2);
+  return sum;
+}
+}  // namespace
+
+double edf_modified(PowerLaw type, std::int64_t phase_points, std::int64_t m_int) {
+  const int alpha = static_cast<int>(type);
+  const double N = static_cast<double>(phase_points), m = static_cast<double>(m_int), S = m, d = 2.0;
+  const double M = 1.0 + std::floor(S * (N - 3.0 * m) / m);  // L = m/F + m d = 3m
+  if (M < 1.0) return 1.0;
+  const double J = std::min(M, (d + 1.0) * S);
+  constexpr double kJmax = 100.0;
+  const double r = M / S;
+  double inv = 0.0;
+  if (J <= kJmax) {
+    inv = gh_basic_sum(J, M, S, 1.0, alpha) / (std::pow(gh_sz(0.0, 1.0, alpha), 2) * M);
+  } else if (r > d + 1.0) {
+    // Table 1, d = 2, by α = 2, 1, 0, −1, −2.
+    static constexpr double a0[5] = {7.0 / 9.0, 0.997, 1.033, 1.048, 1.302};
+    static constexpr double a1[5] = {1.0 / 2.0, 0.616, 0.607, 0.534, 0.535};
+    const int row = 2 - alpha;
+    inv = (a0[row] - a1[row] / r) / r;
+  } else {
+    inv = gh_basic_sum(kJmax, kJmax, kJmax / r, 1.0, alpha) / (std::pow(gh_sz(0.0, 1.0, alpha), 2) * kJmax);
+  }
+  return std::max(1.0, 1.0 / inv);
 }
 
 }  // namespace fogcal::calib

@@ -37,10 +37,10 @@ struct Solution {
 
 // Exact NNLS for five unknowns: the best feasible unconstrained solution over every subset of free
 // terms (the NNLS optimum is the unconstrained optimum on its own support).
-Solution nnls(const Eigen::MatrixXd& A, const Eigen::VectorXd& b) {
+Solution nnls(const Eigen::MatrixXd& A, const Eigen::VectorXd& b, bool nonnegative) {
   Solution best;
   const Eigen::Index n = A.rows();
-  for (unsigned mask = 1; mask < (1u << kTerms); ++mask) {
+  for (unsigned mask = nonnegative ? 1 : (1u << kTerms) - 1; mask < (1u << kTerms); ++mask) {
     std::vector<int> cols;
     for (int k = 0; k < kTerms; ++k)
       if (mask & (1u << k)) cols.push_back(k);
@@ -53,7 +53,7 @@ Solution nnls(const Eigen::MatrixXd& A, const Eigen::VectorXd& b) {
     const auto qr = An.colPivHouseholderQr();
     if (qr.rank() < An.cols()) continue;
     const Eigen::VectorXd x = qr.solve(b).cwiseQuotient(scale);
-    if ((x.array() < 0.0).any()) continue;
+    if (nonnegative && (x.array() < 0.0).any()) continue;
     const double chi2 = (As * x - b).squaredNorm();
     if (chi2 < best.chi2) {
       best.chi2 = chi2;
@@ -67,52 +67,82 @@ Solution nnls(const Eigen::MatrixXd& A, const Eigen::VectorXd& b) {
 
 }  // namespace
 
-NoiseFit fit_noise_terms(AllanResult& r, int max_iterations) {
+NoiseFit fit_noise_terms(AllanResult& all, int max_iterations, bool nonnegative) {
+  // With many τ (`--taus all`, long lists) the fit uses a subset at most four points per octave:
+  // closer points are nearly perfectly correlated and add no information, and the covariance is
+  // O(points²).
+  AllanResult r = all;
+  if (all.points.size() > 48) {
+    r.points.clear();
+    for (const AllanPoint& p : all.points)
+      if (r.points.empty() || p.tau >= r.points.back().tau * std::pow(2.0, 0.25)) r.points.push_back(p);
+  }
   const Eigen::Index n = static_cast<Eigen::Index>(r.points.size());
   NoiseFit fit;
   if (n == 0) return fit;
   Eigen::MatrixXd A0(n, kTerms);
-  for (Eigen::Index i = 0; i < n; ++i) A0.row(i) = basis(r.points[static_cast<std::size_t>(i)].tau);
+  Eigen::VectorXd b0(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    A0.row(i) = basis(r.points[static_cast<std::size_t>(i)].tau);
+    b0[i] = r.points[static_cast<std::size_t>(i)].avar;
+  }
+  const AvarCovariance covariance(r);
 
-  model::GyroNoise current{};  // no model yet: attach_confidence uses white FM EDF
-  Solution sol;
-  Eigen::VectorXd sd(n);  // model standard deviation of σ̂² at each τ
-  for (int it = 0; it < std::max(1, max_iterations); ++it) {
-    attach_confidence(r, current);
+  // Whitening W with WᵀW = Σ⁻¹: the GLS problem min ‖W(Ac − b)‖² becomes an ordinary NNLS.
+  Eigen::MatrixXd W;
+  auto whiten_diagonal = [&] {  // first pass: var(σ̂²) = 2σ̂⁴/edf, white-FM EDF
+    attach_confidence(r, model::GyroNoise{});
+    W = Eigen::MatrixXd::Zero(n, n);
     for (Eigen::Index i = 0; i < n; ++i) {
       const AllanPoint& p = r.points[static_cast<std::size_t>(i)];
-      double level = it == 0 ? p.avar : model::allan_variance(current, p.tau);
-      if (!(level > 0.0)) level = std::max(p.avar, std::numeric_limits<double>::min());
-      sd[i] = level * std::sqrt(2.0 / p.edf);
+      const double level = p.avar > 0.0 ? p.avar : std::numeric_limits<double>::min();
+      W(i, i) = 1.0 / (level * std::sqrt(2.0 / p.edf));
     }
-    const Eigen::MatrixXd A = sd.cwiseInverse().asDiagonal() * A0;
-    Eigen::VectorXd b(n);
-    for (Eigen::Index i = 0; i < n; ++i) b[i] = r.points[static_cast<std::size_t>(i)].avar / sd[i];
-    const Solution next = nnls(A, b);
+  };
+  auto whiten_model = [&](const model::GyroNoise& m) {
+    const std::vector<double> c = covariance.at(m);
+    Eigen::MatrixXd S(n, n);
+    for (Eigen::Index i = 0; i < n; ++i)
+      for (Eigen::Index j = 0; j < n; ++j) S(i, j) = c[static_cast<std::size_t>(i * n + j)];
+    // Cholesky of the correlation matrix (scaled for conditioning); a hair of ridge if it is
+    // numerically semi-definite (points whose σ̂² are almost perfectly correlated).
+    Eigen::VectorXd sd = S.diagonal().cwiseMax(std::numeric_limits<double>::min()).cwiseSqrt();
+    Eigen::MatrixXd C = sd.cwiseInverse().asDiagonal() * S * sd.cwiseInverse().asDiagonal();
+    Eigen::LLT<Eigen::MatrixXd> llt(C);
+    for (double ridge = 1e-12; llt.info() != Eigen::Success && ridge < 1.0; ridge *= 10.0)
+      llt.compute(C + ridge * Eigen::MatrixXd::Identity(n, n));
+    if (llt.info() != Eigen::Success) return false;
+    // W = L⁻¹ D⁻¹ (C = LLᵀ, S = D C D).
+    W = llt.matrixL().solve(Eigen::MatrixXd(sd.cwiseInverse().asDiagonal()));
+    return true;
+  };
+
+  model::GyroNoise current{};
+  Solution sol;
+  whiten_diagonal();
+  for (int it = 0; it < std::max(1, max_iterations); ++it) {
+    if (it > 0 && !whiten_model(current)) break;
+    const Solution next = nnls(W * A0, W * b0, nonnegative);
     fit.iterations = it + 1;
-    const bool converged = it > 0 && next.free_mask == sol.free_mask &&
+    const bool converged = it > 1 && next.free_mask == sol.free_mask &&
                            ((next.c - sol.c).array().abs() <= 1e-6 * next.c.array().abs() + 1e-300).all();
     sol = next;
     current = from_squares(sol.c);
     if (converged) break;
   }
-  attach_confidence(r, current);
+  attach_confidence(all, current);
 
-  // Covariance of the squares: (AᵀWA)⁻¹ on the free terms; for a term at zero, its variance in
-  // the fit with all five free (a 1σ upper limit). Scaled by the Birge ratio when χ²/dof > 1.
-  const Eigen::MatrixXd A = sd.cwiseInverse().asDiagonal() * A0;
+  // Covariance of the squares: (AᵀΣ⁻¹A)⁻¹ on the free terms, at the final model; for a term at
+  // zero, its variance in the fit with all five free (a 1σ upper limit). If the model is rejected
+  // (χ² above its 99 % quantile), the covariance is scaled by χ²/dof.
+  whiten_model(current);
+  const Eigen::MatrixXd A = W * A0;
   int free_terms = 0;
   for (int k = 0; k < kTerms; ++k) free_terms += (sol.free_mask >> k) & 1u;
-  fit.chi2 = sol.chi2;
+  fit.chi2 = (A * sol.c - W * b0).squaredNorm();
   fit.dof = static_cast<int>(n) - free_terms;
-  // The σ̂²(τ) of overlapping estimates share their data, so neighbouring points are correlated,
-  // which (AᵀWA)⁻¹ ignores. Monte Carlo with the simulator (14 seeds, docs/allan.md) gave rms
-  // z-scores of 1.5–2.2 at octave spacing: the variances are scaled by kCorrelation² per octave
-  // density (points per octave of τ, at least 1).
-  constexpr double kCorrelation = 2.0;
-  const double octaves = std::log2(r.points.back().tau / r.points.front().tau);
-  const double density = octaves > 0.0 ? std::max(1.0, static_cast<double>(n - 1) / octaves) : 1.0;
-  const double birge = (fit.dof > 0 ? std::max(1.0, sol.chi2 / fit.dof) : 1.0) * kCorrelation * kCorrelation * density;
+  fit.scale = fit.dof > 0 && fit.chi2 > chi2_quantile(0.99, fit.dof) ? fit.chi2 / fit.dof : 1.0;
+  const double birge = fit.scale;
   Eigen::Matrix<double, kTerms, 1> var_c = Eigen::Matrix<double, kTerms, 1>::Constant(std::numeric_limits<double>::infinity());
   {
     std::vector<int> cols;
@@ -149,7 +179,9 @@ NoiseFit fit_noise_terms(AllanResult& r, int max_iterations) {
     t.unit_si = meta[k].si;
     t.paper_unit = meta[k].paper;
     t.at_bound = !(sol.free_mask & (1u << k));
+    t.square = sol.c[k];
     const double c = std::max(0.0, sol.c[k]), sc = std::sqrt(var_c[k]);
+    t.square_sigma = sc;
     t.value = std::sqrt(c);
     // 1σ of √c from c ± σ_c, the wider side (at c = 0: the upper limit √σ_c).
     const double upper = std::sqrt(c + sc) - t.value;

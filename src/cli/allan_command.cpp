@@ -28,6 +28,7 @@ struct AllanOptions {
   std::string kind = "rate";
   double scale = 1.0;
   std::string taus = "octave";
+  std::int64_t max_taus = 10000;
   bool json = false;
   bool no_mdev = false;
   double confidence = 0.683;
@@ -35,8 +36,16 @@ struct AllanOptions {
 };
 
 std::vector<std::int64_t> factors(const AllanOptions& o, std::int64_t samples) {
-  if (o.taus == "octave" || o.taus == "decade" || o.taus == "all")
-    return calib::averaging_factors(samples, calib::parse_tau_spacing(o.taus));
+  if (o.taus == "octave" || o.taus == "decade" || o.taus == "all") {
+    auto m = calib::averaging_factors(samples, calib::parse_tau_spacing(o.taus));
+    // Each τ is one O(N) pass (docs/allan.md §Cost): `all` on a long record is O(N²).
+    if (static_cast<std::int64_t>(m.size()) > o.max_taus)
+      throw CLI::ValidationError("--taus", o.taus + " gives " + std::to_string(m.size()) + " τ for " +
+                                               std::to_string(samples) + " samples (limit --max-taus " +
+                                               std::to_string(o.max_taus) +
+                                               "); each τ costs a pass over the record: use octave, decade or a list");
+    return m;
+  }
   std::vector<std::int64_t> m;  // a comma-separated list of τ in seconds
   std::stringstream ss(o.taus);
   std::string item;
@@ -74,10 +83,11 @@ void write_atomically(const std::string& path, const std::string& text) {
 std::string csv_text(const calib::AllanResult& r, const calib::NoiseFit& fit) {
   std::ostringstream s;
   s.precision(10);
-  s << "tau_s,m,adev_rad_per_s,adev_lo,adev_hi,edf,mdev_rad_per_s,model_adev\n";
+  s << "tau_s,m,adev_rad_per_s,adev_lo,adev_hi,edf,mdev_rad_per_s,mdev_lo,mdev_hi,mdev_edf,model_adev\n";
   for (const auto& p : r.points)
     s << p.tau << "," << p.m << "," << p.adev << "," << p.adev_lo << "," << p.adev_hi << "," << p.edf << ","
-      << p.mdev << "," << std::sqrt(model::allan_variance(fit.noise, p.tau)) << "\n";
+      << p.mdev << "," << p.mdev_lo << "," << p.mdev_hi << "," << p.mdev_edf << ","
+      << std::sqrt(model::allan_variance(fit.noise, p.tau)) << "\n";
   return s.str();
 }
 
@@ -183,14 +193,19 @@ int run(const AllanOptions& o) {
       j["adev_lo"].push_back(p.adev_lo);
       j["adev_hi"].push_back(p.adev_hi);
       j["edf"].push_back(p.edf);
-      if (d.modified) j["mdev"].push_back(p.mdev);
+      if (d.modified) {
+        j["mdev"].push_back(p.mdev);
+        j["mdev_lo"].push_back(p.mdev_lo);
+        j["mdev_hi"].push_back(p.mdev_hi);
+        j["mdev_edf"].push_back(p.mdev_edf);
+      }
     }
     for (const auto& t : fit.terms)
       j["terms"][t.name] = {{"value", t.value},          {"sigma", t.sigma},
                             {"unit", t.unit_si},          {"paper_value", t.paper_value},
                             {"paper_sigma", t.paper_sigma}, {"paper_unit", t.paper_unit},
                             {"at_bound", t.at_bound}};
-    j["fit"] = {{"chi2", fit.chi2}, {"dof", fit.dof}, {"iterations", fit.iterations}};
+    j["fit"] = {{"chi2", fit.chi2}, {"dof", fit.dof}, {"iterations", fit.iterations}, {"scale", fit.scale}};
     j["psd"] = {{"frequency_hz", psd.frequency}, {"density", psd.density}, {"segment", psd.segment},
                 {"segments", psd.segments}};
     std::cout << j.dump(2) << "\n";
@@ -198,12 +213,13 @@ int run(const AllanOptions& o) {
   }
   std::printf("fogcal allan: %s [%s], %lld samples at %g Hz, %s τ\n", o.input.c_str(), in.column.c_str(),
               static_cast<long long>(in.samples), o.rate, o.taus.c_str());
-  std::printf("%12s %10s %13s %13s %13s %9s %13s\n", "tau_s", "m", "adev_rad/s", "lo", "hi", "edf",
-              d.modified ? "mdev_rad/s" : "");
+  std::printf("%12s %10s %13s %13s %13s %9s", "tau_s", "m", "adev_rad/s", "lo", "hi", "edf");
+  if (d.modified) std::printf(" %13s %13s %13s %9s", "mdev_rad/s", "lo", "hi", "edf");
+  std::printf("\n");
   for (const auto& p : r.points) {
     std::printf("%12.5g %10lld %13.6e %13.6e %13.6e %9.4g", p.tau, static_cast<long long>(p.m), p.adev, p.adev_lo,
                 p.adev_hi, p.edf);
-    if (d.modified) std::printf(" %13.6e", p.mdev);
+    if (d.modified) std::printf(" %13.6e %13.6e %13.6e %9.4g", p.mdev, p.mdev_lo, p.mdev_hi, p.mdev_edf);
     std::printf("\n");
   }
   std::printf("(%.1f %% χ² intervals)\n\n%-3s %14s %12s %-10s %14s %12s %s\n", 100.0 * o.confidence, "", "value",
@@ -227,6 +243,8 @@ void add_allan_command(CLI::App& app) {
   c->add_option("--scale", o->scale, "SI per input unit: rad/s per rate unit, or rad per count (default 1)")
       ->check(CLI::PositiveNumber);
   c->add_option("--taus", o->taus, "octave (default), decade, all, or a comma list of τ in s");
+  c->add_option("--max-taus", o->max_taus, "Most τ allowed for octave/decade/all (default 10000; each τ is a pass)")
+      ->check(CLI::PositiveNumber);
   c->add_option("--confidence", o->confidence, "Two-sided confidence of the intervals (default 0.683)")
       ->check(CLI::Range(0.01, 0.999));
   c->add_flag("--json", o->json, "Print one JSON object (keys taus, adev, terms, ...)");

@@ -71,6 +71,8 @@ struct AllanPoint {
   // Filled by attach_confidence():
   double edf = 0.0;       // equivalent degrees of freedom of avar
   double adev_lo = 0.0, adev_hi = 0.0;  // χ² confidence interval of adev
+  double mdev_edf = 0.0;  // equivalent degrees of freedom of mvar (Greenhall & Riley)
+  double mdev_lo = 0.0, mdev_hi = 0.0;  // χ² confidence interval of mdev (0 when not computed)
 };
 
 struct AllanResult {
@@ -91,13 +93,43 @@ AllanResult allan_deviation(const PhaseSource& phase, std::span<const std::int64
 /// Equivalent degrees of freedom of the overlapping AVAR at factor m of N phase points for one
 /// power-law type: NIST SP 1065 §5.2.3 (Howe, Allan & Barnes 1981) "simple" formulas.
 double edf_overlapping(PowerLaw type, std::int64_t phase_points, std::int64_t m);
+/// Equivalent degrees of freedom of the modified AVAR at factor m of N phase points for one
+/// power-law type: Greenhall & Riley (PTTI 2003), "Uncertainty of stability variances based on
+/// finite differences", case 1 (modified variances, d = 2, F = 1, S = m).
+double edf_modified(PowerLaw type, std::int64_t phase_points, std::int64_t m);
 /// Lower regularized incomplete gamma P(a, x).
 double gamma_p(double a, double x);
 /// χ² quantile: x with P(χ²_ν ≤ x) = p, for real ν > 0.
 double chi2_quantile(double p, double dof);
 /// Fills edf and the χ² interval of every point, with the EDF of a mix of noise types
-/// (`model` is the identified noise: each τ's EDF combines the types by their share of σ²).
+/// (`model` is the identified noise: each τ's EDF combines the types by their share of σ²);
+/// likewise mdev_edf and the MDEV interval from the types' shares of Mod σ² when mvar > 0.
 void attach_confidence(AllanResult& result, const model::GyroNoise& model);
+
+// ---- Covariance of the σ̂²(τ) between τ ----
+
+/// Covariance of the overlapping Allan variance estimates σ̂²(τ_i), σ̂²(τ_j) of one record, for a
+/// Gaussian record with the given terms (docs/allan.md §Covariance): white PM (Q), white FM (N),
+/// flicker FM (B), random-walk FM (K) as power-law processes through their generalized
+/// covariances, the ramp (R) as the deterministic mean of the second differences. The model-free
+/// part (lag sums per pair of τ and per pair of noise types) is computed once at construction,
+/// O(points² · (a few thousand lags)); at() is then a small quadratic form per pair.
+class AvarCovariance {
+ public:
+  /// `diagonal_only`: only the variances (O(points) instead of O(points²)); at() then has zeros
+  /// off the diagonal.
+  explicit AvarCovariance(const AllanResult& result, bool diagonal_only = false);
+  /// n×n, row-major, (rad/s)⁴, n = result.points.size().
+  std::vector<double> at(const model::GyroNoise& noise) const;
+  std::size_t size() const { return n_; }
+
+ private:
+  static constexpr int kTypes = 4;  // Q², N², B², K² (the ramp enters through g_)
+  std::size_t n_ = 0;
+  std::vector<double> tau_;
+  std::vector<double> G_;  // per pair (i ≤ j): kTypes×kTypes Σ_k count(k) r_a(k) r_b(k) / norm
+  std::vector<double> g_;  // per pair: kTypes Σ_k count(k) r_a(k) · μ_i μ_j / R² / norm
+};
 
 // ---- Identification of Q, N, B, K, R ----
 
@@ -109,6 +141,8 @@ struct Term {
   double paper_value = 0.0, paper_sigma = 0.0;  // in the paper's Table 1 units
   std::string paper_unit;  // µrad, °/√h, °/h, °/h^1.5, °/h²
   bool at_bound = false;   // the fit put the term at zero; sigma is then a 1σ upper limit
+  double square = 0.0, square_sigma = 0.0;  // the fitted square (Q², …; SI²) and its 1σ from (AᵀΣ⁻¹A)⁻¹
+                                            // (negative only with nonnegative = false)
 };
 
 struct NoiseFit {
@@ -117,11 +151,16 @@ struct NoiseFit {
   double chi2 = 0.0;       // weighted residual sum at the solution
   int dof = 0;             // points − free terms
   int iterations = 0;
+  double scale = 1.0;      // factor on the covariance of the terms: χ²/dof when the fit is rejected at 1 %
 };
 
-/// Weighted non-negative least squares of σ²(τ) = 3Q²/τ² + N²/τ + (2 ln2/π)B² + K²τ/3 + R²τ²/2
-/// (linear in the squares), weights 1/var(σ̂²) = edf/(2 σ_model⁴), iterated: weights and EDF come
-/// from the previous fit. Updates the result's EDF and confidence intervals to the final model.
-NoiseFit fit_noise_terms(AllanResult& result, int max_iterations = 12);
+/// Generalized non-negative least squares of σ²(τ) = 3Q²/τ² + N²/τ + (2 ln2/π)B² + K²τ/3 + R²τ²/2
+/// (linear in the squares) with the full covariance of the σ̂²(τ) (AvarCovariance) at the
+/// previous fit's terms, iterated from a diagonal first pass. Term uncertainties from
+/// (AᵀΣ⁻¹A)⁻¹ (docs/allan.md §Fit). Updates the result's EDF and confidence intervals to the
+/// final model.
+/// `nonnegative = false` solves the unconstrained GLS (squares may come out negative; for tests of
+/// the covariance).
+NoiseFit fit_noise_terms(AllanResult& result, int max_iterations = 12, bool nonnegative = true);
 
 }  // namespace fogcal::calib

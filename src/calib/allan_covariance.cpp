@@ -1,0 +1,150 @@
+// Covariance of the overlapping Allan variance estimates between τ, from the noise model.
+// docs/allan.md §Covariance between τ.
+//
+// d^m_i = x_{i+2m} − 2x_{i+m} + x_i. For a Gaussian phase with generalized covariance K (defined up
+// to a polynomial the second differences annihilate), Cov(d^a_i, d^b_j) = r(j − i) with
+//   r(k) = Σ_s Σ_t h_a(s) h_b(t) K(k + t − s),  h_m = δ_0 − 2δ_m + δ_2m,
+// and, with μ_m the mean of d^m (the ramp), Cov(d_a², d_b²) = 2r² + 4 μ_a μ_b r. Hence
+//   Cov(σ̂²_a, σ̂²_b) = Σ_k count(k) (2 r(k)² + 4 μ_a μ_b r(k)) / (4 m_a² m_b² τ0⁴ n_a n_b),
+// count(k) = number of (i, j) with 0 ≤ i < n_a, 0 ≤ j < n_b, j − i = k. r is linear in the squares
+// c = (Q², N², B², K²), so the lag sums are kept per pair of types and the covariance at any model
+// is a quadratic form.
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include "fogcal/calib/allan.hpp"
+
+namespace fogcal::calib {
+
+namespace {
+
+constexpr int kTypes = 4;
+
+// The second difference with step m of each type's generalized covariance K (per unit c, in sample
+// units u; the τ0 powers are applied by the caller):
+//   white PM K = δ(u); white FM K = −|u|/2; flicker FM K = u² ln|u| / (2π); RW FM K = |u|³/12.
+// Written so that no large terms cancel when u ≫ m.
+struct SecondDifference {
+  double m;
+  void operator()(double u, double out[kTypes]) const {
+    out[0] = (u == 0.0 ? 1.0 : 0.0) - 2.0 * (u == m ? 1.0 : 0.0) + (u == 2.0 * m ? 1.0 : 0.0);
+    out[1] = -0.5 * (std::abs(u) - 2.0 * std::abs(u - m) + std::abs(u - 2.0 * m));
+    const double v = u - m;  // centre of the stencil
+    if (std::abs(v) > 64.0 * m) {
+      // f = v² ln|v|: f(v+m) − 2f(v) + f(v−m) = m² f'' + m⁴ f''''/12 + m⁶ f⁽⁶⁾/360 + …
+      const double r2 = (m / v) * (m / v);
+      out[2] = m * m * (2.0 * std::log(std::abs(v)) + 3.0 - r2 / 6.0 - r2 * r2 / 30.0) / (2.0 * std::numbers::pi);
+    } else {
+      auto f = [](double t) { return t == 0.0 ? 0.0 : t * t * std::log(std::abs(t)); };
+      out[2] = (f(u) - 2.0 * f(u - m) + f(u - 2.0 * m)) / (2.0 * std::numbers::pi);
+    }
+    if (u >= 2.0 * m) out[3] = m * m * (u - m) / 2.0;  // |u|³ − 2|u−m|³ + |u−2m|³ = 6m²(u−m)
+    else if (u <= 0.0) out[3] = m * m * (m - u) / 2.0;
+    else out[3] = (std::abs(u * u * u) - 2.0 * std::abs(v * v * v) + std::abs((u - 2.0 * m) * (u - 2.0 * m) * (u - 2.0 * m))) / 12.0;
+  }
+};
+
+// Integer lags at which the lag sum is evaluated, with trapezoid weights for the sum over every
+// integer: all lags within 64 of a kink of r, then geometrically spaced (ratio 1.15).
+void lag_nodes(std::int64_t lo, std::int64_t hi, const std::int64_t* kinks, int kink_count,
+               std::vector<std::int64_t>& k, std::vector<double>& w) {
+  k.clear();
+  w.clear();
+  k.push_back(lo);
+  k.push_back(hi);
+  const std::int64_t span = hi - lo;
+  for (int q = 0; q < kink_count; ++q) {
+    const std::int64_t b = kinks[q];
+    for (std::int64_t j = -64; j <= 64; ++j) k.push_back(b + j);
+    for (double x = 64.0; x < static_cast<double>(span);) {
+      x = std::ceil(x * 1.15);
+      k.push_back(b + static_cast<std::int64_t>(x));
+      k.push_back(b - static_cast<std::int64_t>(x));
+    }
+  }
+  std::erase_if(k, [&](std::int64_t v) { return v < lo || v > hi; });
+  std::sort(k.begin(), k.end());
+  k.erase(std::unique(k.begin(), k.end()), k.end());
+  w.resize(k.size());
+  for (std::size_t p = 0; p < k.size(); ++p) {
+    const double before = p == 0 ? static_cast<double>(k[0] - 1) : static_cast<double>(k[p - 1]);
+    const double after = p + 1 == k.size() ? static_cast<double>(k[p] + 1) : static_cast<double>(k[p + 1]);
+    w[p] = (after - before) / 2.0;
+  }
+}
+
+}  // namespace
+
+AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only) : n_(r.points.size()) {
+  const double tau0 = r.sample_period;
+  const double type_scale[kTypes] = {1.0, tau0, tau0 * tau0, tau0 * tau0 * tau0};
+  G_.assign(n_ * n_ * kTypes * kTypes, 0.0);
+  g_.assign(n_ * n_ * kTypes, 0.0);
+  for (const AllanPoint& p : r.points) tau_.push_back(p.tau);
+  std::vector<std::int64_t> nodes;
+  std::vector<double> weights;
+  for (std::size_t i = 0; i < n_; ++i)
+    for (std::size_t j = i; j < (diagonal_only ? i + 1 : n_); ++j) {
+      // a: the smaller factor (its second difference is taken first), b: the larger.
+      const AllanPoint& A = r.points[r.points[i].m <= r.points[j].m ? i : j];
+      const AllanPoint& B = r.points[r.points[i].m <= r.points[j].m ? j : i];
+      const std::int64_t ma = A.m, mb = B.m, na = A.terms, nb = B.terms;
+      if (na <= 0 || nb <= 0) continue;
+      const std::int64_t kinks[9] = {0, -mb, -2 * mb, ma, ma - mb, ma - 2 * mb, 2 * ma, 2 * ma - mb, 2 * ma - 2 * mb};
+      // r vanishes outside [−2mb, 2ma] except for flicker, whose tail falls as k⁻²: 16 (ma+mb) more.
+      const std::int64_t tail = 16 * (ma + mb);
+      const std::int64_t lo = std::max<std::int64_t>(-(na - 1), -2 * mb - tail);
+      const std::int64_t hi = std::min<std::int64_t>(nb - 1, 2 * ma + tail);
+      if (lo > hi) continue;
+      lag_nodes(lo, hi, kinks, 9, nodes, weights);
+      const SecondDifference D{static_cast<double>(ma)};
+      const double mbd = static_cast<double>(mb);
+      double G[kTypes][kTypes] = {}, g[kTypes] = {};
+      for (std::size_t p = 0; p < nodes.size(); ++p) {
+        const std::int64_t k = nodes[p];
+        const std::int64_t count = std::max<std::int64_t>(0, std::min(na, nb - k) - std::max<std::int64_t>(0, -k));
+        if (count == 0) continue;
+        const double kd = static_cast<double>(k);
+        double d0[kTypes], d1[kTypes], d2[kTypes], rr[kTypes];
+        D(kd, d0);
+        D(kd + mbd, d1);
+        D(kd + 2.0 * mbd, d2);
+        const double wc = weights[p] * static_cast<double>(count);
+        for (int a = 0; a < kTypes; ++a) rr[a] = (d0[a] - 2.0 * d1[a] + d2[a]) * type_scale[a];
+        for (int a = 0; a < kTypes; ++a) {
+          g[a] += wc * rr[a];
+          for (int b = a; b < kTypes; ++b) G[a][b] += wc * rr[a] * rr[b];
+        }
+      }
+      const double md_a = static_cast<double>(ma), md_b = static_cast<double>(mb);
+      const double norm = 4.0 * md_a * md_a * md_b * md_b * tau0 * tau0 * tau0 * tau0 * static_cast<double>(na) *
+                          static_cast<double>(nb);
+      for (std::size_t e : {i * n_ + j, j * n_ + i}) {
+        for (int a = 0; a < kTypes; ++a) {
+          // μ_a μ_b = R² ma² mb² τ0⁴: the ramp's cross term is c_R Σ_a c_a g_a / (na nb).
+          g_[e * kTypes + a] = g[a] * 4.0 * md_a * md_a * md_b * md_b * tau0 * tau0 * tau0 * tau0 / norm;
+          for (int b = 0; b < kTypes; ++b)
+            G_[(e * kTypes + a) * kTypes + b] = 2.0 * (a <= b ? G[a][b] : G[b][a]) / norm;
+        }
+      }
+    }
+}
+
+std::vector<double> AvarCovariance::at(const model::GyroNoise& n) const {
+  const double c[kTypes] = {n.quantization * n.quantization, n.angle_random_walk * n.angle_random_walk,
+                            n.bias_instability * n.bias_instability, n.rate_random_walk * n.rate_random_walk};
+  const double c_ramp = n.rate_ramp * n.rate_ramp;
+  std::vector<double> out(n_ * n_, 0.0);
+  for (std::size_t e = 0; e < n_ * n_; ++e) {
+    double v = 0.0;
+    for (int a = 0; a < kTypes; ++a) {
+      v += c_ramp * c[a] * g_[e * kTypes + a];
+      for (int b = 0; b < kTypes; ++b) v += c[a] * c[b] * G_[(e * kTypes + a) * kTypes + b];
+    }
+    out[e] = v;
+  }
+  return out;
+}
+
+}  // namespace fogcal::calib
