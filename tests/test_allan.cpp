@@ -17,7 +17,9 @@
 #include "fogcal/calib/allan.hpp"
 #include "fogcal/calib/allan_psd.hpp"
 #include "fogcal/model/units.hpp"
+#include "fogcal/sim/in_process_bench.hpp"
 #include "fogcal/sim/noise_source.hpp"
+#include "fogcal/sim/world.hpp"
 
 using namespace fogcal;
 
@@ -442,5 +444,81 @@ TEST(Allan, ModifiedDeviationHasIntervals) {
     if (p.m > 1) {
       EXPECT_LT(p.mdev_edf, p.edf) << p.m;
     }
+  }
+}
+
+// A plan's record step on the in-process bench: the frames reach the callback, whole and in
+// order, and their gyro counts, streamed through the count hook of allan_input, give the world's
+// angle random walk. Default noise (N = 0.005 °/√h on z, B, K, whole counts with the remainder
+// carried), 2^15 frames at 10 Hz. Bound: the fit's reported σ, 4σ (the count quantization adds
+// white phase noise the fit takes as Q; scale and misalignment errors ≤ 1e-3 change N by less
+// than 0.1 %).
+TEST(AllanRecordStep, FramesReachTheCallbackAndGiveTheWorldsNoise) {
+  sim::WorldOptions wo;
+  wo.seed = 17;
+  sim::World world(sim::random_world(wo));
+  const calib::Plan plan = bench::parse_plan(R"(
+[plan]
+name = "noise"
+dwell_frames = 10
+[[position]]
+up = "+Z"
+headings_deg = [90]
+record = { frames = 32768, settle_s = 5, label = "noise-z" }
+)",
+                                             "noise.toml");
+  std::vector<std::int64_t> counts;
+  std::uint64_t last_sequence = 0;
+  std::size_t calls = 0;
+  bool ordered = true;
+  const calib::Observations obs = sim::run_plan(world, plan, [&](const calib::RecordStep& step, const sim::Frame& f) {
+    EXPECT_EQ(step.label, "noise-z");
+    if (calls++ > 0) ordered = ordered && f.sequence == last_sequence + 1;
+    last_sequence = f.sequence;
+    counts.push_back(static_cast<std::int64_t>(f.gyro_counts.z()));
+    EXPECT_EQ(static_cast<double>(counts.back()), f.gyro_counts.z());  // whole counts
+  });
+  EXPECT_EQ(obs.points.size(), 1u);  // the static point; the record adds no observation
+  ASSERT_EQ(counts.size(), 32768u);
+  EXPECT_TRUE(ordered);
+  EXPECT_NEAR(world.encoder(sim::kAzimuth), 90.0 * units::kDeg, 1e-4);
+
+  struct Vector final : bench::CountStream {
+    const std::vector<std::int64_t>& v;
+    std::size_t at = 0;
+    explicit Vector(const std::vector<std::int64_t>& w) : v(w) {}
+    std::size_t next(std::span<std::int64_t> out) override {
+      const std::size_t n = std::min(out.size(), v.size() - at);
+      std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(at), n, out.begin());
+      at += n;
+      return n;
+    }
+    std::string name() const override { return "noise.toml: record 'noise-z' gz"; }
+  } stream(counts);
+  bench::AllanInputOptions io;
+  io.kind = bench::AllanInputKind::counts;
+  io.scale = 1.0 / world.config().probe.coefficients.nominal.gyro;  // rad per count
+  io.memory_values = 4096;  // through the spill file
+  const bench::AllanInput in = bench::allan_input_from_counts(stream, io);
+  EXPECT_TRUE(in.phase->spilled());
+  calib::DeviationOptions d;
+  d.sample_period = world.sample_period();
+  d.phase_scale = in.phase_scale;
+  auto r = calib::allan_deviation(*in.phase, calib::averaging_factors(in.samples, calib::TauSpacing::octave), d);
+  const calib::NoiseFit fit = calib::fit_noise_terms(r);
+  const double n_true = world.config().probe.noise.gyro[2].angle_random_walk;
+  const calib::Term& N = fit.terms[1];
+  std::printf("N %.5g ± %.2g (truth %.5g) °/√h\n", N.paper_value, N.paper_sigma, n_true / units::kDegPerRootHour);
+  EXPECT_LE(std::abs(N.value - n_true), 4.0 * N.sigma);
+  EXPECT_LT(N.sigma, 0.05 * n_true);
+
+  // A stream too short is a one-line error naming it.
+  std::vector<std::int64_t> few(5, 1);
+  Vector short_stream(few);
+  try {
+    bench::allan_input_from_counts(short_stream, io);
+    FAIL();
+  } catch (const bench::InputError& e) {
+    EXPECT_STREQ(e.what(), "noise.toml: record 'noise-z' gz: only 5 samples; the Allan analysis needs at least 8");
   }
 }

@@ -85,6 +85,69 @@ TEST(PlanFile, ErrorsNameFileLineAndField) {
   }
 }
 
+TEST(PlanFile, RecordStepsForNoiseAnalysis) {
+  const calib::Plan p = bench::parse_plan(R"(
+[plan]
+name = "p"
+sample_rate_hz = 100
+settle_s = 2
+dwell_frames = 10
+[[position]]
+up = "+Z"
+headings_deg = [30, 90]
+record = { duration_s = 3600, label = "noise-z" }
+[[position]]
+up = "-X"
+headings_deg = [0]
+[position.record]
+frames = 5000
+heading_deg = 45
+settle_s = 60
+)",
+                                          "rec.toml");
+  ASSERT_EQ(p.steps.size(), 5u);
+  EXPECT_EQ(p.record_count(), 2u);
+  EXPECT_EQ(p.static_count(), 3u);
+  EXPECT_EQ(p.turn_count(), 0u);
+  const auto& a = std::get<calib::RecordStep>(p.steps[2]);  // after the position's static points
+  EXPECT_EQ(a.up, model::UpAxis::PlusZ);
+  EXPECT_EQ(a.frames, 360000u);
+  EXPECT_NEAR(a.heading, 30.0 * units::kDeg, 1e-15);  // default: the position's first heading
+  EXPECT_DOUBLE_EQ(a.settle, 2.0);                    // default: the position's settle
+  EXPECT_EQ(a.label, "noise-z");
+  const auto& b = std::get<calib::RecordStep>(p.steps[4]);
+  EXPECT_EQ(b.up, model::UpAxis::MinusX);
+  EXPECT_EQ(b.frames, 5000u);
+  EXPECT_NEAR(b.heading, 45.0 * units::kDeg, 1e-15);
+  EXPECT_DOUBLE_EQ(b.settle, 60.0);
+  EXPECT_EQ(b.label, "record-1");
+}
+
+TEST(PlanFile, RecordStepErrors) {
+  const std::string head = "[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n";
+  struct Case {
+    std::string record, expected;
+  } cases[] = {
+      {"record = { frames = 100, lenght = 3 }", "bad.toml:7: position[0].record.lenght: unknown field"},
+      {"record = { label = \"x\" }", "bad.toml:7: position[0].record: give exactly one of frames and duration_s"},
+      {"record = { frames = 10, duration_s = 1 }", "bad.toml:7: position[0].record: give exactly one of"},
+      {"record = { frames = 4 }", "bad.toml:7: position[0].record.frames: must be an integer from 8 to 100000000, got 4"},
+      {"record = { duration_s = 0.2 }", "bad.toml:7: position[0].record.duration_s: must give 8 to 100000000 frames"},
+      {"record = { frames = 100, heading_deg = 800 }", "bad.toml:7: position[0].record.heading_deg: must be between -720"},
+      {"record = { frames = 100, label = \"a b\" }", "bad.toml:7: position[0].record.label: must be 1–64 characters"},
+      {"record = 3", "bad.toml:7: position[0].record: must be a table"},
+  };
+  for (const Case& c : cases) {
+    const std::string e = error_of(head + c.record + "\n");
+    EXPECT_EQ(e.rfind(c.expected, 0), 0u) << "got: " << e << "\nexpected to start with: " << c.expected;
+    EXPECT_EQ(e.find('\n'), std::string::npos) << e;
+  }
+  const std::string twice = head + "record = { frames = 100, label = \"n\" }\n[[position]]\nup = \"-X\"\nheadings_deg = [0]\n" +
+                            "record = { frames = 100, label = \"n\" }\n";
+  EXPECT_EQ(error_of(twice).rfind("bad.toml:11: position[1].record.label: 'n' is used by an earlier record", 0), 0u)
+      << error_of(twice);
+}
+
 TEST(PlanFile, MissingFileIsNamed) {
   try {
     bench::load_plan("/nonexistent/plan.toml");

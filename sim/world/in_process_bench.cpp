@@ -9,7 +9,16 @@ namespace {
 
 class Runner {
  public:
-  Runner(World& world, calib::Observations& obs) : w_(world), obs_(obs) {}
+  Runner(World& world, calib::Observations& obs, const RecordSink& sink) : w_(world), obs_(obs), sink_(sink) {}
+
+  void operator()(const calib::RecordStep& s) {
+    pose(s.up, s.heading);
+    wait(s.settle);
+    for (std::size_t k = 0; k < s.frames; ++k) {
+      const Frame f = w_.next_frame();
+      if (sink_) sink_(s, f);
+    }
+  }
 
   void operator()(const calib::StaticStep& s) {
     pose(s.up, s.heading);
@@ -93,16 +102,17 @@ class Runner {
 
   World& w_;
   calib::Observations& obs_;
+  const RecordSink& sink_;
   std::optional<model::UpAxis> current_up_;
 };
 
 }  // namespace
 
-calib::Observations run_plan(World& world, const calib::Plan& plan) {
+calib::Observations run_plan(World& world, const calib::Plan& plan, const RecordSink& record) {
   calib::Observations obs;
   obs.site = world.config().site;
   obs.nominal = world.config().probe.coefficients.nominal;
-  Runner runner(world, obs);
+  Runner runner(world, obs, record);
   for (const calib::PlanStep& step : plan.steps) std::visit(runner, step);
   return obs;
 }

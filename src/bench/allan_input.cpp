@@ -241,4 +241,54 @@ AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o)
   return in;
 }
 
+AllanInput allan_input_from_counts(CountStream& stream, const AllanInputOptions& o) {
+  auto fail = [&](const std::string& what) -> void { throw InputError(stream.name() + ": " + what); };
+  // One pass: the raw cumulative sum goes to the spill store as int64 bit patterns (exact), the
+  // trend is known only at the end and is removed in a second, sequential pass.
+  SpillStore raw(o.memory_values);
+  std::vector<std::int64_t> chunk(1 << 16);
+  std::int64_t acc = 0, n = 0;
+  constexpr std::int64_t kLimit = std::int64_t{1} << 62;
+  for (;;) {
+    const std::size_t got = stream.next(chunk);
+    if (got == 0) break;
+    for (std::size_t i = 0; i < got; ++i) {
+      const std::int64_t c = chunk[i];
+      if (c > (std::int64_t{1} << 52) || c < -(std::int64_t{1} << 52))
+        fail("count " + std::to_string(c) + " at frame " + std::to_string(n) + " out of range (|c| > 2^52)");
+      acc += c;
+      if (acc >= kLimit || acc <= -kLimit) fail("cumulative count overflows");
+      double bits;
+      std::memcpy(&bits, &acc, sizeof bits);
+      raw.append(bits);
+      ++n;
+    }
+  }
+  raw.finish();
+  if (n < 8) fail("only " + std::to_string(n) + " samples; the Allan analysis needs at least 8");
+  const std::int64_t trend = static_cast<std::int64_t>(
+      std::llround(static_cast<long double>(acc) / static_cast<long double>(n)));
+  AllanInput in;
+  in.samples = n;
+  in.column = stream.name();
+  in.phase_scale = o.scale;
+  in.phase = std::make_unique<SpillStore>(o.memory_values);
+  in.phase->append(0.0);
+  std::vector<double> block;
+  constexpr std::int64_t kExact = std::int64_t{1} << 53;
+  for (std::int64_t i = 0; i < n; i += 1 << 16) {
+    block.resize(static_cast<std::size_t>(std::min<std::int64_t>(1 << 16, n - i)));
+    raw.read(i, block);
+    for (std::size_t j = 0; j < block.size(); ++j) {
+      std::int64_t cum;
+      std::memcpy(&cum, &block[j], sizeof cum);
+      const std::int64_t x = cum - trend * (i + static_cast<std::int64_t>(j) + 1);  // exact
+      if (x >= kExact || x <= -kExact) fail("cumulative count exceeds 2^53 even without its trend");
+      in.phase->append(static_cast<double>(x));
+    }
+  }
+  in.phase->finish();
+  return in;
+}
+
 }  // namespace fogcal::bench

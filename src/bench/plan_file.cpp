@@ -125,7 +125,7 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
   for (std::size_t k = 0; k < positions->size(); ++k) {
     const toml::table& p = *positions->get(k)->as_table();
     const std::string where = "position[" + std::to_string(k) + "]";
-    r.only_keys(p, where, {"up", "headings_deg", "turns", "dwell_frames", "settle_s"});
+    r.only_keys(p, where, {"up", "headings_deg", "turns", "dwell_frames", "settle_s", "record"});
     const toml::node* up_node = p.get("up");
     if (!up_node) r.fail(&p, where + ".up", "missing (one of +X, +Y, +Z, -X, -Y, -Z)");
     const std::optional<std::string> up_text = up_node->value<std::string>();
@@ -152,6 +152,43 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
         for (double sense : {+1.0, -1.0})
           plan.steps.push_back(calib::TurnStep{*up, sense * 2.0 * units::kPi, turn_rate, turn_accel, turn_settle, margin});
       }
+    }
+
+    if (const toml::node* rec_node = p.get("record")) {
+      const std::string rw = where + ".record";
+      if (!rec_node->is_table()) r.fail(rec_node, rw, "must be a table: record = { duration_s = …, label = … }");
+      const toml::table& rec = *rec_node->as_table();
+      r.only_keys(rec, rw, {"frames", "duration_s", "heading_deg", "settle_s", "label"});
+      calib::RecordStep step;
+      step.up = *up;
+      const bool has_frames = rec.get("frames") != nullptr, has_duration = rec.get("duration_s") != nullptr;
+      if (has_frames == has_duration) r.fail(&rec, rw, "give exactly one of frames and duration_s");
+      if (has_frames) {
+        step.frames = r.count(rec, "frames", rw, std::nullopt, 8);
+      } else {
+        const double seconds = r.number(rec, "duration_s", rw, std::nullopt, 0.0, 1e7);
+        const double frames = std::round(seconds * plan.sample_rate);
+        if (frames < 8.0 || frames > 1e8)
+          r.fail(rec.get("duration_s"), rw + ".duration_s",
+                 "must give 8 to 100000000 frames at " + std::to_string(plan.sample_rate) + " Hz");
+        step.frames = static_cast<std::size_t>(frames);
+      }
+      const toml::node* first_heading = headings->get(0);
+      step.heading = r.number(rec, "heading_deg", rw, first_heading->value<double>(), -720.0, 720.0) * kDeg;
+      step.settle = r.number(rec, "settle_s", rw, p_settle, 0.0, 3600.0);
+      if (const toml::node* label = rec.get("label")) {
+        const std::optional<std::string> label_text = label->value<std::string>();
+        if (!label_text || label_text->empty() || label_text->size() > 64 ||
+            label_text->find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.") != std::string::npos)
+          r.fail(label, rw + ".label", "must be 1–64 characters of letters, digits, - _ .");
+        step.label = *label_text;
+      } else {
+        step.label = "record-" + std::to_string(k);
+      }
+      for (const calib::PlanStep& other : plan.steps)
+        if (const auto* o = std::get_if<calib::RecordStep>(&other); o && o->label == step.label)
+          r.fail(rec_node, rw + ".label", "'" + step.label + "' is used by an earlier record");
+      plan.steps.push_back(step);
     }
   }
   return plan;

@@ -12,7 +12,17 @@ std::size_t Plan::static_count() const {
   return n;
 }
 
-std::size_t Plan::turn_count() const { return steps.size() - static_count(); }
+std::size_t Plan::turn_count() const {
+  std::size_t n = 0;
+  for (const auto& s : steps) n += std::holds_alternative<TurnStep>(s);
+  return n;
+}
+
+std::size_t Plan::record_count() const {
+  std::size_t n = 0;
+  for (const auto& s : steps) n += std::holds_alternative<RecordStep>(s);
+  return n;
+}
 
 void StaticAccumulator::add(double period, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double temperature) {
   ++n_;

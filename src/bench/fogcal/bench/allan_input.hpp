@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -54,5 +55,22 @@ struct AllanInput {
 
 /// Reads and checks a record. Throws InputError ("FILE:LINE: what is wrong").
 AllanInput load_allan_input(const std::string& path, const AllanInputOptions& options);
+
+/// A static record as a stream of one channel's integer counts per frame, in frame order: the
+/// hook for run-store input (`fogcal allan STORE.db`, a record step's frames) and any other
+/// frame source. Memory stays bounded: the counts are summed as they arrive.
+class CountStream {
+ public:
+  virtual ~CountStream() = default;
+  /// The next counts into out; returns how many were written, 0 at the end of the record.
+  virtual std::size_t next(std::span<std::int64_t> out) = 0;
+  /// Names the record in messages ("run.db: record 'noise' gz").
+  virtual std::string name() const = 0;
+};
+
+/// Builds the phase of a count stream exactly: the 64-bit cumulative sum, its integer trend
+/// round(mean)·i removed (docs/allan.md §Precision). `options.memory_values` bounds the memory;
+/// `options.scale` is rad per count. Throws InputError naming the stream.
+AllanInput allan_input_from_counts(CountStream& stream, const AllanInputOptions& options);
 
 }  // namespace fogcal::bench

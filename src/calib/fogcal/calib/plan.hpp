@@ -29,7 +29,19 @@ struct TurnStep {
   std::size_t margin_frames = 0; // frames of standstill integrated before and after the motion
 };
 
-using PlanStep = std::variant<StaticStep, TurnStep>;
+/// Hold still with `up` up at `heading`, settle, then record `frames` probe frames whole for the
+/// noise analysis (docs/allan.md): a static record, not averaged into the observations. The
+/// sequencer stores the frames under `label` (run store); the in-process bench hands them to a
+/// callback.
+struct RecordStep {
+  model::UpAxis up = model::UpAxis::PlusZ;
+  double heading = 0.0;          // rad, stand azimuth axis
+  double settle = 0.0;           // s after the stand reports in position
+  std::size_t frames = 0;        // probe frames recorded
+  std::string label;             // unique within the plan
+};
+
+using PlanStep = std::variant<StaticStep, TurnStep, RecordStep>;
 
 struct Plan {
   std::string name;
@@ -39,6 +51,7 @@ struct Plan {
 
   std::size_t static_count() const;
   std::size_t turn_count() const;
+  std::size_t record_count() const;
 };
 
 }  // namespace fogcal::calib
