@@ -1,5 +1,5 @@
 find_package(benchmark QUIET)
 if(benchmark_FOUND)
   add_executable(allan_benchmark allan_benchmark.cpp)
-  target_link_libraries(allan_benchmark PRIVATE fogcal_calib benchmark::benchmark)
+  target_link_libraries(allan_benchmark PRIVATE fogcal_calib fogcal_bench benchmark::benchmark)
 endif()

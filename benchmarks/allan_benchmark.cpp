@@ -1,12 +1,30 @@
-// Overlapping ADEV at octave τ (m ≤ N/4) of N white-noise rate samples, in memory, one thread.
-// Compare with scripts/bench-allantools (allantools.oadev on the same kind of data). docs/benchmarks.md.
+// Allan deviation benchmarks (docs/benchmarks.md). Compare with scripts/bench-allantools
+// (allantools.oadev on the same kind of data, with its peak memory).
+//
+// BM_OverlappingAdevOctave: N white-noise rate samples held in memory (the record itself is
+//   16 B/sample: not a memory figure), octave τ (m ≤ N/4), one thread.
+// BM_StreamedCountsOctave: N integer counts made one at a time and streamed through the count
+//   hook of fogcal_bench (bench::allan_input_from_counts: exact 64-bit phase, spilled to an
+//   unnamed temporary file), then ADEV (and MDEV) at octave τ and the fit of Q, N, B, K, R: the
+//   path of `fogcal allan` and of a run store's record step. Counter peak_rss_mb is the process's
+//   maximum resident set size (getrusage) after the run: run one benchmark per process
+//   (--benchmark_filter) for it to mean that benchmark.
 #include <benchmark/benchmark.h>
+#include <sys/resource.h>
 
 #include <random>
 
+#include "fogcal/bench/allan_input.hpp"
 #include "fogcal/calib/allan.hpp"
 
 namespace {
+
+double peak_rss_mb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;  // KiB on Linux
+}
+
 void BM_OverlappingAdevOctave(benchmark::State& state) {
   const auto n = static_cast<std::size_t>(state.range(0));
   std::vector<double> y(n);
@@ -21,9 +39,47 @@ void BM_OverlappingAdevOctave(benchmark::State& state) {
   o.modified = state.range(1) != 0;
   for (auto _ : state) benchmark::DoNotOptimize(fogcal::calib::allan_deviation(src, m, o));
   state.counters["taus"] = static_cast<double>(m.size());
+  state.counters["peak_rss_mb"] = peak_rss_mb();
 }
+
+// Counts 100 + round(5·g), g standard normal, made on demand: no array of the record anywhere.
+class GeneratedCounts final : public fogcal::bench::CountStream {
+ public:
+  explicit GeneratedCounts(std::int64_t n) : left_(n) {}
+  std::size_t next(std::span<std::int64_t> out) override {
+    const auto k = static_cast<std::size_t>(std::min<std::int64_t>(left_, static_cast<std::int64_t>(out.size())));
+    for (std::size_t i = 0; i < k; ++i) out[i] = 100 + std::llround(5.0 * g_(rng_));
+    left_ -= static_cast<std::int64_t>(k);
+    return k;
+  }
+  std::string name() const override { return "generated counts"; }
+
+ private:
+  std::int64_t left_;
+  std::mt19937_64 rng_{3};
+  std::normal_distribution<double> g_;
+};
+
+void BM_StreamedCountsOctave(benchmark::State& state) {
+  const std::int64_t n = state.range(0);
+  for (auto _ : state) {
+    GeneratedCounts counts(n);
+    fogcal::bench::AllanInputOptions io;
+    io.kind = fogcal::bench::AllanInputKind::counts;
+    const auto in = fogcal::bench::allan_input_from_counts(counts, io);
+    fogcal::calib::DeviationOptions o;
+    o.modified = state.range(1) != 0;
+    auto r = fogcal::calib::allan_deviation(*in.phase, fogcal::calib::averaging_factors(n, fogcal::calib::TauSpacing::octave), o);
+    benchmark::DoNotOptimize(fogcal::calib::fit_noise_terms(r));
+    state.counters["taus"] = static_cast<double>(r.points.size());
+  }
+  state.counters["peak_rss_mb"] = peak_rss_mb();
+}
+
 }  // namespace
 
 BENCHMARK(BM_OverlappingAdevOctave)->Args({10'000'000, 0})->Args({10'000'000, 1})->Args({100'000'000, 0})
     ->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_StreamedCountsOctave)->Args({10'000'000, 0})->Args({100'000'000, 0})->Args({100'000'000, 1})
+    ->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK_MAIN();
