@@ -347,12 +347,12 @@ void attach_confidence(AllanResult& r, const model::GyroNoise& model) {
   // (AvarCovariance's diagonal, which includes the correlation between the terms' parts); without
   // one, SP 1065's white FM.
   std::vector<double> var;
-  if (have_model) var = AvarCovariance(r, true).at(model);
+  if (have_model) var = AvarCovariance(r, true).variances(model);
   const std::size_t n = r.points.size();
   for (std::size_t i = 0; i < n; ++i) {
     AllanPoint& p = r.points[i];
     const double level = model::allan_variance(model, p.tau);
-    const double v = have_model ? var[i * n + i] : 0.0;
+    const double v = have_model ? var[i] : 0.0;
     p.edf = have_model && v > 0.0 && level > 0.0 ? std::max(1.0, 2.0 * level * level / v)
                                                  : edf_overlapping(PowerLaw::white_fm, r.phase_points, p.m);
     std::tie(p.adev_lo, p.adev_hi) = chi2_interval(p.avar, p.edf, r.confidence);

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <utility>
 
 #include "fogcal/calib/allan.hpp"
 
@@ -76,11 +77,19 @@ void lag_nodes(std::int64_t lo, std::int64_t hi, const std::int64_t* kinks, int 
 
 }  // namespace
 
-AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only) : n_(r.points.size()) {
+std::size_t AvarCovariance::pair(std::size_t i, std::size_t j) const {
+  if (i > j) std::swap(i, j);
+  if (diagonal_only_) return i;
+  return i * n_ - i * (i - 1) / 2 + (j - i);  // row-major upper triangle
+}
+
+AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only)
+    : n_(r.points.size()), diagonal_only_(diagonal_only) {
   const double tau0 = r.sample_period;
   const double type_scale[kTypes] = {1.0, tau0, tau0 * tau0, tau0 * tau0 * tau0};
-  G_.assign(n_ * n_ * kTypes * kTypes, 0.0);
-  g_.assign(n_ * n_ * kTypes, 0.0);
+  const std::size_t pairs = diagonal_only ? n_ : n_ * (n_ + 1) / 2;
+  G_.assign(pairs * kTypes * kTypes, 0.0);
+  g_.assign(pairs * kTypes, 0.0);
   for (const AllanPoint& p : r.points) tau_.push_back(p.tau);
   std::vector<std::int64_t> nodes;
   std::vector<double> weights;
@@ -120,30 +129,38 @@ AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only) : n_(r.
       const double md_a = static_cast<double>(ma), md_b = static_cast<double>(mb);
       const double norm = 4.0 * md_a * md_a * md_b * md_b * tau0 * tau0 * tau0 * tau0 * static_cast<double>(na) *
                           static_cast<double>(nb);
-      for (std::size_t e : {i * n_ + j, j * n_ + i}) {
-        for (int a = 0; a < kTypes; ++a) {
-          // μ_a μ_b = R² ma² mb² τ0⁴: the ramp's cross term is c_R Σ_a c_a g_a / (na nb).
-          g_[e * kTypes + a] = g[a] * 4.0 * md_a * md_a * md_b * md_b * tau0 * tau0 * tau0 * tau0 / norm;
-          for (int b = 0; b < kTypes; ++b)
-            G_[(e * kTypes + a) * kTypes + b] = 2.0 * (a <= b ? G[a][b] : G[b][a]) / norm;
-        }
+      const std::size_t e = pair(i, j);
+      for (int a = 0; a < kTypes; ++a) {
+        // μ_a μ_b = R² ma² mb² τ0⁴: the ramp's cross term is c_R Σ_a c_a g_a / (na nb).
+        g_[e * kTypes + a] = g[a] * 4.0 * md_a * md_a * md_b * md_b * tau0 * tau0 * tau0 * tau0 / norm;
+        for (int b = 0; b < kTypes; ++b) G_[(e * kTypes + a) * kTypes + b] = 2.0 * (a <= b ? G[a][b] : G[b][a]) / norm;
       }
     }
 }
 
-std::vector<double> AvarCovariance::at(const model::GyroNoise& n) const {
+double AvarCovariance::element(std::size_t e, const model::GyroNoise& n) const {
   const double c[kTypes] = {n.quantization * n.quantization, n.angle_random_walk * n.angle_random_walk,
                             n.bias_instability * n.bias_instability, n.rate_random_walk * n.rate_random_walk};
   const double c_ramp = n.rate_ramp * n.rate_ramp;
-  std::vector<double> out(n_ * n_, 0.0);
-  for (std::size_t e = 0; e < n_ * n_; ++e) {
-    double v = 0.0;
-    for (int a = 0; a < kTypes; ++a) {
-      v += c_ramp * c[a] * g_[e * kTypes + a];
-      for (int b = 0; b < kTypes; ++b) v += c[a] * c[b] * G_[(e * kTypes + a) * kTypes + b];
-    }
-    out[e] = v;
+  double v = 0.0;
+  for (int a = 0; a < kTypes; ++a) {
+    v += c_ramp * c[a] * g_[e * kTypes + a];
+    for (int b = 0; b < kTypes; ++b) v += c[a] * c[b] * G_[(e * kTypes + a) * kTypes + b];
   }
+  return v;
+}
+
+std::vector<double> AvarCovariance::at(const model::GyroNoise& n) const {
+  std::vector<double> out(n_ * n_, 0.0);
+  for (std::size_t i = 0; i < n_; ++i)
+    for (std::size_t j = diagonal_only_ ? i : 0; j < (diagonal_only_ ? i + 1 : n_); ++j)
+      out[i * n_ + j] = element(pair(i, j), n);
+  return out;
+}
+
+std::vector<double> AvarCovariance::variances(const model::GyroNoise& n) const {
+  std::vector<double> out(n_);
+  for (std::size_t i = 0; i < n_; ++i) out[i] = element(pair(i, i), n);
   return out;
 }
 

@@ -121,14 +121,19 @@ class AvarCovariance {
   explicit AvarCovariance(const AllanResult& result, bool diagonal_only = false);
   /// n×n, row-major, (rad/s)⁴, n = result.points.size().
   std::vector<double> at(const model::GyroNoise& noise) const;
+  /// The n variances only.
+  std::vector<double> variances(const model::GyroNoise& noise) const;
   std::size_t size() const { return n_; }
 
  private:
   static constexpr int kTypes = 4;  // Q², N², B², K² (the ramp enters through g_)
+  std::size_t pair(std::size_t i, std::size_t j) const;  // storage index of (i, j)
+  double element(std::size_t pair_index, const model::GyroNoise& noise) const;
   std::size_t n_ = 0;
+  bool diagonal_only_ = false;
   std::vector<double> tau_;
-  std::vector<double> G_;  // per pair (i ≤ j): kTypes×kTypes Σ_k count(k) r_a(k) r_b(k) / norm
-  std::vector<double> g_;  // per pair: kTypes Σ_k count(k) r_a(k) · μ_i μ_j / R² / norm
+  std::vector<double> G_;  // per pair (i ≤ j, or i = j only): kTypes×kTypes Σ_k count(k) r_a r_b / norm
+  std::vector<double> g_;  // per pair: kTypes Σ_k count(k) r_a · μ_i μ_j / R² / norm
 };
 
 // ---- Identification of Q, N, B, K, R ----
