@@ -131,6 +131,59 @@ void for_each_line(std::FILE* f, F&& fn) {
   if (!carry.empty()) fn(++line_no, std::string_view(carry));
 }
 
+// The exact phase of integer counts in one pass plus one sequential pass: the raw 64-bit running
+// sum goes to a spill store as int64 bit patterns; the integer trend round(mean)·i, known only at
+// the end, is removed when the phase store is written.
+class CountPhaseBuilder {
+ public:
+  CountPhaseBuilder(std::string name, std::int64_t memory_values) : name_(std::move(name)), raw_(memory_values),
+                                                                    memory_(memory_values) {}
+  // Returns false if the running sum would leave ±2^62.
+  bool add(std::int64_t c) {
+    acc_ += c;
+    if (acc_ >= kLimit || acc_ <= -kLimit) return false;
+    double bits;
+    std::memcpy(&bits, &acc_, sizeof bits);
+    raw_.append(bits);
+    ++n_;
+    return true;
+  }
+  std::int64_t size() const { return n_; }
+  AllanInput finish(double rad_per_count) {
+    raw_.finish();
+    AllanInput in;
+    in.samples = n_;
+    in.phase_scale = rad_per_count;
+    in.phase = std::make_unique<SpillStore>(memory_);
+    in.phase->append(0.0);
+    if (n_ == 0) return in;
+    const auto trend = static_cast<std::int64_t>(std::llround(static_cast<long double>(acc_) / static_cast<long double>(n_)));
+    std::vector<double> block;
+    constexpr std::int64_t kExact = std::int64_t{1} << 53;
+    for (std::int64_t i = 0; i < n_; i += 1 << 16) {
+      block.resize(static_cast<std::size_t>(std::min<std::int64_t>(1 << 16, n_ - i)));
+      raw_.read(i, block);
+      for (std::size_t j = 0; j < block.size(); ++j) {
+        std::int64_t cum;
+        std::memcpy(&cum, &block[j], sizeof cum);
+        const std::int64_t x = cum - trend * (i + static_cast<std::int64_t>(j) + 1);  // exact
+        if (x >= kExact || x <= -kExact)
+          throw InputError(name_ + ": cumulative count exceeds 2^53 even without its trend");
+        in.phase->append(static_cast<double>(x));
+      }
+    }
+    in.phase->finish();
+    return in;
+  }
+
+ private:
+  static constexpr std::int64_t kLimit = std::int64_t{1} << 62;
+  std::string name_;
+  SpillStore raw_;
+  std::int64_t memory_;
+  std::int64_t acc_ = 0, n_ = 0;
+};
+
 }  // namespace
 
 AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o) {
@@ -144,13 +197,15 @@ AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o)
     fail(0, "run-store (SQLite) input is not supported yet; export the channel to CSV (docs/allan-input.md)");
   std::rewind(f.get());
 
-  SpillStore raw(o.memory_values);
+  const bool counts = o.kind == AllanInputKind::counts;
+  // Rates: raw values first (the mean is needed before the phase); counts: the running sum directly.
+  SpillStore raw(counts ? 1 : o.memory_values);
+  CountPhaseBuilder count_phase(path, o.memory_values);
   long double sum = 0.0L;
   char delim = 0;
   std::int64_t column = -1;  // index of the channel
   std::string column_name;
   std::vector<std::string_view> fields;
-  const bool counts = o.kind == AllanInputKind::counts;
   for_each_line(f.get(), [&](std::int64_t line_no, std::string_view line) {
     line = trim(line);
     if (line.empty() || line.front() == '#') return;
@@ -194,17 +249,21 @@ AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o)
       std::int64_t c;
       if (!parse_count(s, c)) fail(line_no, "expected an integer count, got '" + std::string(s) + "'");
       if (c > (std::int64_t{1} << 52) || c < -(std::int64_t{1} << 52)) fail(line_no, "count out of range (|c| > 2^52)");
-      v = static_cast<double>(c);
-    } else if (!parse_double(s, v)) {
-      fail(line_no, "expected a number, got '" + std::string(s) + "'");
+      if (!count_phase.add(c)) fail(line_no, "cumulative count overflows");
+      return;
     }
+    if (!parse_double(s, v)) fail(line_no, "expected a number, got '" + std::string(s) + "'");
     sum += v;
     raw.append(v);
   });
   if (std::ferror(f.get())) fail(0, "read error");
-  raw.finish();
-  const std::int64_t n = raw.size();
+  const std::int64_t n = counts ? count_phase.size() : (raw.finish(), raw.size());
   if (n < 8) fail(0, "only " + std::to_string(n) + " samples; the Allan analysis needs at least 8");
+  if (counts) {
+    AllanInput in = count_phase.finish(o.scale);
+    in.column = column_name;
+    return in;
+  }
 
   AllanInput in;
   in.samples = n;
@@ -212,82 +271,37 @@ AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o)
   in.phase = std::make_unique<SpillStore>(o.memory_values);
   in.phase->append(0.0);
   std::vector<double> chunk;
-  if (counts) {
-    const auto trend = static_cast<std::int64_t>(std::llround(static_cast<double>(sum / static_cast<long double>(n))));
-    std::int64_t acc = 0;
-    constexpr std::int64_t kExact = std::int64_t{1} << 53;
-    for (std::int64_t i = 0; i < n; i += 1 << 16) {
-      chunk.resize(static_cast<std::size_t>(std::min<std::int64_t>(1 << 16, n - i)));
-      raw.read(i, chunk);
-      for (double c : chunk) {
-        acc += static_cast<std::int64_t>(c) - trend;  // exact; a linear trend leaves the deviations unchanged
-        if (acc >= kExact || acc <= -kExact) fail(0, "cumulative count exceeds 2^53 even without its trend");
-        in.phase->append(static_cast<double>(acc));
-      }
-    }
-    in.phase_scale = o.scale;
-  } else {
-    const long double mean = sum / static_cast<long double>(n);
-    long double acc = 0.0L;
-    const long double dt = o.sample_period * static_cast<long double>(o.scale);
-    for (std::int64_t i = 0; i < n; i += 1 << 16) {
-      chunk.resize(static_cast<std::size_t>(std::min<std::int64_t>(1 << 16, n - i)));
-      raw.read(i, chunk);
-      for (double y : chunk) in.phase->append(static_cast<double>(acc += (y - mean) * dt));
-    }
-    in.phase_scale = 1.0;
+  const long double mean = sum / static_cast<long double>(n);
+  long double acc = 0.0L;
+  const long double dt = o.sample_period * static_cast<long double>(o.scale);
+  for (std::int64_t i = 0; i < n; i += 1 << 16) {
+    chunk.resize(static_cast<std::size_t>(std::min<std::int64_t>(1 << 16, n - i)));
+    raw.read(i, chunk);
+    for (double y : chunk) in.phase->append(static_cast<double>(acc += (y - mean) * dt));
   }
+  in.phase_scale = 1.0;
   in.phase->finish();
   return in;
 }
 
 AllanInput allan_input_from_counts(CountStream& stream, const AllanInputOptions& o) {
-  auto fail = [&](const std::string& what) -> void { throw InputError(stream.name() + ": " + what); };
-  // One pass: the raw cumulative sum goes to the spill store as int64 bit patterns (exact), the
-  // trend is known only at the end and is removed in a second, sequential pass.
-  SpillStore raw(o.memory_values);
+  const std::string name = stream.name();
+  auto fail = [&](const std::string& what) -> void { throw InputError(name + ": " + what); };
+  CountPhaseBuilder builder(name, o.memory_values);
   std::vector<std::int64_t> chunk(1 << 16);
-  std::int64_t acc = 0, n = 0;
-  constexpr std::int64_t kLimit = std::int64_t{1} << 62;
   for (;;) {
     const std::size_t got = stream.next(chunk);
     if (got == 0) break;
     for (std::size_t i = 0; i < got; ++i) {
       const std::int64_t c = chunk[i];
       if (c > (std::int64_t{1} << 52) || c < -(std::int64_t{1} << 52))
-        fail("count " + std::to_string(c) + " at frame " + std::to_string(n) + " out of range (|c| > 2^52)");
-      acc += c;
-      if (acc >= kLimit || acc <= -kLimit) fail("cumulative count overflows");
-      double bits;
-      std::memcpy(&bits, &acc, sizeof bits);
-      raw.append(bits);
-      ++n;
+        fail("count " + std::to_string(c) + " at frame " + std::to_string(builder.size()) + " out of range (|c| > 2^52)");
+      if (!builder.add(c)) fail("cumulative count overflows");
     }
   }
-  raw.finish();
-  if (n < 8) fail("only " + std::to_string(n) + " samples; the Allan analysis needs at least 8");
-  const std::int64_t trend = static_cast<std::int64_t>(
-      std::llround(static_cast<long double>(acc) / static_cast<long double>(n)));
-  AllanInput in;
-  in.samples = n;
-  in.column = stream.name();
-  in.phase_scale = o.scale;
-  in.phase = std::make_unique<SpillStore>(o.memory_values);
-  in.phase->append(0.0);
-  std::vector<double> block;
-  constexpr std::int64_t kExact = std::int64_t{1} << 53;
-  for (std::int64_t i = 0; i < n; i += 1 << 16) {
-    block.resize(static_cast<std::size_t>(std::min<std::int64_t>(1 << 16, n - i)));
-    raw.read(i, block);
-    for (std::size_t j = 0; j < block.size(); ++j) {
-      std::int64_t cum;
-      std::memcpy(&cum, &block[j], sizeof cum);
-      const std::int64_t x = cum - trend * (i + static_cast<std::int64_t>(j) + 1);  // exact
-      if (x >= kExact || x <= -kExact) fail("cumulative count exceeds 2^53 even without its trend");
-      in.phase->append(static_cast<double>(x));
-    }
-  }
-  in.phase->finish();
+  if (builder.size() < 8) fail("only " + std::to_string(builder.size()) + " samples; the Allan analysis needs at least 8");
+  AllanInput in = builder.finish(o.scale);
+  in.column = name;
   return in;
 }
 
