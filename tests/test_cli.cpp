@@ -104,4 +104,38 @@ TEST(Simulate, BadTruthFileIsOneLineAndExitTwo) {
   EXPECT_EQ(r.out, "fogcal: " + file + ": accel.x.bias is in mg, expected ug\n");
 }
 
+// fogcal allan: the JSON contract (taus, adev, terms; MDEV with intervals), and --taus all refused
+// beyond --max-taus with a one-line error and a non-zero exit.
+TEST(Allan, JsonContractAndTauLimit) {
+  const std::string file = testing::TempDir() + "fogcal_cli_allan.txt";
+  {
+    std::ofstream f(file);
+    std::uint64_t v = 1234567890;  // NBS14 generator: 2000 rates
+    for (int i = 0; i < 2000; ++i) {
+      f << static_cast<double>(v) / 2147483647.0 << "\n";
+      v = (16807 * v) % 2147483647;
+    }
+  }
+  const Result r = run("allan " + file + " --rate 1 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  for (const char* key : {"taus", "adev", "adev_lo", "adev_hi", "edf", "mdev", "mdev_lo", "mdev_hi", "mdev_edf"}) {
+    ASSERT_TRUE(j.contains(key)) << key;
+    EXPECT_EQ(j[key].size(), j["taus"].size()) << key;
+  }
+  for (std::size_t i = 0; i < j["taus"].size(); ++i) {
+    EXPECT_LT(j["mdev_lo"][i].get<double>(), j["mdev"][i].get<double>());
+    EXPECT_GT(j["mdev_hi"][i].get<double>(), j["mdev"][i].get<double>());
+  }
+  for (const char* t : {"Q", "N", "B", "K", "R"}) EXPECT_TRUE(j["terms"].contains(t)) << t;
+  EXPECT_TRUE(j["fit"].contains("scale"));
+
+  const Result all = run("allan " + file + " --rate 1 --taus all --max-taus 100 2>&1");
+  EXPECT_NE(all.exit_code, 0);
+  EXPECT_NE(all.out.find("--taus: all gives 500 τ for 2000 samples (limit --max-taus 100)"), std::string::npos) << all.out;
+  const Result ok = run("allan " + file + " --rate 1 --taus all --json");
+  ASSERT_EQ(ok.exit_code, 0) << ok.out;
+  EXPECT_EQ(nlohmann::json::parse(ok.out)["taus"].size(), 500u);
+}
+
 }  // namespace
