@@ -297,8 +297,9 @@ TEST(AllanInput, ReadsChannelsAndNamesTheBadLine) {
 // σ_c² = [(AᵀΣ⁻¹A)⁻¹]_kk at the true terms has unit variance; Σ z² over M independent records is
 // ≈ χ²_M. Bound: RMS(z) in [√(χ²_M(0.0005)/M), √(χ²_M(0.9995)/M)] = [0.61, 1.43] for M = 32, a
 // two-sided 0.1 % test per term (the σ̂² at the longest τ are skewed, which widens the true spread
-// of Σ z² a little beyond χ²_M). The earlier ×2 inflation gives RMS ≈ 0.5 and ignoring the
-// correlation between τ gives ≈ 1.5–2.2: both fail.
+// of Σ z² a little beyond χ²_M). The earlier ×2 inflation gives RMS ≈ 0.5 and fails; dropping the
+// off-diagonal covariance (same estimates) gives RMS 0.88, 1.21, 1.53, 1.24, 1.27 and reported/true
+// σ_c of 1.27 (N) and 1.33 (B): B's RMS and the ±20 % check below fail.
 // The reported σ is the same covariance at the fitted terms (a plug-in): for the well-identified
 // terms (mean σ_c/c < 0.25: here Q, N, B) the reported σ of the value must pass the same RMS
 // bound and match the true σ_c to ±20 %. (For K and R, identified to 60–90 % by this short

@@ -150,9 +150,14 @@ NoiseFit fit_noise_terms(AllanResult& all, int max_iterations, bool nonnegative)
       if (sol.free_mask & (1u << k)) cols.push_back(k);
     Eigen::MatrixXd As(n, static_cast<Eigen::Index>(cols.size()));
     for (std::size_t j = 0; j < cols.size(); ++j) As.col(static_cast<Eigen::Index>(j)) = A.col(cols[j]);
-    const Eigen::MatrixXd cov = (As.transpose() * As).inverse();
-    for (std::size_t j = 0; j < cols.size(); ++j)
-      var_c[cols[j]] = cov(static_cast<Eigen::Index>(j), static_cast<Eigen::Index>(j)) * birge;
+    // Columns scaled to unit norm first: the basis spans τ⁻² … τ² over many decades.
+    const Eigen::VectorXd col_scale = As.colwise().norm().transpose().cwiseMax(std::numeric_limits<double>::min());
+    const Eigen::MatrixXd Asn = As * col_scale.cwiseInverse().asDiagonal();
+    const Eigen::MatrixXd cov = (Asn.transpose() * Asn).inverse();
+    for (std::size_t j = 0; j < cols.size(); ++j) {
+      const auto jj = static_cast<Eigen::Index>(j);
+      var_c[cols[j]] = cov(jj, jj) / (col_scale[jj] * col_scale[jj]) * birge;
+    }
     if (n >= kTerms) {
       const Eigen::VectorXd scale = A.colwise().norm().transpose();
       const Eigen::MatrixXd An = A * scale.cwiseInverse().asDiagonal();
