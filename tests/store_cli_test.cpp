@@ -141,7 +141,7 @@ TEST_F(StoreCommands, PointsExportIsTheStoredObservationsExactly) {
 }
 
 TEST_F(StoreCommands, SolvePointsIsTheClosedFormAndMatchesTheTruth) {
-  const Result r = run("solve --points " + file("points.csv") + " --truth " + file("truth.json") + " --json");
+  const Result r = run("solve --points " + file("points.csv") + " --truth " + file("truth.json") + " --json --method closed-form");
   ASSERT_EQ(r.exit_code, 0) << r.out;
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["method"], "closed-form");
@@ -163,7 +163,7 @@ TEST_F(StoreCommands, SolvePointsIsTheClosedFormAndMatchesTheTruth) {
 }
 
 TEST_F(StoreCommands, SolveStoreEqualsSolvePointsWithSimulateKeys) {
-  const Result s = run("solve --store " + file("runs.db") + " --json");
+  const Result s = run("solve --store " + file("runs.db") + " --json --method closed-form");
   const Result p = run("solve --points " + file("points.csv") + " --json --method closed-form");
   ASSERT_EQ(s.exit_code, 0) << s.out;
   ASSERT_EQ(p.exit_code, 0) << p.out;
@@ -179,7 +179,7 @@ TEST_F(StoreCommands, SolveStoreEqualsSolvePointsWithSimulateKeys) {
                          " --noise none --dwell-frames 10 --json");
   ASSERT_EQ(sim.exit_code, 0) << sim.out;
   const auto jsim = nlohmann::json::parse(sim.out);
-  const Result t = run("solve --store " + file("runs.db") + " --truth " + file("truth.json") + " --json");
+  const Result t = run("solve --store " + file("runs.db") + " --truth " + file("truth.json") + " --json --method closed-form");
   const auto jt = nlohmann::json::parse(t.out);
   ASSERT_EQ(jt["coefficients"].size(), jsim["coefficients"].size());
   for (std::size_t i = 0; i < jt["coefficients"].size(); ++i) {
@@ -188,9 +188,28 @@ TEST_F(StoreCommands, SolveStoreEqualsSolvePointsWithSimulateKeys) {
     for (const auto& [key, value] : jt["coefficients"][i].items())
       EXPECT_TRUE(jsim["coefficients"][i].contains(key)) << key;
   }
-  const Result text = run("solve --store " + file("runs.db"));
+  const Result text = run("solve --store " + file("runs.db") + " --method closed-form");
   ASSERT_EQ(text.exit_code, 0);
   EXPECT_NE(text.out.find("gyro.z.scale_error"), std::string::npos);
+}
+
+// The full fit, weighted by the noise model of a bench file, on the noise-free observations: the
+// truth within 1e-6 of each coefficient's σ (the model is exact; docs/model.md §Full fit).
+TEST_F(StoreCommands, SolveFullWithTheBenchNoiseModelMatchesTheTruth) {
+  const Result r = run("solve --points " + file("points.csv") + " --bench " + FOGCAL_SOURCE_DIR "/benches/sim.toml" +
+                       " --truth " + file("truth.json") + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["method"], "full");
+  EXPECT_EQ(j["weights"], "noise model");
+  for (const auto& c : j["coefficients"]) {
+    ASSERT_GT(c["predicted_sigma"].get<double>(), 0.0) << c["name"];
+    EXPECT_DOUBLE_EQ(c["expanded_uncertainty_k2"].get<double>(), 2.0 * c["predicted_sigma"].get<double>());
+    EXPECT_LE(std::abs(c["error"].get<double>()), 1e-6 * c["predicted_sigma"].get<double>()) << c["name"];
+  }
+  EXPECT_TRUE(j["reacquire"].empty());
+  EXPECT_EQ(j["correlation"].size(), j["coefficients"].size());
+  EXPECT_NEAR(j["stand"]["tilt_arcmin"]["estimate"].get<double>(), 0.0, 1e-6);
 }
 
 void expect_one_line_error(const Result& r, const std::string& line) {
@@ -212,8 +231,11 @@ TEST_F(StoreCommands, ErrorsAreOneLineWithExitTwo) {
   expect_one_line_error(run("solve --store " + file("partial.db") + " 2>&1"),
                         file("partial.db") + ": run 1 is incomplete: steps 10-" + std::to_string(step_count_ - 1) +
                             " of " + std::to_string(step_count_) + " not completed");
-  expect_one_line_error(run("solve --points " + file("points.csv") + " --method full 2>&1"),
-                        "--method full: not available in this build");
+  // The full fit (the default) weights by the sample spreads without a noise model: a noise-free
+  // record cannot be weighted so.
+  expect_one_line_error(run("solve --points " + file("points.csv") + " 2>&1"),
+                        file("points.csv") + ": cannot solve: full fit: static point 0 (+X up, heading 0 deg) has zero "
+                                             "sample spread on accel.x; give a noise model to weight it");
   expect_one_line_error(run("solve --store " + file("points.csv") + " 2>&1"),
                         file("points.csv") + ": not a fogcal run store (not an SQLite database)");
 

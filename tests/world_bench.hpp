@@ -217,6 +217,7 @@ class MemoryStore : public bench::RunStore {
     obs.site = run(id).site;
     obs.nominal = run(id).nominal;
     for (const auto& r : steps(id)) {
+      if (r.noise_record) continue;
       if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary)) obs.points.push_back(*p);
       else obs.turns.push_back(std::get<calib::RateTurn>(r.summary));
     }

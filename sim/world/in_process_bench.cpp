@@ -13,6 +13,12 @@ class Runner {
       : w_(world), obs_(obs), observer_(observer) {}
   std::size_t step = 0;
 
+  void operator()(const calib::RecordStep& s) {
+    pose(s.up, s.heading);
+    wait(s.settle);
+    for (std::size_t k = 0; k < s.frames; ++k) frame(true);
+  }
+
   void operator()(const calib::StaticStep& s) {
     pose(s.up, s.heading);
     wait(s.settle);

@@ -181,7 +181,7 @@ void write_points_csv(std::ostream& out, const calib::Observations& obs) {
       << "\n";
   out << "# nominal_accel_counts_per_s_per_m_per_s2," << format_site_real(obs.nominal.accel) << "\n";
   out << "# nominal_gyro_counts_per_rad," << format_site_real(obs.nominal.gyro) << "\n";
-  out << "# stand_axes," << obs.stand_axes << "\n";
+  if (obs.stand_axes != 3) out << "# stand_axes," << obs.stand_axes << "\n";  // absent: 3
   const auto names = header_names();
   for (std::size_t i = 0; i < names.size(); ++i) out << (i ? "," : "") << names[i];
   out << "\n";

@@ -49,7 +49,7 @@ CREATE TABLE steps (
   run INTEGER NOT NULL REFERENCES runs(id),
   step INTEGER NOT NULL CHECK (step >= 0),
   attempt INTEGER NOT NULL CHECK (attempt >= 0),
-  kind TEXT NOT NULL CHECK (kind IN ('static', 'turn')),
+  kind TEXT NOT NULL CHECK (kind IN ('static', 'turn', 'record')),
   up TEXT NOT NULL,
   heading_rad REAL,
   azimuth_rad REAL, inclination_rad REAL, toolface_rad REAL,
@@ -405,7 +405,7 @@ class SqliteRunStore final : public RunStore {
       s.bind(7, a.azimuth).bind(8, a.inclination).bind(9, a.toolface);
     };
     if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary)) {
-      s.bind(4, std::string("static")).bind(5, model::to_string(p->up)).bind(6, p->heading);
+      s.bind(4, std::string(r.noise_record ? "record" : "static")).bind(5, model::to_string(p->up)).bind(6, p->heading);
       bind_encoder(p->encoder);
       s.bind(10, static_cast<std::int64_t>(p->samples)).bind(11, p->duration).bind(12, p->start_time);
       bind3(13, p->accel_rate);
@@ -414,6 +414,7 @@ class SqliteRunStore final : public RunStore {
       bind3(22, p->gyro_spread);
       s.bind(25, p->temperature);
     } else {
+      if (r.noise_record) throw StoreError(path_ + ": a noise record's summary must be a static point");
       const auto& t = std::get<calib::RateTurn>(r.summary);
       s.bind(4, std::string("turn")).bind(5, model::to_string(t.up));
       bind_encoder(t.encoder);
@@ -442,7 +443,8 @@ class SqliteRunStore final : public RunStore {
       if (!up) corrupt("a step with an unknown position '" + s.text(4) + "'");
       const auto read3 = [&](int first) { return Eigen::Vector3d(s.real(first), s.real(first + 1), s.real(first + 2)); };
       const calib::StandAngles encoder{s.real(6), s.real(7), s.real(8)};
-      if (kind == "static") {
+      if (kind == "static" || kind == "record") {
+        r.noise_record = kind == "record";
         calib::StaticPoint p;
         p.up = *up;
         p.heading = s.real(5);
@@ -506,6 +508,7 @@ class SqliteRunStore final : public RunStore {
     obs.nominal = h.nominal;
     obs.stand_axes = h.stand_axes;
     for (const StepRecord& r : steps(run_id)) {
+      if (r.noise_record) continue;  // for the noise analysis (fogcal allan), not the solvers
       if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary))
         obs.points.push_back(*p);
       else

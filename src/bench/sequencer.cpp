@@ -89,9 +89,9 @@ class Sequencer::Impl {
       return finish(RunState::Held, "stopped by the operator; continue with --resume");
     }
     s_.stand_.quick_stop_all();
-    const double total = static_cast<double>(frames_seen_) * dt_, acquired = dwell_time_ + turn_time_;
+    const double total = static_cast<double>(frames_seen_) * dt_, acquired = dwell_time_ + turn_time_ + record_time_;
     log("probe time " + format(total, 1) + " s: static dwell " + format(dwell_time_, 1) + " s, turn windows " + format(turn_time_, 1) +
-        " s; bench overhead ratio " + format(acquired > 0 ? total / acquired : 0.0, 3) + " (to the static dwell alone " +
+        " s, noise records " + format(record_time_, 1) + " s; bench overhead ratio " + format(acquired > 0 ? total / acquired : 0.0, 3) + " (to the static dwell alone " +
         format(dwell_time_ > 0 ? total / dwell_time_ : 0.0, 3) + ")");
     return finish(RunState::Complete, "all " + std::to_string(step_count_) + " steps complete");
   }
@@ -143,6 +143,7 @@ class Sequencer::Impl {
     double t = 0.0;
     for (std::size_t i = step_; i < step_count_; ++i) {
       if (const auto* st = std::get_if<calib::StaticStep>(&plan_.steps[i])) t += st->settle + static_cast<double>(st->dwell_frames) * dt_ + 5.0;
+      else if (const auto* re = std::get_if<calib::RecordStep>(&plan_.steps[i])) t += re->settle + static_cast<double>(re->frames) * dt_ + 5.0;
       else {
         const auto& tu = std::get<calib::TurnStep>(plan_.steps[i]);
         t += tu.settle + profile_duration(tu.angle, tu.rate, tu.accel) + 2.0 * static_cast<double>(tu.margin_frames) * dt_;
@@ -304,7 +305,8 @@ class Sequencer::Impl {
       try {
         StepRecord record = execute(step);
         s_.store_.complete_step(run_, record);
-        if (const auto* p = std::get_if<calib::StaticPoint>(&record.summary)) dwell_time_ += p->duration;
+        if (record.noise_record) record_time_ += std::get<calib::StaticPoint>(record.summary).duration;
+        else if (const auto* p = std::get_if<calib::StaticPoint>(&record.summary)) dwell_time_ += p->duration;
         else turn_time_ += std::get<calib::RateTurn>(record.summary).duration;
         log("step " + std::to_string(step + 1) + " complete (attempt " + std::to_string(attempt_) + ")");
         return true;
@@ -344,6 +346,7 @@ class Sequencer::Impl {
   StepRecord execute(std::size_t step) {
     open_attempt(step);
     if (const auto* st = std::get_if<calib::StaticStep>(&plan_.steps[step])) return static_point(step, *st);
+    if (const auto* re = std::get_if<calib::RecordStep>(&plan_.steps[step])) return noise_record(step, *re);
     return rate_turn(step, std::get<calib::TurnStep>(plan_.steps[step]));
   }
 
@@ -449,9 +452,23 @@ class Sequencer::Impl {
   }
 
   StepRecord static_point(std::size_t step, const calib::StaticStep& st) {
-    pose(st.up, st.heading);
-    settle(st.settle);
-    enter(RunState::Acquiring, position_ + " at " + format(to_deg(st.heading), 1) + " deg, " + std::to_string(st.dwell_frames) + " frames");
+    return dwell(step, st.up, st.heading, st.settle, st.dwell_frames, "");
+  }
+
+  /// A plan's static record for the noise analysis: acquired like a static point (all its frames
+  /// are in the store), summarised, but not an observation for the solvers.
+  StepRecord noise_record(std::size_t step, const calib::RecordStep& re) {
+    StepRecord r = dwell(step, re.up, re.heading, re.settle, re.frames, re.label);
+    r.noise_record = true;
+    return r;
+  }
+
+  StepRecord dwell(std::size_t step, model::UpAxis up, double heading, double settle_s, std::size_t frames,
+                   const std::string& label) {
+    pose(up, heading);
+    settle(settle_s);
+    enter(RunState::Acquiring, position_ + " at " + format(to_deg(heading), 1) + " deg, " + std::to_string(frames) + " frames" +
+                                   (label.empty() ? "" : " (noise record '" + label + "')"));
     poll_stand();
     const calib::StandAngles start = angles();
     const wire::probe::DecoderStats before = s_.probe_.stats();
@@ -459,11 +476,11 @@ class Sequencer::Impl {
     r.index = step;
     r.attempt = attempt_;
     calib::StaticPoint p;
-    p.up = st.up;
-    p.heading = st.heading;
+    p.up = up;
+    p.heading = heading;
     calib::StaticAccumulator acc;
-    step_frames_wanted_ = st.dwell_frames;
-    for (std::size_t k = 0; k < st.dwell_frames; ++k) {
+    step_frames_wanted_ = frames;
+    for (std::size_t k = 0; k < frames; ++k) {
       const DataFrame f = pump();
       if (k == 0) {
         r.first_sequence = f.sequence;
@@ -575,7 +592,7 @@ class Sequencer::Impl {
   std::size_t frames_seen_ = 0, step_frames_ = 0, step_frames_wanted_ = 0;
   std::string position_;
   std::optional<double> heading_deg_;
-  double dwell_time_ = 0.0, turn_time_ = 0.0;  // probe time of the kept acquisitions
+  double dwell_time_ = 0.0, turn_time_ = 0.0, record_time_ = 0.0;  // probe time of the kept acquisitions
 };
 
 Sequencer::Sequencer(Turntable& stand, ProbeLink& probe, RunStore& store, Operator& op, SequencerOptions options,

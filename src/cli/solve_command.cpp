@@ -47,7 +47,7 @@ int run(const SolveOptions& o) {
       throw bench::StoreError(o.store_path + ": run " + std::to_string(id) + " is incomplete: steps " + missing +
                               " of " + std::to_string(h.step_count) + " not completed");
     obs = store->observations(id);
-    if (o.bench_path.empty() && !h.bench_text.empty())
+    if (o.method == "full" && o.bench_path.empty() && !h.bench_text.empty())
       noise = bench::parse_bench(h.bench_text, o.store_path + " (bench file of run " + std::to_string(id) + ")").probe.noise;
     if (noise && h.sample_rate > 0.0) noise->sample_period = 1.0 / h.sample_rate;
     source = o.store_path + " run " + std::to_string(id) + " (plan " + h.plan_name + ", probe " + h.probe_serial + ")";

@@ -49,6 +49,9 @@ struct StepRecord {
   std::size_t index = 0;             // plan step index, 0-based
   int attempt = 0;                   // which attempt's frames the summary came from
   std::variant<calib::StaticPoint, calib::RateTurn> summary;
+  /// A plan's record step (a static record for the noise analysis): the summary is its static
+  /// point (means, spreads), kept for the record but not an observation for the solvers.
+  bool noise_record = false;
   std::uint64_t first_sequence = 0;  // probe sequence numbers of the summarised frames
   std::uint64_t last_sequence = 0;
   std::uint64_t crc_errors = 0;      // during this attempt
