@@ -50,8 +50,11 @@ struct Bench {
     h.sample_rate = plan.sample_rate;
     return store.begin_run(h);
   }
-  bench::RunState run(const calib::Plan& plan, std::int64_t id, bench::Sequencer::ProgressSink progress = {}) {
-    bench::Sequencer s(stand, probe, store, op, fast_options(), std::move(progress));
+  bench::RunState run(const calib::Plan& plan, std::int64_t id, bench::Sequencer::ProgressSink progress = {},
+                      const std::atomic<bool>* stop = nullptr) {
+    bench::SequencerOptions o = fast_options();
+    o.stop_request = stop;
+    bench::Sequencer s(stand, probe, store, op, o, std::move(progress));
     return s.run(plan, id, world.config().site);
   }
   sim::World world;
@@ -217,6 +220,44 @@ TEST(Sequencer, RetriesConnectingAndHoldsWhenTheStandNeverAnswers) {
   EXPECT_EQ(b.op.problems.size(), 3u);  // the first refusal and two failed retries
   EXPECT_NE(b.op.problems[0].find("connection refused"), std::string::npos);
   EXPECT_EQ(b.store.first_incomplete_step(id), 0u);
+}
+
+TEST(Sequencer, NoiseRecordIsStoredWholeButIsNoObservation) {
+  calib::Plan plan = default_plan();
+  plan.steps.push_back(calib::RecordStep{model::UpAxis::PlusZ, 0.0, 2.0, 3000, "noise-z"});
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
+  const bench::StepRecord& r = b.store.steps(id).back();
+  EXPECT_TRUE(r.noise_record);
+  EXPECT_EQ(r.last_sequence - r.first_sequence + 1, 3000u);
+  EXPECT_EQ(std::get<calib::StaticPoint>(r.summary).samples, 3000u);
+  std::size_t in_range = 0;
+  b.store.for_each_frame(id, plan.steps.size() - 1, -1, [&](const wire::probe::DataFrame& f) {
+    if (f.sequence >= r.first_sequence && f.sequence <= r.last_sequence) ++in_range;
+  });
+  EXPECT_EQ(in_range, 3000u);
+  const calib::Observations obs = b.store.observations(id);
+  EXPECT_EQ(obs.points.size(), 24u);  // the record is not a point of the solvers
+  expect_exact(obs, b.world.config());
+}
+
+TEST(Sequencer, StopRequestHoldsAtTheNextFrameAndKeepsItsFrames) {
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  std::atomic<bool> stop{false};
+  auto progress = [&](const bench::Progress& p) {
+    if (p.step == 3 && p.state == bench::RunState::Acquiring && p.frames >= 100) stop = true;
+  };
+  EXPECT_EQ(b.run(plan, id, progress, &stop), bench::RunState::Held);
+  EXPECT_EQ(b.store.run(id).status, "held");
+  EXPECT_EQ(b.store.first_incomplete_step(id), 3u);
+  std::size_t kept = 0;
+  b.store.for_each_frame(id, 3, 0, [&](const wire::probe::DataFrame&) { ++kept; });
+  EXPECT_GE(kept, 100u);
+  EXPECT_FALSE(b.world.moving());
+  EXPECT_TRUE(b.op.problems.empty());  // a stop is not a fault to recover from
 }
 
 }  // namespace

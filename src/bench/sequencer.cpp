@@ -42,7 +42,9 @@ struct Reacquire {
 };
 
 /// The operator gave up (declined a flip or a recovery): the run stops, resumable.
-struct OperatorStopped {};
+struct OperatorStopped {
+  std::string why = "stopped by the operator";
+};
 
 std::string format(double v, int precision = 3) {
   std::ostringstream s;
@@ -84,9 +86,23 @@ class Sequencer::Impl {
       while (step < step_count_) {
         if (execute_with_recovery(step)) ++step;
       }
-    } catch (const OperatorStopped&) {
+    } catch (const OperatorStopped& stopped) {
+      flush();
       s_.stand_.quick_stop_all();
-      return finish(RunState::Held, "stopped by the operator; continue with --resume");
+      return finish(RunState::Held, stopped.why + "; continue with --resume");
+    } catch (...) {
+      // Anything else (a store that cannot be written, an operator script that failed): keep
+      // what can be kept, make the stand safe, leave the run resumable, and let the caller report.
+      try {
+        flush();
+      } catch (...) {
+      }
+      s_.stand_.quick_stop_all();
+      try {
+        s_.store_.set_status(run_, "held");
+      } catch (...) {
+      }
+      throw;
     }
     s_.stand_.quick_stop_all();
     const double total = static_cast<double>(frames_seen_) * dt_, acquired = dwell_time_ + turn_time_ + record_time_;
@@ -155,6 +171,11 @@ class Sequencer::Impl {
   // ---- frames and the stand ----------------------------------------------------------------
 
   DataFrame pump() {
+    if (s_.options_.stop_request && s_.options_.stop_request->load()) {
+      flush();
+      attempt_open_ = false;
+      throw OperatorStopped{"interrupted (signal)"};
+    }
     std::optional<DataFrame> f = s_.probe_.next_frame(s_.options_.probe_timeout);
     if (!f)
       throw ProbeLinkError(ProbeLinkError::Kind::Timeout, "probe " + s_.probe_.describe() + " stalled: no frame for " +

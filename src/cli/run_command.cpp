@@ -4,7 +4,10 @@
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <signal.h>
 #include <unistd.h>
+
+#include <atomic>
 
 #include <chrono>
 #include <cmath>
@@ -26,6 +29,11 @@
 namespace fogcal::cli {
 
 namespace {
+
+/// Set by SIGINT/SIGTERM: the sequencer stops at the next frame, commits what it has, stops the
+/// stand and leaves the run resumable.
+std::atomic<bool> g_stop{false};
+extern "C" void request_stop(int) { g_stop.store(true); }
 
 struct RunOptions {
   std::string bench_path, plan_path, store_path, turntable_uri, probe_uri, operator_kind = "console", sim_control;
@@ -192,6 +200,12 @@ int run(const RunOptions& o) {
   so.probe_timeout = bench_file.probe.frame_timeout;
   so.max_crc_errors_per_point = bench_file.probe.max_crc_errors_per_point;
   so.poll_period = bench_file.turntable.poll;
+  so.stop_request = &g_stop;
+  struct sigaction sa{};
+  sa.sa_handler = request_stop;
+  sigemptyset(&sa.sa_mask);
+  ::sigaction(SIGINT, &sa, nullptr);
+  ::sigaction(SIGTERM, &sa, nullptr);
   ProgressDisplay display(log);
   bench::Sequencer sequencer(
       stand, *probe, *store, *op, so, [&](const bench::Progress& p) { display(p); },

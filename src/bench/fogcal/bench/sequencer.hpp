@@ -3,6 +3,7 @@
 // the run store before it advances (docs/sequencer.md). An explicit state machine; every
 // transition is logged to the store's event log and to the log sink.
 
+#include <atomic>
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
@@ -60,6 +61,9 @@ struct SequencerOptions {
   std::size_t turn_slack_frames = 20;    // window frames beyond the planned profile
   double stand_still_tolerance = 1e-4;   // rad an axis may creep during a static dwell
   std::size_t flush_frames = 100;        // raw frames are committed at least this often
+  /// Set (e.g. from a SIGINT handler) to stop at the next frame: the frames so far are committed,
+  /// the stand quick-stopped, the run held (resumable).
+  const std::atomic<bool>* stop_request = nullptr;
 };
 
 class Sequencer {
