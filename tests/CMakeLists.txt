@@ -98,3 +98,8 @@ target_compile_definitions(run_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOU
                                                 FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
                                                 FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(run_e2e_test fogcal fogcal-sim)
+
+fogcal_test(allan_store_test allan_store_test.cpp)
+target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_compile_definitions(allan_store_test PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
+add_dependencies(allan_store_test fogcal)

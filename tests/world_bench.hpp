@@ -191,6 +191,20 @@ class MemoryStore : public bench::RunStore {
     if (it == frames_.end()) return;
     for (const auto& f : it->second) visit(f);
   }
+  std::unique_ptr<bench::FrameReader> read_frames(std::int64_t id, std::size_t step, int attempt) const override {
+    struct Reader final : bench::FrameReader {
+      std::vector<wire::probe::DataFrame> frames;
+      std::size_t at = 0;
+      std::size_t read(std::span<wire::probe::DataFrame> out) override {
+        std::size_t n = 0;
+        while (n < out.size() && at < frames.size()) out[n++] = frames[at++];
+        return n;
+      }
+    };
+    auto r = std::make_unique<Reader>();
+    for_each_frame(id, step, attempt, [&](const wire::probe::DataFrame& f) { r->frames.push_back(f); });
+    return r;
+  }
   int attempts(std::int64_t id, std::size_t step) const override {
     auto it = attempts_.find({id, step});
     return it == attempts_.end() ? 0 : it->second;

@@ -194,7 +194,7 @@ AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o)
   if (!f) fail(0, std::string("cannot open: ") + std::strerror(errno));
   char magic[16] = {};
   if (std::fread(magic, 1, 16, f.get()) == 16 && std::memcmp(magic, "SQLite format 3", 16) == 0)
-    fail(0, "run-store (SQLite) input is not supported yet; export the channel to CSV (docs/allan-input.md)");
+    fail(0, "a run store is not a text record: use fogcal allan STORE.db --channel gx|gy|gz (docs/allan-input.md)");
   std::rewind(f.get());
 
   const bool counts = o.kind == AllanInputKind::counts;

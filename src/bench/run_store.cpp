@@ -1,6 +1,7 @@
 // The run store on SQLite (docs/run-store.md).
 #include "fogcal/bench/run_store.hpp"
 
+#include <array>
 #include <sqlite3.h>
 #include <zlib.h>
 
@@ -334,46 +335,89 @@ class SqliteRunStore final : public RunStore {
     tx.commit();
   }
 
+  /// Pull-based reading of one attempt's frames, a chunk (one row) at a time.
+  class Reader final : public FrameReader {
+   public:
+    Reader(const SqliteRunStore& store, std::int64_t run_id, std::size_t step, int attempt)
+        : store_(store),
+          s_(store.db_, store.path_,
+             "SELECT frame_count, encoding, raw_bytes, data FROM frame_chunks "
+             "WHERE run = ?1 AND step = ?2 AND attempt = ?3 ORDER BY id") {
+      s_.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{attempt});
+      packet_.type = static_cast<std::uint8_t>(wire::probe::Type::Data);
+    }
+    std::size_t read(std::span<wire::probe::DataFrame> out) override {
+      std::size_t n = 0;
+      while (n < out.size()) {
+        if (at_ == chunk_.size()) {
+          if (done_ || !next_chunk()) break;
+          continue;
+        }
+        out[n++] = chunk_[at_++];
+      }
+      return n;
+    }
+
+   private:
+    bool next_chunk() {
+      chunk_.clear();
+      at_ = 0;
+      if (!s_.step()) {
+        done_ = true;
+        return false;
+      }
+      const auto count = static_cast<std::size_t>(s_.integer(0));
+      const std::string encoding = s_.text(1);
+      const auto raw_bytes = static_cast<std::size_t>(s_.integer(2));
+      const auto data = s_.blob(3);
+      if (raw_bytes != count * wire::probe::kDataPayloadSize) store_.corrupt("a frame chunk of the wrong size");
+      if (encoding == "zlib") {
+        raw_.resize(raw_bytes);
+        uLongf size = static_cast<uLongf>(raw_bytes);
+        if (uncompress(raw_.data(), &size, data.data(), static_cast<uLong>(data.size())) != Z_OK || size != raw_bytes)
+          store_.corrupt("a frame chunk that does not decompress");
+      } else {
+        if (data.size() != raw_bytes) store_.corrupt("a frame chunk of the wrong size");
+        raw_.assign(data.begin(), data.end());
+      }
+      chunk_.reserve(count);
+      for (std::size_t k = 0; k < count; ++k) {
+        const auto* p = raw_.data() + k * wire::probe::kDataPayloadSize;
+        packet_.payload.assign(p, p + wire::probe::kDataPayloadSize);
+        const auto frame = wire::probe::decode_data(packet_);
+        if (!frame) store_.corrupt("an undecodable frame");
+        chunk_.push_back(*frame);
+      }
+      return true;
+    }
+    const SqliteRunStore& store_;
+    Statement s_;
+    wire::probe::Packet packet_;
+    std::vector<std::uint8_t> raw_;
+    std::vector<wire::probe::DataFrame> chunk_;
+    std::size_t at_ = 0;
+    bool done_ = false;
+  };
+
+  int resolve_attempt(std::int64_t run_id, std::size_t step, int attempt) const {
+    if (attempt >= 0) return attempt;
+    Statement a(db_, path_, "SELECT attempt FROM steps WHERE run = ?1 AND step = ?2");
+    a.bind(1, run_id).bind(2, static_cast<std::int64_t>(step));
+    if (!a.step())
+      throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(step) + " is not completed");
+    return static_cast<int>(a.integer(0));
+  }
+
+  std::unique_ptr<FrameReader> read_frames(std::int64_t run_id, std::size_t step, int attempt) const override {
+    return std::make_unique<Reader>(*this, run_id, step, resolve_attempt(run_id, step, attempt));
+  }
+
   void for_each_frame(std::int64_t run_id, std::size_t step, int attempt,
                       const std::function<void(const wire::probe::DataFrame&)>& visit) const override {
-    if (attempt < 0) {
-      Statement a(db_, path_, "SELECT attempt FROM steps WHERE run = ?1 AND step = ?2");
-      a.bind(1, run_id).bind(2, static_cast<std::int64_t>(step));
-      if (!a.step())
-        throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(step) +
-                         " is not completed");
-      attempt = static_cast<int>(a.integer(0));
-    }
-    Statement s(db_, path_,
-                "SELECT frame_count, encoding, raw_bytes, data FROM frame_chunks "
-                "WHERE run = ?1 AND step = ?2 AND attempt = ?3 ORDER BY id");
-    s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{attempt});
-    std::vector<std::uint8_t> raw;
-    wire::probe::Packet packet;
-    packet.type = static_cast<std::uint8_t>(wire::probe::Type::Data);
-    while (s.step()) {
-      const auto count = static_cast<std::size_t>(s.integer(0));
-      const std::string encoding = s.text(1);
-      const auto raw_bytes = static_cast<std::size_t>(s.integer(2));
-      const auto data = s.blob(3);
-      if (raw_bytes != count * wire::probe::kDataPayloadSize) corrupt("a frame chunk of the wrong size");
-      if (encoding == "zlib") {
-        raw.resize(raw_bytes);
-        uLongf size = static_cast<uLongf>(raw_bytes);
-        if (uncompress(raw.data(), &size, data.data(), static_cast<uLong>(data.size())) != Z_OK || size != raw_bytes)
-          corrupt("a frame chunk that does not decompress");
-      } else {
-        if (data.size() != raw_bytes) corrupt("a frame chunk of the wrong size");
-        raw.assign(data.begin(), data.end());
-      }
-      for (std::size_t k = 0; k < count; ++k) {
-        const auto* p = raw.data() + k * wire::probe::kDataPayloadSize;
-        packet.payload.assign(p, p + wire::probe::kDataPayloadSize);
-        const auto frame = wire::probe::decode_data(packet);
-        if (!frame) corrupt("an undecodable frame");
-        visit(*frame);
-      }
-    }
+    Reader reader(*this, run_id, step, resolve_attempt(run_id, step, attempt));
+    std::array<wire::probe::DataFrame, 256> buffer;
+    while (const std::size_t n = reader.read(buffer))
+      for (std::size_t k = 0; k < n; ++k) visit(buffer[k]);
   }
 
   int attempts(std::int64_t run_id, std::size_t step) const override {

@@ -8,12 +8,15 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <array>
 #include <memory>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "fogcal/bench/allan_input.hpp"
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/run_store.hpp"
 #include "fogcal/calib/allan.hpp"
 #include "fogcal/calib/allan_psd.hpp"
 
@@ -33,7 +36,102 @@ struct AllanOptions {
   bool no_mdev = false;
   double confidence = 0.683;
   std::string csv, svg;
+  std::optional<std::int64_t> run;  // run-store input: the run (default: the latest)
+  std::string record;                // run-store input: the record step's label
 };
+
+/// A run store is an SQLite file: its first 16 bytes say so.
+bool is_run_store(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char head[16] = {};
+  in.read(head, sizeof head);
+  return in.gcount() == 16 && std::string(head, 16) == std::string("SQLite format 3\0", 16);
+}
+
+/// One gyro channel of a completed record step, frame by frame from the store.
+class StoreRecordStream final : public bench::CountStream {
+ public:
+  StoreRecordStream(std::unique_ptr<bench::FrameReader> reader, std::size_t channel, std::uint32_t first,
+                    std::size_t samples, std::string name)
+      : reader_(std::move(reader)), channel_(channel), first_(first), left_(samples), name_(std::move(name)) {}
+  std::size_t next(std::span<std::int64_t> out) override {
+    std::size_t n = 0;
+    while (n < out.size() && left_ > 0) {
+      if (at_ == have_) {
+        have_ = reader_->read(buffer_);
+        at_ = 0;
+        if (have_ == 0) throw bench::InputError(name_ + ": the store holds fewer frames than the record's summary");
+      }
+      const wire::probe::DataFrame& f = buffer_[at_++];
+      if (!started_) {
+        if (f.sequence != first_) continue;  // the move and settling before the record
+        started_ = true;
+      }
+      out[n++] = f.gyro[channel_];
+      --left_;
+    }
+    return n;
+  }
+  std::string name() const override { return name_; }
+
+ private:
+  std::unique_ptr<bench::FrameReader> reader_;
+  std::size_t channel_;
+  std::uint32_t first_;
+  std::size_t left_;
+  std::string name_;
+  std::array<wire::probe::DataFrame, 1024> buffer_{};
+  std::size_t at_ = 0, have_ = 0;
+  bool started_ = false;
+};
+
+/// The record step of a run in a store, as Allan input (docs/allan-input.md §Run store). Sets
+/// o.rate to the run's probe rate.
+bench::AllanInput load_store_record(AllanOptions& o, bench::AllanInputOptions io) {
+  const auto store = bench::RunStore::open_existing(o.input);
+  const std::int64_t id = o.run ? *o.run : store->latest_run().value_or(0);
+  if (id == 0) throw bench::InputError(o.input + ": the store holds no run");
+  const bench::RunHeader h = store->run(id);
+  const std::string where = o.input + " run " + std::to_string(id);
+  if (o.rate > 0.0 && std::abs(o.rate - h.sample_rate) > 1e-9 * h.sample_rate)
+    throw bench::InputError(where + ": --rate " + std::to_string(o.rate) + " Hz, but the run's probe ran at " +
+                            std::to_string(h.sample_rate) + " Hz (leave --rate out)");
+  o.rate = h.sample_rate;
+  const calib::Plan plan = bench::parse_plan(h.plan_text, where + " (plan)");
+  std::vector<std::pair<std::string, bench::StepRecord>> records;
+  for (const bench::StepRecord& r : store->steps(id))
+    if (r.noise_record && r.index < plan.steps.size())
+      if (const auto* re = std::get_if<calib::RecordStep>(&plan.steps[r.index])) records.emplace_back(re->label, r);
+  std::string labels;
+  for (const auto& [label, r] : records) labels += (labels.empty() ? "'" : ", '") + label + "'";
+  if (records.empty())
+    throw bench::InputError(where + ": no completed record step (a plan position's `record = {...}`, docs/plan-format.md)");
+  const bench::StepRecord* chosen = nullptr;
+  std::string label;
+  for (const auto& [l, r] : records)
+    if (o.record.empty() ? records.size() == 1 : l == o.record) chosen = &r, label = l;
+  if (!chosen)
+    throw bench::InputError(where + (o.record.empty() ? ": several record steps, choose one with --record: "
+                                                      : ": no completed record step '" + o.record + "'; it has ") +
+                            labels);
+  const std::string channels[3] = {"gx", "gy", "gz"};
+  std::size_t channel = 3;
+  for (std::size_t k = 0; k < 3; ++k)
+    if (o.channel == channels[k]) channel = k;
+  if (channel == 3)
+    throw bench::InputError(where + ": --channel " + (o.channel.empty() ? std::string("is needed") : "'" + o.channel + "' is not a gyro") +
+                            " (gx, gy or gz)");
+  io.kind = bench::AllanInputKind::counts;
+  io.sample_period = 1.0 / h.sample_rate;
+  io.scale = 1.0 / h.nominal.gyro;  // rad per count, the probe type's nominal scale
+  StoreRecordStream stream(store->read_frames(id, chosen->index, chosen->attempt),
+                           channel, static_cast<std::uint32_t>(chosen->first_sequence),
+                           std::get<calib::StaticPoint>(chosen->summary).samples,
+                           where + " record '" + label + "' " + o.channel);
+  bench::AllanInput in = bench::allan_input_from_counts(stream, io);
+  in.column = "record '" + label + "' " + o.channel;
+  return in;
+}
 
 std::vector<std::int64_t> factors(const AllanOptions& o, std::int64_t samples) {
   if (o.taus == "octave" || o.taus == "decade" || o.taus == "all") {
@@ -159,13 +257,18 @@ std::string svg_text(const calib::AllanResult& r, const calib::NoiseFit& fit, co
   return s.str();
 }
 
-int run(const AllanOptions& o) {
+int run(AllanOptions o) {
   bench::AllanInputOptions io;
   io.kind = o.kind == "counts" ? bench::AllanInputKind::counts : bench::AllanInputKind::rate;
-  io.sample_period = 1.0 / o.rate;
   io.scale = o.scale;
   io.channel = o.channel;
-  const bench::AllanInput in = bench::load_allan_input(o.input, io);
+  const bool from_store = is_run_store(o.input);
+  if (!from_store && !(o.rate > 0.0)) throw bench::InputError(o.input + ": --rate HZ is needed for a text or CSV record");
+  if (!from_store && (o.run || !o.record.empty()))
+    throw bench::InputError(o.input + ": --run and --record are for a run store, this is a text or CSV record");
+  io.sample_period = from_store ? 1.0 : 1.0 / o.rate;
+  const bench::AllanInput in = from_store ? load_store_record(o, io) : bench::load_allan_input(o.input, io);
+  io.sample_period = 1.0 / o.rate;
   const auto m = factors(o, in.samples);
   if (m.empty()) throw bench::InputError(o.input + ": too few samples for any τ");
   calib::DeviationOptions d;
@@ -235,9 +338,13 @@ int run(const AllanOptions& o) {
 void add_allan_command(CLI::App& app) {
   auto o = std::make_shared<AllanOptions>();
   CLI::App* c = app.add_subcommand("allan", "Allan deviation and Q, N, B, K, R of a static record (docs/allan.md)");
-  c->add_option("INPUT", o->input, "Text/CSV file, one column of rates or counts (docs/allan-input.md)")->required();
-  c->add_option("--rate", o->rate, "Sample rate, Hz")->required()->check(CLI::PositiveNumber);
-  c->add_option("--channel", o->channel, "Column name in the file's header line");
+  c->add_option("INPUT", o->input,
+                "Text/CSV file, one column of rates or counts, or a run store with a record step (docs/allan-input.md)")
+      ->required();
+  c->add_option("--rate", o->rate, "Sample rate, Hz (text/CSV input; a run store knows its rate)")->check(CLI::PositiveNumber);
+  c->add_option("--channel", o->channel, "Column name in the file's header line; for a run store gx, gy or gz");
+  c->add_option("--run", o->run, "Run store: the run (default: the latest)");
+  c->add_option("--record", o->record, "Run store: the record step's label (needed if the run has several)");
   c->add_option("--input", o->kind, "What the column holds: rate (default) or counts (integer angle increments)")
       ->check(CLI::IsMember({"rate", "counts"}));
   c->add_option("--scale", o->scale, "SI per input unit: rad/s per rate unit, or rad per count (default 1)")

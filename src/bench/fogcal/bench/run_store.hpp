@@ -59,6 +59,14 @@ struct StepRecord {
   std::string completed_at;          // ISO 8601 UTC, set by complete_step when empty
 };
 
+/// Frames read back in order, a chunk at a time (memory does not grow with the record).
+class FrameReader {
+ public:
+  virtual ~FrameReader() = default;
+  /// Up to out.size() frames into `out`; 0 at the end.
+  virtual std::size_t read(std::span<wire::probe::DataFrame> out) = 0;
+};
+
 class RunStore {
  public:
   /// Opens or creates the store. Throws StoreError naming `path` (not a fogcal store, newer
@@ -84,6 +92,8 @@ class RunStore {
   /// Streams the raw frames of (run, step, attempt) in order; attempt −1: the completed attempt.
   virtual void for_each_frame(std::int64_t run, std::size_t step, int attempt,
                               const std::function<void(const wire::probe::DataFrame&)>& visit) const = 0;
+  /// The same frames, pulled: attempt −1 is the completed attempt. Throws StoreError.
+  virtual std::unique_ptr<FrameReader> read_frames(std::int64_t run, std::size_t step, int attempt) const = 0;
   /// The number of attempts started at a step (the next attempt's number).
   virtual int attempts(std::int64_t run, std::size_t step) const = 0;
 
