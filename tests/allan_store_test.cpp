@@ -77,6 +77,7 @@ record = { frames = 100, label = "short" }
     const std::int64_t id = store->begin_run(h);
     bench::SequencerOptions so;
     so.poll_period = std::chrono::milliseconds(0);
+    so.operator_thread = false;
     bench::Sequencer s(stand, probe, *store, op, so);
     ASSERT_EQ(s.run(plan, id, world_->config().site), bench::RunState::Complete);
   }

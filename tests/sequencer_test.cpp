@@ -11,6 +11,7 @@
 #include "fogcal/bench/sequencer.hpp"
 #include "fogcal/calib/closed_form.hpp"
 #include "fogcal/calib/error_prediction.hpp"
+#include "fogcal/model/units.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
 #include "world_bench.hpp"
 
@@ -37,6 +38,7 @@ sim::WorldOptions noise_free(int axes) {
 bench::SequencerOptions fast_options() {
   bench::SequencerOptions o;
   o.poll_period = std::chrono::milliseconds(0);  // in-process: poll the stand at every frame
+  o.operator_thread = false;                     // the World is not thread-safe
   return o;
 }
 
@@ -171,20 +173,31 @@ TEST(Sequencer, StandFaultDuringATurnIsRecoveredAndTheTurnAcquiredAgain) {
   EXPECT_EQ(b.store.steps(id).size(), plan.steps.size());
 }
 
-TEST(Sequencer, EStopHoldsTheRunResumably) {
+TEST(Sequencer, EStopDuringATurnStopsTheStandAndHoldsTheRunResumably) {
   const calib::Plan plan = default_plan();
   Bench b(noise_free(3));
   b.op.recoveries = 0;  // the operator does not continue
   const std::int64_t id = b.begin(plan);
+  std::optional<double> turn_start;
   auto progress = [&](const bench::Progress& p) {
-    if (p.step == 6 && p.state == bench::RunState::Acquiring && p.frames >= 100) b.stand.estop = true;
+    if (p.step == 4 && p.state == bench::RunState::Turning && p.frames >= 50 && !turn_start) {
+      turn_start = b.world.encoder(sim::kAzimuth);  // mid-turn
+      b.stand.estop = true;
+    }
   };
   EXPECT_EQ(b.run(plan, id, progress), bench::RunState::Held);
+  ASSERT_TRUE(turn_start);
   EXPECT_EQ(b.store.run(id).status, "held");
-  EXPECT_EQ(b.store.first_incomplete_step(id), 6u);
+  EXPECT_EQ(b.store.first_incomplete_step(id), 4u);
   ASSERT_EQ(b.op.problems.size(), 1u);
   EXPECT_NE(b.op.problems[0].find("e-stop"), std::string::npos);
+  EXPECT_GE(b.stand.quick_stops, 1);
+  // 10 s later (the World advances only as frames are made) the table is at rest: a turn left to
+  // itself would still be going for another 20 s.
+  for (int k = 0; k < 100; ++k) b.world.next_frame();
   EXPECT_FALSE(b.world.moving());
+  // Stopped short of the turn's end (it was under way at 10 °/s): the quick stop acted.
+  EXPECT_LT(b.world.encoder(sim::kAzimuth), 270.0 * units::kDeg + 2.0 * units::kPi - 0.5);
 }
 
 TEST(Sequencer, ResumeAfterALostProbeHoldsEveryStepExactlyOnce) {

@@ -229,7 +229,7 @@ TEST_F(StoreCommands, ErrorsAreOneLineWithExitTwo) {
   expect_one_line_error(run("points --store " + file("runs.db") + " --run 7 --csv 2>&1"),
                         file("runs.db") + ": no run 7");
   expect_one_line_error(run("solve --store " + file("partial.db") + " 2>&1"),
-                        file("partial.db") + ": run 1 is incomplete: steps 10-" + std::to_string(step_count_ - 1) +
+                        file("partial.db") + ": run 1 is incomplete: steps 11-" + std::to_string(step_count_) +
                             " of " + std::to_string(step_count_) + " not completed");
   // The full fit (the default) weights by the sample spreads without a noise model: a noise-free
   // record cannot be weighted so.

@@ -65,6 +65,7 @@ class WorldStand : public bench::Turntable {
   void run_at(int axis, double rate, double accel) override { w_.run_at(axis, rate, accel > 0 ? accel : 0.1); }
   void stop(int axis) override { w_.stop(axis, w_.config().stand.dynamics[static_cast<std::size_t>(axis)].max_accel); }
   void quick_stop_all() noexcept override {
+    ++quick_stops;
     for (int a = 0; a < axis_count(); ++a)
       if (w_.moving(a)) w_.stop(a, 4.0 * w_.config().stand.dynamics[static_cast<std::size_t>(a)].max_accel);
   }
@@ -81,7 +82,7 @@ class WorldStand : public bench::Turntable {
   bool estop = false;
   int refuse_connect = 0;
   bool fail_next_read = false;
-  int moves = 0, homings = 0;
+  int moves = 0, homings = 0, quick_stops = 0;
   std::function<void(int)> on_move;
 
  private:

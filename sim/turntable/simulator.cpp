@@ -486,6 +486,9 @@ void Simulator::modbus_loop() {
     ::poll(fds.data(), fds.size(), static_cast<int>(std::clamp<long long>(wait, 0, 20)));
     const auto now = Clock::now();
     const bool restarting = now < restart_until;
+    // Only the connections that were polled have events in fds; one accepted below waits for the
+    // next round (reading fds past its end gave it garbage events and sometimes closed it).
+    const std::size_t polled = clients.size();
     if (fds[0].revents & POLLIN) {
       const int fd = ::accept4(modbus_listen_, nullptr, nullptr, SOCK_CLOEXEC);
       if (fd >= 0) {
@@ -508,7 +511,7 @@ void Simulator::modbus_loop() {
     };
     if (line.fd >= 0) flush_due(line);
     std::vector<int> gone;
-    for (std::size_t k = 0; k < clients.size(); ++k) {
+    for (std::size_t k = 0; k < polled; ++k) {
       const short ev = fds[k + 2].revents;
       Connection& c = clients[k];
       if (!flush_due(c) || (ev & (POLLERR | POLLNVAL)) || (!c.pending.empty() && (ev & POLLHUP))) {

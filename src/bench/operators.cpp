@@ -28,8 +28,9 @@ bool ConsoleOperator::request_recovery(const std::string& problem) {
   return ask("\n>>> Run held: " + problem + ".\n>>> Fix it, then press Enter to continue (q to stop; the run can be resumed): ");
 }
 
-SimulatorOperator::SimulatorOperator(std::string control, int max_recoveries, std::chrono::milliseconds backoff)
-    : recoveries_left_(max_recoveries), backoff_(backoff) {
+SimulatorOperator::SimulatorOperator(std::string control, int max_recoveries, std::chrono::milliseconds backoff,
+                                     std::chrono::milliseconds flip_time)
+    : recoveries_left_(max_recoveries), backoff_(backoff), flip_time_(flip_time) {
   if (control.rfind("tcp://", 0) == 0) control = control.substr(6);
   if (control.empty()) return;
   const auto colon = control.rfind(':');
@@ -77,6 +78,7 @@ std::string SimulatorOperator::command(const std::string& line) {
 }
 
 bool SimulatorOperator::request_flip(model::UpAxis up, const std::string&) {
+  std::this_thread::sleep_for(flip_time_);
   const std::string reply = command("flip " + model::to_string(up));
   if (reply.rfind("ok", 0) != 0) throw std::runtime_error("simulator refused the flip: " + reply);
   return true;

@@ -134,6 +134,7 @@ class Reader {
     const double v = from_text(text.c_str(), scale, &end);
     if (end != text.c_str() + text.size()) fail(line, column, "'" + text + "' is not a number");
     if (errno == ERANGE && std::isinf(v)) fail(line, column, "'" + text + "' is out of range");
+    if (!std::isfinite(v)) fail(line, column, "'" + text + "' is not a finite number");
     return v;
   }
 

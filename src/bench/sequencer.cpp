@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <future>
+#include <map>
 #include <numbers>
 #include <sstream>
 #include <vector>
@@ -335,8 +337,10 @@ class Sequencer::Impl {
         flush();
         attempt_open_ = false;
         log("step " + std::to_string(step + 1) + " attempt " + std::to_string(attempt_) + " not kept: " + r.why);
-        if (++bad_data >= s_.options_.max_attempts) recover("step " + std::to_string(step + 1) + ": " + r.why + " in " +
-                                                            std::to_string(bad_data) + " attempts; check the probe link");
+        if (++bad_data >= s_.options_.max_attempts) {
+          recover("step " + std::to_string(step + 1) + ": " + std::to_string(bad_data) + " attempts not kept, the last: " + r.why);
+          bad_data = 0;
+        }
       } catch (const TurntableError& e) {
         flush_quietly();
         recover(e.what());
@@ -412,10 +416,20 @@ class Sequencer::Impl {
       const std::string instructions = "mount the fixture with the probe's " + model::to_string(up) +
                                        " axis up (the accelerometers see " + seen + ")";
       enter(RunState::AwaitingOperator, instructions);
-      if (!s_.operator_.request_flip(up, instructions)) throw OperatorStopped{};
+      if (!ask_flip(up, instructions)) throw OperatorStopped{};
       seen = check_orientation(up, true);
       if (!seen.empty()) log("wrong flip: expected " + model::to_string(up) + " up, the accelerometers see " + seen);
     }
+  }
+
+  /// Asks for a flip. With `operator_thread`, the question waits on its own thread while this one
+  /// goes on reading frames (into the attempt: nothing is lost, and the link never backs up with
+  /// frames from before or during the flip) and feeding the stand's watchdog.
+  bool ask_flip(model::UpAxis up, const std::string& instructions) {
+    if (!s_.options_.operator_thread) return s_.operator_.request_flip(up, instructions);
+    std::future<bool> answer = std::async(std::launch::async, [&] { return s_.operator_.request_flip(up, instructions); });
+    while (answer.wait_for(std::chrono::seconds(0)) != std::future_status::ready) pump();
+    return answer.get();
   }
 
   /// Empty if the accelerometers agree `up` is up; otherwise what they see ("−Y up", "no axis up").
@@ -532,14 +546,20 @@ class Sequencer::Impl {
   }
 
   StepRecord rate_turn(std::size_t step, const calib::TurnStep& t) {
-    pose(t.up, std::nullopt);
+    // A turn acquired again starts where its first attempt started (the table goes back), so
+    // retries never wind the azimuth further; the first attempt starts where the table is.
+    const auto first = turn_start_.find(step);
+    pose(t.up, first != turn_start_.end() ? std::optional<double>(first->second) : std::nullopt);
+    if (first == turn_start_.end()) turn_start_[step] = cache_.axes[0].position;
     settle(t.settle);
     enter(RunState::Turning, position_ + " up, " + format(to_deg(t.angle), 0) + " deg");
     poll_stand();
     const calib::StandAngles start = angles();
+    const std::int32_t start_counts = cache_.axes[0].encoder_counts;
     const double target = start.azimuth + t.angle;
     const auto motion_frames = static_cast<std::size_t>(std::ceil(profile_duration(t.angle, t.rate, t.accel) / dt_));
-    const std::size_t window = motion_frames + 2 * t.margin_frames + 1 + s_.options_.turn_slack_frames;
+    const auto slack = static_cast<std::size_t>(std::ceil(s_.options_.turn_slack_s / dt_));
+    const std::size_t window = motion_frames + 2 * t.margin_frames + 1 + slack;
     const std::size_t limit = static_cast<std::size_t>(std::ceil(s_.options_.move_timeout_s / dt_));
     const wire::probe::DecoderStats before = s_.probe_.stats();
 
@@ -578,7 +598,12 @@ class Sequencer::Impl {
         const AxisState& az = cache_.axes[0];
         if (!az.moving && az.in_position && std::abs(az.position - target) < 1e-3) stopped_at = k;
       }
-      if (stopped_at && k + 1 >= window && k >= *stopped_at + t.margin_frames) break;
+      if (stopped_at && k + 1 >= window && k >= *stopped_at + t.margin_frames) {
+        if (k + 1 > window)
+          log("turn window " + std::to_string(k + 1 - window) + " frames longer than planned (the stand came to rest late); "
+              "the full fit models it, the closed form assumes equal windows");
+        break;
+      }
       if (k > limit) throw TurntableError(TurntableError::Kind::Fault, "the turn did not finish within " + format(s_.options_.move_timeout_s, 0) + " s");
     }
     poll_stand();
@@ -586,6 +611,13 @@ class Sequencer::Impl {
     turn.samples = k + 1;
     turn.duration = static_cast<double>(turn.samples) * dt_;
     turn.angle = cache_.axes[0].position - start.azimuth;
+    if (cache_.counts_per_rev > 0) {
+      // Exact: the raw counts' difference (modulo 2^32), not two float positions.
+      const auto counts = static_cast<std::int32_t>(static_cast<std::uint32_t>(cache_.axes[0].encoder_counts) -
+                                                    static_cast<std::uint32_t>(start_counts));
+      const double exact = 2.0 * kPi * static_cast<double>(counts) / static_cast<double>(cache_.counts_per_rev);
+      if (std::abs(exact - turn.angle) < 1e-3) turn.angle = exact;  // else the counts wrapped more than once
+    }
     for (int i = 0; i < 3; ++i) {
       turn.gyro_counts[i] = static_cast<double>(gyro[static_cast<std::size_t>(i)]);
       turn.accel_counts[i] = static_cast<double>(accel[static_cast<std::size_t>(i)]);
@@ -614,6 +646,7 @@ class Sequencer::Impl {
   std::string position_;
   std::optional<double> heading_deg_;
   double dwell_time_ = 0.0, turn_time_ = 0.0, record_time_ = 0.0;  // probe time of the kept acquisitions
+  std::map<std::size_t, double> turn_start_;  // azimuth at the start of each turn's first attempt
 };
 
 Sequencer::Sequencer(Turntable& stand, ProbeLink& probe, RunStore& store, Operator& op, SequencerOptions options,

@@ -4,7 +4,9 @@
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -120,6 +122,13 @@ int run(const RunOptions& o) {
   if (!o.turntable_uri.empty()) bench_file.turntable.uri = o.turntable_uri;
   if (!o.probe_uri.empty()) bench_file.probe.uri = o.probe_uri;
 
+  // One `fogcal run` per store at a time: two would drive the same stand into the same runs.
+  const int lock = ::open((o.store_path + ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock < 0) throw bench::InputError(o.store_path + ".lock: cannot create the lock file");
+  if (::flock(lock, LOCK_EX | LOCK_NB) != 0) {
+    ::close(lock);
+    throw bench::InputError(o.store_path + ": in use by another fogcal run (lock " + o.store_path + ".lock)");
+  }
   const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(o.store_path);
 
   // The run: a new one, or the one to resume (whose own plan is used, so a resume can never mix
@@ -166,6 +175,14 @@ int run(const RunOptions& o) {
   }
   probe->open();
   const wire::probe::Identity identity = probe->identify(bench_file.probe.command_timeout);
+  if (resumed && resumed->stand_axes != stand.axis_count())
+    throw bench::InputError(o.store_path + ": run " + std::to_string(id) + " was on a " + std::to_string(resumed->stand_axes) +
+                            "-axis stand, " + stand.describe() + " has " + std::to_string(stand.axis_count()));
+  if (resumed && (std::abs(resumed->site.latitude - bench_file.site.latitude) > 1e-9 ||
+                  std::abs(resumed->site.height - bench_file.site.height) > 1e-3 ||
+                  resumed->site.gravity() != bench_file.site.gravity()))
+    throw bench::InputError(o.store_path + ": run " + std::to_string(id) + " was at another site than " + o.bench_path +
+                            " describes (latitude, height or gravity differ)");
   if (resumed && resumed->probe_serial != identity.serial_number)
     throw bench::InputError(o.store_path + ": run " + std::to_string(id) + " was of probe " + resumed->probe_serial +
                             ", the probe on " + probe->describe() + " is " + identity.serial_number);
@@ -191,7 +208,8 @@ int run(const RunOptions& o) {
 
   std::unique_ptr<bench::Operator> op;
   if (o.operator_kind == "auto")
-    op = std::make_unique<bench::SimulatorOperator>(o.sim_control, 3, std::chrono::milliseconds(1000));
+    op = std::make_unique<bench::SimulatorOperator>(o.sim_control, 3, std::chrono::milliseconds(1000),
+                                                    std::chrono::milliseconds(300));
   else
     op = std::make_unique<bench::ConsoleOperator>(std::cin, std::cerr);
 
@@ -220,9 +238,13 @@ int run(const RunOptions& o) {
   } catch (const std::exception& e) {
     display.clear();
     stand.quick_stop_all();
-    store->set_status(id, "held");
-    store->log_event(id, std::string("stopped: ") + e.what());
     log->error("run {} stopped: {}", id, e.what());
+    try {
+      store->set_status(id, "held");
+      store->log_event(id, std::string("stopped: ") + e.what());
+    } catch (const std::exception& also) {
+      log->error("and the run's status could not be recorded: {}", also.what());
+    }
     log->error("resume with: fogcal run --bench {} --store {} --resume --run {}", o.bench_path, o.store_path, id);
     return 3;
   }

@@ -34,7 +34,8 @@ inline std::string missing_steps(const bench::RunStore& store, std::int64_t run)
     }
     std::size_t j = i;
     while (j + 1 < count && !done[j + 1]) ++j;
-    out += (out.empty() ? "" : ", ") + std::to_string(i) + (j > i ? "-" + std::to_string(j) : "");
+    // Numbered from 1, as `fogcal run` numbers its steps.
+    out += (out.empty() ? "" : ", ") + std::to_string(i + 1) + (j > i ? "-" + std::to_string(j + 1) : "");
     i = j + 1;
   }
   return out;

@@ -49,7 +49,6 @@ int run(const SolveOptions& o) {
     obs = store->observations(id);
     if (o.method == "full" && o.bench_path.empty() && !h.bench_text.empty())
       noise = bench::parse_bench(h.bench_text, o.store_path + " (bench file of run " + std::to_string(id) + ")").probe.noise;
-    if (noise && h.sample_rate > 0.0) noise->sample_period = 1.0 / h.sample_rate;
     source = o.store_path + " run " + std::to_string(id) + " (plan " + h.plan_name + ", probe " + h.probe_serial + ")";
     where = {{"store", o.store_path}, {"run", id}, {"plan", h.plan_name}, {"probe_serial", h.probe_serial}};
   } else {
@@ -59,6 +58,10 @@ int run(const SolveOptions& o) {
   }
 
   if (!o.bench_path.empty()) noise = bench::load_bench(o.bench_path).probe.noise;
+  // The noise model's sample period is the observations' own (a point's duration over its frames),
+  // whichever bench file the model came from.
+  if (noise && !obs.points.empty() && obs.points.front().samples > 0)
+    noise->sample_period = obs.points.front().duration / static_cast<double>(obs.points.front().samples);
 
   const std::string input = o.store_path.empty() ? o.points_path : o.store_path;
   model::CoefficientSet estimate;

@@ -25,13 +25,15 @@ class ConsoleOperator : public Operator {
 };
 
 /// A script for tests and demos against fogcal-sim: flips the fixture through the simulator's
-/// control port ("flip +X", docs/turntable-modbus.md) and agrees to `max_recoveries` recoveries
-/// (waiting `backoff` before each), then stops the run.
+/// control port ("flip +X", docs/turntable-modbus.md) after `flip_time` (a person takes a moment;
+/// the bench must not mistake frames from before the flip for the new position), and agrees to
+/// `max_recoveries` recoveries (waiting `backoff` before each), then stops the run.
 class SimulatorOperator : public Operator {
  public:
   /// `control` is "HOST:PORT" (or "tcp://HOST:PORT") of fogcal-sim's control port; may be empty
   /// on a 3-axis stand (no flips). Throws std::invalid_argument for a malformed address.
-  SimulatorOperator(std::string control, int max_recoveries, std::chrono::milliseconds backoff);
+  SimulatorOperator(std::string control, int max_recoveries, std::chrono::milliseconds backoff,
+                    std::chrono::milliseconds flip_time = std::chrono::milliseconds(0));
   ~SimulatorOperator() override;
   bool request_flip(model::UpAxis up, const std::string& instructions) override;
   bool request_recovery(const std::string& problem) override;
@@ -43,6 +45,7 @@ class SimulatorOperator : public Operator {
   int fd_ = -1;
   int recoveries_left_;
   std::chrono::milliseconds backoff_;
+  std::chrono::milliseconds flip_time_;
 };
 
 }  // namespace fogcal::bench

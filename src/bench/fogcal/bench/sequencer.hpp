@@ -29,7 +29,8 @@ const char* to_string(RunState state);
 class Operator {
  public:
   virtual ~Operator() = default;
-  /// Mount the fixture with `up` up (single-axis table). Returns once done; false aborts the run.
+  /// Mount the fixture with `up` up (single-axis table). Returns once done; false stops the run
+  /// (held, resumable). Called on its own thread unless SequencerOptions::operator_thread is off.
   virtual bool request_flip(model::UpAxis up, const std::string& instructions) = 0;
   /// The run is held for `problem`: true to try again now, false to stop (the run stays resumable).
   virtual bool request_recovery(const std::string& problem) = 0;
@@ -58,12 +59,15 @@ struct SequencerOptions {
   std::uint64_t max_crc_errors_per_point = 0;  // more than this many and the point is re-acquired
   std::size_t check_frames = 10;         // frames averaged for the orientation check
   double orientation_tolerance = 0.05;   // fraction of g, for the up axis and the other two
-  std::size_t turn_slack_frames = 20;    // window frames beyond the planned profile
+  double turn_slack_s = 2.0;             // turn window beyond the planned profile and margins, s
   double stand_still_tolerance = 1e-4;   // rad an axis may creep during a static dwell
   std::size_t flush_frames = 100;        // raw frames are committed at least this often
   /// Set (e.g. from a SIGINT handler) to stop at the next frame: the frames so far are committed,
   /// the stand quick-stopped, the run held (resumable).
   const std::atomic<bool>* stop_request = nullptr;
+  /// Ask for flips on a thread of their own while frames keep being read and the watchdog fed.
+  /// Off only for in-process test doubles whose world is not thread-safe.
+  bool operator_thread = true;
 };
 
 class Sequencer {
