@@ -1,4 +1,5 @@
 #include "fogcal/bench/modbus_turntable.hpp"
+#include "fogcal/bench/uri_query.hpp"
 
 #include <modbus/modbus.h>
 #include <poll.h>
@@ -61,15 +62,7 @@ std::string fmt(double v) {
 
 // rtu:///dev/ttyUSB0?baud=115200&parity=N&data=8&stop=1
 void parse_query(const std::string& uri, const std::string& query, int& baud, char& parity, int& data, int& stop) {
-  std::size_t at = 0;
-  while (at < query.size()) {
-    const std::size_t amp = query.find('&', at);
-    const std::string item = query.substr(at, amp == std::string::npos ? std::string::npos : amp - at);
-    at = amp == std::string::npos ? query.size() : amp + 1;
-    if (item.empty()) continue;
-    const std::size_t eq = item.find('=');
-    if (eq == std::string::npos) throw std::invalid_argument(uri + ": '" + item + "' is not KEY=VALUE");
-    const std::string key = item.substr(0, eq), value = item.substr(eq + 1);
+  for (const auto& [key, value] : uri_query_items(uri, query)) {
     auto as_int = [&](int lo, int hi) {
       std::size_t used = 0;
       int v = 0;

@@ -1,6 +1,7 @@
 // ProbeLink over a serial line (termios) or TCP (a serial-to-Ethernet converter): one poll()
 // loop, one StreamDecoder. docs/probe-protocol.md.
 #include "fogcal/bench/probe_link.hpp"
+#include "fogcal/bench/uri_query.hpp"
 
 #include <arpa/inet.h>
 #include <fcntl.h>
@@ -319,15 +320,8 @@ std::unique_ptr<ProbeLink> make_probe_link(const std::string& uri) {
       throw std::invalid_argument(uri + ": expected serial:///dev/DEVICE?baud=115200&parity=none");
     speed_t speed = B115200;
     char parity = 'N';
-    std::string query = q == std::string::npos ? "" : rest.substr(q + 1);
-    std::size_t at = 0;
-    while (at < query.size()) {
-      const std::size_t amp = query.find('&', at);
-      const std::string item = query.substr(at, amp == std::string::npos ? std::string::npos : amp - at);
-      at = amp == std::string::npos ? query.size() : amp + 1;
-      if (item.empty()) continue;
-      const std::size_t eq = item.find('=');
-      const std::string key = item.substr(0, eq), value = eq == std::string::npos ? "" : item.substr(eq + 1);
+    const std::string query = q == std::string::npos ? "" : rest.substr(q + 1);
+    for (const auto& [key, value] : uri_query_items(uri, query)) {
       if (key == "baud") {
         speed = speed_of(uri, value);
       } else if (key == "parity") {

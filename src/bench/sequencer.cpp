@@ -478,6 +478,17 @@ class Sequencer::Impl {
     return static_cast<std::uint32_t>(next - previous - 1u);
   }
 
+  /// Frame `k` of an acquisition: its sequence range, gaps, and (first frame) its start time.
+  void track(StepRecord& r, const DataFrame& f, std::size_t k, double& start_time) const {
+    if (k == 0) {
+      r.first_sequence = f.sequence;
+      start_time = static_cast<double>(f.time_us) * 1e-6 - dt_;
+    } else {
+      r.frames_missing += gap(static_cast<std::uint32_t>(r.last_sequence), f.sequence);
+    }
+    r.last_sequence = f.sequence;
+  }
+
   void check_health(StepRecord& r, const wire::probe::DecoderStats& before) {
     const wire::probe::DecoderStats after = s_.probe_.stats();
     r.crc_errors = (after.crc_errors - before.crc_errors) + (after.malformed - before.malformed);
@@ -517,13 +528,7 @@ class Sequencer::Impl {
     step_frames_wanted_ = frames;
     for (std::size_t k = 0; k < frames; ++k) {
       const DataFrame f = pump();
-      if (k == 0) {
-        r.first_sequence = f.sequence;
-        p.start_time = static_cast<double>(f.time_us) * 1e-6 - dt_;
-      } else {
-        r.frames_missing += gap(static_cast<std::uint32_t>(r.last_sequence), f.sequence);
-      }
-      r.last_sequence = f.sequence;
+      track(r, f, k, p.start_time);
       acc.add(dt_, Eigen::Vector3d(f.gyro[0], f.gyro[1], f.gyro[2]), Eigen::Vector3d(f.accel[0], f.accel[1], f.accel[2]),
               0.01 * f.gyro_temperature_cdeg);
       step_frames_ = k + 1;
@@ -582,13 +587,7 @@ class Sequencer::Impl {
         poll_stand();
       }
       const DataFrame f = pump();
-      if (k == 0) {
-        r.first_sequence = f.sequence;
-        turn.start_time = static_cast<double>(f.time_us) * 1e-6 - dt_;
-      } else {
-        r.frames_missing += gap(static_cast<std::uint32_t>(r.last_sequence), f.sequence);
-      }
-      r.last_sequence = f.sequence;
+      track(r, f, k, turn.start_time);
       for (std::size_t i = 0; i < 3; ++i) {
         gyro[i] += f.gyro[i];
         accel[i] += f.accel[i];
