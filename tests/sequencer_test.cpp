@@ -200,6 +200,23 @@ TEST(Sequencer, EStopDuringATurnStopsTheStandAndHoldsTheRunResumably) {
   EXPECT_LT(b.world.encoder(sim::kAzimuth), 270.0 * units::kDeg + 2.0 * units::kPi - 0.5);
 }
 
+TEST(Sequencer, EStopIsReleasedWhenTheOperatorContinuesAndTheRunCompletes) {
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  b.op.recoveries = 1;
+  const std::int64_t id = b.begin(plan);
+  bool pressed = false;
+  auto progress = [&](const bench::Progress& p) {
+    if (!pressed && p.step == 7 && p.state == bench::RunState::Acquiring && p.frames >= 100) b.stand.estop = pressed = true;
+  };
+  ASSERT_EQ(b.run(plan, id, progress), bench::RunState::Complete);
+  EXPECT_FALSE(b.stand.estop);
+  EXPECT_EQ(b.store.attempts(id, 7), 2);
+  EXPECT_TRUE(std::any_of(b.store.events.begin(), b.store.events.end(),
+                          [](const std::string& e) { return e == "releasing the stand's e-stop latch"; }));
+  expect_exact(b.store.observations(id), b.world.config());
+}
+
 TEST(Sequencer, ResumeAfterALostProbeHoldsEveryStepExactlyOnce) {
   const calib::Plan plan = default_plan();
   Bench b(noise_free(3));

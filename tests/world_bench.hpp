@@ -71,6 +71,7 @@ class WorldStand : public bench::Turntable {
   }
   void reset_fault(int axis) override { fault_.at(static_cast<std::size_t>(axis)) = 0; }
   void kick_watchdog() override {}
+  void release_estop() override { estop = false; }
 
   /// Latches a fault on `axis` and loses homing (as a controller restart does when `restart`).
   void inject_fault(int axis, std::uint16_t code, bool restart) {

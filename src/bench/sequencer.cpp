@@ -206,7 +206,8 @@ class Sequencer::Impl {
     cache_ = s_.stand_.read_state();
     if (cache_.estop)
       throw TurntableError(TurntableError::Kind::Fault, "e-stop on " + s_.stand_.describe() +
-                                                            ": make the stand safe, release and reset the e-stop");
+                                                            ": make the stand safe and release the e-stop button; "
+                                                            "continuing resets the controller's e-stop latch");
     for (std::size_t a = 0; a < cache_.axes.size(); ++a) {
       const AxisState& ax = cache_.axes[a];
       if (ax.estop)
@@ -303,6 +304,12 @@ class Sequencer::Impl {
         enter(RunState::Connecting, "reconnecting after: " + problem);
         s_.stand_.disconnect();
         connect_stand();
+        // The operator has made the stand safe and said so: reset a latched e-stop.
+        if (const TurntableState st = s_.stand_.read_state(); st.estop ||
+            std::any_of(st.axes.begin(), st.axes.end(), [](const AxisState& a) { return a.estop; })) {
+          log("releasing the stand's e-stop latch");
+          s_.stand_.release_estop();
+        }
         s_.probe_.close();
         s_.probe_.open();
         (void)s_.probe_.identify(s_.options_.command_timeout);

@@ -59,7 +59,7 @@ class ModbusTurntable final : public Turntable {
   /// Presses the e-stop over Modbus (global command 1) / releases it (global command 2; each
   /// axis then needs reset_fault and enable).
   void estop();
-  void release_estop();
+  void release_estop() override;
 
   /// The stand's limits of `axis` as read at connect (rad, rad/s, rad/s²).
   struct AxisLimits {

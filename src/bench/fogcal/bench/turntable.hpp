@@ -82,6 +82,10 @@ class Turntable {
   virtual void reset_fault(int axis) = 0;
   /// Feeds the stand's client watchdog; the sequencer calls it at least every 100 ms.
   virtual void kick_watchdog() = 0;
+  /// Resets the controller's latched e-stop once the operator has made the stand safe and said
+  /// so (each axis then needs reset_fault and enable). A stand whose e-stop resets only by hand
+  /// keeps this default, which does nothing.
+  virtual void release_estop() {}
 };
 
 }  // namespace fogcal::bench
