@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numbers>
 #include <tuple>
@@ -94,6 +95,65 @@ FOGCAL_CLONES double sum_sq_second_difference(const double* a, const double* b, 
     s[0] += d * d;
   }
   return ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+}
+
+#if defined(__GNUC__)
+#define FOGCAL_INLINE inline __attribute__((always_inline))
+#else
+#define FOGCAL_INLINE inline
+#endif
+
+// The same sums for a chain of G factors m, 2m, …, 2^(G−1)m at once: streams p[0] = x_i,
+// p[j] = x_{i+2^(j−1)m}, j = 1 … G+1; factor f uses p[0], p[f+1], p[f+2]. One load of each stream
+// serves two factors and x_i serves all G, so a block is read from L1 once per chain instead of
+// three streams per factor. Lane k of factor f sums the i ≡ k (mod 8) and the lanes are joined as
+// in sum_sq_second_difference (c − (b + b) rounds as c − 2b), so each sum is the same bits.
+using Lanes4 = double __attribute__((vector_size(32)));  // lowered to SSE2 pairs in the default clone
+
+FOGCAL_INLINE void load4(Lanes4& v, const double* q) { std::memcpy(&v, q, sizeof v); }
+
+template <int G>
+FOGCAL_INLINE void chain_sums(const double* const* p, std::int64_t n, double* out) {
+  Lanes4 lo[G] = {}, hi[G] = {};  // lanes 0–3 and 4–7
+  std::int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    Lanes4 x0, b, c;
+    load4(x0, p[0] + i);
+    load4(b, p[1] + i);
+    for (int f = 0; f < G; ++f) {
+      load4(c, p[f + 2] + i);
+      const Lanes4 d = (c - (b + b)) + x0;
+      lo[f] += d * d;
+      b = c;
+    }
+    load4(x0, p[0] + i + 4);
+    load4(b, p[1] + i + 4);
+    for (int f = 0; f < G; ++f) {
+      load4(c, p[f + 2] + i + 4);
+      const Lanes4 d = (c - (b + b)) + x0;
+      hi[f] += d * d;
+      b = c;
+    }
+  }
+  for (int f = 0; f < G; ++f) {
+    double s[8] = {lo[f][0], lo[f][1], lo[f][2], lo[f][3], hi[f][0], hi[f][1], hi[f][2], hi[f][3]};
+    for (std::int64_t t = i; t < n; ++t) {
+      const double d = (p[f + 2][t] - (p[f + 1][t] + p[f + 1][t])) + p[0][t];
+      s[0] += d * d;
+    }
+    out[f] = ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+  }
+}
+
+constexpr int kChain = 4;  // factors per chain kernel (16 vector registers hold its state in AVX2)
+
+FOGCAL_CLONES void sum_sq_second_difference_chain(const double* const* p, int g, std::int64_t n, double* out) {
+  switch (g) {
+    case 1: chain_sums<1>(p, n, out); break;
+    case 2: chain_sums<2>(p, n, out); break;
+    case 3: chain_sums<3>(p, n, out); break;
+    default: chain_sums<kChain>(p, n, out); break;
+  }
 }
 
 // e_j = x_{j+3m} − 3x_{j+2m} + 3x_{j+m} − x_j: the step of the modified-Allan window sum.
@@ -191,6 +251,15 @@ AllanResult allan_deviation(const PhaseSource& phase, std::span<const std::int64
       w[f] = static_cast<double>(s);
     }
   }
+  // Chains of octave factors (m, 2m, 4m, …, at most kChain) share their streams in one kernel.
+  std::vector<std::pair<std::size_t, std::size_t>> chains;  // first factor, length
+  for (std::size_t f = 0; f < factors.size(); ++f) {
+    if (!chains.empty() && chains.back().second < static_cast<std::size_t>(kChain) &&
+        factors[f] == 2 * factors[f - 1])
+      ++chains.back().second;
+    else
+      chains.emplace_back(f, 1);
+  }
   std::vector<double> e(static_cast<std::size_t>(L));
   for (std::int64_t i0 = 0; i0 < N - 2; i0 += L) {
     for (Cluster& c : clusters) {
@@ -205,20 +274,32 @@ AllanResult allan_deviation(const PhaseSource& phase, std::span<const std::int64
         c.base = c.buffer.data();
       }
     }
-    for (std::size_t f = 0; f < factors.size(); ++f) {
-      const std::int64_t m = factors[f];
-      const std::int64_t na = std::min(L, N - 2 * m - i0);
-      if (na > 0) sum_a[f] = sum_sq_second_difference(at(0), at(m), at(2 * m), na);
-      else sum_a[f] = 0.0;
-      total_a[f] += sum_a[f];
-      if (o.modified) {
+    for (const auto& [f0, g] : chains) {
+      const std::int64_t top = factors[f0 + g - 1];
+      if (N - 2 * top - i0 >= L) {  // a whole block for every factor of the chain
+        const double* p[kChain + 2] = {at(0)};
+        for (std::size_t j = 0; j <= g; ++j) p[j + 1] = at(factors[f0] << j);
+        sum_sq_second_difference_chain(p, static_cast<int>(g), L, &sum_a[f0]);
+        for (std::size_t f = f0; f < f0 + g; ++f) total_a[f] += sum_a[f];
+        continue;
+      }
+      for (std::size_t f = f0; f < f0 + g; ++f) {
+        const std::int64_t m = factors[f];
+        const std::int64_t na = std::min(L, N - 2 * m - i0);
+        if (na > 0) sum_a[f] = sum_sq_second_difference(at(0), at(m), at(2 * m), na);
+        else sum_a[f] = 0.0;
+        total_a[f] += sum_a[f];
+      }
+    }
+    if (o.modified)
+      for (std::size_t f = 0; f < factors.size(); ++f) {
+        const std::int64_t m = factors[f];
         const std::int64_t nm = std::min(L, N - 3 * m - i0);
         if (nm > 0) {
           third_difference(at(0), at(m), at(2 * m), at(3 * m), nm, e.data());
           total_m[f] += sum_sq_running(e.data(), nm, w[f]);
         }
       }
-    }
   }
   const double tau0 = o.sample_period, s2 = o.phase_scale * o.phase_scale;
   for (std::size_t f = 0; f < factors.size(); ++f) {
