@@ -54,7 +54,7 @@ struct DeviationOptions {
   double phase_scale = 1.0;    // SI (rad) per unit of the phase samples
   bool modified = true;        // also the modified Allan deviation
   double confidence = 0.683;   // two-sided, for the χ² intervals
-  std::int64_t block = 1 << 14;  // samples per block of the one-pass kernel
+  std::int64_t block = 1 << 15;  // samples per block of the one-pass kernel
 };
 
 /// Power-law noise types by α (S_y ∝ f^α): the types the EDF formulas know.
