@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -206,6 +207,20 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
   // The step that was under way when the run was killed was acquired again; its first frames kept.
   EXPECT_GE(store->attempts(id, done_before), 2);
   check_solution();
+}
+
+TEST_F(RunEndToEnd, OneRunPerStoreAtATime) {
+  // Another fogcal run holds the store's lock: refused at once, one line, exit 2, nothing written.
+  const int lock = ::open((store_ + ".lock").c_str(), O_RDWR | O_CREAT, 0644);
+  ASSERT_GE(lock, 0);
+  ASSERT_EQ(::flock(lock, LOCK_EX | LOCK_NB), 0);
+  Child run = spawn({FOGCAL_BINARY, "run", "--bench", FOGCAL_SOURCE_DIR "/benches/sim.toml", "--plan",
+                     FOGCAL_SOURCE_DIR "/plans/six-position-24.toml", "--store", store_, "--operator", "auto"},
+                    (dir_ / "run.log").string());
+  EXPECT_EQ(wait_for(run, std::chrono::seconds(20)), 2);
+  EXPECT_EQ(slurp(run.output_path), "fogcal: " + store_ + ": in use by another fogcal run (lock " + store_ + ".lock)\n");
+  EXPECT_FALSE(fs::exists(store_));
+  ::close(lock);
 }
 
 }  // namespace
