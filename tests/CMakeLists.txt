@@ -25,6 +25,9 @@ target_link_libraries(test_model PRIVATE fogcal_model)
 fogcal_test(test_world test_world.cpp)
 target_link_libraries(test_world PRIVATE fogcal_world)
 
+fogcal_test(test_gaussian test_gaussian.cpp)
+target_link_libraries(test_gaussian PRIVATE fogcal_world)
+
 fogcal_test(test_allan test_allan.cpp)
 target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_world fogcal_bench)
 target_compile_definitions(test_allan PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -219,7 +219,7 @@ model::GyroNoise recovery_truth() {
 }
 
 std::vector<double> simulate_phase(const model::GyroNoise& n, double dt, std::size_t samples, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
+  sim::Rng rng(seed);
   sim::GyroNoiseSource source(n, dt, rng);
   std::vector<double> x(samples + 1, 0.0);
   for (std::size_t i = 0; i < samples; ++i) x[i + 1] = x[i] + source.next(rng);

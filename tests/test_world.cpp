@@ -437,7 +437,7 @@ TEST(WorldNoise, RateRandomWalkVarianceGrowsAsK2T) {
   g.rate_random_walk = 0.01 * units::kDegPerHourPow1_5;
   const double dt = 0.1, k2 = g.rate_random_walk * g.rate_random_walk;
   const int sources = 10000, frames = 1000;  // T = 100 s
-  std::mt19937_64 rng(123);
+  sim::Rng rng(123);
   std::vector<sim::GyroNoiseSource> src;
   src.reserve(sources);
   for (int s = 0; s < sources; ++s) src.emplace_back(g, dt, rng);

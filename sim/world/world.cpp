@@ -155,9 +155,8 @@ World::World(const WorldConfig& config) : config_(config), rng_(config.seed) {
   for (int i = 0; i < 3; ++i) gyro_noise_[i] = GyroNoiseSource(config_.probe.noise.gyro[i], dt, rng_);
   for (int i = 0; i < 3; ++i) accel_noise_[i] = AccelNoiseSource(config_.probe.noise.accel[i], dt, rng_);
   if (config_.probe.noise.quantize) {
-    std::uniform_real_distribution<double> u(0.0, 1.0);
-    for (int i = 0; i < 3; ++i) gyro_remainder_[i] = u(rng_);
-    for (int i = 0; i < 3; ++i) accel_remainder_[i] = u(rng_);
+    for (int i = 0; i < 3; ++i) gyro_remainder_[i] = rng_.uniform();
+    for (int i = 0; i < 3; ++i) accel_remainder_[i] = rng_.uniform();
   }
 }
 
@@ -165,7 +164,7 @@ void World::move_by(int axis, double delta, double rate, double accel) {
   if (axis < 0 || axis >= config_.stand.axis_count) throw std::invalid_argument("no such stand axis");
   if (!(rate > 0.0) || !(accel > 0.0)) throw std::invalid_argument("move rate and acceleration must be positive");
   const double e = config_.stand.positioning_error;
-  if (e > 0.0) delta += std::uniform_real_distribution<double>(-e, e)(rng_);
+  if (e > 0.0) delta += rng_.uniform(-e, e);
   Profile p;
   p.t0 = time_;
   p.p0 = axis_position(axis, time_);
@@ -301,7 +300,7 @@ Frame World::next_frame() {
   f.accel_counts = accel;
   f.temperature = config_.probe.temperature;
   if (config_.probe.noise.temperature_white > 0.0)
-    f.temperature += config_.probe.noise.temperature_white * std::normal_distribution<double>(0.0, 1.0)(rng_);
+    f.temperature += config_.probe.noise.temperature_white * rng_.normal();
   return f;
 }
 

@@ -4,10 +4,10 @@
 // Gauss-Markov processes with log-spaced correlation times; see docs/model.md §Noise.
 
 #include <cstdint>
-#include <random>
 #include <vector>
 
 #include "fogcal/model/noise_model.hpp"
+#include "fogcal/sim/gaussian.hpp"
 
 namespace fogcal::sim {
 
@@ -16,9 +16,9 @@ namespace fogcal::sim {
 class FlickerProcess {
  public:
   FlickerProcess() = default;
-  FlickerProcess(double bias_instability, double sample_period, std::mt19937_64& rng);
+  FlickerProcess(double bias_instability, double sample_period, Rng& rng);
   /// Mean of the process over the next sample period (its value at the period's start).
-  double next(std::mt19937_64& rng);
+  double next(Rng& rng);
 
  private:
   struct Stage {
@@ -33,8 +33,8 @@ class FlickerProcess {
 class GyroNoiseSource {
  public:
   GyroNoiseSource() = default;
-  GyroNoiseSource(const model::GyroNoise& noise, double sample_period, std::mt19937_64& rng);
-  double next(std::mt19937_64& rng);
+  GyroNoiseSource(const model::GyroNoise& noise, double sample_period, Rng& rng);
+  double next(Rng& rng);
 
  private:
   model::GyroNoise noise_;
@@ -49,8 +49,8 @@ class GyroNoiseSource {
 class AccelNoiseSource {
  public:
   AccelNoiseSource() = default;
-  AccelNoiseSource(const model::AccelNoise& noise, double sample_period, std::mt19937_64& rng);
-  double next(std::mt19937_64& rng);
+  AccelNoiseSource(const model::AccelNoise& noise, double sample_period, Rng& rng);
+  double next(Rng& rng);
 
  private:
   model::AccelNoise noise_;

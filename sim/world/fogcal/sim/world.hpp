@@ -144,7 +144,7 @@ class World {
   bool axis_moving_during(int axis, double t0, double t1) const;
 
   WorldConfig config_;
-  std::mt19937_64 rng_;
+  Rng rng_;  // fogcal/sim/gaussian.hpp: xoshiro256++ and the ziggurat normal
   double time_ = 0.0;
   std::uint64_t sequence_ = 0;
   std::array<Profile, 3> profile_{};
