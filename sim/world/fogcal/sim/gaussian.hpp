@@ -9,6 +9,7 @@
 // See docs/architecture.md (sim/world) and tests/test_gaussian.cpp.
 
 #include <array>
+#include <bit>
 #include <cstdint>
 #include <limits>
 
@@ -62,7 +63,7 @@ class Rng {
   result_type operator()() { return engine_(); }
 
   /// Uniform on [0, 1), 53 random bits.
-  double uniform() { return static_cast<double>(engine_() >> 11) * 0x1.0p-53; }
+  double uniform() { return static_cast<double>(static_cast<std::int64_t>(engine_() >> 11)) * 0x1.0p-53; }
   /// Uniform on [a, b).
   double uniform(double a, double b) { return a + (b - a) * uniform(); }
 
@@ -71,12 +72,16 @@ class Rng {
     for (;;) {
       const std::uint64_t u = engine_();
       const int i = static_cast<int>(u & 0xFF);
-      const std::uint64_t j = u >> 12;  // 52 bits, independent of the layer and sign bits
+      // 52 bits (12..63), independent of the layer (0..7) and sign (8) bits; via int64, which
+      // converts to double in one instruction.
+      const auto j = static_cast<std::int64_t>(u >> 12);
       const double x = static_cast<double>(j) * zig_->w[i];
-      const bool negative = (u & 0x100) != 0;
-      if (x < zig_->x[i + 1]) return negative ? -x : x;  // inside the layer's inner rectangle
+      // The sign goes straight into the sign bit (x ≥ 0): a branch on it would be mispredicted
+      // half the time.
+      const std::uint64_t sign = (u & 0x100) << 55;
+      if (x < zig_->x[i + 1]) return std::bit_cast<double>(std::bit_cast<std::uint64_t>(x) | sign);
       const double y = slow_path(i, x);
-      if (y >= 0.0) return negative ? -y : y;
+      if (y >= 0.0) return std::bit_cast<double>(std::bit_cast<std::uint64_t>(y) | sign);
     }
   }
 
