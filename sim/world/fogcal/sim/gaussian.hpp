@@ -3,7 +3,7 @@
 // with uniform and standard normal draws. The normal is Marsaglia & Tsang's ziggurat (2000) with
 // 256 layers, exact: rectangle test, exact wedge test against exp(−x²/2), Marsaglia's (1964)
 // exact tail beyond r. One 64-bit word gives the layer (8 bits), the sign (1 bit) and a 52-bit
-// uniform, so ≈ 98.8 % of draws cost one generator step, one multiply and one compare.
+// uniform, so ≈ 98.5 % of draws cost one generator step, one multiply and one compare.
 // The streams are fixed by this file alone (no std:: distributions, whose algorithms differ
 // between standard libraries): a seed gives the same numbers on every platform.
 // See docs/architecture.md (sim/world) and tests/test_gaussian.cpp.
