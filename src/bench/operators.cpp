@@ -6,6 +6,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <istream>
 #include <ostream>
 #include <stdexcept>
@@ -15,6 +16,17 @@ namespace fogcal::bench {
 
 bool ConsoleOperator::ask(const std::string& prompt) {
   out_ << prompt << std::flush;
+  if (in_fd_ >= 0 && cancel_) {
+    // Wait for a line, but give up as soon as a stop is requested.
+    while (in_.rdbuf()->in_avail() <= 0) {
+      if (cancel_->load()) return false;
+      pollfd p{in_fd_, POLLIN, 0};
+      const int rc = ::poll(&p, 1, 100);
+      if (rc > 0) break;
+      if (rc < 0 && errno != EINTR) break;
+    }
+    if (cancel_->load()) return false;
+  }
   std::string line;
   if (!std::getline(in_, line)) return false;
   return !(line == "q" || line == "Q" || line == "quit");

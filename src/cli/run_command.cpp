@@ -211,7 +211,7 @@ int run(const RunOptions& o) {
     op = std::make_unique<bench::SimulatorOperator>(o.sim_control, 3, std::chrono::milliseconds(1000),
                                                     std::chrono::milliseconds(300));
   else
-    op = std::make_unique<bench::ConsoleOperator>(std::cin, std::cerr);
+    op = std::make_unique<bench::ConsoleOperator>(std::cin, std::cerr, STDIN_FILENO, &g_stop);
 
   bench::SequencerOptions so;
   so.command_timeout = bench_file.probe.command_timeout;

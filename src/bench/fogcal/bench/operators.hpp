@@ -1,6 +1,7 @@
 #pragma once
 // The two operators of `fogcal run --operator console|auto` (docs/sequencer.md).
 
+#include <atomic>
 #include <chrono>
 #include <iosfwd>
 #include <memory>
@@ -14,7 +15,10 @@ namespace fogcal::bench {
 /// "q" = stop). End of input counts as "q".
 class ConsoleOperator : public Operator {
  public:
-  ConsoleOperator(std::istream& in, std::ostream& out) : in_(in), out_(out) {}
+  /// With `in_fd` (the descriptor behind `in`) and `cancel`, a question is given up (as a "q")
+  /// as soon as `cancel` is set, e.g. by a SIGINT handler, instead of waiting for a line.
+  ConsoleOperator(std::istream& in, std::ostream& out, int in_fd = -1, const std::atomic<bool>* cancel = nullptr)
+      : in_(in), out_(out), in_fd_(in_fd), cancel_(cancel) {}
   bool request_flip(model::UpAxis up, const std::string& instructions) override;
   bool request_recovery(const std::string& problem) override;
 
@@ -22,6 +26,8 @@ class ConsoleOperator : public Operator {
   bool ask(const std::string& prompt);
   std::istream& in_;
   std::ostream& out_;
+  int in_fd_;
+  const std::atomic<bool>* cancel_;
 };
 
 /// A script for tests and demos against fogcal-sim: flips the fixture through the simulator's
