@@ -209,7 +209,7 @@ TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
   tcp.decoder.reset_sequence();
   EXPECT_EQ(sim.control("probe-hangup -5"), "error probe-hangup: expected a replug time in ms");
   EXPECT_EQ(sim.control("probe-hangup soon"), "error probe-hangup: expected a replug time in ms");
-  ASSERT_EQ(sim.control("probe-hangup 400"), "ok");
+  ASSERT_EQ(sim.control("probe-hangup 1500"), "ok");  // long enough to look while unplugged, under load too
   // The reader sees the hang-up: POLLHUP, then end of file (or EIO), within a second.
   const auto t0 = Clock::now();
   bool hung_up = false;
@@ -235,10 +235,10 @@ TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
   for (int k = 0; k < 50; ++k) ASSERT_TRUE(tcp.next_frame());
   EXPECT_EQ(tcp.decoder.stats().sequence_gaps, 0u);
   // Replugged: a new pty (the old one is still held open here), the link points at it.
-  const auto deadline = Clock::now() + std::chrono::seconds(3);
+  const auto deadline = Clock::now() + std::chrono::seconds(6);
   while (::lstat(link_path.c_str(), &st_link) != 0 && Clock::now() < deadline)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  EXPECT_GE(Clock::now() - t0, std::chrono::milliseconds(350));
+  EXPECT_GE(Clock::now() - t0, std::chrono::milliseconds(1450));
   const auto status = sim.status();
   EXPECT_EQ(status["probe_tty_replugs"], 1);
   const std::string new_path = status["probe_tty"];
@@ -254,7 +254,7 @@ TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
   Link again(fd2);
   const auto after = again.next_frame();
   ASSERT_TRUE(after);
-  // The probe kept running: 400 ms at x50 and 10 Hz is about 200 periods.
+  // The probe kept running: 1.5 s at x50 and 10 Hz is about 750 periods.
   EXPECT_GT(after->sequence, before->sequence + 150u);
   auto ack = again.command(probe::encode_packet(probe::Type::StopStream));
   ASSERT_TRUE(ack);
