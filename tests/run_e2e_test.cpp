@@ -170,16 +170,19 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
   auto sim = start_sim(3, 100.0);
   const std::string plan = short_plan(200);
   Child run = spawn(run_args(*sim, plan, false), (dir_ / "run.log").string());
-  // Kill it while step 9 is under way (8 complete).
+  // Kill it while a step is under way after the first eight: once the store holds frames of an
+  // attempt at a step that is not complete (reading the store while the run writes it: WAL).
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
   bool killed = false;
-  while (std::chrono::steady_clock::now() < deadline) {
-    const std::string log = slurp(store_ + ".log");
-    if (log.find("step 8 complete") != std::string::npos && log.find("step 9: Acquiring") == std::string::npos) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(150));
-      ::kill(run.pid, SIGKILL);
-      killed = true;
-      break;
+  while (!killed && std::chrono::steady_clock::now() < deadline) {
+    if (slurp(store_ + ".log").find("step 8 complete") != std::string::npos) {
+      const std::unique_ptr<bench::RunStore> store = bench::RunStore::open_existing(store_);
+      const std::int64_t id = *store->latest_run();
+      const std::size_t next = store->first_incomplete_step(id);
+      if (next >= 8 && store->attempts(id, next) >= 1) {
+        ::kill(run.pid, SIGKILL);
+        killed = true;
+      }
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
