@@ -69,6 +69,8 @@ TEST(PlanFile, ErrorsNameFileLineAndField) {
        "bad.toml:5: position[0].up: must be one of"},
       {"[plan]\nname = \"p\"\ndwell_frames = 5\ndwel = 3\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n",
        "bad.toml:4: plan.dwel: unknown field"},
+      {"[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n[extra]\n",
+       "bad.toml:7: extra: unknown field"},
       {"[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\nturns = true\n",
        "bad.toml:7: position[0].turns: is true but the plan has no [turns] table"},
       {"[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0, \"north\"]\n",

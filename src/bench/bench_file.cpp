@@ -7,6 +7,7 @@
 #include <toml++/toml.h>
 
 #include "fogcal/model/units.hpp"
+#include "toml_reader.hpp"
 
 namespace fogcal::bench {
 
@@ -14,29 +15,10 @@ namespace {
 
 using namespace fogcal::units;
 
-std::string fmt(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
-
-class Reader {
+class Reader : public detail::TomlReader {
  public:
-  explicit Reader(std::string source) : source_(std::move(source)) {}
+  using TomlReader::TomlReader;
 
-  [[noreturn]] void fail(const toml::node* node, const std::string& field, const std::string& what) const {
-    std::ostringstream m;
-    m << source_;
-    if (node && node->source().begin.line > 0) m << ":" << node->source().begin.line;
-    m << ": " << field << ": " << what;
-    throw InputError(m.str());
-  }
-
-  void only_keys(const toml::table& t, const std::string& where, const std::set<std::string>& allowed) const {
-    for (const auto& [key, value] : t)
-      if (!allowed.count(std::string(key.str())))
-        fail(&value, (where.empty() ? "" : where + ".") + std::string(key.str()), "unknown field");
-  }
 
   const toml::table* table(const toml::table& parent, const std::string& key, const std::string& where,
                            bool required) const {
@@ -129,8 +111,6 @@ class Reader {
     return out;
   }
 
- private:
-  std::string source_;
 };
 
 void read_site(const Reader& r, const toml::table& t, model::Site& site) {
@@ -229,7 +209,7 @@ void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
     r.fail(t.get("uri"), "probe.uri", "must start with tcp:// or serial://, got '" + p.uri + "'");
   p.sample_rate_hz = r.number(t, "sample_rate_hz", "probe", 10.0, 1.0, 65535.0);
   if (p.sample_rate_hz != std::floor(p.sample_rate_hz))  // the probe's SetRate takes whole Hz
-    r.fail(t.get("sample_rate_hz"), "probe.sample_rate_hz", "must be a whole number of Hz, got " + fmt(p.sample_rate_hz));
+    r.fail(t.get("sample_rate_hz"), "probe.sample_rate_hz", "must be a whole number of Hz, got " + detail::TomlReader::fmt(p.sample_rate_hz));
   p.command_timeout =
       std::chrono::milliseconds(r.integer(t, "command_timeout_ms", "probe", 10, 60000).value_or(p.command_timeout.count()));
   p.frame_timeout =

@@ -7,6 +7,7 @@
 #include <toml++/toml.h>
 
 #include "fogcal/model/units.hpp"
+#include "toml_reader.hpp"
 
 namespace fogcal::bench {
 
@@ -14,23 +15,10 @@ namespace {
 
 using fogcal::units::kDeg;
 
-class Reader {
+class Reader : public detail::TomlReader {
  public:
-  explicit Reader(std::string source) : source_(std::move(source)) {}
+  using TomlReader::TomlReader;
 
-  [[noreturn]] void fail(const toml::node* node, const std::string& field, const std::string& what) const {
-    std::ostringstream m;
-    m << source_;
-    if (node && node->source().begin.line > 0) m << ":" << node->source().begin.line;
-    m << ": " << field << ": " << what;
-    throw InputError(m.str());
-  }
-
-  void only_keys(const toml::table& t, const std::string& where, std::set<std::string> allowed) const {
-    for (const auto& [key, value] : t)
-      if (!allowed.count(std::string(key.str())))
-        fail(&value, where + "." + std::string(key.str()), "unknown field");
-  }
 
   const toml::table& table(const toml::table& parent, const std::string& key, const std::string& where) const {
     const toml::node* n = parent.get(key);
@@ -69,13 +57,6 @@ class Reader {
     return static_cast<std::size_t>(v);
   }
 
- private:
-  static std::string fmt(double v) {
-    std::ostringstream s;
-    s << v;
-    return s.str();
-  }
-  std::string source_;
 };
 
 }  // namespace
