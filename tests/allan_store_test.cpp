@@ -18,25 +18,15 @@
 #include "fogcal/model/units.hpp"
 #include "world_bench.hpp"
 
+#include "fogcal_cli.hpp"
+
 namespace {
 
 using namespace fogcal;
 namespace fs = std::filesystem;
 
-struct Result {
-  int exit_code = -1;
-  std::string out;
-};
-
-Result run(const std::string& args) {
-  Result r;
-  FILE* p = ::popen((std::string(FOGCAL_BINARY) + " " + args + " 2>&1").c_str(), "r");
-  std::array<char, 4096> buf{};
-  while (const std::size_t n = std::fread(buf.data(), 1, buf.size(), p)) r.out.append(buf.data(), n);
-  const int status = ::pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using Result = fogcal::test::CliResult;
+Result run(const std::string& args) { return fogcal::test::run_fogcal(args + " 2>&1"); }
 
 class AllanFromStore : public ::testing::Test {
  protected:

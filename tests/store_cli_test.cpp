@@ -19,28 +19,15 @@
 #include "fogcal/calib/closed_form.hpp"
 #include "store_fixture.hpp"
 
+#include "fogcal_cli.hpp"
+
 namespace fs = std::filesystem;
 using namespace fogcal;
 
 namespace {
 
-struct Result {
-  int exit_code = -1;
-  std::string out;
-};
-
-Result run(const std::string& args) {
-  const std::string cmd = std::string(FOGCAL_BINARY) + " " + args;
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  std::size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using Result = fogcal::test::CliResult;
+Result run(const std::string& args) { return fogcal::test::run_fogcal(args); }
 
 std::string read_text(const std::string& path) {
   std::ifstream f(path);

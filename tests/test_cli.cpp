@@ -10,25 +10,12 @@
 #include <string>
 #include <sys/wait.h>
 
+#include "fogcal_cli.hpp"
+
 namespace {
 
-struct Result {
-  int exit_code = -1;
-  std::string out;
-};
-
-Result run(const std::string& args) {
-  const std::string cmd = std::string(FOGCAL_BINARY) + " " + args;
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  std::size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using Result = fogcal::test::CliResult;
+Result run(const std::string& args) { return fogcal::test::run_fogcal(args); }
 
 const std::string kPlan = std::string(" --plan ") + FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
 
