@@ -2,7 +2,9 @@ include(GoogleTest)
 function(fogcal_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  # Only a deliberate skip (a missing Python peer, outside CI) is a skip: GoogleTest also prints
+  # "[  SKIPPED ]" for the tests of a suite whose SetUpTestSuite failed, which must fail.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: no allantools venv")
 endfunction()
 
 fogcal_test(test_calib test_calib.cpp)

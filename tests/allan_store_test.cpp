@@ -65,10 +65,7 @@ record = { frames = 100, label = "short" }
     h.site = world_->config().site;
     h.sample_rate = plan.sample_rate;
     const std::int64_t id = store->begin_run(h);
-    bench::SequencerOptions so;
-    so.poll_period = std::chrono::milliseconds(0);
-    so.operator_thread = false;
-    bench::Sequencer s(stand, probe, *store, op, so);
+    bench::Sequencer s(stand, probe, *store, op, doubles::in_process_options(*world_));
     ASSERT_EQ(s.run(plan, id, world_->config().site), bench::RunState::Complete);
   }
   static void TearDownTestSuite() {

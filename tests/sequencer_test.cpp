@@ -35,13 +35,6 @@ sim::WorldOptions noise_free(int axes) {
   return o;
 }
 
-bench::SequencerOptions fast_options() {
-  bench::SequencerOptions o;
-  o.poll_period = std::chrono::milliseconds(0);  // in-process: poll the stand at every frame
-  o.operator_thread = false;                     // the World is not thread-safe
-  return o;
-}
-
 struct Bench {
   explicit Bench(const sim::WorldOptions& o) : world(sim::random_world(o)), stand(world), probe(world), op(world) {}
   std::int64_t begin(const calib::Plan& plan) {
@@ -54,7 +47,7 @@ struct Bench {
   }
   bench::RunState run(const calib::Plan& plan, std::int64_t id, bench::Sequencer::ProgressSink progress = {},
                       const std::atomic<bool>* stop = nullptr) {
-    bench::SequencerOptions o = fast_options();
+    bench::SequencerOptions o = doubles::in_process_options(world);
     o.stop_request = stop;
     bench::Sequencer s(stand, probe, store, op, o, std::move(progress));
     return s.run(plan, id, world.config().site);

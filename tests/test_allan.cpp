@@ -147,7 +147,7 @@ std::vector<double> allantools(const std::string& data_file, const std::string& 
 
 TEST(Allan, AgreesWithAllantools) {
   if (!std::filesystem::exists(python()))
-    GTEST_SKIP() << "no allantools venv at " << python() << ": run scripts/setup to create it";
+    GTEST_SKIP() << "skipped: no allantools venv at " << python() << ": run scripts/setup to create it";
   // White FM plus a random walk plus an offset: rate data, 20000 samples at 10 Hz.
   std::mt19937_64 rng(11);
   std::normal_distribution<double> g;
@@ -407,7 +407,7 @@ TEST(AvarCovariance, DiagonalMatchesGreenhallRiley) {
 // Greenhall & Riley EDF of the modified AVAR against allantools' implementation (ci.edf_greenhall,
 // modified=True), the three branches: J ≤ 100, the Table 1 asymptote, and the long-m sum.
 TEST(Allan, ModifiedEdfAgreesWithAllantools) {
-  if (!std::filesystem::exists(python())) GTEST_SKIP() << "no allantools venv at " << python();
+  if (!std::filesystem::exists(python())) GTEST_SKIP() << "skipped: no allantools venv at " << python();
   struct Case { calib::PowerLaw type; std::int64_t n, m; };
   const std::vector<Case> cases = {{calib::PowerLaw::white_pm, 1025, 4},    {calib::PowerLaw::white_fm, 1025, 8},
                                    {calib::PowerLaw::flicker_fm, 1025, 16}, {calib::PowerLaw::random_walk_fm, 1025, 2},

@@ -17,6 +17,18 @@
 
 namespace fogcal::doubles {
 
+/// Sequencer options for the in-process doubles: the World advances only as frames are read and
+/// is not thread-safe, so the probe is read and the operator asked on the sequencer's thread, the
+/// stand polled at every frame, and the host clock is the World's time (frames arrive as made).
+inline bench::SequencerOptions in_process_options(const sim::World& world) {
+  bench::SequencerOptions o;
+  o.poll_period = std::chrono::milliseconds(0);
+  o.operator_thread = false;
+  o.reader_thread = false;
+  o.clock = [&world] { return world.time(); };
+  return o;
+}
+
 class WorldStand : public bench::Turntable {
  public:
   explicit WorldStand(sim::World& world) : w_(world) {}

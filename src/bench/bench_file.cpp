@@ -203,7 +203,8 @@ void read_noise(const Reader& r, const toml::table& t, double sample_rate, calib
 
 void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
   r.only_keys(t, "probe",
-              {"uri", "sample_rate_hz", "command_timeout_ms", "frame_timeout_ms", "max_crc_errors_per_point", "noise"});
+              {"uri", "sample_rate_hz", "command_timeout_ms", "frame_timeout_ms", "max_crc_errors_per_point", "gyro_limit_deg_per_s",
+               "accel_limit_g", "rest_rate_deg_per_s", "noise"});
   p.uri = r.required_string(t, "uri", "probe");
   if (p.uri.rfind("tcp://", 0) != 0 && p.uri.rfind("serial://", 0) != 0)
     r.fail(t.get("uri"), "probe.uri", "must start with tcp:// or serial://, got '" + p.uri + "'");
@@ -216,6 +217,11 @@ void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
       std::chrono::milliseconds(r.integer(t, "frame_timeout_ms", "probe", 10, 600000).value_or(p.frame_timeout.count()));
   p.max_crc_errors_per_point =
       static_cast<std::uint64_t>(r.integer(t, "max_crc_errors_per_point", "probe", 0, 1'000'000'000).value_or(0));
+  p.gyro_limit_deg_per_s = r.number(t, "gyro_limit_deg_per_s", "probe", p.gyro_limit_deg_per_s, 1.0, 100000.0);
+  p.accel_limit_g = r.number(t, "accel_limit_g", "probe", p.accel_limit_g, 1.5, 1000.0);
+  p.rest_rate_deg_per_s = r.number(t, "rest_rate_deg_per_s", "probe", p.rest_rate_deg_per_s, 0.01, 10.0);
+  if (p.rest_rate_deg_per_s >= p.gyro_limit_deg_per_s)
+    r.fail(t.get("rest_rate_deg_per_s"), "probe.rest_rate_deg_per_s", "must be below gyro_limit_deg_per_s");
   if (const toml::table* noise = r.table(t, "noise", "probe", false)) {
     p.noise.emplace();
     read_noise(r, *noise, p.sample_rate_hz, *p.noise);

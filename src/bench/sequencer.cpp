@@ -4,10 +4,11 @@
 #include <cmath>
 #include <future>
 #include <map>
-#include <numbers>
 #include <sstream>
 #include <vector>
 
+#include "fogcal/bench/frame_check.hpp"
+#include "fogcal/bench/probe_clock.hpp"
 #include "fogcal/calib/observations.hpp"
 #include "fogcal/model/stand.hpp"
 
@@ -35,8 +36,8 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 using wire::probe::DataFrame;
-constexpr double kPi = std::numbers::pi;
-double to_deg(double rad) { return rad * 180.0 / kPi; }
+using units::kPi;
+double to_deg(double rad) { return rad / units::kDeg; }
 
 /// The data of an attempt is not good enough to keep: acquire the step again at once.
 struct Reacquire {
@@ -63,12 +64,31 @@ double profile_duration(double distance, double rate, double accel) {
   return 2.0 * rate / accel + (d - rate * rate / accel) / rate;
 }
 
+double probe_seconds(const DataFrame& f) { return static_cast<double>(f.time_us) * 1e-6; }
+
+model::UpAxis up_of(const calib::PlanStep& step) {
+  return std::visit([](const auto& s) { return s.up; }, step);
+}
+
+/// A stand poll: what it said, and when (host clock) it was asked and answered.
+struct Poll {
+  TurntableState state;
+  double sent = 0.0, replied = 0.0;
+};
+
 }  // namespace
 
 class Sequencer::Impl {
  public:
   Impl(Sequencer& s, const calib::Plan& plan, std::int64_t run, const model::Site& site)
-      : s_(s), plan_(plan), run_(run), site_(site), dt_(1.0 / plan.sample_rate), start_(Clock::now()) {}
+      : s_(s), plan_(plan), run_(run), site_(site), dt_(1.0 / plan.sample_rate), start_(Clock::now()),
+        limits_(frame_limits(dt_, model::NominalScales{}.accel, model::NominalScales{}.gyro, s.options_.gyro_limit,
+                             s.options_.accel_limit, s.options_.rest_rate)),
+        reader_(s.probe_, s.options_.clock, s.options_.probe_timeout, s.options_.reader_thread) {
+    // Positions in the order the plan first takes them, for "position 2 of 6".
+    for (const calib::PlanStep& step : plan_.steps)
+      if (std::find(positions_.begin(), positions_.end(), up_of(step)) == positions_.end()) positions_.push_back(up_of(step));
+  }
 
   RunState run() {
     step_count_ = plan_.steps.size();
@@ -89,14 +109,14 @@ class Sequencer::Impl {
         if (execute_with_recovery(step)) ++step;
       }
     } catch (const OperatorStopped& stopped) {
-      flush();
+      keep_what_was_read();
       s_.stand_.quick_stop_all();
       return finish(RunState::Held, stopped.why + "; continue with --resume");
     } catch (...) {
       // Anything else (a store that cannot be written, an operator script that failed): keep
       // what can be kept, make the stand safe, leave the run resumable, and let the caller report.
       try {
-        flush();
+        keep_what_was_read();
       } catch (...) {
       }
       s_.stand_.quick_stop_all();
@@ -106,6 +126,7 @@ class Sequencer::Impl {
       }
       throw;
     }
+    reader_.stop();
     s_.stand_.quick_stop_all();
     const double total = static_cast<double>(frames_seen_) * dt_, acquired = dwell_time_ + turn_time_ + record_time_;
     log("probe time " + format(total, 1) + " s: static dwell " + format(dwell_time_, 1) + " s, turn windows " + format(turn_time_, 1) +
@@ -126,9 +147,9 @@ class Sequencer::Impl {
     report();
   }
 
-  void log(const std::string& line) {
+  void log(const std::string& line, LogLevel level = LogLevel::Info) {
     s_.store_.log_event(run_, line);
-    if (s_.log_) s_.log_(line);
+    if (s_.log_) s_.log_(level, line);
   }
 
   RunState finish(RunState state, const std::string& what) {
@@ -149,14 +170,16 @@ class Sequencer::Impl {
     p.frames = step_frames_;
     p.frames_wanted = step_frames_wanted_;
     p.elapsed_s = std::chrono::duration<double>(Clock::now() - start_).count();
-    // ETA: the probe time still to run, at the wall/probe ratio seen so far.
-    const double done = probe_time_done();
-    const double left = probe_time_left();
-    p.eta_s = done > 0.0 && frames_seen_ > 0 ? left * p.elapsed_s / (static_cast<double>(frames_seen_) * dt_) : 0.0;
+    // ETA: the probe time still to run at the wall/probe ratio seen so far (the wall time spent
+    // waiting for the operator is taken out of the ratio), plus the flips still to come.
+    const double probe_done = static_cast<double>(frames_seen_) * dt_;
+    const double machine_wall = std::max(0.0, p.elapsed_s - flip_wall_s_);
+    const double ratio = probe_done > 0.0 ? machine_wall / probe_done : 0.0;
+    const double per_flip = flips_ > 0 ? flip_wall_s_ / static_cast<double>(flips_) : 30.0;
+    p.eta_s = probe_done > 0.0 ? probe_time_left() * ratio + static_cast<double>(flips_left()) * per_flip : 0.0;
     s_.progress_(p);
   }
 
-  double probe_time_done() const { return static_cast<double>(frames_seen_) * dt_; }
   double probe_time_left() const {
     double t = 0.0;
     for (std::size_t i = step_; i < step_count_; ++i) {
@@ -170,26 +193,66 @@ class Sequencer::Impl {
     return std::max(0.0, t - static_cast<double>(step_frames_) * dt_);
   }
 
-  // ---- frames and the stand ----------------------------------------------------------------
-
-  DataFrame pump() {
-    if (s_.options_.stop_request && s_.options_.stop_request->load()) {
-      flush();
-      attempt_open_ = false;
-      throw OperatorStopped{"interrupted (signal)"};
+  /// Hand flips still to come on a single-axis table (including the one under way, if asked).
+  std::size_t flips_left() const {
+    if (cache_.axes.size() != 1) return 0;
+    std::size_t n = 0;
+    std::optional<model::UpAxis> up = known_up_;
+    for (std::size_t i = step_; i < step_count_; ++i) {
+      const model::UpAxis next = up_of(plan_.steps[i]);
+      if (up != next) ++n;
+      up = next;
     }
-    std::optional<DataFrame> f = s_.probe_.next_frame(s_.options_.probe_timeout);
-    if (!f)
-      throw ProbeLinkError(ProbeLinkError::Kind::Timeout, "probe " + s_.probe_.describe() + " stalled: no frame for " +
-                                                              std::to_string(s_.options_.probe_timeout.count()) + " ms");
+    return n;
+  }
+
+  std::string position_name(model::UpAxis up) const {
+    const auto it = std::find(positions_.begin(), positions_.end(), up);
+    return "position " + std::to_string(it - positions_.begin() + 1) + " of " + std::to_string(positions_.size()) + " (" +
+           model::to_string(up) + " up)";
+  }
+
+  // ---- frames, time and the stand ------------------------------------------------------------
+
+  double host_now() const { return s_.options_.clock(); }
+
+  /// The next frame off the link (every frame goes into the open attempt, so nothing read is
+  /// lost), polling the stand and feeding its watchdog on schedule meanwhile.
+  ReceivedFrame pump() {
+    for (;;) {
+      if (s_.options_.stop_request && s_.options_.stop_request->load()) {
+        keep_what_was_read();
+        attempt_open_ = false;
+        throw OperatorStopped{"interrupted (signal)"};
+      }
+      auto until_poll = s_.options_.poll_period - std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - last_poll_);
+      if (until_poll <= std::chrono::milliseconds(0)) {
+        poll_stand();
+        until_poll = s_.options_.poll_period;
+      }
+      if (std::optional<ReceivedFrame> r = reader_.next(std::max(until_poll, std::chrono::milliseconds(1)))) {
+        take(*r);
+        if (frames_seen_ % 10 == 0) report();
+        return *r;
+      }
+    }
+  }
+
+  /// Books a frame read off the link: into the attempt and the clock.
+  void take(const ReceivedFrame& r) {
     if (attempt_open_) {
-      buffer_.push_back(*f);
+      buffer_.push_back(r.frame);
       if (buffer_.size() >= s_.options_.flush_frames) flush();
     }
+    if (clock_.frames() > 0 && r.frame.time_us < last_time_us_) {
+      // The probe's clock went back (it restarted): its old frames say nothing of the new clock.
+      clock_.reset();
+    }
+    last_time_us_ = r.frame.time_us;
+    clock_.add(probe_seconds(r.frame), r.received);
+    stats_before_ = stats_;
+    stats_ = r.stats;
     ++frames_seen_;
-    if (Clock::now() - last_poll_ >= s_.options_.poll_period) poll_stand();
-    if (frames_seen_ % 10 == 0) report();
-    return *f;
   }
 
   void flush() {
@@ -198,12 +261,27 @@ class Sequencer::Impl {
     buffer_.clear();
   }
 
+  /// Before the link is touched or the attempt closed: stop reading, book every frame read so far
+  /// into the attempt and commit it. (An error that ended reading is dropped: the run is already
+  /// on its way to a hold, for this or another reason.)
+  void keep_what_was_read() {
+    reader_.stop();
+    for (const ReceivedFrame& r : reader_.drain()) take(r);
+    flush();
+  }
+
   /// Feeds the watchdog, reads the stand and refuses to go on with a fault, an e-stop or an axis
-  /// that lost its homing (a controller restart).
+  /// that lost its homing (a controller restart). Every poll is stamped with the host clock.
   void poll_stand() {
     last_poll_ = Clock::now();
     s_.stand_.kick_watchdog();
-    cache_ = s_.stand_.read_state();
+    Poll p;
+    p.sent = host_now();
+    p.state = s_.stand_.read_state();
+    p.replied = host_now();
+    cache_ = p.state;
+    last_reply_ = p.replied;
+    if (watching_) watched_.push_back(p);
     if (cache_.estop)
       throw TurntableError(TurntableError::Kind::Fault, "e-stop on " + s_.stand_.describe() +
                                                             ": make the stand safe and release the e-stop button; "
@@ -224,8 +302,9 @@ class Sequencer::Impl {
     }
   }
 
-  /// Consumes frames until every axis in `targets` is at rest in position at its target.
-  void wait_in_position(const std::vector<std::pair<int, double>>& targets, const char* what) {
+  /// Consumes frames until every axis in `targets` is at rest in position at its target; returns
+  /// the host time of the reply that said so.
+  double wait_in_position(const std::vector<std::pair<int, double>>& targets, const char* what) {
     poll_stand();
     const std::size_t limit = static_cast<std::size_t>(std::ceil(s_.options_.move_timeout_s / dt_));
     for (std::size_t k = 0;; ++k) {
@@ -234,11 +313,30 @@ class Sequencer::Impl {
         const AxisState& a = cache_.axes.at(static_cast<std::size_t>(axis));
         done = done && !a.moving && a.in_position && std::abs(a.position - target) < 1e-3;
       }
-      if (done) return;
+      if (done) return last_reply_;
       if (k > limit)
         throw TurntableError(TurntableError::Kind::Fault, std::string(what) + " did not finish within " +
                                                               format(s_.options_.move_timeout_s, 0) + " s of probe time");
       pump();
+    }
+  }
+
+  /// The first frame made wholly after `host_s` (a stand reply, an operator's answer) plus
+  /// `after_s` of probe time: its period starts at least one period after the probe time the
+  /// host's moment maps to (docs/sequencer.md §Time; the one period covers the link's least
+  /// latency). Frames before it, however many queued, are read into the attempt and not used.
+  ReceivedFrame first_frame_after(double host_s, double after_s) {
+    std::optional<double> boundary;
+    const std::size_t limit = static_cast<std::size_t>(std::ceil((s_.options_.move_timeout_s + after_s) / dt_));
+    for (std::size_t k = 0;; ++k) {
+      const ReceivedFrame r = pump();
+      if (!boundary && clock_.covers(host_s))
+        if (const std::optional<double> p = clock_.probe_time_at(host_s)) boundary = *p + dt_ + after_s;
+      // Probe times are whole µs: a µs below the boundary is still after it.
+      if (boundary && probe_seconds(r.frame) - dt_ >= *boundary - 1e-6) return r;
+      if (k > limit)
+        throw ProbeLinkError(ProbeLinkError::Kind::Protocol,
+                             "probe " + s_.probe_.describe() + ": its clock cannot be followed (no frame dated after the stand's reply)");
     }
   }
 
@@ -249,6 +347,7 @@ class Sequencer::Impl {
     connect_stand();
     if (s_.stand_.axis_count() != 1 && s_.stand_.axis_count() != 3)
       throw TurntableError(TurntableError::Kind::Protocol, "stand reports " + std::to_string(s_.stand_.axis_count()) + " axes (1 or 3 expected)");
+    measure_polling();
     s_.probe_.open();
     const wire::probe::Identity id = s_.probe_.identify(s_.options_.command_timeout);
     const auto rate = static_cast<std::uint16_t>(std::lround(plan_.sample_rate));
@@ -256,8 +355,44 @@ class Sequencer::Impl {
       throw ProbeLinkError(ProbeLinkError::Kind::Refused, "plan " + plan_.source + ": sample_rate_hz " + format(plan_.sample_rate) +
                                                               " is not a whole number of Hz the probe can be set to");
     if (id.sample_rate_hz != rate) s_.probe_.set_rate(rate, s_.options_.command_timeout);
-    s_.probe_.start_stream(s_.options_.command_timeout);
+    start_reading();
     home_all();
+  }
+
+  /// Tells the probe to stream and starts reading it (a fresh clock: it may have restarted).
+  void start_reading() {
+    s_.probe_.start_stream(s_.options_.command_timeout);
+    clock_.reset();
+    reader_.start();
+  }
+
+  /// How long one stand poll takes, against the poll period and the frame period: a bench whose
+  /// polling cannot keep up is told so (the probe is read on its own thread whatever the stand
+  /// does, but a stand state is then seen later, and its watchdog fed less often, than set).
+  void measure_polling() {
+    std::vector<double> times;
+    for (int k = 0; k < 5; ++k) {
+      const auto t0 = Clock::now();
+      s_.stand_.kick_watchdog();
+      (void)s_.stand_.read_state();
+      times.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
+    }
+    std::sort(times.begin(), times.end());
+    const double poll = times[times.size() / 2];
+    const double period = std::chrono::duration<double>(s_.options_.poll_period).count();
+    std::string line = "stand poll takes " + format(poll * 1e3, 1) + " ms (median of 5; poll period " + format(period * 1e3, 0) +
+                       " ms, probe frame period " + format(dt_ * 1e3, 0) + " ms)";
+    if (poll > period && period > 0.0) {
+      log(line + ": the stand is read every " + format(poll * 1e3, 0) + " ms, not every " + format(period * 1e3, 0) +
+              " ms; its watchdog is fed that often (docs/turntable-driver.md §RTU timing)",
+          LogLevel::Warning);
+    } else if (poll > dt_) {
+      log(line + ": a stand state is seen up to " + format(poll * 1e3, 0) +
+              " ms late; steps start later by as much (docs/turntable-driver.md §RTU timing)",
+          LogLevel::Warning);
+    } else {
+      log(line);
+    }
   }
 
   /// Connects the stand; one that lost its homing (a controller restart) is re-homed next anyway.
@@ -294,10 +429,12 @@ class Sequencer::Impl {
   }
 
   /// Puts the stand back in a state to acquire after `problem`, if the operator agrees.
-  void recover(const std::string& problem) {
+  void recover(std::string problem) {
     s_.stand_.quick_stop_all();
-    enter(RunState::Held, problem);
+    keep_what_was_read();
     attempt_open_ = false;
+    watching_ = false;
+    enter(RunState::Held, problem);
     for (;;) {
       if (!s_.operator_.request_recovery(problem)) throw OperatorStopped{};
       try {
@@ -314,14 +451,17 @@ class Sequencer::Impl {
         s_.probe_.open();
         (void)s_.probe_.identify(s_.options_.command_timeout);
         s_.probe_.set_rate(static_cast<std::uint16_t>(std::lround(plan_.sample_rate)), s_.options_.command_timeout);
-        s_.probe_.start_stream(s_.options_.command_timeout);
+        start_reading();
         home_all();
         return;
       } catch (const TurntableError& e) {
-        enter(RunState::Held, e.what());
+        problem = e.what();  // the operator is asked about the latest reason, not the first
       } catch (const ProbeLinkError& e) {
-        enter(RunState::Held, e.what());
+        problem = e.what();
       }
+      s_.stand_.quick_stop_all();
+      keep_what_was_read();
+      enter(RunState::Held, problem);
     }
   }
 
@@ -338,33 +478,24 @@ class Sequencer::Impl {
         if (record.noise_record) record_time_ += std::get<calib::StaticPoint>(record.summary).duration;
         else if (const auto* p = std::get_if<calib::StaticPoint>(&record.summary)) dwell_time_ += p->duration;
         else turn_time_ += std::get<calib::RateTurn>(record.summary).duration;
-        log("step " + std::to_string(step + 1) + " complete (attempt " + std::to_string(attempt_) + ")");
+        log("step " + std::to_string(step + 1) + " complete (attempt " + std::to_string(attempt_ + 1) + ")");
         return true;
       } catch (const Reacquire& r) {
         flush();
         attempt_open_ = false;
-        log("step " + std::to_string(step + 1) + " attempt " + std::to_string(attempt_) + " not kept: " + r.why);
+        watching_ = false;
+        log("step " + std::to_string(step + 1) + " attempt " + std::to_string(attempt_ + 1) + " not kept: " + r.why,
+            LogLevel::Warning);
         if (++bad_data >= s_.options_.max_attempts) {
           recover("step " + std::to_string(step + 1) + ": " + std::to_string(bad_data) + " attempts not kept, the last: " + r.why);
           bad_data = 0;
         }
       } catch (const TurntableError& e) {
-        flush_quietly();
         recover(e.what());
       } catch (const ProbeLinkError& e) {
-        flush_quietly();
         recover(e.what());
       }
     }
-  }
-
-  void flush_quietly() {
-    try {
-      flush();
-    } catch (const StoreError&) {
-      throw;  // losing frames is never quiet
-    }
-    attempt_open_ = false;
   }
 
   void open_attempt(std::size_t step) {
@@ -383,11 +514,14 @@ class Sequencer::Impl {
   }
 
   /// Moves to `up` (and `heading` if given) and checks the orientation from the accelerometers.
-  void pose(model::UpAxis up, std::optional<double> heading) {
+  /// Returns the host time from which the pose holds: the stand's reply that it is in position
+  /// (or, with no move, that it is at rest there), or the operator's answer after a hand flip.
+  double pose(model::UpAxis up, std::optional<double> heading) {
     position_ = model::to_string(up);
     heading_deg_ = heading ? std::optional<double>(to_deg(*heading)) : std::nullopt;
     std::vector<std::pair<int, double>> targets;
     poll_stand();
+    double ready = last_reply_;
     if (s_.stand_.axis_count() == 3) {
       const model::StandPose p = model::stand_pose_for(up);
       if (std::abs(cache_.axes[1].position - p.inclination) > 1e-3) targets.emplace_back(1, p.inclination);
@@ -403,53 +537,93 @@ class Sequencer::Impl {
     if (!targets.empty()) {
       enter(RunState::Moving, position_ + (heading ? " at " + format(to_deg(*heading), 1) + " deg" : ""));
       for (const auto& [axis, target] : targets) s_.stand_.move_to(axis, target);
-      wait_in_position(targets, "the move");
+      ready = wait_in_position(targets, "the move");
     }
-    if (known_up_ == up) return;
-    if (s_.stand_.axis_count() == 1) {
-      flip_to(up);
-    } else {
-      const std::string seen = check_orientation(up, false);
-      if (!seen.empty())
-        throw TurntableError(TurntableError::Kind::Fault, "the stand's pose for " + model::to_string(up) + " up has " + seen +
-                                                              ": check the probe's mounting on the stand");
+    if (known_up_ != up) {
+      if (s_.stand_.axis_count() == 1) {
+        ready = flip_to(up, ready);
+      } else {
+        const std::string seen = check_orientation(up, ready, 0.0, false);
+        if (!seen.empty())
+          throw TurntableError(TurntableError::Kind::Fault, "the stand's pose for " + model::to_string(up) + " up has " + seen +
+                                                                ": check the probe's mounting on the stand");
+      }
+      known_up_ = up;
     }
-    known_up_ = up;
+    // From here on every poll is kept: a point needs the stand still from `ready` to its end.
+    reference_ = cache_;
+    watched_.clear();
+    watching_ = true;
+    return ready;
   }
 
-  void flip_to(model::UpAxis up) {
-    std::string seen = check_orientation(up, true);
+  /// Asks for the fixture to be flipped until the accelerometers agree; returns the host time of
+  /// the operator's last answer.
+  double flip_to(model::UpAxis up, double ready) {
+    std::string seen = check_orientation(up, ready, 0.0, true);
     while (!seen.empty()) {
-      const std::string instructions = "mount the fixture with the probe's " + model::to_string(up) +
-                                       " axis up (the accelerometers see " + seen + ")";
+      const std::string instructions = position_name(up) + ": mount the fixture with the probe's " + model::to_string(up) +
+                                       " axis up (the accelerometers now see " + seen + ")";
       enter(RunState::AwaitingOperator, instructions);
-      if (!ask_flip(up, instructions)) throw OperatorStopped{};
-      seen = check_orientation(up, true);
-      if (!seen.empty()) log("wrong flip: expected " + model::to_string(up) + " up, the accelerometers see " + seen);
+      ready = ask_flip(up, instructions);
+      // Let the fixture come to rest for a second of probe time after the answer.
+      seen = check_orientation(up, ready, 1.0, true);
+      if (!seen.empty()) log("wrong flip: expected " + model::to_string(up) + " up, the accelerometers see " + seen, LogLevel::Warning);
     }
+    return ready;
   }
 
-  /// Asks for a flip. With `operator_thread`, the question waits on its own thread while this one
-  /// goes on reading frames (into the attempt: nothing is lost, and the link never backs up with
-  /// frames from before or during the flip) and feeding the stand's watchdog.
-  bool ask_flip(model::UpAxis up, const std::string& instructions) {
-    if (!s_.options_.operator_thread) return s_.operator_.request_flip(up, instructions);
-    std::future<bool> answer = std::async(std::launch::async, [&] { return s_.operator_.request_flip(up, instructions); });
-    while (answer.wait_for(std::chrono::seconds(0)) != std::future_status::ready) pump();
-    return answer.get();
+  /// Asks for a flip; returns the host time of the answer. With `operator_thread`, the question
+  /// waits on its own thread while this one goes on taking frames (into the attempt: nothing is
+  /// lost) and feeding the stand's watchdog.
+  double ask_flip(model::UpAxis up, const std::string& instructions) {
+    const auto asked = Clock::now();
+    bool yes = false;
+    double answered = 0.0;
+    if (!s_.options_.operator_thread) {
+      yes = s_.operator_.request_flip(up, instructions);
+      answered = host_now();
+    } else {
+      std::future<std::pair<bool, double>> answer = std::async(std::launch::async, [&] {
+        const bool ok = s_.operator_.request_flip(up, instructions);
+        return std::pair{ok, host_now()};
+      });
+      while (answer.wait_for(std::chrono::seconds(0)) != std::future_status::ready) pump();
+      std::tie(yes, answered) = answer.get();
+    }
+    flip_wall_s_ += std::chrono::duration<double>(Clock::now() - asked).count();
+    ++flips_;
+    if (!yes) throw OperatorStopped{};
+    return answered;
   }
 
   /// Empty if the accelerometers agree `up` is up; otherwise what they see ("−Y up", "no axis up").
-  std::string check_orientation(model::UpAxis up, bool after_hand_flip) {
-    if (after_hand_flip) settle_frames(static_cast<std::size_t>(std::ceil(1.0 / dt_)));  // let the fixture come to rest
+  /// The frames averaged are the first `check_frames` at rest made wholly after `ready_host` +
+  /// `rest_s`: a frame made before (queued, or during the move or the flip) never counts.
+  std::string check_orientation(model::UpAxis up, double ready_host, double rest_s, bool hand_flip) {
+    FrameChecker checker(limits_);
+    ReceivedFrame r = first_frame_after(ready_host, rest_s);
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    for (std::size_t k = 0; k < s_.options_.check_frames; ++k) {
-      const DataFrame f = pump();
-      for (int i = 0; i < 3; ++i) sum[i] += f.accel[static_cast<std::size_t>(i)];
+    std::size_t n = 0;
+    const std::size_t limit = static_cast<std::size_t>(std::ceil(s_.options_.move_timeout_s / dt_));
+    for (std::size_t k = 0;; ++k) {
+      if (const auto why = checker.check(r.frame)) throw Reacquire{*why};
+      if (checker.turning(r.frame)) {
+        // On a table the fixture may still be in the operator's hands: wait for rest. On a
+        // 3-axis stand that said it is in position the probe must not turn.
+        if (!hand_flip) throw Reacquire{"frame " + std::to_string(r.frame.sequence) + ": the gyros show the probe turning although the stand reports it in position"};
+        sum.setZero();
+        n = 0;
+      } else {
+        for (std::size_t i = 0; i < 3; ++i) sum[static_cast<Eigen::Index>(i)] += r.frame.accel[i];
+        if (++n == s_.options_.check_frames) break;
+      }
+      if (k > limit) throw Reacquire{"the probe did not come to rest for the orientation check"};
+      r = pump();
     }
     const model::NominalScales nominal;
     const double g = site_.gravity();
-    const Eigen::Vector3d f = sum / (static_cast<double>(s_.options_.check_frames) * dt_ * nominal.accel * g);  // in g
+    const Eigen::Vector3d f = sum / (static_cast<double>(n) * dt_ * nominal.accel * g);  // in g
     Eigen::Index k = 0;
     f.cwiseAbs().maxCoeff(&k);
     const double tol = s_.options_.orientation_tolerance;
@@ -462,46 +636,51 @@ class Sequencer::Impl {
     return model::to_string(seen_up) + " up";
   }
 
-  void settle_frames(std::size_t frames) {
-    for (std::size_t k = 0; k < frames; ++k) pump();
-  }
-
-  void settle(double seconds) {
-    enter(RunState::Settling, format(seconds, 1) + " s");
-    settle_frames(static_cast<std::size_t>(std::ceil(seconds / dt_ - 1e-9)));
-  }
-
-  calib::StandAngles angles() const {
+  calib::StandAngles angles(const TurntableState& s) const {
     calib::StandAngles a;
-    a.azimuth = cache_.axes[0].position;
-    if (cache_.axes.size() == 3) {
-      a.inclination = cache_.axes[1].position;
-      a.toolface = cache_.axes[2].position;
+    a.azimuth = s.axes[0].position;
+    if (s.axes.size() == 3) {
+      a.inclination = s.axes[1].position;
+      a.toolface = s.axes[2].position;
     }
     return a;
   }
 
-  static std::uint64_t gap(std::uint32_t previous, std::uint32_t next) {
-    return static_cast<std::uint32_t>(next - previous - 1u);
-  }
-
-  /// Frame `k` of an acquisition: its sequence range, gaps, and (first frame) its start time.
-  void track(StepRecord& r, const DataFrame& f, std::size_t k, double& start_time) const {
-    if (k == 0) {
-      r.first_sequence = f.sequence;
-      start_time = static_cast<double>(f.time_us) * 1e-6 - dt_;
-    } else {
-      r.frames_missing += gap(static_cast<std::uint32_t>(r.last_sequence), f.sequence);
+  /// The stand's polls from the pose to now: none may show an axis moving or away from where it
+  /// was when the pose was reached (the motion during the window, not only at its ends).
+  void check_stand_still(const char* window) {
+    watching_ = false;
+    double creep = 0.0;
+    for (const Poll& p : watched_) {
+      for (std::size_t a = 0; a < p.state.axes.size() && a < reference_.axes.size(); ++a) {
+        if (p.state.axes[a].moving)
+          throw Reacquire{"the stand reported axis " + std::to_string(a) + " moving during the " + window};
+        creep = std::max(creep, std::abs(p.state.axes[a].position - reference_.axes[a].position));
+      }
     }
-    r.last_sequence = f.sequence;
+    if (creep > s_.options_.stand_still_tolerance)
+      throw Reacquire{"the stand moved " + format(to_deg(creep) * 3600.0, 1) + " arcsec during the " + window};
   }
 
+  /// CRC errors and lost frames of an acquisition window, from the link's counters before its
+  /// first frame and after its last; CRC errors are named first (a corrupted frame is also a gap).
   void check_health(StepRecord& r, const wire::probe::DecoderStats& before) {
-    const wire::probe::DecoderStats after = s_.probe_.stats();
-    r.crc_errors = (after.crc_errors - before.crc_errors) + (after.malformed - before.malformed);
-    if (r.frames_missing > 0) throw Reacquire{std::to_string(r.frames_missing) + " frames missing in the probe's sequence"};
+    r.crc_errors = (stats_.crc_errors - before.crc_errors) + (stats_.malformed - before.malformed);
     if (r.crc_errors > s_.options_.max_crc_errors_per_point)
-      throw Reacquire{std::to_string(r.crc_errors) + " corrupted frames (limit " + std::to_string(s_.options_.max_crc_errors_per_point) + ")"};
+      throw Reacquire{std::to_string(r.crc_errors) + " corrupted packets (CRC errors; limit " +
+                      std::to_string(s_.options_.max_crc_errors_per_point) + ")" +
+                      (r.frames_missing > 0 ? ", " + std::to_string(r.frames_missing) + " frames missing" : "")};
+    if (r.frames_missing > 0)
+      throw Reacquire{std::to_string(r.frames_missing) + " frames missing in the probe's sequence" +
+                      (r.crc_errors > 0 ? " (" + std::to_string(r.crc_errors) + " corrupted packets)" : " (none corrupted on the link)")};
+  }
+
+  /// A window frame: believed, in sequence, counted.
+  void track(StepRecord& r, FrameChecker& checker, const ReceivedFrame& f, std::size_t k) {
+    if (const auto why = checker.check(f.frame)) throw Reacquire{*why};
+    if (k == 0) r.first_sequence = f.frame.sequence;
+    r.frames_missing += checker.missing();
+    r.last_sequence = f.frame.sequence;
   }
 
   StepRecord static_point(std::size_t step, const calib::StaticStep& st) {
@@ -518,36 +697,36 @@ class Sequencer::Impl {
 
   StepRecord dwell(std::size_t step, model::UpAxis up, double heading, double settle_s, std::size_t frames,
                    const std::string& label) {
-    pose(up, heading);
-    settle(settle_s);
+    const double ready = pose(up, heading);
+    enter(RunState::Settling, format(settle_s, 1) + " s");
+    ReceivedFrame f = first_frame_after(ready, settle_s);
+    const wire::probe::DecoderStats before = stats_before_;
     enter(RunState::Acquiring, position_ + " at " + format(to_deg(heading), 1) + " deg, " + std::to_string(frames) + " frames" +
                                    (label.empty() ? "" : " (noise record '" + label + "')"));
-    poll_stand();
-    const calib::StandAngles start = angles();
-    const wire::probe::DecoderStats before = s_.probe_.stats();
     StepRecord r;
     r.index = step;
     r.attempt = attempt_;
     calib::StaticPoint p;
     p.up = up;
     p.heading = heading;
+    p.start_time = probe_seconds(f.frame) - dt_;
     calib::StaticAccumulator acc;
+    FrameChecker checker(limits_);
     step_frames_wanted_ = frames;
     for (std::size_t k = 0; k < frames; ++k) {
-      const DataFrame f = pump();
-      track(r, f, k, p.start_time);
-      acc.add(dt_, Eigen::Vector3d(f.gyro[0], f.gyro[1], f.gyro[2]), Eigen::Vector3d(f.accel[0], f.accel[1], f.accel[2]),
-              0.01 * f.gyro_temperature_cdeg);
+      if (k > 0) f = pump();
+      track(r, checker, f, k);
+      if (checker.turning(f.frame))
+        throw Reacquire{"frame " + std::to_string(f.frame.sequence) + ": the gyros show the probe turning during the dwell"};
+      acc.add(dt_, Eigen::Vector3d(f.frame.gyro[0], f.frame.gyro[1], f.frame.gyro[2]),
+              Eigen::Vector3d(f.frame.accel[0], f.frame.accel[1], f.frame.accel[2]), 0.01 * f.frame.gyro_temperature_cdeg);
       step_frames_ = k + 1;
     }
     poll_stand();
-    const calib::StandAngles end = angles();
-    const double creep = std::max({std::abs(end.azimuth - start.azimuth), std::abs(end.inclination - start.inclination),
-                                   std::abs(end.toolface - start.toolface)});
-    if (creep > s_.options_.stand_still_tolerance)
-      throw Reacquire{"the stand moved " + format(to_deg(creep) * 3600.0, 1) + " arcsec during the dwell"};
+    check_stand_still("settle and dwell");
     check_health(r, before);
     acc.finish(p);
+    const calib::StandAngles start = angles(reference_), end = angles(cache_);
     p.encoder.azimuth = 0.5 * (start.azimuth + end.azimuth);
     p.encoder.inclination = 0.5 * (start.inclination + end.inclination);
     p.encoder.toolface = 0.5 * (start.toolface + end.toolface);
@@ -561,19 +740,20 @@ class Sequencer::Impl {
     // A turn acquired again starts where its first attempt started (the table goes back), so
     // retries never wind the azimuth further; the first attempt starts where the table is.
     const auto first = turn_start_.find(step);
-    pose(t.up, first != turn_start_.end() ? std::optional<double>(first->second) : std::nullopt);
+    const double ready = pose(t.up, first != turn_start_.end() ? std::optional<double>(first->second) : std::nullopt);
     if (first == turn_start_.end()) turn_start_[step] = cache_.axes[0].position;
-    settle(t.settle);
+    enter(RunState::Settling, format(t.settle, 1) + " s");
+    ReceivedFrame f = first_frame_after(ready, t.settle);
+    const wire::probe::DecoderStats before = stats_before_;
+    check_stand_still("settle before the turn");
     enter(RunState::Turning, position_ + " up, " + format(to_deg(t.angle), 0) + " deg");
-    poll_stand();
-    const calib::StandAngles start = angles();
+    const calib::StandAngles start = angles(cache_);
     const std::int32_t start_counts = cache_.axes[0].encoder_counts;
     const double target = start.azimuth + t.angle;
     const auto motion_frames = static_cast<std::size_t>(std::ceil(profile_duration(t.angle, t.rate, t.accel) / dt_));
     const auto slack = static_cast<std::size_t>(std::ceil(s_.options_.turn_slack_s / dt_));
     const std::size_t window = motion_frames + 2 * t.margin_frames + 1 + slack;
     const std::size_t limit = static_cast<std::size_t>(std::ceil(s_.options_.move_timeout_s / dt_));
-    const wire::probe::DecoderStats before = s_.probe_.stats();
 
     StepRecord r;
     r.index = step;
@@ -583,28 +763,41 @@ class Sequencer::Impl {
     turn.encoder = start;
     turn.peak_rate = t.rate;
     turn.accel = t.accel;
+    turn.start_time = probe_seconds(f.frame) - dt_;
+    FrameChecker checker(limits_);
     std::array<std::int64_t, 3> gyro{}, accel{};
-    std::optional<std::size_t> stopped_at;
+    std::optional<double> commanded;  // host time the move was sent
+    std::optional<double> stopped;    // host time of the reply that saw the table at rest at the target
+    std::optional<std::size_t> at_rest_from;  // first frame made wholly after `stopped`
+    std::optional<double> rest_boundary;
     step_frames_wanted_ = window;
     std::size_t k = 0;
     for (;; ++k) {
-      if (k == t.margin_frames) {
-        s_.stand_.move_to(0, target, t.rate, t.accel);
-        turn.motion_start = static_cast<double>(k) * dt_;
-        poll_stand();
-      }
-      const DataFrame f = pump();
-      track(r, f, k, turn.start_time);
+      if (k > 0) f = pump();
+      track(r, checker, f, k);
       for (std::size_t i = 0; i < 3; ++i) {
-        gyro[i] += f.gyro[i];
-        accel[i] += f.accel[i];
+        gyro[i] += f.frame.gyro[i];
+        accel[i] += f.frame.accel[i];
       }
       step_frames_ = k + 1;
-      if (k >= t.margin_frames && !stopped_at) {
-        const AxisState& az = cache_.axes[0];
-        if (!az.moving && az.in_position && std::abs(az.position - target) < 1e-3) stopped_at = k;
+      if (!commanded && checker.turning(f.frame))
+        throw Reacquire{"frame " + std::to_string(f.frame.sequence) + ": the probe turned before the turn was commanded"};
+      if (k + 1 == t.margin_frames || (t.margin_frames == 0 && k == 0)) {
+        // The margin before the motion is in the window: command the move now.
+        commanded = host_now();
+        s_.stand_.move_to(0, target, t.rate, t.accel);
+        poll_stand();
       }
-      if (stopped_at && k + 1 >= window && k >= *stopped_at + t.margin_frames) {
+      if (commanded && !stopped) {
+        const AxisState& az = cache_.axes[0];
+        if (last_reply_ > *commanded && !az.moving && az.in_position && std::abs(az.position - target) < 1e-3) stopped = last_reply_;
+      }
+      if (stopped && !rest_boundary && clock_.covers(*stopped))
+        if (const std::optional<double> p = clock_.probe_time_at(*stopped)) rest_boundary = *p + dt_;
+      if (rest_boundary && !at_rest_from && probe_seconds(f.frame) - dt_ >= *rest_boundary - 1e-6) at_rest_from = k;
+      if (at_rest_from && k >= *at_rest_from && checker.turning(f.frame))
+        throw Reacquire{"frame " + std::to_string(f.frame.sequence) + ": the probe still turned after the stand reported the turn done"};
+      if (at_rest_from && k + 1 >= window && k + 1 >= *at_rest_from + t.margin_frames) {
         if (k + 1 > window)
           log("turn window " + std::to_string(k + 1 - window) + " frames longer than planned (the stand came to rest late); "
               "the full fit models it, the closed form assumes equal windows");
@@ -616,6 +809,10 @@ class Sequencer::Impl {
     check_health(r, before);
     turn.samples = k + 1;
     turn.duration = static_cast<double>(turn.samples) * dt_;
+    // When the motion began, on the probe's clock: the command's host time mapped (the stand
+    // starts on receipt; a few ms on a serial line, which a full turn's integral does not see).
+    const std::optional<double> command_probe = clock_.probe_time_at(*commanded);
+    turn.motion_start = std::max(0.0, command_probe ? *command_probe - turn.start_time : static_cast<double>(t.margin_frames) * dt_);
     turn.angle = cache_.axes[0].position - start.azimuth;
     if (cache_.counts_per_rev > 0) {
       // Exact: the raw counts' difference (modulo 2^32), not two float positions.
@@ -640,10 +837,20 @@ class Sequencer::Impl {
   model::Site site_;
   double dt_;
   Clock::time_point start_;
+  FrameLimits limits_;
+  ProbeReader reader_;
+  ProbeClock clock_;
+  std::uint64_t last_time_us_ = 0;
+  wire::probe::DecoderStats stats_, stats_before_;  // after the last frame taken, and the one before
   Clock::time_point last_poll_{};
-  TurntableState cache_;
+  double last_reply_ = 0.0;     // host time of the last stand reply
+  TurntableState cache_;        // the last stand reply
+  TurntableState reference_;    // the stand when the current pose was reached
+  bool watching_ = false;       // keep every poll in watched_ (from the pose to the end of a window)
+  std::vector<Poll> watched_;
   bool homed_ = false;
   std::optional<model::UpAxis> known_up_;
+  std::vector<model::UpAxis> positions_;
   std::size_t step_ = 0, step_count_ = 0;
   int attempt_ = 0;
   bool attempt_open_ = false;
@@ -652,12 +859,14 @@ class Sequencer::Impl {
   std::string position_;
   std::optional<double> heading_deg_;
   double dwell_time_ = 0.0, turn_time_ = 0.0, record_time_ = 0.0;  // probe time of the kept acquisitions
+  double flip_wall_s_ = 0.0;    // wall time spent waiting for the operator's flips
+  std::size_t flips_ = 0;
   std::map<std::size_t, double> turn_start_;  // azimuth at the start of each turn's first attempt
 };
 
 Sequencer::Sequencer(Turntable& stand, ProbeLink& probe, RunStore& store, Operator& op, SequencerOptions options,
                      ProgressSink progress, LogSink log)
-    : stand_(stand), probe_(probe), store_(store), operator_(op), options_(options), progress_(std::move(progress)),
+    : stand_(stand), probe_(probe), store_(store), operator_(op), options_(std::move(options)), progress_(std::move(progress)),
       log_(std::move(log)) {}
 
 RunState Sequencer::run(const calib::Plan& plan, std::int64_t run, const model::Site& site) {

@@ -227,9 +227,10 @@ int run(const RunOptions& o) {
   ProgressDisplay display(log);
   bench::Sequencer sequencer(
       stand, *probe, *store, *op, so, [&](const bench::Progress& p) { display(p); },
-      [&](const std::string& line) {
+      [&](bench::LogLevel level, const std::string& line) {
         display.clear();
-        log->info("{}", line);
+        if (level == bench::LogLevel::Warning) log->warn("{}", line);
+        else log->info("{}", line);
       });
 
   bench::RunState end;

@@ -54,6 +54,13 @@ struct ProbeConfig {
   std::chrono::milliseconds command_timeout{1000};  // for an Ack / Identity
   std::chrono::milliseconds frame_timeout{2000};    // no frame for this long: a stall
   std::uint64_t max_crc_errors_per_point = 0;
+  /// Counts beyond these (with the probe type's nominal scales) are physically impossible: the
+  /// frame is not believed (docs/sequencer.md §Frames that are not believed).
+  double gyro_limit_deg_per_s = 1000.0;
+  double accel_limit_g = 50.0;
+  /// A frame whose gyros show more than this on any axis is not at rest: a static point or the
+  /// margins of a turn that hold one are acquired again.
+  double rest_rate_deg_per_s = 0.5;
   /// [probe.noise], if given: the probe's random errors (SI), for solvers' noise models.
   std::optional<calib::ProbeNoiseModel> noise;
 };

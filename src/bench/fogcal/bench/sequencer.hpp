@@ -12,10 +12,12 @@
 #include <string>
 
 #include "fogcal/bench/probe_link.hpp"
+#include "fogcal/bench/probe_reader.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/bench/turntable.hpp"
 #include "fogcal/calib/plan.hpp"
 #include "fogcal/model/positions.hpp"
+#include "fogcal/model/units.hpp"
 
 namespace fogcal::bench {
 
@@ -46,8 +48,12 @@ struct Progress {
   std::size_t frames = 0;        // frames acquired for the step so far
   std::size_t frames_wanted = 0;
   double elapsed_s = 0.0;        // wall time since the sequencer started
-  double eta_s = 0.0;            // wall time left, estimated from the probe-time still to run
+  /// Wall time left: the probe time still to run at the wall/probe ratio seen so far, plus the
+  /// hand flips still to come at the operator's mean time per flip so far (30 s before the first).
+  double eta_s = 0.0;
 };
+
+enum class LogLevel { Info, Warning };
 
 struct SequencerOptions {
   std::chrono::milliseconds command_timeout{3000};  // probe command replies
@@ -61,6 +67,12 @@ struct SequencerOptions {
   double orientation_tolerance = 0.05;   // fraction of g, for the up axis and the other two
   double turn_slack_s = 2.0;             // turn window beyond the planned profile and margins, s
   double stand_still_tolerance = 1e-4;   // rad an axis may creep during a static dwell
+  /// Counts beyond these are physically impossible for the probe type (with its nominal scales):
+  /// the frame is not believed and its acquisition is made again.
+  double gyro_limit = 1000.0 * units::kDeg;                 // rad/s
+  double accel_limit = 50.0 * units::kStandardGravity;      // m/s²
+  /// Gyro rate (nominal scale, any axis) above which a frame is not at rest.
+  double rest_rate = 0.5 * units::kDeg;                     // rad/s
   std::size_t flush_frames = 100;        // raw frames are committed at least this often
   /// Set (e.g. from a SIGINT handler) to stop at the next frame: the frames so far are committed,
   /// the stand quick-stopped, the run held (resumable).
@@ -68,12 +80,18 @@ struct SequencerOptions {
   /// Ask for flips on a thread of their own while frames keep being read and the watchdog fed.
   /// Off only for in-process test doubles whose world is not thread-safe.
   bool operator_thread = true;
+  /// Read the probe on a thread of its own (docs/sequencer.md §Time), so that nothing waited for
+  /// on this thread (a stand reply, a slow line) delays reading it. Off only for in-process test
+  /// doubles whose world advances as frames are read.
+  bool reader_thread = true;
+  /// The host clock that stamps frames and stand replies (a test double's world time in-process).
+  HostClock clock = steady_host_clock();
 };
 
 class Sequencer {
  public:
   using ProgressSink = std::function<void(const Progress&)>;
-  using LogSink = std::function<void(const std::string&)>;
+  using LogSink = std::function<void(LogLevel, const std::string&)>;
 
   Sequencer(Turntable& stand, ProbeLink& probe, RunStore& store, Operator& op, SequencerOptions options,
             ProgressSink progress = {}, LogSink log = {});

@@ -1,0 +1,55 @@
+#pragma once
+// Where the probe's clock stands at a moment of the host's clock, from the frames received so far
+// (docs/sequencer.md §Time). The probe stamps every frame with its own time; the host stamps it
+// with the time it received it. A frame is never received before it was made, so every point
+// (probe time, receive time) lies on or above the line "made at", shifted by the link's least
+// latency; frames that waited (in a socket while fogcal was stopped, in a USB adapter's buffer,
+// behind a slow stand poll) lie above it. The line is estimated as the lower convex hull's
+// supporting line at the mean probe time (the linear programme of Moon, Skelly & Towsley, 1999,
+// "Estimation and removal of clock skew from network delay measurements"): it is below every
+// point, so it never dates a frame later than it can have been made, and its slope is the rate
+// of the probe's clock against the host's (≈ 1 on a bench; 1/time-scale for a time-scaled
+// simulator). A stand event seen by the host at time H is then placed on the probe's clock at
+// the probe time whose frame would have been received at H by the fastest path: no frame made
+// before the event is ever taken for one made after it, whatever the backlog, up to the link's
+// least latency (a frame's transmission time on a serial line).
+
+#include <cstddef>
+#include <optional>
+#include <vector>
+
+namespace fogcal::bench {
+
+class ProbeClock {
+ public:
+  /// A frame: its probe time (s) and the host time it was received (s). Frames come in order;
+  /// one whose probe time is not after the last one's is ignored (the frame checks report it).
+  void add(double probe_s, double received_s);
+  /// Forgets every frame (after the link was reopened: the probe may have restarted).
+  void reset();
+
+  /// True once a frame received after `host_s` has been added: then the probe time at `host_s`
+  /// is interpolated between frames, not extrapolated.
+  bool covers(double host_s) const { return count_ >= 2 && last_received_ > host_s; }
+  /// The probe time at host time `host_s` (needs covers(host_s); nullopt otherwise).
+  std::optional<double> probe_time_at(double host_s) const;
+  /// Host seconds per probe second of the current estimate (nullopt with fewer than 2 frames).
+  std::optional<double> rate() const;
+  std::size_t frames() const { return count_; }
+
+ private:
+  struct Point {
+    double x;  // probe time, s, relative to the first frame
+    double y;  // receive time, s, relative to the first frame
+  };
+  /// The supporting line of the lower hull at the mean probe time: y = slope·x + offset.
+  bool line(double& slope, double& offset) const;
+
+  std::vector<Point> hull_;  // lower convex hull, x increasing
+  double x0_ = 0.0, y0_ = 0.0;
+  double sum_x_ = 0.0;
+  std::size_t count_ = 0;
+  double last_x_ = 0.0, last_received_ = 0.0;
+};
+
+}  // namespace fogcal::bench

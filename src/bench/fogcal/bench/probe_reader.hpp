@@ -1,0 +1,75 @@
+#pragma once
+// Reads the probe's frames as they arrive and stamps each with the host time it was received
+// (docs/sequencer.md §Time). Threaded, the probe is read on a thread of its own, so nothing the
+// sequencer waits for (a stand reply timing out, a slow RS-485 line, the operator) ever stops the
+// probe being read; the frames queue, in order, until the sequencer takes them. Inline (for
+// in-process test doubles whose world advances as frames are read), the link is read on the
+// caller's thread in next().
+
+#include <chrono>
+#include <condition_variable>
+#include <cstddef>
+#include <deque>
+#include <exception>
+#include <functional>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "fogcal/bench/probe_link.hpp"
+
+namespace fogcal::bench {
+
+/// Seconds on the host's monotonic clock (any origin); the stamps of frames and stand replies.
+using HostClock = std::function<double()>;
+/// std::chrono::steady_clock in seconds.
+HostClock steady_host_clock();
+
+struct ReceivedFrame {
+  wire::probe::DataFrame frame;
+  double received = 0.0;             // host time it was read off the link, s
+  wire::probe::DecoderStats stats;   // the link's counters right after it (CRC errors before it…)
+};
+
+class ProbeReader {
+ public:
+  /// `stall_timeout`: no frame for this long is a stall (a ProbeLinkError::Timeout, in order).
+  ProbeReader(ProbeLink& link, HostClock clock, std::chrono::milliseconds stall_timeout, bool threaded);
+  ~ProbeReader();
+  ProbeReader(const ProbeReader&) = delete;
+  ProbeReader& operator=(const ProbeReader&) = delete;
+
+  /// Starts reading (after the probe was told to stream).
+  void start();
+  /// Stops reading and returns once the link is no longer touched (before any command is sent on
+  /// it). Frames already read stay queued for next(), and so does an error that ended reading.
+  void stop();
+  /// After stop(): the frames read and not yet taken, in order; forgets an error that ended
+  /// reading (the caller is recovering from something anyway).
+  std::deque<ReceivedFrame> drain();
+
+  /// The next frame in the order received. Waits up to `wait` for one (threaded; inline it reads
+  /// until a frame comes or the stall timeout) and returns nullopt if none came. Once the frames
+  /// read before it are taken, throws the error that ended reading (stall, hang-up). Threaded and
+  /// stopped with nothing queued, throws ProbeLinkError::ConnectionLost (nothing will come).
+  std::optional<ReceivedFrame> next(std::chrono::milliseconds wait);
+  /// Frames read and not yet taken.
+  std::size_t queued() const;
+
+ private:
+  void loop();
+
+  ProbeLink& link_;
+  HostClock clock_;
+  std::chrono::milliseconds stall_timeout_;
+  bool threaded_;
+  mutable std::mutex mutex_;
+  std::condition_variable arrived_;
+  std::deque<ReceivedFrame> queue_;
+  std::exception_ptr error_;  // what ended reading, after the queued frames
+  bool stop_ = false;
+  bool running_ = false;
+  std::thread thread_;
+};
+
+}  // namespace fogcal::bench
