@@ -108,3 +108,6 @@ fogcal_test(allan_store_test allan_store_test.cpp)
 target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
 target_compile_definitions(allan_store_test PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(allan_store_test fogcal)
+
+fogcal_test(probe_clock_test probe_clock_test.cpp)
+target_link_libraries(probe_clock_test PRIVATE fogcal_bench)

@@ -284,3 +284,145 @@ TEST(Sequencer, StopRequestHoldsAtTheNextFrameAndKeepsItsFrames) {
 }
 
 }  // namespace
+
+// ---- time: which frames belong to a step (docs/sequencer.md §Time) ----------------------------
+
+/// Whether any event contains `text`.
+bool logged(const MemoryStore& store, const std::string& text) {
+  return std::any_of(store.events.begin(), store.events.end(), [&](const std::string& e) { return e.find(text) != std::string::npos; });
+}
+
+/// The frames of every kept static point, as summarised: none may show the probe turning (the
+/// default rest limit, 0.5 °/s, is 2400 times the earth rate; a move is 10 °/s or more).
+void expect_points_at_rest(const MemoryStore& store, std::int64_t id) {
+  const double limit = 0.5 * units::kDeg * model::NominalScales{}.gyro * 0.1;  // counts per 0.1 s frame
+  for (const bench::StepRecord& r : store.steps(id)) {
+    if (!std::holds_alternative<calib::StaticPoint>(r.summary)) continue;
+    std::size_t in_point = 0;
+    store.for_each_frame(id, r.index, r.attempt, [&](const wire::probe::DataFrame& f) {
+      if (f.sequence < r.first_sequence || f.sequence > r.last_sequence) return;
+      ++in_point;
+      for (std::size_t i = 0; i < 3; ++i) EXPECT_LE(std::abs(f.gyro[i]), limit) << "step " << r.index + 1 << " frame " << f.sequence;
+    });
+    EXPECT_EQ(in_point, std::get<calib::StaticPoint>(r.summary).samples) << "step " << r.index + 1;
+  }
+}
+
+TEST(SequencerTime, StaleFramesOfAMoveNeverEnterAPointWhateverTheBacklog) {
+  // Right after every move command the reader stops for 40 s of probe time (fogcal SIGSTOPped,
+  // or starved on a loaded machine): the frames of the move wait in the link and arrive after the
+  // stand has already said it is in position. Counted by frames, they would be the orientation
+  // check, the settle and the first 400 frames of the point.
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  bench::RunState state = bench::RunState::Idle;
+  double hold_until = -1.0;
+  int holds = 0;
+  b.stand.on_move = [&](int) {
+    if (state != bench::RunState::Moving) return;  // not the turns' own motion
+    hold_until = b.world.time() + 40.0;
+    ++holds;
+  };
+  b.probe.deliver_at = [&](std::uint64_t, double made) { return made < hold_until ? hold_until : made; };
+  ASSERT_EQ(b.run(plan, id, [&](const bench::Progress& p) { state = p.state; }), bench::RunState::Complete);
+  EXPECT_GE(holds, 24);
+  for (std::size_t s = 0; s < plan.steps.size(); ++s) EXPECT_EQ(b.store.attempts(id, s), 1) << "step " << s + 1;
+  expect_points_at_rest(b.store, id);
+  expect_exact(b.store.observations(id), b.world.config());
+}
+
+TEST(SequencerTime, ABurstyLinkIsFollowed) {
+  // A USB adapter that hands the frames over seven at a time.
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  b.probe.deliver_at = [](std::uint64_t n, double made) { return made + static_cast<double>(6 - (n - 1) % 7) * 0.1; };
+  ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
+  for (std::size_t s = 0; s < plan.steps.size(); ++s) EXPECT_EQ(b.store.attempts(id, s), 1) << "step " << s + 1;
+  expect_points_at_rest(b.store, id);
+  expect_exact(b.store.observations(id), b.world.config());
+}
+
+TEST(SequencerTime, TheStandMovingAndComingBackDuringADwellIsSeen) {
+  // Encoders equal before and after, but the stand moved in between: the polls during the
+  // window see it (before, only the two ends were compared).
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  int nudged = 0;
+  auto progress = [&](const bench::Progress& p) {
+    if (p.step != 7 || p.state != bench::RunState::Acquiring) return;
+    if (nudged == 0 && p.frames >= 200) {
+      b.world.move_by(sim::kAzimuth, 60.0 * units::kArcsec, 0.01, 0.01);
+      nudged = 1;
+    } else if (nudged == 1 && p.frames >= 300) {
+      b.world.move_by(sim::kAzimuth, -60.0 * units::kArcsec, 0.01, 0.01);
+      nudged = 2;
+    }
+  };
+  ASSERT_EQ(b.run(plan, id, progress), bench::RunState::Complete);
+  ASSERT_EQ(nudged, 2);
+  EXPECT_EQ(b.store.attempts(id, 7), 2);
+  EXPECT_TRUE(logged(b.store, "step 8 attempt 1 not kept: the stand reported axis 0 moving")) << "events";
+  expect_exact(b.store.observations(id), b.world.config());
+}
+
+struct AbsurdFrame {
+  const char* name;
+  std::function<void(wire::probe::DataFrame&, doubles::WorldProbe&)> make;
+  const char* reason;  // in the event that gives the attempt up; empty: the frame is believed
+};
+
+class SequencerAbsurdFrames : public ::testing::TestWithParam<AbsurdFrame> {};
+
+TEST_P(SequencerAbsurdFrames, AreNotKeptAndAreNamed) {
+  // One CRC-valid frame of nonsense in the dwell of step 3: that attempt is given up with the
+  // frame and the reason named, the step acquired again, and the run's result exact.
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  std::uint64_t target = 0;
+  auto progress = [&](const bench::Progress& p) {
+    if (target == 0 && p.step == 2 && p.state == bench::RunState::Acquiring && p.frames >= 100) target = b.probe.frames_made + 1;
+  };
+  std::uint32_t sequence = 0;
+  b.probe.mangle = [&](std::uint64_t n, wire::probe::DataFrame& d) {
+    if (n != target) return;
+    GetParam().make(d, b.probe);
+    sequence = d.sequence;
+  };
+  ASSERT_EQ(b.run(plan, id, progress), bench::RunState::Complete);
+  ASSERT_NE(target, 0u);
+  const std::string reason = GetParam().reason;
+  if (reason.empty()) {
+    EXPECT_EQ(b.store.attempts(id, 2), 1);
+  } else {
+    EXPECT_EQ(b.store.attempts(id, 2), 2);
+    EXPECT_TRUE(logged(b.store, "step 3 attempt 1 not kept: frame " + std::to_string(sequence) + ": " + reason))
+        << [&] { std::string all; for (const auto& e : b.store.events) if (e.find("not kept") != std::string::npos) all += e + "\n"; return all; }();
+  }
+  EXPECT_FALSE(logged(b.store, "4294967295"));  // a repeated frame is not 2³² − 1 frames missing
+  EXPECT_FALSE(logged(b.store, "8589934590"));
+  for (const bench::StepRecord& r : b.store.steps(id)) EXPECT_EQ(r.frames_missing, 0u) << "step " << r.index + 1;
+  expect_exact(b.store.observations(id), b.world.config());
+}
+
+using Frame = wire::probe::DataFrame;
+INSTANTIATE_TEST_SUITE_P(
+    Kinds, SequencerAbsurdFrames,
+    ::testing::Values(
+        AbsurdFrame{"GyroOverRange", [](Frame& d, auto&) { d.status |= wire::probe::data_status::kGyroOverrange; }, "gyro over-range (status 0x0001)"},
+        AbsurdFrame{"AccelOverRange", [](Frame& d, auto&) { d.status |= wire::probe::data_status::kAccelOverrange; },
+                    "accelerometer over-range (status 0x0002)"},
+        AbsurdFrame{"ReservedStatusBit", [](Frame& d, auto&) { d.status |= 0x0100; }, "unknown status bits 0x0100"},
+        AbsurdFrame{"CoefficientsInvalidIsNoReason", [](Frame& d, auto&) { d.status |= wire::probe::data_status::kCoefficientsInvalid; }, ""},
+        AbsurdFrame{"GyroCountsAtTheI32Limit", [](Frame& d, auto&) { d.gyro[1] = 2147483647; }, "gyro y counts 2147483647 beyond what the probe type can measure"},
+        AbsurdFrame{"AccelCountsAtTheI32Limit", [](Frame& d, auto&) { d.accel[0] = -2147483647 - 1; },
+                    "accelerometer x counts -2147483648 beyond what the probe type can measure"},
+        AbsurdFrame{"ProbeTimeZero", [](Frame& d, auto&) { d.time_us = 0; }, "probe time 0"},
+        AbsurdFrame{"ProbeTimeBack", [](Frame& d, auto&) { d.time_us -= 1'000'000; }, "probe time went back"},
+        AbsurdFrame{"ProbeTimeJump", [](Frame& d, auto&) { d.time_us += 300'000; }, "probe time advanced 400000 µs over 1 period"},
+        AbsurdFrame{"Repeated", [](Frame& d, doubles::WorldProbe& p) { p.repeat.insert(d.sequence); }, "sequence repeated"},
+        AbsurdFrame{"SequenceBack", [](Frame& d, auto&) { d.sequence -= 5; }, "sequence went back"}),
+    [](const ::testing::TestParamInfo<AbsurdFrame>& i) { return std::string(i.param.name); });

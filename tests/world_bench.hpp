@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <functional>
 #include <map>
 #include <set>
@@ -108,7 +109,10 @@ class WorldProbe : public bench::ProbeLink {
  public:
   explicit WorldProbe(sim::World& world) : w_(world) {}
   std::string describe() const override { return "world probe"; }
-  void open() override { open_ = true; }
+  void open() override {
+    open_ = true;
+    queue_.clear();  // what the link held is gone with it
+  }
   void close() override { open_ = false; }
   wire::probe::Identity identify(std::chrono::milliseconds) override {
     wire::probe::Identity id;
@@ -125,14 +129,38 @@ class WorldProbe : public bench::ProbeLink {
   void start_stream(std::chrono::milliseconds) override {}
   void stop_stream(std::chrono::milliseconds) override {}
 
+  /// The next frame delivered. Frames are made as the World advances and delivered at the World
+  /// time `deliver_at` gives (default: as made); the World goes on while a frame waits, so the
+  /// stand is read as it is while stale frames are still to come (a stopped reader, a bursty link).
   std::optional<wire::probe::DataFrame> next_frame(std::chrono::milliseconds) override {
     if (!open_) throw bench::ProbeLinkError(bench::ProbeLinkError::Kind::ConnectionLost, "world probe: not open");
+    while (queue_.empty() || w_.time() < queue_.front().second - 1e-9) make();
+    const wire::probe::DataFrame d = queue_.front().first;
+    queue_.pop_front();
+    if (repeat.erase(d.sequence)) queue_.emplace_front(d, w_.time());  // sent twice
+    return d;
+  }
+  wire::probe::DecoderStats stats() const override { return stats_; }
+
+  std::set<std::uint64_t> drop, corrupt;  // frame numbers (1-based, as made) lost or corrupted
+  std::set<std::uint32_t> repeat;          // sequence numbers delivered twice
+  std::uint64_t lose_link_at = 0;
+  std::uint64_t frames_made = 0;
+  std::function<void(std::uint64_t)> on_frame;
+  /// Changes frame n (1-based, as made) before it is sent: a probe or relay sending nonsense.
+  std::function<void(std::uint64_t, wire::probe::DataFrame&)> mangle;
+  /// World time at which frame n, made at `made`, is delivered (≥ made; in order).
+  std::function<double(std::uint64_t, double)> deliver_at;
+
+ private:
+  void make() {
     for (;;) {
       const sim::Frame f = w_.next_frame();
       ++frames_made;
       if (on_frame) on_frame(frames_made);
       if (lose_link_at == frames_made) {
         open_ = false;
+        queue_.clear();
         throw bench::ProbeLinkError(bench::ProbeLinkError::Kind::ConnectionLost, "world probe: hang-up");
       }
       wire::probe::DataFrame d;
@@ -153,18 +181,15 @@ class WorldProbe : public bench::ProbeLink {
         ++stats_.crc_errors;
         continue;
       }
+      if (mangle) mangle(frames_made, d);
       ++stats_.data_frames;
-      return d;
+      double at = deliver_at ? deliver_at(frames_made, f.time) : f.time;
+      if (!queue_.empty()) at = std::max(at, queue_.back().second);
+      queue_.emplace_back(d, at);
+      return;
     }
   }
-  wire::probe::DecoderStats stats() const override { return stats_; }
 
-  std::set<std::uint64_t> drop, corrupt;  // frame numbers (1-based, as made) lost or corrupted
-  std::uint64_t lose_link_at = 0;
-  std::uint64_t frames_made = 0;
-  std::function<void(std::uint64_t)> on_frame;
-
- private:
   static std::int32_t carry(double value, double& remainder) {
     const double total = value + remainder;
     const double whole = std::floor(total + 0.5);
@@ -173,6 +198,7 @@ class WorldProbe : public bench::ProbeLink {
   }
   sim::World& w_;
   bool open_ = false;
+  std::deque<std::pair<wire::probe::DataFrame, double>> queue_;  // made, not yet delivered
   std::array<double, 3> gyro_rem_{}, accel_rem_{};
   wire::probe::DecoderStats stats_;
 };

@@ -1,5 +1,8 @@
 #include "fogcal/bench/probe_clock.hpp"
 
+#include <algorithm>
+#include <limits>
+
 namespace fogcal::bench {
 
 void ProbeClock::add(double probe_s, double received_s) {
@@ -20,6 +23,8 @@ void ProbeClock::add(double probe_s, double received_s) {
     hull_.pop_back();
   }
   hull_.push_back(p);
+  recent_[recent_next_] = p;
+  recent_next_ = (recent_next_ + 1) % kRecent;
   sum_x_ += p.x;
   ++count_;
   last_x_ = probe_s;
@@ -28,38 +33,32 @@ void ProbeClock::add(double probe_s, double received_s) {
 
 void ProbeClock::reset() { *this = ProbeClock{}; }
 
-bool ProbeClock::line(double& slope, double& offset) const {
-  if (count_ < 2 || hull_.size() < 2) return false;
+std::optional<double> ProbeClock::slope() const {
+  if (count_ < 2 || hull_.size() < 2) return std::nullopt;
   const double mean = sum_x_ / static_cast<double>(count_);
-  // The edge whose span holds the mean; the hull's slopes increase to the right, so if that edge
-  // is not rising (a burst of frames received together at the start) the first rising edge after
-  // it is the best line below every point that a clock can follow.
+  // The edge whose span holds the mean. One that does not rise as the frames do overall holds
+  // frames received together (a burst, or a backlog read at once) or made together that outweigh
+  // the rest so far: no rate can be told from them until more frames have come.
   std::size_t i = 0;
   while (i + 2 < hull_.size() && hull_[i + 1].x < mean) ++i;
-  for (; i + 1 < hull_.size(); ++i) {
-    const Point& a = hull_[i];
-    const Point& b = hull_[i + 1];
-    const double s = (b.y - a.y) / (b.x - a.x);
-    if (s > 0.0) {
-      slope = s;
-      offset = a.y - s * a.x;
-      return true;
-    }
-  }
-  return false;
+  const double s = (hull_[i + 1].y - hull_[i].y) / (hull_[i + 1].x - hull_[i].x);
+  // The rate is also the slope from the first frame to the last, up to their latencies: a hull
+  // slope far from it comes from frames made together (a lagging maker) and received apart by
+  // jitter alone. Rather no estimate than that one.
+  const double chord = (last_received_ - y0_) / (last_x_ - x0_);
+  if (!(s > 0.5 * chord && s < 2.0 * chord)) return std::nullopt;
+  return s;
 }
 
 std::optional<double> ProbeClock::probe_time_at(double host_s) const {
   if (!covers(host_s)) return std::nullopt;
-  double slope = 0.0, offset = 0.0;
-  if (!line(slope, offset)) return std::nullopt;
-  return x0_ + (host_s - y0_ - offset) / slope;
+  const std::optional<double> s = slope();
+  if (!s) return std::nullopt;
+  double offset = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < std::min(count_, kRecent); ++k) offset = std::min(offset, recent_[k].y - *s * recent_[k].x);
+  return x0_ + (host_s - y0_ - offset) / *s;
 }
 
-std::optional<double> ProbeClock::rate() const {
-  double slope = 0.0, offset = 0.0;
-  if (!line(slope, offset)) return std::nullopt;
-  return slope;
-}
+std::optional<double> ProbeClock::rate() const { return slope(); }
 
 }  // namespace fogcal::bench

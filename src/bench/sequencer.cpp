@@ -244,12 +244,10 @@ class Sequencer::Impl {
       buffer_.push_back(r.frame);
       if (buffer_.size() >= s_.options_.flush_frames) flush();
     }
-    if (clock_.frames() > 0 && r.frame.time_us < last_time_us_) {
-      // The probe's clock went back (it restarted): its old frames say nothing of the new clock.
-      clock_.reset();
-    }
-    last_time_us_ = r.frame.time_us;
-    clock_.add(probe_seconds(r.frame), r.received);
+    // Only frames that follow the one before in sequence and time date the probe's clock: one
+    // absurd time must not stop it (a probe that restarted is found out by the steps timing out,
+    // and the recovery starts a new clock).
+    if (!clock_frames_.check(r.frame)) clock_.add(probe_seconds(r.frame), r.received);
     stats_before_ = stats_;
     stats_ = r.stats;
     ++frames_seen_;
@@ -363,6 +361,7 @@ class Sequencer::Impl {
   void start_reading() {
     s_.probe_.start_stream(s_.options_.command_timeout);
     clock_.reset();
+    clock_frames_.reset();
     reader_.start();
   }
 
@@ -840,7 +839,7 @@ class Sequencer::Impl {
   FrameLimits limits_;
   ProbeReader reader_;
   ProbeClock clock_;
-  std::uint64_t last_time_us_ = 0;
+  FrameChecker clock_frames_{limits_};  // the frames that may date the clock
   wire::probe::DecoderStats stats_, stats_before_;  // after the last frame taken, and the one before
   Clock::time_point last_poll_{};
   double last_reply_ = 0.0;     // host time of the last stand reply

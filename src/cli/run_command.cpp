@@ -218,6 +218,9 @@ int run(const RunOptions& o) {
   so.probe_timeout = bench_file.probe.frame_timeout;
   so.max_crc_errors_per_point = bench_file.probe.max_crc_errors_per_point;
   so.poll_period = bench_file.turntable.poll;
+  so.gyro_limit = bench_file.probe.gyro_limit_deg_per_s * units::kDeg;
+  so.accel_limit = bench_file.probe.accel_limit_g * units::kStandardGravity;
+  so.rest_rate = bench_file.probe.rest_rate_deg_per_s * units::kDeg;
   so.stop_request = &g_stop;
   struct sigaction sa{};
   sa.sa_handler = request_stop;

@@ -4,16 +4,21 @@
 // with the time it received it. A frame is never received before it was made, so every point
 // (probe time, receive time) lies on or above the line "made at", shifted by the link's least
 // latency; frames that waited (in a socket while fogcal was stopped, in a USB adapter's buffer,
-// behind a slow stand poll) lie above it. The line is estimated as the lower convex hull's
-// supporting line at the mean probe time (the linear programme of Moon, Skelly & Towsley, 1999,
-// "Estimation and removal of clock skew from network delay measurements"): it is below every
-// point, so it never dates a frame later than it can have been made, and its slope is the rate
-// of the probe's clock against the host's (≈ 1 on a bench; 1/time-scale for a time-scaled
-// simulator). A stand event seen by the host at time H is then placed on the probe's clock at
-// the probe time whose frame would have been received at H by the fastest path: no frame made
-// before the event is ever taken for one made after it, whatever the backlog, up to the link's
-// least latency (a frame's transmission time on a serial line).
+// behind a slow stand poll) lie above it.
+//
+// The rate of the probe's clock against the host's (≈ 1 on a bench, 1/time-scale for a
+// time-scaled simulator) is the slope of the lower convex hull's supporting line at the mean
+// probe time: the linear programme of Moon, Skelly & Towsley (1999, "Estimation and removal of
+// clock skew from network delay measurements"), over every frame since the link was opened, so a
+// backlog or a burst does not bend it. The line's offset is then taken from the recent frames
+// only (the lowest of the last kRecent, with that slope): a line below every recent frame, that
+// follows a slowly changing rate. A stand event the host saw at time H is placed on the probe's
+// clock where that line reaches H: no frame made before the event is ever dated after it,
+// whatever the backlog, except by the link's least latency (a frame's transmission time on a
+// serial line) and the least jitter among the recent frames; an error in the rate only makes the
+// estimate later (the line touches the recent frames from below), never earlier.
 
+#include <array>
 #include <cstddef>
 #include <optional>
 #include <vector>
@@ -42,10 +47,14 @@ class ProbeClock {
     double x;  // probe time, s, relative to the first frame
     double y;  // receive time, s, relative to the first frame
   };
-  /// The supporting line of the lower hull at the mean probe time: y = slope·x + offset.
-  bool line(double& slope, double& offset) const;
+  /// The rate: the slope of the lower hull's supporting line at the mean probe time.
+  std::optional<double> slope() const;
+
+  static constexpr std::size_t kRecent = 64;
 
   std::vector<Point> hull_;  // lower convex hull, x increasing
+  std::array<Point, kRecent> recent_{};  // the last kRecent frames, a ring
+  std::size_t recent_next_ = 0;
   double x0_ = 0.0, y0_ = 0.0;
   double sum_x_ = 0.0;
   std::size_t count_ = 0;
