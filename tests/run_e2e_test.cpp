@@ -29,6 +29,7 @@
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
 #include "fogcal/sim/world.hpp"
+#include "points_at_rest.hpp"
 #include "sim_process.hpp"
 
 namespace {
@@ -209,6 +210,72 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
   for (std::size_t i = 0; i < steps.size(); ++i) EXPECT_EQ(steps[i].index, i);
   // The step that was under way when the run was killed was acquired again; its first frames kept.
   EXPECT_GE(store->attempts(id, done_before), 2);
+  check_solution();
+}
+
+/// Counts the occurrences of `what` in the run's log beside the store.
+std::size_t count_in_log(const std::string& store, const std::string& what) {
+  const std::string log = slurp(store + ".log");
+  std::size_t n = 0;
+  for (std::size_t at = log.find(what); at != std::string::npos; at = log.find(what, at + 1)) ++n;
+  return n;
+}
+
+TEST_F(RunEndToEnd, StoppedRightAfterMoveCommandsKeepsNoFrameOfTheMove) {
+  // The reproduction: `fogcal run` stopped (SIGSTOP) for 0.8 s right after a move
+  // command, then continued. At ×100 the move ends while it is stopped and 800 frames of probe
+  // time wait in the socket, the move's among them; before the frames were assigned by time,
+  // the kept point held frames of the move (flagged at thousands of σ by the solve), or the
+  // orientation check saw them and held the run.
+  auto sim = start_sim(3, 100.0);
+  Child run = spawn(run_args(*sim, short_plan(200), false), (dir_ / "run.log").string());
+  int stops = 0;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (stops < 8 && std::chrono::steady_clock::now() < deadline) {
+    if (count_in_log(store_, "-> Moving") > static_cast<std::size_t>(stops)) {
+      ::kill(run.pid, SIGSTOP);
+      std::this_thread::sleep_for(std::chrono::milliseconds(800));
+      ::kill(run.pid, SIGCONT);
+      ++stops;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  ASSERT_EQ(stops, 8) << slurp(run.output_path);
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(240)), 0) << slurp(run.output_path);
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  const std::int64_t id = *store->latest_run();
+  test::expect_points_at_rest(*store, id, 0.1);
+  check_solution();
+}
+
+TEST_F(RunEndToEnd, AStandLateOrSilentWhileTheProbeStreamsLosesNothing) {
+  // Stand replies past the driver's timeout (300 ms) and lost ones, every 1.2 s of wall time
+  // through the run (far enough apart for the driver to recover from each: a timeout costs a
+  // reconnect, ≈ 0.4 s), while the probe streams at ×100 (≥ 40 s of probe time each recovery):
+  // the probe is read on its own thread, so no frame is lost, and each step's frames are chosen
+  // by time, so none is misassigned; the driver's retries make the stand's hiccups invisible.
+  auto sim = start_sim(3, 100.0);
+  Child run = spawn(run_args(*sim, short_plan(200), false), (dir_ / "run.log").string());
+  int faults = 0, status = 0, code = -2;
+  while (faults < 40) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+    if (::waitpid(run.pid, &status, WNOHANG) == run.pid) {
+      code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      break;
+    }
+    ASSERT_EQ(sim->control(faults % 2 == 0 ? "modbus-delay 450 2" : "modbus-drop 1"), "ok");
+    ++faults;
+  }
+  if (code == -2) code = wait_for(run, std::chrono::seconds(240));
+  ASSERT_EQ(code, 0) << slurp(run.output_path);
+  ASSERT_GE(faults, 6);
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  const std::int64_t id = *store->latest_run();
+  for (const bench::StepRecord& r : store->steps(id)) {
+    EXPECT_EQ(r.frames_missing, 0u) << "step " << r.index + 1;
+    EXPECT_EQ(store->attempts(id, r.index), 1) << "step " << r.index + 1;
+  }
+  test::expect_points_at_rest(*store, id, 0.1);
   check_solution();
 }
 

@@ -13,6 +13,7 @@
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
+#include "points_at_rest.hpp"
 #include "world_bench.hpp"
 
 namespace {
@@ -292,22 +293,6 @@ bool logged(const MemoryStore& store, const std::string& text) {
   return std::any_of(store.events.begin(), store.events.end(), [&](const std::string& e) { return e.find(text) != std::string::npos; });
 }
 
-/// The frames of every kept static point, as summarised: none may show the probe turning (the
-/// default rest limit, 0.5 °/s, is 2400 times the earth rate; a move is 10 °/s or more).
-void expect_points_at_rest(const MemoryStore& store, std::int64_t id) {
-  const double limit = 0.5 * units::kDeg * model::NominalScales{}.gyro * 0.1;  // counts per 0.1 s frame
-  for (const bench::StepRecord& r : store.steps(id)) {
-    if (!std::holds_alternative<calib::StaticPoint>(r.summary)) continue;
-    std::size_t in_point = 0;
-    store.for_each_frame(id, r.index, r.attempt, [&](const wire::probe::DataFrame& f) {
-      if (f.sequence < r.first_sequence || f.sequence > r.last_sequence) return;
-      ++in_point;
-      for (std::size_t i = 0; i < 3; ++i) EXPECT_LE(std::abs(f.gyro[i]), limit) << "step " << r.index + 1 << " frame " << f.sequence;
-    });
-    EXPECT_EQ(in_point, std::get<calib::StaticPoint>(r.summary).samples) << "step " << r.index + 1;
-  }
-}
-
 TEST(SequencerTime, StaleFramesOfAMoveNeverEnterAPointWhateverTheBacklog) {
   // Right after every move command the reader stops for 40 s of probe time (fogcal SIGSTOPped,
   // or starved on a loaded machine): the frames of the move wait in the link and arrive after the
@@ -328,7 +313,7 @@ TEST(SequencerTime, StaleFramesOfAMoveNeverEnterAPointWhateverTheBacklog) {
   ASSERT_EQ(b.run(plan, id, [&](const bench::Progress& p) { state = p.state; }), bench::RunState::Complete);
   EXPECT_GE(holds, 24);
   for (std::size_t s = 0; s < plan.steps.size(); ++s) EXPECT_EQ(b.store.attempts(id, s), 1) << "step " << s + 1;
-  expect_points_at_rest(b.store, id);
+  test::expect_points_at_rest(b.store, id, 0.1);
   expect_exact(b.store.observations(id), b.world.config());
 }
 
@@ -340,7 +325,7 @@ TEST(SequencerTime, ABurstyLinkIsFollowed) {
   b.probe.deliver_at = [](std::uint64_t n, double made) { return made + static_cast<double>(6 - (n - 1) % 7) * 0.1; };
   ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
   for (std::size_t s = 0; s < plan.steps.size(); ++s) EXPECT_EQ(b.store.attempts(id, s), 1) << "step " << s + 1;
-  expect_points_at_rest(b.store, id);
+  test::expect_points_at_rest(b.store, id, 0.1);
   expect_exact(b.store.observations(id), b.world.config());
 }
 
