@@ -106,6 +106,13 @@ TEST(Sequencer, SingleAxisWrongFlipsAreCaughtAndNoPointIsInTheWrongPosition) {
   const std::int64_t id = b.begin(plan);
   ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
   EXPECT_EQ(b.op.flips, 6 + 2);  // six positions, two of them flipped wrongly first
+  // The operator is told which position of how many, and what to do.
+  ASSERT_GE(b.op.instructions.size(), 3u);
+  EXPECT_EQ(b.op.instructions[0].rfind("position 1 of 6 (+X up): mount the fixture with the probe's +X axis up (the accelerometers now see", 0), 0u)
+      << b.op.instructions[0];
+  EXPECT_TRUE(std::any_of(b.op.instructions.begin(), b.op.instructions.end(), [](const std::string& i) {
+    return i.rfind("position 2 of 6 (+Y up): mount the fixture with the probe's +Y axis up", 0) == 0;
+  }));
   EXPECT_EQ(std::count_if(b.store.events.begin(), b.store.events.end(),
                           [](const std::string& e) { return e.rfind("wrong flip", 0) == 0; }),
             2);
@@ -116,6 +123,24 @@ TEST(Sequencer, SingleAxisWrongFlipsAreCaughtAndNoPointIsInTheWrongPosition) {
     EXPECT_NEAR(p.accel_rate[k] / g_counts, model::axis_sign(p.up), 0.01) << model::to_string(p.up);
   }
   expect_exact(obs, b.world.config());
+}
+
+TEST(Sequencer, TheEtaCountsTheHandFlipsStillToCome) {
+  // In-process the machine's part of the ETA is milliseconds; on a single-axis table each of the
+  // six flips still to come counts 30 s until the operator's own pace is known.
+  const calib::Plan plan = default_plan();
+  for (int axes : {1, 3}) {
+    Bench b(noise_free(axes));
+    const std::int64_t id = b.begin(plan);
+    std::optional<double> first_eta;
+    ASSERT_EQ(b.run(plan, id, [&](const bench::Progress& p) {
+                if (!first_eta && p.eta_s > 0.0) first_eta = p.eta_s;
+              }),
+              bench::RunState::Complete);
+    ASSERT_TRUE(first_eta) << axes << " axes";
+    if (axes == 1) EXPECT_GE(*first_eta, 6 * 30.0 - 1e-9);
+    else EXPECT_LT(*first_eta, 30.0);
+  }
 }
 
 TEST(Sequencer, LostFramesMeanTheStepIsAcquiredAgainAndNothingIsLost) {

@@ -294,8 +294,9 @@ class MemoryStore : public bench::RunStore {
 class ScriptedOperator : public bench::Operator {
  public:
   explicit ScriptedOperator(sim::World& world) : w_(world) {}
-  bool request_flip(model::UpAxis up, const std::string&) override {
+  bool request_flip(model::UpAxis up, const std::string& text) override {
     ++flips;
+    instructions.push_back(text);
     if (wrong_flips > 0) {
       --wrong_flips;
       w_.mount(static_cast<model::UpAxis>((static_cast<int>(up) + 1) % 6));
@@ -312,7 +313,7 @@ class ScriptedOperator : public bench::Operator {
     return true;
   }
   int wrong_flips = 0, flips = 0, recoveries = 3;
-  std::vector<std::string> problems;
+  std::vector<std::string> problems, instructions;
   std::function<void()> before_recovery;
 
  private:
