@@ -111,3 +111,17 @@ add_dependencies(allan_store_test fogcal)
 
 fogcal_test(probe_clock_test probe_clock_test.cpp)
 target_link_libraries(probe_clock_test PRIVATE fogcal_bench)
+
+fogcal_test(fault_matrix_test fault_matrix_test.cpp)
+target_link_libraries(fault_matrix_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_compile_definitions(fault_matrix_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                     FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
+                                                     FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(fault_matrix_test fogcal fogcal-sim)
+
+fogcal_test(kill_resume_test kill_resume_test.cpp)
+target_link_libraries(kill_resume_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_compile_definitions(kill_resume_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                    FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
+                                                    FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(kill_resume_test fogcal fogcal-sim)

@@ -1,0 +1,133 @@
+// Kills (docs/reliability.md): `fogcal run` SIGKILLed at random instants (10 by default, from a
+// fixed seed) and resumed each time, and fogcal-sim killed and started again half-way (new ports,
+// the same seed: the same probe and stand), against the full plan at ×100. Then:
+//   - one run in the store, complete, every step exactly once;
+//   - every kept summary equals the one recomputed from its own stored frames, exactly (nothing
+//     acquired is lost, nothing is summarised from frames that are not in the store);
+//   - no kept point holds a frame of a moving probe; the coefficients are within 5 σ of the truth.
+// (No one quick-stops a stand when fogcal is killed: the stand's watchdog does, in 2 s.)
+// FOGCAL_SOAK_KILLS and FOGCAL_SOAK_SEED make it a long soak (scripts/soak-kills).
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <iostream>
+#include <random>
+
+#include "e2e_harness.hpp"
+#include "fogcal/bench/plan_file.hpp"
+#include "fogcal/calib/observations.hpp"
+#include "points_at_rest.hpp"
+
+namespace {
+
+using namespace fogcal;
+using namespace fogcal::test;
+
+std::uint64_t env_or(const char* name, std::uint64_t fallback) {
+  const char* v = std::getenv(name);
+  return v && *v ? std::strtoull(v, nullptr, 10) : fallback;
+}
+
+class KillAndResume : public EndToEnd {};
+
+/// Every kept summary against its own frames, recomputed as the sequencer does.
+void expect_summaries_from_their_frames(const bench::RunStore& store, std::int64_t id, double dt) {
+  for (const bench::StepRecord& r : store.steps(id)) {
+    std::vector<wire::probe::DataFrame> frames;
+    store.for_each_frame(id, r.index, r.attempt, [&](const wire::probe::DataFrame& f) {
+      if (f.sequence >= r.first_sequence && f.sequence <= r.last_sequence) frames.push_back(f);
+    });
+    ASSERT_FALSE(frames.empty()) << "step " << r.index + 1;
+    EXPECT_EQ(frames.size(), r.last_sequence - r.first_sequence + 1) << "step " << r.index + 1;
+    if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary)) {
+      calib::StaticAccumulator acc;
+      for (const auto& f : frames)
+        acc.add(dt, Eigen::Vector3d(f.gyro[0], f.gyro[1], f.gyro[2]), Eigen::Vector3d(f.accel[0], f.accel[1], f.accel[2]),
+                0.01 * f.gyro_temperature_cdeg);
+      calib::StaticPoint q = *p;
+      acc.finish(q);
+      EXPECT_EQ(q.samples, p->samples) << "step " << r.index + 1;
+      EXPECT_EQ(q.accel_rate, p->accel_rate) << "step " << r.index + 1;
+      EXPECT_EQ(q.gyro_rate, p->gyro_rate) << "step " << r.index + 1;
+      EXPECT_EQ(q.accel_spread, p->accel_spread) << "step " << r.index + 1;
+      EXPECT_EQ(q.gyro_spread, p->gyro_spread) << "step " << r.index + 1;
+      EXPECT_EQ(q.duration, p->duration) << "step " << r.index + 1;
+      EXPECT_EQ(q.temperature, p->temperature) << "step " << r.index + 1;
+      EXPECT_EQ(p->start_time, static_cast<double>(frames.front().time_us) * 1e-6 - dt) << "step " << r.index + 1;
+    } else {
+      const auto& t = std::get<calib::RateTurn>(r.summary);
+      Eigen::Vector3d gyro = Eigen::Vector3d::Zero(), accel = Eigen::Vector3d::Zero();
+      for (const auto& f : frames)
+        for (int i = 0; i < 3; ++i) {
+          gyro[i] += f.gyro[static_cast<std::size_t>(i)];
+          accel[i] += f.accel[static_cast<std::size_t>(i)];
+        }
+      EXPECT_EQ(t.samples, frames.size()) << "step " << r.index + 1;
+      EXPECT_EQ(t.gyro_counts, gyro) << "step " << r.index + 1;
+      EXPECT_EQ(t.accel_counts, accel) << "step " << r.index + 1;
+    }
+  }
+}
+
+TEST_F(KillAndResume, RandomKillsAndASimulatorRestartLoseNothing) {
+  const std::uint64_t kills = env_or("FOGCAL_SOAK_KILLS", 10);
+  std::mt19937_64 rng(env_or("FOGCAL_SOAK_SEED", 2026));
+  std::uniform_int_distribution<int> instant_ms(250, 1000);
+  // Long dwells, so that the run outlives the kills.
+  const std::string plan = short_plan(static_cast<std::size_t>(std::max<std::uint64_t>(300, 40 * kills)));
+  auto sim = start_sim(3, 100.0);
+  std::vector<std::string> args = run_args(*sim, plan, false);
+  std::uint64_t killed = 0;
+  std::vector<int> exits;
+  for (int launch = 0; exits.empty() || exits.back() != 0; ++launch) {
+    ASSERT_LT(launch, static_cast<int>(kills) + 8) << "no end: exits " << ::testing::PrintToString(exits);
+    std::vector<std::string> a = args;
+    if (launch > 0) a.push_back("--resume");
+    Child run = spawn(a, (dir_ / ("run-" + std::to_string(launch) + ".log")).string());
+    if (killed < kills) {
+      const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(instant_ms(rng));
+      int status = 0;
+      bool ended = false;
+      while (!ended && std::chrono::steady_clock::now() < until) {
+        if (::waitpid(run.pid, &status, WNOHANG) == run.pid) ended = true;
+        else std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
+      if (ended) {
+        exits.push_back(WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status));
+        continue;
+      }
+      ::kill(run.pid, SIGKILL);
+      exits.push_back(wait_for(run, std::chrono::seconds(10)));
+      ++killed;
+      if (killed == kills / 2) {
+        // The simulator too: killed, and started again (new ports, same seed: same probe, same
+        // stand, not homed, its clock from 0 again).
+        sim.reset();
+        sim = start_sim(3, 100.0);
+        args = run_args(*sim, plan, false);
+      }
+    } else {
+      exits.push_back(wait_for(run, std::chrono::seconds(240)));
+    }
+  }
+  EXPECT_EQ(killed, kills) << "the run ended before every kill: exits " << ::testing::PrintToString(exits);
+  for (int code : exits) EXPECT_TRUE(code == 0 || code == 3 || code == 128 + SIGKILL) << ::testing::PrintToString(exits);
+
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  ASSERT_EQ(store->runs().size(), 1u);
+  const std::int64_t id = *store->latest_run();
+  EXPECT_EQ(store->run(id).status, "complete");
+  const std::vector<bench::StepRecord> steps = store->steps(id);
+  ASSERT_EQ(steps.size(), bench::load_plan(plan).steps.size());
+  for (std::size_t i = 0; i < steps.size(); ++i) EXPECT_EQ(steps[i].index, i);
+  // The kills landed in acquisitions: steps with the frames of an interrupted attempt kept.
+  std::size_t again = 0;
+  for (const bench::StepRecord& r : steps) again += store->attempts(id, r.index) > 1 ? 1 : 0;
+  EXPECT_GE(again, kills / 3) << "steps acquired again";
+  std::cout << "kills " << killed << ", steps acquired again " << again << ", exits " << ::testing::PrintToString(exits) << "\n";
+  expect_summaries_from_their_frames(*store, id, 0.1);
+  expect_points_at_rest(*store, id, 0.1);
+  check_solution();
+}
+
+}  // namespace
