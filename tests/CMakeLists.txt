@@ -7,6 +7,15 @@ function(fogcal_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: no allantools venv")
 endfunction()
 
+# An end-to-end suite: fogcal and fogcal-sim as child processes over loopback (tests/e2e_harness.hpp).
+function(fogcal_e2e_test name)
+  fogcal_test(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+  target_compile_definitions(${name} PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
+                                             FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+  add_dependencies(${name} fogcal fogcal-sim)
+endfunction()
+
 fogcal_test(test_calib test_calib.cpp)
 target_link_libraries(test_calib PRIVATE fogcal_world fogcal_bench)
 target_compile_definitions(test_calib PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -97,12 +106,7 @@ fogcal_test(sequencer_test sequencer_test.cpp)
 target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_world)
 target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(run_e2e_test run_e2e_test.cpp)
-target_link_libraries(run_e2e_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
-target_compile_definitions(run_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
-                                                FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-add_dependencies(run_e2e_test fogcal fogcal-sim)
+fogcal_e2e_test(run_e2e_test)
 
 fogcal_test(allan_store_test allan_store_test.cpp)
 target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
@@ -112,16 +116,6 @@ add_dependencies(allan_store_test fogcal)
 fogcal_test(probe_clock_test probe_clock_test.cpp)
 target_link_libraries(probe_clock_test PRIVATE fogcal_bench)
 
-fogcal_test(fault_matrix_test fault_matrix_test.cpp)
-target_link_libraries(fault_matrix_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
-target_compile_definitions(fault_matrix_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                     FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
-                                                     FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-add_dependencies(fault_matrix_test fogcal fogcal-sim)
+fogcal_e2e_test(fault_matrix_test)
 
-fogcal_test(kill_resume_test kill_resume_test.cpp)
-target_link_libraries(kill_resume_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
-target_compile_definitions(kill_resume_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                    FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
-                                                    FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-add_dependencies(kill_resume_test fogcal fogcal-sim)
+fogcal_e2e_test(kill_resume_test)

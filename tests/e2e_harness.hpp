@@ -22,6 +22,7 @@
 #include <sstream>
 #include <thread>
 
+#include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/bench/truth_file.hpp"
 #include "fogcal/calib/closed_form.hpp"
@@ -151,6 +152,16 @@ class EndToEnd : public ::testing::Test {
   std::string store_, truth_;
 };
 
+
+/// The store holds one complete run of `plan_path` with every step exactly once, in order.
+inline void expect_one_complete_run(const bench::RunStore& store, const std::string& plan_path) {
+  ASSERT_EQ(store.runs().size(), 1u);
+  const std::int64_t id = *store.latest_run();
+  EXPECT_EQ(store.run(id).status, "complete");
+  const std::vector<bench::StepRecord> steps = store.steps(id);
+  ASSERT_EQ(steps.size(), bench::load_plan(plan_path).steps.size());
+  for (std::size_t i = 0; i < steps.size(); ++i) EXPECT_EQ(steps[i].index, i);
+}
 
 /// Counts the occurrences of `what` in the run's log beside the store.
 inline std::size_t count_in_log(const std::string& store, const std::string& what) {

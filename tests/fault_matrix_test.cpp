@@ -118,17 +118,14 @@ TEST_P(FaultMatrix, EndsCompleteWithEveryInvariant) {
   EXPECT_TRUE(slow_stops.empty()) << "the stand still moved 1 s after: " << ::testing::PrintToString(slow_stops);
 
   const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  expect_one_complete_run(*store, plan);
   const std::int64_t id = *store->latest_run();
-  EXPECT_EQ(store->run(id).status, "complete");
-  const std::vector<bench::StepRecord> steps = store->steps(id);
-  ASSERT_EQ(steps.size(), bench::load_plan(plan).steps.size());
-  for (std::size_t i = 0; i < steps.size(); ++i) EXPECT_EQ(steps[i].index, i);
   // The fault did what it says (a fault that did nothing would prove nothing).
   std::size_t evidence = 0;
   for (const std::string& e : fault.evidence) evidence += count_in_log(store_, e);
   EXPECT_GE(evidence, fault.steps.size()) << "the run's log never says " << ::testing::PrintToString(fault.evidence);
   if (fault.moves_table) {
-    for (const bench::StepRecord& r : steps) {
+    for (const bench::StepRecord& r : store->steps(id)) {
       if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary)) {
         for (double t : injected_at)
           EXPECT_FALSE(t >= p->start_time && t <= p->start_time + p->duration)

@@ -114,15 +114,11 @@ TEST_F(KillAndResume, RandomKillsAndASimulatorRestartLoseNothing) {
   for (int code : exits) EXPECT_TRUE(code == 0 || code == 3 || code == 128 + SIGKILL) << ::testing::PrintToString(exits);
 
   const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
-  ASSERT_EQ(store->runs().size(), 1u);
+  expect_one_complete_run(*store, plan);
   const std::int64_t id = *store->latest_run();
-  EXPECT_EQ(store->run(id).status, "complete");
-  const std::vector<bench::StepRecord> steps = store->steps(id);
-  ASSERT_EQ(steps.size(), bench::load_plan(plan).steps.size());
-  for (std::size_t i = 0; i < steps.size(); ++i) EXPECT_EQ(steps[i].index, i);
   // The kills landed in acquisitions: steps with the frames of an interrupted attempt kept.
   std::size_t again = 0;
-  for (const bench::StepRecord& r : steps) again += store->attempts(id, r.index) > 1 ? 1 : 0;
+  for (const bench::StepRecord& r : store->steps(id)) again += store->attempts(id, r.index) > 1 ? 1 : 0;
   EXPECT_GE(again, kills / 3) << "steps acquired again";
   std::cout << "kills " << killed << ", steps acquired again " << again << ", exits " << ::testing::PrintToString(exits) << "\n";
   expect_summaries_from_their_frames(*store, id, 0.1);

@@ -72,12 +72,8 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
   ASSERT_EQ(wait_for(resume, std::chrono::seconds(240)), 0) << slurp(resume.output_path);
 
   const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  expect_one_complete_run(*store, plan);
   const std::int64_t id = *store->latest_run();
-  EXPECT_EQ(store->runs().size(), 1u);
-  EXPECT_EQ(store->run(id).status, "complete");
-  const std::vector<bench::StepRecord> steps = store->steps(id);
-  ASSERT_EQ(steps.size(), bench::load_plan(plan).steps.size());
-  for (std::size_t i = 0; i < steps.size(); ++i) EXPECT_EQ(steps[i].index, i);
   // The step that was under way when the run was killed was acquired again; its first frames kept.
   EXPECT_GE(store->attempts(id, done_before), 2);
   check_solution();

@@ -318,6 +318,13 @@ bool logged(const MemoryStore& store, const std::string& text) {
   return std::any_of(store.events.begin(), store.events.end(), [&](const std::string& e) { return e.find(text) != std::string::npos; });
 }
 
+/// A clean run: every step acquired once, every point at rest, the result exact.
+void expect_each_step_once_at_rest_and_exact(const Bench& b, const calib::Plan& plan, std::int64_t id) {
+  for (std::size_t s = 0; s < plan.steps.size(); ++s) EXPECT_EQ(b.store.attempts(id, s), 1) << "step " << s + 1;
+  test::expect_points_at_rest(b.store, id, 0.1);
+  expect_exact(b.store.observations(id), b.world.config());
+}
+
 TEST(SequencerTime, StaleFramesOfAMoveNeverEnterAPointWhateverTheBacklog) {
   // Right after every move command the reader stops for 40 s of probe time (fogcal SIGSTOPped,
   // or starved on a loaded machine): the frames of the move wait in the link and arrive after the
@@ -337,9 +344,7 @@ TEST(SequencerTime, StaleFramesOfAMoveNeverEnterAPointWhateverTheBacklog) {
   b.probe.deliver_at = [&](std::uint64_t, double made) { return made < hold_until ? hold_until : made; };
   ASSERT_EQ(b.run(plan, id, [&](const bench::Progress& p) { state = p.state; }), bench::RunState::Complete);
   EXPECT_GE(holds, 24);
-  for (std::size_t s = 0; s < plan.steps.size(); ++s) EXPECT_EQ(b.store.attempts(id, s), 1) << "step " << s + 1;
-  test::expect_points_at_rest(b.store, id, 0.1);
-  expect_exact(b.store.observations(id), b.world.config());
+  expect_each_step_once_at_rest_and_exact(b, plan, id);
 }
 
 TEST(SequencerTime, ABurstyLinkIsFollowed) {
@@ -349,9 +354,7 @@ TEST(SequencerTime, ABurstyLinkIsFollowed) {
   const std::int64_t id = b.begin(plan);
   b.probe.deliver_at = [](std::uint64_t n, double made) { return made + static_cast<double>(6 - (n - 1) % 7) * 0.1; };
   ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
-  for (std::size_t s = 0; s < plan.steps.size(); ++s) EXPECT_EQ(b.store.attempts(id, s), 1) << "step " << s + 1;
-  test::expect_points_at_rest(b.store, id, 0.1);
-  expect_exact(b.store.observations(id), b.world.config());
+  expect_each_step_once_at_rest_and_exact(b, plan, id);
 }
 
 TEST(SequencerTime, TheStandMovingAndComingBackDuringADwellIsSeen) {
