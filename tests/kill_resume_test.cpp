@@ -6,7 +6,8 @@
 //     acquired is lost, nothing is summarised from frames that are not in the store);
 //   - no kept point holds a frame of a moving probe; the coefficients are within 5 σ of the truth.
 // (No one quick-stops a stand when fogcal is killed: the stand's watchdog does, in 2 s.)
-// FOGCAL_SOAK_KILLS and FOGCAL_SOAK_SEED make it a long soak (scripts/soak-kills).
+// FOGCAL_SOAK_KILLS and FOGCAL_SOAK_SEED make it a long soak (scripts/soak-kills): rounds of ten
+// kills, each round a complete run in a store of its own, every invariant checked after each.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -28,7 +29,10 @@ std::uint64_t env_or(const char* name, std::uint64_t fallback) {
   return v && *v ? std::strtoull(v, nullptr, 10) : fallback;
 }
 
-class KillAndResume : public EndToEnd {};
+class KillAndResume : public EndToEnd {
+ protected:
+  void round(std::size_t number, std::uint64_t kills, std::mt19937_64& rng);
+};
 
 /// Every kept summary against its own frames, recomputed as the sequencer does.
 void expect_summaries_from_their_frames(const bench::RunStore& store, std::int64_t id, double dt) {
@@ -69,12 +73,12 @@ void expect_summaries_from_their_frames(const bench::RunStore& store, std::int64
   }
 }
 
-TEST_F(KillAndResume, RandomKillsAndASimulatorRestartLoseNothing) {
-  const std::uint64_t kills = env_or("FOGCAL_SOAK_KILLS", 10);
-  std::mt19937_64 rng(env_or("FOGCAL_SOAK_SEED", 2026));
+/// One round: a complete run in its own store, `kills` SIGKILLs at random instants on the way
+/// (the simulator killed and restarted after half of them), every invariant at the end.
+void KillAndResume::round(std::size_t number, std::uint64_t kills, std::mt19937_64& rng) {
+  store_ = (dir_ / ("round-" + std::to_string(number) + ".db")).string();
   std::uniform_int_distribution<int> instant_ms(250, 1000);
-  // Long dwells, so that the run outlives the kills.
-  const std::string plan = short_plan(static_cast<std::size_t>(std::max<std::uint64_t>(300, 40 * kills)));
+  const std::string plan = short_plan(300);  // ≈ 11 s at ×100: it outlives ten kills
   auto sim = start_sim(3, 100.0);
   std::vector<std::string> args = run_args(*sim, plan, false);
   std::uint64_t killed = 0;
@@ -83,31 +87,30 @@ TEST_F(KillAndResume, RandomKillsAndASimulatorRestartLoseNothing) {
     ASSERT_LT(launch, static_cast<int>(kills) + 8) << "no end: exits " << ::testing::PrintToString(exits);
     std::vector<std::string> a = args;
     if (launch > 0) a.push_back("--resume");
-    Child run = spawn(a, (dir_ / ("run-" + std::to_string(launch) + ".log")).string());
-    if (killed < kills) {
-      const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(instant_ms(rng));
-      int status = 0;
-      bool ended = false;
-      while (!ended && std::chrono::steady_clock::now() < until) {
-        if (::waitpid(run.pid, &status, WNOHANG) == run.pid) ended = true;
-        else std::this_thread::sleep_for(std::chrono::milliseconds(2));
-      }
-      if (ended) {
-        exits.push_back(WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status));
-        continue;
-      }
-      ::kill(run.pid, SIGKILL);
-      exits.push_back(wait_for(run, std::chrono::seconds(10)));
-      ++killed;
-      if (killed == kills / 2) {
-        // The simulator too: killed, and started again (new ports, same seed: same probe, same
-        // stand, not homed, its clock from 0 again).
-        sim.reset();
-        sim = start_sim(3, 100.0);
-        args = run_args(*sim, plan, false);
-      }
-    } else {
+    Child run = spawn(a, (dir_ / ("round-" + std::to_string(number) + "-run-" + std::to_string(launch) + ".log")).string());
+    if (killed == kills) {
       exits.push_back(wait_for(run, std::chrono::seconds(240)));
+      continue;
+    }
+    const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(instant_ms(rng));
+    int status = 0;
+    bool ended = false;
+    while (!ended && std::chrono::steady_clock::now() < until) {
+      if (::waitpid(run.pid, &status, WNOHANG) == run.pid) ended = true;
+      else std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    if (ended) {
+      exits.push_back(WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status));
+      continue;
+    }
+    ::kill(run.pid, SIGKILL);
+    exits.push_back(wait_for(run, std::chrono::seconds(10)));
+    if (++killed == kills / 2) {
+      // The simulator too: killed, and started again (new ports, same seed: same probe, same
+      // stand, not homed, its clock from 0 again).
+      sim.reset();
+      sim = start_sim(3, 100.0);
+      args = run_args(*sim, plan, false);
     }
   }
   EXPECT_EQ(killed, kills) << "the run ended before every kill: exits " << ::testing::PrintToString(exits);
@@ -116,14 +119,25 @@ TEST_F(KillAndResume, RandomKillsAndASimulatorRestartLoseNothing) {
   const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
   expect_one_complete_run(*store, plan);
   const std::int64_t id = *store->latest_run();
-  // The kills landed in acquisitions: steps with the frames of an interrupted attempt kept.
-  std::size_t again = 0;
-  for (const bench::StepRecord& r : store->steps(id)) again += store->attempts(id, r.index) > 1 ? 1 : 0;
-  EXPECT_GE(again, kills / 3) << "steps acquired again";
-  std::cout << "kills " << killed << ", steps acquired again " << again << ", exits " << ::testing::PrintToString(exits) << "\n";
+  // The kills landed in acquisitions: attempts whose frames were kept and that were not finished.
+  int interrupted = 0;
+  for (const bench::StepRecord& r : store->steps(id)) interrupted += store->attempts(id, r.index) - 1;
+  EXPECT_GE(interrupted, static_cast<int>(kills / 3)) << "interrupted attempts";
+  std::cout << "round " << number << ": kills " << killed << ", interrupted attempts " << interrupted << ", exits "
+            << ::testing::PrintToString(exits) << std::endl;
   expect_summaries_from_their_frames(*store, id, 0.1);
   expect_points_at_rest(*store, id, 0.1);
   check_solution();
+}
+
+TEST_F(KillAndResume, RandomKillsAndASimulatorRestartLoseNothing) {
+  const std::uint64_t kills = env_or("FOGCAL_SOAK_KILLS", 10);
+  std::mt19937_64 rng(env_or("FOGCAL_SOAK_SEED", 2026));
+  for (std::uint64_t done = 0, number = 1; done < kills && !HasFailure(); ++number) {
+    const std::uint64_t now = std::min<std::uint64_t>(10, kills - done);
+    round(number, now, rng);
+    done += now;
+  }
 }
 
 }  // namespace
