@@ -86,7 +86,8 @@ void KillAndResume::round(std::size_t number, std::uint64_t kills, std::mt19937_
   for (int launch = 0; exits.empty() || exits.back() != 0; ++launch) {
     ASSERT_LT(launch, static_cast<int>(kills) + 8) << "no end: exits " << ::testing::PrintToString(exits);
     std::vector<std::string> a = args;
-    if (launch > 0) a.push_back("--resume");
+    // Resume once the run is in the store (a launch killed during its bring-up left none).
+    if (launch > 0 && fs::exists(store_) && bench::RunStore::open_existing(store_)->latest_run()) a.push_back("--resume");
     Child run = spawn(a, (dir_ / ("round-" + std::to_string(number) + "-run-" + std::to_string(launch) + ".log")).string());
     if (killed == kills) {
       exits.push_back(wait_for(run, std::chrono::seconds(240)));
