@@ -170,11 +170,11 @@ class Sequencer::Impl {
     p.frames = step_frames_;
     p.frames_wanted = step_frames_wanted_;
     p.elapsed_s = std::chrono::duration<double>(Clock::now() - start_).count();
-    // ETA: the probe time still to run at the wall/probe ratio seen so far (the wall time spent
-    // waiting for the operator is taken out of the ratio), plus the flips still to come.
+    // ETA: the probe time still to run at the wall/probe ratio seen so far (the probe streams
+    // while the operator flips, so the ratio holds through the flips), plus the flips still to
+    // come at the operator's pace.
     const double probe_done = static_cast<double>(frames_seen_) * dt_;
-    const double machine_wall = std::max(0.0, p.elapsed_s - flip_wall_s_);
-    const double ratio = probe_done > 0.0 ? machine_wall / probe_done : 0.0;
+    const double ratio = probe_done > 0.0 ? p.elapsed_s / probe_done : 0.0;
     const double per_flip = flips_ > 0 ? flip_wall_s_ / static_cast<double>(flips_) : 30.0;
     p.eta_s = probe_done > 0.0 ? probe_time_left() * ratio + static_cast<double>(flips_left()) * per_flip : 0.0;
     s_.progress_(p);
