@@ -23,8 +23,8 @@ calib::Plan with_dwell(calib::Plan plan, std::size_t frames) {
 }
 
 // The noise model of the default preset: the weights of every fit here, and (through the fit's
-// covariance) the yardstick "RMS error that --noise default gives". Statistical.RmsMatchesPredictedSigma
-// checks that this σ is the RMS error over seeds.
+// covariance) the yardstick "RMS error that --noise default gives".
+// FullFit.StatisticalRmsAndCoverageOverSeeds checks that this σ is the RMS error over seeds.
 calib::ProbeNoiseModel default_noise_model() {
   sim::WorldOptions o;
   o.noise = sim::NoisePreset::Default;
@@ -232,10 +232,9 @@ namespace {
 
 using namespace fogcal;
 
-// The options: a Huber loss at 3σ leaves a clean fit where it was (within 0.1 σ), and the bias
-// drift, estimated, is consistent with none (the truth has none: rate random walk only) and leaves
-// the coefficients within their σ.
-TEST(FullFitOptions, HuberAndDriftLeaveACleanFitAlone) {
+// The bias drift option: estimated, it is consistent with none (the truth has none: rate random
+// walk only), it can only widen the σ of the coefficients, and it leaves them within 4σ of the truth.
+TEST(FullFitOptions, DriftLeavesACleanFitAlone) {
   sim::WorldOptions o;
   o.seed = 71;
   sim::World w(sim::random_world(o));
@@ -243,9 +242,6 @@ TEST(FullFitOptions, HuberAndDriftLeaveACleanFitAlone) {
   calib::FullFitOptions plain;
   plain.noise = sim::noise_model_of(w.config());
   const calib::FullFitResult a = calib::fit_full(obs, plain);
-  calib::FullFitOptions huber = plain;
-  huber.robust_loss = calib::RobustLoss::Huber;
-  const calib::FullFitResult b = calib::fit_full(obs, huber);
   calib::FullFitOptions drift = plain;
   drift.bias_drift = true;
   const calib::FullFitResult c = calib::fit_full(obs, drift);
@@ -253,7 +249,6 @@ TEST(FullFitOptions, HuberAndDriftLeaveACleanFitAlone) {
   for (int j = 0; j < 3; ++j) EXPECT_LT(std::abs((*c.bias_drift)[j]), 4.0 * (*c.bias_drift_sigma)[j]);
   const auto truth = model::engineering_values(w.config().probe.coefficients);
   for (std::size_t i = 0; i < a.values.size(); ++i) {
-    EXPECT_LT(std::abs(a.values[i].value - b.values[i].value), 0.1 * a.values[i].sigma) << a.values[i].name;
     EXPECT_GE(c.values[i].sigma, a.values[i].sigma * (1.0 - 1e-9)) << c.values[i].name;
     EXPECT_LT(std::abs(c.values[i].value - truth[i].value), 4.0 * c.values[i].sigma) << c.values[i].name;
   }

@@ -272,14 +272,15 @@ Frame World::next_frame() {
     }
   }
 
+  // The sensor model over the period (model/sensor_model.hpp), and the noise: an angle (rad) along
+  // each gyro's axis, a velocity (m/s) along each accelerometer's.
   const model::CoefficientSet& c = config_.probe.coefficients;
   Eigen::Vector3d gyro_noise, accel_noise;
   for (int i = 0; i < 3; ++i) gyro_noise[i] = gyro_noise_[i].next(rng_);
   for (int i = 0; i < 3; ++i) accel_noise[i] = accel_noise_[i].next(rng_);
-  Eigen::Vector3d gyro = c.gyro.scale.cwiseProduct(c.gyro.bias * dt + c.gyro.g_sensitivity * force_integral +
-                                                   c.gyro.axes * rate_integral + gyro_noise);
-  Eigen::Vector3d accel = c.accel.bias * dt + c.accel.scale_matrix() * force_integral +
-                          c.accel.scale.cwiseProduct(accel_noise);
+  const model::CountRates counts = c.window_counts(force_integral, rate_integral, dt);
+  Eigen::Vector3d gyro = counts.gyro + c.gyro.scale.cwiseProduct(gyro_noise);
+  Eigen::Vector3d accel = counts.accel + c.accel.scale.cwiseProduct(accel_noise);
   if (config_.probe.noise.quantize) {  // pulse outputs: whole counts, the remainder carried on
     auto carry = [](Eigen::Vector3d& value, Eigen::Vector3d& remainder) {
       for (int i = 0; i < 3; ++i) {

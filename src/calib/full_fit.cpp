@@ -1,15 +1,13 @@
-// The full-model fit (docs/model.md §Full fit). Ceres is behind full_fit_ceres.hpp.
+// The full-model fit (docs/model.md §Full fit). Ceres is behind full_fit_ceres.hpp; the
+// outlier-shift test is full_fit_diagnostics.hpp.
 #include "fogcal/calib/full_fit.hpp"
 
 #include <Eigen/Cholesky>
-#include <Eigen/QR>
-#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <memory>
-#include <numbers>
 #include <sstream>
 
 #include "fogcal/calib/closed_form.hpp"
@@ -17,6 +15,7 @@
 #include "fogcal/model/stand.hpp"
 #include "fogcal/model/units.hpp"
 #include "full_fit_ceres.hpp"
+#include "full_fit_diagnostics.hpp"
 #include "full_fit_model.hpp"
 
 namespace fogcal::calib {
@@ -31,6 +30,14 @@ std::vector<std::size_t> FullFitResult::flagged() const {
   return out;
 }
 
+std::vector<model::ParameterBlock> fit_parameter_blocks(bool bias_drift) {
+  std::vector<model::ParameterBlock> blocks(model::coefficient_blocks::kAll.begin(),
+                                            model::coefficient_blocks::kAll.end());
+  blocks.insert(blocks.end(), {fit_blocks::kNorthOffset, fit_blocks::kTiltNorth, fit_blocks::kTiltEast});
+  if (bias_drift) blocks.push_back(fit_blocks::kBiasDrift);
+  return blocks;
+}
+
 namespace {
 
 // Gauss–Legendre nodes and weights on [−1, 1] (Newton on P_n from the Chebyshev guesses).
@@ -39,7 +46,7 @@ struct GaussLegendre {
   std::array<double, kNodes> x{}, w{};
   GaussLegendre() {
     for (int i = 0; i < kNodes; ++i) {
-      double z = std::cos(std::numbers::pi * (i + 0.75) / (kNodes + 0.5)), dp = 0.0;
+      double z = std::cos(kPi * (i + 0.75) / (kNodes + 0.5)), dp = 0.0;
       for (int it = 0; it < 100; ++it) {
         double p0 = 1.0, p1 = z;
         for (int k = 2; k <= kNodes; ++k) {
@@ -76,14 +83,7 @@ std::string describe_turn(const RateTurn& t, std::size_t k) {
 }
 
 std::vector<std::string> parameter_names(int count) {
-  std::vector<std::string> names;
-  for (const auto& v : model::engineering_values(model::CoefficientSet::ideal())) names.push_back(v.name);
-  names.push_back("stand.north_offset");
-  names.push_back("stand.tilt_north");
-  names.push_back("stand.tilt_east");
-  for (const char* a : {"x", "y", "z"}) names.push_back(std::string("gyro.") + a + ".bias_drift");
-  names.resize(static_cast<std::size_t>(count));
-  return names;
+  return model::element_names(fit_parameter_blocks(count > kParameters));
 }
 
 Eigen::Matrix3d mount_of(const Observations& obs, model::UpAxis up) {
@@ -158,8 +158,8 @@ Eigen::VectorXd starting_point(const Observations& obs, int parameters, model::C
   }
   start.nominal = obs.nominal;
   Eigen::VectorXd p = Eigen::VectorXd::Zero(parameters);
-  const auto ev = model::engineering_values(start);
-  for (int k = 0; k < kEngineeringCount; ++k) p[k] = ev[static_cast<std::size_t>(k)].value;
+  const std::array<double, model::kCoefficientCount> values = model::coefficient_values(start);
+  for (int k = 0; k < model::kCoefficientCount; ++k) p[k] = values[static_cast<std::size_t>(k)];
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   for (const StaticPoint& pt : obs.points) {
     const Eigen::Vector3d w_b = start.motion({pt.accel_rate, pt.gyro_rate}).rate;
@@ -167,7 +167,7 @@ Eigen::VectorXd starting_point(const Observations& obs, int parameters, model::C
         model::body_to_table(pt.encoder.inclination, pt.encoder.toolface, mount_of(obs, pt.up));
     sum += model::rot_z(pt.encoder.azimuth) * b * w_b;  // ≈ Rz(−offset) · earth rate
   }
-  p[kNorthOffset] = model::wrap_two_pi(std::atan2(-sum.y(), sum.x())) / kDeg;
+  p[fit_blocks::kNorthOffset.offset] = model::wrap_two_pi(std::atan2(-sum.y(), sum.x())) / kDeg;
   return p;
 }
 
@@ -175,8 +175,7 @@ FitModel prepare(const Observations& obs, int parameters) {
   FitModel m;
   m.specific_force_ned = obs.site.specific_force_ned();
   m.earth_rate_ned = obs.site.earth_rate();
-  m.nominal_accel = obs.nominal.accel;
-  m.nominal_gyro = obs.nominal.gyro;
+  m.nominal = obs.nominal;
   m.parameters = parameters;
   for (const StaticPoint& p : obs.points) {
     PreparedPoint q;
@@ -199,13 +198,6 @@ FitModel prepare(const Observations& obs, int parameters) {
     m.turns.push_back(q);
   }
   return m;
-}
-
-// Equivalent normal deviate of a χ²(k) value (Wilson–Hilferty).
-double normal_equivalent(double chi2, int k) {
-  if (k <= 0) return 0.0;
-  const double c = 2.0 / (9.0 * k);
-  return (std::cbrt(chi2 / k) - (1.0 - c)) / std::sqrt(c);
 }
 
 // Null space of the whitened Jacobian (columns scaled to unit norm): the parameters that take part
@@ -321,35 +313,14 @@ std::unique_ptr<Setup> set_up(const Observations& obs, const FullFitOptions& opt
         "full fit: the observation covariance is not positive definite (a noise model with no noise?); "
         "weight by a noise model that has some");
   s->problem.lower = llt.matrixL();
-  s->problem.weights = Eigen::VectorXd::Ones(m);
   return s;
 }
 
-// Least squares, then (optionally) iteratively reweighted for the robust loss.
-SolveReport solve(Setup& s, Eigen::VectorXd& p, const FullFitOptions& options, int& iterations) {
-  WhitenedProblem& problem = s.problem;
-  SolveReport report = solve_least_squares(problem, p, options.max_iterations);
+// Least squares from `p` (updated in place); the solver's failure is an error.
+SolveReport solve(const Setup& s, Eigen::VectorXd& p, const FullFitOptions& options, int& iterations) {
+  const SolveReport report = solve_least_squares(s.problem, p, options.max_iterations);
   iterations += report.iterations;
-  if (options.robust_loss == RobustLoss::None) return report;
-  const int m = s.model.residuals();
-  for (int pass = 0; pass < 20 && report.usable; ++pass) {
-    const Eigen::VectorXd previous = problem.weights;
-    Eigen::VectorXd r;
-    problem.weights.setOnes();
-    problem.evaluate(p.data(), r, nullptr);
-    Eigen::VectorXd w(m);
-    const double c = options.robust_scale;
-    for (int i = 0; i < m; ++i) {
-      const double a = std::abs(r[i]);
-      const double wi =
-          options.robust_loss == RobustLoss::Huber ? (a <= c ? 1.0 : c / a) : 1.0 / (1.0 + (a / c) * (a / c));
-      w[i] = std::sqrt(wi);
-    }
-    problem.weights = w;
-    report = solve_least_squares(problem, p, options.max_iterations);
-    iterations += report.iterations;
-    if ((w - previous).cwiseAbs().maxCoeff() < 1e-6) break;
-  }
+  if (!report.usable) throw std::runtime_error("full fit: the solver failed: " + report.brief);
   return report;
 }
 
@@ -364,219 +335,172 @@ Observations without(const Observations& obs, const std::vector<bool>& excluded)
   return out;
 }
 
-// Outlier-shift χ² of one observation (6 components, whitened columns `e`) against the residual
-// `resid` of the design with orthonormal basis `q`: bᵀ (AᵀA)⁺ b, A = (I − QQᵀ) e, b = Aᵀ resid.
-std::pair<double, int> shift_statistic(const Eigen::MatrixXd& q, const Eigen::VectorXd& resid, const Eigen::MatrixXd& e) {
-  const Eigen::MatrixXd a = e - q * (q.transpose() * e);
-  const Eigen::VectorXd b = a.transpose() * resid;
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(a.transpose() * a);
-  const Eigen::VectorXd& lambda = eig.eigenvalues();
-  const double top = lambda.maxCoeff();
-  const Eigen::VectorXd proj = eig.eigenvectors().transpose() * b;
-  double stat = 0.0;
-  int k = 0;
-  for (Eigen::Index i = 0; i < lambda.size(); ++i)
-    if (top > 0.0 && lambda[i] > 1e-10 * top) {
-      stat += proj[i] * proj[i] / lambda[i];
-      ++k;
+// The flag-and-refit loop (docs/model.md §Diagnostics) and what it leaves: the final fit's
+// problem and solution, and the diagnostics of every observation at that solution.
+struct Screened {
+  std::unique_ptr<Setup> subset;  // the problem without the flagged observations, once there are any
+  const Setup* final_setup = nullptr;
+  SolveReport report;
+};
+
+Screened screen(const Observations& obs, const FullFitOptions& options, const Setup& all,
+                const model::CoefficientSet& start, int n, Eigen::VectorXd& p, FullFitResult& result) {
+  Screened s;
+  s.final_setup = &all;
+  s.report = solve(all, p, options, result.iterations);
+  // The statistics are always those of the whitened problem of all observations, at the current
+  // solution. The worst beyond the threshold is flagged; with exclude_flagged the fit is repeated
+  // without the flagged ones (as good as a free shift for each) until no other stands out, else
+  // the flagging goes on against the same solution.
+  OutlierShiftTest test(all.problem);
+  test.linearise(p);
+  const std::size_t groups = test.observations();
+  std::vector<bool> flagged(groups, false);
+  std::vector<ShiftStatistic> stats(groups);
+  double scale = 1.0;
+  for (;;) {
+    test.statistics(flagged, stats);
+    // With a noise model the statistics are χ² as they stand; with sample-spread weights they are
+    // scaled by a robust χ²/ν of the observations not flagged.
+    scale = options.noise ? 1.0 : spread_weight_scale(stats, flagged);
+    const std::size_t worst = worst_beyond(stats, flagged, scale, options.reacquire_threshold);
+    if (worst == groups) break;
+    flagged[worst] = true;
+    if (!options.exclude_flagged) continue;
+    // The refit starts where a fit of the kept observations alone would (the closed form of the
+    // kept ones, else the ideal probe), not from the solution the flagged observation dragged:
+    // its result is then that of the kept observations, not of the path through the contaminated
+    // fits. Σ keeps the first start's scale factors, so that the refit's Σ is exactly the kept
+    // block of the Σ the statistics are whitened with.
+    const Observations kept = without(obs, flagged);
+    model::CoefficientSet kept_start;
+    p = starting_point(kept, n, kept_start);
+    s.subset = set_up(kept, options, start, n);
+    s.final_setup = s.subset.get();
+    s.report = solve(*s.subset, p, options, result.iterations);
+    test.linearise(p);
+  }
+  // Each flagged observation's statistic against the others' shifts.
+  for (std::size_t g = 0; g < groups; ++g)
+    if (flagged[g]) stats[g] = test.statistic_against_others(flagged, g);
+  result.diagnostics.clear();
+  for (std::size_t g = 0; g < groups; ++g) {
+    ObservationDiagnostic d;
+    if (g < obs.points.size()) {
+      d.kind = ObservationDiagnostic::Kind::StaticPoint;
+      d.index = g;
+      d.up = obs.points[g].up;
+      d.heading = obs.points[g].heading;
+    } else {
+      d.kind = ObservationDiagnostic::Kind::RateTurn;
+      d.index = g - obs.points.size();
+      d.up = obs.turns[d.index].up;
+      d.heading = obs.turns[d.index].angle;
     }
-  return {stat, k};
+    d.statistic = stats[g].chi2 / scale;
+    d.dof = stats[g].dof;
+    d.normalised = normal_equivalent(d.statistic, d.dof);
+    d.reacquire = flagged[g];
+    result.diagnostics.push_back(d);
+  }
+  return s;
 }
 
-Eigen::MatrixXd orthonormal_basis(const Eigen::MatrixXd& design) {
-  Eigen::HouseholderQR<Eigen::MatrixXd> qr(design);
-  return qr.householderQ() * Eigen::MatrixXd::Identity(design.rows(), design.cols());
+// χ²/ν of the final problem at its solution, the rank check and the parameter covariance
+// (docs/model.md §Uncertainties), scaled by covariance_scale.
+Eigen::MatrixXd parameter_uncertainty(const Setup& s, const Eigen::VectorXd& p, const FullFitOptions& options,
+                                      FullFitResult& result) {
+  const int n = s.model.parameters, m = s.model.residuals();
+  Eigen::VectorXd r;
+  Eigen::MatrixXd jacobian;
+  s.problem.evaluate(p.data(), r, &jacobian);
+  result.chi2 = r.squaredNorm();
+  result.dof = m - n;
+  result.chi2_per_dof = result.chi2 / result.dof;
+  result.covariance_scale = options.noise ? 1.0 : std::max(1.0, result.chi2_per_dof);
+  // Rank: our own SVD names what is missing; Ceres' DENSE_SVD covariance must agree.
+  if (auto missing = unobservable_parameters(jacobian, 1e-10); !missing.empty())
+    throw_unobservable(std::move(missing), "the Jacobian is rank-deficient");
+  const std::optional<Eigen::MatrixXd> cov = parameter_covariance(s.problem, p);
+  if (!cov) {
+    auto weakest = unobservable_parameters(jacobian, 1e-7);
+    if (weakest.empty()) weakest = parameter_names(n);
+    throw_unobservable(std::move(weakest), "ceres::Covariance found the problem ill-conditioned");
+  }
+  return *cov * result.covariance_scale;
+}
+
+// The coefficients and their engineering values with σ (the parameters are the engineering values).
+void put_coefficients(const Eigen::VectorXd& p, const Eigen::MatrixXd& c, const model::NominalScales& nominal,
+                      FullFitResult& result) {
+  constexpr int kCount = model::kCoefficientCount;
+  result.coefficients = model::coefficients_from_values(p.data(), nominal);
+  result.covariance = c.topLeftCorner(kCount, kCount);
+  const Eigen::VectorXd sd = result.covariance.diagonal().cwiseSqrt();
+  result.correlation = sd.cwiseInverse().asDiagonal() * result.covariance * sd.cwiseInverse().asDiagonal();
+  for (const model::ParameterBlock& block : model::coefficient_blocks::kAll)
+    for (int k = 0; k < block.size(); ++k) {
+      const int i = block.offset + k;
+      result.values.push_back({block.element_name(k), std::string(block.unit), p[i], sd[i], 2.0 * sd[i]});
+    }
+}
+
+// The stand as the fit sees it, σ by linear propagation from the parameters' covariance `c`.
+StandEstimate stand_estimate(const Eigen::VectorXd& p, const Eigen::MatrixXd& c) {
+  const int psi = fit_blocks::kNorthOffset.offset, north = fit_blocks::kTiltNorth.offset,
+            east = fit_blocks::kTiltEast.offset;
+  static_assert(fit_blocks::kTiltEast.offset == fit_blocks::kTiltNorth.offset + 1);
+  StandEstimate s;
+  s.north_offset = model::wrap_two_pi(p[psi] * kDeg);
+  s.north_offset_sigma = std::sqrt(c(psi, psi)) * kDeg;
+  s.tilt_north = p[north] * kArcmin;
+  s.tilt_east = p[east] * kArcmin;
+  s.tilt = std::hypot(s.tilt_north, s.tilt_east);
+  s.tilt_direction = model::wrap_two_pi(std::atan2(-s.tilt_north, s.tilt_east));
+  const Eigen::Matrix2d ct = c.block<2, 2>(north, north) * (kArcmin * kArcmin);
+  s.tilt_north_sigma = std::sqrt(ct(0, 0));
+  s.tilt_east_sigma = std::sqrt(ct(1, 1));
+  const double g2 = s.tilt * s.tilt;
+  if (g2 > 0.0) {
+    const Eigen::Vector2d d_tilt(s.tilt_north / s.tilt, s.tilt_east / s.tilt);
+    const Eigen::Vector2d d_dir(-s.tilt_east / g2, s.tilt_north / g2);
+    s.tilt_sigma = std::sqrt(d_tilt.dot(ct * d_tilt));
+    s.tilt_direction_sigma = std::sqrt(d_dir.dot(ct * d_dir));
+  } else {
+    s.tilt_sigma = std::sqrt(0.5 * ct.trace());
+    s.tilt_direction_sigma = kPi;
+  }
+  return s;
+}
+
+void put_bias_drift(const Eigen::VectorXd& p, const Eigen::MatrixXd& c, FullFitResult& result) {
+  Eigen::Vector3d d, ds;
+  for (int j = 0; j < 3; ++j) {
+    const int i = fit_blocks::kBiasDrift.offset + j;
+    d[j] = p[i] * (kDegPerHour / kHour);
+    ds[j] = std::sqrt(c(i, i)) * (kDegPerHour / kHour);
+  }
+  result.bias_drift = d;
+  result.bias_drift_sigma = ds;
 }
 
 }  // namespace
 
 FullFitResult fit_full(const Observations& obs, const FullFitOptions& options) {
   validate(obs);
-  const int n = options.bias_drift ? kMaxParameters : kDrift;
+  const int n = options.bias_drift ? kMaxParameters : kParameters;
   model::CoefficientSet start;
   Eigen::VectorXd p = starting_point(obs, n, start);
   const std::unique_ptr<Setup> all = set_up(obs, options, start, n);
-  const int m_all = all->model.residuals();
-  const std::size_t groups = obs.points.size() + obs.turns.size();
-
   FullFitResult result;
   result.noise_model_weights = options.noise.has_value();
-  SolveReport report = solve(*all, p, options, result.iterations);
-  if (!report.usable) throw std::runtime_error("full fit: the solver failed: " + report.brief);
-
-  // Diagnostics (docs/model.md §Diagnostics): the outlier-shift χ² of each observation in the
-  // whitened problem of all observations at the current solution. The worst beyond the threshold
-  // is flagged and the fit repeated without it (equivalent to giving it a free shift) until no
-  // other stands out.
-  const Eigen::MatrixXd lower_inverse =
-      all->problem.lower.triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(m_all, m_all));
-  auto columns = [&](std::size_t g) { return lower_inverse.middleCols(static_cast<Eigen::Index>(6 * g), 6); };
-  std::vector<bool> flagged(groups, false);
-  std::unique_ptr<Setup> subset;
-  Setup* final_setup = all.get();
-  std::vector<std::pair<double, int>> stats(groups);
-  for (;;) {
-    Eigen::VectorXd r;
-    Eigen::MatrixXd jacobian;
-    WhitenedProblem unweighted = all->problem;  // the diagnostics ignore the robust weights
-    unweighted.weights.setOnes();
-    unweighted.evaluate(p.data(), r, &jacobian);
-    auto statistics_with_shifts = [&](const std::vector<bool>& shifted, std::size_t only) {
-      Eigen::Index extra = 0;
-      for (std::size_t g = 0; g < groups; ++g) extra += shifted[g] ? 6 : 0;
-      Eigen::MatrixXd design(m_all, jacobian.cols() + extra);
-      design.leftCols(jacobian.cols()) = jacobian;
-      Eigen::Index col = jacobian.cols();
-      for (std::size_t g = 0; g < groups; ++g)
-        if (shifted[g]) {
-          design.middleCols(col, 6) = columns(g);
-          col += 6;
-        }
-      const Eigen::MatrixXd q = orthonormal_basis(design);
-      const Eigen::VectorXd resid = r - q * (q.transpose() * r);
-      for (std::size_t g = 0; g < groups; ++g)
-        if ((only == groups && !shifted[g]) || g == only) stats[g] = shift_statistic(q, resid, columns(g));
-    };
-    statistics_with_shifts(flagged, groups);
-    // Scale of the statistics: 1 with a noise model; with sample-spread weights a robust χ²/ν
-    // (median of stat/k over the median of χ²(k)/k), so that one bad point cannot hide itself.
-    double scale = 1.0;
-    if (!options.noise) {
-      std::vector<double> ratios;
-      for (std::size_t g = 0; g < groups; ++g)
-        if (!flagged[g] && stats[g].second > 0) {
-          const double k = stats[g].second, c = 1.0 - 2.0 / (9.0 * k);
-          ratios.push_back(stats[g].first / k / (c * c * c));
-        }
-      if (!ratios.empty()) {
-        std::nth_element(ratios.begin(), ratios.begin() + static_cast<std::ptrdiff_t>(ratios.size() / 2), ratios.end());
-        scale = std::max(1.0, ratios[ratios.size() / 2]);
-      }
-    }
-    double worst = -1e300;
-    std::size_t worst_g = groups;
-    for (std::size_t g = 0; g < groups; ++g) {
-      if (flagged[g]) continue;
-      const double z = normal_equivalent(stats[g].first / scale, stats[g].second);
-      if (z > worst) {
-        worst = z;
-        worst_g = g;
-      }
-    }
-    const bool more = worst_g < groups && worst > options.reacquire_threshold;
-    if (more) flagged[worst_g] = true;
-    if (!more || !options.exclude_flagged) {
-      // Final statistics of the flagged ones: each against the others' shifts.
-      for (std::size_t g = 0; g < groups; ++g)
-        if (flagged[g]) {
-          std::vector<bool> others = flagged;
-          others[g] = false;
-          statistics_with_shifts(others, g);
-        }
-      result.diagnostics.clear();
-      for (std::size_t g = 0; g < groups; ++g) {
-        ObservationDiagnostic d;
-        if (g < obs.points.size()) {
-          d.kind = ObservationDiagnostic::Kind::StaticPoint;
-          d.index = g;
-          d.up = obs.points[g].up;
-          d.heading = obs.points[g].heading;
-        } else {
-          d.kind = ObservationDiagnostic::Kind::RateTurn;
-          d.index = g - obs.points.size();
-          d.up = obs.turns[d.index].up;
-          d.heading = obs.turns[d.index].angle;
-        }
-        d.statistic = stats[g].first / scale;
-        d.dof = stats[g].second;
-        d.normalised = normal_equivalent(d.statistic, d.dof);
-        d.reacquire = flagged[g];
-        result.diagnostics.push_back(d);
-      }
-      if (!more) break;
-      // Not excluding: keep flagging on the same solution.
-      continue;
-    }
-    // Refit without the flagged observations.
-    const Observations kept = without(obs, flagged);
-    model::CoefficientSet kept_start;
-    p = starting_point(kept, n, kept_start);
-    subset = set_up(kept, options, start, n);
-    final_setup = subset.get();
-    report = solve(*subset, p, options, result.iterations);
-    if (!report.usable) throw std::runtime_error("full fit: the solver failed: " + report.brief);
-  }
-  result.solver_report = report.brief;
-
-  WhitenedProblem& problem = final_setup->problem;
-  const int m = final_setup->model.residuals();
-  Eigen::VectorXd r;
-  Eigen::MatrixXd jacobian;
-  problem.evaluate(p.data(), r, &jacobian);
-  result.chi2 = r.squaredNorm();
-  result.dof = m - n;
-  result.chi2_per_dof = result.chi2 / result.dof;
-  result.covariance_scale = options.noise ? 1.0 : std::max(1.0, result.chi2_per_dof);
-
-  // Rank: our own SVD names what is missing; Ceres' DENSE_SVD covariance must agree.
-  if (auto missing = unobservable_parameters(jacobian, 1e-10); !missing.empty())
-    throw_unobservable(std::move(missing), "the Jacobian is rank-deficient");
-  const std::optional<Eigen::MatrixXd> cov = parameter_covariance(problem, p);
-  if (!cov) {
-    auto weakest = unobservable_parameters(jacobian, 1e-7);
-    if (weakest.empty()) weakest = parameter_names(n);
-    throw_unobservable(std::move(weakest), "ceres::Covariance found the problem ill-conditioned");
-  }
-  const Eigen::MatrixXd c = *cov * result.covariance_scale;
-  // Coefficients and engineering values (the parameters are the engineering values).
-  std::vector<model::EngineeringValue> ev = model::engineering_values(start);
-  for (int k = 0; k < kEngineeringCount; ++k) ev[static_cast<std::size_t>(k)].value = p[k];
-  result.coefficients = model::from_engineering_values(ev, obs.nominal);
-  result.covariance = c.topLeftCorner(kEngineeringCount, kEngineeringCount);
-  const Eigen::VectorXd sd = result.covariance.diagonal().cwiseSqrt();
-  result.correlation = sd.cwiseInverse().asDiagonal() * result.covariance * sd.cwiseInverse().asDiagonal();
-  for (int k = 0; k < kEngineeringCount; ++k) {
-    const auto& e = ev[static_cast<std::size_t>(k)];
-    result.values.push_back({e.name, e.unit, e.value, sd[k], 2.0 * sd[k]});
-  }
-
-  StandEstimate& s = result.stand;
-  s.north_offset = model::wrap_two_pi(p[kNorthOffset] * kDeg);
-  s.north_offset_sigma = std::sqrt(c(kNorthOffset, kNorthOffset)) * kDeg;
-  s.tilt_north = p[kTiltNorth] * kArcmin;
-  s.tilt_east = p[kTiltEast] * kArcmin;
-  s.tilt = std::hypot(s.tilt_north, s.tilt_east);
-  s.tilt_direction = model::wrap_two_pi(std::atan2(-s.tilt_north, s.tilt_east));
-  {
-    const Eigen::Matrix2d ct = c.block<2, 2>(kTiltNorth, kTiltNorth) * (kArcmin * kArcmin);
-    s.tilt_north_sigma = std::sqrt(ct(0, 0));
-    s.tilt_east_sigma = std::sqrt(ct(1, 1));
-    const double g2 = s.tilt * s.tilt;
-    if (g2 > 0.0) {
-      const Eigen::Vector2d d_tilt(s.tilt_north / s.tilt, s.tilt_east / s.tilt);
-      const Eigen::Vector2d d_dir(-s.tilt_east / g2, s.tilt_north / g2);
-      s.tilt_sigma = std::sqrt(d_tilt.dot(ct * d_tilt));
-      s.tilt_direction_sigma = std::sqrt(d_dir.dot(ct * d_dir));
-    } else {
-      s.tilt_sigma = std::sqrt(0.5 * ct.trace());
-      s.tilt_direction_sigma = std::numbers::pi;
-    }
-  }
-  if (options.bias_drift) {
-    Eigen::Vector3d d, ds;
-    for (int j = 0; j < 3; ++j) {
-      d[j] = p[kDrift + j] * (kDegPerHour / kHour);
-      ds[j] = std::sqrt(c(kDrift + j, kDrift + j)) * (kDegPerHour / kHour);
-    }
-    result.bias_drift = d;
-    result.bias_drift_sigma = ds;
-  }
-
+  const Screened screened = screen(obs, options, *all, start, n, p, result);
+  result.solver_report = screened.report.brief;
+  const Eigen::MatrixXd c = parameter_uncertainty(*screened.final_setup, p, options, result);
+  put_coefficients(p, c, obs.nominal, result);
+  result.stand = stand_estimate(p, c);
+  if (options.bias_drift) put_bias_drift(p, c, result);
   return result;
-}
-
-model::CoefficientSet solve_full(const Observations& obs, const FullFitOptions& options) {
-  return fit_full(obs, options).coefficients;
 }
 
 }  // namespace fogcal::calib

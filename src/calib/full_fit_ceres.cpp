@@ -31,9 +31,7 @@ void WhitenedProblem::evaluate(const double* p, Eigen::VectorXd& residuals, Eige
     }
     residuals = lower.triangularView<Eigen::Lower>().solve(target - predicted);
     lower.triangularView<Eigen::Lower>().solveInPlace(*jacobian);
-    *jacobian = weights.asDiagonal() * (*jacobian);
   }
-  residuals = weights.cwiseProduct(residuals);
 }
 
 namespace {

@@ -1,7 +1,7 @@
 #pragma once
 // Internal to the full fit: the thin Ceres adapter (the only file of the fit that sees Ceres).
 // It differentiates FitModel::predict with ceres::Jet, whitens residual and Jacobian with the
-// lower Cholesky factor L of the observation covariance (r = √w ∘ L⁻¹(y − μ − f(p))), solves by
+// lower Cholesky factor L of the observation covariance (r = L⁻¹(y − μ − f(p))), solves by
 // Levenberg–Marquardt with dense QR, and computes the parameter covariance with DENSE_SVD.
 
 #include <Eigen/Core>
@@ -17,7 +17,6 @@ struct WhitenedProblem {
   const FitModel* model = nullptr;
   Eigen::VectorXd target;              // y − μ
   Eigen::MatrixXd lower;               // L, Σ = L Lᵀ
-  Eigen::VectorXd weights;             // robust IRLS weights on the whitened residuals (1: none)
 
   /// Whitened residuals and (optionally) their Jacobian (residuals × model->parameters).
   void evaluate(const double* p, Eigen::VectorXd& residuals, Eigen::MatrixXd* jacobian) const;

@@ -1,40 +1,13 @@
 #include "fogcal/model/rotation.hpp"
 
-#include <Eigen/Geometry>
 #include <cmath>
-#include <numbers>
+
+#include "fogcal/model/units.hpp"
 
 namespace fogcal::model {
 
-Eigen::Matrix3d rot_x(double a) {
-  const double c = std::cos(a), s = std::sin(a);
-  Eigen::Matrix3d r;
-  r << 1, 0, 0, 0, c, -s, 0, s, c;
-  return r;
-}
-
-Eigen::Matrix3d rot_y(double a) {
-  const double c = std::cos(a), s = std::sin(a);
-  Eigen::Matrix3d r;
-  r << c, 0, s, 0, 1, 0, -s, 0, c;
-  return r;
-}
-
-Eigen::Matrix3d rot_z(double a) {
-  const double c = std::cos(a), s = std::sin(a);
-  Eigen::Matrix3d r;
-  r << c, -s, 0, s, c, 0, 0, 0, 1;
-  return r;
-}
-
-Eigen::Matrix3d rot_vec(const Eigen::Vector3d& v) {
-  const double angle = v.norm();
-  if (angle == 0.0) return Eigen::Matrix3d::Identity();
-  return Eigen::AngleAxisd(angle, v / angle).toRotationMatrix();
-}
-
 double wrap_two_pi(double a) {
-  constexpr double two_pi = 2.0 * std::numbers::pi;
+  constexpr double two_pi = 2.0 * units::kPi;
   double w = std::fmod(a, two_pi);
   if (w < 0.0) w += two_pi;
   if (w >= two_pi) w -= two_pi;
@@ -43,7 +16,7 @@ double wrap_two_pi(double a) {
 
 double wrap_pi(double a) {
   double w = wrap_two_pi(a);
-  if (w > std::numbers::pi) w -= 2.0 * std::numbers::pi;
+  if (w > units::kPi) w -= 2.0 * units::kPi;
   return w;
 }
 

@@ -1,14 +1,14 @@
 #include "fogcal/model/stand.hpp"
 
 #include <cmath>
-#include <numbers>
 
 #include "fogcal/model/rotation.hpp"
+#include "fogcal/model/units.hpp"
 
 namespace fogcal::model {
 
 StandPose stand_pose_for(UpAxis up) {
-  constexpr double pi = std::numbers::pi;
+  constexpr double pi = units::kPi;
   switch (up) {
     case UpAxis::PlusX: return {pi / 2, 0.0};
     case UpAxis::MinusX: return {pi / 2, pi};

@@ -14,11 +14,29 @@
 
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/calib/observations.hpp"
+#include "fogcal/model/coefficient_layout.hpp"
 #include "fogcal/model/sensor_model.hpp"
 
 namespace fogcal::calib {
 
-enum class RobustLoss { None, Huber, Cauchy };
+/// The fit's parameter vector, in this order: the 33 engineering values in their own units
+/// (model::coefficient_blocks), the stand's north offset and tilt (the rotation vector's north and
+/// east components; its vertical component would be the north offset), and, with
+/// FullFitOptions::bias_drift, a linear drift of each gyro bias from time 0. docs/model.md §Full fit.
+namespace fit_blocks {
+using model::BlockShape;
+inline constexpr model::ParameterBlock kNorthOffset =
+    model::next_block(model::coefficient_blocks::kGyroMisalignment, "stand", "north_offset", "deg", BlockShape::Single);
+inline constexpr model::ParameterBlock kTiltNorth =
+    model::next_block(kNorthOffset, "stand", "tilt_north", "arcmin", BlockShape::Single);
+inline constexpr model::ParameterBlock kTiltEast =
+    model::next_block(kTiltNorth, "stand", "tilt_east", "arcmin", BlockShape::Single);
+inline constexpr model::ParameterBlock kBiasDrift =
+    model::next_block(kTiltEast, "gyro", "bias_drift", "deg_per_h_per_h", BlockShape::PerAxis);
+}  // namespace fit_blocks
+
+/// The blocks of the parameter vector, in order (names as in UnobservableError::parameters()).
+std::vector<model::ParameterBlock> fit_parameter_blocks(bool bias_drift);
 
 struct FullFitOptions {
   /// With a noise model: generalised least squares with the full covariance of the observation
@@ -28,9 +46,6 @@ struct FullFitOptions {
   std::optional<ProbeNoiseModel> noise;
   /// Estimate a linear drift of each gyro bias over the run time (°/h per hour, from time 0).
   bool bias_drift = false;
-  /// Robust loss on the whitened residuals (iteratively reweighted); scale in whitened units.
-  RobustLoss robust_loss = RobustLoss::None;
-  double robust_scale = 3.0;
   /// A point or turn whose normalised residual exceeds this is flagged to be re-acquired.
   double reacquire_threshold = 4.0;
   /// Refit without the flagged observations (the coefficients then rest on the others; the flagged
@@ -109,9 +124,6 @@ class UnobservableError : public std::runtime_error {
 /// spread without a noise model, a turn without a motion profile), UnobservableError for a
 /// rank-deficient problem, std::runtime_error when the solver fails.
 FullFitResult fit_full(const Observations& observations, const FullFitOptions& options);
-
-/// fit_full's coefficients only, for predict_errors and tests.
-model::CoefficientSet solve_full(const Observations& observations, const FullFitOptions& options);
 
 /// Integrals over a turn's window of cos and sin of the azimuth encoder angle, ∫cos a(t) dt and
 /// ∫sin a(t) dt, from its trapezoidal profile by piecewise Gauss–Legendre quadrature (exact to

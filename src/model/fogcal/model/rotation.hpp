@@ -6,16 +6,76 @@
 //     C_b^n = rot_z(A) · rot_y(I) · rot_z(T)
 // (start aligned with NED: x north, y east, z down; turn about z by A, tilt the tool axis by I
 // towards the azimuth, turn about the tool axis by T). At T = 0 the body x axis is the high side.
+//
+// The rotations are templated on the scalar so that the full fit's Ceres adapter can
+// differentiate them (with ceres::Jet); everywhere else they are used with double.
 
 #include <Eigen/Core>
+#include <cmath>
 
 namespace fogcal::model {
 
-Eigen::Matrix3d rot_x(double angle);
-Eigen::Matrix3d rot_y(double angle);
-Eigen::Matrix3d rot_z(double angle);
-/// Rotation by the rotation vector `v` (axis · angle), Rodrigues' formula.
-Eigen::Matrix3d rot_vec(const Eigen::Vector3d& v);
+/// Rotation about z whose angle has cosine `c` and sine `s`.
+template <class T>
+Eigen::Matrix3<T> rot_z(const T& c, const T& s) {
+  Eigen::Matrix3<T> r;
+  r << c, -s, T(0.0), s, c, T(0.0), T(0.0), T(0.0), T(1.0);
+  return r;
+}
+
+template <class T>
+Eigen::Matrix3<T> rot_x(const T& angle) {
+  using std::cos;
+  using std::sin;
+  const T c = cos(angle), s = sin(angle);
+  Eigen::Matrix3<T> r;
+  r << T(1.0), T(0.0), T(0.0), T(0.0), c, -s, T(0.0), s, c;
+  return r;
+}
+
+template <class T>
+Eigen::Matrix3<T> rot_y(const T& angle) {
+  using std::cos;
+  using std::sin;
+  const T c = cos(angle), s = sin(angle);
+  Eigen::Matrix3<T> r;
+  r << c, T(0.0), s, T(0.0), T(1.0), T(0.0), -s, T(0.0), c;
+  return r;
+}
+
+template <class T>
+Eigen::Matrix3<T> rot_z(const T& angle) {
+  using std::cos;
+  using std::sin;
+  return rot_z<T>(cos(angle), sin(angle));
+}
+
+/// Rotation by the rotation vector `v` (axis · angle), Rodrigues' formula
+/// R = I + (sin θ/θ) K + ((1 − cos θ)/θ²) K², K = [v]×. Below θ² = 1e-4 both factors come from
+/// their series (truncation < 1e-22), so that R and its derivatives are regular at θ = 0.
+template <class Derived>
+Eigen::Matrix3<typename Derived::Scalar> rot_vec(const Eigen::MatrixBase<Derived>& v) {
+  using std::cos;
+  using std::sin;
+  using std::sqrt;
+  using T = typename Derived::Scalar;
+  EIGEN_STATIC_ASSERT_VECTOR_SPECIFIC_SIZE(Derived, 3)
+  const T t2 = v.squaredNorm();
+  T a, b;  // sin θ/θ, (1 − cos θ)/θ²
+  if (t2 < T(1e-4)) {
+    a = T(1.0) - t2 / 6.0 + t2 * t2 / 120.0 - t2 * t2 * t2 / 5040.0;
+    b = T(0.5) - t2 / 24.0 + t2 * t2 / 720.0 - t2 * t2 * t2 / 40320.0;
+  } else {
+    const T t = sqrt(t2);
+    a = sin(t) / t;
+    b = (T(1.0) - cos(t)) / t2;
+  }
+  Eigen::Matrix3<T> k;
+  k << T(0.0), -v.z(), v.y(), v.z(), T(0.0), -v.x(), -v.y(), v.x(), T(0.0);
+  Eigen::Matrix3<T> r = Eigen::Matrix3<T>::Identity();
+  r += a * k + b * (k * k);
+  return r;
+}
 
 /// Angles of the tool in the drilling convention, rad.
 struct ToolAttitude {
