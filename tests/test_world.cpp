@@ -9,7 +9,6 @@
 #include <cstdio>
 #include <string>
 #include <cmath>
-#include <numbers>
 #include <random>
 #include <vector>
 
@@ -31,8 +30,8 @@ using model::rot_z;
 using model::UpAxis;
 using sim::World;
 using sim::WorldConfig;
-constexpr double kPi = std::numbers::pi;
-constexpr double kTwoPi = 2.0 * std::numbers::pi;
+constexpr double kPi = units::kPi;
+constexpr double kTwoPi = 2.0 * units::kPi;
 constexpr UpAxis kAllUp[] = {UpAxis::PlusX, UpAxis::PlusY, UpAxis::PlusZ,
                              UpAxis::MinusX, UpAxis::MinusY, UpAxis::MinusZ};
 

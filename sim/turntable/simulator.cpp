@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "fogcal/model/positions.hpp"
+#include "fogcal/model/units.hpp"
 #include "net.hpp"
 
 namespace fogcal::sim {
@@ -561,7 +562,7 @@ std::string Simulator::control(const std::string& line) {
         j["estop"] = stand_.estop_latched();
         for (int a = 0; a < stand_.axis_count(); ++a)
           j["axes"].push_back({{"status", stand_.status(a)}, {"fault", stand_.fault(a)},
-                               {"position_deg", world_.encoder(a) * 180.0 / std::numbers::pi}});
+                               {"position_deg", world_.encoder(a) / units::kDeg}});
         j["mounted"] = mounted_;
       }
       {

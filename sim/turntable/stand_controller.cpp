@@ -5,7 +5,8 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
-#include <numbers>
+
+#include "fogcal/model/units.hpp"
 
 namespace fogcal::sim {
 
@@ -16,9 +17,9 @@ using wire::stand::FaultCode;
 using wire::stand::Mode;
 
 namespace {
-constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr double kArcsec = kDeg / 3600.0;
-constexpr double kTwoPi = 2.0 * std::numbers::pi;
+using units::kArcsec;
+using units::kDeg;
+constexpr double kTwoPi = 2.0 * units::kPi;
 constexpr int kIllegalFunction = MODBUS_EXCEPTION_ILLEGAL_FUNCTION;
 constexpr int kIllegalAddress = MODBUS_EXCEPTION_ILLEGAL_DATA_ADDRESS;
 constexpr int kIllegalValue = MODBUS_EXCEPTION_ILLEGAL_DATA_VALUE;
@@ -34,7 +35,7 @@ StandController::StandController(World& world, const StandOptions& options)
 }
 
 void StandController::power_cycle(Clock::time_point now) {
-  std::uniform_real_distribution<double> zero(-std::numbers::pi, std::numbers::pi);
+  std::uniform_real_distribution<double> zero(-units::kPi, units::kPi);
   for (int a = 0; a < 3; ++a) {
     Axis& x = axes_[a];
     if (a < axis_count() && world_.moving(a)) world_.stop(a, 4.0 * max_accel(a));

@@ -14,6 +14,7 @@
 #include "fogcal/model/positions.hpp"
 #include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/stand.hpp"
+#include "fogcal/model/units.hpp"
 #include "fogcal/sim/noise_source.hpp"
 
 namespace fogcal::sim {
@@ -34,8 +35,8 @@ struct ProbeNoise {
 enum StandAxis : int { kAzimuth = 0, kInclination = 1, kToolface = 2 };
 
 struct AxisDynamics {
-  double max_rate = 20.0 * 3.14159265358979323846 / 180.0;    // rad/s
-  double max_accel = 20.0 * 3.14159265358979323846 / 180.0;   // rad/s²
+  double max_rate = 20.0 * units::kDeg;   // rad/s
+  double max_accel = 20.0 * units::kDeg;  // rad/s²
 };
 
 struct StandTruth {
@@ -66,10 +67,10 @@ struct WorldOptions {
   std::uint64_t seed = 1;
   NoisePreset noise = NoisePreset::Default;
   int stand_axes = 3;
-  double latitude = 30.67 * 3.14159265358979323846 / 180.0;  // rad
-  double height = 500.0;                                      // m
-  double tilt = 6.0 / 60.0 * 3.14159265358979323846 / 180.0;  // rad (6′)
-  double positioning_error = 10.0 / 3600.0 * 3.14159265358979323846 / 180.0;  // rad (10″)
+  double latitude = 30.67 * units::kDeg;             // rad
+  double height = 500.0;                              // m
+  double tilt = 6.0 * units::kArcmin;                 // rad
+  double positioning_error = 10.0 * units::kArcsec;   // rad
   std::optional<double> north_offset;     // rad; random when empty
   std::optional<model::CoefficientSet> coefficients;  // random when empty
 };
