@@ -3,8 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <array>
 #include <cmath>
-#include <numbers>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -21,8 +22,8 @@ namespace {
 
 using namespace fogcal::model;
 namespace units = fogcal::units;
-constexpr double kPi = std::numbers::pi;
-constexpr double kTwoPi = 2.0 * std::numbers::pi;
+constexpr double kPi = units::kPi;
+constexpr double kTwoPi = 2.0 * units::kPi;
 
 /// Distance between two angles on the circle, in [0, π].
 double angle_diff(double a, double b) { return std::abs(wrap_pi(a - b)); }
@@ -377,6 +378,8 @@ const EngineeringValue& find(const std::vector<EngineeringValue>& v, const std::
   throw std::runtime_error("no " + name);
 }
 
+// The expected values are built from π and the definitions of the units (180, 3600, 9.80665), not
+// from units.hpp, so that this test checks the constants as well as the conversions.
 TEST(SensorModel, EngineeringValuesHandBuilt) {
   CoefficientSet c = CoefficientSet::ideal();
   // 1 mg accelerometer bias on x: k0 is in counts/s, i.e. 1e-3 g × scale.
@@ -406,8 +409,112 @@ TEST(SensorModel, EngineeringValuesHandBuilt) {
   EXPECT_NEAR(c.accel.scale_matrix().inverse().row(0) * zero.accel, 1e-3 * units::kStandardGravity, 1e-15);
 }
 
+// The layout (coefficient_layout.hpp): its blocks tile the 33 values with no gap or overlap, and
+// their element names and units are those engineering_values() reports, all distinct.
+TEST(CoefficientLayout, BlocksTileTheVectorAndNameTheValues) {
+  int next = 0;
+  for (const ParameterBlock& b : coefficient_blocks::kAll) {
+    EXPECT_EQ(b.offset, next) << b.prefix << "." << b.quantity;
+    EXPECT_GT(b.size(), 0);
+    next = b.end();
+  }
+  EXPECT_EQ(next, kCoefficientCount);
+  const std::vector<EngineeringValue> v = engineering_values(CoefficientSet::ideal());
+  const std::vector<std::string> names = element_names(coefficient_blocks::kAll);
+  ASSERT_EQ(names.size(), v.size());
+  for (const ParameterBlock& b : coefficient_blocks::kAll)
+    for (int k = 0; k < b.size(); ++k) {
+      const auto i = static_cast<std::size_t>(b.offset + k);
+      EXPECT_EQ(names[i], v[i].name);
+      EXPECT_EQ(std::string(b.unit), v[i].unit) << v[i].name;
+    }
+  for (std::size_t i = 0; i < names.size(); ++i)
+    for (std::size_t j = i + 1; j < names.size(); ++j) EXPECT_NE(names[i], names[j]);
+  EXPECT_EQ(coefficient_blocks::kAccelMisalignment.element_name(2), "accel.y.misalign_x");
+  EXPECT_EQ(coefficient_blocks::kGyroGSensitivity.element_name(5), "gyro.y.g_sens_z");
+}
+
+// CoefficientSet → values → CoefficientSet returns the set to rounding: every element within a few
+// ulp (the misalignments pass through asin and sin, the diagonal of a unit row through √(1 − Σ)).
+// The set is first put into the chart's image (rows rebuilt from their components), where the
+// round trip is defined.
+TEST(CoefficientLayout, ValuesRoundTripToRounding) {
+  std::mt19937_64 rng(1618);
+  constexpr double kUlp = 4.0 * std::numeric_limits<double>::epsilon();
+  auto close = [&](const auto& a, const auto& b, double magnitude) {
+    return ((a - b).array().abs() <= kUlp * magnitude).all();
+  };
+  for (int k = 0; k < 500; ++k) {
+    const std::array<double, kCoefficientCount> v0 = coefficient_values(random_set(rng));
+    const CoefficientSet c = coefficients_from_values(v0.data(), NominalScales{});
+    const std::array<double, kCoefficientCount> v = coefficient_values(c);
+    const CoefficientSet d = coefficients_from_values(v.data(), NominalScales{});
+    EXPECT_TRUE(close(d.accel.bias, c.accel.bias, c.accel.bias.cwiseAbs().maxCoeff())) << k;
+    EXPECT_TRUE(close(d.accel.scale, c.accel.scale, c.accel.scale.maxCoeff())) << k;
+    EXPECT_TRUE(close(d.accel.axes, c.accel.axes, 1.0)) << k;
+    EXPECT_TRUE(close(d.gyro.bias, c.gyro.bias, c.gyro.bias.cwiseAbs().maxCoeff())) << k;
+    EXPECT_TRUE(close(d.gyro.g_sensitivity, c.gyro.g_sensitivity, c.gyro.g_sensitivity.cwiseAbs().maxCoeff())) << k;
+    EXPECT_TRUE(close(d.gyro.scale, c.gyro.scale, c.gyro.scale.maxCoeff())) << k;
+    EXPECT_TRUE(close(d.gyro.axes, c.gyro.axes, 1.0)) << k;
+    for (std::size_t i = 0; i < v.size(); ++i) EXPECT_NEAR(v[i], v0[i], 1e-12 * std::max(1.0, std::abs(v0[i]))) << i;
+  }
+}
+
+// The templated model with double is the forward model as it was written before (n_a = k0 + K f,
+// K = diag(Ka) Ua; n_g = Kg ∘ (d0 + Dg f + Ug ω)) on random coefficient sets and random
+// orientations, to rounding: within 8 ulp of the sum of the terms' magnitudes, element by element
+// (the two forms round differently, and the terms partly cancel). Over a window it is that model
+// integrated, and it is generic in the scalar (long double here, ceres::Jet in the full fit).
+TEST(SensorModel, TemplatedModelEqualsTheFormerForwardModel) {
+  std::mt19937_64 rng(4242);
+  std::uniform_real_distribution<double> angle(0.0, kTwoPi), incl(0.0, kPi);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  constexpr double kUlps = 8.0 * std::numeric_limits<double>::epsilon();
+  auto within = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& magnitude, double ulps) {
+    return ((a - b).array().abs() <= ulps * magnitude.array()).all();
+  };
+  Site site;
+  site.latitude = 30.67 * units::kDeg;
+  for (int k = 0; k < 1000; ++k) {
+    const CoefficientSet c = random_set(rng);
+    BodyMotion m = static_motion(body_to_ned({angle(rng), incl(rng), angle(rng)}), site.specific_force_ned(),
+                                 site.earth_rate());
+    if (k % 2 == 1)
+      for (int j = 0; j < 3; ++j) m.rate[j] += 0.35 * gauss(rng);  // turning, up to ~20°/s
+    const Eigen::Vector3d f = m.specific_force, w = m.rate;
+    const CountRates r = c.count_rates(m);
+    const Eigen::Vector3d na = c.accel.bias + c.accel.scale_matrix() * f;
+    const Eigen::Vector3d ng = c.gyro.scale.cwiseProduct(c.gyro.bias + c.gyro.g_sensitivity * f + c.gyro.axes * w);
+    const Eigen::Vector3d ma = c.accel.bias.cwiseAbs() + c.accel.scale_matrix().cwiseAbs() * f.cwiseAbs();
+    const Eigen::Vector3d mg = c.gyro.scale.cwiseProduct(c.gyro.bias.cwiseAbs() + c.gyro.g_sensitivity.cwiseAbs() * f.cwiseAbs() +
+                                                         c.gyro.axes.cwiseAbs() * w.cwiseAbs());
+    EXPECT_TRUE(within(r.accel, na, ma, kUlps)) << k << ": " << (r.accel - na).transpose();
+    EXPECT_TRUE(within(r.gyro, ng, mg, kUlps)) << k << ": " << (r.gyro - ng).transpose();
+    const double dt = 0.1;
+    const CountRates win = c.window_counts(f * dt, w * dt, dt);
+    EXPECT_TRUE(within(win.accel, r.accel * dt, ma * dt, kUlps)) << k;
+    EXPECT_TRUE(within(win.gyro, r.gyro * dt, mg * dt, kUlps)) << k;
+    const std::array<double, kCoefficientCount> v = coefficient_values(c);
+    std::array<long double, kCoefficientCount> vl{};
+    for (std::size_t i = 0; i < v.size(); ++i) vl[i] = v[i];
+    const CoefficientSetT<long double> cl = coefficients_from_values(vl.data(), c.nominal);
+    const CountRatesT<long double> rl = cl.count_rates({f.cast<long double>(), w.cast<long double>()});
+    // The long-double set is rebuilt from the values, so it differs from c by the round trip (≤ 1e-12).
+    EXPECT_TRUE(within(rl.accel.cast<double>(), r.accel, ma, 1e-12)) << k;
+    EXPECT_TRUE(within(rl.gyro.cast<double>(), r.gyro, mg, 1e-12)) << k;
+  }
+}
+
 TEST(SensorModel, FromEngineeringValuesRejectsBadInput) {
   std::vector<EngineeringValue> v = engineering_values(CoefficientSet::ideal());
+  std::swap(v[1], v[2]);  // right units, wrong order
+  try {
+    from_engineering_values(v);
+    FAIL() << "values out of order were taken";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()), "from_engineering_values: value 1 is accel.z.bias, expected accel.y.bias");
+  }
+  std::swap(v[1], v[2]);
   v[0].unit = "mg";
   EXPECT_THROW(from_engineering_values(v), std::invalid_argument);
   v.pop_back();
