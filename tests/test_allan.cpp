@@ -525,3 +525,54 @@ record = { frames = 32768, settle_s = 5, label = "noise-z" }
     EXPECT_STREQ(e.what(), "noise.toml: record 'noise-z' gz: only 5 samples; the Allan analysis needs at least 8");
   }
 }
+
+namespace {
+
+// welch_psd on white rate noise of known variance σ² at sample period dt: the one-sided PSD is
+// 2σ²·dt at every frequency. N = 2^18 samples in segments of L = 256 with 50 % overlap give
+// K = 2·1024 − 1 = 2047 Hann-windowed periodograms per bin. The estimator's variance: each
+// periodogram of bin k (1 < k < L/2) is σ_k²·χ²(2)/2, relative variance 1; overlapping neighbours
+// correlate by ρ² = (Σ w_n w_{n+L/2} / Σ w_n²)² = (1/3)² = 1/9 (Hann), so the average has relative
+// variance (1 + 2ρ²(K−1)/K)/K = 5.97e-4, σ = 2.44 %. Each bin must lie within 4.5σ (126 bins: a
+// false alarm ≈ 1e-3). Adjacent bins correlate too (Hann: |ρ|² = 4/9, next 1/36), so the mean over
+// the M = 126 bins has σ ≤ 2.44 % · √((1 + 2·4/9 + 2/36)/M) = 0.30 %: within 1.2 % (4σ).
+// Bin 1 expects 5/6 of the density (the segment mean removed leaks through the window's first
+// sidelobe: 1 − |W(1)|²/(L Σw²) = 1 − (1/16)/(3/8)); the Nyquist bin, not doubled (as scipy's
+// welch), 1/2 of it with twice the relative variance (a real DFT value: χ²(1)).
+TEST(WelchPsd, WhiteNoiseOfKnownVariance) {
+  constexpr std::size_t kSamples = 1 << 18;
+  constexpr std::int64_t kSegment = 256;
+  const double dt = 0.1, sigma = 0.01;  // s, rad/s
+  std::mt19937_64 rng(8675309);
+  std::normal_distribution<double> gauss(0.0, sigma);
+  std::vector<double> x(kSamples + 1, 0.0);  // angle, rad
+  for (std::size_t i = 0; i < kSamples; ++i) x[i + 1] = x[i] + gauss(rng) * dt;
+  const calib::SpanPhaseSource src(x);
+  const calib::Psd psd = calib::welch_psd(src, dt, 1.0, kSegment);
+  const double expected = 2.0 * sigma * sigma * dt;
+  const std::int64_t k_segments = 2 * static_cast<std::int64_t>(kSamples) / kSegment - 1;
+  ASSERT_EQ(psd.segment, kSegment);
+  ASSERT_EQ(psd.segments, k_segments);
+  ASSERT_EQ(psd.frequency.size(), static_cast<std::size_t>(kSegment / 2));
+  ASSERT_EQ(psd.density.size(), psd.frequency.size());
+  const double k = static_cast<double>(k_segments);
+  const double rel_sigma = std::sqrt((1.0 + 2.0 / 9.0 * (k - 1.0) / k) / k);
+  double sum = 0.0;
+  for (std::size_t i = 0; i < psd.density.size(); ++i) {
+    const std::size_t bin = i + 1;
+    EXPECT_DOUBLE_EQ(psd.frequency[i], static_cast<double>(bin) / (static_cast<double>(kSegment) * dt));
+    double mean = expected, sd = rel_sigma;
+    if (bin == 1) mean *= 5.0 / 6.0;
+    if (bin == static_cast<std::size_t>(kSegment / 2)) {
+      mean *= 0.5;
+      sd *= std::sqrt(2.0);
+    }
+    EXPECT_NEAR(psd.density[i] / mean, 1.0, 4.5 * sd) << "bin " << bin;
+    if (bin > 1 && bin < static_cast<std::size_t>(kSegment / 2)) sum += psd.density[i];
+  }
+  const double m = static_cast<double>(kSegment / 2 - 2);
+  const double mean_sigma = rel_sigma * std::sqrt((1.0 + 2.0 * 4.0 / 9.0 + 2.0 / 36.0) / m);
+  EXPECT_NEAR(sum / m / expected, 1.0, 4.0 * mean_sigma);
+}
+
+}  // namespace

@@ -159,7 +159,13 @@ TEST(ClosedFormInput, UnpairedTurnIsNamed) {
   });
   sim::World w(sim::random_world({}));
   const calib::Observations obs = sim::run_plan(w, plan);
-  EXPECT_THROW(calib::solve_closed_form(obs), std::invalid_argument);
+  try {
+    calib::solve_closed_form(obs);
+    FAIL() << "no error for a turn without its opposite";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("no pair of opposite rate turns with the Z axis vertical"), std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace

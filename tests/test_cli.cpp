@@ -46,14 +46,22 @@ TEST(Simulate, RunsAddRmsError) {
 
 // --method full (the default) adds coverage and the stand as the fit sees it; --method closed-form
 // keeps the old output. Both: a top-level coverage_k2 and, with --runs, one per coefficient.
+// The full fit's top-level coverage_k2 is the fraction of the n = 33 coefficients × 20 runs = 660
+// (run, coefficient) pairs whose k = 2 interval holds the truth: binomial with p = 0.9545, mean
+// 630.0 and σ = √(660 · 0.9545 · 0.0455) = 5.35 pairs, so within [608.6, 651.4] pairs, i.e.
+// [0.922, 0.987], at 4σ (the 500-seed table in docs/benchmarks.md gives 95.2 %).
 TEST(Simulate, MethodSelectsTheSolver) {
-  const Result full = run("simulate" + kPlan + " --runs 2 --dwell-frames 50 --json");
+  const Result full = run("simulate" + kPlan + " --runs 20 --dwell-frames 50 --json");
   ASSERT_EQ(full.exit_code, 0) << full.out;
   const auto f = nlohmann::json::parse(full.out);
   EXPECT_EQ(f["method"], "full");
   ASSERT_TRUE(f.contains("coverage_k2"));
-  EXPECT_GE(f["coverage_k2"].get<double>(), 0.0);
-  EXPECT_LE(f["coverage_k2"].get<double>(), 1.0);
+  {
+    constexpr double n = 33.0 * 20.0, p = 0.9545;
+    const double sigma = std::sqrt(n * p * (1.0 - p)) / n;
+    EXPECT_GE(f["coverage_k2"].get<double>(), p - 4.0 * sigma);
+    EXPECT_LE(f["coverage_k2"].get<double>(), p + 4.0 * sigma);
+  }
   for (const char* key : {"tilt_arcmin", "tilt_direction_deg", "north_offset_deg"}) {
     ASSERT_TRUE(f["stand"].contains(key)) << key;
     for (const char* k : {"truth", "estimate", "error", "sigma", "rms_error", "coverage_k2"})
@@ -145,6 +153,23 @@ TEST(Allan, JsonContractAndTauLimit) {
   }
   for (const char* t : {"Q", "N", "B", "K", "R"}) EXPECT_TRUE(j["terms"].contains(t)) << t;
   EXPECT_TRUE(j["fit"].contains("scale"));
+  // The Welch PSD of the rate (docs/allan.md): segments of 128 samples (the largest power of two
+  // ≤ 2000/8), 50 % overlap, so (2000 − 128)/64 + 1 = 30 of them; bins k/128 Hz, k = 1 … 64. The
+  // input is white, uniform on (0, 1): variance 1/12, one-sided PSD 2σ²/f_s = 1/6 (rad/s)²/Hz. Each
+  // interior bin averages 30 Hann periodograms (overlap ρ² = 1/9): relative σ √((1 + 2/9·29/30)/30)
+  // = 0.20; over the 62 bins k = 2 … 63 (adjacent ones correlated by 4/9, next by 1/36) the mean
+  // has σ ≤ 0.20·√(1.944/62) = 0.036, so it lies within 15 % of 1/6 (4σ).
+  ASSERT_TRUE(j.contains("psd"));
+  const auto& psd = j["psd"];
+  EXPECT_EQ(psd["segment"], 128);
+  EXPECT_EQ(psd["segments"], 30);
+  ASSERT_EQ(psd["frequency_hz"].size(), 64u);
+  ASSERT_EQ(psd["density"].size(), 64u);
+  EXPECT_DOUBLE_EQ(psd["frequency_hz"][0].get<double>(), 1.0 / 128.0);
+  EXPECT_DOUBLE_EQ(psd["frequency_hz"][63].get<double>(), 0.5);
+  double mean = 0.0;
+  for (std::size_t k = 1; k < 63; ++k) mean += psd["density"][k].get<double>() / 62.0;
+  EXPECT_NEAR(mean, 1.0 / 6.0, 0.15 / 6.0);
 
   const Result all = run("allan " + file + " --rate 1 --taus all --max-taus 100 2>&1");
   EXPECT_NE(all.exit_code, 0);

@@ -197,6 +197,44 @@ TEST(FullFit, RankDeficientPlanNamesTheUnobservableParameters) {
   }
 }
 
+// The parameter vector's layout (calib::fit_blocks): the coefficient blocks, then the stand's,
+// then the drift, tiling the vector; its names are engineering_values()' and the stand's, and the
+// ones an UnobservableError gives.
+TEST(FullFit, ParameterBlocksTileTheVectorAndNameTheParameters) {
+  const auto coefficients = model::engineering_values(model::CoefficientSet::ideal());
+  for (const bool drift : {false, true}) {
+    const std::vector<model::ParameterBlock> blocks = calib::fit_parameter_blocks(drift);
+    int next = 0;
+    for (const model::ParameterBlock& b : blocks) {
+      EXPECT_EQ(b.offset, next) << b.prefix << "." << b.quantity;
+      next = b.end();
+    }
+    EXPECT_EQ(next, drift ? 39 : 36);
+    const std::vector<std::string> names = model::element_names(blocks);
+    ASSERT_EQ(names.size(), static_cast<std::size_t>(next));
+    for (std::size_t i = 0; i < coefficients.size(); ++i) EXPECT_EQ(names[i], coefficients[i].name);
+    EXPECT_EQ(names[33], "stand.north_offset");
+    EXPECT_EQ(names[34], "stand.tilt_north");
+    EXPECT_EQ(names[35], "stand.tilt_east");
+    if (drift) {
+      EXPECT_EQ(names[37], "gyro.y.bias_drift");
+    }
+  }
+  // Three static points (18 observations) for 36 parameters: every parameter is named.
+  calib::Plan plan;
+  for (model::UpAxis up : {model::UpAxis::PlusX, model::UpAxis::PlusY, model::UpAxis::PlusZ})
+    plan.steps.push_back(calib::StaticStep{up, 0.0, 1.0, 100});
+  sim::WorldOptions o;
+  o.seed = 43;
+  const SimRun run = simulate(o, plan);
+  try {
+    calib::fit_full(run.obs, {});
+    FAIL() << "18 observations fitted 36 parameters";
+  } catch (const calib::UnobservableError& e) {
+    EXPECT_EQ(e.parameters(), model::element_names(calib::fit_parameter_blocks(false))) << e.what();
+  }
+}
+
 // Without a noise model the weights are the sample spreads, blind to the correlated bias
 // instability: χ²/ν comes out above 1 and the covariance is scaled by it.
 TEST(FullFit, SpreadWeightsReportChi2AndScaleTheCovariance) {
