@@ -54,15 +54,6 @@ using Mat3 = Eigen::Matrix3<T>;
 template <class T>
 using Vec3 = Eigen::Vector3<T>;
 
-// ∫ Rz(−(ψ0 + a(t))) dt over a turn's window of `duration` s, from ∫cos(ψ0 + a) dt = `ic` and
-// ∫sin(ψ0 + a) dt = `is`: the rotation's entries integrated one by one.
-template <class T>
-Mat3<T> integrated_level_to_table(const T& ic, const T& is, double duration) {
-  Mat3<T> m = model::rot_z(ic, is).transpose();
-  m(2, 2) = T(duration);
-  return m;
-}
-
 template <class T>
 void FitModel::predict(const T* p, T* out) const {
   using std::cos;
@@ -88,27 +79,31 @@ void FitModel::predict(const T* p, T* out) const {
     // Rz(ψ0 + A) by the angle-addition formulas: A is data, so no trigonometry of a parameter per point.
     const T ca = cpsi * cos(pt.azimuth) - spsi * sin(pt.azimuth);
     const T sa = spsi * cos(pt.azimuth) + cpsi * sin(pt.azimuth);
-    const Mat3<T> level_to_table = model::rot_z(ca, sa).transpose();
     const Mat3<T> tb = pt.table_to_body.cast<T>();
-    const Vec3<T> f_b = tb * (level_to_table * f_level), w_b = tb * (level_to_table * w_level);
-    const Vec3<T> gyro_bias = drifting ? Vec3<T>(c.gyro.bias + drift * pt.mid_time) : c.gyro.bias;
+    const Vec3<T> f_b = tb * model::inverse_rot_z(ca, sa, f_level), w_b = tb * model::inverse_rot_z(ca, sa, w_level);
     const Vec3<T> accel = c.accel.counts(c.accel.bias, f_b);
-    const Vec3<T> gyro = c.gyro.counts(gyro_bias, f_b, w_b);
+    const Vec3<T> gyro = drifting ? c.gyro.counts(c.gyro.bias + drift * pt.mid_time, f_b, w_b)
+                                  : c.gyro.counts(c.gyro.bias, f_b, w_b);
     for (int j = 0; j < 3; ++j) o[j] = accel[j];
     for (int j = 0; j < 3; ++j) o[3 + j] = gyro[j];
     o += 6;
   }
   for (const PreparedTurn& tn : turns) {
-    const T ic = cpsi * tn.cos_integral - spsi * tn.sin_integral;  // ∫cos(ψ0 + a)
-    const T is = spsi * tn.cos_integral + cpsi * tn.sin_integral;  // ∫sin(ψ0 + a)
-    const Mat3<T> level_to_table = integrated_level_to_table(ic, is, tn.duration);
+    // ∫ Rz(ψ0 + a(t))ᵀ dt, entry by entry, from ∫cos(ψ0 + a) dt = ic and ∫sin(ψ0 + a) dt = is (its
+    // z entry integrates to the window's duration).
+    const T ic = cpsi * tn.cos_integral - spsi * tn.sin_integral;
+    const T is = spsi * tn.cos_integral + cpsi * tn.sin_integral;
+    auto integrated = [&](const Vec3<T>& v) {
+      Vec3<T> r = model::inverse_rot_z(ic, is, v);
+      r[2] *= tn.duration;
+      return r;
+    };
     const Mat3<T> tb = tn.table_to_body.cast<T>();
-    const Vec3<T> force = tb * (level_to_table * f_level);  // ∫ f_b dt
+    const Vec3<T> force = tb * integrated(f_level);  // ∫ f_b dt
     // ∫ ω_b dt: the earth rate seen by the turning body, and the turn about the table's axis.
-    const Vec3<T> rate = tb * (level_to_table * w_level) + (tn.angle * tn.table_to_body.col(2)).cast<T>();
-    const Vec3<T> gyro_bias = drifting ? Vec3<T>(c.gyro.bias * tn.duration + drift * tn.time_integral)
-                                       : Vec3<T>(c.gyro.bias * tn.duration);  // ∫ d0 dt
-    const Vec3<T> gyro = c.gyro.counts(gyro_bias, force, rate);
+    const Vec3<T> rate = tb * integrated(w_level) + (tn.angle * tn.table_to_body.col(2)).cast<T>();
+    const Vec3<T> gyro = drifting ? c.gyro.counts(c.gyro.bias * tn.duration + drift * tn.time_integral, force, rate)
+                                  : c.gyro.counts(c.gyro.bias * tn.duration, force, rate);
     const Vec3<T> accel = c.accel.counts(c.accel.bias * tn.duration, force);
     for (int j = 0; j < 3; ++j) o[j] = gyro[j];
     for (int j = 0; j < 3; ++j) o[3 + j] = accel[j];

@@ -23,6 +23,12 @@ Eigen::Matrix3<T> rot_z(const T& c, const T& s) {
   return r;
 }
 
+/// Rz(θ)⁻¹ · v = Rz(θ)ᵀ · v for cos θ = `c`, sin θ = `s`, without forming the matrix.
+template <class T>
+Eigen::Vector3<T> inverse_rot_z(const T& c, const T& s, const Eigen::Vector3<T>& v) {
+  return {c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]};
+}
+
 template <class T>
 Eigen::Matrix3<T> rot_x(const T& angle) {
   using std::cos;
