@@ -313,13 +313,8 @@ TEST(SensorModel, ForwardInverseRoundTrip) {
     const double rate_scale = (k % 2 == 0) ? 7.3e-5 : 0.35;
     for (int j = 0; j < 3; ++j) m.rate[j] = rate_scale * gauss(rng);
     const CountRates r = c.count_rates(m);
-    // The forward model is really the documented one.
-    const Eigen::Vector3d na = c.accel.bias + c.accel.scale.asDiagonal() * (c.accel.axes * m.specific_force);
-    const Eigen::Vector3d ng = c.gyro.scale.asDiagonal() *
-                               (c.gyro.bias + c.gyro.g_sensitivity * m.specific_force + c.gyro.axes * m.rate);
-    EXPECT_LT((r.accel - na).norm(), 1e-12 * na.norm());
-    EXPECT_LT((r.gyro - ng).norm(), 1e-12 * ng.norm());
-    // And it is not the identity map.
+    // (That the forward model is the documented one: SensorModel.TemplatedModelEqualsTheFormerForwardModel.)
+    // It is not the identity map.
     EXPECT_GT((r.accel - c.nominal.accel * m.specific_force).norm(), 1e-6 * r.accel.norm());
     const BodyMotion back = c.motion(r);
     // Both systems are near-identity (condition number ~1 + 1e-3), so the round trip loses only
