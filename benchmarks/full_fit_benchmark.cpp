@@ -17,6 +17,17 @@ using namespace fogcal;
 
 calib::Plan plan() { return bench::load_plan(FOGCAL_SOURCE_DIR "/plans/six-position-24.toml"); }
 
+// job(k) for k = 0 … 999 on `threads` threads, each taking the next k.
+template <class Job>
+void thousand_on_threads(unsigned threads, const Job& job) {
+  std::atomic<int> next{0};
+  std::vector<std::jthread> pool;
+  for (unsigned t = 0; t < threads; ++t)
+    pool.emplace_back([&] {
+      for (int k = next++; k < 1000; k = next++) job(k);
+    });
+}
+
 // One fit of one plan's observations, the noise model's covariance included (it is part of the fit).
 void BM_FullFitSolve(benchmark::State& state) {
   sim::WorldOptions o;
@@ -55,40 +66,28 @@ void BM_ThousandFits(benchmark::State& state) {
     noise.push_back(sim::noise_model_of(world.config()));
   }
   const auto threads = static_cast<unsigned>(state.range(0));
-  for (auto _ : state) {
-    std::atomic<int> next{0};
-    std::vector<std::jthread> pool;
-    for (unsigned t = 0; t < threads; ++t)
-      pool.emplace_back([&] {
-        for (int k = next++; k < 1000; k = next++) {
-          calib::FullFitOptions options;
-          options.noise = noise[static_cast<std::size_t>(k) % runs.size()];
-          benchmark::DoNotOptimize(calib::fit_full(runs[static_cast<std::size_t>(k) % runs.size()], options));
-        }
-      });
-  }
+  for (auto _ : state)
+    thousand_on_threads(threads, [&](int k) {
+      calib::FullFitOptions options;
+      options.noise = noise[static_cast<std::size_t>(k) % runs.size()];
+      benchmark::DoNotOptimize(calib::fit_full(runs[static_cast<std::size_t>(k) % runs.size()], options));
+    });
 }
 
 // 1000 calibrations, simulate + full fit each, on `threads` threads.
 void BM_ThousandCalibrations(benchmark::State& state) {
   const calib::Plan p = plan();
   const auto threads = static_cast<unsigned>(state.range(0));
-  for (auto _ : state) {
-    std::atomic<int> next{0};
-    std::vector<std::jthread> pool;
-    for (unsigned t = 0; t < threads; ++t)
-      pool.emplace_back([&] {
-        for (int k = next++; k < 1000; k = next++) {
-          sim::WorldOptions o;
-          o.seed = static_cast<std::uint64_t>(k) + 1;
-          sim::World world(sim::random_world(o));
-          const calib::Observations obs = sim::run_plan(world, p);
-          calib::FullFitOptions options;
-          options.noise = sim::noise_model_of(world.config());
-          benchmark::DoNotOptimize(calib::fit_full(obs, options));
-        }
-      });
-  }
+  for (auto _ : state)
+    thousand_on_threads(threads, [&](int k) {
+      sim::WorldOptions o;
+      o.seed = static_cast<std::uint64_t>(k) + 1;
+      sim::World world(sim::random_world(o));
+      const calib::Observations obs = sim::run_plan(world, p);
+      calib::FullFitOptions options;
+      options.noise = sim::noise_model_of(world.config());
+      benchmark::DoNotOptimize(calib::fit_full(obs, options));
+    });
 }
 
 }  // namespace

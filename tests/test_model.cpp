@@ -351,20 +351,19 @@ TEST(SensorModel, EngineeringValuesOfIdealAreZero) {
   const std::vector<EngineeringValue> v = engineering_values(CoefficientSet::ideal());
   ASSERT_EQ(v.size(), 33u);
   for (const EngineeringValue& e : v) EXPECT_EQ(e.value, 0.0) << e.name;
-  // Names and units in the documented order.
-  EXPECT_EQ(v[0].name, "accel.x.bias");
-  EXPECT_EQ(v[0].unit, "ug");
-  EXPECT_EQ(v[3].name, "accel.x.scale_error");
-  EXPECT_EQ(v[3].unit, "ppm");
-  EXPECT_EQ(v[6].name, "accel.x.misalign_y");
-  EXPECT_EQ(v[6].unit, "arcsec");
-  EXPECT_EQ(v[12].name, "gyro.x.bias");
-  EXPECT_EQ(v[12].unit, "deg_per_h");
-  EXPECT_EQ(v[15].name, "gyro.x.g_sens_x");
-  EXPECT_EQ(v[15].unit, "deg_per_h_per_g");
-  EXPECT_EQ(v[24].name, "gyro.x.scale_error");
-  EXPECT_EQ(v[27].name, "gyro.x.misalign_y");
-  EXPECT_EQ(v[32].name, "gyro.z.misalign_y");
+  // Names and units in the documented order (docs/model.md, the JSON contract).
+  struct Expected {
+    std::size_t index;
+    const char* name;
+    const char* unit;
+  };
+  for (const Expected& e : {Expected{0, "accel.x.bias", "ug"}, Expected{3, "accel.x.scale_error", "ppm"},
+                            Expected{6, "accel.x.misalign_y", "arcsec"}, Expected{12, "gyro.x.bias", "deg_per_h"},
+                            Expected{15, "gyro.x.g_sens_x", "deg_per_h_per_g"}, Expected{24, "gyro.x.scale_error", "ppm"},
+                            Expected{27, "gyro.x.misalign_y", "arcsec"}, Expected{32, "gyro.z.misalign_y", "arcsec"}}) {
+    EXPECT_EQ(v[e.index].name, e.name);
+    EXPECT_EQ(v[e.index].unit, e.unit) << e.name;
+  }
 }
 
 const EngineeringValue& find(const std::vector<EngineeringValue>& v, const std::string& name) {

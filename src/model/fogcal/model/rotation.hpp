@@ -15,45 +15,40 @@
 
 namespace fogcal::model {
 
-/// Rotation about z whose angle has cosine `c` and sine `s`.
+/// Rotation about coordinate axis `axis` (0 x, 1 y, 2 z) whose angle has cosine `c` and sine `s`.
 template <class T>
-Eigen::Matrix3<T> rot_z(const T& c, const T& s) {
-  Eigen::Matrix3<T> r;
-  r << c, -s, T(0.0), s, c, T(0.0), T(0.0), T(0.0), T(1.0);
+Eigen::Matrix3<T> rot_axis(int axis, const T& c, const T& s) {
+  const int i = (axis + 1) % 3, j = (axis + 2) % 3;
+  Eigen::Matrix3<T> r = Eigen::Matrix3<T>::Identity();
+  r(i, i) = c;
+  r(i, j) = -s;
+  r(j, i) = s;
+  r(j, j) = c;
   return r;
+}
+
+template <class T>
+Eigen::Matrix3<T> rot_x(const T& angle) {
+  using std::cos, std::sin;
+  return rot_axis<T>(0, cos(angle), sin(angle));
+}
+
+template <class T>
+Eigen::Matrix3<T> rot_y(const T& angle) {
+  using std::cos, std::sin;
+  return rot_axis<T>(1, cos(angle), sin(angle));
+}
+
+template <class T>
+Eigen::Matrix3<T> rot_z(const T& angle) {
+  using std::cos, std::sin;
+  return rot_axis<T>(2, cos(angle), sin(angle));
 }
 
 /// Rz(θ)⁻¹ · v = Rz(θ)ᵀ · v for cos θ = `c`, sin θ = `s`, without forming the matrix.
 template <class T>
 Eigen::Vector3<T> inverse_rot_z(const T& c, const T& s, const Eigen::Vector3<T>& v) {
   return {c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]};
-}
-
-template <class T>
-Eigen::Matrix3<T> rot_x(const T& angle) {
-  using std::cos;
-  using std::sin;
-  const T c = cos(angle), s = sin(angle);
-  Eigen::Matrix3<T> r;
-  r << T(1.0), T(0.0), T(0.0), T(0.0), c, -s, T(0.0), s, c;
-  return r;
-}
-
-template <class T>
-Eigen::Matrix3<T> rot_y(const T& angle) {
-  using std::cos;
-  using std::sin;
-  const T c = cos(angle), s = sin(angle);
-  Eigen::Matrix3<T> r;
-  r << c, T(0.0), s, T(0.0), T(1.0), T(0.0), -s, T(0.0), c;
-  return r;
-}
-
-template <class T>
-Eigen::Matrix3<T> rot_z(const T& angle) {
-  using std::cos;
-  using std::sin;
-  return rot_z<T>(cos(angle), sin(angle));
 }
 
 /// Rotation by the rotation vector `v` (axis · angle), Rodrigues' formula
