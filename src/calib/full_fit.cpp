@@ -335,8 +335,35 @@ Observations without(const Observations& obs, const std::vector<bool>& excluded)
   return out;
 }
 
-// The flag-and-refit loop (docs/model.md §Diagnostics) and what it leaves: the final fit's
-// problem and solution, and the diagnostics of every observation at that solution.
+// The reported diagnostic of each observation (points first, then turns) from its statistic.
+std::vector<ObservationDiagnostic> diagnostics_of(const Observations& obs, const std::vector<ShiftStatistic>& stats,
+                                                  double scale, const std::vector<bool>& flagged) {
+  std::vector<ObservationDiagnostic> out;
+  for (std::size_t g = 0; g < stats.size(); ++g) {
+    ObservationDiagnostic d;
+    if (g < obs.points.size()) {
+      d.kind = ObservationDiagnostic::Kind::StaticPoint;
+      d.index = g;
+      d.up = obs.points[g].up;
+      d.heading = obs.points[g].heading;
+    } else {
+      d.kind = ObservationDiagnostic::Kind::RateTurn;
+      d.index = g - obs.points.size();
+      d.up = obs.turns[d.index].up;
+      d.heading = obs.turns[d.index].angle;
+    }
+    d.statistic = stats[g].chi2 / scale;
+    d.dof = stats[g].dof;
+    d.normalised = normal_equivalent(d.statistic, d.dof);
+    d.reacquire = flagged[g];
+    out.push_back(d);
+  }
+  return out;
+}
+
+// The flag-and-refit loop (docs/model.md §Diagnostics): solves, flags, refits, and puts the
+// diagnostics of every observation at the final solution `p` into `result`. Returns the final
+// fit's problem (all observations, or the kept ones) and its solver report.
 struct Screened {
   std::unique_ptr<Setup> subset;  // the problem without the flagged observations, once there are any
   const Setup* final_setup = nullptr;
@@ -383,26 +410,7 @@ Screened screen(const Observations& obs, const FullFitOptions& options, const Se
   // Each flagged observation's statistic against the others' shifts.
   for (std::size_t g = 0; g < groups; ++g)
     if (flagged[g]) stats[g] = test.statistic_against_others(flagged, g);
-  result.diagnostics.clear();
-  for (std::size_t g = 0; g < groups; ++g) {
-    ObservationDiagnostic d;
-    if (g < obs.points.size()) {
-      d.kind = ObservationDiagnostic::Kind::StaticPoint;
-      d.index = g;
-      d.up = obs.points[g].up;
-      d.heading = obs.points[g].heading;
-    } else {
-      d.kind = ObservationDiagnostic::Kind::RateTurn;
-      d.index = g - obs.points.size();
-      d.up = obs.turns[d.index].up;
-      d.heading = obs.turns[d.index].angle;
-    }
-    d.statistic = stats[g].chi2 / scale;
-    d.dof = stats[g].dof;
-    d.normalised = normal_equivalent(d.statistic, d.dof);
-    d.reacquire = flagged[g];
-    result.diagnostics.push_back(d);
-  }
+  result.diagnostics = diagnostics_of(obs, stats, scale, flagged);
   return s;
 }
 
