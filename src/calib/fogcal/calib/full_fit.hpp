@@ -22,7 +22,9 @@ namespace fogcal::calib {
 /// The fit's parameter vector, in this order: the 33 engineering values in their own units
 /// (model::coefficient_blocks), the stand's north offset and tilt (the rotation vector's north and
 /// east components; its vertical component would be the north offset), and, with
-/// FullFitOptions::bias_drift, a linear drift of each gyro bias from time 0. docs/model.md §Full fit.
+/// FullFitOptions::bias_drift, a linear drift of each gyro bias from time 0. A misalignment
+/// parameter p gives the axis component sin(p·1″), so its engineering value asin(·)/1″ is p itself:
+/// the covariance of the parameters is that of the engineering values. docs/model.md §Full fit.
 namespace fit_blocks {
 using model::BlockShape;
 inline constexpr model::ParameterBlock kNorthOffset =
