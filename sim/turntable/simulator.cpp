@@ -23,7 +23,10 @@ namespace fogcal::sim {
 namespace probe = wire::probe;
 
 namespace {
-constexpr std::size_t kMaxBacklog = 16 * 1024;  // bytes queued per probe endpoint
+// Bytes queued per probe endpoint before frames are dropped for it: 1 MiB is ≈ 20 s of frames at
+// ×100, so a time-scaled simulator on a loaded machine (its writer descheduled) drops none, while
+// an endpoint nobody reads (the pty when the probe is on TCP) stays bounded.
+constexpr std::size_t kMaxBacklog = 1024 * 1024;
 
 bool hung_up(int fd) {
   pollfd p{fd, POLLIN, 0};
