@@ -22,8 +22,13 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(MODBUS REQUIRED IMPORTED_TARGET libmodbus)
 pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
+find_package(ZLIB REQUIRED)
+find_package(OpenSSL REQUIRED)  # libcrypto for SHA-256 (OpenSSL::Crypto)
 
 add_compile_definitions(FOGCAL_VERSION="${PROJECT_VERSION}")
+# The git commit, captured at configure time into one generated source (cmake/git_commit.cmake);
+# "unknown" outside a git checkout.
+include(cmake/git_commit.cmake)
 
 add_subdirectory(src/bench/wire)
 add_subdirectory(src/model)

@@ -32,7 +32,7 @@ fogcal_test(test_allan test_allan.cpp)
 target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_world fogcal_bench)
 target_compile_definitions(test_allan PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(wire_test wire_test.cpp)
+fogcal_test(wire_test wire_test.cpp coefficient_image_test.cpp)
 target_link_libraries(wire_test PRIVATE fogcal_wire)
 
 fogcal_test(sim_modbus_test sim_modbus_test.cpp)
@@ -55,6 +55,23 @@ if(EXISTS ${FOGCAL_VENV_PYTHON})
 else()
   message(WARNING "no ${FOGCAL_VENV_PYTHON}: run scripts/setup to enable the pymodbus test")
 endif()
+
+# The coefficient file: canonical form, JSON <-> image, the atomic writer; Python's hashlib as an
+# independent reader of the canonical form when the .venv is there.
+fogcal_test(coefficient_file_test coefficient_file_test.cpp)
+target_link_libraries(coefficient_file_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_compile_definitions(coefficient_file_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+if(EXISTS ${FOGCAL_VENV_PYTHON})
+  target_compile_definitions(coefficient_file_test PRIVATE FOGCAL_VENV_PYTHON="${FOGCAL_VENV_PYTHON}")
+endif()
+
+# solve -> export -> inspect -> upload to fogcal-sim over loopback.
+fogcal_test(coefficient_e2e_test coefficient_e2e_test.cpp)
+target_link_libraries(coefficient_e2e_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_compile_definitions(coefficient_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                        FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
+                                                        FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(coefficient_e2e_test fogcal fogcal-sim)
 
 fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)

@@ -518,16 +518,154 @@ TEST(RunStore, SchemaIsVersionedWalAndIdentified) {
     return v;
   };
   EXPECT_EQ(pragma("PRAGMA application_id"), std::to_string(0x46474331));
-  EXPECT_EQ(pragma("PRAGMA user_version"), "1");
+  EXPECT_EQ(pragma("PRAGMA user_version"), "2");
   EXPECT_EQ(pragma("PRAGMA journal_mode"), "wal");
   EXPECT_EQ(pragma("SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE type = 'table' "
                    "ORDER BY name)"),
-            "events,frame_chunks,runs,steps");
+            "events,frame_chunks,runs,solutions,steps,uploads");
   // A newer schema is refused, naming the file.
-  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 2", nullptr, nullptr, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 3", nullptr, nullptr, nullptr), SQLITE_OK);
   sqlite3_close(db);
   EXPECT_EQ(error_of([&] { RunStore::open(path); }),
-            path + ": run store schema version 2 is newer than this fogcal reads (1)");
+            path + ": run store schema version 3 is newer than this fogcal reads (2)");
+}
+
+// A version-1 store (no solutions, no uploads) is migrated in place when opened: its runs, steps
+// and frames stay as they were, the new tables appear, user_version becomes 2.
+TEST(RunStore, Version1StoreIsMigrated) {
+  TempDir d;
+  const std::string path = d.file("v1.db");
+  std::int64_t id = 0;
+  {
+    auto s = RunStore::open(path);
+    id = s->begin_run(sample_header(3));
+    s->log_event(id, "before the migration");
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);  // make it what fogcal 0.1.0 wrote
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE uploads; DROP INDEX solutions_by_run; DROP TABLE solutions; PRAGMA user_version = 1",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+  {
+    auto s = RunStore::open_existing(path);
+    EXPECT_EQ(s->run(id).probe_serial, "FOG-0042");
+    EXPECT_FALSE(s->latest_solution(id));
+    EXPECT_TRUE(s->uploads().empty());
+  }
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &st, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int(st, 0), 2);
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+}
+
+// A full fit kept in the store reads back bit for bit: estimates, σ, the covariance of every
+// parameter, the stand, χ², every diagnostic with its residuals.
+TEST(RunStore, SolutionsRoundTripBitForBit) {
+  TempDir d;
+  const std::string plan_path = FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
+  const std::string text = read_text(plan_path);
+  calib::Plan plan = bench::parse_plan(text, plan_path);
+  for (auto& st : plan.steps)
+    if (auto* p = std::get_if<calib::StaticStep>(&st)) p->dwell_frames = 20;
+  sim::WorldOptions o;
+  o.seed = 23;
+  sim::World world(sim::random_world(o));
+  auto s = RunStore::open(d.file("runs.db"));
+  const auto filled = test_fixture::fill_store(*s, world, plan, text);
+  calib::FullFitOptions fo;
+  fo.noise = sim::noise_model_of(world.config());
+  bench::SavedSolution saved;
+  saved.run = filled.run;
+  saved.software_version = "0.1.0";
+  saved.git_commit = "0123456789abcdef0123456789abcdef01234567";
+  saved.noise_source = "test";
+  saved.fit = calib::fit_full(s->observations(filled.run), fo);
+  EXPECT_FALSE(s->latest_solution(filled.run));
+  const std::int64_t first = s->save_solution(saved);
+  saved.noise_source = "second";
+  const std::int64_t second = s->save_solution(saved);
+  EXPECT_GT(second, first);
+  const auto back = s->latest_solution(filled.run);
+  ASSERT_TRUE(back);
+  EXPECT_EQ(back->id, second);  // the latest counts
+  EXPECT_EQ(back->noise_source, "second");
+  EXPECT_EQ(back->git_commit, saved.git_commit);
+  EXPECT_EQ(back->weighting(), "noise model");
+  const calib::FullFitResult& a = saved.fit;
+  const calib::FullFitResult& b = back->fit;
+  auto bits = [](double x) { return std::bit_cast<std::uint64_t>(x); };
+  ASSERT_EQ(b.values.size(), a.values.size());
+  for (std::size_t i = 0; i < a.values.size(); ++i) {
+    EXPECT_EQ(b.values[i].name, a.values[i].name);
+    EXPECT_EQ(bits(b.values[i].value), bits(a.values[i].value));
+    EXPECT_EQ(bits(b.values[i].sigma), bits(a.values[i].sigma));
+  }
+  EXPECT_EQ(b.parameter_names, a.parameter_names);
+  EXPECT_EQ(b.parameter_units, a.parameter_units);
+  ASSERT_EQ(b.parameter_covariance.rows(), a.parameter_covariance.rows());
+  for (Eigen::Index i = 0; i < a.parameter_covariance.size(); ++i)
+    EXPECT_EQ(bits(b.parameter_covariance.data()[i]), bits(a.parameter_covariance.data()[i]));
+  for (Eigen::Index i = 0; i < a.parameter_values.size(); ++i)
+    EXPECT_EQ(bits(b.parameter_values[i]), bits(a.parameter_values[i]));
+  EXPECT_EQ(b.covariance, a.covariance);
+  EXPECT_EQ(b.correlation, a.correlation);
+  EXPECT_EQ(b.coefficients.accel.axes, a.coefficients.accel.axes);
+  EXPECT_EQ(b.coefficients.gyro.scale, a.coefficients.gyro.scale);
+  EXPECT_EQ(bits(b.stand.north_offset), bits(a.stand.north_offset));
+  EXPECT_EQ(bits(b.stand.tilt_direction_sigma), bits(a.stand.tilt_direction_sigma));
+  EXPECT_EQ(bits(b.chi2), bits(a.chi2));
+  EXPECT_EQ(b.dof, a.dof);
+  ASSERT_EQ(b.diagnostics.size(), a.diagnostics.size());
+  for (std::size_t i = 0; i < a.diagnostics.size(); ++i) {
+    EXPECT_EQ(bits(b.diagnostics[i].normalised), bits(a.diagnostics[i].normalised));
+    EXPECT_EQ(b.diagnostics[i].accel_residual, a.diagnostics[i].accel_residual);
+    EXPECT_EQ(b.diagnostics[i].gyro_residual, a.diagnostics[i].gyro_residual);
+    EXPECT_EQ(b.diagnostics[i].kind, a.diagnostics[i].kind);
+    EXPECT_EQ(b.diagnostics[i].up, a.diagnostics[i].up);
+  }
+  // The closed form is not kept (no uncertainties), an unknown run is refused.
+  saved.method = "closed-form";
+  EXPECT_EQ(error_of([&] { s->save_solution(saved); }),
+            d.file("runs.db") + ": only full-fit solutions are kept, not 'closed-form'");
+  saved.method = "full";
+  saved.run = 99;
+  EXPECT_EQ(error_of([&] { s->save_solution(saved); }), d.file("runs.db") + ": no run 99");
+}
+
+TEST(RunStore, UploadsAreRecorded) {
+  TempDir d;
+  auto s = RunStore::open(d.file("runs.db"));
+  const std::int64_t run = s->begin_run(sample_header(2));
+  bench::UploadRecord u;
+  u.run = run;
+  u.file = "probe.json";
+  u.source_sha256 = std::string(64, 'a');
+  u.image_sha256 = std::string(64, 'b');
+  u.image_crc32 = 0xFFFFFFFFu;
+  u.image_bytes = 424;
+  u.probe_uri = "tcp://127.0.0.1:4001";
+  u.probe_serial = "FOG-0042";
+  u.result = "ok";
+  u.detail = "stored, read back identical";
+  s->record_upload(u);
+  u.run = 77;  // a run of another store: recorded without it
+  u.result = "refused";
+  s->record_upload(u);
+  u.result = "maybe";
+  EXPECT_EQ(error_of([&] { s->record_upload(u); }), d.file("runs.db") + ": unknown upload result 'maybe'");
+  const auto all = s->uploads();
+  ASSERT_EQ(all.size(), 2u);
+  EXPECT_EQ(all[0].run, run);
+  EXPECT_EQ(all[0].image_crc32, 0xFFFFFFFFu);
+  EXPECT_EQ(all[0].image_bytes, 424u);
+  EXPECT_EQ(all[0].result, "ok");
+  EXPECT_FALSE(all[0].at.empty());
+  EXPECT_FALSE(all[1].run);
+  EXPECT_EQ(all[1].result, "refused");
 }
 
 TEST(RunStore, ForeignFilesAreRefused) {

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <thread>
 
+#include "fogcal/wire/coefficient_image.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
 #include "sim_process.hpp"
 
@@ -306,25 +307,45 @@ std::uint32_t zlib_crc(const std::vector<std::uint8_t>& bytes) {
   return static_cast<std::uint32_t>(::crc32(::crc32(0L, Z_NULL, 0), bytes.data(), static_cast<uInt>(bytes.size())));
 }
 
+// A valid coefficient image for this probe (docs/coefficient-file.md): the probe only keeps those.
+std::vector<std::uint8_t> image_for(const std::string& serial, double bias) {
+  wire::coeff::Image img;
+  img.probe_serial = serial;
+  img.run_id = 1;
+  img.created_unix_s = 1714564800;
+  img.correction.accel_bias = {bias, -bias, 2 * bias};
+  img.correction.accel_matrix = {1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4};
+  img.correction.gyro_scale = {2062648.0, 2062648.0, 2062648.0};
+  img.correction.gyro_axis_matrix = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  return wire::coeff::encode(img);
+}
+
+bool coefficients_invalid(Link& link) {
+  const auto f = link.next_frame();
+  return f && (f->status & probe::data_status::kCoefficientsInvalid);
+}
+
 TEST(SimProbe, CoefficientFileRoundTripAndBadCrc) {
   test::SimProcess sim(fast_args());
   Link link(test::connect_tcp(sim.endpoints["probe_tcp"]));
   ASSERT_TRUE(link.ok());
-  std::vector<std::uint8_t> file(1000), other(300);
-  for (std::size_t i = 0; i < file.size(); ++i) file[i] = static_cast<std::uint8_t>((i * 37 + 11) ^ (i >> 3));
-  for (std::size_t i = 0; i < other.size(); ++i) other[i] = static_cast<std::uint8_t>(255 - i % 199);
-  // No file yet: a read at 0 is empty.
+  const std::vector<std::uint8_t> file = image_for("SIM-9", 12.5), other = image_for("SIM-9", -3.25);
+  ASSERT_EQ(file.size(), 424u);
+  // No file yet: a read at 0 is empty, and every frame says the coefficients are invalid.
   auto empty = coeff_read(link, 0, 100);
   ASSERT_TRUE(empty);
   EXPECT_TRUE(empty->bytes.empty());
+  for (int k = 0; k < 5; ++k) EXPECT_TRUE(coefficients_invalid(link));
   // Round trip, while streaming.
   ASSERT_EQ(write_file(link, file, probe::kCoeffChunkMax), probe::Result::Ok);
   auto ack = link.command(probe::encode_coeff_commit(static_cast<std::uint32_t>(file.size()), zlib_crc(file)));
   ASSERT_TRUE(ack);
   ASSERT_EQ(ack->result, probe::Result::Ok);
   EXPECT_EQ(read_file(link, 200), file);
-  EXPECT_EQ(read_file(link, 100), file);  // 1000 = 10 x 100: the last read is empty
-  EXPECT_EQ(sim.status()["coeff_file_bytes"], 1000);
+  EXPECT_EQ(read_file(link, 106), file);  // 424 = 4 x 106: the last read is empty
+  EXPECT_EQ(sim.status()["coeff_file_bytes"], 424);
+  EXPECT_EQ(sim.status()["coeff_valid"], true);
+  EXPECT_FALSE(coefficients_invalid(link));
   // Kept across stream stop and start, and the same file on the pty: one probe.
   ASSERT_EQ(link.command(probe::encode_packet(probe::Type::StopStream))->result, probe::Result::Ok);
   ASSERT_EQ(link.command(probe::encode_packet(probe::Type::StartStream))->result, probe::Result::Ok);
@@ -352,7 +373,7 @@ TEST(SimProbe, CoefficientFileRoundTripAndBadCrc) {
   EXPECT_EQ(read_file(link, 200), other);
   // Bad requests.
   std::optional<probe::Ack> refused;
-  EXPECT_FALSE(coeff_read(link, 301, 10, &refused));
+  EXPECT_FALSE(coeff_read(link, 425, 10, &refused));
   ASSERT_TRUE(refused);
   EXPECT_EQ(refused->result, probe::Result::BadValue);  // past the end of the file
   const std::uint8_t chunk[8] = {};

@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -47,9 +48,12 @@ struct FilledRun {
 };
 
 /// Runs `plan` on `world` and records it in `store`. Steps from `complete_steps` on (all when
-/// empty) get their frames but no summary, as a run interrupted there would.
+/// empty) get their frames but no summary, as a run interrupted there would. `bench_text` is the
+/// run header's bench file; `edit`, if given, may change each step's record before it is stored.
 inline FilledRun fill_store(bench::RunStore& store, sim::World& world, const calib::Plan& plan,
-                            const std::string& plan_text, std::optional<std::size_t> complete_steps = {}) {
+                            const std::string& plan_text, std::optional<std::size_t> complete_steps = {},
+                            const std::string& bench_text = "[bench]\nsimulated = true\n",
+                            const std::function<void(bench::StepRecord&)>& edit = {}) {
   FilledRun filled;
   filled.frames.resize(plan.steps.size());
   FrameQuantizer quantize;
@@ -64,7 +68,7 @@ inline FilledRun fill_store(bench::RunStore& store, sim::World& world, const cal
   h.probe_firmware = "sim";
   h.plan_name = plan.name;
   h.plan_text = plan_text;
-  h.bench_text = "[bench]\nsimulated = true\n";
+  h.bench_text = bench_text;
   h.turntable = "in-process world";
   h.probe_link = "in-process world";
   h.site = filled.observations.site;
@@ -88,6 +92,7 @@ inline FilledRun fill_store(bench::RunStore& store, sim::World& world, const cal
       r.first_sequence = filled.frames[i].front().sequence;
       r.last_sequence = filled.frames[i].back().sequence;
     }
+    if (edit) edit(r);  // a test's deliberate damage to a summary
     if (i < complete) {
       store.complete_step(filled.run, r);
       store.log_event(filled.run, "step " + std::to_string(i) + " complete");

@@ -115,8 +115,18 @@ TEST(ProbeFrame, RoundTrip) {
   EXPECT_FALSE(d.next());
 }
 
+// A protocol 1.0 identity (nothing appended).
+probe::Identity identity(std::uint16_t base, std::uint16_t rate, std::string serial, std::string firmware) {
+  probe::Identity id;
+  id.base_rate_hz = base;
+  id.sample_rate_hz = rate;
+  id.serial_number = std::move(serial);
+  id.firmware = std::move(firmware);
+  return id;
+}
+
 TEST(ProbeFrame, IdentityAndAckRoundTrip) {
-  probe::Identity id{1, 100, 10, "FOG-0042", "sim 0.1.0"};
+  const probe::Identity id = identity(100, 10, "FOG-0042", "sim 0.1.0");
   StreamDecoder d;
   d.feed(probe::encode_identity(id));
   d.feed(probe::encode_ack(0x11, probe::Result::Unsupported));
@@ -129,6 +139,60 @@ TEST(ProbeFrame, IdentityAndAckRoundTrip) {
   ASSERT_TRUE(ack);
   EXPECT_EQ(ack->command, 0x11);
   EXPECT_EQ(ack->result, probe::Result::Unsupported);
+}
+
+// Protocol 1.1 appends the stored coefficient file to Identity; a 1.0 reply (nothing appended)
+// still decodes, and so does a reply of a later minor that appends more.
+TEST(ProbeFrame, IdentityOfProtocol1_1AndCompatibility) {
+  probe::Identity id = identity(50, 10, "SIM-9", "fogcal-sim 0.1.0");
+  id.protocol_minor = 1;
+  probe::StoredCoefficientFile f;
+  f.valid = true;
+  f.length = 424;
+  f.crc32 = 0xDEADBEEF;
+  f.image_major = 1;
+  f.image_minor = 0;
+  for (std::size_t i = 0; i < 32; ++i) f.source_sha256[i] = static_cast<std::uint8_t>(7 * i + 1);
+  id.coefficient_file = f;
+  StreamDecoder d;
+  const auto bytes = probe::encode_identity(id);
+  d.feed(bytes);
+  auto p = d.next();
+  ASSERT_TRUE(p);
+  EXPECT_EQ(p->payload.size(), 5u + 1 + 5 + 1 + 16 + 1 + probe::kStoredCoefficientFileSize);
+  EXPECT_EQ(probe::decode_identity(*p), id);
+  // Field offsets after the firmware string, as docs/probe-protocol.md gives them.
+  const std::size_t at = 5 + 1 + 5 + 1 + 16;
+  EXPECT_EQ(p->payload[at], 1);                      // minor
+  EXPECT_EQ(p->payload[at + 1], 1);                  // valid
+  EXPECT_EQ(probe::get_u32(&p->payload[at + 2]), 424u);
+  EXPECT_EQ(probe::get_u32(&p->payload[at + 6]), 0xDEADBEEFu);
+  EXPECT_EQ(probe::get_u16(&p->payload[at + 10]), 1u);
+  EXPECT_EQ(probe::get_u16(&p->payload[at + 12]), 0u);
+  EXPECT_EQ(p->payload[at + 14], 1);                 // source_sha256[0]
+  // A 1.0 reply: the old fields, minor 0, no file.
+  const probe::Identity old = identity(50, 10, "SIM-9", "fogcal-sim 0.1.0");
+  d.feed(probe::encode_identity(old));
+  p = d.next();
+  ASSERT_TRUE(p);
+  const auto back = probe::decode_identity(*p);
+  ASSERT_TRUE(back);
+  EXPECT_EQ(back->protocol_minor, 0);
+  EXPECT_FALSE(back->coefficient_file);
+  EXPECT_EQ(back->serial_number, "SIM-9");
+  // A later minor appends more: the fields known here still read, the rest is ignored.
+  probe::Packet later = probe::Packet{static_cast<std::uint8_t>(probe::Type::Identity), {}};
+  later.payload.assign(bytes.begin() + 4, bytes.end() - 2);
+  later.payload[at] = 2;
+  later.payload.insert(later.payload.end(), {0xAB, 0xCD, 0xEF});
+  const auto newer = probe::decode_identity(later);
+  ASSERT_TRUE(newer);
+  EXPECT_EQ(newer->protocol_minor, 2);
+  EXPECT_EQ(newer->coefficient_file, f);
+  EXPECT_EQ(newer->firmware, "fogcal-sim 0.1.0");
+  // Cut inside the appended fields: malformed.
+  later.payload.resize(at + 10);
+  EXPECT_FALSE(probe::decode_identity(later));
 }
 
 TEST(StreamDecoder, ByteAtATimeAndGarbage) {

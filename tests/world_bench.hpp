@@ -240,6 +240,23 @@ class MemoryStore : public bench::RunStore {
     return obs;
   }
 
+  std::int64_t save_solution(const bench::SavedSolution& s) override {
+    solutions_.push_back(s);
+    solutions_.back().id = static_cast<std::int64_t>(solutions_.size());
+    return solutions_.back().id;
+  }
+  std::optional<bench::SavedSolution> latest_solution(std::int64_t id) const override {
+    for (auto it = solutions_.rbegin(); it != solutions_.rend(); ++it)
+      if (it->run == id) return *it;
+    return std::nullopt;
+  }
+  std::int64_t record_upload(const bench::UploadRecord& u) override {
+    uploads_.push_back(u);
+    uploads_.back().id = static_cast<std::int64_t>(uploads_.size());
+    return uploads_.back().id;
+  }
+  std::vector<bench::UploadRecord> uploads() const override { return uploads_; }
+
   std::vector<std::string> events;
   int completions = 0;
   std::map<std::tuple<std::int64_t, std::size_t, int>, std::vector<wire::probe::DataFrame>> frames_;
@@ -249,6 +266,8 @@ class MemoryStore : public bench::RunStore {
   std::vector<bench::RunHeader> runs_;
   std::map<std::pair<std::int64_t, std::size_t>, bench::StepRecord> steps_;
   std::map<std::pair<std::int64_t, std::size_t>, int> attempts_;
+  std::vector<bench::SavedSolution> solutions_;
+  std::vector<bench::UploadRecord> uploads_;
 };
 
 /// An operator who does what is asked: flips the World's fixture (wrong first when told), and

@@ -144,6 +144,7 @@ void Simulator::emit_frame(const Frame& f) {
   }
   const auto cdeg = static_cast<std::int16_t>(std::lround(temperature_sum_ / accumulated_ * 100.0));
   out.gyro_temperature_cdeg = out.accel_temperature_cdeg = cdeg;
+  out.status = coeff_image_ ? 0 : probe::data_status::kCoefficientsInvalid;
   temperature_sum_ = 0.0;
   accumulated_ = 0;
   if (!streaming_) return;
@@ -191,8 +192,19 @@ void Simulator::probe_command(Output& from, const probe::Packet& p) {
       probe::Identity id;
       id.base_rate_hz = static_cast<std::uint16_t>(std::lround(world_.config().probe.sample_rate));
       id.sample_rate_hz = static_cast<std::uint16_t>(id.base_rate_hz / base_per_output_);
-      id.serial_number = "SIM-" + std::to_string(options_.world.seed);
+      id.serial_number = serial();
       id.firmware = std::string("fogcal-sim ") + FOGCAL_VERSION;
+      id.protocol_minor = probe::kProtocolMinor;  // 1.1: which coefficient file it runs
+      probe::StoredCoefficientFile f;
+      if (coeff_image_) {
+        f.valid = true;
+        f.length = static_cast<std::uint32_t>(coeff_file_.size());
+        f.crc32 = wire::coeff::file_crc32(coeff_file_);
+        f.image_major = coeff_image_->major;
+        f.image_minor = coeff_image_->minor;
+        f.source_sha256 = coeff_image_->source_sha256;
+      }
+      id.coefficient_file = f;
       reply(probe::encode_identity(id));
       return;
     }
@@ -238,6 +250,10 @@ void Simulator::coeff_command(Output& from, const probe::Packet& p) {
       if (end > probe::kCoeffFileMax) return ack(probe::Result::BadValue);
       if (coeff_staging_.size() < end) coeff_staging_.resize(end, 0);
       std::copy(d + 4, d + n, coeff_staging_.begin() + static_cast<std::ptrdiff_t>(offset));
+      if (coeff_corrupt_writes_ > 0 && end > offset) {  // fault: the chunk lands damaged (Ack Ok all the same)
+        --coeff_corrupt_writes_;
+        coeff_staging_[offset] ^= 0x01;
+      }
       return ack(probe::Result::Ok);
     }
     case probe::Type::CoeffCommit: {  // u32 length, u32 CRC-32 of staging[0, length)
@@ -247,6 +263,13 @@ void Simulator::coeff_command(Output& from, const probe::Packet& p) {
       if (coeff_staging_.size() < length) coeff_staging_.resize(length, 0);
       const std::span<const std::uint8_t> file(coeff_staging_.data(), length);
       if (probe::crc32(file) != crc) return ack(probe::Result::BadCrc);  // the stored file is unchanged
+      try {  // as firmware would: only a valid image for this probe is kept
+        coeff_image_ = wire::coeff::decode(file, serial());
+      } catch (const wire::coeff::ImageError& e) {
+        ++coeff_refused_;
+        coeff_last_refusal_ = e.what();
+        return ack(probe::Result::BadValue);  // the stored file (and its decoded image) unchanged
+      }
       coeff_file_.assign(file.begin(), file.end());
       coeff_staging_.clear();
       return ack(probe::Result::Ok);
@@ -576,6 +599,9 @@ std::string Simulator::control(const std::string& line) {
         j["probe_tty_link"] = probe_link_;
         j["probe_tty_replugs"] = pty_replugs_;
         j["coeff_file_bytes"] = coeff_file_.size();
+        j["coeff_valid"] = coeff_image_.has_value();
+        j["coeff_refused"] = coeff_refused_;
+        j["coeff_last_refusal"] = coeff_last_refusal_;
       }
       j["modbus_requests"] = mb_requests_.load();
       j["modbus_dropped"] = mb_dropped_.load();
@@ -636,6 +662,13 @@ std::string Simulator::control(const std::string& line) {
       if (!(in >> rate) || !(rate >= 0.0 && rate <= 1.0)) throw std::invalid_argument("expected a rate 0..1");
       std::lock_guard lock(probe_mutex_);
       corrupt_rate_ = rate;
+      return "ok";
+    }
+    if (cmd == "coeff-corrupt-write") {
+      int n = 1;
+      if ((in >> std::ws).peek() != EOF && (!(in >> n) || n < 0)) throw std::invalid_argument("expected a count");
+      std::lock_guard lock(probe_mutex_);
+      coeff_corrupt_writes_ = n;
       return "ok";
     }
     if (cmd == "probe-stall") {

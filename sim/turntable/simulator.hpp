@@ -10,12 +10,14 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "fogcal/sim/world.hpp"
+#include "fogcal/wire/coefficient_image.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
 #include "stand_controller.hpp"
 
@@ -93,8 +95,15 @@ class Simulator {
   Clock::time_point pty_replug_at_{};
   std::uint64_t pty_replugs_ = 0;
   // The coefficient file: chunks are written into the staging buffer, a commit with the right
-  // length and CRC-32 makes them the stored file. Kept in memory: lost when the sim stops.
+  // length and CRC-32 of a valid coefficient image for this probe's serial makes them the stored
+  // file (decoded with the application's decoder, wire::coeff). Kept in memory: lost when the sim
+  // stops. Until one is stored, every frame carries the "coefficients invalid" status bit.
   std::vector<std::uint8_t> coeff_staging_, coeff_file_;
+  std::optional<wire::coeff::Image> coeff_image_;  // the stored file, decoded
+  std::uint64_t coeff_refused_ = 0;                // commits refused for an invalid image
+  std::string coeff_last_refusal_;                 // why the last one was refused
+  int coeff_corrupt_writes_ = 0;                   // fault: damage the next N CoeffWrite chunks
+  std::string serial() const { return "SIM-" + std::to_string(options_.world.seed); }
   std::vector<std::unique_ptr<Output>> probe_outputs_;  // the pty first, then TCP clients
   bool streaming_ = true;
   int accumulated_ = 0;

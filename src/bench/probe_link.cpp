@@ -33,6 +33,9 @@ const char* type_name(probe::Type t) {
     case probe::Type::StartStream: return "StartStream";
     case probe::Type::StopStream: return "StopStream";
     case probe::Type::SetRate: return "SetRate";
+    case probe::Type::CoeffWrite: return "CoeffWrite";
+    case probe::Type::CoeffCommit: return "CoeffCommit";
+    case probe::Type::CoeffRead: return "CoeffRead";
     default: return "command";
   }
 }
@@ -47,6 +50,12 @@ const char* result_name(probe::Result r) {
     case probe::Result::BadCrc: return "BadCrc";
   }
   return "unknown result";
+}
+
+std::string at_offset(std::uint32_t offset) {
+  std::string s(" at offset ");
+  s.append(std::to_string(offset));
+  return s;
 }
 
 /// The shared part: a file descriptor, a decoder, and frames kept while waiting for replies.
@@ -97,6 +106,23 @@ class FdProbeLink : public ProbeLink {
   }
 
   probe::DecoderStats stats() const override { return decoder_.stats(); }
+
+  void coeff_write(std::uint32_t offset, std::span<const std::uint8_t> data, std::chrono::milliseconds timeout) override {
+    request(probe::encode_coeff_write(offset, data), probe::Type::CoeffWrite, timeout, at_offset(offset));
+  }
+  void coeff_commit(std::uint32_t length, std::uint32_t crc32, std::chrono::milliseconds timeout) override {
+    std::string detail(" of ");
+    detail.append(std::to_string(length)).append(" bytes");
+    request(probe::encode_coeff_commit(length, crc32), probe::Type::CoeffCommit, timeout, detail);
+  }
+  probe::CoeffData coeff_read(std::uint32_t offset, std::uint8_t count, std::chrono::milliseconds timeout) override {
+    const probe::Packet p =
+        request(probe::encode_coeff_read(offset, count), probe::Type::CoeffRead, timeout, at_offset(offset));
+    auto d = probe::decode_coeff_data(p);
+    if (!d || d->offset != offset || d->bytes.size() > count)
+      throw ProbeLinkError(Kind::Protocol, uri_ + ": the probe's CoeffData reply" + at_offset(offset) + " is malformed");
+    return *d;
+  }
 
  protected:
   virtual int open_fd() = 0;
@@ -178,17 +204,19 @@ class FdProbeLink : public ProbeLink {
     const auto deadline = Clock::now() + timeout;
     send(bytes, deadline);
     const bool wants_identity = type == probe::Type::Identify;
+    const bool wants_coeff_data = type == probe::Type::CoeffRead;  // replied by CoeffData (or a refusing Ack)
     while (auto p = next_packet(deadline)) {
       if (auto f = probe::decode_data(*p)) {
         pending_.push_back(*f);
         continue;
       }
       if (wants_identity && p->type == static_cast<std::uint8_t>(probe::Type::Identity)) return *p;
+      if (wants_coeff_data && p->type == static_cast<std::uint8_t>(probe::Type::CoeffData)) return *p;
       if (auto a = probe::decode_ack(*p)) {
         if (a->command != static_cast<std::uint8_t>(type)) continue;  // a late ack of something else
         if (a->result != probe::Result::Ok)
           throw ProbeLinkError(Kind::Refused, uri_ + ": the probe refused " + type_name(type) + detail + ": " +
-                                                  result_name(a->result));
+                                                  result_name(a->result), a->result);
         return *p;
       }
     }
@@ -299,6 +327,20 @@ speed_t speed_of(const std::string& uri, const std::string& text) {
 }
 
 }  // namespace
+
+// The in-process doubles have no coefficient store.
+void ProbeLink::coeff_write(std::uint32_t, std::span<const std::uint8_t>, std::chrono::milliseconds) {
+  throw ProbeLinkError(Kind::Refused, describe() + ": this probe link has no coefficient-file commands",
+                       probe::Result::Unsupported);
+}
+void ProbeLink::coeff_commit(std::uint32_t, std::uint32_t, std::chrono::milliseconds) {
+  throw ProbeLinkError(Kind::Refused, describe() + ": this probe link has no coefficient-file commands",
+                       probe::Result::Unsupported);
+}
+probe::CoeffData ProbeLink::coeff_read(std::uint32_t, std::uint8_t, std::chrono::milliseconds) {
+  throw ProbeLinkError(Kind::Refused, describe() + ": this probe link has no coefficient-file commands",
+                       probe::Result::Unsupported);
+}
 
 std::unique_ptr<ProbeLink> make_probe_link(const std::string& uri) {
   if (uri.rfind("tcp://", 0) == 0) {

@@ -14,13 +14,14 @@
 #include <limits>
 
 #include "fogcal/bench/sha256.hpp"
+#include "json_text.hpp"
 
 namespace fogcal::bench {
 
 namespace {
 
 constexpr std::int32_t kApplicationId = 0x46474331;  // "FGC1"
-constexpr int kSchemaVersion = 1;
+constexpr int kSchemaVersion = 2;  // 2: solutions and uploads (a version-1 store is migrated)
 constexpr std::size_t kMaxFramesPerChunk = 4096;     // bounds the memory a streaming read needs
 
 const char* const kSchema = R"sql(
@@ -91,6 +92,41 @@ CREATE TABLE events (
 ) STRICT;
 )sql";
 
+// Added by schema version 2 (created with a new store, or by the migration of a version-1 store).
+const char* const kSchemaV2 = R"sql(
+CREATE TABLE solutions (
+  id INTEGER PRIMARY KEY,
+  run INTEGER NOT NULL REFERENCES runs(id),
+  solved_at TEXT NOT NULL,
+  software_version TEXT NOT NULL,
+  git_commit TEXT NOT NULL,
+  method TEXT NOT NULL CHECK (method IN ('full')),
+  weighting TEXT NOT NULL CHECK (weighting IN ('noise model', 'sample spread')),
+  noise_source TEXT NOT NULL,
+  chi2 REAL NOT NULL,
+  dof INTEGER NOT NULL,
+  chi2_per_dof REAL NOT NULL,
+  covariance_scale REAL NOT NULL,
+  flagged INTEGER NOT NULL CHECK (flagged >= 0),
+  solution TEXT NOT NULL
+) STRICT;
+CREATE INDEX solutions_by_run ON solutions (run, id);
+CREATE TABLE uploads (
+  id INTEGER PRIMARY KEY,
+  run INTEGER REFERENCES runs(id),
+  at TEXT NOT NULL,
+  file TEXT NOT NULL,
+  source_sha256 TEXT NOT NULL,
+  image_sha256 TEXT NOT NULL,
+  image_crc32 INTEGER NOT NULL CHECK (image_crc32 BETWEEN 0 AND 4294967295),
+  image_bytes INTEGER NOT NULL CHECK (image_bytes >= 0),
+  probe_uri TEXT NOT NULL,
+  probe_serial TEXT NOT NULL,
+  result TEXT NOT NULL CHECK (result IN ('ok', 'refused', 'failed')),
+  detail TEXT NOT NULL
+) STRICT;
+)sql";
+
 // Column order of the summary columns of `steps` (bound and read in this order).
 const char* const kStepColumns =
     "run, step, attempt, kind, up, heading_rad, azimuth_rad, inclination_rad, toolface_rad, samples, duration_s, "
@@ -117,6 +153,157 @@ std::string now_iso8601() {
   std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday,
                 tm.tm_hour, tm.tm_min, tm.tm_sec, static_cast<int>(ms));
   return buf;
+}
+
+// ---------------------------------------------------------------- solutions as JSON
+// The `solution` column (docs/run-store.md §solutions): everything calib::FullFitResult holds,
+// numbers as 17 significant digits (json_text), so that it reads back bit for bit.
+
+nlohmann::json vector_json(const Eigen::VectorXd& v) {
+  nlohmann::json a = nlohmann::json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v[i]);
+  return a;
+}
+
+nlohmann::json matrix_json(const Eigen::MatrixXd& m) {
+  nlohmann::json rows = nlohmann::json::array();
+  for (Eigen::Index r = 0; r < m.rows(); ++r) {
+    nlohmann::json row = nlohmann::json::array();
+    for (Eigen::Index c = 0; c < m.cols(); ++c) row.push_back(m(r, c));
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+double number_of(const nlohmann::json& j) {  // null is how a NaN was written
+  return j.is_null() ? std::numeric_limits<double>::quiet_NaN() : j.get<double>();
+}
+
+Eigen::VectorXd vector_of(const nlohmann::json& j) {
+  Eigen::VectorXd v(static_cast<Eigen::Index>(j.size()));
+  for (std::size_t i = 0; i < j.size(); ++i) v[static_cast<Eigen::Index>(i)] = number_of(j[i]);
+  return v;
+}
+
+Eigen::MatrixXd matrix_of(const nlohmann::json& j, std::size_t n) {
+  if (j.size() != n) throw std::runtime_error("a matrix of " + std::to_string(j.size()) + " rows, not " + std::to_string(n));
+  Eigen::MatrixXd m(static_cast<Eigen::Index>(n), static_cast<Eigen::Index>(n));
+  for (std::size_t r = 0; r < n; ++r) {
+    if (j[r].size() != n) throw std::runtime_error("a matrix row of " + std::to_string(j[r].size()) + " columns");
+    for (std::size_t c = 0; c < n; ++c) m(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = number_of(j[r][c]);
+  }
+  return m;
+}
+
+nlohmann::json solution_json(const calib::FullFitResult& f) {
+  nlohmann::json j;
+  j["nominal"] = {{"accel_counts_per_s_per_m_per_s2", f.coefficients.nominal.accel},
+                  {"gyro_counts_per_rad", f.coefficients.nominal.gyro}};
+  j["values"] = nlohmann::json::array();
+  for (const calib::EstimatedValue& v : f.values)
+    j["values"].push_back({{"name", v.name}, {"unit", v.unit}, {"estimate", v.value}, {"sigma", v.sigma},
+                           {"expanded_uncertainty_k2", v.expanded}});
+  j["parameters"] = {{"names", f.parameter_names},
+                     {"units", f.parameter_units},
+                     {"values", vector_json(f.parameter_values)},
+                     {"covariance", matrix_json(f.parameter_covariance)}};
+  const calib::StandEstimate& st = f.stand;
+  j["stand"] = {{"north_offset_rad", st.north_offset},     {"north_offset_sigma_rad", st.north_offset_sigma},
+                {"tilt_rad", st.tilt},                     {"tilt_sigma_rad", st.tilt_sigma},
+                {"tilt_direction_rad", st.tilt_direction}, {"tilt_direction_sigma_rad", st.tilt_direction_sigma},
+                {"tilt_north_rad", st.tilt_north},         {"tilt_east_rad", st.tilt_east},
+                {"tilt_north_sigma_rad", st.tilt_north_sigma}, {"tilt_east_sigma_rad", st.tilt_east_sigma}};
+  if (f.bias_drift) j["bias_drift_rad_per_s2"] = vector_json(*f.bias_drift);
+  if (f.bias_drift_sigma) j["bias_drift_sigma_rad_per_s2"] = vector_json(*f.bias_drift_sigma);
+  j["chi2"] = f.chi2;
+  j["dof"] = f.dof;
+  j["chi2_per_dof"] = f.chi2_per_dof;
+  j["noise_model_weights"] = f.noise_model_weights;
+  j["covariance_scale"] = f.covariance_scale;
+  j["iterations"] = f.iterations;
+  j["solver_report"] = f.solver_report;
+  j["diagnostics"] = nlohmann::json::array();
+  for (const calib::ObservationDiagnostic& d : f.diagnostics)
+    j["diagnostics"].push_back({{"kind", d.kind == calib::ObservationDiagnostic::Kind::StaticPoint ? "static" : "turn"},
+                                {"index", d.index},
+                                {"up", model::to_string(d.up)},
+                                {"heading_rad", d.heading},
+                                {"statistic", d.statistic},
+                                {"dof", d.dof},
+                                {"normalised", d.normalised},
+                                {"reacquire", d.reacquire},
+                                {"accel_residual", vector_json(d.accel_residual)},
+                                {"gyro_residual", vector_json(d.gyro_residual)}});
+  return j;
+}
+
+calib::FullFitResult solution_from_json(const nlohmann::json& j) {
+  calib::FullFitResult f;
+  model::NominalScales nominal;
+  nominal.accel = j.at("nominal").at("accel_counts_per_s_per_m_per_s2").get<double>();
+  nominal.gyro = j.at("nominal").at("gyro_counts_per_rad").get<double>();
+  std::vector<model::EngineeringValue> ev;
+  for (const auto& v : j.at("values")) {
+    calib::EstimatedValue e{v.at("name").get<std::string>(), v.at("unit").get<std::string>(),
+                            number_of(v.at("estimate")), number_of(v.at("sigma")),
+                            number_of(v.at("expanded_uncertainty_k2"))};
+    ev.push_back({e.name, e.unit, e.value});
+    f.values.push_back(std::move(e));
+  }
+  f.coefficients = model::from_engineering_values(ev, nominal);  // as fit_full builds them
+  const auto& p = j.at("parameters");
+  f.parameter_names = p.at("names").get<std::vector<std::string>>();
+  f.parameter_units = p.at("units").get<std::vector<std::string>>();
+  f.parameter_values = vector_of(p.at("values"));
+  const std::size_t n = f.parameter_names.size();
+  if (f.parameter_units.size() != n || static_cast<std::size_t>(f.parameter_values.size()) != n || n < f.values.size())
+    throw std::runtime_error("parameter names, units and values differ in number");
+  f.parameter_covariance = matrix_of(p.at("covariance"), n);
+  const auto k = static_cast<Eigen::Index>(f.values.size());
+  f.covariance = f.parameter_covariance.topLeftCorner(k, k);
+  const Eigen::VectorXd sd = f.covariance.diagonal().cwiseSqrt();
+  f.correlation = sd.cwiseInverse().asDiagonal() * f.covariance * sd.cwiseInverse().asDiagonal();
+  const auto& st = j.at("stand");
+  calib::StandEstimate& s = f.stand;
+  s.north_offset = number_of(st.at("north_offset_rad"));
+  s.north_offset_sigma = number_of(st.at("north_offset_sigma_rad"));
+  s.tilt = number_of(st.at("tilt_rad"));
+  s.tilt_sigma = number_of(st.at("tilt_sigma_rad"));
+  s.tilt_direction = number_of(st.at("tilt_direction_rad"));
+  s.tilt_direction_sigma = number_of(st.at("tilt_direction_sigma_rad"));
+  s.tilt_north = number_of(st.at("tilt_north_rad"));
+  s.tilt_east = number_of(st.at("tilt_east_rad"));
+  s.tilt_north_sigma = number_of(st.at("tilt_north_sigma_rad"));
+  s.tilt_east_sigma = number_of(st.at("tilt_east_sigma_rad"));
+  auto vec3 = [](const nlohmann::json& a) { return Eigen::Vector3d(number_of(a.at(0)), number_of(a.at(1)), number_of(a.at(2))); };
+  if (j.contains("bias_drift_rad_per_s2")) f.bias_drift = vec3(j.at("bias_drift_rad_per_s2"));
+  if (j.contains("bias_drift_sigma_rad_per_s2")) f.bias_drift_sigma = vec3(j.at("bias_drift_sigma_rad_per_s2"));
+  f.chi2 = number_of(j.at("chi2"));
+  f.dof = j.at("dof").get<int>();
+  f.chi2_per_dof = number_of(j.at("chi2_per_dof"));
+  f.noise_model_weights = j.at("noise_model_weights").get<bool>();
+  f.covariance_scale = number_of(j.at("covariance_scale"));
+  f.iterations = j.at("iterations").get<int>();
+  f.solver_report = j.at("solver_report").get<std::string>();
+  for (const auto& e : j.at("diagnostics")) {
+    calib::ObservationDiagnostic d;
+    const std::string kind = e.at("kind").get<std::string>();
+    if (kind != "static" && kind != "turn") throw std::runtime_error("a diagnostic of kind '" + kind + "'");
+    d.kind = kind == "static" ? calib::ObservationDiagnostic::Kind::StaticPoint : calib::ObservationDiagnostic::Kind::RateTurn;
+    d.index = e.at("index").get<std::size_t>();
+    const auto up = model::parse_up_axis(e.at("up").get<std::string>());
+    if (!up) throw std::runtime_error("a diagnostic with position '" + e.at("up").get<std::string>() + "'");
+    d.up = *up;
+    d.heading = number_of(e.at("heading_rad"));
+    d.statistic = number_of(e.at("statistic"));
+    d.dof = e.at("dof").get<int>();
+    d.normalised = number_of(e.at("normalised"));
+    d.reacquire = e.at("reacquire").get<bool>();
+    d.accel_residual = vec3(e.at("accel_residual"));
+    d.gyro_residual = vec3(e.at("gyro_residual"));
+    f.diagnostics.push_back(d);
+  }
+  return f;
 }
 
 bool valid_status(const std::string& s) {
@@ -545,6 +732,102 @@ class SqliteRunStore final : public RunStore {
     tx.commit();
   }
 
+  std::int64_t save_solution(const SavedSolution& sol) override {
+    if (sol.method != "full")
+      throw StoreError(path_ + ": only full-fit solutions are kept, not '" + sol.method + "'");
+    const calib::FullFitResult& f = sol.fit;
+    std::int64_t flagged = 0;
+    for (const auto& d : f.diagnostics) flagged += d.reacquire ? 1 : 0;
+    const std::string text = json_text::canonical(solution_json(f));
+    Transaction tx(*this);
+    run(sol.run);
+    Statement s(db_, path_,
+                "INSERT INTO solutions (run, solved_at, software_version, git_commit, method, weighting, "
+                "noise_source, chi2, dof, chi2_per_dof, covariance_scale, flagged, solution) "
+                "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)");
+    s.bind(1, sol.run).bind(2, sol.solved_at.empty() ? now_iso8601() : sol.solved_at).bind(3, sol.software_version);
+    s.bind(4, sol.git_commit).bind(5, sol.method).bind(6, sol.weighting()).bind(7, sol.noise_source);
+    s.bind(8, f.chi2).bind(9, std::int64_t{f.dof}).bind(10, f.chi2_per_dof).bind(11, f.covariance_scale);
+    s.bind(12, flagged).bind(13, text);
+    s.run();
+    const std::int64_t id = sqlite3_last_insert_rowid(db_);
+    tx.commit();
+    return id;
+  }
+
+  std::optional<SavedSolution> latest_solution(std::int64_t run_id) const override {
+    run(run_id);
+    Statement s(db_, path_,
+                "SELECT id, run, solved_at, software_version, git_commit, method, noise_source, solution "
+                "FROM solutions WHERE run = ?1 ORDER BY id DESC LIMIT 1");
+    s.bind(1, run_id);
+    if (!s.step()) return std::nullopt;
+    SavedSolution sol;
+    sol.id = s.integer(0);
+    sol.run = s.integer(1);
+    sol.solved_at = s.text(2);
+    sol.software_version = s.text(3);
+    sol.git_commit = s.text(4);
+    sol.method = s.text(5);
+    sol.noise_source = s.text(6);
+    try {
+      sol.fit = solution_from_json(nlohmann::json::parse(s.text(7)));
+    } catch (const std::exception& e) {
+      corrupt("solution " + std::to_string(sol.id) + " does not read: " + e.what());
+    }
+    return sol;
+  }
+
+  std::int64_t record_upload(const UploadRecord& u) override {
+    if (u.result != "ok" && u.result != "refused" && u.result != "failed")
+      throw StoreError(path_ + ": unknown upload result '" + u.result + "'");
+    Transaction tx(*this);
+    bool known_run = false;  // the file's run may be in another store
+    if (u.run) {
+      Statement r(db_, path_, "SELECT 1 FROM runs WHERE id = ?1");
+      r.bind(1, *u.run);
+      known_run = r.step();
+    }
+    Statement s(db_, path_,
+                "INSERT INTO uploads (run, at, file, source_sha256, image_sha256, image_crc32, image_bytes, "
+                "probe_uri, probe_serial, result, detail) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)");
+    if (known_run)
+      s.bind(1, *u.run);
+    else
+      s.bind_null(1);
+    s.bind(2, u.at.empty() ? now_iso8601() : u.at).bind(3, u.file).bind(4, u.source_sha256).bind(5, u.image_sha256);
+    s.bind(6, std::int64_t{u.image_crc32}).bind(7, static_cast<std::int64_t>(u.image_bytes)).bind(8, u.probe_uri);
+    s.bind(9, u.probe_serial).bind(10, u.result).bind(11, u.detail);
+    s.run();
+    const std::int64_t id = sqlite3_last_insert_rowid(db_);
+    tx.commit();
+    return id;
+  }
+
+  std::vector<UploadRecord> uploads() const override {
+    Statement s(db_, path_,
+                "SELECT id, run, at, file, source_sha256, image_sha256, image_crc32, image_bytes, probe_uri, "
+                "probe_serial, result, detail FROM uploads ORDER BY id");
+    std::vector<UploadRecord> out;
+    while (s.step()) {
+      UploadRecord u;
+      u.id = s.integer(0);
+      if (!s.is_null(1)) u.run = s.integer(1);
+      u.at = s.text(2);
+      u.file = s.text(3);
+      u.source_sha256 = s.text(4);
+      u.image_sha256 = s.text(5);
+      u.image_crc32 = static_cast<std::uint32_t>(s.integer(6));
+      u.image_bytes = static_cast<std::uint64_t>(s.integer(7));
+      u.probe_uri = s.text(8);
+      u.probe_serial = s.text(9);
+      u.result = s.text(10);
+      u.detail = s.text(11);
+      out.push_back(std::move(u));
+    }
+    return out;
+  }
+
   calib::Observations observations(std::int64_t run_id) const override {
     const RunHeader h = run(run_id);
     calib::Observations obs;
@@ -617,6 +900,7 @@ class SqliteRunStore final : public RunStore {
     if (app_id == 0 && version == 0 && objects == 0) {
       Transaction tx(*this);
       exec(kSchema);
+      exec(kSchemaV2);
       exec(("PRAGMA application_id = " + std::to_string(kApplicationId)).c_str());
       exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
       tx.commit();
@@ -631,6 +915,16 @@ class SqliteRunStore final : public RunStore {
       throw StoreError(path_ + ": run store schema version " + std::to_string(version) +
                        " is newer than this fogcal reads (" + std::to_string(kSchemaVersion) + ")");
     if (version < 1) throw StoreError(path_ + ": corrupt run store: schema version " + std::to_string(version));
+    if (version == 1) {  // migrate in place: version 2 only adds tables
+      Transaction tx(*this);
+      Statement again(db_, path_, "PRAGMA user_version");  // another process may have migrated it
+      again.step();
+      if (again.integer(0) == 1) {
+        exec(kSchemaV2);
+        exec("PRAGMA user_version = 2");
+      }
+      tx.commit();
+    }
   }
 
   RunHeader read_run(const Statement& s) const {

@@ -1,99 +1,76 @@
+// SHA-256 through OpenSSL's EVP interface (libcrypto): a well-kept implementation in place of a
+// hand-written one.
 #include "fogcal/bench/sha256.hpp"
 
-#include <bit>
-#include <cstring>
+#include <openssl/evp.h>
+
+#include <stdexcept>
 
 namespace fogcal::bench {
 
-namespace {
-constexpr std::array<std::uint32_t, 64> kK = {
-    0x428a2f98, 0x71374491, 0xb5c0fbcf, 0xe9b5dba5, 0x3956c25b, 0x59f111f1, 0x923f82a4, 0xab1c5ed5,
-    0xd807aa98, 0x12835b01, 0x243185be, 0x550c7dc3, 0x72be5d74, 0x80deb1fe, 0x9bdc06a7, 0xc19bf174,
-    0xe49b69c1, 0xefbe4786, 0x0fc19dc6, 0x240ca1cc, 0x2de92c6f, 0x4a7484aa, 0x5cb0a9dc, 0x76f988da,
-    0x983e5152, 0xa831c66d, 0xb00327c8, 0xbf597fc7, 0xc6e00bf3, 0xd5a79147, 0x06ca6351, 0x14292967,
-    0x27b70a85, 0x2e1b2138, 0x4d2c6dfc, 0x53380d13, 0x650a7354, 0x766a0abb, 0x81c2c92e, 0x92722c85,
-    0xa2bfe8a1, 0xa81a664b, 0xc24b8b70, 0xc76c51a3, 0xd192e819, 0xd6990624, 0xf40e3585, 0x106aa070,
-    0x19a4c116, 0x1e376c08, 0x2748774c, 0x34b0bcb5, 0x391c0cb3, 0x4ed8aa4a, 0x5b9cca4f, 0x682e6ff3,
-    0x748f82ee, 0x78a5636f, 0x84c87814, 0x8cc70208, 0x90befffa, 0xa4506ceb, 0xbef9a3f7, 0xc67178f2};
-}  // namespace
+void Sha256::Free::operator()(evp_md_ctx_st* ctx) const { EVP_MD_CTX_free(ctx); }
 
-Sha256::Sha256()
-    : h_{0x6a09e667, 0xbb67ae85, 0x3c6ef372, 0xa54ff53a, 0x510e527f, 0x9b05688c, 0x1f83d9ab, 0x5be0cd19} {}
-
-void Sha256::block(const std::uint8_t* p) {
-  std::array<std::uint32_t, 64> w;
-  for (int t = 0; t < 16; ++t)
-    w[t] = (std::uint32_t{p[4 * t]} << 24) | (std::uint32_t{p[4 * t + 1]} << 16) |
-           (std::uint32_t{p[4 * t + 2]} << 8) | std::uint32_t{p[4 * t + 3]};
-  for (int t = 16; t < 64; ++t) {
-    const std::uint32_t s0 = std::rotr(w[t - 15], 7) ^ std::rotr(w[t - 15], 18) ^ (w[t - 15] >> 3);
-    const std::uint32_t s1 = std::rotr(w[t - 2], 17) ^ std::rotr(w[t - 2], 19) ^ (w[t - 2] >> 10);
-    w[t] = w[t - 16] + s0 + w[t - 7] + s1;
-  }
-  std::uint32_t a = h_[0], b = h_[1], c = h_[2], d = h_[3], e = h_[4], f = h_[5], g = h_[6], h = h_[7];
-  for (int t = 0; t < 64; ++t) {
-    const std::uint32_t S1 = std::rotr(e, 6) ^ std::rotr(e, 11) ^ std::rotr(e, 25);
-    const std::uint32_t ch = (e & f) ^ (~e & g);
-    const std::uint32_t t1 = h + S1 + ch + kK[t] + w[t];
-    const std::uint32_t S0 = std::rotr(a, 2) ^ std::rotr(a, 13) ^ std::rotr(a, 22);
-    const std::uint32_t maj = (a & b) ^ (a & c) ^ (b & c);
-    const std::uint32_t t2 = S0 + maj;
-    h = g;
-    g = f;
-    f = e;
-    e = d + t1;
-    d = c;
-    c = b;
-    b = a;
-    a = t1 + t2;
-  }
-  h_[0] += a, h_[1] += b, h_[2] += c, h_[3] += d, h_[4] += e, h_[5] += f, h_[6] += g, h_[7] += h;
+Sha256::Sha256() : ctx_(EVP_MD_CTX_new()) {
+  if (!ctx_ || EVP_DigestInit_ex(ctx_.get(), EVP_sha256(), nullptr) != 1)
+    throw std::runtime_error("SHA-256: libcrypto cannot initialise a digest");
 }
 
+Sha256::~Sha256() = default;
+
 void Sha256::update(std::span<const std::uint8_t> bytes) {
-  length_ += bytes.size();
-  std::size_t i = 0;
-  if (buffered_ > 0) {
-    const std::size_t take = std::min(bytes.size(), 64 - buffered_);
-    std::memcpy(buffer_.data() + buffered_, bytes.data(), take);
-    buffered_ += take;
-    i = take;
-    if (buffered_ < 64) return;
-    block(buffer_.data());
-    buffered_ = 0;
-  }
-  for (; i + 64 <= bytes.size(); i += 64) block(bytes.data() + i);
-  std::memcpy(buffer_.data(), bytes.data() + i, bytes.size() - i);
-  buffered_ = bytes.size() - i;
+  if (!bytes.empty() && EVP_DigestUpdate(ctx_.get(), bytes.data(), bytes.size()) != 1)
+    throw std::runtime_error("SHA-256: libcrypto digest update failed");
 }
 
 void Sha256::update(std::string_view text) {
   update(std::span(reinterpret_cast<const std::uint8_t*>(text.data()), text.size()));
 }
 
-std::array<std::uint8_t, 32> Sha256::finish() {
-  const std::uint64_t bits = length_ * 8;
-  std::array<std::uint8_t, 72> pad{};
-  pad[0] = 0x80;
-  const std::size_t pad_len = (buffered_ < 56 ? 56 - buffered_ : 120 - buffered_);
-  for (int k = 0; k < 8; ++k) pad[pad_len + static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(bits >> (56 - 8 * k));
-  update(std::span<const std::uint8_t>(pad.data(), pad_len + 8));
-  std::array<std::uint8_t, 32> out;
-  for (int k = 0; k < 8; ++k)
-    for (int b = 0; b < 4; ++b) out[4 * k + b] = static_cast<std::uint8_t>(h_[k] >> (24 - 8 * b));
+Sha256Digest Sha256::finish() {
+  Sha256Digest d{};
+  unsigned int n = 0;
+  if (EVP_DigestFinal_ex(ctx_.get(), d.data(), &n) != 1 || n != d.size())
+    throw std::runtime_error("SHA-256: libcrypto digest final failed");
+  return d;
+}
+
+Sha256Digest sha256(std::span<const std::uint8_t> bytes) {
+  Sha256 s;
+  s.update(bytes);
+  return s.finish();
+}
+
+std::string to_hex(const Sha256Digest& digest) {
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string out;
+  out.reserve(64);
+  for (std::uint8_t b : digest) {
+    out.push_back(kHex[b >> 4]);
+    out.push_back(kHex[b & 15]);
+  }
   return out;
 }
 
-std::string sha256_hex(std::string_view text) {
-  Sha256 s;
-  s.update(text);
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string hex;
-  for (std::uint8_t b : s.finish()) {
-    hex += kHex[b >> 4];
-    hex += kHex[b & 15];
+bool parse_sha256_hex(std::string_view hex, Sha256Digest& out) {
+  if (hex.size() != 64) return false;
+  auto nibble = [](char c) -> int {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+  };
+  for (std::size_t i = 0; i < 32; ++i) {
+    const int hi = nibble(hex[2 * i]), lo = nibble(hex[2 * i + 1]);
+    if (hi < 0 || lo < 0) return false;
+    out[i] = static_cast<std::uint8_t>(hi * 16 + lo);
   }
-  return hex;
+  return true;
+}
+
+std::string sha256_hex(std::span<const std::uint8_t> bytes) { return to_hex(sha256(bytes)); }
+
+std::string sha256_hex(std::string_view text) {
+  return sha256_hex(std::span(reinterpret_cast<const std::uint8_t*>(text.data()), text.size()));
 }
 
 }  // namespace fogcal::bench

@@ -86,6 +86,15 @@ std::vector<std::string> parameter_names(int count) {
   return names;
 }
 
+std::vector<std::string> parameter_units(int count) {
+  std::vector<std::string> units;
+  for (const auto& v : model::engineering_values(model::CoefficientSet::ideal())) units.push_back(v.unit);
+  for (const char* u : {"deg", "arcmin", "arcmin", "deg_per_h_per_h", "deg_per_h_per_h", "deg_per_h_per_h"})
+    units.push_back(u);
+  units.resize(static_cast<std::size_t>(count));
+  return units;
+}
+
 Eigen::Matrix3d mount_of(const Observations& obs, model::UpAxis up) {
   return obs.stand_axes == 1 ? model::fixture_mount_for(up) : Eigen::Matrix3d::Identity();
 }
@@ -507,6 +516,17 @@ FullFitResult fit_full(const Observations& obs, const FullFitOptions& options) {
     if (!report.usable) throw std::runtime_error("full fit: the solver failed: " + report.brief);
   }
   result.solver_report = report.brief;
+  {  // Residuals of every observation (flagged ones too) at the final parameters, unwhitened.
+    Eigen::VectorXd predicted(m_all);
+    all->model.predict(p.data(), predicted.data());
+    const Eigen::VectorXd residual = all->problem.target - predicted;
+    for (std::size_t g = 0; g < groups; ++g) {
+      const Eigen::Matrix<double, 6, 1> r6 = residual.segment<6>(static_cast<Eigen::Index>(6 * g));
+      const bool point = g < obs.points.size();  // points: accel, gyro; turns: gyro, accel
+      result.diagnostics[g].accel_residual = point ? r6.head<3>() : r6.tail<3>();
+      result.diagnostics[g].gyro_residual = point ? r6.tail<3>() : r6.head<3>();
+    }
+  }
 
   WhitenedProblem& problem = final_setup->problem;
   const int m = final_setup->model.residuals();
@@ -539,6 +559,10 @@ FullFitResult fit_full(const Observations& obs, const FullFitOptions& options) {
     const auto& e = ev[static_cast<std::size_t>(k)];
     result.values.push_back({e.name, e.unit, e.value, sd[k], 2.0 * sd[k]});
   }
+  result.parameter_names = parameter_names(n);
+  result.parameter_units = parameter_units(n);
+  result.parameter_values = p;
+  result.parameter_covariance = c;
 
   StandEstimate& s = result.stand;
   s.north_offset = model::wrap_two_pi(p[kNorthOffset] * kDeg);

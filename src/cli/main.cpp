@@ -6,11 +6,14 @@
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "allan_command.hpp"
+#include "export_command.hpp"
+#include "inspect_command.hpp"
 #include "run_command.hpp"
 #include "points_command.hpp"
 #include "runs_command.hpp"
 #include "simulate_command.hpp"
 #include "solve_command.hpp"
+#include "upload_command.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"fogcal: calibration bench for fibre-optic-gyro inclinometer probes"};
@@ -22,6 +25,9 @@ int main(int argc, char** argv) {
   fogcal::cli::add_points_command(app);
   fogcal::cli::add_solve_command(app);
   fogcal::cli::add_run_command(app);
+  fogcal::cli::add_export_command(app);
+  fogcal::cli::add_inspect_command(app);
+  fogcal::cli::add_upload_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code

@@ -14,6 +14,7 @@
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/bench/truth_file.hpp"
 #include "fogcal/bench/bench_file.hpp"
+#include "fogcal/bench/build_info.hpp"
 #include "fogcal/calib/closed_form.hpp"
 #include "fogcal/calib/full_fit.hpp"
 #include "fogcal/model/units.hpp"
@@ -36,19 +37,24 @@ struct SolveOptions {
 int run(const SolveOptions& o) {
   calib::Observations obs;
   std::optional<calib::ProbeNoiseModel> noise;  // from the bench file's [probe.noise], if any
+  std::string noise_source;                     // where it came from
   std::string source;
   nlohmann::json where;
+  std::unique_ptr<bench::RunStore> store;
+  std::int64_t id = 0;
   if (!o.store_path.empty()) {
-    const auto store = bench::RunStore::open_existing(o.store_path);
-    const std::int64_t id = select_run(*store, o.run);
+    store = bench::RunStore::open_existing(o.store_path);
+    id = select_run(*store, o.run);
     const bench::RunHeader h = store->run(id);
     const std::string missing = missing_steps(*store, id);
     if (!missing.empty())
       throw bench::StoreError(o.store_path + ": run " + std::to_string(id) + " is incomplete: steps " + missing +
                               " of " + std::to_string(h.step_count) + " not completed");
     obs = store->observations(id);
-    if (o.method == "full" && o.bench_path.empty() && !h.bench_text.empty())
+    if (o.method == "full" && o.bench_path.empty() && !h.bench_text.empty()) {
       noise = bench::parse_bench(h.bench_text, o.store_path + " (bench file of run " + std::to_string(id) + ")").probe.noise;
+      if (noise) noise_source = "the run's bench file [probe.noise]";
+    }
     source = o.store_path + " run " + std::to_string(id) + " (plan " + h.plan_name + ", probe " + h.probe_serial + ")";
     where = {{"store", o.store_path}, {"run", id}, {"plan", h.plan_name}, {"probe_serial", h.probe_serial}};
   } else {
@@ -57,7 +63,10 @@ int run(const SolveOptions& o) {
     where = {{"points", o.points_path}};
   }
 
-  if (!o.bench_path.empty()) noise = bench::load_bench(o.bench_path).probe.noise;
+  if (!o.bench_path.empty()) {
+    noise = bench::load_bench(o.bench_path).probe.noise;
+    noise_source = noise ? o.bench_path + " [probe.noise]" : "";
+  }
   // The noise model's sample period is the observations' own (a point's duration over its frames),
   // whichever bench file the model came from.
   if (noise && !obs.points.empty() && obs.points.front().samples > 0)
@@ -85,6 +94,18 @@ int run(const SolveOptions& o) {
   if (!o.truth_path.empty())
     truth = model::engineering_values(bench::load_truth_coefficients(o.truth_path, obs.nominal));
 
+  // A stored run's full fit is kept in the store: export and report read it (docs/run-store.md).
+  std::optional<std::int64_t> solution_id;
+  if (store && fit) {
+    bench::SavedSolution saved;
+    saved.run = id;
+    saved.software_version = bench::software_version();
+    saved.git_commit = bench::git_commit();
+    saved.noise_source = noise_source;
+    saved.fit = *fit;
+    solution_id = store->save_solution(saved);
+  }
+
   if (o.json) {
     nlohmann::json j = where;
     j["method"] = o.method;
@@ -96,34 +117,8 @@ int run(const SolveOptions& o) {
         j["coefficients"][i]["predicted_sigma"] = fit->values[i].sigma;
         j["coefficients"][i]["expanded_uncertainty_k2"] = fit->values[i].expanded;
       }
-      j["weights"] = fit->noise_model_weights ? "noise model" : "sample spread";
-      j["chi2_per_dof"] = fit->chi2_per_dof;
-      j["covariance_scale"] = fit->covariance_scale;
-      const calib::StandEstimate& st = fit->stand;
-      j["stand"] = {{"tilt_arcmin", {{"estimate", st.tilt / units::kArcmin}, {"sigma", st.tilt_sigma / units::kArcmin}}},
-                    {"tilt_direction_deg", {{"estimate", st.tilt_direction / units::kDeg}, {"sigma", st.tilt_direction_sigma / units::kDeg}}},
-                    {"north_offset_deg", {{"estimate", st.north_offset / units::kDeg}, {"sigma", st.north_offset_sigma / units::kDeg}}}};
-      nlohmann::json diagnostics = nlohmann::json::array(), reacquire = nlohmann::json::array();
-      for (const calib::ObservationDiagnostic& d : fit->diagnostics) {
-        const bool point = d.kind == calib::ObservationDiagnostic::Kind::StaticPoint;
-        nlohmann::json e{{"kind", point ? "static" : "turn"},
-                         {"index", d.index},
-                         {"up", model::to_string(d.up)},
-                         {point ? "heading_deg" : "angle_deg", d.heading / units::kDeg},
-                         {"normalised_residual", d.normalised},
-                         {"reacquire", d.reacquire}};
-        if (d.reacquire) reacquire.push_back(e);
-        diagnostics.push_back(std::move(e));
-      }
-      j["diagnostics"] = diagnostics;
-      j["reacquire"] = reacquire;
-      nlohmann::json correlation = nlohmann::json::array();
-      for (Eigen::Index r = 0; r < fit->correlation.rows(); ++r) {
-        nlohmann::json row = nlohmann::json::array();
-        for (Eigen::Index c = 0; c < fit->correlation.cols(); ++c) row.push_back(fit->correlation(r, c));
-        correlation.push_back(row);
-      }
-      j["correlation"] = correlation;
+      j.update(full_fit_json(*fit, obs));
+      if (solution_id) j["solution_id"] = *solution_id;
     }
     std::cout << j.dump(2) << "\n";
     return 0;
@@ -131,27 +126,24 @@ int run(const SolveOptions& o) {
   std::printf("fogcal solve: %s, %zu static points, %zu turns, %s\n", source.c_str(), obs.points.size(), obs.turns.size(),
               fit ? (fit->noise_model_weights ? "full fit, weighted by the noise model" : "full fit, weighted by the sample spreads")
                   : "closed form");
-  std::printf("%-24s %-16s %14s", "coefficient", "unit", "estimate");
-  if (fit) std::printf(" %10s %10s", "sigma", "U(k=2)");
-  if (truth) std::printf(" %14s %12s", "truth", "error");
+  if (fit) {
+    print_full_fit_table(*fit, truth ? &*truth : nullptr);
+    if (solution_id) std::printf("solution %lld saved in %s\n", static_cast<long long>(*solution_id), o.store_path.c_str());
+    return 0;
+  }
+  std::printf("%-24s %-16s", "coefficient", "unit");
+  if (truth) std::printf(" %14s", "truth");
+  std::printf(" %14s", "estimate");
+  if (truth) std::printf(" %12s", "error");
   std::printf("\n");
   for (std::size_t i = 0; i < values.size(); ++i) {
-    std::printf("%-24s %-16s %14.4f", values[i].name.c_str(), values[i].unit.c_str(), values[i].value);
-    if (fit) std::printf(" %10.4f %10.4f", fit->values[i].sigma, fit->values[i].expanded);
-    if (truth) std::printf(" %14.4f %12.4f", (*truth)[i].value, values[i].value - (*truth)[i].value);
+    std::printf("%-24s %-16s", values[i].name.c_str(), values[i].unit.c_str());
+    if (truth) std::printf(" %14.4f", (*truth)[i].value);
+    std::printf(" %14.4f", values[i].value);
+    if (truth) std::printf(" %12.4f", values[i].value - (*truth)[i].value);
     std::printf("\n");
   }
-  if (fit) {
-    const calib::StandEstimate& st = fit->stand;
-    std::printf("stand: tilt %.3f ± %.3f arcmin towards %.1f deg, north offset %.4f ± %.4f deg; chi2/dof %.3f\n",
-                st.tilt / units::kArcmin, st.tilt_sigma / units::kArcmin, st.tilt_direction / units::kDeg,
-                st.north_offset / units::kDeg, st.north_offset_sigma / units::kDeg, fit->chi2_per_dof);
-    for (const calib::ObservationDiagnostic& d : fit->diagnostics)
-      if (d.reacquire)
-        std::printf("re-acquire: %s %zu (%s up, %.1f deg): normalised residual %.1f sigma\n",
-                    d.kind == calib::ObservationDiagnostic::Kind::StaticPoint ? "static point" : "turn", d.index,
-                    model::to_string(d.up).c_str(), d.heading / units::kDeg, d.normalised);
-  }
+  std::printf("(the closed form gives no uncertainties and is not kept in the store; the full fit, the default, does)\n");
   return 0;
 }
 

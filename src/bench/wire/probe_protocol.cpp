@@ -1,5 +1,7 @@
 #include "fogcal/wire/probe_protocol.hpp"
 
+#include <zlib.h>
+
 #include <algorithm>
 #include <bit>
 #include <stdexcept>
@@ -16,12 +18,14 @@ std::uint16_t crc16(std::span<const std::uint8_t> bytes, std::uint16_t crc) {
 }
 
 std::uint32_t crc32(std::span<const std::uint8_t> bytes) {
-  std::uint32_t crc = 0xFFFFFFFFu;
-  for (std::uint8_t b : bytes) {
-    crc ^= b;
-    for (int i = 0; i < 8; ++i) crc = (crc & 1u) ? (crc >> 1) ^ 0xEDB88320u : (crc >> 1);
+  // zlib's crc32 takes at most a uInt per call; the probe's files are far smaller, but be exact.
+  uLong crc = ::crc32(0L, Z_NULL, 0);
+  for (std::size_t at = 0; at < bytes.size();) {
+    const std::size_t n = std::min<std::size_t>(bytes.size() - at, 1u << 30);
+    crc = ::crc32(crc, bytes.data() + at, static_cast<uInt>(n));
+    at += n;
   }
-  return ~crc;
+  return static_cast<std::uint32_t>(crc);
 }
 
 void put_u16(std::vector<std::uint8_t>& out, std::uint16_t v) {
@@ -98,6 +102,16 @@ std::vector<std::uint8_t> encode_identity(const Identity& id) {
   p.insert(p.end(), id.serial_number.begin(), id.serial_number.end());
   p.push_back(static_cast<std::uint8_t>(id.firmware.size()));
   p.insert(p.end(), id.firmware.begin(), id.firmware.end());
+  if (id.protocol_minor >= 1) {  // protocol 1.1: the minor, then the stored coefficient file
+    const StoredCoefficientFile f = id.coefficient_file.value_or(StoredCoefficientFile{});
+    p.push_back(id.protocol_minor);
+    p.push_back(f.valid ? 1 : 0);
+    put_u32(p, f.length);
+    put_u32(p, f.crc32);
+    put_u16(p, f.image_major);
+    put_u16(p, f.image_minor);
+    p.insert(p.end(), f.source_sha256.begin(), f.source_sha256.end());
+  }
   return encode_packet(Type::Identity, p);
 }
 
@@ -116,9 +130,24 @@ std::optional<Identity> decode_identity(const Packet& packet) {
                           p.begin() + static_cast<std::ptrdiff_t>(at + serial_len));
   at += serial_len;
   const std::size_t fw_len = p[at++];
-  if (at + fw_len != p.size()) return std::nullopt;
-  id.firmware.assign(p.begin() + static_cast<std::ptrdiff_t>(at), p.end());
-  return id;
+  if (at + fw_len > p.size()) return std::nullopt;
+  id.firmware.assign(p.begin() + static_cast<std::ptrdiff_t>(at),
+                     p.begin() + static_cast<std::ptrdiff_t>(at + fw_len));
+  at += fw_len;
+  if (at == p.size()) return id;  // protocol 1.0: nothing appended
+  id.protocol_minor = p[at++];
+  if (id.protocol_minor == 0) return std::nullopt;  // a 1.0 probe appends nothing
+  if (at + kStoredCoefficientFileSize > p.size()) return std::nullopt;
+  StoredCoefficientFile f;
+  if (p[at] > 1) return std::nullopt;
+  f.valid = p[at] == 1;
+  f.length = get_u32(&p[at + 1]);
+  f.crc32 = get_u32(&p[at + 5]);
+  f.image_major = get_u16(&p[at + 9]);
+  f.image_minor = get_u16(&p[at + 11]);
+  std::copy_n(p.begin() + static_cast<std::ptrdiff_t>(at + 13), f.source_sha256.size(), f.source_sha256.begin());
+  id.coefficient_file = f;
+  return id;  // bytes after these: fields of a later minor, ignored
 }
 
 std::vector<std::uint8_t> encode_ack(std::uint8_t command, Result result) {

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <span>
 #include <stdexcept>
 #include <string>
 
@@ -16,11 +17,15 @@ namespace fogcal::bench {
 class ProbeLinkError : public std::runtime_error {
  public:
   enum class Kind { Timeout, ConnectionLost, Refused, Protocol };
-  ProbeLinkError(Kind kind, const std::string& what) : std::runtime_error(what), kind_(kind) {}
+  ProbeLinkError(Kind kind, const std::string& what, std::optional<wire::probe::Result> result = {})
+      : std::runtime_error(what), kind_(kind), result_(result) {}
   Kind kind() const { return kind_; }
+  /// Refused: the probe's Ack result.
+  std::optional<wire::probe::Result> result() const { return result_; }
 
  private:
   Kind kind_;
+  std::optional<wire::probe::Result> result_;
 };
 
 class ProbeLink {
@@ -46,6 +51,17 @@ class ProbeLink {
 
   /// Counters since open(): CRC errors, malformed packets, sequence gaps, missing frames.
   virtual wire::probe::DecoderStats stats() const = 0;
+
+  /// The coefficient-file commands (docs/probe-protocol.md §The coefficient file), each confirmed
+  /// by its reply within `timeout`; they throw ProbeLinkError like the commands above (Refused
+  /// with the probe's result: BadCrc for a commit whose CRC does not match what was written,
+  /// BadValue for a file the probe will not run). A link without them (the in-process test
+  /// doubles) throws Refused with result Unsupported. Whole-file transfers:
+  /// fogcal/bench/coefficient_transfer.hpp.
+  virtual void coeff_write(std::uint32_t offset, std::span<const std::uint8_t> data, std::chrono::milliseconds timeout);
+  virtual void coeff_commit(std::uint32_t length, std::uint32_t crc32, std::chrono::milliseconds timeout);
+  /// Up to `count` (1–251) bytes of the stored file from `offset`; fewer at its end.
+  virtual wire::probe::CoeffData coeff_read(std::uint32_t offset, std::uint8_t count, std::chrono::milliseconds timeout);
 };
 
 /// `tcp://HOST:PORT` or `serial:///dev/ttyX?baud=115200&parity=none` (also `rtu://` is refused

@@ -13,6 +13,7 @@
 #include <variant>
 #include <vector>
 
+#include "fogcal/calib/full_fit.hpp"
 #include "fogcal/calib/observations.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
 
@@ -57,6 +58,38 @@ struct StepRecord {
   std::uint64_t crc_errors = 0;      // during this attempt
   std::uint64_t frames_missing = 0;  // sequence gaps during this attempt
   std::string completed_at;          // ISO 8601 UTC, set by complete_step when empty
+};
+
+/// A full-fit solution of a run, kept so that export and report read what solve computed
+/// (docs/run-store.md §solutions). A run may have several (each `fogcal solve` adds one); the
+/// latest is the one that counts.
+struct SavedSolution {
+  std::int64_t id = 0;              // assigned by save_solution
+  std::int64_t run = 0;
+  std::string solved_at;            // ISO 8601 UTC, set by save_solution when empty
+  std::string software_version;     // the fogcal that solved it
+  std::string git_commit;
+  std::string method = "full";      // the only method kept (the closed form has no uncertainties)
+  std::string noise_source;         // where the weighting noise model came from; empty: sample spreads
+  calib::FullFitResult fit;         // weighting: fit.noise_model_weights
+  /// "noise model" or "sample spread", as `fogcal solve --json` says.
+  std::string weighting() const { return fit.noise_model_weights ? "noise model" : "sample spread"; }
+};
+
+/// One `fogcal upload` of a coefficient file to a probe, whatever came of it.
+struct UploadRecord {
+  std::int64_t id = 0;                  // assigned by record_upload
+  std::optional<std::int64_t> run;      // the run the file was made from, when it is in this store
+  std::string at;                       // ISO 8601 UTC, set by record_upload when empty
+  std::string file;                     // the path given to fogcal upload
+  std::string source_sha256;            // content_sha256 of the JSON master (also in the image)
+  std::string image_sha256;             // SHA-256 of the image bytes written
+  std::uint32_t image_crc32 = 0;        // the CRC-32 committed
+  std::uint64_t image_bytes = 0;
+  std::string probe_uri;
+  std::string probe_serial;             // as the probe identified itself ("" if it never did)
+  std::string result;                   // "ok", "refused" (by fogcal or the probe) or "failed"
+  std::string detail;                   // one line
 };
 
 /// Frames read back in order, a chunk at a time (memory does not grow with the record).
@@ -109,6 +142,17 @@ class RunStore {
 
   /// The completed steps as the solvers' input.
   virtual calib::Observations observations(std::int64_t run) const = 0;
+
+  /// Keeps a full-fit solution of a run (one transaction); returns its id. Throws StoreError
+  /// for an unknown run or a method other than "full".
+  virtual std::int64_t save_solution(const SavedSolution& solution) = 0;
+  /// The latest solution saved for `run`, nullopt when none.
+  virtual std::optional<SavedSolution> latest_solution(std::int64_t run) const = 0;
+
+  /// Records an upload (one transaction); returns its id.
+  virtual std::int64_t record_upload(const UploadRecord& upload) = 0;
+  /// All uploads in the order recorded.
+  virtual std::vector<UploadRecord> uploads() const = 0;
 };
 
 }  // namespace fogcal::bench

@@ -72,6 +72,11 @@ struct ObservationDiagnostic {
   int dof = 0;                  // degrees of freedom of that χ²
   double normalised = 0.0;      // equivalent normal deviate of the χ² tail (Wilson–Hilferty), σ
   bool reacquire = false;       // normalised > FullFitOptions::reacquire_threshold
+  /// Observed − predicted at the final parameters (flagged observations included), per channel
+  /// x, y, z: counts/s for a static point (mean rates), counts over the window for a turn. The
+  /// observation is the one the fit used: the noise model's mean error (rate ramp) removed.
+  Eigen::Vector3d accel_residual = Eigen::Vector3d::Zero();
+  Eigen::Vector3d gyro_residual = Eigen::Vector3d::Zero();
 };
 
 struct FullFitResult {
@@ -88,6 +93,13 @@ struct FullFitResult {
   bool noise_model_weights = false;       // weights from the noise model (else sample spreads)
   double covariance_scale = 1.0;          // factor applied to the covariance (see options)
   std::vector<ObservationDiagnostic> diagnostics;  // points first, then turns
+  /// Every estimated parameter, nuisance ones included: the 33 engineering values, then
+  /// stand.north_offset [deg], stand.tilt_north and stand.tilt_east [arcmin] (the tilt rotation
+  /// vector's components) and, with the bias drift, gyro.{x,y,z}.bias_drift [deg_per_h_per_h].
+  std::vector<std::string> parameter_names;
+  std::vector<std::string> parameter_units;
+  Eigen::VectorXd parameter_values;       // in those units
+  Eigen::MatrixXd parameter_covariance;   // in those units (its top-left 33×33 is `covariance`)
   int iterations = 0;
   std::string solver_report;              // ceres::Solver::Summary::BriefReport()
   /// Indices of `diagnostics` flagged for re-acquisition.

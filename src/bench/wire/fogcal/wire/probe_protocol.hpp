@@ -44,7 +44,8 @@ enum class Result : std::uint8_t { Ok = 0, BadLength = 1, BadValue = 2, Unsuppor
 
 /// CRC-16/CCITT-FALSE; crc16("123456789") == 0x29B1.
 std::uint16_t crc16(std::span<const std::uint8_t> bytes, std::uint16_t crc = 0xFFFF);
-/// CRC-32 (IEEE 802.3, reflected, as zlib); crc32("123456789") == 0xCBF43926.
+/// CRC-32 (IEEE 802.3, reflected, init and xorout 0xFFFFFFFF): zlib's crc32;
+/// crc32("123456789") == 0xCBF43926.
 std::uint32_t crc32(std::span<const std::uint8_t> bytes);
 
 struct Packet {
@@ -81,15 +82,36 @@ std::vector<std::uint8_t> encode_data(const DataFrame& frame);
 /// Refuses (nullopt) anything but a Data packet of exactly kDataPayloadSize bytes.
 std::optional<DataFrame> decode_data(const Packet& packet);
 
+/// The protocol's minor version: 1 appends the stored coefficient file to the Identity reply.
+inline constexpr std::uint8_t kProtocolMinor = 1;
+
+/// Which coefficient file the probe runs (Identity, protocol 1.1 and later).
+struct StoredCoefficientFile {
+  bool valid = false;                // a valid image for this probe is stored (status bit 2 clear)
+  std::uint32_t length = 0;          // bytes of the stored file; 0: none
+  std::uint32_t crc32 = 0;           // CRC-32 of the stored file (what CoeffCommit took); 0: none
+  std::uint16_t image_major = 0;     // the image's format version (docs/coefficient-file.md)
+  std::uint16_t image_minor = 0;
+  std::array<std::uint8_t, 32> source_sha256{};  // content_sha256 of the JSON file it was made from
+  bool operator==(const StoredCoefficientFile&) const = default;
+};
+inline constexpr std::size_t kStoredCoefficientFileSize = 45;  // its bytes in the Identity payload
+
 struct Identity {
   std::uint8_t protocol_version = kProtocolVersion;
   std::uint16_t base_rate_hz = 0;     // internal sample rate; output rates divide it
   std::uint16_t sample_rate_hz = 0;   // current output rate
   std::string serial_number;          // ≤ 64 bytes
   std::string firmware;               // ≤ 64 bytes
+  /// Appended fields (protocol 1.1 on; a 1.0 probe sends none and decodes as minor 0, no file).
+  std::uint8_t protocol_minor = 0;
+  std::optional<StoredCoefficientFile> coefficient_file;  // present from minor 1 on
   bool operator==(const Identity&) const = default;
 };
+/// From minor 1 on, appends the minor and the stored file (an absent one is sent as "none").
 std::vector<std::uint8_t> encode_identity(const Identity& identity);
+/// Reads the 1.0 fields, and the appended ones when present; bytes after the fields it knows are
+/// ignored (a later minor appends more).
 std::optional<Identity> decode_identity(const Packet& packet);
 
 struct Ack {
