@@ -426,15 +426,15 @@ TEST_F(Delivery, UploadStoresReadsBackAndTheProbeSaysWhichFileItRuns) {
   const auto j = nlohmann::json::parse(read_text(file("probe.json")));
   EXPECT_EQ(bench::to_hex(id.coefficient_file->source_sha256), j["content_sha256"]);
   EXPECT_EQ(bench::read_coefficient_file(*link, 1000ms), image);
-  // Frames now say the coefficients are valid (the first ones after the commit may have been
-  // queued before it).
-  bool valid = false;
-  for (int k = 0; k < 20 && !valid; ++k) {
-    auto f = link->next_frame(2000ms);
+  // Frames now say the coefficients are valid: every frame on a connection opened after the
+  // commit (those `link` holds may have been queued before it).
+  auto after = bench::make_probe_link(tcp_uri(sim));
+  after->open();
+  for (int k = 0; k < 5; ++k) {
+    auto f = after->next_frame(2000ms);
     ASSERT_TRUE(f);
-    valid = !(f->status & wire::probe::data_status::kCoefficientsInvalid);
+    EXPECT_FALSE(f->status & wire::probe::data_status::kCoefficientsInvalid) << k;
   }
-  EXPECT_TRUE(valid);
   // The image itself uploads as well.
   const Result bin = fogcal_cli("upload --probe " + tcp_uri(sim) + " " + file("probe.bin") + " --store " + file("runs.db"));
   ASSERT_EQ(bin.exit_code, 0) << bin.out;
