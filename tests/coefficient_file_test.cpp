@@ -21,33 +21,15 @@
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/world.hpp"
 #include "json_text.hpp"
+#include "temp_dir.hpp"
 
 namespace fs = std::filesystem;
 using namespace fogcal;
 
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    std::string t = (fs::temp_directory_path() / "fogcal-coeff-XXXXXX").string();
-    if (!mkdtemp(t.data())) throw std::runtime_error("mkdtemp");
-    path_ = t;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-  std::vector<std::string> names() const {
-    std::vector<std::string> out;
-    for (const auto& e : fs::directory_iterator(path_)) out.push_back(e.path().filename().string());
-    std::sort(out.begin(), out.end());
-    return out;
-  }
-
- private:
-  fs::path path_;
+struct TempDir : test::TempDir {
+  TempDir() : test::TempDir("fogcal-coeff") {}
 };
 
 std::string read_text(const std::string& path) {

@@ -17,6 +17,7 @@
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/bench/sha256.hpp"
 #include "store_fixture.hpp"
+#include "temp_dir.hpp"
 
 namespace fs = std::filesystem;
 using namespace fogcal;
@@ -25,21 +26,8 @@ using bench::StoreError;
 
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    std::string t = (fs::temp_directory_path() / "fogcal-store-XXXXXX").string();
-    if (!mkdtemp(t.data())) throw std::runtime_error("mkdtemp");
-    path_ = t;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-
- private:
-  fs::path path_;
+struct TempDir : test::TempDir {
+  TempDir() : test::TempDir("fogcal-store") {}
 };
 
 std::string read_text(const std::string& path) {

@@ -125,14 +125,8 @@ json to_json(const CoefficientFile& f) {
     e["si"]["unit"] = c.si_unit;
     j["coefficients"].push_back(std::move(e));
   }
-  json matrix = json::array();
-  for (Eigen::Index r = 0; r < f.correlation.rows(); ++r) {
-    json row = json::array();
-    for (Eigen::Index c = 0; c < f.correlation.cols(); ++c) row.push_back(f.correlation(r, c));
-    matrix.push_back(std::move(row));
-  }
   j["correlation"] = {{"parameters", f.parameter_names}, {"units", f.parameter_units}, {"sigma", f.parameter_sigma},
-                      {"matrix", matrix}};
+                      {"matrix", json_text::rows(f.correlation)}};
   j["stand"] = {{"tilt_arcmin", uncertain(f.tilt_arcmin)},
                 {"tilt_direction_deg", uncertain(f.tilt_direction_deg)},
                 {"north_offset_deg", uncertain(f.north_offset_deg)}};

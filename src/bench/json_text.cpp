@@ -76,6 +76,18 @@ void write(std::string& out, const nlohmann::json& j, int indent, int depth) {
 
 }  // namespace
 
+nlohmann::json array(const Eigen::VectorXd& v) {
+  nlohmann::json a = nlohmann::json::array();
+  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v[i]);
+  return a;
+}
+
+nlohmann::json rows(const Eigen::MatrixXd& m) {
+  nlohmann::json out = nlohmann::json::array();
+  for (Eigen::Index r = 0; r < m.rows(); ++r) out.push_back(array(m.row(r).transpose()));
+  return out;
+}
+
 std::string canonical(const nlohmann::json& j) {
   std::string out;
   write(out, j, -1, 0);

@@ -9,10 +9,15 @@
 // nlohmann-json's dump() (UTF-8 as is; ", \ and control characters escaped, \u00xx lower case).
 // Object keys in byte order (nlohmann's objects are sorted maps).
 
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 #include <string>
 
 namespace fogcal::bench::json_text {
+
+/// A vector as a JSON array; a matrix as an array of its rows.
+nlohmann::json array(const Eigen::VectorXd& v);
+nlohmann::json rows(const Eigen::MatrixXd& m);
 
 /// Compact: no whitespace at all.
 std::string canonical(const nlohmann::json& j);

@@ -159,22 +159,6 @@ std::string now_iso8601() {
 // The `solution` column (docs/run-store.md §solutions): everything calib::FullFitResult holds,
 // numbers as 17 significant digits (json_text), so that it reads back bit for bit.
 
-nlohmann::json vector_json(const Eigen::VectorXd& v) {
-  nlohmann::json a = nlohmann::json::array();
-  for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(v[i]);
-  return a;
-}
-
-nlohmann::json matrix_json(const Eigen::MatrixXd& m) {
-  nlohmann::json rows = nlohmann::json::array();
-  for (Eigen::Index r = 0; r < m.rows(); ++r) {
-    nlohmann::json row = nlohmann::json::array();
-    for (Eigen::Index c = 0; c < m.cols(); ++c) row.push_back(m(r, c));
-    rows.push_back(std::move(row));
-  }
-  return rows;
-}
-
 double number_of(const nlohmann::json& j) {  // null is how a NaN was written
   return j.is_null() ? std::numeric_limits<double>::quiet_NaN() : j.get<double>();
 }
@@ -205,16 +189,16 @@ nlohmann::json solution_json(const calib::FullFitResult& f) {
                            {"expanded_uncertainty_k2", v.expanded}});
   j["parameters"] = {{"names", f.parameter_names},
                      {"units", f.parameter_units},
-                     {"values", vector_json(f.parameter_values)},
-                     {"covariance", matrix_json(f.parameter_covariance)}};
+                     {"values", json_text::array(f.parameter_values)},
+                     {"covariance", json_text::rows(f.parameter_covariance)}};
   const calib::StandEstimate& st = f.stand;
   j["stand"] = {{"north_offset_rad", st.north_offset},     {"north_offset_sigma_rad", st.north_offset_sigma},
                 {"tilt_rad", st.tilt},                     {"tilt_sigma_rad", st.tilt_sigma},
                 {"tilt_direction_rad", st.tilt_direction}, {"tilt_direction_sigma_rad", st.tilt_direction_sigma},
                 {"tilt_north_rad", st.tilt_north},         {"tilt_east_rad", st.tilt_east},
                 {"tilt_north_sigma_rad", st.tilt_north_sigma}, {"tilt_east_sigma_rad", st.tilt_east_sigma}};
-  if (f.bias_drift) j["bias_drift_rad_per_s2"] = vector_json(*f.bias_drift);
-  if (f.bias_drift_sigma) j["bias_drift_sigma_rad_per_s2"] = vector_json(*f.bias_drift_sigma);
+  if (f.bias_drift) j["bias_drift_rad_per_s2"] = json_text::array(*f.bias_drift);
+  if (f.bias_drift_sigma) j["bias_drift_sigma_rad_per_s2"] = json_text::array(*f.bias_drift_sigma);
   j["chi2"] = f.chi2;
   j["dof"] = f.dof;
   j["chi2_per_dof"] = f.chi2_per_dof;
@@ -232,8 +216,8 @@ nlohmann::json solution_json(const calib::FullFitResult& f) {
                                 {"dof", d.dof},
                                 {"normalised", d.normalised},
                                 {"reacquire", d.reacquire},
-                                {"accel_residual", vector_json(d.accel_residual)},
-                                {"gyro_residual", vector_json(d.gyro_residual)}});
+                                {"accel_residual", json_text::array(d.accel_residual)},
+                                {"gyro_residual", json_text::array(d.gyro_residual)}});
   return j;
 }
 

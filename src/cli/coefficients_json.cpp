@@ -4,20 +4,11 @@
 #include <stdexcept>
 
 #include "fogcal/model/units.hpp"
+#include "json_text.hpp"  // src/bench
 
 namespace fogcal::cli {
 
 namespace {
-
-nlohmann::json matrix_json(const Eigen::MatrixXd& m) {
-  nlohmann::json rows = nlohmann::json::array();
-  for (Eigen::Index r = 0; r < m.rows(); ++r) {
-    nlohmann::json row = nlohmann::json::array();
-    for (Eigen::Index c = 0; c < m.cols(); ++c) row.push_back(m(r, c));
-    rows.push_back(std::move(row));
-  }
-  return rows;
-}
 
 // One channel's residual, in counts and in physical units: a static point's mean-rate residual
 // (counts/s) → µg or °/h; a turn's integrated counts → arcsec (gyro) or the mean over the window
@@ -102,14 +93,14 @@ nlohmann::json full_fit_json(const calib::FullFitResult& fit, const calib::Obser
   }
   j["diagnostics"] = diagnostics;
   j["reacquire"] = reacquire;
-  j["correlation"] = matrix_json(fit.correlation);
+  j["correlation"] = bench::json_text::rows(fit.correlation);
   const Eigen::VectorXd sd = fit.parameter_covariance.diagonal().cwiseSqrt();
   Eigen::MatrixXd correlation = sd.cwiseInverse().asDiagonal() * fit.parameter_covariance * sd.cwiseInverse().asDiagonal();
   correlation.diagonal().setOnes();
   j["parameter_covariance"] = {{"parameters", fit.parameter_names}, {"units", fit.parameter_units},
-                               {"matrix", matrix_json(fit.parameter_covariance)}};
+                               {"matrix", bench::json_text::rows(fit.parameter_covariance)}};
   j["parameter_correlation"] = {{"parameters", fit.parameter_names}, {"units", fit.parameter_units},
-                                {"matrix", matrix_json(correlation)}};
+                                {"matrix", bench::json_text::rows(correlation)}};
   return j;
 }
 
