@@ -321,6 +321,10 @@ TEST_F(Delivery, ExportRefusesWhatItCannotStandBehind) {
   expect_one_line_error(fogcal_cli("export --store " + db + " --run 1 --out " + file("y.json") + " --image " +
                                    file("y.json") + " 2>&1"),
                         file("y.json") + ": --out and --image name the same file");
+  expect_one_line_error(fogcal_cli("export --store " + db + " --run 1 --out " + file("y.json") + " --image " +
+                                   file("fifo.json") + " 2>&1"),
+                        file("fifo.json") + ": is a FIFO, not a regular file; refusing to replace it");
+  EXPECT_FALSE(fs::exists(file("y.json")));  // the JSON is not written when the image cannot be
   EXPECT_TRUE(temporaries(*dir_).empty());
   fs::remove(file("link.json"));
   fs::remove(file("fifo.json"));

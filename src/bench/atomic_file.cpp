@@ -56,10 +56,14 @@ class Temporary {
   int fd_;
 };
 
+std::filesystem::path directory_of(const std::string& path) {
+  const std::filesystem::path target(path);
+  return target.has_parent_path() ? target.parent_path() : std::filesystem::path(".");
+}
+
 }  // namespace
 
-void write_file_atomically(const std::string& path, std::span<const std::uint8_t> bytes) {
-  namespace fs = std::filesystem;
+void check_output_file(const std::string& path) {
   if (path.empty()) throw InputError("no output file given");
   struct stat st {};
   if (::lstat(path.c_str(), &st) == 0) {
@@ -68,11 +72,16 @@ void write_file_atomically(const std::string& path, std::span<const std::uint8_t
   } else if (errno != ENOENT) {
     io_error(path, "cannot look at the output file", errno);
   }
-  const fs::path target(path);
-  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  const std::filesystem::path dir = directory_of(path);
   struct stat ds {};
   if (::stat(dir.c_str(), &ds) != 0 || !S_ISDIR(ds.st_mode))
     throw InputError(path + ": the directory " + dir.string() + " does not exist");
+}
+
+void write_file_atomically(const std::string& path, std::span<const std::uint8_t> bytes) {
+  check_output_file(path);
+  const std::filesystem::path target(path);
+  const std::filesystem::path dir = directory_of(path);
 
   // A fresh name in the same directory (so that rename is atomic), created exclusively.
   std::random_device random;

@@ -30,6 +30,8 @@ struct ExportOptions {
 int run(const ExportOptions& o) {
   if (!o.image_path.empty() && std::filesystem::absolute(o.image_path) == std::filesystem::absolute(o.out_path))
     throw bench::InputError(o.out_path + ": --out and --image name the same file");
+  bench::check_output_file(o.out_path);  // both before anything is written
+  if (!o.image_path.empty()) bench::check_output_file(o.image_path);
   const auto store = bench::RunStore::open_existing(o.store_path);
   const std::int64_t id = select_run(*store, o.run);
   bench::CoefficientFileSources src;

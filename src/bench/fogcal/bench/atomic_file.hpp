@@ -19,4 +19,9 @@ namespace fogcal::bench {
 void write_file_atomically(const std::string& path, std::span<const std::uint8_t> bytes);
 void write_file_atomically(const std::string& path, std::string_view text);
 
+/// The checks write_file_atomically makes of `path` before it writes (absent or a regular file,
+/// in a directory that exists), for a command that writes several files and must refuse before
+/// writing the first. Throws InputError.
+void check_output_file(const std::string& path);
+
 }  // namespace fogcal::bench
