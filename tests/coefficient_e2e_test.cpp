@@ -486,6 +486,11 @@ TEST_F(Delivery, UploadRefusesBadFilesAndSaysWhenTheProbeRefusesACommit) {
   write_bytes(file("up-future.bin"), future);
   expect_one_line_error(fogcal_cli("upload --probe " + uri + " " + file("up-future.bin") + " 2>&1"),
                         file("up-future.bin") + ": coefficient image format 9.0 is not readable here");
+  std::string json = read_text(file("probe.json"));
+  json.replace(json.find("\"SIM-17\""), 8, "\"SIM-71\"");  // a serial "corrected" by hand
+  std::ofstream(file("up-changed.json")) << json;
+  expect_one_line_error(fogcal_cli("upload --probe " + uri + " " + file("up-changed.json") + " 2>&1"),
+                        file("up-changed.json") + ": content_sha256 mismatch");
   EXPECT_EQ(sim.status()["coeff_file_bytes"], 0);
 
   // A good file first; then a different one (a later solution of the same run) whose transfer
