@@ -396,18 +396,33 @@ TEST(RunStore, EventsAndObservationsFollowTheSteps) {
 
 // The fixture a sequencer's tests reuse: the store holds exactly run_plan's observations, and
 // each step's frames are the ones its summary was made of.
-TEST(RunStore, FilledFromRunPlan) {
-  TempDir d;
+// The shipped plan with a shorter dwell, filled into a fresh store from a default-noise world.
+struct FilledStore {
+  std::unique_ptr<RunStore> store;
+  sim::World world;
+  calib::Plan plan;
+  std::string text;
+  test_fixture::FilledRun filled;
+};
+FilledStore filled_store(const std::string& path, std::uint64_t seed, std::size_t dwell_frames) {
   const std::string plan_path = FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
   const std::string text = read_text(plan_path);
   calib::Plan plan = bench::parse_plan(text, plan_path);
   for (auto& st : plan.steps)
-    if (auto* p = std::get_if<calib::StaticStep>(&st)) p->dwell_frames = 40;
+    if (auto* p = std::get_if<calib::StaticStep>(&st)) p->dwell_frames = dwell_frames;
   sim::WorldOptions o;
-  o.seed = 21;
-  sim::World world(sim::random_world(o));
-  auto s = RunStore::open(d.file("runs.db"));
-  const auto filled = test_fixture::fill_store(*s, world, plan, text);
+  o.seed = seed;
+  FilledStore f{RunStore::open(path), sim::World(sim::random_world(o)), plan, text, {}};
+  f.filled = test_fixture::fill_store(*f.store, f.world, f.plan, f.text);
+  return f;
+}
+
+TEST(RunStore, FilledFromRunPlan) {
+  TempDir d;
+  FilledStore setup = filled_store(d.file("runs.db"), 21, 40);
+  const auto& s = setup.store;
+  const auto& filled = setup.filled;
+  const calib::Plan& plan = setup.plan;
   const auto obs = s->observations(filled.run);
   ASSERT_EQ(obs.points.size(), filled.observations.points.size());
   ASSERT_EQ(obs.turns.size(), filled.observations.turns.size());
@@ -554,18 +569,11 @@ TEST(RunStore, Version1StoreIsMigrated) {
 // parameter, the stand, χ², every diagnostic with its residuals.
 TEST(RunStore, SolutionsRoundTripBitForBit) {
   TempDir d;
-  const std::string plan_path = FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
-  const std::string text = read_text(plan_path);
-  calib::Plan plan = bench::parse_plan(text, plan_path);
-  for (auto& st : plan.steps)
-    if (auto* p = std::get_if<calib::StaticStep>(&st)) p->dwell_frames = 20;
-  sim::WorldOptions o;
-  o.seed = 23;
-  sim::World world(sim::random_world(o));
-  auto s = RunStore::open(d.file("runs.db"));
-  const auto filled = test_fixture::fill_store(*s, world, plan, text);
+  FilledStore setup = filled_store(d.file("runs.db"), 23, 20);
+  const auto& s = setup.store;
+  const auto& filled = setup.filled;
   calib::FullFitOptions fo;
-  fo.noise = sim::noise_model_of(world.config());
+  fo.noise = sim::noise_model_of(setup.world.config());
   bench::SavedSolution saved;
   saved.run = filled.run;
   saved.software_version = "0.1.0";
