@@ -23,10 +23,11 @@ using namespace fogcal;
 using namespace fogcal::test;
 
 struct Fault {
-  const char* name;
-  std::vector<std::string> commands;  // sent to the control port at each of the three steps
-  std::string undo;                   // sent 300 ms later (a fault that lasts), or empty
-  std::vector<std::string> evidence;  // the run's log says one of these at least once a fault
+  const char* name = "";
+  std::vector<std::string> commands{};  // sent to the control port at each of the three steps
+  std::string undo{};                   // sent 300 ms later (a fault that lasts), or empty
+  std::vector<std::string> evidence{};  // the run's log says one of these at least once a fault
+  std::string sim_counter{};            // or this counter of the simulator's status rose once a fault
   bool moves_table = false;           // could have moved the table: no kept point may span it
   int stand_axes = 3;
   bool probe_on_pty = false;          // the probe over its pty (serial://) instead of TCP
@@ -78,6 +79,7 @@ TEST_P(FaultMatrix, EndsCompleteWithEveryInvariant) {
   // log after the previous step's completion), remembering the probe time of each injection.
   std::vector<double> injected_at;
   std::vector<int> exits;
+  std::uint64_t counter_before = 0;
   Child run = spawn(args, (dir_ / "run-0.log").string());
   for (std::size_t step : fault.steps) {
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
@@ -93,6 +95,7 @@ TEST_P(FaultMatrix, EndsCompleteWithEveryInvariant) {
     std::this_thread::sleep_for(std::chrono::milliseconds(30));  // 3 s of probe time into it
     {
       std::lock_guard lock(sim_mutex);
+      if (!fault.sim_counter.empty() && injected_at.empty()) counter_before = sim->status()[fault.sim_counter].get<std::uint64_t>();
       for (const std::string& c : fault.commands) ASSERT_EQ(sim->control(c).substr(0, 2), "ok") << c;
       injected_at.push_back(sim->status()["time"].get<double>());
     }
@@ -123,7 +126,9 @@ TEST_P(FaultMatrix, EndsCompleteWithEveryInvariant) {
   // The fault did what it says (a fault that did nothing would prove nothing).
   std::size_t evidence = 0;
   for (const std::string& e : fault.evidence) evidence += count_in_log(store_, e);
-  EXPECT_GE(evidence, fault.steps.size()) << "the run's log never says " << ::testing::PrintToString(fault.evidence);
+  if (!fault.sim_counter.empty()) evidence += sim->status()[fault.sim_counter].get<std::uint64_t>() - counter_before;
+  EXPECT_GE(evidence, fault.steps.size()) << "the run's log never says " << ::testing::PrintToString(fault.evidence)
+                                          << (fault.sim_counter.empty() ? "" : " and the simulator's " + fault.sim_counter + " did not rise");
   if (fault.moves_table) {
     for (const bench::StepRecord& r : store->steps(id)) {
       if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary)) {
@@ -141,20 +146,23 @@ INSTANTIATE_TEST_SUITE_P(
     Kinds, FaultMatrix,
     // Five replies late or lost: the driver's retries (3) run out, or its recovery outlasts the
     // stand's watchdog (2 s), which quick-stops the stand with fault 3.
-    ::testing::Values(Fault{"ReplyPastTheTimeout", {"modbus-delay 450 5"}, "", {"no reply within", "faulted (code 3)"}},
-                      Fault{"DroppedReplies", {"modbus-drop 5"}, "", {"no reply within", "faulted (code 3)"}},
-                      Fault{"StandDisconnect", {"modbus-disconnect"}, "", {"reconnect"}},
-                      Fault{"ControllerRestart", {"modbus-restart 500"}, "", {"homing again", "no longer homed"}, true},
-                      Fault{"LatchedFault", {"fault 0 16"}, "", {"faulted (code 16)"}, true},
-                      Fault{"EStop", {"estop"}, "", {"-> Held: e-stop on"}, true},
-                      // Armed for the next move of the azimuth axis, which then stops off target.
-                      Fault{"NeverSettles", {"no-settle 0"}, "", {"faulted (code 1)"}},
-                      Fault{"ProbeCorruption", {"probe-corrupt 0.05"}, "probe-corrupt 0", {"corrupted packets"}},
-                      Fault{"ProbeStall", {"probe-stall 2500"}, "", {"stalled"}},
-                      Fault{"ProbeDisconnect", {"probe-disconnect"}, "", {"the probe link is lost"}},
-                      Fault{"ProbeHangUp", {"probe-hangup 500"}, "", {"the probe link is lost"}, false, 3, true},
-                      // Armed for the next flip: during the turn before +Y's flip, and +Y's and +Z's points.
-                      Fault{"WrongFlip", {"wrong-flip"}, "", {"wrong flip: expected"}, false, 1, false, {4, 8, 14}}),
+    ::testing::Values(
+        Fault{.name = "ReplyPastTheTimeout", .commands = {"modbus-delay 450 5"}, .evidence = {"no reply within", "faulted (code 3)"}},
+        Fault{.name = "DroppedReplies", .commands = {"modbus-drop 5"}, .evidence = {"no reply within", "faulted (code 3)"}},
+        // The driver reconnects under the step: the simulator sees a new connection.
+        Fault{.name = "StandDisconnect", .commands = {"modbus-disconnect"}, .sim_counter = "modbus_connections"},
+        Fault{.name = "ControllerRestart", .commands = {"modbus-restart 500"}, .evidence = {"homing again", "no longer homed"},
+              .moves_table = true},
+        Fault{.name = "LatchedFault", .commands = {"fault 0 16"}, .evidence = {"faulted (code 16)"}, .moves_table = true},
+        Fault{.name = "EStop", .commands = {"estop"}, .evidence = {"-> Held: e-stop on"}, .moves_table = true},
+        // Armed for the next move of the azimuth axis, which then stops off target.
+        Fault{.name = "NeverSettles", .commands = {"no-settle 0"}, .evidence = {"faulted (code 1)"}},
+        Fault{.name = "ProbeCorruption", .commands = {"probe-corrupt 0.05"}, .undo = "probe-corrupt 0", .evidence = {"corrupted packets"}},
+        Fault{.name = "ProbeStall", .commands = {"probe-stall 2500"}, .evidence = {"stalled"}},
+        Fault{.name = "ProbeDisconnect", .commands = {"probe-disconnect"}, .evidence = {"the probe link is lost"}},
+        Fault{.name = "ProbeHangUp", .commands = {"probe-hangup 500"}, .evidence = {"the probe link is lost"}, .probe_on_pty = true},
+        // Armed for the next flip: during the turn before +Y's flip, and +Y's and +Z's points.
+        Fault{.name = "WrongFlip", .commands = {"wrong-flip"}, .evidence = {"wrong flip: expected"}, .stand_axes = 1, .steps = {4, 8, 14}}),
     [](const ::testing::TestParamInfo<Fault>& i) { return std::string(i.param.name); });
 
 }  // namespace

@@ -525,6 +525,7 @@ void Simulator::modbus_loop() {
           const int one = 1;
           ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
           clients.push_back({fd, false, {}});
+          ++mb_connections_;
         }
       }
     }
@@ -611,6 +612,7 @@ std::string Simulator::control(const std::string& line) {
       j["modbus_dropped"] = mb_dropped_.load();
       j["modbus_delayed"] = mb_delayed_.load();
       j["modbus_exceptions"] = mb_exceptions_.load();
+      j["modbus_connections"] = mb_connections_.load();
       return "ok " + j.dump();
     }
     if (cmd == "modbus-delay") {

@@ -83,7 +83,7 @@ class Simulator {
   std::atomic<int> mb_delay_ms_{0}, mb_delay_count_{0}, mb_drop_count_{0};
   std::atomic<bool> mb_disconnect_{false};
   std::atomic<int> mb_restart_ms_{-1};
-  std::atomic<std::uint64_t> mb_requests_{0}, mb_dropped_{0}, mb_delayed_{0}, mb_exceptions_{0};
+  std::atomic<std::uint64_t> mb_requests_{0}, mb_dropped_{0}, mb_delayed_{0}, mb_exceptions_{0}, mb_connections_{0};
 
   // Probe.
   std::mutex probe_mutex_;
