@@ -171,20 +171,25 @@ TEST(SimProbe, DisconnectThenReconnect) {
 TEST(SimProbe, FlipAndWrongFlipOnASingleAxisTable) {
   test::SimProcess sim(fast_args({"--stand-axes", "1"}));
   Link link(test::connect_tcp(sim.endpoints["probe_tcp"]));
-  auto up_axis = [&](int skip) {
-    for (int k = 0; k < skip; ++k) link.next_frame();
-    auto f = link.next_frame();
+  // The axis up in the first frame made wholly after the simulator's time `after` (its status
+  // "time", read right after a flip): frames made before, however many are queued, do not count.
+  auto up_axis = [&](double after) {
+    std::optional<probe::DataFrame> f;
+    do f = link.next_frame();
+    while (f && static_cast<double>(f->time_us) * 1e-6 - 0.1 < after);
+    if (!f) return 0;
     int best = 0;
     for (int i = 1; i < 3; ++i)
       if (std::abs(f->accel[i]) > std::abs(f->accel[best])) best = i;
     return (f->accel[best] > 0 ? 1 : -1) * (best + 1);  // +1 = +X up, -3 = -Z up, ...
   };
-  EXPECT_EQ(up_axis(0), -3);  // default mount: -Z up (z down)
+  auto now = [&] { return sim.status()["time"].get<double>(); };
+  EXPECT_EQ(up_axis(0.0), -3);  // default mount: -Z up (z down)
   EXPECT_EQ(sim.control("flip +X"), "ok mounted +X");
-  EXPECT_EQ(up_axis(10), 1);
+  EXPECT_EQ(up_axis(now()), 1);
   ASSERT_EQ(sim.control("wrong-flip"), "ok");
   EXPECT_EQ(sim.control("flip +X"), "ok mounted +Y");  // the operator turned it the wrong way
-  EXPECT_EQ(up_axis(10), 2);
+  EXPECT_EQ(up_axis(now()), 2);
   EXPECT_EQ(sim.control("flip sideways"), "error flip: expected an up axis such as +X or -Z");
 }
 
@@ -265,7 +270,11 @@ TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
 std::optional<probe::CoeffData> coeff_read(Link& link, std::uint32_t offset, std::uint8_t count,
                                            std::optional<probe::Ack>* refused = nullptr) {
   if (!link.send(probe::encode_coeff_read(offset, count))) return std::nullopt;
-  while (auto p = link.next()) {
+  // Data frames keep coming while streaming: give the reply 5 s, not forever.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (std::chrono::steady_clock::now() < deadline) {
+    auto p = link.next();
+    if (!p) break;
     if (auto d = probe::decode_coeff_data(*p)) return d;
     if (auto a = probe::decode_ack(*p); a && a->command == static_cast<std::uint8_t>(probe::Type::CoeffRead)) {
       if (refused) *refused = a;

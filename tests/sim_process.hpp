@@ -72,10 +72,16 @@ class Link {
       if (auto f = wire::probe::decode_data(*p)) return f;
     return std::nullopt;
   }
+  /// Sends a command and returns the first Ack, within 5 s (data frames keep coming while the
+  /// probe streams: without a deadline a lost reply would be waited for forever).
   std::optional<wire::probe::Ack> command(const std::vector<std::uint8_t>& bytes) {
     if (!send(bytes)) return std::nullopt;
-    while (auto p = next())
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+    while (std::chrono::steady_clock::now() < deadline) {
+      auto p = next();
+      if (!p) break;
       if (auto a = wire::probe::decode_ack(*p)) return a;
+    }
     return std::nullopt;
   }
   bool eof() const { return eof_; }
