@@ -11,6 +11,45 @@ endif()
 
 # Warnings on and clean. No -march=native: Eigen's alignment must match Ceres' build.
 add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+option(FOGCAL_WERROR "Treat compiler warnings as errors (the CI's checking build, build-asan/)" OFF)
+if(FOGCAL_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+# Sanitizers for every target, e.g. -DFOGCAL_SANITIZE=address,undefined (scripts/test's
+# build-asan/, docs/reliability.md). Any report aborts the process, so it fails its test.
+set(FOGCAL_SANITIZE "" CACHE STRING "Comma-separated -fsanitize= list for every target (empty: none)")
+if(FOGCAL_SANITIZE)
+  add_compile_options(-fsanitize=${FOGCAL_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${FOGCAL_SANITIZE} -fno-sanitize-recover=all)
+  if(FOGCAL_SANITIZE MATCHES "address")
+    # Eigen chooses its heap allocator per translation unit: plain malloc/free where it knows malloc
+    # returns 16-byte-aligned blocks (glibc, LP64), else a "handmade" one (malloc more, offset the
+    # pointer, keep the offset in the byte before the block), and it takes the handmade one
+    # whenever __SANITIZE_ADDRESS__ is defined. libceres.a is not built with ASan, so its copies of
+    # Eigen's templates use malloc while ours would use the handmade allocator. Both instantiate
+    # some templates, JacobiSVD<MatrixXd> among them (our full fit; Ceres' BDCSVD in the DENSE_SVD
+    # covariance runs it on blocks), and the linker keeps one copy of each for the whole program:
+    # Ceres' BDCSVD then frees with free() what our JacobiSVD allocated by hand (ASan: "attempting
+    # free on address which was not malloc()-ed" in BDCSVD::divide, 16 tests). That is an ODR
+    # violation; defining EIGEN_MALLOC_ALREADY_ALIGNED=1 for our code removes it (every copy is
+    # the malloc one again, as in the normal build), it does not hide it. And it is true: ASan's
+    # malloc, like glibc's, returns 16-byte-aligned blocks on x86-64 (GCC's and clang's), which is
+    # all Eigen needs without -march flags (EIGEN_DEFAULT_ALIGN_BYTES == 16). The sanitizer build
+    # keeps assertions on, so Eigen's aligned_malloc asserts that alignment on every allocation.
+    add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+  endif()
+endif()
+
+# The fuzz targets as libFuzzer programs (clang only; fuzz/CMakeLists.txt). All code is built with
+# coverage instrumentation so the fuzzer sees the paths taken inside the libraries it calls.
+option(FOGCAL_FUZZ "Build the fuzz targets in fuzz/ as libFuzzer programs (needs clang)" OFF)
+if(FOGCAL_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "FOGCAL_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
@@ -32,7 +71,11 @@ add_subdirectory(sim/world)
 add_subdirectory(sim/turntable)
 add_subdirectory(src/bench)
 add_subdirectory(src/cli)
-add_subdirectory(benchmarks)
+option(FOGCAL_BENCHMARKS "Build the Google Benchmark programs (benchmarks/)" ON)
+if(FOGCAL_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
 
 enable_testing()
 add_subdirectory(tests)
+add_subdirectory(fuzz)

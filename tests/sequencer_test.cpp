@@ -258,7 +258,7 @@ TEST(Sequencer, NoiseRecordIsStoredWholeButIsNoObservation) {
   Bench b(noise_free(3));
   const std::int64_t id = b.begin(plan);
   ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
-  const bench::StepRecord& r = b.store.steps(id).back();
+  const bench::StepRecord r = b.store.steps(id).back();  // a copy: steps() returns a temporary
   EXPECT_TRUE(r.noise_record);
   EXPECT_EQ(r.last_sequence - r.first_sequence + 1, 3000u);
   EXPECT_EQ(std::get<calib::StaticPoint>(r.summary).samples, 3000u);
