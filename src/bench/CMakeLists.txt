@@ -1,6 +1,12 @@
 find_package(ZLIB REQUIRED)
-add_library(fogcal_bench plan_file.cpp truth_file.cpp allan_input.cpp sha256.cpp run_store.cpp points_csv.cpp
-            bench_file.cpp modbus_turntable.cpp probe_link.cpp sequencer.cpp operators.cpp)
+# The file formats read and written without hardware or a store: plan, bench, truth, Allan input
+# and points CSV files. Apart so that the fuzz targets (fuzz/) link only what they test.
+add_library(fogcal_files plan_file.cpp truth_file.cpp allan_input.cpp points_csv.cpp bench_file.cpp)
+target_include_directories(fogcal_files PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(fogcal_files PUBLIC fogcal_calib fogcal_wire
+                      PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)
+
+add_library(fogcal_bench sha256.cpp run_store.cpp modbus_turntable.cpp probe_link.cpp sequencer.cpp operators.cpp)
 target_include_directories(fogcal_bench PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(fogcal_bench PUBLIC fogcal_calib fogcal_wire
-                      PRIVATE PkgConfig::TOMLPP PkgConfig::SQLITE3 PkgConfig::MODBUS ZLIB::ZLIB nlohmann_json::nlohmann_json)
+target_link_libraries(fogcal_bench PUBLIC fogcal_files fogcal_calib fogcal_wire
+                      PRIVATE PkgConfig::SQLITE3 PkgConfig::MODBUS ZLIB::ZLIB)

@@ -1,0 +1,58 @@
+// Fuzz target: the probe's packet decoders (decode_data, decode_identity, decode_ack,
+// decode_coeff_data; docs/probe-protocol.md). Input: byte 0 is the packet type, the rest (at
+// most 255 bytes) the payload.
+//
+// Properties:
+//  1. Each decoder accepts exactly the packets the protocol page describes for its type, and
+//     nothing of another type.
+//  2. Whatever a decoder accepts, its encoder turns back into the same packet, byte for byte
+//     (encode(decode(x)) == x), without throwing.
+#include <cstdint>
+#include <vector>
+
+#include "fogcal/wire/probe_protocol.hpp"
+#include "fuzz_check.hpp"
+
+namespace probe = fogcal::wire::probe;
+using probe::Type;
+
+namespace {
+
+bool is(const probe::Packet& p, Type t) { return p.type == static_cast<std::uint8_t>(t); }
+
+// Identity: u8 version, u16 base rate, u16 output rate, u8 n + n bytes, u8 m + m bytes, n, m ≤ 64.
+bool identity_well_formed(const std::vector<std::uint8_t>& p) {
+  if (p.size() < 7) return false;
+  const std::size_t n = p[5];
+  if (n > 64 || 6 + n >= p.size()) return false;
+  const std::size_t m = p[6 + n];
+  return m <= 64 && 7 + n + m == p.size();
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  if (size == 0) return 0;
+  probe::Packet p;
+  p.type = data[0];
+  p.payload.assign(data + 1, data + std::min<std::size_t>(size, 1 + probe::kMaxPayload));
+  const std::vector<std::uint8_t> wire = probe::encode_packet(p.type, p.payload);
+
+  const auto frame = probe::decode_data(p);
+  FUZZ_CHECK(frame.has_value() == (is(p, Type::Data) && p.payload.size() == probe::kDataPayloadSize));
+  if (frame) FUZZ_CHECK(probe::encode_data(*frame) == wire);
+
+  const auto identity = probe::decode_identity(p);
+  FUZZ_CHECK(identity.has_value() == (is(p, Type::Identity) && identity_well_formed(p.payload)));
+  if (identity) FUZZ_CHECK(probe::encode_identity(*identity) == wire);
+
+  const auto ack = probe::decode_ack(p);
+  FUZZ_CHECK(ack.has_value() == (is(p, Type::Ack) && p.payload.size() == 2 &&
+                                 p.payload[1] <= static_cast<std::uint8_t>(probe::Result::BadCrc)));
+  if (ack) FUZZ_CHECK(probe::encode_ack(ack->command, ack->result) == wire);
+
+  const auto coeff = probe::decode_coeff_data(p);
+  FUZZ_CHECK(coeff.has_value() == (is(p, Type::CoeffData) && p.payload.size() >= 4));
+  if (coeff) FUZZ_CHECK(probe::encode_coeff_data(*coeff) == wire);
+  return 0;
+}
