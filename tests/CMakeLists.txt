@@ -10,7 +10,7 @@ target_link_libraries(test_calib PRIVATE fogcal_world fogcal_bench)
 target_compile_definitions(test_calib PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(test_bench test_bench.cpp)
-target_link_libraries(test_bench PRIVATE fogcal_bench)
+target_link_libraries(test_bench PRIVATE fogcal_bench nlohmann_json::nlohmann_json)
 target_compile_definitions(test_bench PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(test_cli test_cli.cpp)

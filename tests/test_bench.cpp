@@ -1,7 +1,12 @@
-// Plan files: the default plan, and one-line errors naming file, line and field.
+// Plan files: the default plan, and one-line errors naming file, line and field. Probe truth files:
+// what they may hold.
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <nlohmann/json.hpp>
+
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/truth_file.hpp"
 #include "fogcal/model/units.hpp"
 
 namespace {
@@ -150,12 +155,74 @@ TEST(PlanFile, RecordStepErrors) {
       << error_of(twice);
 }
 
+// Found by fuzz/plan_file_fuzz.cpp (corpus: toml-error-quotes-a-newline): the TOML library's
+// message quotes what it saw, newline included, so the error was two lines; and a quoted value
+// may hold any control character. InputError shows them escaped.
+TEST(PlanFile, ErrorsStayOneLineWhateverTheInputHolds) {
+  const std::string e = error_of("[plan]\nname = \"p\"\ndwell_frames = tr\n");
+  EXPECT_EQ(e.rfind("bad.toml:3: ", 0), 0u) << e;
+  EXPECT_EQ(e.find_first_of("\r\n"), std::string::npos) << e;
+  EXPECT_EQ(bench::InputError("f:1: up: must be one of +X..., got '+X\r\n\x01\tz'").what(),
+            std::string("f:1: up: must be one of +X..., got '+X\\r\\n\\x01\tz'"));
+}
+
 TEST(PlanFile, MissingFileIsNamed) {
   try {
     bench::load_plan("/nonexistent/plan.toml");
     FAIL();
   } catch (const bench::InputError& e) {
     EXPECT_STREQ(e.what(), "/nonexistent/plan.toml: cannot open plan file");
+  }
+}
+
+// Found by fuzz/truth_file_fuzz.cpp (corpus: truth-*): a number beyond a double escaped as the
+// JSON library's own exception, and values that describe no probe (a misalignment past 90°, two
+// that leave no unit axis, a scale error of −10⁶ ppm, an overflow in SI units) were read into
+// coefficients holding NaN or infinity.
+std::string truth_error(const std::string& name, const std::string& value) {
+  nlohmann::json j;
+  for (const model::EngineeringValue& v : model::engineering_values(model::CoefficientSet::ideal()))
+    j["coefficients"].push_back({{"name", v.name}, {"unit", v.unit}, {"truth", 0.0}});
+  std::string text = j.dump();
+  const std::string key = "\"name\":\"" + name + "\",\"truth\":0.0";
+  const std::size_t at = text.find(key);
+  if (at == std::string::npos) return "no such coefficient " + name;
+  text.replace(at, key.size(), "\"name\":\"" + name + "\",\"truth\":" + value);
+  const std::string path = testing::TempDir() + "fogcal_truth_test.json";
+  std::ofstream(path) << text;
+  try {
+    bench::load_truth_coefficients(path);
+    return "";
+  } catch (const bench::InputError& e) {
+    const std::string m = e.what();
+    return m.rfind(path + ": ", 0) == 0 ? m.substr(path.size() + 2) : "not naming the file: " + m;
+  }
+}
+
+TEST(TruthFile, ValuesThatDescribeNoProbeAreRefused) {
+  EXPECT_EQ(truth_error("accel.x.bias", "1e400"), "a number is beyond the range of a double (about ±1.8e308)");
+  EXPECT_EQ(truth_error("gyro.y.misalign_z", "400000"), "gyro.y.misalign_z: 400000 arcsec is beyond ±90° (324000 arcsec)");
+  EXPECT_EQ(truth_error("accel.z.scale_error", "-1000000"),
+            "accel.z.scale_error: -1e+06 ppm leaves no positive scale (must be above -1000000)");
+  EXPECT_EQ(truth_error("gyro.x.scale_error", "1e308"), "a coefficient is too large: it overflows a double once in SI units");
+  EXPECT_EQ(truth_error("accel.x.bias", "12.5"), "");
+  EXPECT_EQ(truth_error("accel.y.misalign_x", "324000"), "");  // 90°: the axis is body x itself
+}
+
+TEST(TruthFile, TwoMisalignmentsMustLeaveAUnitAxis) {
+  nlohmann::json j;
+  for (const model::EngineeringValue& v : model::engineering_values(model::CoefficientSet::ideal())) {
+    const bool tilted = v.name == "accel.x.misalign_y" || v.name == "accel.x.misalign_z";
+    j["coefficients"].push_back({{"name", v.name}, {"unit", v.unit}, {"truth", tilted ? 180000.0 : 0.0}});
+  }
+  const std::string path = testing::TempDir() + "fogcal_truth_test.json";
+  std::ofstream(path) << j.dump();
+  try {
+    bench::load_truth_coefficients(path);
+    FAIL() << "two 50° misalignments accepted";
+  } catch (const bench::InputError& e) {
+    EXPECT_EQ(std::string(e.what()), path + ": accel.x: its two misalignments leave no unit axis (the sum of their "
+                                            "squared sines is 1.17365, must be at most 1)");
   }
 }
 

@@ -131,6 +131,23 @@ TEST(ProbeFrame, IdentityAndAckRoundTrip) {
   EXPECT_EQ(ack->result, probe::Result::Unsupported);
 }
 
+// Found by fuzz/probe_packets_fuzz.cpp (corpus: identity-serial-over-64-bytes): the decoder took
+// an Identity whose serial number was longer than the 64 bytes the protocol allows and the
+// encoder refuses.
+TEST(ProbeFrame, IdentityStringsOver64BytesAreRefused) {
+  probe::Identity id{1, 100, 10, std::string(64, 'S'), std::string(64, 'F')};
+  const auto wire = probe::encode_identity(id);
+  probe::Packet p{static_cast<std::uint8_t>(probe::Type::Identity), {wire.begin() + 4, wire.end() - 2}};
+  EXPECT_EQ(probe::decode_identity(p), id);  // 64 bytes each: the longest allowed
+  std::vector<std::uint8_t> serial_65 = {1, 100, 0, 10, 0, 65};
+  serial_65.insert(serial_65.end(), 65, 'S');
+  serial_65.push_back(0);
+  EXPECT_FALSE(probe::decode_identity({static_cast<std::uint8_t>(probe::Type::Identity), serial_65}));
+  std::vector<std::uint8_t> firmware_65 = {1, 100, 0, 10, 0, 0, 65};
+  firmware_65.insert(firmware_65.end(), 65, 'F');
+  EXPECT_FALSE(probe::decode_identity({static_cast<std::uint8_t>(probe::Type::Identity), firmware_65}));
+}
+
 TEST(StreamDecoder, ByteAtATimeAndGarbage) {
   StreamDecoder d;
   std::vector<std::uint8_t> stream = {0x00, 0xA5, 0x13, 0xA5, 0xA5};  // garbage, false syncs

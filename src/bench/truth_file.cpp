@@ -1,12 +1,47 @@
 #include "fogcal/bench/truth_file.hpp"
 
+#include <cmath>
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/model/units.hpp"
 
 namespace fogcal::bench {
+
+namespace {
+
+std::string number_text(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
+// What a probe's coefficients can be (docs/truth-file.md): a scale error above −10⁶ ppm (a
+// positive scale), misalignments within ±90° (they are the asin of an axis component) whose two
+// per sensor leave a unit axis (the sum of their squared sines at most 1).
+void check_describes_a_probe(const std::string& path, const std::vector<model::EngineeringValue>& values) {
+  std::map<std::string, double> misalign_sin2;  // per sensor ("accel.x"): the sum of sin²
+  for (const model::EngineeringValue& v : values) {
+    const std::string value = number_text(v.value) + " " + v.unit;
+    if (v.unit == "ppm" && !(v.value > -1e6))
+      throw InputError(path + ": " + v.name + ": " + value + " leaves no positive scale (must be above -1000000)");
+    if (v.unit == "arcsec") {
+      if (!(std::abs(v.value) <= 90.0 * 3600.0))
+        throw InputError(path + ": " + v.name + ": " + value + " is beyond ±90° (324000 arcsec)");
+      const double s = std::sin(v.value * units::kArcsec);
+      misalign_sin2[v.name.substr(0, v.name.rfind('.'))] += s * s;
+    }
+  }
+  for (const auto& [sensor, sum] : misalign_sin2)
+    if (!(sum <= 1.0))
+      throw InputError(path + ": " + sensor + ": its two misalignments leave no unit axis (the sum of their squared "
+                       "sines is " + number_text(sum) + ", must be at most 1)");
+}
+
+}  // namespace
 
 model::CoefficientSet load_truth_coefficients(const std::string& path, const model::NominalScales& nominal) {
   std::ifstream in(path);
@@ -16,6 +51,8 @@ model::CoefficientSet load_truth_coefficients(const std::string& path, const mod
     j = nlohmann::json::parse(in);
   } catch (const nlohmann::json::parse_error& e) {
     throw InputError(path + ": not valid JSON at byte " + std::to_string(e.byte));
+  } catch (const nlohmann::json::out_of_range&) {  // a number beyond a double's range, e.g. 1e400
+    throw InputError(path + ": a number is beyond the range of a double (about ±1.8e308)");
   }
   if (!j.is_object() || !j.contains("coefficients") || !j["coefficients"].is_array())
     throw InputError(path + ": expected an object with a \"coefficients\" array");
@@ -40,7 +77,12 @@ model::CoefficientSet load_truth_coefficients(const std::string& path, const mod
     given.erase(it);
   }
   if (!given.empty()) throw InputError(path + ": unknown coefficient " + given.begin()->first);
-  return model::from_engineering_values(values, nominal);
+  check_describes_a_probe(path, values);
+  const model::CoefficientSet c = model::from_engineering_values(values, nominal);
+  if (!c.accel.bias.allFinite() || !c.accel.scale.allFinite() || !c.gyro.bias.allFinite() ||
+      !c.gyro.scale.allFinite() || !c.gyro.g_sensitivity.allFinite())
+    throw InputError(path + ": a coefficient is too large: it overflows a double once in SI units");
+  return c;
 }
 
 }  // namespace fogcal::bench

@@ -88,7 +88,7 @@ std::optional<DataFrame> decode_data(const Packet& packet) {
 }
 
 std::vector<std::uint8_t> encode_identity(const Identity& id) {
-  if (id.serial_number.size() > 64 || id.firmware.size() > 64)
+  if (id.serial_number.size() > kIdentityTextMax || id.firmware.size() > kIdentityTextMax)
     throw std::length_error("probe identity strings are limited to 64 bytes");
   std::vector<std::uint8_t> p;
   p.push_back(id.protocol_version);
@@ -111,12 +111,12 @@ std::optional<Identity> decode_identity(const Packet& packet) {
   id.sample_rate_hz = get_u16(&p[3]);
   std::size_t at = 5;
   const std::size_t serial_len = p[at++];
-  if (at + serial_len + 1 > p.size()) return std::nullopt;
+  if (serial_len > kIdentityTextMax || at + serial_len + 1 > p.size()) return std::nullopt;
   id.serial_number.assign(p.begin() + static_cast<std::ptrdiff_t>(at),
                           p.begin() + static_cast<std::ptrdiff_t>(at + serial_len));
   at += serial_len;
   const std::size_t fw_len = p[at++];
-  if (at + fw_len != p.size()) return std::nullopt;
+  if (fw_len > kIdentityTextMax || at + fw_len != p.size()) return std::nullopt;
   id.firmware.assign(p.begin() + static_cast<std::ptrdiff_t>(at), p.end());
   return id;
 }

@@ -81,15 +81,19 @@ std::vector<std::uint8_t> encode_data(const DataFrame& frame);
 /// Refuses (nullopt) anything but a Data packet of exactly kDataPayloadSize bytes.
 std::optional<DataFrame> decode_data(const Packet& packet);
 
+inline constexpr std::size_t kIdentityTextMax = 64;  // bytes of the serial number, of the firmware
 struct Identity {
   std::uint8_t protocol_version = kProtocolVersion;
   std::uint16_t base_rate_hz = 0;     // internal sample rate; output rates divide it
   std::uint16_t sample_rate_hz = 0;   // current output rate
-  std::string serial_number;          // ≤ 64 bytes
-  std::string firmware;               // ≤ 64 bytes
+  std::string serial_number;          // ≤ kIdentityTextMax bytes
+  std::string firmware;               // ≤ kIdentityTextMax bytes
   bool operator==(const Identity&) const = default;
 };
+/// Throws std::length_error for a string over kIdentityTextMax bytes.
 std::vector<std::uint8_t> encode_identity(const Identity& identity);
+/// Refuses (nullopt) anything but a well-formed Identity packet with strings of at most
+/// kIdentityTextMax bytes: what encode_identity accepts, and nothing else.
 std::optional<Identity> decode_identity(const Packet& packet);
 
 struct Ack {
