@@ -10,19 +10,18 @@
 //     a whole probe rate of 1–65535 Hz; noise values finite and ≥ 0; simulator axes 1 or 3.
 //  3. Reading the same text twice gives the same name, URIs, latitude, axes, rate and faults.
 #include <cmath>
-#include <numbers>
 #include <string>
 
 #include "fogcal/bench/bench_file.hpp"
+#include "fogcal/model/units.hpp"
 #include "fuzz_reader.hpp"
 
 namespace bench = fogcal::bench;
 
 namespace {
 
-constexpr double kDeg = std::numbers::pi / 180.0;
-
-bool in(double v, double lo, double hi) { return std::isfinite(v) && v >= lo && v <= hi; }
+using fogcal::fuzz::in;
+using fogcal::units::kDeg;
 
 void check_bench(const bench::BenchFile& b) {
   FUZZ_CHECK(!b.name.empty());

@@ -5,6 +5,7 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdint>
 #include <exception>
 #include <string>
@@ -33,6 +34,9 @@ bool reads_or_refuses(const std::string& source, F&& read) {
     violated(__FILE__, __LINE__, std::string("reader threw ") + typeid(e).name() + " instead of InputError: " + e.what());
   }
 }
+
+/// A value a reader returned lies in a documented range: finite, lo ≤ v ≤ hi.
+inline bool in(double v, double lo, double hi) { return std::isfinite(v) && v >= lo && v <= hi; }
 
 /// An in-memory file (memfd) with a path, for readers that open files by name.
 class MemoryFile {

@@ -15,15 +15,15 @@
 #include <variant>
 
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/model/units.hpp"
 #include "fuzz_reader.hpp"
 
 namespace calib = fogcal::calib;
 
 namespace {
 
-constexpr double kDeg = std::numbers::pi / 180.0;
-
-bool in(double v, double lo, double hi) { return std::isfinite(v) && v >= lo && v <= hi; }
+using fogcal::fuzz::in;
+using fogcal::units::kDeg;
 
 void check_plan(const calib::Plan& plan) {
   FUZZ_CHECK(!plan.steps.empty());
