@@ -6,7 +6,8 @@
 //  1. Each decoder accepts exactly the packets the protocol page describes for its type, and
 //     nothing of another type.
 //  2. Whatever a decoder accepts, its encoder turns back into the same packet, byte for byte
-//     (encode(decode(x)) == x), without throwing.
+//     (encode(decode(x)) == x), without throwing; for an Identity of a later protocol minor, the
+//     fields this decoder knows, byte for byte.
 #include <cstdint>
 #include <vector>
 
@@ -20,13 +21,21 @@ namespace {
 
 bool is(const probe::Packet& p, Type t) { return p.type == static_cast<std::uint8_t>(t); }
 
-// Identity: u8 version, u16 base rate, u16 output rate, u8 n + n bytes, u8 m + m bytes, n, m ≤ 64.
-bool identity_well_formed(const std::vector<std::uint8_t>& p) {
-  if (p.size() < 7) return false;
+// Identity: u8 version, u16 base rate, u16 output rate, u8 n + n bytes, u8 m + m bytes (n, m ≤ 64),
+// the end for protocol 1.0; protocol 1.1 appends u8 minor (not 0) and 45 bytes of the stored
+// file, whose first (valid) is 0 or 1; whatever follows is a later minor's and ignored. Returns
+// the bytes a decoder reads (0: malformed).
+std::size_t identity_known_bytes(const std::vector<std::uint8_t>& p) {
+  if (p.size() < 7) return 0;
   const std::size_t n = p[5];
-  if (n > 64 || 6 + n >= p.size()) return false;
+  if (n > 64 || 6 + n >= p.size()) return 0;
   const std::size_t m = p[6 + n];
-  return m <= 64 && 7 + n + m == p.size();
+  const std::size_t end_1_0 = 7 + n + m;
+  if (m > 64 || end_1_0 > p.size()) return 0;
+  if (end_1_0 == p.size()) return end_1_0;
+  const std::size_t end_1_1 = end_1_0 + 1 + probe::kStoredCoefficientFileSize;
+  if (p[end_1_0] == 0 || end_1_1 > p.size() || p[end_1_0 + 1] > 1) return 0;
+  return end_1_1;
 }
 
 }  // namespace
@@ -43,8 +52,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (frame) FUZZ_CHECK(probe::encode_data(*frame) == wire);
 
   const auto identity = probe::decode_identity(p);
-  FUZZ_CHECK(identity.has_value() == (is(p, Type::Identity) && identity_well_formed(p.payload)));
-  if (identity) FUZZ_CHECK(probe::encode_identity(*identity) == wire);
+  const std::size_t known = identity_known_bytes(p.payload);
+  FUZZ_CHECK(identity.has_value() == (is(p, Type::Identity) && known > 0));
+  if (identity) {  // re-encoded: the fields it knows, as they came
+    const std::vector<std::uint8_t> fields(p.payload.begin(), p.payload.begin() + static_cast<std::ptrdiff_t>(known));
+    FUZZ_CHECK(probe::encode_identity(*identity) == probe::encode_packet(p.type, fields));
+  }
 
   const auto ack = probe::decode_ack(p);
   FUZZ_CHECK(ack.has_value() == (is(p, Type::Ack) && p.payload.size() == 2 &&
