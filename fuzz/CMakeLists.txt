@@ -31,9 +31,10 @@ fogcal_fuzz_target(bench_file fogcal_files)
 fogcal_fuzz_target(points_csv fogcal_files)
 fogcal_fuzz_target(allan_input fogcal_files)
 fogcal_fuzz_target(truth_file fogcal_files nlohmann_json::nlohmann_json)
-# To do, when their readers land (the deliverables work): the probe coefficient file and its
-# image. One line each here, a corpus folder fuzz/corpus/NAME/ with real files, e.g.
-#   fogcal_fuzz_target(coefficient_file fogcal_files)
+fogcal_fuzz_target(coefficient_image fogcal_wire)
+# To do: the JSON coefficient file (bench::parse_coefficient_file, in fogcal_bench), with a
+# corpus of files `fogcal export` wrote in fuzz/corpus/coefficient_file/:
+#   fogcal_fuzz_target(coefficient_file fogcal_bench)
 
 # The list the scripts run (scripts/test, scripts/fuzz-long): one name per line.
 get_property(names GLOBAL PROPERTY FOGCAL_FUZZ_NAMES)
