@@ -23,7 +23,10 @@ namespace fogcal::sim {
 namespace probe = wire::probe;
 
 namespace {
-constexpr std::size_t kMaxBacklog = 16 * 1024;  // bytes queued per probe endpoint
+// Bytes queued per probe endpoint before frames are dropped for it: 1 MiB is ≈ 20 s of frames at
+// ×100, so a time-scaled simulator on a loaded machine (its writer descheduled) drops none, while
+// an endpoint nobody reads (the pty when the probe is on TCP) stays bounded.
+constexpr std::size_t kMaxBacklog = 1024 * 1024;
 
 bool hung_up(int fd) {
   pollfd p{fd, POLLIN, 0};
@@ -522,6 +525,7 @@ void Simulator::modbus_loop() {
           const int one = 1;
           ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
           clients.push_back({fd, false, {}});
+          ++mb_connections_;
         }
       }
     }
@@ -608,6 +612,7 @@ std::string Simulator::control(const std::string& line) {
       j["modbus_dropped"] = mb_dropped_.load();
       j["modbus_delayed"] = mb_delayed_.load();
       j["modbus_exceptions"] = mb_exceptions_.load();
+      j["modbus_connections"] = mb_connections_.load();
       return "ok " + j.dump();
     }
     if (cmd == "modbus-delay") {

@@ -6,8 +6,9 @@ target_link_libraries(fogcal_files PUBLIC fogcal_calib fogcal_wire
                       PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)
 
 configure_file(build_info.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/build_info.cpp @ONLY)
-add_library(fogcal_bench sha256.cpp run_store.cpp modbus_turntable.cpp probe_link.cpp sequencer.cpp operators.cpp
-            atomic_file.cpp json_text.cpp coefficient_file.cpp coefficient_transfer.cpp
+add_library(fogcal_bench sha256.cpp run_store.cpp modbus_turntable.cpp probe_link.cpp probe_reader.cpp probe_clock.cpp
+            frame_check.cpp sequencer.cpp operators.cpp atomic_file.cpp json_text.cpp coefficient_file.cpp
+            coefficient_transfer.cpp
             ${CMAKE_CURRENT_BINARY_DIR}/build_info.cpp)
 target_include_directories(fogcal_bench PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fogcal_bench PUBLIC fogcal_files fogcal_calib fogcal_wire
