@@ -82,6 +82,7 @@ std::vector<std::uint8_t> encode_data(const DataFrame& frame);
 /// Refuses (nullopt) anything but a Data packet of exactly kDataPayloadSize bytes.
 std::optional<DataFrame> decode_data(const Packet& packet);
 
+inline constexpr std::size_t kIdentityTextMax = 64;  // bytes of the serial number, of the firmware
 /// The protocol's minor version: 1 appends the stored coefficient file to the Identity reply.
 inline constexpr std::uint8_t kProtocolMinor = 1;
 
@@ -101,17 +102,18 @@ struct Identity {
   std::uint8_t protocol_version = kProtocolVersion;
   std::uint16_t base_rate_hz = 0;     // internal sample rate; output rates divide it
   std::uint16_t sample_rate_hz = 0;   // current output rate
-  std::string serial_number;          // ≤ 64 bytes
-  std::string firmware;               // ≤ 64 bytes
+  std::string serial_number;          // ≤ kIdentityTextMax bytes
+  std::string firmware;               // ≤ kIdentityTextMax bytes
   /// Appended fields (protocol 1.1 on; a 1.0 probe sends none and decodes as minor 0, no file).
   std::uint8_t protocol_minor = 0;
   std::optional<StoredCoefficientFile> coefficient_file;  // present from minor 1 on
   bool operator==(const Identity&) const = default;
 };
 /// From minor 1 on, appends the minor and the stored file (an absent one is sent as "none").
+/// Throws std::length_error for a string over kIdentityTextMax bytes.
 std::vector<std::uint8_t> encode_identity(const Identity& identity);
 /// Reads the 1.0 fields, and the appended ones when present; bytes after the fields it knows are
-/// ignored (a later minor appends more).
+/// ignored (a later minor appends more). Refuses (nullopt) strings over kIdentityTextMax bytes.
 std::optional<Identity> decode_identity(const Packet& packet);
 
 struct Ack {
