@@ -203,7 +203,7 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
   const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
   const std::int64_t id = *store->latest_run();
   EXPECT_EQ(store->runs().size(), 1u);
-  EXPECT_EQ(store->run(id).status, "complete");
+  EXPECT_EQ(store->run(id).status, bench::RunStatus::Complete);
   const std::vector<bench::StepRecord> steps = store->steps(id);
   ASSERT_EQ(steps.size(), bench::load_plan(plan).steps.size());
   for (std::size_t i = 0; i < steps.size(); ++i) EXPECT_EQ(steps[i].index, i);

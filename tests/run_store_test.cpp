@@ -226,7 +226,7 @@ TEST(RunStore, HeaderRoundTrip) {
   EXPECT_EQ(s->latest_run(), id2);
   const bench::RunHeader r = s->run(id);
   EXPECT_EQ(r.id, id);
-  EXPECT_EQ(r.status, "running");
+  EXPECT_EQ(r.status, bench::RunStatus::Running);
   EXPECT_FALSE(r.started_at.empty());
   EXPECT_EQ(r.started_at.back(), 'Z');
   for (auto [a, b] : std::vector<std::pair<std::string, std::string>>{
@@ -245,10 +245,38 @@ TEST(RunStore, HeaderRoundTrip) {
   EXPECT_EQ(r.step_count, 36u);
   EXPECT_FALSE(s->run(id2).site.surveyed_gravity);
   EXPECT_EQ(s->runs().size(), 2u);
-  s->set_status(id, "held");
-  EXPECT_EQ(s->run(id).status, "held");
-  EXPECT_THROW(s->set_status(id, "finished"), StoreError);
+  s->set_status(id, bench::RunStatus::Held);
+  EXPECT_EQ(s->run(id).status, bench::RunStatus::Held);
   EXPECT_EQ(error_of([&] { s->run(99); }), d.file("runs.db") + ": no run 99");
+}
+
+TEST(RunStore, StatusIsStoredInItsOnDiskForm) {
+  using bench::RunStatus;
+  const std::pair<RunStatus, const char*> forms[] = {
+      {RunStatus::Running, "running"}, {RunStatus::Held, "held"}, {RunStatus::Aborted, "aborted"},
+      {RunStatus::Complete, "complete"}};
+  for (const auto& [status, text] : forms) {
+    EXPECT_STREQ(bench::to_string(status), text);
+    EXPECT_EQ(bench::parse_run_status(text), status);
+  }
+  EXPECT_FALSE(bench::parse_run_status("finished"));
+  EXPECT_FALSE(bench::parse_run_status("Held"));
+  TempDir d;
+  std::int64_t id = 0;
+  {
+    auto s = RunStore::open(d.file("runs.db"));
+    id = s->begin_run(sample_header(3));
+    s->set_status(id, RunStatus::Aborted);
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(d.file("runs.db").c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "SELECT status FROM runs WHERE id = ?1", -1, &st, nullptr), SQLITE_OK);
+  sqlite3_bind_int64(st, 1, id);
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(st, 0)), "aborted");
+  sqlite3_finalize(st);
+  sqlite3_close(db);
 }
 
 TEST(RunStore, WrongPlanHashIsRefused) {
@@ -425,7 +453,7 @@ TEST(RunStore, FilledFromRunPlan) {
   ASSERT_EQ(obs.turns.size(), filled.observations.turns.size());
   for (std::size_t k = 0; k < obs.points.size(); ++k) expect_same(obs.points[k], filled.observations.points[k]);
   for (std::size_t k = 0; k < obs.turns.size(); ++k) expect_same(obs.turns[k], filled.observations.turns[k]);
-  EXPECT_EQ(s->run(filled.run).status, "complete");
+  EXPECT_EQ(s->run(filled.run).status, bench::RunStatus::Complete);
   EXPECT_EQ(s->first_incomplete_step(filled.run), plan.steps.size());
 
   std::size_t point = 0, turn = 0;

@@ -94,7 +94,7 @@ TEST(Sequencer, ThreeAxisPlanMatchesTruth) {
   Bench b(noise_free(3));
   const std::int64_t id = b.begin(plan);
   ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
-  EXPECT_EQ(b.store.run(id).status, "complete");
+  EXPECT_EQ(b.store.run(id).status, bench::RunStatus::Complete);
   EXPECT_EQ(b.store.completions, static_cast<int>(plan.steps.size()));
   const calib::Observations obs = b.store.observations(id);
   EXPECT_EQ(obs.points.size(), 24u);
@@ -187,7 +187,7 @@ TEST(Sequencer, EStopDuringATurnStopsTheStandAndHoldsTheRunResumably) {
   };
   EXPECT_EQ(b.run(plan, id, progress), bench::RunState::Held);
   ASSERT_TRUE(turn_start);
-  EXPECT_EQ(b.store.run(id).status, "held");
+  EXPECT_EQ(b.store.run(id).status, bench::RunStatus::Held);
   EXPECT_EQ(b.store.first_incomplete_step(id), 4u);
   ASSERT_EQ(b.op.problems.size(), 1u);
   EXPECT_NE(b.op.problems[0].find("e-stop"), std::string::npos);
@@ -281,7 +281,7 @@ TEST(Sequencer, StopRequestHoldsAtTheNextFrameAndKeepsItsFrames) {
     if (p.step == 3 && p.state == bench::RunState::Acquiring && p.frames >= 100) stop = true;
   };
   EXPECT_EQ(b.run(plan, id, progress, &stop), bench::RunState::Held);
-  EXPECT_EQ(b.store.run(id).status, "held");
+  EXPECT_EQ(b.store.run(id).status, bench::RunStatus::Held);
   EXPECT_EQ(b.store.first_incomplete_step(id), 3u);
   std::size_t kept = 0;
   b.store.for_each_frame(id, 3, 0, [&](const wire::probe::DataFrame&) { ++kept; });

@@ -93,7 +93,7 @@ inline FilledRun fill_store(bench::RunStore& store, sim::World& world, const cal
       store.log_event(filled.run, "step " + std::to_string(i) + " complete");
     }
   }
-  store.set_status(filled.run, complete >= plan.steps.size() ? "complete" : "aborted");
+  store.set_status(filled.run, complete >= plan.steps.size() ? bench::RunStatus::Complete : bench::RunStatus::Aborted);
   return filled;
 }
 

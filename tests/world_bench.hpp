@@ -180,7 +180,7 @@ class MemoryStore : public bench::RunStore {
     if (runs_.empty()) return std::nullopt;
     return runs_.back().id;
   }
-  void set_status(std::int64_t id, const std::string& status) override { runs_.at(static_cast<std::size_t>(id - 1)).status = status; }
+  void set_status(std::int64_t id, bench::RunStatus status) override { runs_.at(static_cast<std::size_t>(id - 1)).status = status; }
   void append_frames(std::int64_t id, std::size_t step, int attempt, std::span<const wire::probe::DataFrame> frames) override {
     auto& v = frames_[{id, step, attempt}];
     v.insert(v.end(), frames.begin(), frames.end());

@@ -12,6 +12,8 @@
 #include <ctime>
 #include <filesystem>
 #include <limits>
+#include <type_traits>
+#include <variant>
 
 #include "fogcal/bench/sha256.hpp"
 
@@ -91,22 +93,6 @@ CREATE TABLE events (
 ) STRICT;
 )sql";
 
-// Column order of the summary columns of `steps` (bound and read in this order).
-const char* const kStepColumns =
-    "run, step, attempt, kind, up, heading_rad, azimuth_rad, inclination_rad, toolface_rad, samples, duration_s, "
-    "start_time_s, accel_x_counts_per_s, accel_y_counts_per_s, accel_z_counts_per_s, gyro_x_counts_per_s, "
-    "gyro_y_counts_per_s, gyro_z_counts_per_s, accel_spread_x_counts_per_s, accel_spread_y_counts_per_s, "
-    "accel_spread_z_counts_per_s, gyro_spread_x_counts_per_s, gyro_spread_y_counts_per_s, "
-    "gyro_spread_z_counts_per_s, temperature_degc, angle_rad, motion_start_s, peak_rate_rad_per_s, "
-    "accel_rad_per_s2, gyro_x_counts, gyro_y_counts, gyro_z_counts, accel_x_counts, accel_y_counts, "
-    "accel_z_counts, first_sequence, last_sequence, crc_errors, frames_missing, completed_at";
-constexpr int kStepColumnCount = 40;
-
-const char* const kRunColumns =
-    "id, status, started_at, software_version, probe_serial, probe_firmware, plan_name, plan_text, plan_sha256, "
-    "bench_text, turntable, probe_link, latitude_rad, height_m, surveyed_gravity_m_per_s2, "
-    "nominal_accel_counts_per_s_per_m_per_s2, nominal_gyro_counts_per_rad, sample_rate_hz, step_count, stand_axes";
-
 std::string now_iso8601() {
   const auto now = std::chrono::system_clock::now();
   const std::time_t t = std::chrono::system_clock::to_time_t(now);
@@ -119,9 +105,8 @@ std::string now_iso8601() {
   return buf;
 }
 
-bool valid_status(const std::string& s) {
-  return s == "running" || s == "held" || s == "aborted" || s == "complete";
-}
+/// One SQLite value: NULL, INTEGER, REAL or TEXT.
+using Cell = std::variant<std::monostate, std::int64_t, double, std::string>;
 
 class Statement {
  public:
@@ -148,8 +133,13 @@ class Statement {
     check(sqlite3_bind_blob(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT));
     return *this;
   }
-  Statement& bind_null(int i) {
-    check(sqlite3_bind_null(stmt_, i));
+  Statement& bind(int i, const Cell& v) {
+    std::visit(
+        [&](const auto& x) {
+          if constexpr (std::is_same_v<std::decay_t<decltype(x)>, std::monostate>) check(sqlite3_bind_null(stmt_, i));
+          else bind(i, x);
+        },
+        v);
     return *this;
   }
   /// true: a row is ready; false: done.
@@ -169,6 +159,14 @@ class Statement {
                                                         : sqlite3_column_double(stmt_, c);
   }
   bool is_null(int c) const { return sqlite3_column_type(stmt_, c) == SQLITE_NULL; }
+  Cell cell(int c) const {
+    switch (sqlite3_column_type(stmt_, c)) {
+      case SQLITE_INTEGER: return integer(c);
+      case SQLITE_FLOAT: return sqlite3_column_double(stmt_, c);
+      case SQLITE_TEXT: return text(c);
+      default: return Cell();  // NULL (a BLOB never is in `runs` or `steps`)
+    }
+  }
   std::string text(int c) const {
     const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(stmt_, c));
     return p ? std::string(p, static_cast<std::size_t>(sqlite3_column_bytes(stmt_, c))) : std::string();
@@ -194,6 +192,212 @@ class Statement {
   const std::string& path_;
   sqlite3_stmt* stmt_ = nullptr;
 };
+
+// ---- the columns of `runs` and `steps`, each listed once ----------------------------------
+// A column is its name (as in kSchema) and how its value is taken from and put into the record.
+// The INSERTs' placeholders and the SELECTs' column lists are generated from these tables, so
+// no column's position is ever written by hand. The key column (runs.id, steps.run) is not in
+// the tables: it is assigned by SQLite or given by the caller.
+
+/// A stored value the record cannot take (an unknown position, status or kind): the store is
+/// corrupt; the reader adds the file's name.
+class BadCell : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+template <class Record>
+struct Column {
+  const char* name;
+  Cell (*get)(const Record&);
+  void (*set)(Record&, const Cell&);
+};
+
+// A field's value as a cell and back. Doubles: NaN is NULL (Statement::bind); unsigned 64-bit
+// counters as their two's-complement INTEGER.
+template <class V>
+Cell to_cell(const V& v) {
+  if constexpr (std::is_same_v<V, double>) return v;
+  else if constexpr (std::is_integral_v<V>) return static_cast<std::int64_t>(v);
+  else if constexpr (std::is_same_v<V, std::string>) return v;
+  else if constexpr (std::is_same_v<V, std::optional<double>>) return v ? Cell(*v) : Cell();
+  else if constexpr (std::is_same_v<V, model::UpAxis>) return model::to_string(v);
+  else if constexpr (std::is_same_v<V, RunStatus>) return std::string(to_string(v));
+  else static_assert(sizeof(V) == 0, "no SQLite mapping for this field type");
+}
+
+double real_of(const Cell& c) {
+  if (const auto* d = std::get_if<double>(&c)) return *d;
+  if (const auto* i = std::get_if<std::int64_t>(&c)) return static_cast<double>(*i);
+  return std::numeric_limits<double>::quiet_NaN();
+}
+const std::string& text_of(const Cell& c) {
+  static const std::string empty;
+  const auto* t = std::get_if<std::string>(&c);
+  return t ? *t : empty;
+}
+
+template <class V>
+void from_cell(V& v, const Cell& c) {
+  if constexpr (std::is_same_v<V, double>) {
+    v = real_of(c);
+  } else if constexpr (std::is_integral_v<V>) {
+    const auto* i = std::get_if<std::int64_t>(&c);
+    v = i ? static_cast<V>(*i) : V{};
+  } else if constexpr (std::is_same_v<V, std::string>) {
+    v = text_of(c);
+  } else if constexpr (std::is_same_v<V, std::optional<double>>) {
+    v = std::holds_alternative<std::monostate>(c) ? std::nullopt : std::optional<double>(real_of(c));
+  } else if constexpr (std::is_same_v<V, model::UpAxis>) {
+    const auto up = model::parse_up_axis(text_of(c));
+    if (!up) throw BadCell("a step with an unknown position '" + text_of(c) + "'");
+    v = *up;
+  } else if constexpr (std::is_same_v<V, RunStatus>) {
+    const auto status = parse_run_status(text_of(c));
+    if (!status) throw BadCell("a run with an unknown status '" + text_of(c) + "'");
+    v = *status;
+  } else {
+    static_assert(sizeof(V) == 0, "no SQLite mapping for this field type");
+  }
+}
+
+/// The column `name` of the field `Field(record)` points at (a captureless lambda, called with
+/// the record or the const record); a null pointer: the column does not apply (NULL).
+template <class Record, class Field>
+Column<Record> column(const char* name, Field) {
+  return {name,
+          [](const Record& r) -> Cell {
+            const auto* v = Field{}(r);
+            return v ? to_cell(*v) : Cell();
+          },
+          [](Record& r, const Cell& c) {
+            if (auto* v = Field{}(r)) from_cell(*v, c);
+          }};
+}
+
+/// A field of the step's summary of kind S (calib::StaticPoint or calib::RateTurn) only.
+template <class S, class Field>
+auto of(Field) {
+  return [](auto& r) {
+    auto* s = std::get_if<S>(&r.summary);
+    return s ? Field{}(*s) : nullptr;
+  };
+}
+/// A field both kinds of summary have.
+template <class Field>
+auto of_either(Field) {
+  return [](auto& r) { return std::visit([](auto& s) { return Field{}(s); }, r.summary); };
+}
+
+using calib::RateTurn;
+using calib::StaticPoint;
+
+const char* step_kind(const StepRecord& r) {
+  if (std::holds_alternative<RateTurn>(r.summary)) return "turn";
+  return r.noise_record ? "record" : "static";
+}
+
+/// `steps` after its key `run`. `kind` comes before every summary column: reading it chooses the
+/// summary's type, which the later columns fill.
+const std::vector<Column<StepRecord>>& step_columns() {
+  static const std::vector<Column<StepRecord>> c = {
+      column<StepRecord>("step", [](auto& r) { return &r.index; }),
+      column<StepRecord>("attempt", [](auto& r) { return &r.attempt; }),
+      {"kind", [](const StepRecord& r) -> Cell { return std::string(step_kind(r)); },
+       [](StepRecord& r, const Cell& cell) {
+         const std::string& kind = text_of(cell);
+         if (kind == "static" || kind == "record") r.summary = StaticPoint{};
+         else if (kind == "turn") r.summary = RateTurn{};
+         else throw BadCell("a step of unknown kind '" + kind + "'");
+         r.noise_record = kind == "record";
+       }},
+      column<StepRecord>("up", of_either([](auto& s) { return &s.up; })),
+      column<StepRecord>("heading_rad", of<StaticPoint>([](auto& p) { return &p.heading; })),
+      column<StepRecord>("azimuth_rad", of_either([](auto& s) { return &s.encoder.azimuth; })),
+      column<StepRecord>("inclination_rad", of_either([](auto& s) { return &s.encoder.inclination; })),
+      column<StepRecord>("toolface_rad", of_either([](auto& s) { return &s.encoder.toolface; })),
+      column<StepRecord>("samples", of_either([](auto& s) { return &s.samples; })),
+      column<StepRecord>("duration_s", of_either([](auto& s) { return &s.duration; })),
+      column<StepRecord>("start_time_s", of_either([](auto& s) { return &s.start_time; })),
+      column<StepRecord>("accel_x_counts_per_s", of<StaticPoint>([](auto& p) { return &p.accel_rate[0]; })),
+      column<StepRecord>("accel_y_counts_per_s", of<StaticPoint>([](auto& p) { return &p.accel_rate[1]; })),
+      column<StepRecord>("accel_z_counts_per_s", of<StaticPoint>([](auto& p) { return &p.accel_rate[2]; })),
+      column<StepRecord>("gyro_x_counts_per_s", of<StaticPoint>([](auto& p) { return &p.gyro_rate[0]; })),
+      column<StepRecord>("gyro_y_counts_per_s", of<StaticPoint>([](auto& p) { return &p.gyro_rate[1]; })),
+      column<StepRecord>("gyro_z_counts_per_s", of<StaticPoint>([](auto& p) { return &p.gyro_rate[2]; })),
+      column<StepRecord>("accel_spread_x_counts_per_s", of<StaticPoint>([](auto& p) { return &p.accel_spread[0]; })),
+      column<StepRecord>("accel_spread_y_counts_per_s", of<StaticPoint>([](auto& p) { return &p.accel_spread[1]; })),
+      column<StepRecord>("accel_spread_z_counts_per_s", of<StaticPoint>([](auto& p) { return &p.accel_spread[2]; })),
+      column<StepRecord>("gyro_spread_x_counts_per_s", of<StaticPoint>([](auto& p) { return &p.gyro_spread[0]; })),
+      column<StepRecord>("gyro_spread_y_counts_per_s", of<StaticPoint>([](auto& p) { return &p.gyro_spread[1]; })),
+      column<StepRecord>("gyro_spread_z_counts_per_s", of<StaticPoint>([](auto& p) { return &p.gyro_spread[2]; })),
+      column<StepRecord>("temperature_degc", of<StaticPoint>([](auto& p) { return &p.temperature; })),
+      column<StepRecord>("angle_rad", of<RateTurn>([](auto& t) { return &t.angle; })),
+      column<StepRecord>("motion_start_s", of<RateTurn>([](auto& t) { return &t.motion_start; })),
+      column<StepRecord>("peak_rate_rad_per_s", of<RateTurn>([](auto& t) { return &t.peak_rate; })),
+      column<StepRecord>("accel_rad_per_s2", of<RateTurn>([](auto& t) { return &t.accel; })),
+      column<StepRecord>("gyro_x_counts", of<RateTurn>([](auto& t) { return &t.gyro_counts[0]; })),
+      column<StepRecord>("gyro_y_counts", of<RateTurn>([](auto& t) { return &t.gyro_counts[1]; })),
+      column<StepRecord>("gyro_z_counts", of<RateTurn>([](auto& t) { return &t.gyro_counts[2]; })),
+      column<StepRecord>("accel_x_counts", of<RateTurn>([](auto& t) { return &t.accel_counts[0]; })),
+      column<StepRecord>("accel_y_counts", of<RateTurn>([](auto& t) { return &t.accel_counts[1]; })),
+      column<StepRecord>("accel_z_counts", of<RateTurn>([](auto& t) { return &t.accel_counts[2]; })),
+      column<StepRecord>("first_sequence", [](auto& r) { return &r.first_sequence; }),
+      column<StepRecord>("last_sequence", [](auto& r) { return &r.last_sequence; }),
+      column<StepRecord>("crc_errors", [](auto& r) { return &r.crc_errors; }),
+      column<StepRecord>("frames_missing", [](auto& r) { return &r.frames_missing; }),
+      column<StepRecord>("completed_at", [](auto& r) { return &r.completed_at; }),
+  };
+  return c;
+}
+
+/// `runs` after its key `id`.
+const std::vector<Column<RunHeader>>& run_columns() {
+  static const std::vector<Column<RunHeader>> c = {
+      column<RunHeader>("status", [](auto& h) { return &h.status; }),
+      column<RunHeader>("started_at", [](auto& h) { return &h.started_at; }),
+      column<RunHeader>("software_version", [](auto& h) { return &h.software_version; }),
+      column<RunHeader>("probe_serial", [](auto& h) { return &h.probe_serial; }),
+      column<RunHeader>("probe_firmware", [](auto& h) { return &h.probe_firmware; }),
+      column<RunHeader>("plan_name", [](auto& h) { return &h.plan_name; }),
+      column<RunHeader>("plan_text", [](auto& h) { return &h.plan_text; }),
+      column<RunHeader>("plan_sha256", [](auto& h) { return &h.plan_hash; }),
+      column<RunHeader>("bench_text", [](auto& h) { return &h.bench_text; }),
+      column<RunHeader>("turntable", [](auto& h) { return &h.turntable; }),
+      column<RunHeader>("probe_link", [](auto& h) { return &h.probe_link; }),
+      column<RunHeader>("latitude_rad", [](auto& h) { return &h.site.latitude; }),
+      column<RunHeader>("height_m", [](auto& h) { return &h.site.height; }),
+      column<RunHeader>("surveyed_gravity_m_per_s2", [](auto& h) { return &h.site.surveyed_gravity; }),
+      column<RunHeader>("nominal_accel_counts_per_s_per_m_per_s2", [](auto& h) { return &h.nominal.accel; }),
+      column<RunHeader>("nominal_gyro_counts_per_rad", [](auto& h) { return &h.nominal.gyro; }),
+      column<RunHeader>("sample_rate_hz", [](auto& h) { return &h.sample_rate; }),
+      column<RunHeader>("step_count", [](auto& h) { return &h.step_count; }),
+      column<RunHeader>("stand_axes", [](auto& h) { return &h.stand_axes; }),
+  };
+  return c;
+}
+
+/// "key, a, b, …" for a SELECT.
+template <class Record>
+std::string column_list(const char* key, const std::vector<Column<Record>>& columns) {
+  std::string s = key;
+  for (const auto& c : columns) s.append(", ").append(c.name);
+  return s;
+}
+
+/// "INSERT INTO table (key, a, b, …) VALUES (?1, ?2, …)", the key first (or left out).
+template <class Record>
+std::string insert_sql(const char* table, const char* key, const std::vector<Column<Record>>& columns) {
+  std::string names = key ? key : "", values = key ? "?1" : "";
+  int i = key ? 1 : 0;
+  for (const auto& c : columns) {
+    const char* separator = i > 0 ? ", " : "";
+    ++i;
+    names.append(separator).append(c.name);
+    values.append(separator).append("?").append(std::to_string(i));
+  }
+  return std::string("INSERT INTO ") + table + " (" + names + ") VALUES (" + values + ")";
+}
 
 // 42-byte payloads, concatenated.
 void append_payload(std::vector<std::uint8_t>& out, const wire::probe::DataFrame& f) {
@@ -237,32 +441,17 @@ class SqliteRunStore final : public RunStore {
   const std::string& path() const override { return path_; }
 
   std::int64_t begin_run(RunHeader h) override {
-    if (!valid_status(h.status)) throw StoreError(path_ + ": unknown run status '" + h.status + "'");
     const std::string hash = sha256_hex(h.plan_text);
     if (h.plan_hash.empty()) h.plan_hash = hash;
     if (h.plan_hash != hash)
       throw StoreError(path_ + ": plan hash " + h.plan_hash + " is not the SHA-256 of the plan text (" + hash + ")");
-    if (h.started_at.empty()) h.started_at = now_iso8601();
-    Transaction tx(*this);
-    Statement s(db_, path_,
-                "INSERT INTO runs (status, started_at, software_version, probe_serial, probe_firmware, plan_name, "
-                "plan_text, plan_sha256, bench_text, turntable, probe_link, latitude_rad, height_m, "
-                "surveyed_gravity_m_per_s2, nominal_accel_counts_per_s_per_m_per_s2, nominal_gyro_counts_per_rad, "
-                "sample_rate_hz, step_count, stand_axes) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, "
-                "?13, ?14, ?15, ?16, ?17, ?18, ?19)");
-    s.bind(1, h.status).bind(2, h.started_at).bind(3, h.software_version).bind(4, h.probe_serial);
-    s.bind(5, h.probe_firmware).bind(6, h.plan_name).bind(7, h.plan_text).bind(8, h.plan_hash);
-    s.bind(9, h.bench_text).bind(10, h.turntable).bind(11, h.probe_link).bind(12, h.site.latitude);
-    s.bind(13, h.site.height);
-    if (h.site.surveyed_gravity)
-      s.bind(14, *h.site.surveyed_gravity);
-    else
-      s.bind_null(14);
-    s.bind(15, h.nominal.accel).bind(16, h.nominal.gyro).bind(17, h.sample_rate);
-    s.bind(18, static_cast<std::int64_t>(h.step_count));
     if (h.stand_axes != 1 && h.stand_axes != 3)
       throw StoreError(path_ + ": a run's stand has 1 or 3 axes, not " + std::to_string(h.stand_axes));
-    s.bind(19, static_cast<std::int64_t>(h.stand_axes));
+    if (h.started_at.empty()) h.started_at = now_iso8601();
+    Transaction tx(*this);
+    Statement s(db_, path_, insert_sql("runs", nullptr, run_columns()).c_str());
+    int i = 0;
+    for (const auto& c : run_columns()) s.bind(++i, c.get(h));
     s.run();
     const std::int64_t id = sqlite3_last_insert_rowid(db_);
     tx.commit();
@@ -271,13 +460,13 @@ class SqliteRunStore final : public RunStore {
 
   std::vector<RunHeader> runs() const override {
     std::vector<RunHeader> out;
-    Statement s(db_, path_, (std::string("SELECT ") + kRunColumns + " FROM runs ORDER BY id").c_str());
+    Statement s(db_, path_, ("SELECT " + column_list("id", run_columns()) + " FROM runs ORDER BY id").c_str());
     while (s.step()) out.push_back(read_run(s));
     return out;
   }
 
   RunHeader run(std::int64_t id) const override {
-    Statement s(db_, path_, (std::string("SELECT ") + kRunColumns + " FROM runs WHERE id = ?1").c_str());
+    Statement s(db_, path_, ("SELECT " + column_list("id", run_columns()) + " FROM runs WHERE id = ?1").c_str());
     s.bind(1, id);
     if (!s.step()) throw StoreError(path_ + ": no run " + std::to_string(id));
     return read_run(s);
@@ -289,11 +478,10 @@ class SqliteRunStore final : public RunStore {
     return s.integer(0);
   }
 
-  void set_status(std::int64_t id, const std::string& status) override {
-    if (!valid_status(status)) throw StoreError(path_ + ": unknown run status '" + status + "'");
+  void set_status(std::int64_t id, RunStatus status) override {
     Transaction tx(*this);
     Statement s(db_, path_, "UPDATE runs SET status = ?1 WHERE id = ?2");
-    s.bind(1, status).bind(2, id);
+    s.bind(1, std::string(to_string(status))).bind(2, id);
     s.run();
     if (sqlite3_changes(db_) != 1) throw StoreError(path_ + ": no run " + std::to_string(id));
     tx.commit();
@@ -436,92 +624,27 @@ class SqliteRunStore final : public RunStore {
     if (completed(run_id, r.index))
       throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(r.index) +
                        " is already completed");
-    std::string sql = std::string("INSERT INTO steps (") + kStepColumns + ") VALUES (";
-    for (int i = 1; i <= kStepColumnCount; ++i) sql += (i > 1 ? ", ?" : "?") + std::to_string(i);
-    sql += ")";
-    Statement s(db_, path_, sql.c_str());
-    for (int i = 1; i <= kStepColumnCount; ++i) s.bind_null(i);
-    s.bind(1, run_id).bind(2, static_cast<std::int64_t>(r.index)).bind(3, std::int64_t{r.attempt});
-    const auto bind3 = [&](int first, const Eigen::Vector3d& v) {
-      for (int k = 0; k < 3; ++k) s.bind(first + k, v[k]);
-    };
-    const auto bind_encoder = [&](const calib::StandAngles& a) {
-      s.bind(7, a.azimuth).bind(8, a.inclination).bind(9, a.toolface);
-    };
-    if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary)) {
-      s.bind(4, std::string(r.noise_record ? "record" : "static")).bind(5, model::to_string(p->up)).bind(6, p->heading);
-      bind_encoder(p->encoder);
-      s.bind(10, static_cast<std::int64_t>(p->samples)).bind(11, p->duration).bind(12, p->start_time);
-      bind3(13, p->accel_rate);
-      bind3(16, p->gyro_rate);
-      bind3(19, p->accel_spread);
-      bind3(22, p->gyro_spread);
-      s.bind(25, p->temperature);
-    } else {
-      if (r.noise_record) throw StoreError(path_ + ": a noise record's summary must be a static point");
-      const auto& t = std::get<calib::RateTurn>(r.summary);
-      s.bind(4, std::string("turn")).bind(5, model::to_string(t.up));
-      bind_encoder(t.encoder);
-      s.bind(10, static_cast<std::int64_t>(t.samples)).bind(11, t.duration).bind(12, t.start_time);
-      s.bind(26, t.angle).bind(27, t.motion_start).bind(28, t.peak_rate).bind(29, t.accel);
-      bind3(30, t.gyro_counts);
-      bind3(33, t.accel_counts);
-    }
-    s.bind(36, static_cast<std::int64_t>(r.first_sequence)).bind(37, static_cast<std::int64_t>(r.last_sequence));
-    s.bind(38, static_cast<std::int64_t>(r.crc_errors)).bind(39, static_cast<std::int64_t>(r.frames_missing));
-    s.bind(40, r.completed_at.empty() ? now_iso8601() : r.completed_at);
+    if (r.noise_record && !std::holds_alternative<StaticPoint>(r.summary))
+      throw StoreError(path_ + ": a noise record's summary must be a static point");
+    StepRecord row = r;
+    if (row.completed_at.empty()) row.completed_at = now_iso8601();
+    Statement s(db_, path_, insert_sql("steps", "run", step_columns()).c_str());
+    s.bind(1, run_id);
+    int i = 1;
+    for (const auto& c : step_columns()) s.bind(++i, c.get(row));
     s.run();
     tx.commit();
   }
 
   std::vector<StepRecord> steps(std::int64_t run_id) const override {
-    Statement s(db_, path_, (std::string("SELECT ") + kStepColumns + " FROM steps WHERE run = ?1 ORDER BY step").c_str());
+    Statement s(db_, path_,
+                ("SELECT " + column_list("run", step_columns()) + " FROM steps WHERE run = ?1 ORDER BY step").c_str());
     s.bind(1, run_id);
     std::vector<StepRecord> out;
     while (s.step()) {
       StepRecord r;
-      r.index = static_cast<std::size_t>(s.integer(1));
-      r.attempt = static_cast<int>(s.integer(2));
-      const std::string kind = s.text(3);
-      const auto up = model::parse_up_axis(s.text(4));
-      if (!up) corrupt("a step with an unknown position '" + s.text(4) + "'");
-      const auto read3 = [&](int first) { return Eigen::Vector3d(s.real(first), s.real(first + 1), s.real(first + 2)); };
-      const calib::StandAngles encoder{s.real(6), s.real(7), s.real(8)};
-      if (kind == "static" || kind == "record") {
-        r.noise_record = kind == "record";
-        calib::StaticPoint p;
-        p.up = *up;
-        p.heading = s.real(5);
-        p.encoder = encoder;
-        p.samples = static_cast<std::size_t>(s.integer(9));
-        p.duration = s.real(10);
-        p.start_time = s.real(11);
-        p.accel_rate = read3(12);
-        p.gyro_rate = read3(15);
-        p.accel_spread = read3(18);
-        p.gyro_spread = read3(21);
-        p.temperature = s.real(24);
-        r.summary = p;
-      } else {
-        calib::RateTurn t;
-        t.up = *up;
-        t.encoder = encoder;
-        t.samples = static_cast<std::size_t>(s.integer(9));
-        t.duration = s.real(10);
-        t.start_time = s.real(11);
-        t.angle = s.real(25);
-        t.motion_start = s.real(26);
-        t.peak_rate = s.real(27);
-        t.accel = s.real(28);
-        t.gyro_counts = read3(29);
-        t.accel_counts = read3(32);
-        r.summary = t;
-      }
-      r.first_sequence = static_cast<std::uint64_t>(s.integer(35));
-      r.last_sequence = static_cast<std::uint64_t>(s.integer(36));
-      r.crc_errors = static_cast<std::uint64_t>(s.integer(37));
-      r.frames_missing = static_cast<std::uint64_t>(s.integer(38));
-      r.completed_at = s.text(39);
+      int i = 0;
+      for (const auto& c : step_columns()) read_cell(c, r, s, ++i);
       out.push_back(std::move(r));
     }
     return out;
@@ -636,26 +759,18 @@ class SqliteRunStore final : public RunStore {
   RunHeader read_run(const Statement& s) const {
     RunHeader h;
     h.id = s.integer(0);
-    h.status = s.text(1);
-    h.started_at = s.text(2);
-    h.software_version = s.text(3);
-    h.probe_serial = s.text(4);
-    h.probe_firmware = s.text(5);
-    h.plan_name = s.text(6);
-    h.plan_text = s.text(7);
-    h.plan_hash = s.text(8);
-    h.bench_text = s.text(9);
-    h.turntable = s.text(10);
-    h.probe_link = s.text(11);
-    h.site.latitude = s.real(12);
-    h.site.height = s.real(13);
-    if (!s.is_null(14)) h.site.surveyed_gravity = s.real(14);
-    h.nominal.accel = s.real(15);
-    h.nominal.gyro = s.real(16);
-    h.sample_rate = s.real(17);
-    h.step_count = static_cast<std::size_t>(s.integer(18));
-    h.stand_axes = static_cast<int>(s.integer(19));
+    int i = 0;
+    for (const auto& c : run_columns()) read_cell(c, h, s, ++i);
     return h;
+  }
+
+  template <class Record>
+  void read_cell(const Column<Record>& c, Record& r, const Statement& s, int index) const {
+    try {
+      c.set(r, s.cell(index));
+    } catch (const BadCell& e) {
+      corrupt(e.what());
+    }
   }
 
   void check_step(std::int64_t run_id, std::size_t step) const {
@@ -676,6 +791,22 @@ class SqliteRunStore final : public RunStore {
 };
 
 }  // namespace
+
+const char* to_string(RunStatus status) {
+  switch (status) {
+    case RunStatus::Running: return "running";
+    case RunStatus::Held: return "held";
+    case RunStatus::Aborted: return "aborted";
+    case RunStatus::Complete: return "complete";
+  }
+  return "unknown";
+}
+
+std::optional<RunStatus> parse_run_status(std::string_view text) {
+  for (RunStatus s : {RunStatus::Running, RunStatus::Held, RunStatus::Aborted, RunStatus::Complete})
+    if (text == to_string(s)) return s;
+  return std::nullopt;
+}
 
 std::unique_ptr<RunStore> RunStore::open(const std::string& path) {
   return std::make_unique<SqliteRunStore>(path, true);

@@ -101,7 +101,7 @@ class Sequencer::Impl {
       }
       s_.stand_.quick_stop_all();
       try {
-        s_.store_.set_status(run_, "held");
+        s_.store_.set_status(run_, RunStatus::Held);
       } catch (...) {
       }
       throw;
@@ -133,7 +133,9 @@ class Sequencer::Impl {
 
   RunState finish(RunState state, const std::string& what) {
     enter(state, what);
-    s_.store_.set_status(run_, state == RunState::Complete ? "complete" : state == RunState::Aborted ? "aborted" : "held");
+    s_.store_.set_status(run_, state == RunState::Complete  ? RunStatus::Complete
+                               : state == RunState::Aborted ? RunStatus::Aborted
+                                                            : RunStatus::Held);
     return state;
   }
 

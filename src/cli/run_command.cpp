@@ -142,10 +142,10 @@ int run(const RunOptions& o) {
       resumed = store->run(o.run_id);
     } else {
       for (const bench::RunHeader& h : store->runs())
-        if (h.status != "complete") resumed = h;
+        if (h.status != bench::RunStatus::Complete) resumed = h;
       if (!resumed) throw bench::InputError(o.store_path + ": no unfinished run to resume");
     }
-    if (resumed->status == "complete") throw bench::InputError(o.store_path + ": run " + std::to_string(resumed->id) + " is already complete");
+    if (resumed->status == bench::RunStatus::Complete) throw bench::InputError(o.store_path + ": run " + std::to_string(resumed->id) + " is already complete");
     id = resumed->id;
     plan_text = resumed->plan_text;
     plan = bench::parse_plan(plan_text, o.store_path + " (plan of run " + std::to_string(id) + ")");
@@ -240,7 +240,7 @@ int run(const RunOptions& o) {
     stand.quick_stop_all();
     log->error("run {} stopped: {}", id, e.what());
     try {
-      store->set_status(id, "held");
+      store->set_status(id, bench::RunStatus::Held);
       store->log_event(id, std::string("stopped: ") + e.what());
     } catch (const std::exception& also) {
       log->error("and the run's status could not be recorded: {}", also.what());

@@ -25,7 +25,7 @@ int run(const RunsOptions& o) {
     for (const bench::RunHeader& h : runs)
       j.push_back({{"id", h.id},
                    {"started_at", h.started_at},
-                   {"status", h.status},
+                   {"status", bench::to_string(h.status)},
                    {"probe_serial", h.probe_serial},
                    {"probe_firmware", h.probe_firmware},
                    {"plan", h.plan_name},
@@ -39,7 +39,7 @@ int run(const RunsOptions& o) {
   std::printf("%6s  %-24s  %-16s  %-24s  %-9s  %s\n", "id", "started (UTC)", "probe", "plan", "status", "steps");
   for (const bench::RunHeader& h : runs)
     std::printf("%6lld  %-24s  %-16s  %-24s  %-9s  %zu/%zu\n", static_cast<long long>(h.id), h.started_at.c_str(),
-                h.probe_serial.c_str(), h.plan_name.c_str(), h.status.c_str(), store->steps(h.id).size(),
+                h.probe_serial.c_str(), h.plan_name.c_str(), bench::to_string(h.status), store->steps(h.id).size(),
                 h.step_count);
   if (runs.empty()) std::printf("(no runs)\n");
   return 0;

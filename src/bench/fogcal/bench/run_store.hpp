@@ -10,6 +10,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <variant>
 #include <vector>
 
@@ -24,9 +25,16 @@ class StoreError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// A run's status as stored. `Running` is also what a run killed while running still says: the
+/// store cannot tell the two apart, the run's lock can (bench::RunSession, `fogcal runs`).
+enum class RunStatus { Running, Held, Aborted, Complete };
+/// "running", "held", "aborted", "complete": the on-disk form (docs/run-store.md).
+const char* to_string(RunStatus status);
+std::optional<RunStatus> parse_run_status(std::string_view text);
+
 struct RunHeader {
   std::int64_t id = 0;               // assigned by begin_run
-  std::string status = "running";    // running, held, aborted, complete
+  RunStatus status = RunStatus::Running;
   std::string started_at;            // ISO 8601 UTC, set by begin_run when empty
   std::string software_version;
   std::string probe_serial;
@@ -83,7 +91,7 @@ class RunStore {
   virtual std::vector<RunHeader> runs() const = 0;
   virtual RunHeader run(std::int64_t id) const = 0;          // throws StoreError if none
   virtual std::optional<std::int64_t> latest_run() const = 0;
-  virtual void set_status(std::int64_t run, const std::string& status) = 0;
+  virtual void set_status(std::int64_t run, RunStatus status) = 0;
 
   /// Raw frames of one attempt at a step, in arrival order, committed on return. Every frame
   /// acquired goes here, also those of attempts that are later re-acquired.
