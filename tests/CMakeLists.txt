@@ -91,6 +91,9 @@ fogcal_test(bench_file_test bench_file_test.cpp)
 target_link_libraries(bench_file_test PRIVATE fogcal_bench)
 target_compile_definitions(bench_file_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+fogcal_test(link_uri_test link_uri_test.cpp)
+target_link_libraries(link_uri_test PRIVATE fogcal_bench)
+
 fogcal_test(sequencer_test sequencer_test.cpp)
 target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_world)
 target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

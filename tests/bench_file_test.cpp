@@ -113,7 +113,13 @@ TEST(BenchFile, BadFilesGiveOneLineNamingFileLineAndField) {
             "bad.toml:4: site.latitude_deg: must be between -90 and 90, got 95");
   EXPECT_EQ(error_of(replace("height_m = 10\n", "")), "bad.toml:3: site.height_m: missing");
   EXPECT_EQ(error_of(replace("uri = \"tcp://127.0.0.1:1502\"", "uri = \"http://x\"")),
-            "bad.toml:7: turntable.uri: must start with tcp:// or rtu://, got 'http://x'");
+            "bad.toml:7: turntable.uri: 'http://x': scheme: 'http://' is not known; expected tcp://HOST:PORT or "
+            "rtu:///dev/DEVICE?baud=…");
+  // A bad port is refused when the file is read, not when fogcal connects.
+  EXPECT_EQ(error_of(replace("uri = \"tcp://127.0.0.1:1502\"", "uri = \"tcp://127.0.0.1:99999\"")),
+            "bad.toml:7: turntable.uri: 'tcp://127.0.0.1:99999': port: must be a number from 1 to 65535, got '99999'");
+  EXPECT_EQ(error_of(replace("uri = \"tcp://127.0.0.1:4001\"", "uri = \"tcp://127.0.0.1:12ab\"")),
+            "bad.toml:9: probe.uri: 'tcp://127.0.0.1:12ab': port: must be a number from 1 to 65535, got '12ab'");
   EXPECT_EQ(error_of(replace("[turntable]\n", "[turntable]\naxes = 2\n")), "bad.toml:7: turntable.axes: must be 1 or 3");
   EXPECT_EQ(error_of(replace("[turntable]\n", "[turntable]\nword_order = \"ADCB\"\n")),
             "bad.toml:7: turntable.word_order: must be ABCD, CDAB, BADC or DCBA, got 'ADCB'");
@@ -124,7 +130,8 @@ TEST(BenchFile, BadFilesGiveOneLineNamingFileLineAndField) {
   EXPECT_EQ(error_of(replace("[probe]", "[turntable.inclination]\nmin_deg = 5\nmax_deg = 1\n[probe]")),
             "bad.toml:8: turntable.inclination: min_deg must be below max_deg");
   EXPECT_EQ(error_of(replace("uri = \"tcp://127.0.0.1:4001\"", "uri = \"rtu:///dev/ttyS1\"")),
-            "bad.toml:9: probe.uri: must start with tcp:// or serial://, got 'rtu:///dev/ttyS1'");
+            "bad.toml:9: probe.uri: 'rtu:///dev/ttyS1': scheme: rtu:// is the stand's Modbus line; the probe is "
+            "tcp:// or serial://");
   EXPECT_EQ(error_of(replace("[bench]\nname = \"t\"\n", "")).rfind("bad.toml", 0), 0u);  // missing [bench]
   EXPECT_EQ(error_of("[bench\n").rfind("bad.toml:1: ", 0), 0u);  // TOML syntax
   EXPECT_EQ(error_of("[bench]\nname = \n").rfind("bad.toml:2: ", 0), 0u);  // TOML syntax

@@ -241,19 +241,20 @@ TEST(ProbeLink, FramesBeforeTheAckAreKeptInOrderAndTimeoutsAreReported) {
 }
 
 TEST(ProbeLink, UriErrors) {
-  EXPECT_THROW(bench::make_probe_link("rtu:///dev/pts/5?baud=115200"), std::invalid_argument);
-  EXPECT_THROW(bench::make_probe_link("tcp://127.0.0.1"), std::invalid_argument);
-  EXPECT_THROW(bench::make_probe_link("tcp://127.0.0.1:0"), std::invalid_argument);
-  EXPECT_THROW(bench::make_probe_link("serial:///dev/ttyS0?baud=12345"), std::invalid_argument);
-  EXPECT_THROW(bench::make_probe_link("serial:///dev/ttyS0?parity=mark"), std::invalid_argument);
-  EXPECT_THROW(bench::make_probe_link("serial:///dev/ttyS0?speed=9600"), std::invalid_argument);
-  EXPECT_THROW(bench::make_probe_link("udp://127.0.0.1:4001"), std::invalid_argument);
+  EXPECT_THROW(bench::make_probe_link("rtu:///dev/pts/5?baud=115200"), bench::InputError);
+  EXPECT_THROW(bench::make_probe_link("tcp://127.0.0.1"), bench::InputError);
+  EXPECT_THROW(bench::make_probe_link("tcp://127.0.0.1:0"), bench::InputError);
+  EXPECT_THROW(bench::make_probe_link("serial:///dev/ttyS0?baud=12345"), bench::InputError);
+  EXPECT_THROW(bench::make_probe_link("serial:///dev/ttyS0?parity=mark"), bench::InputError);
+  EXPECT_THROW(bench::make_probe_link("serial:///dev/ttyS0?speed=9600"), bench::InputError);
+  EXPECT_THROW(bench::make_probe_link("udp://127.0.0.1:4001"), bench::InputError);
   try {
     bench::make_probe_link("rtu:///dev/pts/5");
-  } catch (const std::invalid_argument& e) {
+  } catch (const bench::InputError& e) {
     EXPECT_NE(std::string(e.what()).find("rtu:///dev/pts/5"), std::string::npos);
   }
   EXPECT_NO_THROW(bench::make_probe_link("serial:///dev/ttyUSB1?baud=460800&parity=odd"));
+  EXPECT_NO_THROW(bench::make_probe_link("serial:///dev/ttyUSB1?baud=9600&parity=E&data=7&stop=2"));
   auto missing = bench::make_probe_link("serial:///dev/does-not-exist");
   try {
     missing->open();

@@ -326,7 +326,8 @@ TEST(Turntable, LatchedFaultUntilReset) {
   const auto s = t.read_state().axes[0];
   EXPECT_TRUE(s.fault);
   EXPECT_EQ(s.fault_code, 17);
-  EXPECT_NE(message_of([&] { t.move_to(0, 10.0 * kDeg); }, Kind::Fault).find("fault code 17"), std::string::npos);
+  EXPECT_NE(message_of([&] { t.move_to(0, 10.0 * kDeg); }, Kind::Fault).find("fault code 17 (drive fault) is latched"),
+            std::string::npos);
   t.reset_fault(0);
   EXPECT_FALSE(t.read_state().axes[0].fault);
   t.move_to(0, 10.0 * kDeg);
@@ -375,12 +376,12 @@ TEST(Turntable, QuickStopAllStopsEveryAxisAndFailsFastWithoutAStand) {
 
 TEST(Turntable, UriErrors) {
   auto make = [](const std::string& uri) { ModbusTurntable t(config_for(uri)); };
-  EXPECT_THROW(make("tcp://127.0.0.1"), std::invalid_argument);
-  EXPECT_THROW(make("tcp://127.0.0.1:99999"), std::invalid_argument);
-  EXPECT_THROW(make("rtu://dev/ttyS0"), std::invalid_argument);
-  EXPECT_THROW(make("rtu:///dev/ttyS0?baud=fast"), std::invalid_argument);
-  EXPECT_THROW(make("rtu:///dev/ttyS0?parity=X"), std::invalid_argument);
-  EXPECT_THROW(make("serial:///dev/ttyS0"), std::invalid_argument);
+  EXPECT_THROW(make("tcp://127.0.0.1"), bench::InputError);
+  EXPECT_THROW(make("tcp://127.0.0.1:99999"), bench::InputError);
+  EXPECT_THROW(make("rtu://dev/ttyS0"), bench::InputError);
+  EXPECT_THROW(make("rtu:///dev/ttyS0?baud=fast"), bench::InputError);
+  EXPECT_THROW(make("rtu:///dev/ttyS0?parity=X"), bench::InputError);
+  EXPECT_THROW(make("serial:///dev/ttyS0"), bench::InputError);
   EXPECT_NO_THROW(make("rtu:///dev/ttyS0?baud=9600&parity=even&data=8&stop=2"));
 }
 

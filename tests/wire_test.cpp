@@ -7,6 +7,7 @@
 #include <string_view>
 
 #include "fogcal/wire/probe_protocol.hpp"
+#include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
 
 namespace fogcal::wire {
@@ -65,6 +66,17 @@ TEST(Word32, ParseWordOrder) {
   EXPECT_EQ(parse_word_order("DCBA"), WordOrder::DCBA);
   EXPECT_FALSE(parse_word_order("ABDC"));
   EXPECT_STREQ(to_string(WordOrder::BADC), "BADC");
+}
+
+TEST(StandRegisters, FaultCodesHaveTheNamesOfTheRegisterMap) {
+  using stand::fault_code_name;
+  EXPECT_STREQ(fault_code_name(0), "none");
+  EXPECT_STREQ(fault_code_name(1), "settle timeout");
+  EXPECT_STREQ(fault_code_name(2), "soft limit");
+  EXPECT_STREQ(fault_code_name(3), "watchdog");
+  EXPECT_STREQ(fault_code_name(4), "e-stop");
+  for (std::uint16_t c = 5; c < 16; ++c) EXPECT_STREQ(fault_code_name(c), "reserved") << c;
+  for (int c : {16, 17, 255, 65535}) EXPECT_STREQ(fault_code_name(static_cast<std::uint16_t>(c)), "drive fault") << c;
 }
 
 TEST(ProbeCrc, CheckValues) {

@@ -6,6 +6,7 @@
 #include <sstream>
 #include <toml++/toml.h>
 
+#include "fogcal/bench/link_uri.hpp"
 #include "fogcal/model/units.hpp"
 #include "toml_reader.hpp"
 
@@ -79,6 +80,17 @@ class Reader : public detail::TomlReader {
     return *s;
   }
 
+  /// `where`.uri, checked when the file is read (a bad port is refused here, not at connect).
+  std::string link_uri(const toml::table& t, const std::string& where, LinkRole role) const {
+    const std::string uri = required_string(t, "uri", where);
+    try {
+      parse_link_uri(uri, role);
+    } catch (const InputError& e) {
+      fail(t.get("uri"), where + ".uri", e.what());
+    }
+    return uri;
+  }
+
   std::optional<wire::WordOrder> word_order(const toml::table& t, const std::string& key,
                                             const std::string& where) const {
     const auto s = string(t, key, where);
@@ -136,9 +148,7 @@ void read_turntable(const Reader& r, const toml::table& t, TurntableConfig& c) {
   const std::string protocol = r.string(t, "protocol", "turntable").value_or("modbus");
   if (protocol != "modbus") r.fail(t.get("protocol"), "turntable.protocol", "must be \"modbus\", got '" + protocol + "'");
   c.protocol = protocol;
-  c.uri = r.required_string(t, "uri", "turntable");
-  if (c.uri.rfind("tcp://", 0) != 0 && c.uri.rfind("rtu://", 0) != 0)
-    r.fail(t.get("uri"), "turntable.uri", "must start with tcp:// or rtu://, got '" + c.uri + "'");
+  c.uri = r.link_uri(t, "turntable", LinkRole::Stand);
   c.unit_id = static_cast<int>(r.integer(t, "unit_id", "turntable", 0, 247).value_or(c.unit_id));
   c.word_order = r.word_order(t, "word_order", "turntable").value_or(c.word_order);
   const toml::node* axes = t.get("axes");
@@ -204,9 +214,7 @@ void read_noise(const Reader& r, const toml::table& t, double sample_rate, calib
 void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
   r.only_keys(t, "probe",
               {"uri", "sample_rate_hz", "command_timeout_ms", "frame_timeout_ms", "max_crc_errors_per_point", "noise"});
-  p.uri = r.required_string(t, "uri", "probe");
-  if (p.uri.rfind("tcp://", 0) != 0 && p.uri.rfind("serial://", 0) != 0)
-    r.fail(t.get("uri"), "probe.uri", "must start with tcp:// or serial://, got '" + p.uri + "'");
+  p.uri = r.link_uri(t, "probe", LinkRole::Probe);
   p.sample_rate_hz = r.number(t, "sample_rate_hz", "probe", 10.0, 1.0, 65535.0);
   if (p.sample_rate_hz != std::floor(p.sample_rate_hz))  // the probe's SetRate takes whole Hz
     r.fail(t.get("sample_rate_hz"), "probe.sample_rate_hz", "must be a whole number of Hz, got " + detail::TomlReader::fmt(p.sample_rate_hz));

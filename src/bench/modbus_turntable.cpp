@@ -1,5 +1,4 @@
 #include "fogcal/bench/modbus_turntable.hpp"
-#include "fogcal/bench/uri_query.hpp"
 
 #include <modbus/modbus.h>
 #include <poll.h>
@@ -60,71 +59,13 @@ std::string fmt(double v) {
   return s.str();
 }
 
-// rtu:///dev/ttyUSB0?baud=115200&parity=N&data=8&stop=1
-void parse_query(const std::string& uri, const std::string& query, int& baud, char& parity, int& data, int& stop) {
-  for (const auto& [key, value] : uri_query_items(uri, query)) {
-    auto as_int = [&](int lo, int hi) {
-      std::size_t used = 0;
-      int v = 0;
-      try {
-        v = std::stoi(value, &used);
-      } catch (const std::exception&) {
-        used = 0;
-      }
-      if (used != value.size() || value.empty() || v < lo || v > hi)
-        throw std::invalid_argument(uri + ": " + key + " must be an integer from " + std::to_string(lo) + " to " +
-                                    std::to_string(hi) + ", got '" + value + "'");
-      return v;
-    };
-    if (key == "baud") {
-      baud = as_int(50, 4'000'000);
-    } else if (key == "parity") {
-      if (value == "N" || value == "n" || value == "none") parity = 'N';
-      else if (value == "E" || value == "e" || value == "even") parity = 'E';
-      else if (value == "O" || value == "o" || value == "odd") parity = 'O';
-      else throw std::invalid_argument(uri + ": parity must be N, E or O (none, even, odd), got '" + value + "'");
-    } else if (key == "data") {
-      data = as_int(5, 8);
-    } else if (key == "stop") {
-      stop = as_int(1, 2);
-    } else {
-      throw std::invalid_argument(uri + ": unknown parameter '" + key + "' (baud, parity, data, stop)");
-    }
-  }
-}
-
 }  // namespace
 
 ModbusTurntable::ModbusTurntable(TurntableConfig config) : config_(std::move(config)) {
-  const std::string& uri = config_.uri;
   if (config_.axes != 1 && config_.axes != 3)
     throw std::invalid_argument("turntable '" + config_.name + "': axes must be 1 or 3");
-  if (uri.rfind("tcp://", 0) == 0) {
-    const std::string hp = uri.substr(6);
-    const std::size_t colon = hp.rfind(':');
-    if (colon == std::string::npos || colon == 0)
-      throw std::invalid_argument(uri + ": expected tcp://HOST:PORT (e.g. tcp://127.0.0.1:1502)");
-    host_ = hp.substr(0, colon);
-    if (host_ == "localhost") host_ = "127.0.0.1";  // libmodbus 3.1.6 and localhost do not mix
-    std::size_t used = 0;
-    try {
-      port_ = std::stoi(hp.substr(colon + 1), &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != hp.size() - colon - 1 || port_ < 1 || port_ > 65535)
-      throw std::invalid_argument(uri + ": the port must be a number from 1 to 65535");
-  } else if (uri.rfind("rtu://", 0) == 0) {
-    rtu_ = true;
-    const std::string rest = uri.substr(6);
-    const std::size_t q = rest.find('?');
-    device_ = rest.substr(0, q);
-    if (device_.empty() || device_[0] != '/')
-      throw std::invalid_argument(uri + ": expected rtu:///dev/DEVICE?baud=115200&parity=N&data=8&stop=1");
-    if (q != std::string::npos) parse_query(uri, rest.substr(q + 1), baud_, parity_, data_bits_, stop_bits_);
-  } else {
-    throw std::invalid_argument(uri + ": the turntable URI must be tcp://HOST:PORT or rtu:///dev/DEVICE?baud=…");
-  }
+  link_ = parse_link_uri(config_.uri, LinkRole::Stand);
+  if (link_.is_tcp()) link_.host = ipv4_address(link_);  // libmodbus 3.1.6 takes no host name
   open_context();
 }
 
@@ -136,14 +77,14 @@ ModbusTurntable::~ModbusTurntable() {
 }
 
 void ModbusTurntable::open_context() {
-  ctx_ = rtu_ ? modbus_new_rtu(device_.c_str(), baud_, parity_, data_bits_, stop_bits_)
-              : modbus_new_tcp(host_.c_str(), port_);
+  ctx_ = link_.is_tcp() ? modbus_new_tcp(link_.host.c_str(), link_.port)
+                        : modbus_new_rtu(link_.device.c_str(), link_.baud, link_.parity, link_.data_bits, link_.stop_bits);
   if (!ctx_) throw std::invalid_argument(config_.uri + ": libmodbus cannot make a context: " + modbus_strerror(errno));
   modbus_set_slave(ctx_, config_.unit_id);
   modbus_set_error_recovery(ctx_, MODBUS_ERROR_RECOVERY_NONE);  // never ..._LINK: it retries forever
   const auto ms = config_.timeout.count();
   modbus_set_response_timeout(ctx_, static_cast<std::uint32_t>(ms / 1000), static_cast<std::uint32_t>(ms % 1000) * 1000);
-  if (rtu_) modbus_set_byte_timeout(ctx_, 0, 50'000);
+  if (!link_.is_tcp()) modbus_set_byte_timeout(ctx_, 0, 50'000);
 }
 
 std::string ModbusTurntable::describe() const {
@@ -189,7 +130,7 @@ ModbusTurntable::Link ModbusTurntable::classify(int err) const {
 
 void ModbusTurntable::recover(Link why) {
   if (why == Link::Timeout) ++counters_.timeouts;
-  if (rtu_ && why == Link::Timeout && connected_) {
+  if (!link_.is_tcp() && why == Link::Timeout && connected_) {
     // A late reply must not be taken for the next one: discard input until the line is quiet
     // for one response timeout (at most four).
     const int fd = modbus_get_socket(ctx_);
@@ -412,7 +353,8 @@ void ModbusTurntable::throw_exception(int axis, const std::string& what, int err
       homed_[axis] = r[1] & st::kHomed;
       if (r[1] & st::kEStop) throw TurntableError(Kind::Fault, where + "; the e-stop is latched");
       if (r[1] & st::kFault)
-        throw TurntableError(Kind::Fault, where + "; fault code " + std::to_string(r[2]) + " is latched");
+        throw TurntableError(Kind::Fault, where + "; fault code " + std::to_string(r[2]) + " (" +
+                                            wire::stand::fault_code_name(r[2]) + ") is latched");
       if (!(r[1] & st::kHomed) && what.rfind("move", 0) == 0)
         throw TurntableError(Kind::NotHomed, where + "; the axis is not homed");
       if (!(r[1] & st::kEnabled)) throw TurntableError(Kind::Refused, where + "; the axis is not enabled");

@@ -1,4 +1,5 @@
 #include "fogcal/bench/operators.hpp"
+#include "fogcal/bench/link_uri.hpp"
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -43,17 +44,10 @@ bool ConsoleOperator::request_recovery(const std::string& problem) {
 SimulatorOperator::SimulatorOperator(std::string control, int max_recoveries, std::chrono::milliseconds backoff,
                                      std::chrono::milliseconds flip_time)
     : recoveries_left_(max_recoveries), backoff_(backoff), flip_time_(flip_time) {
-  if (control.rfind("tcp://", 0) == 0) control = control.substr(6);
   if (control.empty()) return;
-  const auto colon = control.rfind(':');
-  if (colon == std::string::npos) throw std::invalid_argument("simulator control address '" + control + "': expected HOST:PORT");
-  host_ = control.substr(0, colon);
-  try {
-    port_ = std::stoi(control.substr(colon + 1));
-  } catch (const std::exception&) {
-    port_ = 0;
-  }
-  if (port_ <= 0 || port_ > 65535) throw std::invalid_argument("simulator control address '" + control + "': bad port");
+  const LinkUri link = parse_link_uri(control, LinkRole::SimControl);
+  host_ = ipv4_address(link);
+  port_ = link.port;
 }
 
 SimulatorOperator::~SimulatorOperator() {

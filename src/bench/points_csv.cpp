@@ -18,7 +18,7 @@
 #include <stdexcept>
 #include <vector>
 
-#include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/input_error.hpp"
 
 namespace fogcal::bench {
 

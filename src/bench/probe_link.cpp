@@ -1,7 +1,7 @@
 // ProbeLink over a serial line (termios) or TCP (a serial-to-Ethernet converter): one poll()
 // loop, one StreamDecoder. docs/probe-protocol.md.
 #include "fogcal/bench/probe_link.hpp"
-#include "fogcal/bench/uri_query.hpp"
+#include "fogcal/bench/link_uri.hpp"
 
 #include <arpa/inet.h>
 #include <fcntl.h>
@@ -203,8 +203,8 @@ class FdProbeLink : public ProbeLink {
 
 class TcpProbeLink final : public FdProbeLink {
  public:
-  TcpProbeLink(std::string uri, std::string host, std::string port)
-      : FdProbeLink(std::move(uri)), host_(std::move(host)), port_(std::move(port)) {}
+  TcpProbeLink(std::string uri, const LinkUri& link)
+      : FdProbeLink(std::move(uri)), host_(link.host), port_(std::to_string(link.port)) {}
 
  private:
   bool is_socket() const override { return true; }
@@ -249,8 +249,8 @@ class TcpProbeLink final : public FdProbeLink {
 
 class SerialProbeLink final : public FdProbeLink {
  public:
-  SerialProbeLink(std::string uri, std::string path, speed_t speed, char parity)
-      : FdProbeLink(std::move(uri)), path_(std::move(path)), speed_(speed), parity_(parity) {}
+  SerialProbeLink(std::string uri, const LinkUri& link)
+      : FdProbeLink(std::move(uri)), path_(link.device), speed_(speed_of(link.baud)), line_(link) {}
 
  private:
   bool is_socket() const override { return false; }
@@ -263,12 +263,14 @@ class SerialProbeLink final : public FdProbeLink {
       ::close(fd);
       throw ProbeLinkError(Kind::ConnectionLost, uri_ + ": " + path_ + " is not a serial line: " + why);
     }
-    ::cfmakeraw(&tio);  // 8 data bits, no echo, no line discipline
+    ::cfmakeraw(&tio);  // no echo, no line discipline
     tio.c_cflag |= CLOCAL | CREAD;
-    tio.c_cflag &= ~static_cast<tcflag_t>(CSTOPB | PARENB | PARODD | CRTSCTS);
-    if (parity_ != 'N') {
+    tio.c_cflag &= ~static_cast<tcflag_t>(CSIZE | CSTOPB | PARENB | PARODD | CRTSCTS);
+    tio.c_cflag |= line_.data_bits == 5 ? CS5 : line_.data_bits == 6 ? CS6 : line_.data_bits == 7 ? CS7 : CS8;
+    if (line_.stop_bits == 2) tio.c_cflag |= CSTOPB;
+    if (line_.parity != 'N') {
       tio.c_cflag |= PARENB;
-      if (parity_ == 'O') tio.c_cflag |= PARODD;
+      if (line_.parity == 'O') tio.c_cflag |= PARODD;
       tio.c_iflag |= INPCK;
     }
     tio.c_cc[VMIN] = 0;  // reads never block: poll() does the waiting
@@ -283,61 +285,27 @@ class SerialProbeLink final : public FdProbeLink {
     ::tcflush(fd, TCIFLUSH);  // whatever arrived before we opened it
     return fd;
   }
+  /// termios' constant for one of kStandardBauds (parse_link_uri admits no other).
+  static speed_t speed_of(int baud) {
+    static const std::map<int, speed_t> speeds = {
+        {300, B300},         {600, B600},         {1200, B1200},       {2400, B2400},       {4800, B4800},
+        {9600, B9600},       {19200, B19200},     {38400, B38400},     {57600, B57600},     {115200, B115200},
+        {230400, B230400},   {460800, B460800},   {500000, B500000},   {576000, B576000},   {921600, B921600},
+        {1000000, B1000000}, {1152000, B1152000}, {1500000, B1500000}, {2000000, B2000000}, {2500000, B2500000},
+        {3000000, B3000000}, {3500000, B3500000}, {4000000, B4000000}};
+    return speeds.at(baud);
+  }
   std::string path_;
   speed_t speed_;
-  char parity_;
+  LinkUri line_;
 };
-
-speed_t speed_of(const std::string& uri, const std::string& text) {
-  static const std::map<std::string, speed_t> speeds = {
-      {"1200", B1200},     {"2400", B2400},     {"4800", B4800},     {"9600", B9600},       {"19200", B19200},
-      {"38400", B38400},   {"57600", B57600},   {"115200", B115200}, {"230400", B230400},   {"460800", B460800},
-      {"500000", B500000}, {"921600", B921600}, {"1000000", B1000000}, {"2000000", B2000000}, {"4000000", B4000000}};
-  const auto it = speeds.find(text);
-  if (it == speeds.end()) throw std::invalid_argument(uri + ": baud '" + text + "' is not a standard serial speed");
-  return it->second;
-}
 
 }  // namespace
 
 std::unique_ptr<ProbeLink> make_probe_link(const std::string& uri) {
-  if (uri.rfind("tcp://", 0) == 0) {
-    const std::string hp = uri.substr(6);
-    const std::size_t colon = hp.rfind(':');
-    if (colon == std::string::npos || colon == 0 || colon + 1 == hp.size())
-      throw std::invalid_argument(uri + ": expected tcp://HOST:PORT (e.g. tcp://127.0.0.1:4001)");
-    const std::string port = hp.substr(colon + 1);
-    if (port.find_first_not_of("0123456789") != std::string::npos || port.size() > 5 || std::stoi(port) < 1 ||
-        std::stoi(port) > 65535)
-      throw std::invalid_argument(uri + ": the port must be a number from 1 to 65535");
-    return std::make_unique<TcpProbeLink>(uri, hp.substr(0, colon), port);
-  }
-  if (uri.rfind("serial://", 0) == 0) {
-    const std::string rest = uri.substr(9);
-    const std::size_t q = rest.find('?');
-    const std::string path = rest.substr(0, q);
-    if (path.empty() || path[0] != '/')
-      throw std::invalid_argument(uri + ": expected serial:///dev/DEVICE?baud=115200&parity=none");
-    speed_t speed = B115200;
-    char parity = 'N';
-    const std::string query = q == std::string::npos ? "" : rest.substr(q + 1);
-    for (const auto& [key, value] : uri_query_items(uri, query)) {
-      if (key == "baud") {
-        speed = speed_of(uri, value);
-      } else if (key == "parity") {
-        if (value == "none" || value == "N") parity = 'N';
-        else if (value == "even" || value == "E") parity = 'E';
-        else if (value == "odd" || value == "O") parity = 'O';
-        else throw std::invalid_argument(uri + ": parity must be none, even or odd, got '" + value + "'");
-      } else {
-        throw std::invalid_argument(uri + ": unknown parameter '" + key + "' (baud, parity)");
-      }
-    }
-    return std::make_unique<SerialProbeLink>(uri, path, speed, parity);
-  }
-  if (uri.rfind("rtu://", 0) == 0)
-    throw std::invalid_argument(uri + ": rtu:// is the stand's Modbus line; the probe is tcp:// or serial://");
-  throw std::invalid_argument(uri + ": the probe URI must be tcp://HOST:PORT or serial:///dev/DEVICE?baud=…");
+  const LinkUri link = parse_link_uri(uri, LinkRole::Probe);
+  if (link.is_tcp()) return std::make_unique<TcpProbeLink>(uri, link);
+  return std::make_unique<SerialProbeLink>(uri, link);
 }
 
 }  // namespace fogcal::bench

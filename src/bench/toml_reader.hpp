@@ -8,7 +8,7 @@
 #include <sstream>
 #include <string>
 
-#include "fogcal/bench/plan_file.hpp"  // InputError
+#include "fogcal/bench/input_error.hpp"
 
 namespace fogcal::bench::detail {
 

@@ -4,7 +4,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 
-#include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/input_error.hpp"
 
 namespace fogcal::bench {
 

@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "fogcal/bench/plan_file.hpp"  // InputError
+#include "fogcal/bench/input_error.hpp"
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/earth.hpp"
 #include "fogcal/model/noise_model.hpp"

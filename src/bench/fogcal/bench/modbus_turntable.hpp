@@ -16,6 +16,7 @@
 #include <string>
 
 #include "fogcal/bench/bench_file.hpp"
+#include "fogcal/bench/link_uri.hpp"
 #include "fogcal/bench/turntable.hpp"
 
 typedef struct _modbus modbus_t;
@@ -33,9 +34,9 @@ struct ModbusCounters {
 
 class ModbusTurntable final : public Turntable {
  public:
-  /// `config.uri` is `tcp://HOST:PORT` or `rtu://DEVICE?baud=115200&parity=N&data=8&stop=1`
-  /// (parity N|E|O, also none|even|odd). Throws std::invalid_argument naming the URI. Does not
-  /// connect: call connect().
+  /// `config.uri` is `tcp://HOST:PORT` or `rtu:///dev/DEVICE?baud=115200&parity=N&data=8&stop=1`
+  /// (bench::parse_link_uri). Throws InputError naming the URI and the field. Does not connect:
+  /// call connect().
   explicit ModbusTurntable(TurntableConfig config);
   ~ModbusTurntable() override;
   ModbusTurntable(const ModbusTurntable&) = delete;
@@ -97,10 +98,7 @@ class ModbusTurntable final : public Turntable {
   double from_reg_angle(float units) const;
 
   TurntableConfig config_;
-  bool rtu_ = false;
-  std::string host_, device_;
-  int port_ = 0, baud_ = 115200, data_bits_ = 8, stop_bits_ = 1;
-  char parity_ = 'N';
+  LinkUri link_;  // config_.uri parsed; a TCP host resolved to its IPv4 address
 
   modbus_t* ctx_ = nullptr;
   bool connected_ = false;   // modbus_connect succeeded and the identity matched

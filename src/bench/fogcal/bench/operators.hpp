@@ -37,7 +37,7 @@ class ConsoleOperator : public Operator {
 class SimulatorOperator : public Operator {
  public:
   /// `control` is "HOST:PORT" (or "tcp://HOST:PORT") of fogcal-sim's control port; may be empty
-  /// on a 3-axis stand (no flips). Throws std::invalid_argument for a malformed address.
+  /// on a 3-axis stand (no flips). Throws InputError for a malformed address (parse_link_uri).
   SimulatorOperator(std::string control, int max_recoveries, std::chrono::milliseconds backoff,
                     std::chrono::milliseconds flip_time = std::chrono::milliseconds(0));
   ~SimulatorOperator() override;

@@ -1,18 +1,12 @@
 #pragma once
 // Plan files (TOML), docs/plan-format.md.
 
-#include <stdexcept>
 #include <string>
 
+#include "fogcal/bench/input_error.hpp"
 #include "fogcal/calib/plan.hpp"
 
 namespace fogcal::bench {
-
-/// A bad input file: the message is one line naming the file, line and field.
-class InputError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
 
 /// Reads and checks a plan. Throws InputError.
 calib::Plan load_plan(const std::string& path);

@@ -16,7 +16,7 @@ void write_points_csv(std::ostream& out, const calib::Observations& observations
 /// Throws std::runtime_error naming the file if it cannot be written.
 void save_points_csv(const std::string& path, const calib::Observations& observations);
 
-/// Throws InputError (fogcal/bench/plan_file.hpp): one line `SOURCE:LINE: column: what`.
+/// Throws InputError (fogcal/bench/input_error.hpp): one line `SOURCE:LINE: column: what`.
 calib::Observations parse_points_csv(std::istream& in, const std::string& source_name);
 calib::Observations load_points_csv(const std::string& path);
 

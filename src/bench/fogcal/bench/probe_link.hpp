@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "fogcal/bench/input_error.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
 
 namespace fogcal::bench {
@@ -48,8 +49,8 @@ class ProbeLink {
   virtual wire::probe::DecoderStats stats() const = 0;
 };
 
-/// `tcp://HOST:PORT` or `serial:///dev/ttyX?baud=115200&parity=none` (also `rtu://` is refused
-/// here: that is the stand). Throws std::invalid_argument with a one-line message naming the URI.
+/// `tcp://HOST:PORT` or `serial:///dev/ttyX?baud=115200&parity=N&data=8&stop=1`
+/// (bench::parse_link_uri; `rtu://` is the stand's). Throws InputError naming the URI and the field.
 std::unique_ptr<ProbeLink> make_probe_link(const std::string& uri);
 
 }  // namespace fogcal::bench

@@ -93,4 +93,18 @@ enum class FaultCode : std::uint16_t {
   Drive = 16,          // drive fault (amplifier, encoder); injected codes are >= 16
 };
 
+/// A fault code's name as docs/turntable-modbus.md gives it, for messages ("fault code 3
+/// (watchdog)"): "none", "settle timeout", "soft limit", "watchdog", "e-stop", "drive fault"
+/// (16 and above), "reserved" (5 … 15).
+inline const char* fault_code_name(std::uint16_t code) {
+  switch (static_cast<FaultCode>(code)) {
+    case FaultCode::None: return "none";
+    case FaultCode::SettleTimeout: return "settle timeout";
+    case FaultCode::SoftLimit: return "soft limit";
+    case FaultCode::Watchdog: return "watchdog";
+    case FaultCode::EStop: return "e-stop";
+    default: return code >= static_cast<std::uint16_t>(FaultCode::Drive) ? "drive fault" : "reserved";
+  }
+}
+
 }  // namespace fogcal::wire::stand
