@@ -37,7 +37,8 @@ target_link_libraries(wire_test PRIVATE fogcal_wire)
 
 fogcal_test(sim_modbus_test sim_modbus_test.cpp)
 target_link_libraries(sim_modbus_test PRIVATE fogcal_wire PkgConfig::MODBUS nlohmann_json::nlohmann_json)
-target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>"
+                                                  FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(sim_modbus_test fogcal-sim)
 
 find_package(ZLIB REQUIRED)  # an independent CRC-32 for the coefficient-file test

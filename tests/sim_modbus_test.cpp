@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <chrono>
 #include <cmath>
+#include <fstream>
 #include <functional>
 #include <limits>
 
@@ -128,6 +129,38 @@ TEST(SimModbus, MagicVersionAxesAndCleanExitOnSigterm) {
   EXPECT_EQ(modbus_read_registers(stand.ctx(), 50, 1, &v), -1);
   EXPECT_EQ(errno, EMBXILADD);
   EXPECT_EQ(sim.terminate(), 0);
+}
+
+// The control port's commands come from one table: `help` lists it, and docs/turntable-modbus.md's
+// table of commands has exactly the same rows (name and arguments), in the same order.
+TEST(SimControl, HelpListsTheCommandTableWhichTheDocsShow) {
+  test::SimProcess sim(fast_args());
+  const std::string reply = sim.control("help");
+  ASSERT_EQ(reply.rfind("ok [", 0), 0u) << reply;
+  const auto commands = nlohmann::json::parse(reply.substr(3));
+  std::vector<std::string> listed;
+  for (const auto& c : commands) {
+    const std::string args = c["arguments"];
+    std::string row = "`";  // (appends: GCC 12 warns falsely on "literal" + std::string chains)
+    row.append(c["name"].get<std::string>()).append(args.empty() ? "" : " ").append(args).append("`");
+    listed.push_back(row);
+    EXPECT_FALSE(c["effect"].get<std::string>().empty()) << c.dump();
+  }
+  ASSERT_GE(listed.size(), 16u);
+  EXPECT_EQ(listed.front(), "`help`");
+  std::ifstream doc(std::string(FOGCAL_SOURCE_DIR) + "/docs/turntable-modbus.md");
+  ASSERT_TRUE(doc);
+  std::vector<std::string> documented;
+  bool in_table = false;
+  for (std::string line; std::getline(doc, line);) {
+    if (line.rfind("| command | effect |", 0) == 0) in_table = true;
+    else if (in_table && line.rfind("| `", 0) == 0) documented.push_back(line.substr(2, line.find(" |", 2) - 2));
+    else if (in_table && line.rfind("|---", 0) != 0) in_table = false;
+  }
+  EXPECT_EQ(documented, listed);
+  EXPECT_EQ(sim.control("bogus 1"), "error unknown command 'bogus' (help lists the commands)");
+  EXPECT_EQ(sim.control("modbus-delay x").rfind("error modbus-delay: ", 0), 0u);
+  EXPECT_EQ(sim.control("fault 7 3").rfind("error fault: expected an axis", 0), 0u);
 }
 
 TEST(SimModbus, HomeMoveInPositionAndAckLatency) {

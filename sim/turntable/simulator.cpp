@@ -8,8 +8,8 @@
 
 #include <cerrno>
 #include <cmath>
+#include <algorithm>
 #include <cstdlib>
-#include <deque>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
@@ -31,20 +31,17 @@ bool hung_up(int fd) {
 }  // namespace
 
 Simulator::Simulator(const SimOptions& o)
-    : options_(o), world_(o.world), stand_(world_, o.stand) {
+    : options_(o), world_(o.world), stand_(world_, o.stand), modbus_(lock_, stand_, o.host, o.modbus_port) {
   const double base = world_.config().probe.sample_rate;
   const double ratio = base / o.output_rate_hz;
   if (o.output_rate_hz <= 0 || std::abs(ratio - std::round(ratio)) > 1e-9 || ratio < 1.0)
     throw std::invalid_argument("probe output rate " + std::to_string(o.output_rate_hz) +
                                 " Hz must divide the base rate " + std::to_string(base) + " Hz");
   base_per_output_ = static_cast<int>(std::lround(ratio));
-  modbus_listen_ = listen_tcp(o.host, o.modbus_port);
   probe_listen_ = listen_tcp(o.host, o.probe_port);
   control_listen_ = listen_tcp(o.host, o.control_port);
-  rtu_master_ = open_pty(rtu_path_, rtu_slave_);
   probe_master_ = open_pty(probe_path_, probe_slave_);
-  ::close(rtu_slave_);  // without a client the master then reports a hang-up
-  ::close(probe_slave_);
+  ::close(probe_slave_);  // without a client the master then reports a hang-up
   if (::pipe(wake_) != 0) throw std::runtime_error("pipe failed");
   set_nonblocking(wake_[0]);
   set_nonblocking(wake_[1]);
@@ -52,7 +49,6 @@ Simulator::Simulator(const SimOptions& o)
   pty->fd = probe_master_;
   pty->is_pty = true;
   probe_outputs_.push_back(std::move(pty));
-  mapping_ = modbus_mapping_new(0, 0, StandController::kRegisterCount, 0);
   fault_rng_.seed(o.world.seed ^ 0xC0FFEEull);
   const char* tmp = std::getenv("TMPDIR");
   std::string dir = std::string(tmp && *tmp ? tmp : "/tmp") + "/fogcal-sim-XXXXXX";
@@ -74,9 +70,8 @@ Simulator::~Simulator() {
   threads_.clear();
   for (auto& out : probe_outputs_)
     if (out->fd >= 0) ::close(out->fd);
-  for (int fd : {modbus_listen_, probe_listen_, control_listen_, rtu_master_, wake_[0], wake_[1]})
+  for (int fd : {probe_listen_, control_listen_, wake_[0], wake_[1]})
     if (fd >= 0) ::close(fd);
-  if (mapping_) modbus_mapping_free(mapping_);
   if (!link_dir_.empty()) {
     ::unlink(probe_link_.c_str());
     ::unlink((probe_link_ + ".new").c_str());
@@ -86,8 +81,8 @@ Simulator::~Simulator() {
 
 std::string Simulator::endpoints_json() const {
   nlohmann::json j;
-  j["modbus_tcp"] = options_.host + ":" + std::to_string(bound_port(modbus_listen_));
-  j["modbus_rtu"] = rtu_path_;
+  j["modbus_tcp"] = options_.host + ":" + std::to_string(modbus_.tcp_port());
+  j["modbus_rtu"] = modbus_.rtu_path();
   j["probe_tty"] = probe_path_;
   j["probe_tty_link"] = probe_link_;
   j["probe_tcp"] = options_.host + ":" + std::to_string(bound_port(probe_listen_));
@@ -97,7 +92,7 @@ std::string Simulator::endpoints_json() const {
 
 void Simulator::run() {
   threads_.emplace_back([this] { world_loop(); });
-  threads_.emplace_back([this] { modbus_loop(); });
+  threads_.emplace_back([this] { modbus_.run(stop_); });
   threads_.emplace_back([this] { probe_loop(); });
   control_loop();
   stop_ = true;
@@ -376,318 +371,198 @@ void Simulator::probe_loop() {
   }
 }
 
-// ---------------------------------------------------------------- Modbus
-// One poll loop serves every connection. libmodbus decodes each request and encodes its reply;
-// the reply is captured (through a socket pair) and written to the connection at once or, when
-// `modbus-delay` asks for it, queued with its due time. A connection with a late reply pending
-// is not read (the controller answers one request at a time per connection) while the others,
-// the probe and the world clock carry on.
-void Simulator::modbus_loop() {
-  modbus_t* tcp = modbus_new_tcp("127.0.0.1", 0);  // codecs only: the sockets are ours
-  modbus_t* rtu = modbus_new_rtu(rtu_path_.c_str(), 115200, 'N', 8, 1);
-  int capture[2] = {-1, -1};
-  if (!tcp || !rtu) throw std::runtime_error("libmodbus: cannot create a context");
-  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, capture) != 0) throw std::runtime_error("socketpair failed");
-  set_nonblocking(capture[1]);
-  modbus_set_slave(rtu, wire::stand::kDefaultUnitId);
-  modbus_set_indication_timeout(tcp, 1, 0);
-  modbus_set_indication_timeout(rtu, 1, 0);
+// ---------------------------------------------------------------- control
+namespace {
 
-  struct Pending {
-    Clock::time_point due;
-    std::vector<std::uint8_t> bytes;
-  };
-  struct Connection {
-    int fd = -1;
-    bool is_rtu = false;
-    std::deque<Pending> pending;
-  };
-  Connection line;  // the RTU line (its fd is the pty master while a client holds it open)
-  line.is_rtu = true;
-  std::vector<Connection> clients;
-  Clock::time_point restart_until{};
-  std::uint8_t query[MODBUS_TCP_MAX_ADU_LENGTH];
-
-  auto send_bytes = [](const Connection& c, const std::vector<std::uint8_t>& bytes) {
-    const ssize_t n = c.is_rtu ? ::write(c.fd, bytes.data(), bytes.size())
-                               : ::send(c.fd, bytes.data(), bytes.size(), MSG_NOSIGNAL);
-    return n == static_cast<ssize_t>(bytes.size()) || c.is_rtu;  // a pty client may have gone: not fatal
-  };
-  // Serve one request on `c`; false when the (TCP) connection is gone.
-  auto serve = [&](Connection& c) {
-    modbus_t* ctx = c.is_rtu ? rtu : tcp;
-    modbus_set_socket(ctx, c.fd);
-    const int rc = modbus_receive(ctx, query);
-    if (rc < 0 && c.is_rtu) modbus_flush(ctx);
-    if (rc <= 0) return rc == 0 || c.is_rtu;
-    ++mb_requests_;
-    const int header = modbus_get_header_length(ctx);
-    const int pdu_length = rc - header - (c.is_rtu ? 2 : 0);
-    if (mb_drop_count_ > 0) {
-      --mb_drop_count_;
-      ++mb_dropped_;
-      return true;
-    }
-    const auto now = Clock::now();
-    {
-      std::lock_guard lock(lock_);
-      const int exception = stand_.handle(query + header, pdu_length, now);
-      stand_.fill(mapping_->tab_registers);
-      modbus_set_socket(ctx, capture[0]);
-      if (exception != 0) {
-        ++mb_exceptions_;
-        modbus_reply_exception(ctx, query, static_cast<unsigned>(exception));
-      } else {
-        modbus_reply(ctx, query, rc, mapping_);
-      }
-    }
-    Pending reply{now, {}};
-    std::uint8_t buf[MODBUS_TCP_MAX_ADU_LENGTH];
-    for (ssize_t n; (n = ::read(capture[1], buf, sizeof buf)) > 0;) reply.bytes.insert(reply.bytes.end(), buf, buf + n);
-    if (mb_delay_count_ > 0) {
-      --mb_delay_count_;
-      ++mb_delayed_;
-      reply.due += std::chrono::milliseconds(mb_delay_ms_.load());
-    }
-    if (reply.due > now || !c.pending.empty()) {
-      c.pending.push_back(std::move(reply));
-      return true;
-    }
-    return send_bytes(c, reply.bytes);
-  };
-  auto close_clients = [&] {
-    for (auto& c : clients) ::close(c.fd);
-    clients.clear();
-    line.pending.clear();
-  };
-
-  std::vector<pollfd> fds;
-  while (!stop_) {
-    if (mb_disconnect_.exchange(false)) close_clients();
-    if (const int ms = mb_restart_ms_.exchange(-1); ms >= 0) {
-      close_clients();
-      restart_until = Clock::now() + std::chrono::milliseconds(ms);
-    }
-    // Wake for the listener, the line, readable connections and the next due reply.
-    auto wake = Clock::now() + std::chrono::milliseconds(20);
-    line.fd = hung_up(rtu_master_) ? -1 : rtu_master_;
-    if (line.fd < 0) line.pending.clear();
-    fds.clear();
-    fds.push_back({modbus_listen_, POLLIN, 0});
-    for (Connection* c : {&line}) {
-      fds.push_back({c->fd, static_cast<short>(c->pending.empty() ? POLLIN : 0), 0});
-      if (!c->pending.empty()) wake = std::min(wake, c->pending.front().due);
-    }
-    for (auto& c : clients) {
-      fds.push_back({c.fd, static_cast<short>(c.pending.empty() ? POLLIN : 0), 0});
-      if (!c.pending.empty()) wake = std::min(wake, c.pending.front().due);
-    }
-    const auto wait = std::chrono::duration_cast<std::chrono::milliseconds>(wake - Clock::now()).count() + 1;
-    ::poll(fds.data(), fds.size(), static_cast<int>(std::clamp<long long>(wait, 0, 20)));
-    const auto now = Clock::now();
-    const bool restarting = now < restart_until;
-    // Only the connections that were polled have events in fds; one accepted below waits for the
-    // next round (reading fds past its end gave it garbage events and sometimes closed it).
-    const std::size_t polled = clients.size();
-    if (fds[0].revents & POLLIN) {
-      const int fd = ::accept4(modbus_listen_, nullptr, nullptr, SOCK_CLOEXEC);
-      if (fd >= 0) {
-        if (restarting) {
-          ::close(fd);  // still booting
-        } else {
-          const int one = 1;
-          ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-          clients.push_back({fd, false, {}});
-        }
-      }
-    }
-    // Late replies that are due.
-    auto flush_due = [&](Connection& c) {
-      while (!c.pending.empty() && c.pending.front().due <= now) {
-        if (!send_bytes(c, c.pending.front().bytes)) return false;
-        c.pending.pop_front();
-      }
-      return true;
-    };
-    if (line.fd >= 0) flush_due(line);
-    std::vector<int> gone;
-    for (std::size_t k = 0; k < polled; ++k) {
-      const short ev = fds[k + 2].revents;
-      Connection& c = clients[k];
-      if (!flush_due(c) || (ev & (POLLERR | POLLNVAL)) || (!c.pending.empty() && (ev & POLLHUP))) {
-        gone.push_back(c.fd);
-        continue;
-      }
-      if (c.pending.empty() && (ev & (POLLIN | POLLHUP)) && !serve(c)) gone.push_back(c.fd);
-    }
-    if (line.fd >= 0 && (fds[1].revents & POLLIN) && line.pending.empty()) {
-      if (restarting) {  // a booting controller hears nothing
-        std::uint8_t buf[512];
-        while (::read(line.fd, buf, sizeof buf) > 0) {
-        }
-      } else {
-        serve(line);
-      }
-    }
-    for (int fd : gone) {
-      ::close(fd);
-      std::erase_if(clients, [fd](const Connection& c) { return c.fd == fd; });
-    }
-  }
-  for (auto& c : clients) ::close(c.fd);
-  modbus_set_socket(tcp, -1);
-  modbus_set_socket(rtu, -1);
-  modbus_free(tcp);
-  modbus_free(rtu);
-  ::close(capture[0]);
-  ::close(capture[1]);
+int integer_argument(std::istringstream& in, int fallback, int min, int max, const char* what) {
+  int v = fallback;
+  if ((in >> std::ws).peek() != EOF && (!(in >> v) || v < min || v > max)) throw std::invalid_argument(what);
+  return v;
 }
 
-// ---------------------------------------------------------------- control
+}  // namespace
+
+const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
+  using In = std::istringstream;
+  static const auto axis = [](Simulator& s, In& in) {  // static: the handlers use it without a capture
+    int a = -1;
+    if (!(in >> a) || a < 0 || a >= s.stand_.axis_count())
+      throw std::invalid_argument("expected an axis 0.." + std::to_string(s.stand_.axis_count() - 1));
+    return a;
+  };
+  static const std::vector<ControlCommand> commands = {
+      {"help", "", "`ok [{\"name\", \"arguments\", \"effect\"}, …]`: these commands",
+       [](Simulator&, In&) {
+         nlohmann::json j = nlohmann::json::array();
+         for (const ControlCommand& c : control_commands())
+           j.push_back({{"name", c.name}, {"arguments", c.arguments}, {"effect", c.effect}});
+         return "ok " + j.dump();
+       }},
+      {"status", "",
+       "`ok {json}`: stand time, axis status and faults, frame and Modbus counters, the probe's pty path and link, "
+       "replugs, stored coefficient-file size",
+       [](Simulator& s, In&) {
+         nlohmann::json j;
+         {
+           std::lock_guard lock(s.lock_);
+           j["time"] = s.world_.time();
+           j["estop"] = s.stand_.estop_latched();
+           for (int a = 0; a < s.stand_.axis_count(); ++a)
+             j["axes"].push_back({{"status", s.stand_.status(a)}, {"fault", s.stand_.fault(a)},
+                                  {"position_deg", s.world_.encoder(a) * 180.0 / std::numbers::pi}});
+           j["mounted"] = s.mounted_;
+         }
+         {
+           std::lock_guard lock(s.probe_mutex_);
+           j["frames_sent"] = s.frames_sent_;
+           j["frames_corrupted"] = s.frames_corrupted_;
+           j["frames_stalled"] = s.frames_stalled_;
+           j["frames_overrun"] = s.frames_overrun_;
+           j["streaming"] = s.streaming_;
+           j["probe_tcp_clients"] = s.probe_outputs_.size() - 1;
+           j["probe_tty"] = s.pty_unplugged_ ? "" : s.probe_path_;
+           j["probe_tty_link"] = s.probe_link_;
+           j["probe_tty_replugs"] = s.pty_replugs_;
+           j["coeff_file_bytes"] = s.coeff_file_.size();
+         }
+         const ModbusServer::Counters mb = s.modbus_.counters();
+         j["modbus_requests"] = mb.requests;
+         j["modbus_dropped"] = mb.dropped;
+         j["modbus_delayed"] = mb.delayed;
+         j["modbus_exceptions"] = mb.exceptions;
+         return "ok " + j.dump();
+       }},
+      {"modbus-delay", "MS [N]",
+       "the next N replies (default 1) are sent MS ms late (the request is applied at once). Per connection: that "
+       "connection is not read until its late reply is out; other connections, the RTU line, the probe and the world "
+       "clock carry on",
+       [](Simulator& s, In& in) {
+         int ms = 0;
+         if (!(in >> ms) || ms < 0) throw std::invalid_argument("expected a delay in ms");
+         s.modbus_.delay_replies(ms, integer_argument(in, 1, 0, 1'000'000, "expected a count of replies"));
+         return std::string("ok");
+       }},
+      {"modbus-drop", "[N]", "the next N requests (default 1) get no reply (and are not applied)",
+       [](Simulator& s, In& in) {
+         s.modbus_.drop_requests(integer_argument(in, 1, 0, 1'000'000, "expected a count of requests"));
+         return std::string("ok");
+       }},
+      {"modbus-disconnect", "", "close every Modbus TCP connection",
+       [](Simulator& s, In&) {
+         s.modbus_.disconnect_clients();
+         return std::string("ok");
+       }},
+      {"modbus-restart", "[MS]",
+       "power-cycle the controller: connections closed, refused for MS ms (500), axes disabled and not homed, encoder "
+       "zero lost",
+       [](Simulator& s, In& in) {
+         const int ms = integer_argument(in, 500, 0, 3'600'000, "expected a restart time in ms");
+         {
+           std::lock_guard lock(s.lock_);
+           s.stand_.power_cycle(Clock::now());
+         }
+         s.modbus_.restart(ms);
+         return std::string("ok");
+       }},
+      {"fault", "AXIS CODE", "latch fault CODE on AXIS (quick stop, disabled)",
+       [](Simulator& s, In& in) {
+         const int a = axis(s, in);
+         int code = 0;
+         if (!(in >> code) || code <= 0 || code > 0xFFFF) throw std::invalid_argument("expected a fault code 1..65535");
+         std::lock_guard lock(s.lock_);
+         s.stand_.latch_fault(a, static_cast<std::uint16_t>(code));
+         return std::string("ok");
+       }},
+      {"estop", "", "press the e-stop",
+       [](Simulator& s, In&) {
+         std::lock_guard lock(s.lock_);
+         s.stand_.estop();
+         return std::string("ok");
+       }},
+      {"no-settle", "AXIS", "the next position move on AXIS stops 3 windows off target: never in position, fault 1",
+       [](Simulator& s, In& in) {
+         const int a = axis(s, in);
+         std::lock_guard lock(s.lock_);
+         s.stand_.never_settle_next_move(a);
+         return std::string("ok");
+       }},
+      {"probe-corrupt", "RATE", "flip one byte (after the sync) in this fraction of data frames",
+       [](Simulator& s, In& in) {
+         double rate = -1;
+         if (!(in >> rate) || !(rate >= 0.0 && rate <= 1.0)) throw std::invalid_argument("expected a rate 0..1");
+         std::lock_guard lock(s.probe_mutex_);
+         s.corrupt_rate_ = rate;
+         return std::string("ok");
+       }},
+      {"probe-stall", "MS", "the probe sends nothing for MS ms (its sequence goes on: a gap)",
+       [](Simulator& s, In& in) {
+         int ms = 0;
+         if (!(in >> ms) || ms < 0) throw std::invalid_argument("expected a stall in ms");
+         std::lock_guard lock(s.probe_mutex_);
+         s.stall_until_ = Clock::now() + std::chrono::milliseconds(ms);
+         return std::string("ok");
+       }},
+      {"probe-disconnect", "", "close every probe TCP connection (the reader sees end of file; connect again)",
+       [](Simulator& s, In&) {
+         std::lock_guard lock(s.probe_mutex_);
+         s.probe_disconnect_ = true;
+         s.wake_probe();
+         return std::string("ok");
+       }},
+      {"probe-hangup", "[MS]",
+       "unplug the probe's pty: its link goes, the reader sees a hang-up; after MS ms (500) a new pty, the link points "
+       "at it (docs/probe-protocol.md)",
+       [](Simulator& s, In& in) {
+         const int ms = integer_argument(in, 500, 0, 3'600'000, "expected a replug time in ms");
+         std::lock_guard lock(s.probe_mutex_);
+         s.pty_hangup_ms_ = ms;
+         s.wake_probe();
+         return std::string("ok");
+       }},
+      {"flip", "UP", "the hand flip of the fixture (`+X` … `-Z`)",
+       [](Simulator& s, In& in) {
+         std::string up_text;
+         in >> up_text;
+         auto up = model::parse_up_axis(up_text);
+         if (!up) throw std::invalid_argument("expected an up axis such as +X or -Z");
+         std::lock_guard lock(s.lock_);
+         if (s.world_.moving()) throw std::invalid_argument("the stand is moving");
+         if (s.wrong_flip_next_) {  // the operator turned the fixture the wrong way: the next axis round
+           const model::UpAxis all[6] = {model::UpAxis::PlusX,  model::UpAxis::PlusY,  model::UpAxis::PlusZ,
+                                         model::UpAxis::MinusX, model::UpAxis::MinusY, model::UpAxis::MinusZ};
+           up = all[(static_cast<int>(*up) + 1) % 6];
+           s.wrong_flip_next_ = false;
+         }
+         s.world_.mount(*up);
+         s.mounted_ = model::to_string(*up);
+         return "ok mounted " + s.mounted_;
+       }},
+      {"wrong-flip", "", "the next `flip` mounts the next axis round instead (the reply names what was mounted)",
+       [](Simulator& s, In&) {
+         std::lock_guard lock(s.lock_);
+         s.wrong_flip_next_ = true;
+         return std::string("ok");
+       }},
+      {"quit", "", "stop",
+       [](Simulator& s, In&) {
+         s.stop_ = true;
+         return std::string("ok");
+       }},
+  };
+  return commands;
+}
+
 std::string Simulator::control(const std::string& line) {
   std::istringstream in(line);
-  std::string cmd;
-  in >> cmd;
-  auto need_axis = [&](int& axis) {
-    if (!(in >> axis) || axis < 0 || axis >= stand_.axis_count())
-      throw std::invalid_argument("expected an axis 0.." + std::to_string(stand_.axis_count() - 1));
-  };
+  std::string name;
+  in >> name;
+  const auto& commands = control_commands();
+  const auto c = std::find_if(commands.begin(), commands.end(), [&](const ControlCommand& k) { return name == k.name; });
+  if (c == commands.end()) return "error unknown command '" + name + "' (help lists the commands)";
   try {
-    if (cmd == "status") {
-      nlohmann::json j;
-      {
-        std::lock_guard lock(lock_);
-        j["time"] = world_.time();
-        j["estop"] = stand_.estop_latched();
-        for (int a = 0; a < stand_.axis_count(); ++a)
-          j["axes"].push_back({{"status", stand_.status(a)}, {"fault", stand_.fault(a)},
-                               {"position_deg", world_.encoder(a) * 180.0 / std::numbers::pi}});
-        j["mounted"] = mounted_;
-      }
-      {
-        std::lock_guard lock(probe_mutex_);
-        j["frames_sent"] = frames_sent_;
-        j["frames_corrupted"] = frames_corrupted_;
-        j["frames_stalled"] = frames_stalled_;
-        j["frames_overrun"] = frames_overrun_;
-        j["streaming"] = streaming_;
-        j["probe_tcp_clients"] = probe_outputs_.size() - 1;
-        j["probe_tty"] = pty_unplugged_ ? "" : probe_path_;
-        j["probe_tty_link"] = probe_link_;
-        j["probe_tty_replugs"] = pty_replugs_;
-        j["coeff_file_bytes"] = coeff_file_.size();
-      }
-      j["modbus_requests"] = mb_requests_.load();
-      j["modbus_dropped"] = mb_dropped_.load();
-      j["modbus_delayed"] = mb_delayed_.load();
-      j["modbus_exceptions"] = mb_exceptions_.load();
-      return "ok " + j.dump();
-    }
-    if (cmd == "modbus-delay") {
-      int ms = 0, n = 1;
-      if (!(in >> ms) || ms < 0) throw std::invalid_argument("expected a delay in ms");
-      in >> n;
-      mb_delay_ms_ = ms;
-      mb_delay_count_ = n;
-      return "ok";
-    }
-    if (cmd == "modbus-drop") {
-      int n = 1;
-      in >> n;
-      mb_drop_count_ = n;
-      return "ok";
-    }
-    if (cmd == "modbus-disconnect") {
-      mb_disconnect_ = true;
-      return "ok";
-    }
-    if (cmd == "modbus-restart") {
-      int ms = 500;
-      in >> ms;
-      {
-        std::lock_guard lock(lock_);
-        stand_.power_cycle(Clock::now());
-      }
-      mb_restart_ms_ = std::max(ms, 0);
-      return "ok";
-    }
-    if (cmd == "fault") {
-      int axis = 0, code = 0;
-      need_axis(axis);
-      if (!(in >> code) || code <= 0 || code > 0xFFFF) throw std::invalid_argument("expected a fault code 1..65535");
-      std::lock_guard lock(lock_);
-      stand_.latch_fault(axis, static_cast<std::uint16_t>(code));
-      return "ok";
-    }
-    if (cmd == "estop") {
-      std::lock_guard lock(lock_);
-      stand_.estop();
-      return "ok";
-    }
-    if (cmd == "no-settle") {
-      int axis = 0;
-      need_axis(axis);
-      std::lock_guard lock(lock_);
-      stand_.never_settle_next_move(axis);
-      return "ok";
-    }
-    if (cmd == "probe-corrupt") {
-      double rate = -1;
-      if (!(in >> rate) || !(rate >= 0.0 && rate <= 1.0)) throw std::invalid_argument("expected a rate 0..1");
-      std::lock_guard lock(probe_mutex_);
-      corrupt_rate_ = rate;
-      return "ok";
-    }
-    if (cmd == "probe-stall") {
-      int ms = 0;
-      if (!(in >> ms) || ms < 0) throw std::invalid_argument("expected a stall in ms");
-      std::lock_guard lock(probe_mutex_);
-      stall_until_ = Clock::now() + std::chrono::milliseconds(ms);
-      return "ok";
-    }
-    if (cmd == "probe-disconnect") {
-      std::lock_guard lock(probe_mutex_);
-      probe_disconnect_ = true;
-      wake_probe();
-      return "ok";
-    }
-    if (cmd == "probe-hangup") {
-      int ms = 500;
-      if ((in >> std::ws).peek() != EOF && (!(in >> ms) || ms < 0)) throw std::invalid_argument("expected a replug time in ms");
-      std::lock_guard lock(probe_mutex_);
-      pty_hangup_ms_ = ms;
-      wake_probe();
-      return "ok";
-    }
-    if (cmd == "wrong-flip") {
-      std::lock_guard lock(lock_);
-      wrong_flip_next_ = true;
-      return "ok";
-    }
-    if (cmd == "flip") {
-      std::string up_text;
-      in >> up_text;
-      auto up = model::parse_up_axis(up_text);
-      if (!up) throw std::invalid_argument("expected an up axis such as +X or -Z");
-      std::lock_guard lock(lock_);
-      if (world_.moving()) throw std::invalid_argument("the stand is moving");
-      if (wrong_flip_next_) {  // the operator turned the fixture the wrong way: the next axis round
-        const model::UpAxis all[6] = {model::UpAxis::PlusX,  model::UpAxis::PlusY,  model::UpAxis::PlusZ,
-                                      model::UpAxis::MinusX, model::UpAxis::MinusY, model::UpAxis::MinusZ};
-        up = all[(static_cast<int>(*up) + 1) % 6];
-        wrong_flip_next_ = false;
-      }
-      world_.mount(*up);
-      mounted_ = model::to_string(*up);
-      return "ok mounted " + mounted_;
-    }
-    if (cmd == "quit") {
-      stop_ = true;
-      return "ok";
-    }
-    return "error unknown command '" + cmd + "'";
+    return c->run(*this, in);
   } catch (const std::exception& e) {
-    return "error " + cmd + ": " + e.what();
+    return "error " + name + ": " + e.what();
   }
 }
 

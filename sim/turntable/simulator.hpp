@@ -2,8 +2,6 @@
 // fogcal-sim: one World, the stand controller on Modbus (TCP and RTU on a pty), the probe on a
 // pty and TCP, and a line-based control interface for fault injection.
 
-#include <modbus/modbus.h>
-
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -11,12 +9,14 @@
 #include <memory>
 #include <mutex>
 #include <random>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "fogcal/sim/world.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
+#include "modbus_server.hpp"
 #include "stand_controller.hpp"
 
 namespace fogcal::sim {
@@ -43,6 +43,18 @@ class Simulator {
   void stop() { stop_ = true; }
   /// One control-interface command; returns the one-line reply ("ok ..." or "error ...").
   std::string control(const std::string& line);
+
+  /// A command of the control port: its name, its arguments' syntax, what it does (docs/
+  /// turntable-modbus.md lists the same), and its handler, which reads the arguments from the
+  /// rest of the line and returns the reply ("ok …"; throws std::invalid_argument for bad ones).
+  struct ControlCommand {
+    const char* name;
+    const char* arguments;
+    const char* effect;
+    std::string (*run)(Simulator& sim, std::istringstream& arguments);
+  };
+  /// Every command, in the order `help` lists them.
+  static const std::vector<ControlCommand>& control_commands();
   const World& world() const { return world_; }
 
  private:
@@ -54,7 +66,6 @@ class Simulator {
     bool is_pty = false;
   };
   void world_loop();
-  void modbus_loop();
   void probe_loop();
   void control_loop();
   void emit_frame(const Frame& base);  // decimates base frames; lock_ held
@@ -74,14 +85,7 @@ class Simulator {
   StandController stand_;
   std::atomic<int> base_per_output_{1};
 
-  // Modbus.
-  int modbus_listen_ = -1, rtu_master_ = -1, rtu_slave_ = -1;
-  std::string rtu_path_;
-  modbus_mapping_t* mapping_ = nullptr;
-  std::atomic<int> mb_delay_ms_{0}, mb_delay_count_{0}, mb_drop_count_{0};
-  std::atomic<bool> mb_disconnect_{false};
-  std::atomic<int> mb_restart_ms_{-1};
-  std::atomic<std::uint64_t> mb_requests_{0}, mb_dropped_{0}, mb_delayed_{0}, mb_exceptions_{0};
+  ModbusServer modbus_;
 
   // Probe.
   std::mutex probe_mutex_;
