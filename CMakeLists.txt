@@ -25,6 +25,16 @@ pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
 
 add_compile_definitions(FOGCAL_VERSION="${PROJECT_VERSION}")
 
+# The include paths of a library whose internal headers sit beside its sources (src/calib's
+# full_fit_model.hpp, src/bench's toml_reader.hpp): its users see only its fogcal/ folder (a
+# build-tree root holding a link to it), the library itself also the headers beside its sources.
+function(fogcal_include_dirs target)
+  set(root ${CMAKE_CURRENT_BINARY_DIR}/include)
+  file(MAKE_DIRECTORY ${root})
+  file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR}/fogcal ${root}/fogcal SYMBOLIC)
+  target_include_directories(${target} PUBLIC ${root} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+endfunction()
+
 add_subdirectory(src/bench/wire)
 add_subdirectory(src/model)
 add_subdirectory(src/calib)

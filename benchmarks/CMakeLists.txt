@@ -5,7 +5,7 @@ if(benchmark_FOUND)
 endif()
 if(benchmark_FOUND)
   add_executable(full_fit_benchmark full_fit_benchmark.cpp)
-  target_link_libraries(full_fit_benchmark PRIVATE fogcal_calib fogcal_world fogcal_bench benchmark::benchmark)
+  target_link_libraries(full_fit_benchmark PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench benchmark::benchmark)
   target_compile_definitions(full_fit_benchmark PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
 

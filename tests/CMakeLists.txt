@@ -6,7 +6,7 @@ function(fogcal_test name)
 endfunction()
 
 fogcal_test(test_calib test_calib.cpp)
-target_link_libraries(test_calib PRIVATE fogcal_world fogcal_bench)
+target_link_libraries(test_calib PRIVATE fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(test_calib PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(test_bench test_bench.cpp)
@@ -29,7 +29,7 @@ fogcal_test(test_gaussian test_gaussian.cpp)
 target_link_libraries(test_gaussian PRIVATE fogcal_world)
 
 fogcal_test(test_allan test_allan.cpp)
-target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_world fogcal_bench)
+target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(test_allan PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(wire_test wire_test.cpp)
@@ -61,20 +61,20 @@ fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)
 
 fogcal_test(run_store_test run_store_test.cpp)
-target_link_libraries(run_store_test PRIVATE fogcal_bench fogcal_world PkgConfig::SQLITE3)
+target_link_libraries(run_store_test PRIVATE fogcal_bench fogcal_in_process_bench PkgConfig::SQLITE3)
 target_compile_definitions(run_store_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(points_csv_test points_csv_test.cpp)
 target_link_libraries(points_csv_test PRIVATE fogcal_bench)
 
 fogcal_test(store_cli_test store_cli_test.cpp)
-target_link_libraries(store_cli_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_link_libraries(store_cli_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 target_compile_definitions(store_cli_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                   FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(store_cli_test fogcal)
 
 fogcal_test(test_full_fit test_full_fit.cpp)
-target_link_libraries(test_full_fit PRIVATE fogcal_calib fogcal_world fogcal_bench)
+target_link_libraries(test_full_fit PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(test_full_fit PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # The application's stand driver and probe link against fogcal-sim over loopback.
@@ -96,17 +96,36 @@ fogcal_test(link_uri_test link_uri_test.cpp)
 target_link_libraries(link_uri_test PRIVATE fogcal_bench)
 
 fogcal_test(sequencer_test sequencer_test.cpp)
-target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_world)
+target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_in_process_bench)
 target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(run_e2e_test run_e2e_test.cpp)
-target_link_libraries(run_e2e_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_link_libraries(run_e2e_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 target_compile_definitions(run_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                 FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
                                                 FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(run_e2e_test fogcal fogcal-sim)
 
 fogcal_test(allan_store_test allan_store_test.cpp)
-target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 target_compile_definitions(allan_store_test PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(allan_store_test fogcal)
+
+# Internal headers are on no public include path: compiled with every include path a user of
+# fogcal_bench and fogcal_calib gets (those of test_full_fit), `#include "NAME"` is not found.
+foreach(header full_fit_model.hpp full_fit_ceres.hpp toml_reader.hpp)
+  set(probe ${CMAKE_CURRENT_BINARY_DIR}/include_${header}.cpp)
+  file(WRITE ${probe} "#include \"${header}\"\n")
+  add_test(NAME InternalHeader.${header}IsPrivate
+           COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
+                   "-I$<JOIN:$<TARGET_PROPERTY:test_full_fit,INCLUDE_DIRECTORIES>,;-I>" ${probe}
+           COMMAND_EXPAND_LISTS)
+  set_tests_properties(InternalHeader.${header}IsPrivate PROPERTIES PASS_REGULAR_EXPRESSION "${header}: No such file")
+endforeach()
+# The control: with the same paths the public headers are found.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/include_public.cpp
+     "#include \"fogcal/calib/full_fit.hpp\"\n#include \"fogcal/bench/bench_file.hpp\"\n")
+add_test(NAME InternalHeader.PublicHeadersAreFound
+         COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
+                 "-I$<JOIN:$<TARGET_PROPERTY:test_full_fit,INCLUDE_DIRECTORIES>,;-I>" ${CMAKE_CURRENT_BINARY_DIR}/include_public.cpp
+         COMMAND_EXPAND_LISTS)
