@@ -294,6 +294,37 @@ TEST(Turntable, StandGoneIsConnectionLost) {
   EXPECT_LT(Clock::now() - t0, 3s);  // bounded: never retries forever
 }
 
+// What the driver does about a faulty link reaches its event sink (the run's log), one line each,
+// naming the stand, the request and what happens next; not only its counters.
+TEST(Turntable, LinkTroubleIsReportedToTheEventSink) {
+  auto sim = std::make_unique<test::SimProcess>(fast_args());
+  auto c = tcp_config(*sim);
+  c.reconnect_attempts = 2;
+  ModbusTurntable t(c);
+  std::vector<std::string> events;
+  t.set_event_sink([&](const std::string& line) { events.push_back(line); });
+  const auto count = [&](const std::string& part) {
+    return std::count_if(events.begin(), events.end(), [&](const std::string& e) { return e.find(part) != std::string::npos; });
+  };
+  t.connect();
+  home(t, 0);
+  EXPECT_TRUE(events.empty());
+  ASSERT_EQ(sim->control("modbus-delay 500 1"), "ok");  // one timeout, then a reconnect
+  t.move_to(0, 30.0 * kDeg);
+  ASSERT_GE(events.size(), 2u);
+  EXPECT_EQ(events[0].rfind("stand 'sim' (modbus " + c.uri + " unit 1): axis 0 (azimuth): move to 30", 0), 0u) << events[0];
+  EXPECT_NE(events[0].find("no reply within 200 ms"), std::string::npos) << events[0];
+  EXPECT_NE(events[0].find("attempt 1 of 4; reconnecting, retrying"), std::string::npos) << events[0];
+  EXPECT_EQ(count(": reconnected (connect attempt 1)"), static_cast<long>(t.counters().reconnects));
+  EXPECT_GE(count("no reply within"), 1);
+  ASSERT_EQ(sim->terminate(), 0);  // the stand is gone: each attempt reported, then given up
+  events.clear();
+  EXPECT_THROW(t.read_state(), TurntableError);
+  EXPECT_EQ(count("link lost"), 1) << ::testing::PrintToString(events);
+  EXPECT_EQ(count("reconnect attempt 1 of 2 failed"), 1) << ::testing::PrintToString(events);
+  EXPECT_EQ(count("reconnect attempt 2 of 2 failed"), 1) << ::testing::PrintToString(events);
+}
+
 TEST(Turntable, EStopIsReportedAndRefusesMotion) {
   test::SimProcess sim(fast_args());
   ModbusTurntable t(tcp_config(sim));

@@ -128,6 +128,27 @@ ModbusTurntable::Link ModbusTurntable::classify(int err) const {
   }
 }
 
+void ModbusTurntable::event(const std::string& line) noexcept {
+  if (!events_) return;
+  try {
+    events_(line);
+  } catch (...) {  // reporting must never stop a request, a recovery or a quick stop
+  }
+}
+
+void ModbusTurntable::report_failure(int axis, const std::string& what, Link why, int err, int attempt) {
+  std::string line = stand() + ": " + (axis >= 0 ? axis_name(axis) + ": " : "") + what + ": ";
+  line += why == Link::Timeout ? "no reply within " + std::to_string(config_.timeout.count()) + " ms"
+                               : "link lost";
+  line += std::string(" (") + modbus_strerror(err) + "), attempt " + std::to_string(attempt + 1) + " of " +
+          std::to_string(config_.retries + 1);
+  if (attempt < config_.retries)
+    line += !link_.is_tcp() && why == Link::Timeout ? "; line flushed, retrying" : "; reconnecting, retrying";
+  else
+    line += "; giving up";
+  event(line);
+}
+
 void ModbusTurntable::recover(Link why) {
   if (why == Link::Timeout) ++counters_.timeouts;
   if (!link_.is_tcp() && why == Link::Timeout && connected_) {
@@ -173,7 +194,10 @@ void ModbusTurntable::establish(bool reconnect) {
     if (modbus_connect(ctx_) == 0) {
       try {
         read_identity_and_axes(reconnect);
-        if (reconnect) ++counters_.reconnects;
+        if (reconnect) {
+          ++counters_.reconnects;
+          event(stand() + ": reconnected (connect attempt " + std::to_string(attempt) + ")");
+        }
         ever_connected_ = true;
         return;
       } catch (const LinkFailure& f) {
@@ -193,6 +217,9 @@ void ModbusTurntable::establish(bool reconnect) {
     }
     modbus_close(ctx_);
     connected_ = false;
+    event(stand() + ": " + (reconnect ? "reconnect" : "connect") + " attempt " + std::to_string(attempt) + " of " +
+          std::to_string(config_.reconnect_attempts) + " failed (" + modbus_strerror(last) + ")" +
+          (attempt < config_.reconnect_attempts ? "; next in " + std::to_string(backoff.count()) + " ms" : ""));
     if (attempt < config_.reconnect_attempts) {
       std::this_thread::sleep_for(backoff);
       backoff = std::min(backoff * 2, std::chrono::milliseconds(5000));
@@ -332,6 +359,7 @@ int ModbusTurntable::transact(int axis, const std::string& what, const std::func
     last = classify(err);
     if (last == Link::Exception) throw_exception(axis, what, err);
     recover(last);
+    report_failure(axis, what, last, err, attempt);
   }
   const std::string where = axis >= 0 ? axis_name(axis) + ": " : "";
   throw TurntableError(last == Link::Timeout ? TurntableError::Kind::Timeout : TurntableError::Kind::ConnectionLost,
@@ -406,6 +434,7 @@ void ModbusTurntable::command(int axis, const Setpoints& sp, std::uint16_t contr
     last = classify(err);
     if (last == Link::Exception) throw_exception(axis, what, err);
     recover(last);
+    report_failure(axis, what, last, err, attempt);
     // Was it accepted before the reply was lost? The echo says; the same number again is a no-op.
     std::uint16_t ack = 0;
     read_regs(base + reg::kCommandAck, 1, &ack, axis, what + " (reading the acknowledge)");

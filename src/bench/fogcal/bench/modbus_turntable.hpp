@@ -69,6 +69,13 @@ class ModbusTurntable final : public Turntable {
   const AxisLimits& limits(int axis) const { return limits_.at(static_cast<std::size_t>(axis)); }
   std::uint32_t counts_per_rev() const { return counts_per_rev_; }
   const ModbusCounters& counters() const { return counters_; }
+
+  /// Receives one line for each thing the driver does about a faulty link: a request that timed
+  /// out or lost the link (and whether it is retried), each failed connect attempt, each
+  /// reconnect. For the run's log (`fogcal run` sends them to the store's events and STORE.log).
+  /// Called on the driver's thread; an exception from it is ignored.
+  using EventSink = std::function<void(const std::string&)>;
+  void set_event_sink(EventSink sink) { events_ = std::move(sink); }
   const TurntableConfig& config() const { return config_; }
 
  private:
@@ -90,6 +97,9 @@ class ModbusTurntable final : public Turntable {
   // Runs `request` (returns libmodbus' rc, < 0 on error) with retries and recovery.
   int transact(int axis, const std::string& what, const std::function<int()>& request);
   Link classify(int err) const;
+  /// Reports a failed attempt at `what` (attempt counts from 0) to the event sink.
+  void report_failure(int axis, const std::string& what, Link why, int err, int attempt);
+  void event(const std::string& line) noexcept;
   void read_regs(int addr, int count, std::uint16_t* out, int axis, const std::string& what);
   void write_reg(int addr, std::uint16_t value, int axis, const std::string& what);
   void command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what);
@@ -111,6 +121,7 @@ class ModbusTurntable final : public Turntable {
   std::array<std::uint16_t, 3> ack_{};      // the last acknowledged sequence number
   std::array<bool, 3> homed_{};             // as last read
   ModbusCounters counters_;
+  EventSink events_;
 };
 
 }  // namespace fogcal::bench
