@@ -95,6 +95,10 @@ target_compile_definitions(bench_file_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_
 fogcal_test(link_uri_test link_uri_test.cpp)
 target_link_libraries(link_uri_test PRIVATE fogcal_bench)
 
+fogcal_test(run_session_test run_session_test.cpp)
+target_link_libraries(run_session_test PRIVATE fogcal_bench fogcal_world PkgConfig::SQLITE3)
+target_compile_definitions(run_session_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 fogcal_test(sequencer_test sequencer_test.cpp)
 target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_in_process_bench)
 target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

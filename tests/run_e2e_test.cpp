@@ -23,6 +23,7 @@
 #include <thread>
 
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/run_session.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/bench/truth_file.hpp"
 #include "fogcal/calib/closed_form.hpp"
@@ -214,16 +215,13 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
 
 TEST_F(RunEndToEnd, OneRunPerStoreAtATime) {
   // Another fogcal run holds the store's lock: refused at once, one line, exit 2, nothing written.
-  const int lock = ::open((store_ + ".lock").c_str(), O_RDWR | O_CREAT, 0644);
-  ASSERT_GE(lock, 0);
-  ASSERT_EQ(::flock(lock, LOCK_EX | LOCK_NB), 0);
+  auto lock = std::make_unique<bench::RunLock>(store_);
   Child run = spawn({FOGCAL_BINARY, "run", "--bench", FOGCAL_SOURCE_DIR "/benches/sim.toml", "--plan",
                      FOGCAL_SOURCE_DIR "/plans/six-position-24.toml", "--store", store_, "--operator", "auto"},
                     (dir_ / "run.log").string());
   EXPECT_EQ(wait_for(run, std::chrono::seconds(20)), 2);
   EXPECT_EQ(slurp(run.output_path), "fogcal: " + store_ + ": in use by another fogcal run (lock " + store_ + ".lock)\n");
   EXPECT_FALSE(fs::exists(store_));
-  ::close(lock);
 }
 
 }  // namespace

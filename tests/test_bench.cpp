@@ -150,6 +150,46 @@ TEST(PlanFile, RecordStepErrors) {
       << error_of(twice);
 }
 
+// A position may be a noise record only; without a record it needs headings.
+TEST(PlanFile, APositionWithARecordNeedsNoHeadings) {
+  const calib::Plan p = bench::parse_plan(
+      "[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+Z\"\nrecord = { frames = 100 }\n"
+      "[[position]]\nup = \"-Z\"\nheadings_deg = []\nrecord = { frames = 50, heading_deg = 90 }\n",
+      "rec.toml");
+  ASSERT_EQ(p.steps.size(), 2u);
+  EXPECT_EQ(p.static_count(), 0u);
+  EXPECT_EQ(std::get<calib::RecordStep>(p.steps[0]).heading, 0.0);
+  EXPECT_NEAR(std::get<calib::RecordStep>(p.steps[1]).heading, 90.0 * units::kDeg, 1e-15);
+  EXPECT_EQ(error_of("[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+Z\"\nheadings_deg = []\n"),
+            "bad.toml:6: position[0].headings_deg: must be a non-empty array (it may be empty only with a record)");
+}
+
+// The size of a plan is bounded when it is read (by `fogcal run` and `fogcal simulate` alike),
+// before its steps are made: 20 000 headings once ran out of memory in the solver.
+TEST(PlanFile, SizeIsLimited) {
+  const auto plan = [](std::size_t positions, std::size_t headings, const std::string& extra = "") {
+    std::string t = "[plan]\nname = \"big\"\ndwell_frames = 5\n[turns]\nrate_deg_per_s = 10\naccel_deg_per_s2 = 10\n";
+    for (std::size_t k = 0; k < positions; ++k) {
+      t += "[[position]]\nup = \"+X\"\nturns = true\nheadings_deg = [";
+      for (std::size_t h = 0; h < headings; ++h) t += (h ? ", " : "") + std::to_string(h);
+      t += "]\n" + extra;
+    }
+    return t;
+  };
+  EXPECT_NO_THROW(bench::parse_plan(plan(6, 72), "ok.toml"));
+  EXPECT_EQ(error_of(plan(1, 73)), "bad.toml:10: position[0].headings_deg: 73 headings; a position has at most 72 (one every 5°)");
+  EXPECT_EQ(error_of(plan(1, 20000)).rfind("bad.toml:10: position[0].headings_deg: 20000 headings;", 0), 0u);
+  EXPECT_EQ(error_of(plan(65, 1)).rfind("bad.toml:7: position: 65 positions; a plan has at most 64", 0), 0u);
+  // 7 positions of 72 headings and two turns: 518 steps.
+  EXPECT_EQ(error_of(plan(7, 72)).rfind("bad.toml:", 0), 0u);
+  EXPECT_NE(error_of(plan(7, 72)).find("position[6]: the plan has 518 steps by this position; at most 500"), std::string::npos);
+  const std::string frames = "[plan]\nname = \"long\"\ndwell_frames = 100000000\n[[position]]\nup = \"+X\"\n"
+                             "headings_deg = [0, 90, 180, 270, 0, 90, 180, 270, 0, 90, 180]\n";
+  EXPECT_NE(error_of(frames).find("position[0]: the plan's steps acquire 1.1e+09 frames by this position; at most 1e+09"),
+            std::string::npos)
+      << error_of(frames);
+}
+
 TEST(PlanFile, MissingFileIsNamed) {
   try {
     bench::load_plan("/nonexistent/plan.toml");

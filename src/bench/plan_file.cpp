@@ -15,6 +15,14 @@ namespace {
 
 using fogcal::units::kDeg;
 
+// A plan's size is bounded when it is read (docs/plan-format.md §Limits): the full fit's time and
+// memory grow faster than the square of the points (480 static points and 12 turns: 9.5 s and
+// 220 MB in `fogcal simulate`; 960: 85 s and 820 MB; 20 000 headings ran out of memory).
+constexpr std::size_t kMaxPositions = 64;
+constexpr std::size_t kMaxHeadings = 72;         // per position: one every 5°
+constexpr std::size_t kMaxSteps = 500;
+constexpr double kMaxFrames = 1e9;               // acquired by all steps together
+
 class Reader : public detail::TomlReader {
  public:
   using TomlReader::TomlReader;
@@ -59,6 +67,14 @@ class Reader : public detail::TomlReader {
 
 };
 
+/// The frames a step acquires (a turn: its profile and margins, roughly).
+double step_frames(const calib::PlanStep& step, double rate) {
+  if (const auto* s = std::get_if<calib::StaticStep>(&step)) return static_cast<double>(s->dwell_frames);
+  if (const auto* r = std::get_if<calib::RecordStep>(&step)) return static_cast<double>(r->frames);
+  const auto& t = std::get<calib::TurnStep>(step);
+  return (std::abs(t.angle) / t.rate + t.rate / t.accel) * rate + 2.0 * static_cast<double>(t.margin_frames);
+}
+
 }  // namespace
 
 calib::Plan parse_plan(const std::string& text, const std::string& source) {
@@ -102,6 +118,11 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
   const toml::array* positions = positions_node->as_array();
   if (!positions || positions->empty() || !positions->is_array_of_tables())
     r.fail(positions_node, "position", "must be a non-empty array of tables ([[position]])");
+  if (positions->size() > kMaxPositions)
+    r.fail(positions_node, "position", std::to_string(positions->size()) + " positions; a plan has at most " +
+                                           std::to_string(kMaxPositions));
+  double plan_frames = 0.0;  // acquired by the steps so far
+  std::size_t frames_counted = 0;
 
   for (std::size_t k = 0; k < positions->size(); ++k) {
     const toml::table& p = *positions->get(k)->as_table();
@@ -115,10 +136,17 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
     const double p_settle = r.number(p, "settle_s", where, settle, 0.0, 3600.0);
     const std::size_t p_dwell = r.count(p, "dwell_frames", where, dwell, 1);
 
+    // A position with a record may have no static points (a noise-only position).
+    const bool has_record = p.get("record") != nullptr;
     const toml::node* headings_node = p.get("headings_deg");
-    if (!headings_node) r.fail(&p, where + ".headings_deg", "missing");
-    const toml::array* headings = headings_node->as_array();
-    if (!headings || headings->empty()) r.fail(headings_node, where + ".headings_deg", "must be a non-empty array");
+    if (!headings_node && !has_record) r.fail(&p, where + ".headings_deg", "missing");
+    static const toml::array kNoHeadings;
+    const toml::array* headings = headings_node ? headings_node->as_array() : &kNoHeadings;
+    if (!headings || (headings->empty() && !has_record))
+      r.fail(headings_node, where + ".headings_deg", "must be a non-empty array (it may be empty only with a record)");
+    if (headings->size() > kMaxHeadings)
+      r.fail(headings_node, where + ".headings_deg", std::to_string(headings->size()) + " headings; a position has at most " +
+                                                         std::to_string(kMaxHeadings) + " (one every 5°)");
     for (const toml::node& h : *headings) {
       const std::optional<double> v = h.value<double>();
       if (!v || !std::isfinite(*v) || *v < -720.0 || *v > 720.0)
@@ -155,7 +183,7 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
         step.frames = static_cast<std::size_t>(frames);
       }
       const toml::node* first_heading = headings->get(0);
-      step.heading = r.number(rec, "heading_deg", rw, first_heading->value<double>(), -720.0, 720.0) * kDeg;
+      step.heading = r.number(rec, "heading_deg", rw, first_heading ? first_heading->value<double>() : 0.0, -720.0, 720.0) * kDeg;
       step.settle = r.number(rec, "settle_s", rw, p_settle, 0.0, 3600.0);
       if (const toml::node* label = rec.get("label")) {
         const std::optional<std::string> label_text = label->value<std::string>();
@@ -171,6 +199,15 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
           r.fail(rec_node, rw + ".label", "'" + step.label + "' is used by an earlier record");
       plan.steps.push_back(step);
     }
+    if (plan.steps.size() > kMaxSteps)
+      r.fail(&p, where, "the plan has " + std::to_string(plan.steps.size()) + " steps by this position; at most " +
+                            std::to_string(kMaxSteps));
+    for (std::size_t i = frames_counted; i < plan.steps.size(); ++i)
+      plan_frames += step_frames(plan.steps[i], plan.sample_rate);
+    frames_counted = plan.steps.size();
+    if (plan_frames > kMaxFrames)
+      r.fail(&p, where, "the plan's steps acquire " + Reader::fmt(plan_frames) + " frames by this position; at most " +
+                            Reader::fmt(kMaxFrames) + " in all");
   }
   return plan;
 }

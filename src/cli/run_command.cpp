@@ -4,29 +4,20 @@
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
-#include <fcntl.h>
 #include <signal.h>
-#include <sys/file.h>
 #include <unistd.h>
 
 #include <atomic>
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <ctime>
-#include <fstream>
 #include <iostream>
-#include <sstream>
 
-#include "fogcal/bench/bench_file.hpp"
 #include "fogcal/bench/modbus_turntable.hpp"
 #include "fogcal/bench/operators.hpp"
-#include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/probe_link.hpp"
-#include "fogcal/bench/run_store.hpp"
+#include "fogcal/bench/run_session.hpp"
 #include "fogcal/bench/sequencer.hpp"
-#include "fogcal/bench/sha256.hpp"
 
 namespace fogcal::cli {
 
@@ -36,20 +27,6 @@ namespace {
 /// stand and leaves the run resumable.
 std::atomic<bool> g_stop{false};
 extern "C" void request_stop(int) { g_stop.store(true); }
-
-struct RunOptions {
-  std::string bench_path, plan_path, store_path, turntable_uri, probe_uri, operator_kind = "console", sim_control;
-  bool resume = false;
-  std::int64_t run_id = 0;
-};
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw bench::InputError(path + ": cannot read");
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 /// One line refreshed in place on a terminal; plain lines at most every 10 s otherwise.
 class ProgressDisplay {
@@ -116,103 +93,34 @@ std::shared_ptr<spdlog::logger> make_logger(const std::string& store_path) {
   return log;
 }
 
-int run(const RunOptions& o) {
-  bench::BenchFile bench_file = bench::load_bench(o.bench_path);
-  const std::string bench_text = read_text(o.bench_path);
-  if (!o.turntable_uri.empty()) bench_file.turntable.uri = o.turntable_uri;
-  if (!o.probe_uri.empty()) bench_file.probe.uri = o.probe_uri;
+int run(const bench::RunRequest& request) {
+  // Everything that can be checked is checked before anything is written or connected.
+  bench::PreparedRun prepared = bench::prepare_run(request, STDIN_FILENO);
+  const auto log = make_logger(request.store_path);
+  ProgressDisplay display(log);
+  const auto log_line = [&](const std::string& line, bool warning) {
+    display.clear();
+    log->log(warning ? spdlog::level::warn : spdlog::level::info, "{}", line);
+  };
+  bench::RunSession session(std::move(prepared), log_line);
 
-  // One `fogcal run` per store at a time: two would drive the same stand into the same runs.
-  const int lock = ::open((o.store_path + ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (lock < 0) throw bench::InputError(o.store_path + ".lock: cannot create the lock file");
-  if (::flock(lock, LOCK_EX | LOCK_NB) != 0) {
-    ::close(lock);
-    throw bench::InputError(o.store_path + ": in use by another fogcal run (lock " + o.store_path + ".lock)");
-  }
-  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(o.store_path);
-
-  // The run: a new one, or the one to resume (whose own plan is used, so a resume can never mix
-  // two plans).
-  std::int64_t id = 0;
-  calib::Plan plan;
-  std::string plan_text;
-  std::optional<bench::RunHeader> resumed;
-  if (o.resume) {
-    if (o.run_id > 0) {
-      resumed = store->run(o.run_id);
-    } else {
-      for (const bench::RunHeader& h : store->runs())
-        if (h.status != bench::RunStatus::Complete) resumed = h;
-      if (!resumed) throw bench::InputError(o.store_path + ": no unfinished run to resume");
-    }
-    if (resumed->status == bench::RunStatus::Complete) throw bench::InputError(o.store_path + ": run " + std::to_string(resumed->id) + " is already complete");
-    id = resumed->id;
-    plan_text = resumed->plan_text;
-    plan = bench::parse_plan(plan_text, o.store_path + " (plan of run " + std::to_string(id) + ")");
-    if (!o.plan_path.empty() && bench::sha256_hex(read_text(o.plan_path)) != resumed->plan_hash)
-      throw bench::InputError(o.plan_path + ": differs from the plan run " + std::to_string(id) + " was started with (" +
-                              resumed->plan_name + "); resume without --plan or with the same file");
-  } else {
-    if (o.plan_path.empty()) throw bench::InputError("fogcal run: --plan FILE is required (or --resume)");
-    plan_text = read_text(o.plan_path);
-    plan = bench::parse_plan(plan_text, o.plan_path);
-  }
-  if (std::abs(plan.sample_rate - bench_file.probe.sample_rate_hz) > 1e-9)
-    throw bench::InputError(plan.source + ": sample_rate_hz " + std::to_string(plan.sample_rate) + " but " + o.bench_path +
-                            " sets the probe to " + std::to_string(bench_file.probe.sample_rate_hz) + " Hz");
-
-  bench::ModbusTurntable stand(bench_file.turntable);
-  const std::unique_ptr<bench::ProbeLink> probe = bench::make_probe_link(bench_file.probe.uri);
-  const auto log = make_logger(o.store_path);
-
-  // The stand must be the one the bench file describes, and which probe is on the bench is
-  // recorded in a new run (checked on a resume): both before anything is written.
+  bench::ModbusTurntable stand(session.bench().turntable);
+  stand.set_event_sink([&](const std::string& line) { session.record(line, true); });
+  const std::unique_ptr<bench::ProbeLink> probe = bench::make_probe_link(session.bench().probe.uri);
   try {
-    stand.connect();
-  } catch (const bench::TurntableError& e) {
-    if (e.kind() == bench::TurntableError::Kind::Protocol) throw bench::InputError(o.bench_path + ": " + e.what());
-    if (e.kind() != bench::TurntableError::Kind::NotHomed) throw;
+    session.connect(stand, *probe);
+  } catch (const bench::BenchUnreachable&) {
+    return 3;  // logged, with what to do
   }
-  probe->open();
-  const wire::probe::Identity identity = probe->identify(bench_file.probe.command_timeout);
-  if (resumed && resumed->stand_axes != stand.axis_count())
-    throw bench::InputError(o.store_path + ": run " + std::to_string(id) + " was on a " + std::to_string(resumed->stand_axes) +
-                            "-axis stand, " + stand.describe() + " has " + std::to_string(stand.axis_count()));
-  if (resumed && (std::abs(resumed->site.latitude - bench_file.site.latitude) > 1e-9 ||
-                  std::abs(resumed->site.height - bench_file.site.height) > 1e-3 ||
-                  resumed->site.gravity() != bench_file.site.gravity()))
-    throw bench::InputError(o.store_path + ": run " + std::to_string(id) + " was at another site than " + o.bench_path +
-                            " describes (latitude, height or gravity differ)");
-  if (resumed && resumed->probe_serial != identity.serial_number)
-    throw bench::InputError(o.store_path + ": run " + std::to_string(id) + " was of probe " + resumed->probe_serial +
-                            ", the probe on " + probe->describe() + " is " + identity.serial_number);
-  if (!resumed) {
-    bench::RunHeader h;
-    h.software_version = FOGCAL_VERSION;
-    h.probe_serial = identity.serial_number;
-    h.probe_firmware = identity.firmware;
-    h.plan_name = plan.name;
-    h.plan_text = plan_text;
-    h.plan_hash = bench::sha256_hex(plan_text);
-    h.bench_text = bench_text;
-    h.turntable = stand.describe();
-    h.probe_link = probe->describe();
-    h.site = bench_file.site;
-    h.sample_rate = plan.sample_rate;
-    h.step_count = plan.steps.size();
-    h.stand_axes = stand.axis_count();
-    id = store->begin_run(h);
-  }
-  log->info("run {} in {}: plan '{}' ({} steps), probe {} ({}), stand {}", id, o.store_path, plan.name, plan.steps.size(),
-            identity.serial_number, probe->describe(), stand.describe());
 
   std::unique_ptr<bench::Operator> op;
-  if (o.operator_kind == "auto")
-    op = std::make_unique<bench::SimulatorOperator>(o.sim_control, 3, std::chrono::milliseconds(1000),
+  if (request.operator_kind == "auto")
+    op = std::make_unique<bench::SimulatorOperator>(request.sim_control, 3, std::chrono::milliseconds(1000),
                                                     std::chrono::milliseconds(300));
   else
     op = std::make_unique<bench::ConsoleOperator>(std::cin, std::cerr, STDIN_FILENO, &g_stop);
 
+  const bench::BenchFile& bench_file = session.bench();
   bench::SequencerOptions so;
   so.command_timeout = bench_file.probe.command_timeout;
   so.probe_timeout = bench_file.probe.frame_timeout;
@@ -224,52 +132,44 @@ int run(const RunOptions& o) {
   sigemptyset(&sa.sa_mask);
   ::sigaction(SIGINT, &sa, nullptr);
   ::sigaction(SIGTERM, &sa, nullptr);
-  ProgressDisplay display(log);
   bench::Sequencer sequencer(
-      stand, *probe, *store, *op, so, [&](const bench::Progress& p) { display(p); },
-      [&](const std::string& line) {
-        display.clear();
-        log->info("{}", line);
-      });
+      stand, *probe, session.store(), *op, so, [&](const bench::Progress& p) { display(p); },
+      [&](const std::string& line) { log_line(line, false); });
 
   bench::RunState end;
   try {
-    end = sequencer.run(plan, id, bench_file.site);
+    end = sequencer.run(session.plan(), session.run_id(), bench_file.site);
   } catch (const std::exception& e) {
     display.clear();
     stand.quick_stop_all();
-    log->error("run {} stopped: {}", id, e.what());
-    try {
-      store->set_status(id, bench::RunStatus::Held);
-      store->log_event(id, std::string("stopped: ") + e.what());
-    } catch (const std::exception& also) {
-      log->error("and the run's status could not be recorded: {}", also.what());
-    }
-    log->error("resume with: fogcal run --bench {} --store {} --resume --run {}", o.bench_path, o.store_path, id);
+    log->error("{}", session.stopped(e.what()));
     return 3;
   }
   display.clear();
   if (end == bench::RunState::Complete) {
-    log->info("run {} complete; solve with: fogcal solve --store {} --run {}", id, o.store_path, id);
+    log->info("{}", session.closing_line(end));
     return 0;
   }
-  log->warn("run {} {}; resume with: fogcal run --bench {} --store {} --resume --run {}", id,
-            end == bench::RunState::Aborted ? "aborted" : "held", o.bench_path, o.store_path, id);
+  log->warn("{}", session.closing_line(end));
   return 3;
 }
 
 }  // namespace
 
 void add_run_command(CLI::App& app) {
-  auto o = std::make_shared<RunOptions>();
+  auto o = std::make_shared<bench::RunRequest>();
   CLI::App* cmd = app.add_subcommand("run", "Run a plan on a stand and a probe into a run store");
   cmd->add_option("--bench", o->bench_path, "Bench file (TOML, docs/bench-file.md)")->required();
   cmd->add_option("--plan", o->plan_path, "Plan file (TOML, docs/plan-format.md); with --resume, optional and checked");
   cmd->add_option("--store", o->store_path, "Run store (SQLite), created if missing; the log goes to STORE.log")->required();
-  cmd->add_option("--turntable", o->turntable_uri, "Stand URI, e.g. tcp://127.0.0.1:1502 or rtu:///dev/pts/5?baud=115200");
-  cmd->add_option("--probe", o->probe_uri, "Probe URI, e.g. tcp://127.0.0.1:4001 or serial:///dev/pts/6?baud=115200");
+  cmd->add_option("--turntable", o->turntable_uri,
+                  "Stand URI, e.g. tcp://127.0.0.1:1502 or rtu:///dev/pts/5?baud=115200 (default: the resumed run's, "
+                  "else the bench file's)");
+  cmd->add_option("--probe", o->probe_uri,
+                  "Probe URI, e.g. tcp://127.0.0.1:4001 or serial:///dev/pts/6?baud=115200 (default: the resumed "
+                  "run's, else the bench file's)");
   cmd->add_flag("--resume", o->resume, "Continue an unfinished run from its first incomplete step");
-  cmd->add_option("--run", o->run_id, "With --resume: the run to continue (default: the latest unfinished)");
+  cmd->add_option("--run", o->run, "With --resume: the run to continue (default: the latest unfinished)");
   cmd->add_option("--operator", o->operator_kind, "console (a person at the terminal) or auto (script for fogcal-sim)")
       ->check(CLI::IsMember({"console", "auto"}));
   cmd->add_option("--sim-control", o->sim_control, "fogcal-sim's control port HOST:PORT, for --operator auto");

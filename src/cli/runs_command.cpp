@@ -6,6 +6,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "fogcal/bench/run_session.hpp"
 #include "fogcal/bench/run_store.hpp"
 
 namespace fogcal::cli {
@@ -20,12 +21,13 @@ struct RunsOptions {
 int run(const RunsOptions& o) {
   const auto store = bench::RunStore::open_existing(o.store_path);
   const auto runs = store->runs();
+  const std::optional<std::int64_t> active = bench::RunLock::holder(o.store_path);
   if (o.json) {
     nlohmann::json j = nlohmann::json::array();
     for (const bench::RunHeader& h : runs)
       j.push_back({{"id", h.id},
                    {"started_at", h.started_at},
-                   {"status", bench::to_string(h.status)},
+                   {"status", bench::shown_status(h, active)},
                    {"probe_serial", h.probe_serial},
                    {"probe_firmware", h.probe_firmware},
                    {"plan", h.plan_name},
@@ -36,10 +38,10 @@ int run(const RunsOptions& o) {
     std::cout << nlohmann::json{{"store", o.store_path}, {"runs", j}}.dump(2) << "\n";
     return 0;
   }
-  std::printf("%6s  %-24s  %-16s  %-24s  %-9s  %s\n", "id", "started (UTC)", "probe", "plan", "status", "steps");
+  std::printf("%6s  %-24s  %-16s  %-24s  %-11s  %s\n", "id", "started (UTC)", "probe", "plan", "status", "steps");
   for (const bench::RunHeader& h : runs)
-    std::printf("%6lld  %-24s  %-16s  %-24s  %-9s  %zu/%zu\n", static_cast<long long>(h.id), h.started_at.c_str(),
-                h.probe_serial.c_str(), h.plan_name.c_str(), bench::to_string(h.status), store->steps(h.id).size(),
+    std::printf("%6lld  %-24s  %-16s  %-24s  %-11s  %zu/%zu\n", static_cast<long long>(h.id), h.started_at.c_str(),
+                h.probe_serial.c_str(), h.plan_name.c_str(), bench::shown_status(h, active).c_str(), store->steps(h.id).size(),
                 h.step_count);
   if (runs.empty()) std::printf("(no runs)\n");
   return 0;
