@@ -2,7 +2,12 @@
 // one-line errors naming file, line and column.
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <bit>
+#include <filesystem>
+#include <fstream>
 #include <random>
 #include <sstream>
 
@@ -13,49 +18,57 @@ using namespace fogcal;
 
 namespace {
 
-double random_double(std::mt19937_64& rng) {  // every mantissa bit random, magnitudes 2^-30..2^30
-  const std::uint64_t sign = (rng() & 1) << 63;
-  const std::uint64_t exponent = static_cast<std::uint64_t>(1023 - 30 + static_cast<int>(rng() % 61)) << 52;
+/// A random double of magnitude below 2^max_exponent (and above 2^(max_exponent − 30)) with every
+/// mantissa bit random; negative too unless `positive`. Within the reader's ranges when
+/// 2^max_exponent is below the column's bound (docs/points-csv.md §Ranges).
+double random_double(std::mt19937_64& rng, int max_exponent = 30, bool positive = false) {
+  const std::uint64_t sign = positive ? 0 : (rng() & 1) << 63;
+  const std::uint64_t exponent = static_cast<std::uint64_t>(1023 + max_exponent - 1 - static_cast<int>(rng() % 30)) << 52;
   return std::bit_cast<double>(sign | exponent | (rng() & 0x000FFFFFFFFFFFFFull));
 }
-Eigen::Vector3d random_vector(std::mt19937_64& rng) { return {random_double(rng), random_double(rng), random_double(rng)}; }
+Eigen::Vector3d random_vector(std::mt19937_64& rng, int max_exponent, bool positive = false) {
+  return {random_double(rng, max_exponent, positive), random_double(rng, max_exponent, positive),
+          random_double(rng, max_exponent, positive)};
+}
 std::uint64_t bits(double v) { return std::bit_cast<std::uint64_t>(v); }
 
+// With the default nominal scales (1e5 counts/s per g, 10 counts per arcsec) the bounds are about
+// 1e6 counts/s (accelerometers, 10 g) and 4e7 counts/s (gyros, 20 rad/s): 2^19 and 2^25 are within.
 calib::Observations random_observations(std::mt19937_64& rng, bool surveyed) {
   calib::Observations o;
-  o.site.latitude = random_double(rng);
-  o.site.height = random_double(rng);
-  if (surveyed) o.site.surveyed_gravity = std::abs(random_double(rng));
-  o.nominal.accel = std::abs(random_double(rng));
-  o.nominal.gyro = std::abs(random_double(rng));
+  o.site.latitude = random_double(rng, 0);   // |L| < 1 rad
+  o.site.height = random_double(rng, 9);     // |h| < 512 m
+  if (surveyed) o.site.surveyed_gravity = 9.7 + random_double(rng, -4, true);
+  o.nominal.accel *= 1.0 + random_double(rng, -2);
+  o.nominal.gyro *= 1.0 + random_double(rng, -2);
   for (int k = 0; k < 30; ++k) {
     calib::StaticPoint p;
     p.up = static_cast<model::UpAxis>(rng() % 6);
-    p.heading = random_double(rng);
-    p.encoder = {random_double(rng), random_double(rng), random_double(rng)};
-    p.accel_rate = random_vector(rng);
-    p.gyro_rate = random_vector(rng);
-    p.accel_spread = random_vector(rng);
-    p.gyro_spread = random_vector(rng);
-    p.samples = rng();
-    p.duration = random_double(rng);
-    p.start_time = random_double(rng);
-    p.temperature = random_double(rng);
+    p.heading = random_double(rng, 3);
+    p.encoder = {random_double(rng, 6), random_double(rng, 6), random_double(rng, 6)};
+    p.accel_rate = random_vector(rng, 19);
+    p.gyro_rate = random_vector(rng, 25);
+    p.accel_spread = random_vector(rng, 19, true);
+    p.gyro_spread = random_vector(rng, 25, true);
+    p.samples = 1 + rng() % 100'000'000;
+    p.duration = random_double(rng, 29, true);
+    p.start_time = random_double(rng, 33, true);
+    p.temperature = random_double(rng, 5);
     o.points.push_back(p);
   }
   for (int k = 0; k < 12; ++k) {
     calib::RateTurn t;
     t.up = static_cast<model::UpAxis>(rng() % 6);
-    t.angle = random_double(rng);
-    t.duration = random_double(rng);
-    t.encoder = {random_double(rng), random_double(rng), random_double(rng)};
-    t.motion_start = random_double(rng);
-    t.peak_rate = random_double(rng);
-    t.accel = random_double(rng);
-    t.gyro_counts = random_vector(rng);
-    t.accel_counts = random_vector(rng);
-    t.samples = rng() % 1000000;
-    t.start_time = random_double(rng);
+    t.angle = random_double(rng, 5);
+    t.duration = 4.0 + random_double(rng, 28, true);
+    t.encoder = {random_double(rng, 6), random_double(rng, 6), random_double(rng, 6)};
+    t.motion_start = std::ldexp(random_double(rng, 0, true), -1) * t.duration;
+    t.peak_rate = random_double(rng, 4, true);
+    t.accel = random_double(rng, 7, true);
+    t.gyro_counts = random_vector(rng, 25);  // × a duration above 1 s: within
+    t.accel_counts = random_vector(rng, 19);
+    t.samples = 1 + rng() % 1000000;
+    t.start_time = random_double(rng, 33, true);
     o.turns.push_back(t);
   }
   return o;
@@ -81,6 +94,30 @@ std::vector<std::uint64_t> all_bits(const calib::Observations& o) {
     v(t.gyro_counts), v(t.accel_counts);
   }
   return b;
+}
+
+/// A static point and a turn as a bench records them (within every range), distinct by `k`.
+calib::StaticPoint plausible_point(int k) {
+  calib::StaticPoint p;
+  p.samples = 600;
+  p.duration = 60.0;
+  p.start_time = 100.0 * k;
+  p.accel_rate = {0.0, 0.0, -1e5};
+  p.accel_spread = {30.0, 30.0, 30.0};
+  p.gyro_spread = {5.0, 5.0, 5.0};
+  p.temperature = 25.0;
+  return p;
+}
+calib::RateTurn plausible_turn(int k) {
+  calib::RateTurn t;
+  t.angle = (k % 2 ? -2.0 : 2.0) * 3.14159265358979323846;
+  t.duration = 43.1;
+  t.motion_start = 1.0;
+  t.peak_rate = 0.17;
+  t.accel = 0.17;
+  t.samples = 431;
+  t.start_time = 1000.0 + 100.0 * k;
+  return t;
 }
 
 std::string csv_of(const calib::Observations& o) {
@@ -119,8 +156,14 @@ TEST(PointsCsv, DegreesAreExactForEveryDouble) {  // the long double path, on a 
   calib::Observations o;
   for (int k = 0; k < 20000; ++k) {
     calib::RateTurn t;
-    t.angle = std::bit_cast<double>(rng() & 0x7FEFFFFFFFFFFFFFull) * ((k % 2) ? -1.0 : 1.0);  // any finite double
+    // Any double the reader's range takes (non-zero, |angle| ≤ 3600°): exponents down to 2^-1074.
+    do {
+      t.angle = std::bit_cast<double>(rng() & 0x7FFFFFFFFFFFFFFFull) * ((k % 2) ? -1.0 : 1.0);
+    } while (!(std::abs(t.angle) <= 62.0 && t.angle != 0.0));
     t.peak_rate = std::ldexp(std::uniform_real_distribution<double>(0.5, 1.0)(rng), -(k % 40));
+    t.accel = 1.0;
+    t.duration = 100.0;
+    t.samples = 1000;
     o.turns.push_back(t);
   }
   const auto back = parse(csv_of(o));
@@ -133,13 +176,11 @@ TEST(PointsCsv, DegreesAreExactForEveryDouble) {  // the long double path, on a 
 TEST(PointsCsv, LayoutForSpreadsheets) {
   calib::Observations o;
   o.site.latitude = 30.0 * 3.14159265358979323846 / 180.0;
-  calib::StaticPoint p;
+  calib::StaticPoint p = plausible_point(0);
   p.up = model::UpAxis::MinusY;
-  p.samples = 600;
   o.points.push_back(p);
-  calib::RateTurn t;
+  calib::RateTurn t = plausible_turn(0);
   t.up = model::UpAxis::PlusZ;
-  t.samples = 431;
   o.turns.push_back(t);
   const std::string csv = csv_of(o);
   std::istringstream in(csv);
@@ -171,8 +212,8 @@ TEST(PointsCsv, LayoutForSpreadsheets) {
 
 TEST(PointsCsv, ErrorsNameFileLineAndColumn) {
   calib::Observations o;
-  o.points.resize(2);
-  o.turns.resize(1);
+  o.points = {plausible_point(0), plausible_point(1)};
+  o.turns = {plausible_turn(0)};
   const std::string good = csv_of(o);
   const auto replace_line = [&](int n, const std::string& with) {
     std::istringstream in(good);
@@ -188,7 +229,7 @@ TEST(PointsCsv, ErrorsNameFileLineAndColumn) {
   };
   std::string bad_number = line_of(8);
   bad_number.replace(bad_number.find(",0,0,0,"), 7, ",0,1.5x,0,");
-  EXPECT_EQ(error_of(replace_line(8, bad_number)), "pts.csv:8: azimuth_deg: '1.5x' is not a number");
+  EXPECT_EQ(error_of(replace_line(8, bad_number)), "pts.csv:8: azimuth_deg: '1.5x' is not a decimal number");
   EXPECT_EQ(error_of(replace_line(9, "static,+Q" + line_of(9).substr(9))),
             "pts.csv:9: up: '+Q' is not a position (+X, -X, +Y, -Y, +Z, -Z)");
   EXPECT_EQ(error_of(replace_line(10, "spin" + line_of(10).substr(4))), "pts.csv:10: kind: 'spin' is neither static nor turn");
@@ -206,6 +247,158 @@ TEST(PointsCsv, ErrorsNameFileLineAndColumn) {
   EXPECT_EQ(error_of(""), "pts.csv:1: format: not a fogcal points CSV (empty file)");
   for (const std::string& e : {error_of(replace_line(8, bad_number)), error_of("")})
     EXPECT_EQ(e.find('\n'), std::string::npos);
+}
+
+// What is not a measurement is refused by a range (docs/points-csv.md §Ranges) before it reaches a
+// solver; the site's ranges are the bench file's.
+TEST(PointsCsv, ValuesOutsideTheirPhysicalRangeAreRefused) {
+  calib::Observations o;
+  o.points = {plausible_point(0), plausible_point(1)};
+  o.turns = {plausible_turn(0)};
+  const std::string good = csv_of(o);
+  ASSERT_NO_THROW(parse(good));
+  const auto with_meta = [&](const std::string& key, const std::string& value) {
+    std::string t = good;
+    const std::size_t at = t.find("# " + key + ",");
+    t.replace(at, t.find('\n', at) - at, "# " + key + "," + value);
+    return t;
+  };
+  EXPECT_EQ(error_of(with_meta("latitude_deg", "999")), "pts.csv:2: latitude_deg: 999 is outside -90 to 90");
+  EXPECT_EQ(error_of(with_meta("height_m", "1e7")), "pts.csv:3: height_m: 1e7 is outside -1000 to 10000");
+  EXPECT_EQ(error_of(with_meta("gravity_m_per_s2", "98.1")),
+            "pts.csv:4: gravity_m_per_s2: 98.1 is outside 9.7 to 9.9 (or 'normal')");
+  EXPECT_EQ(error_of(with_meta("nominal_gyro_counts_per_rad", "1e308")),
+            "pts.csv:6: nominal_gyro_counts_per_rad: must be positive, at most 1e12");
+  // A column of a row: the header's index of `column` in line `n`, replaced by `value`.
+  const auto with_field = [&](int n, const std::string& column, const std::string& value) {
+    std::istringstream in(good);
+    std::vector<std::string> lines;
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+    const auto split = [](const std::string& l) {
+      std::vector<std::string> f;
+      std::stringstream ss(l);
+      for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+      if (!l.empty() && l.back() == ',') f.emplace_back();
+      return f;
+    };
+    const auto header = split(lines[6]);
+    auto fields = split(lines[static_cast<std::size_t>(n - 1)]);
+    const auto i = static_cast<std::size_t>(std::find(header.begin(), header.end(), column) - header.begin());
+    fields.at(i) = value;
+    std::string row;
+    for (std::size_t k = 0; k < fields.size(); ++k) row += (k ? "," : "") + fields[k];
+    lines[static_cast<std::size_t>(n - 1)] = row;
+    std::string out;
+    for (const auto& l : lines) out += l + "\n";
+    return out;
+  };
+  EXPECT_EQ(error_of(with_field(8, "accel_x_counts_per_s", "1e308")).rfind(
+                "pts.csv:8: accel_x_counts_per_s: 1e308 is outside -997316 to 997316 (10 g at the nominal scale)", 0),
+            0u)
+      << error_of(with_field(8, "accel_x_counts_per_s", "1e308"));
+  EXPECT_EQ(error_of(with_field(8, "gyro_spread_y_counts_per_s", "-1")).rfind("pts.csv:8: gyro_spread_y_counts_per_s: -1 is outside 0 to", 0), 0u);
+  EXPECT_EQ(error_of(with_field(9, "duration_s", "0")), "pts.csv:9: duration_s: 0 is outside above 0, up to 1e+09 (seconds of probe clock)");
+  EXPECT_EQ(error_of(with_field(9, "temperature_degC", "400")),
+            "pts.csv:9: temperature_degC: 400 is outside -60 to 250 (degrees Celsius a probe works at)");
+  EXPECT_EQ(error_of(with_field(9, "heading_deg", "1000")), "pts.csv:9: heading_deg: 1000 is outside -720 to 720 (a plan's headings)");
+  EXPECT_EQ(error_of(with_field(9, "samples", "0")), "pts.csv:9: samples: 0 is outside 1 to 1e9 (frames of a step)");
+  EXPECT_EQ(error_of(with_field(10, "turn_angle_deg", "0")), "pts.csv:10: turn_angle_deg: 0 is outside non-zero, -3600 to 3600 (10 turns)");
+  EXPECT_EQ(error_of(with_field(10, "motion_start_s", "50")), "pts.csv:10: motion_start_s: 50 is outside 0 to 43.1 (within the window)");
+  EXPECT_EQ(error_of(with_field(10, "gyro_z_counts", "1e12")).rfind("pts.csv:10: gyro_z_counts: 1e12 is outside", 0), 0u);
+  EXPECT_EQ(error_of(with_field(10, "peak_rate_deg_per_s", "-3")).rfind("pts.csv:10: peak_rate_deg_per_s: -3 is outside above 0, up to 1000", 0), 0u);
+}
+
+TEST(PointsCsv, OnlyDecimalNumbersAreRead) {
+  calib::Observations o;
+  o.points = {plausible_point(0)};
+  std::string good = csv_of(o);
+  for (const std::string bad : {"0x1p4", "0X10", "inf", "-infinity", "nan", "1e", "e5", ".", "+", "1.2.3", "1e+"}) {
+    std::string t = good;
+    const std::size_t at = t.find(",600,");  // the samples column is an integer: use temperature's
+    ASSERT_NE(at, std::string::npos);
+    t = good;
+    const std::string temp = ",25,";
+    t.replace(t.rfind(temp), temp.size(), "," + bad + ",");
+    EXPECT_EQ(error_of(t), "pts.csv:8: temperature_degC: '" + bad + "' is not a decimal number") << bad;
+  }
+  for (const std::string ok : {"25", "+25", "25.", "25.0", ".25e2", "2.5E+1", "250e-1"}) {
+    std::string t = good;
+    const std::string temp = ",25,";
+    t.replace(t.rfind(temp), temp.size(), "," + ok + ",");
+    EXPECT_EQ(parse(t).points.at(0).temperature, 25.0) << ok;
+  }
+}
+
+// The same row twice is one observation, not two: refused, naming both lines.
+TEST(PointsCsv, AnIdenticalRowIsRefused) {
+  calib::Observations o;
+  o.points = {plausible_point(0), plausible_point(1), plausible_point(0)};
+  EXPECT_EQ(error_of(csv_of(o)),
+            "pts.csv:10: row: the same static row as line 8 (an identical row is not an independent observation)");
+  o.points = {plausible_point(0)};
+  o.turns = {plausible_turn(0), plausible_turn(0)};
+  EXPECT_EQ(error_of(csv_of(o)),
+            "pts.csv:10: row: the same turn row as line 9 (an identical row is not an independent observation)");
+  o.turns = {plausible_turn(0), plausible_turn(1)};  // a +360° and a −360° turn: two observations
+  EXPECT_EQ(parse(csv_of(o)).turns.size(), 2u);
+}
+
+// `fogcal points --csv FILE` (and every output file) is written whole or not at all, and never
+// replaces what is not a regular file: a symlink, a FIFO, a device or a directory is refused, and
+// no temporary stays behind.
+TEST(PointsCsv, SavingReplacesOnlyARegularFileAndLeavesNoTemporary) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("fogcal-atomic-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  calib::Observations o;
+  o.points = {plausible_point(0)};
+  const auto refusal = [&](const std::string& path) {
+    try {
+      bench::save_points_csv(path, o);
+    } catch (const bench::InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(saved)");
+  };
+  const auto temporaries = [&] {
+    int n = 0;
+    for (const auto& e : fs::directory_iterator(dir)) n += e.path().filename().string().find(".tmp.") != std::string::npos;
+    return n;
+  };
+  const std::string target = (dir / "target.csv").string();
+  std::ofstream(target) << "precious\n";
+  const std::string link = (dir / "link.csv").string();
+  fs::create_symlink(target, link);
+  EXPECT_EQ(refusal(link), link + ": a symbolic link, not a regular file: not replaced");
+  EXPECT_TRUE(fs::is_symlink(link));
+  const std::string fifo = (dir / "fifo.csv").string();
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0644), 0);
+  EXPECT_EQ(refusal(fifo), fifo + ": a FIFO, not a regular file: not replaced");  // and does not block
+  EXPECT_EQ(refusal("/dev/null"), "/dev/null: a device, not a regular file: not replaced");
+  const std::string sub = (dir / "sub").string();
+  fs::create_directory(sub);
+  EXPECT_EQ(refusal(sub), sub + ": a directory, not a regular file: not replaced");
+  EXPECT_EQ(refusal((dir / "missing" / "x.csv").string()).rfind((dir / "missing" / "x.csv").string() +
+                                                                ": cannot create a temporary file beside it: ", 0),
+            0u);
+  EXPECT_EQ(temporaries(), 0);
+  {
+    std::ifstream in(target);
+    std::string line;
+    std::getline(in, line);
+    EXPECT_EQ(line, "precious");
+  }
+  // A regular file is replaced, keeping its permissions; a new one is created.
+  fs::permissions(target, fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read);
+  EXPECT_EQ(refusal(target), "(saved)");
+  EXPECT_EQ(fs::status(target).permissions() & fs::perms::all,
+            fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read);
+  EXPECT_EQ(bench::load_points_csv(target).points.size(), 1u);
+  EXPECT_EQ(refusal((dir / "new.csv").string()), "(saved)");
+  EXPECT_EQ(bench::load_points_csv((dir / "new.csv").string()).points.size(), 1u);
+  EXPECT_EQ(temporaries(), 0);
+  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -1,5 +1,5 @@
 find_package(ZLIB REQUIRED)
-add_library(fogcal_bench plan_file.cpp truth_file.cpp allan_input.cpp sha256.cpp run_store.cpp points_csv.cpp
+add_library(fogcal_bench atomic_file.cpp plan_file.cpp truth_file.cpp allan_input.cpp sha256.cpp run_store.cpp points_csv.cpp
             bench_file.cpp link_uri.cpp modbus_turntable.cpp probe_link.cpp run_session.cpp sequencer.cpp operators.cpp)
 fogcal_include_dirs(fogcal_bench)
 target_link_libraries(fogcal_bench PUBLIC fogcal_calib fogcal_wire

@@ -1,14 +1,12 @@
 // Points CSV (docs/points-csv.md).
 #include "fogcal/bench/points_csv.hpp"
 
-#include <unistd.h>
-
 #include <bit>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <limits>
@@ -18,6 +16,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "fogcal/bench/atomic_file.hpp"
 #include "fogcal/bench/input_error.hpp"
 
 namespace fogcal::bench {
@@ -31,6 +30,25 @@ constexpr long double kDegL = std::numbers::pi_v<long double> / 180.0L;
 
 enum class Applies { Static, Turn, Both };
 enum class Scale { None, Deg };
+/// Which physical range a column's values must lie in (docs/points-csv.md §Ranges): values far
+/// outside are not measurements, and would reach the solver as overflows.
+enum class Bound {
+  Heading,       // the plan's: ±720°
+  Encoder,       // ±7200° (20 turns)
+  AccelRate,     // |counts/s| ≤ 10 g at the nominal scale
+  GyroRate,      // |counts/s| ≤ 20 rad/s at the nominal scale (beyond the fastest turn a plan allows)
+  AccelSpread,   // 0 … the AccelRate bound
+  GyroSpread,    // 0 … the GyroRate bound
+  Duration,      // > 0 s, ≤ 1e9 s
+  StartTime,     // 0 … 1e10 s of probe clock
+  Temperature,   // −60 … 250 °C
+  TurnAngle,     // 0 < |angle| ≤ 3600°
+  AccelCounts,   // the AccelRate bound × the turn's duration
+  GyroCounts,    // the GyroRate bound × the turn's duration
+  MotionStart,   // 0 … the turn's duration
+  PeakRate,      // the plan's: > 0, ≤ 1000°/s
+  TurnAccel,     // the plan's: > 0, ≤ 10000°/s²
+};
 
 struct Column {
   const char* name;
@@ -38,6 +56,7 @@ struct Column {
   Scale scale;
   double* (*point)(calib::StaticPoint&);
   double* (*turn)(calib::RateTurn&);
+  Bound bound;
 };
 
 using P = calib::StaticPoint;
@@ -48,44 +67,46 @@ constexpr auto kNoTurn = static_cast<double* (*)(T&)>(nullptr);
 // After `kind`, `up` and before/after `samples` (see kSamplesAfter): the real-valued columns.
 const std::vector<Column>& real_columns() {
   static const std::vector<Column> c = {
-      {"heading_deg", Applies::Static, Scale::Deg, +[](P& p) { return &p.heading; }, kNoTurn},
+      {"heading_deg", Applies::Static, Scale::Deg, +[](P& p) { return &p.heading; }, kNoTurn, Bound::Heading},
       {"azimuth_deg", Applies::Both, Scale::Deg, +[](P& p) { return &p.encoder.azimuth; },
-       +[](T& t) { return &t.encoder.azimuth; }},
+       +[](T& t) { return &t.encoder.azimuth; }, Bound::Encoder},
       {"inclination_deg", Applies::Both, Scale::Deg, +[](P& p) { return &p.encoder.inclination; },
-       +[](T& t) { return &t.encoder.inclination; }},
+       +[](T& t) { return &t.encoder.inclination; }, Bound::Encoder},
       {"toolface_deg", Applies::Both, Scale::Deg, +[](P& p) { return &p.encoder.toolface; },
-       +[](T& t) { return &t.encoder.toolface; }},
-      {"accel_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_rate[0]; }, kNoTurn},
-      {"accel_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_rate[1]; }, kNoTurn},
-      {"accel_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_rate[2]; }, kNoTurn},
-      {"gyro_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_rate[0]; }, kNoTurn},
-      {"gyro_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_rate[1]; }, kNoTurn},
-      {"gyro_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_rate[2]; }, kNoTurn},
-      {"accel_spread_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_spread[0]; }, kNoTurn},
-      {"accel_spread_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_spread[1]; }, kNoTurn},
-      {"accel_spread_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_spread[2]; }, kNoTurn},
-      {"gyro_spread_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_spread[0]; }, kNoTurn},
-      {"gyro_spread_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_spread[1]; }, kNoTurn},
-      {"gyro_spread_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_spread[2]; }, kNoTurn},
+       +[](T& t) { return &t.encoder.toolface; }, Bound::Encoder},
+      {"accel_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_rate[0]; }, kNoTurn, Bound::AccelRate},
+      {"accel_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_rate[1]; }, kNoTurn, Bound::AccelRate},
+      {"accel_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_rate[2]; }, kNoTurn, Bound::AccelRate},
+      {"gyro_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_rate[0]; }, kNoTurn, Bound::GyroRate},
+      {"gyro_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_rate[1]; }, kNoTurn, Bound::GyroRate},
+      {"gyro_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_rate[2]; }, kNoTurn, Bound::GyroRate},
+      {"accel_spread_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_spread[0]; }, kNoTurn, Bound::AccelSpread},
+      {"accel_spread_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_spread[1]; }, kNoTurn, Bound::AccelSpread},
+      {"accel_spread_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.accel_spread[2]; }, kNoTurn, Bound::AccelSpread},
+      {"gyro_spread_x_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_spread[0]; }, kNoTurn, Bound::GyroSpread},
+      {"gyro_spread_y_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_spread[1]; }, kNoTurn, Bound::GyroSpread},
+      {"gyro_spread_z_counts_per_s", Applies::Static, Scale::None, +[](P& p) { return &p.gyro_spread[2]; }, kNoTurn, Bound::GyroSpread},
       // samples goes here
-      {"duration_s", Applies::Both, Scale::None, +[](P& p) { return &p.duration; }, +[](T& t) { return &t.duration; }},
+      {"duration_s", Applies::Both, Scale::None, +[](P& p) { return &p.duration; }, +[](T& t) { return &t.duration; }, Bound::Duration},
       {"start_time_s", Applies::Both, Scale::None, +[](P& p) { return &p.start_time; },
-       +[](T& t) { return &t.start_time; }},
-      {"temperature_degC", Applies::Static, Scale::None, +[](P& p) { return &p.temperature; }, kNoTurn},
-      {"turn_angle_deg", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.angle; }},
-      {"gyro_x_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[0]; }},
-      {"gyro_y_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[1]; }},
-      {"gyro_z_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[2]; }},
-      {"accel_x_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.accel_counts[0]; }},
-      {"accel_y_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.accel_counts[1]; }},
-      {"accel_z_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.accel_counts[2]; }},
-      {"motion_start_s", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.motion_start; }},
-      {"peak_rate_deg_per_s", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.peak_rate; }},
-      {"accel_deg_per_s2", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.accel; }},
+       +[](T& t) { return &t.start_time; }, Bound::StartTime},
+      {"temperature_degC", Applies::Static, Scale::None, +[](P& p) { return &p.temperature; }, kNoTurn, Bound::Temperature},
+      {"turn_angle_deg", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.angle; }, Bound::TurnAngle},
+      {"gyro_x_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[0]; }, Bound::GyroCounts},
+      {"gyro_y_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[1]; }, Bound::GyroCounts},
+      {"gyro_z_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[2]; }, Bound::GyroCounts},
+      {"accel_x_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.accel_counts[0]; }, Bound::AccelCounts},
+      {"accel_y_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.accel_counts[1]; }, Bound::AccelCounts},
+      {"accel_z_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.accel_counts[2]; }, Bound::AccelCounts},
+      {"motion_start_s", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.motion_start; }, Bound::MotionStart},
+      {"peak_rate_deg_per_s", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.peak_rate; }, Bound::PeakRate},
+      {"accel_deg_per_s2", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.accel; }, Bound::TurnAccel},
   };
   return c;
 }
 constexpr std::size_t kSamplesAfter = 16;  // index in real_columns() before which `samples` sits
+constexpr double kMaxNominal = 1e12;        // counts/s per m/s², counts per rad
+constexpr std::size_t kMaxSamples = 1'000'000'000;  // a plan's steps acquire no more in all
 
 std::vector<std::string> header_names() {
   std::vector<std::string> names = {"kind", "up"};
@@ -119,6 +140,72 @@ std::string format_real(double v, Scale scale) {
 
 std::string format_site_real(double v) { return format_real(v, Scale::None); }
 
+/// A column's range in its own units (degrees for degree columns), docs/points-csv.md §Ranges.
+struct Range {
+  double lo, hi;
+  bool open;     // the bounds themselves excluded (a positive quantity)
+  bool nonzero;  // 0 excluded
+  const char* why;
+};
+
+Range range_of(Bound b, const calib::Observations& obs, double duration) {
+  const double accel = 10.0 * obs.site.gravity() * obs.nominal.accel, gyro = 20.0 * obs.nominal.gyro;
+  switch (b) {
+    case Bound::Heading: return {-720.0, 720.0, false, false, "a plan's headings"};
+    case Bound::Encoder: return {-7200.0, 7200.0, false, false, "20 turns"};
+    case Bound::AccelRate: return {-accel, accel, false, false, "10 g at the nominal scale"};
+    case Bound::GyroRate: return {-gyro, gyro, false, false, "20 rad/s at the nominal scale"};
+    case Bound::AccelSpread: return {0.0, accel, false, false, "10 g at the nominal scale"};
+    case Bound::GyroSpread: return {0.0, gyro, false, false, "20 rad/s at the nominal scale"};
+    case Bound::Duration: return {0.0, 1e9, true, false, "seconds of probe clock"};
+    case Bound::StartTime: return {0.0, 1e10, false, false, "seconds of probe clock"};
+    case Bound::Temperature: return {-60.0, 250.0, false, false, "degrees Celsius a probe works at"};
+    case Bound::TurnAngle: return {-3600.0, 3600.0, false, true, "10 turns"};
+    case Bound::AccelCounts: return {-accel * duration, accel * duration, false, false, "10 g over the window"};
+    case Bound::GyroCounts: return {-gyro * duration, gyro * duration, false, false, "20 rad/s over the window"};
+    case Bound::MotionStart: return {0.0, duration, false, false, "within the window"};
+    case Bound::PeakRate: return {0.0, 1000.0, true, false, "a plan's turn rates"};
+    case Bound::TurnAccel: return {0.0, 10000.0, true, false, "a plan's turn accelerations"};
+  }
+  return {0.0, 0.0, false, false, ""};
+}
+
+bool within(double v, const Range& r) {
+  if (r.nonzero && v == 0.0) return false;
+  return (r.open ? v > r.lo : v >= r.lo) && v <= r.hi;
+}
+
+std::string range_text(const Range& r) {
+  std::ostringstream s;
+  s.precision(6);
+  if (r.open) s << "above " << r.lo << ", up to " << r.hi;
+  else if (r.nonzero) s << "non-zero, " << r.lo << " to " << r.hi;
+  else s << r.lo << " to " << r.hi;
+  s << " (" << r.why << ")";
+  return s.str();
+}
+
+/// A plain decimal number: [+-] digits [. digits] [e [+-] digits], at least one digit before the
+/// exponent. No hex floats, inf or nan.
+bool is_decimal(const std::string& t) {
+  std::size_t i = 0, digits = 0;
+  if (i < t.size() && (t[i] == '+' || t[i] == '-')) ++i;
+  while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i, ++digits;
+  if (i < t.size() && t[i] == '.') {
+    ++i;
+    while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i, ++digits;
+  }
+  if (digits == 0) return false;
+  if (i < t.size() && (t[i] == 'e' || t[i] == 'E')) {
+    ++i;
+    if (i < t.size() && (t[i] == '+' || t[i] == '-')) ++i;
+    std::size_t exponent = 0;
+    while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i, ++exponent;
+    if (exponent == 0) return false;
+  }
+  return i == t.size();
+}
+
 class Reader {
  public:
   explicit Reader(const std::string& source) : source_(source) {}
@@ -129,12 +216,26 @@ class Reader {
 
   double real(const std::string& text, Scale scale, std::size_t line, const std::string& column) const {
     if (text.empty()) fail(line, column, "missing value");
+    if (!is_decimal(text)) fail(line, column, "'" + text + "' is not a decimal number");
     errno = 0;
     char* end = nullptr;
     const double v = from_text(text.c_str(), scale, &end);
     if (end != text.c_str() + text.size()) fail(line, column, "'" + text + "' is not a number");
     if (errno == ERANGE && std::isinf(v)) fail(line, column, "'" + text + "' is out of range");
     if (!std::isfinite(v)) fail(line, column, "'" + text + "' is not a finite number");
+    return v;
+  }
+
+  /// `text` read as a number in lo … hi (the range of the file's site, as in a bench file).
+  double bounded(const std::string& text, Scale scale, std::size_t line, const std::string& column, double lo,
+                 double hi, const char* also = "") const {
+    const double v = real(text, scale, line, column);
+    const double shown = scale == Scale::Deg ? static_cast<double>(static_cast<long double>(v) / kDegL) : v;
+    if (!(shown >= lo && shown <= hi)) {
+      std::ostringstream m;
+      m << text << " is outside " << lo << " to " << hi << also;
+      fail(line, column, m.str());
+    }
     return v;
   }
 
@@ -209,23 +310,7 @@ void save_points_csv(const std::string& path, const calib::Observations& obs) {
     if (!std::cout) throw std::runtime_error("stdout: cannot write the points CSV");
     return;
   }
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    if (f) write_points_csv(f, obs);
-    f.close();
-    if (!f) {
-      std::error_code ec;
-      std::filesystem::remove(tmp, ec);
-      throw std::runtime_error(path + ": cannot write the points CSV");
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw std::runtime_error(path + ": cannot write the points CSV");
-  }
+  write_file_atomically(path, [&](std::ostream& out) { write_points_csv(out, obs); });
 }
 
 calib::Observations parse_points_csv(std::istream& in, const std::string& source) {
@@ -235,6 +320,7 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
   std::map<std::string, std::size_t> meta_line;
   std::vector<std::string> header;
   std::vector<int> real_index;  // per header column: index into real_columns(), -1 kind, -2 up, -3 samples
+  std::map<std::vector<std::uint64_t>, std::size_t> rows_seen;  // a row's values (bits) → its line
   std::string line;
   std::size_t n = 0;
   bool format_seen = false;
@@ -294,14 +380,13 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
             key != "nominal_accel_counts_per_s_per_m_per_s2" && key != "nominal_gyro_counts_per_rad" &&
             key != "stand_axes")
           r.fail(meta_line[key], key, "unknown key");
-      obs.site.latitude = r.real(need("latitude_deg"), Scale::Deg, meta_line["latitude_deg"], "latitude_deg");
-      obs.site.height = r.real(need("height_m"), Scale::None, meta_line["height_m"], "height_m");
+      // The site's ranges are the bench file's [site] ones (docs/bench-file.md).
+      obs.site.latitude = r.bounded(need("latitude_deg"), Scale::Deg, meta_line["latitude_deg"], "latitude_deg", -90.0, 90.0);
+      obs.site.height = r.bounded(need("height_m"), Scale::None, meta_line["height_m"], "height_m", -1000.0, 10000.0);
       const std::string& g = need("gravity_m_per_s2");
-      if (g != "normal") {
-        obs.site.surveyed_gravity = r.real(g, Scale::None, meta_line["gravity_m_per_s2"], "gravity_m_per_s2");
-        if (!(*obs.site.surveyed_gravity > 0.0))
-          r.fail(meta_line["gravity_m_per_s2"], "gravity_m_per_s2", "must be positive or 'normal'");
-      }
+      if (g != "normal")
+        obs.site.surveyed_gravity =
+            r.bounded(g, Scale::None, meta_line["gravity_m_per_s2"], "gravity_m_per_s2", 9.7, 9.9, " (or 'normal')");
       obs.nominal.accel = r.real(need("nominal_accel_counts_per_s_per_m_per_s2"), Scale::None,
                                  meta_line["nominal_accel_counts_per_s_per_m_per_s2"],
                                  "nominal_accel_counts_per_s_per_m_per_s2");
@@ -313,11 +398,11 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
         else if (it->second == "3") obs.stand_axes = 3;
         else r.fail(meta_line["stand_axes"], "stand_axes", "must be 1 or 3, not '" + it->second + "'");
       }
-      if (!(obs.nominal.accel > 0.0))
+      if (!(obs.nominal.accel > 0.0 && obs.nominal.accel <= kMaxNominal))
         r.fail(meta_line["nominal_accel_counts_per_s_per_m_per_s2"], "nominal_accel_counts_per_s_per_m_per_s2",
-               "must be positive");
-      if (!(obs.nominal.gyro > 0.0))
-        r.fail(meta_line["nominal_gyro_counts_per_rad"], "nominal_gyro_counts_per_rad", "must be positive");
+               "must be positive, at most 1e12");
+      if (!(obs.nominal.gyro > 0.0 && obs.nominal.gyro <= kMaxNominal))
+        r.fail(meta_line["nominal_gyro_counts_per_rad"], "nominal_gyro_counts_per_rad", "must be positive, at most 1e12");
       continue;
     }
     while (fields.size() > header.size() && fields.back().empty()) fields.pop_back();
@@ -340,6 +425,7 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
         p.up = t.up = *up;
       } else if (k == -3) {
         p.samples = t.samples = r.count(v, n, "samples");
+        if (p.samples < 1 || p.samples > kMaxSamples) r.fail(n, "samples", v + " is outside 1 to 1e9 (frames of a step)");
       } else {
         const Column& c = cols[static_cast<std::size_t>(k)];
         const bool applies = c.applies == Applies::Both || (c.applies == Applies::Static) == is_static;
@@ -350,6 +436,24 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
         *(is_static ? c.point(p) : c.turn(t)) = r.real(v, c.scale, n, c.name);
       }
     }
+    // Ranges, once the row is read (the turns' counts are bounded over their window's duration).
+    std::vector<std::uint64_t> key = {is_static ? 0u : 1u, static_cast<std::uint64_t>(p.up), p.samples};
+    for (std::size_t i = 0; i < header.size(); ++i) {
+      const int k = real_index[i];
+      if (k < 0) continue;
+      const Column& c = cols[static_cast<std::size_t>(k)];
+      const double* value = is_static ? (c.point ? c.point(p) : nullptr) : (c.turn ? c.turn(t) : nullptr);
+      if (!value) continue;
+      key.push_back(std::bit_cast<std::uint64_t>(*value));
+      const double in_units = c.scale == Scale::Deg ? static_cast<double>(static_cast<long double>(*value) / kDegL) : *value;
+      const Range range = range_of(c.bound, obs, is_static ? p.duration : t.duration);
+      if (!within(in_units, range)) r.fail(n, c.name, fields[i] + " is outside " + range_text(range));
+    }
+    // An identical row is the same observation written twice, not a second one: counting it would
+    // halve its variance in the fit. Refused, naming both lines.
+    if (const auto [at, fresh] = rows_seen.emplace(key, n); !fresh)
+      r.fail(n, "row", "the same " + kind + " row as line " + std::to_string(at->second) +
+                           " (an identical row is not an independent observation)");
     if (is_static)
       obs.points.push_back(p);
     else

@@ -1,4 +1,4 @@
 add_executable(fogcal main.cpp simulate_command.cpp allan_command.cpp coefficients_json.cpp runs_command.cpp
-                      points_command.cpp solve_command.cpp run_command.cpp)
+                      points_command.cpp solve_command.cpp run_command.cpp parse_errors.cpp)
 target_link_libraries(fogcal PRIVATE fogcal_bench fogcal_in_process_bench fogcal_calib CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
 set_target_properties(fogcal PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

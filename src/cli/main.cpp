@@ -6,6 +6,7 @@
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "allan_command.hpp"
+#include "parse_errors.hpp"
 #include "run_command.hpp"
 #include "points_command.hpp"
 #include "runs_command.hpp"
@@ -27,7 +28,7 @@ int main(int argc, char** argv) {
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code
     return e.get_exit_code();
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    return fogcal::cli::report_parse_error(app, e);
   } catch (const fogcal::bench::InputError& e) {
     std::fprintf(stderr, "fogcal: %s\n", e.what());
     return 2;

@@ -12,8 +12,8 @@ namespace fogcal::bench {
 inline constexpr int kPointsCsvFormat = 1;
 
 void write_points_csv(std::ostream& out, const calib::Observations& observations);
-/// Writes through a temporary beside `path`, renamed into place; "-" writes to stdout.
-/// Throws std::runtime_error naming the file if it cannot be written.
+/// Writes `path` whole or not at all (write_file_atomically: a directory, symbolic link, FIFO or
+/// device is refused); "-" writes to stdout. Throws InputError naming the file.
 void save_points_csv(const std::string& path, const calib::Observations& observations);
 
 /// Throws InputError (fogcal/bench/input_error.hpp): one line `SOURCE:LINE: column: what`.
