@@ -342,9 +342,10 @@ TEST(RunStore, CompletingAStepTwiceThrows) {
   bench::StepRecord r;
   r.index = 1;
   s->complete_step(id, r);
-  EXPECT_EQ(error_of([&] { s->complete_step(id, r); }), d.file("runs.db") + ": run 1 step 1 is already completed");
+  // Steps numbered from 1 in messages, as fogcal run's log numbers them: index 1 is step 2.
+  EXPECT_EQ(error_of([&] { s->complete_step(id, r); }), d.file("runs.db") + ": run 1 step 2 is already completed");
   r.index = 2;
-  EXPECT_THROW(s->complete_step(id, r), StoreError);  // beyond the plan
+  EXPECT_EQ(error_of([&] { s->complete_step(id, r); }), d.file("runs.db") + ": run 1 has 2 steps, no step 3");
   EXPECT_THROW(s->complete_step(id + 1, r), StoreError);  // no such run
   EXPECT_EQ(s->steps(id).size(), 1u);
   EXPECT_EQ(s->first_incomplete_step(id), 0u);

@@ -159,7 +159,58 @@ TEST(ClosedFormInput, UnpairedTurnIsNamed) {
   });
   sim::World w(sim::random_world({}));
   const calib::Observations obs = sim::run_plan(w, plan);
-  EXPECT_THROW(calib::solve_closed_form(obs), std::invalid_argument);
+  try {
+    calib::solve_closed_form(obs);
+    FAIL() << "no error for an unpaired turn";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("with the Z axis vertical"), std::string::npos) << e.what();
+  }
+}
+
+/// The message the closed form refuses `obs` with.
+std::string closed_form_error(const calib::Observations& obs) {
+  try {
+    calib::solve_closed_form(obs);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "(solved)";
+}
+
+// Eq 31's average over a position's headings cancels the horizontal earth rate only for headings
+// evenly spread: three of the four, or one twice, are refused with the position named, as an
+// unpaired turn is. Evenly spread headings other than the paper's four are accepted.
+TEST(ClosedFormInput, HeadingsThatDoNotCancelAreRefusedNamingThePosition) {
+  sim::World w(sim::random_world({}));
+  const calib::Observations full = sim::run_plan(w, default_plan());
+  ASSERT_EQ(closed_form_error(full), "(solved)");
+  calib::Observations three = full;  // +X up without its last heading
+  const auto last = std::find_if(three.points.rbegin(), three.points.rend(),
+                                 [](const calib::StaticPoint& p) { return p.up == model::UpAxis::PlusX; });
+  three.points.erase(std::next(last).base());
+  EXPECT_EQ(closed_form_error(three).rfind("closed form: +X up has the headings ", 0), 0u) << closed_form_error(three);
+  EXPECT_NE(closed_form_error(three).find("which do not cancel the horizontal earth rate"), std::string::npos);
+  calib::Observations twice = full;  // -Y up with one heading repeated
+  std::vector<calib::StaticPoint*> minus_y;
+  for (auto& p : twice.points)
+    if (p.up == model::UpAxis::MinusY) minus_y.push_back(&p);
+  ASSERT_EQ(minus_y.size(), 4u);
+  minus_y[3]->heading = minus_y[1]->heading + 2.0 * units::kPi;  // the same heading, a turn further
+  EXPECT_EQ(closed_form_error(twice).rfind("closed form: -Y up has the heading ", 0), 0u) << closed_form_error(twice);
+  EXPECT_NE(closed_form_error(twice).find("twice (points 2 and 4 of the position)"), std::string::npos) << closed_form_error(twice);
+  // Three headings 120° apart cancel too.
+  calib::Plan plan = default_plan();
+  for (auto& st : plan.steps)
+    if (auto* s = std::get_if<calib::StaticStep>(&st); s && s->up == model::UpAxis::PlusZ) s->heading = 0.0;
+  std::erase_if(plan.steps, [n = 0](const calib::PlanStep& st) mutable {
+    const auto* s = std::get_if<calib::StaticStep>(&st);
+    return s && s->up == model::UpAxis::PlusZ && ++n > 3;
+  });
+  int k = 0;
+  for (auto& st : plan.steps)
+    if (auto* s = std::get_if<calib::StaticStep>(&st); s && s->up == model::UpAxis::PlusZ) s->heading = 2.0 * units::kPi / 3.0 * k++;
+  sim::World w3(sim::random_world({}));
+  EXPECT_EQ(closed_form_error(sim::run_plan(w3, plan)), "(solved)");
 }
 
 }  // namespace

@@ -494,7 +494,7 @@ class SqliteRunStore final : public RunStore {
     Transaction tx(*this);
     check_step(run_id, step);
     if (completed(run_id, step))
-      throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(step) +
+      throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(step + 1) +
                        " is already completed; no more frames can be added to it");
     const std::string at = now_iso8601();
     Statement s(db_, path_,
@@ -592,7 +592,7 @@ class SqliteRunStore final : public RunStore {
     Statement a(db_, path_, "SELECT attempt FROM steps WHERE run = ?1 AND step = ?2");
     a.bind(1, run_id).bind(2, static_cast<std::int64_t>(step));
     if (!a.step())
-      throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(step) + " is not completed");
+      throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(step + 1) + " is not completed");
     return static_cast<int>(a.integer(0));
   }
 
@@ -622,7 +622,7 @@ class SqliteRunStore final : public RunStore {
     Transaction tx(*this);
     check_step(run_id, r.index);
     if (completed(run_id, r.index))
-      throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(r.index) +
+      throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(r.index + 1) +
                        " is already completed");
     if (r.noise_record && !std::holds_alternative<StaticPoint>(r.summary))
       throw StoreError(path_ + ": a noise record's summary must be a static point");
@@ -777,7 +777,7 @@ class SqliteRunStore final : public RunStore {
     const RunHeader h = run(run_id);
     if (step >= h.step_count)
       throw StoreError(path_ + ": run " + std::to_string(run_id) + " has " + std::to_string(h.step_count) +
-                       " steps, no step " + std::to_string(step));
+                       " steps, no step " + std::to_string(step + 1));
   }
 
   bool completed(std::int64_t run_id, std::size_t step) const {

@@ -2,12 +2,55 @@
 
 #include <array>
 #include <cmath>
+#include <iomanip>
+#include <numbers>
+#include <sstream>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace fogcal::calib {
 
 using model::UpAxis;
+
+namespace {
+
+std::string degrees(double rad) {
+  std::ostringstream s;
+  s << std::setprecision(10) << rad * 180.0 / std::numbers::pi;
+  return s.str();
+}
+
+/// Eq 31 averages a position's points over its headings so that the horizontal earth rate (and
+/// the stand's tilt) cancel: the headings must be distinct (mod 360°) and spread evenly enough
+/// that their unit vectors sum to zero, as four 90° apart do. Three of those four, or one heading
+/// twice, leave a bias in the average (58″ of misalignment error for a missing 270°).
+void check_headings(const std::vector<StaticPoint>& points, UpAxis up) {
+  std::vector<double> headings;
+  for (const StaticPoint& p : points)
+    if (p.up == up) headings.push_back(p.heading);
+  const std::string where = "closed form: " + model::to_string(up) + " up";
+  double c = 0.0, s = 0.0;
+  for (std::size_t i = 0; i < headings.size(); ++i) {
+    c += std::cos(headings[i]);
+    s += std::sin(headings[i]);
+    for (std::size_t j = 0; j < i; ++j) {
+      const double d = std::remainder(headings[i] - headings[j], 2.0 * std::numbers::pi);
+      if (std::abs(d) < 1e-9)
+        throw std::invalid_argument(where + " has the heading " + degrees(headings[i]) + "° twice (points " +
+                                    std::to_string(j + 1) + " and " + std::to_string(i + 1) +
+                                    " of the position): eq 31 needs each heading once");
+    }
+  }
+  if (std::hypot(c, s) > 1e-6 * static_cast<double>(headings.size())) {
+    std::string list;
+    for (double h : headings) list += (list.empty() ? "" : ", ") + degrees(h);
+    throw std::invalid_argument(where + " has the headings " + list + "°, which do not cancel the horizontal earth "
+                                "rate (eq 31 needs headings evenly spread round the circle, e.g. 0, 90, 180, 270°)");
+  }
+}
+
+}  // namespace
 
 model::CoefficientSet solve_closed_form(const Observations& obs) {
   const double g = obs.site.gravity();
@@ -28,6 +71,7 @@ model::CoefficientSet solve_closed_form(const Observations& obs) {
     if (count[k] == 0)
       throw std::invalid_argument("closed form: no static point with " + model::to_string(static_cast<UpAxis>(k)) +
                                   " up (the six positions are all needed)");
+    check_headings(obs.points, static_cast<UpAxis>(k));
     accel_mean[k] /= count[k];
     gyro_mean[k] /= count[k];
   }

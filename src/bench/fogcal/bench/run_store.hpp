@@ -20,6 +20,7 @@
 namespace fogcal::bench {
 
 /// Any store failure; the message is one line naming the file and what is wrong.
+/// Steps are numbered from 1 in messages, as `fogcal run` numbers them; the API's indices are 0-based.
 class StoreError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
