@@ -73,6 +73,12 @@ target_compile_definitions(store_cli_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_S
                                                   FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(store_cli_test fogcal)
 
+fogcal_test(cli_input_test cli_input_test.cpp)
+target_link_libraries(cli_input_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
+target_compile_definitions(cli_input_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                  FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
+add_dependencies(cli_input_test fogcal)
+
 fogcal_test(test_full_fit test_full_fit.cpp)
 target_link_libraries(test_full_fit PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(test_full_fit PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
