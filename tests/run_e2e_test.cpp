@@ -15,6 +15,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -196,9 +197,13 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
     EXPECT_GE(done_before, 8u);
     EXPECT_LT(done_before, bench::load_plan(plan).steps.size());
   }
-  std::vector<std::string> args = run_args(*sim, plan, false);
-  args.push_back("--resume");
-  Child resume = spawn(args, (dir_ / "resume.log").string());
+  // Killed while running: shown as interrupted (no fogcal run holds the store's lock).
+  Child runs = spawn({FOGCAL_BINARY, "runs", "--store", store_, "--json"}, (dir_ / "runs.json").string());
+  ASSERT_EQ(wait_for(runs, std::chrono::seconds(20)), 0);
+  EXPECT_EQ(nlohmann::json::parse(slurp(runs.output_path))["runs"][0]["status"], "interrupted") << slurp(runs.output_path);
+  // Resumed without the stand's and the probe's URIs: the run's own links are used.
+  Child resume = spawn({FOGCAL_BINARY, "run", "--bench", bench_file(3), "--store", store_, "--resume", "--operator", "auto"},
+                       (dir_ / "resume.log").string());
   ASSERT_EQ(wait_for(resume, std::chrono::seconds(240)), 0) << slurp(resume.output_path);
 
   const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
@@ -211,6 +216,35 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
   // The step that was under way when the run was killed was acquired again; its first frames kept.
   EXPECT_GE(store->attempts(id, done_before), 2);
   check_solution();
+}
+
+// Stopped by SIGINT: held, and the resume command fogcal prints works as pasted (it names no
+// URIs: the store holds the run's links).
+TEST_F(RunEndToEnd, TheResumeCommandPrintedAfterAHoldWorksAsPasted) {
+  auto sim = start_sim(3, 100.0);
+  const std::string plan = short_plan(200);
+  Child run = spawn(run_args(*sim, plan, false), (dir_ / "run.log").string());
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (slurp(store_ + ".log").find("step 4 complete") == std::string::npos && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ::kill(run.pid, SIGINT);
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(30)), 3) << slurp(run.output_path);
+  const std::string out = slurp(run.output_path);
+  const std::string marker = "resume with: ";
+  const std::size_t at = out.rfind(marker);
+  ASSERT_NE(at, std::string::npos) << out;
+  std::string command = out.substr(at + marker.size(), out.find('\n', at) - at - marker.size());
+  ASSERT_EQ(command.rfind("fogcal run ", 0), 0u) << command;
+  EXPECT_EQ(command.find("--turntable"), std::string::npos) << command;
+  command.replace(0, std::string("fogcal").size(), FOGCAL_BINARY);
+  // As pasted at a terminal; a 3-axis stand asks nothing of the operator unless something fails.
+  const int rc = std::system((command + " > " + (dir_ / "resume.log").string() + " 2>&1 < /dev/null").c_str());
+  ASSERT_TRUE(WIFEXITED(rc));
+  ASSERT_EQ(WEXITSTATUS(rc), 0) << slurp((dir_ / "resume.log").string());
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  EXPECT_EQ(store->runs().size(), 1u);
+  EXPECT_EQ(store->run(1).status, bench::RunStatus::Complete);
+  EXPECT_EQ(store->steps(1).size(), bench::load_plan(plan).steps.size());
 }
 
 TEST_F(RunEndToEnd, OneRunPerStoreAtATime) {
