@@ -82,7 +82,12 @@ int main(int argc, char** argv) {
   app.add_option("--probe-rate", rate, "Probe output rate, Hz (divides the base rate)")->check(CLI::PositiveNumber);
   app.add_option("--base-rate", base_rate, "The World's internal sample rate, Hz")->check(CLI::Range(1, 1000));
   app.add_option("--fault", faults, "A control command applied at start, e.g. \"probe-corrupt 0.01\" (repeatable)");
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);  // help and version: 0; a bad option: 2, like every bad input
+    return rc == 0 ? 0 : 2;
+  }
 
   try {
     std::optional<model::Site> site;
