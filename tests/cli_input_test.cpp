@@ -18,49 +18,28 @@
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
 #include "fogcal_cli.hpp"
+#include "test_directory.hpp"
 
 namespace fogcal {
 namespace {
 
 namespace fs = std::filesystem;
 using test::run_fogcal;
+using test::slurp;
 
 const std::string kSource = FOGCAL_SOURCE_DIR;
 
 class CliInput : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("fogcal-cli-input-" + std::to_string(::getpid()) + "-" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    store_ = path("runs.db");
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
-  std::string file(const std::string& name, const std::string& text) const {
-    std::ofstream(path(name)) << text;
-    return path(name);
-  }
-  static std::string slurp(const std::string& p) {
-    std::ifstream in(p);
-    std::ostringstream s;
-    s << in.rdbuf();
-    return s.str();
-  }
+  std::string path(const std::string& name) const { return tmp_.path(name); }
+  std::string file(const std::string& name, const std::string& text) const { return tmp_.write(name, text); }
+  std::vector<std::string> listing() const { return tmp_.listing(); }
   std::string bench_with(const std::string& from, const std::string& to, const std::string& base = "sim.toml") const {
     std::string text = slurp(kSource + "/benches/" + base);
     const std::size_t at = text.find(from);
     EXPECT_NE(at, std::string::npos) << from;
     text.replace(at, from.size(), to);
     return file("bench.toml", text);
-  }
-  std::vector<std::string> listing() const {
-    std::vector<std::string> names;
-    for (const auto& e : fs::directory_iterator(dir_)) names.push_back(e.path().filename().string());
-    std::sort(names.begin(), names.end());
-    return names;
   }
   /// `fogcal ARGS` is refused: exit 2, one line on stderr equal to (or, with `prefix`, starting
   /// with) `expected`, and nothing new in the directory.
@@ -82,8 +61,9 @@ class CliInput : public ::testing::Test {
            " --operator auto";
   }
 
-  fs::path dir_;
-  std::string store_;
+  test::TestDirectory tmp_{"cli-input"};
+  const fs::path& dir_ = tmp_.dir();
+  std::string store_ = path("runs.db");
 };
 
 TEST_F(CliInput, UnknownOptionsAndSubcommandsAreNamedWithTheNearestValidOne) {

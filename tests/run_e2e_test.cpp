@@ -32,11 +32,13 @@
 #include "fogcal/sim/in_process_bench.hpp"
 #include "fogcal/sim/world.hpp"
 #include "sim_process.hpp"
+#include "test_directory.hpp"
 
 namespace {
 
 using namespace fogcal;
 namespace fs = std::filesystem;
+using test::slurp;
 
 struct Child {
   pid_t pid = -1;
@@ -63,13 +65,6 @@ Child spawn(const std::vector<std::string>& args, const std::string& output_path
   return c;
 }
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 /// Waits for the child; its exit code, or −1 after `timeout` (then it is killed).
 int wait_for(Child& c, std::chrono::seconds timeout) {
   const auto deadline = std::chrono::steady_clock::now() + timeout;
@@ -85,17 +80,6 @@ int wait_for(Child& c, std::chrono::seconds timeout) {
 
 class RunEndToEnd : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("fogcal-e2e-" + std::to_string(::getpid()) + "-" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    store_ = (dir_ / "runs.db").string();
-    truth_ = (dir_ / "truth.json").string();
-  }
-  void TearDown() override {
-    if (!HasFailure()) fs::remove_all(dir_);
-  }
 
   std::unique_ptr<test::SimProcess> start_sim(int stand_axes, double time_scale) {
     return std::make_unique<test::SimProcess>(std::vector<std::string>{
@@ -148,8 +132,9 @@ class RunEndToEnd : public ::testing::Test {
     return path;
   }
 
-  fs::path dir_;
-  std::string store_, truth_;
+  test::TestDirectory tmp_{"e2e"};
+  const fs::path& dir_ = tmp_.dir();
+  std::string store_ = tmp_.path("runs.db"), truth_ = tmp_.path("truth.json");
 };
 
 TEST_F(RunEndToEnd, FullPlanOverModbusTcpMatchesTheTruth) {

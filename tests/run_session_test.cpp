@@ -14,6 +14,7 @@
 
 #include "fogcal/bench/run_session.hpp"
 #include "fogcal/sim/world.hpp"
+#include "test_directory.hpp"
 #include "world_bench.hpp"
 
 namespace fogcal {
@@ -25,20 +26,12 @@ using bench::PreparedRun;
 using bench::RunRequest;
 using bench::RunSession;
 using bench::StoreError;
+using test::slurp;
 
 const std::string kSource = FOGCAL_SOURCE_DIR;
 
 class RunSessionTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("fogcal-session-" + std::to_string(::getpid()) + "-" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    store_ = (dir_ / "runs.db").string();
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
   RunRequest request() const {
     RunRequest r;
     r.bench_path = kSource + "/benches/sim.toml";
@@ -47,17 +40,7 @@ class RunSessionTest : public ::testing::Test {
     r.operator_kind = "auto";
     return r;
   }
-  std::string file(const std::string& name, const std::string& text) const {
-    const std::string path = (dir_ / name).string();
-    std::ofstream(path) << text;
-    return path;
-  }
-  static std::string slurp(const std::string& path) {
-    std::ifstream in(path);
-    std::ostringstream s;
-    s << in.rdbuf();
-    return s.str();
-  }
+  std::string file(const std::string& name, const std::string& text) const { return tmp_.write(name, text); }
   /// The bench file `benches/sim.toml` with `from` replaced by `to`.
   std::string bench_with(const std::string& from, const std::string& to) const {
     std::string text = slurp(kSource + "/benches/sim.toml");
@@ -83,12 +66,7 @@ class RunSessionTest : public ::testing::Test {
     EXPECT_EQ(listing(), before) << message;
     return message;
   }
-  std::vector<std::string> listing() const {
-    std::vector<std::string> names;
-    for (const auto& e : fs::directory_iterator(dir_)) names.push_back(e.path().filename().string());
-    std::sort(names.begin(), names.end());
-    return names;
-  }
+  std::vector<std::string> listing() const { return tmp_.listing(); }
 
   /// A new run in the store through a session, as `fogcal run` begins one.
   std::int64_t begin_run(const RunRequest& r) {
@@ -113,8 +91,9 @@ class RunSessionTest : public ::testing::Test {
     return out;
   }
 
-  fs::path dir_;
-  std::string store_;
+  test::TestDirectory tmp_{"session"};
+  const fs::path& dir_ = tmp_.dir();
+  std::string store_ = tmp_.path("runs.db");
 };
 
 // ---------------------------------------------------------------- checked before anything

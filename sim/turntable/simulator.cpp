@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -374,11 +375,20 @@ void Simulator::probe_loop() {
 // ---------------------------------------------------------------- control
 namespace {
 
-int integer_argument(std::istringstream& in, int fallback, int min, int max, const char* what) {
-  int v = fallback;
-  if ((in >> std::ws).peek() != EOF && (!(in >> v) || v < min || v > max)) throw std::invalid_argument(what);
+/// The next argument of a command, a number lo … hi; `fallback` when the line ends before it
+/// (none: the argument is required). Throws std::invalid_argument(`what`).
+template <class T>
+T argument(std::istringstream& in, std::optional<T> fallback, T lo, T hi, const char* what) {
+  if ((in >> std::ws).peek() == EOF) {
+    if (fallback) return *fallback;
+    throw std::invalid_argument(what);
+  }
+  T v{};
+  if (!(in >> v) || !(v >= lo && v <= hi)) throw std::invalid_argument(what);
   return v;
 }
+constexpr int kMaxMs = 3'600'000;
+constexpr int kMaxCount = 1'000'000;
 
 }  // namespace
 
@@ -437,14 +447,13 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
        "connection is not read until its late reply is out; other connections, the RTU line, the probe and the world "
        "clock carry on",
        [](Simulator& s, In& in) {
-         int ms = 0;
-         if (!(in >> ms) || ms < 0) throw std::invalid_argument("expected a delay in ms");
-         s.modbus_.delay_replies(ms, integer_argument(in, 1, 0, 1'000'000, "expected a count of replies"));
+         const int ms = argument<int>(in, std::nullopt, 0, kMaxMs, "expected a delay in ms");
+         s.modbus_.delay_replies(ms, argument<int>(in, 1, 0, kMaxCount, "expected a count of replies"));
          return std::string("ok");
        }},
       {"modbus-drop", "[N]", "the next N requests (default 1) get no reply (and are not applied)",
        [](Simulator& s, In& in) {
-         s.modbus_.drop_requests(integer_argument(in, 1, 0, 1'000'000, "expected a count of requests"));
+         s.modbus_.drop_requests(argument<int>(in, 1, 0, kMaxCount, "expected a count of requests"));
          return std::string("ok");
        }},
       {"modbus-disconnect", "", "close every Modbus TCP connection",
@@ -456,7 +465,7 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
        "power-cycle the controller: connections closed, refused for MS ms (500), axes disabled and not homed, encoder "
        "zero lost",
        [](Simulator& s, In& in) {
-         const int ms = integer_argument(in, 500, 0, 3'600'000, "expected a restart time in ms");
+         const int ms = argument<int>(in, 500, 0, kMaxMs, "expected a restart time in ms");
          {
            std::lock_guard lock(s.lock_);
            s.stand_.power_cycle(Clock::now());
@@ -467,8 +476,7 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
       {"fault", "AXIS CODE", "latch fault CODE on AXIS (quick stop, disabled)",
        [](Simulator& s, In& in) {
          const int a = axis(s, in);
-         int code = 0;
-         if (!(in >> code) || code <= 0 || code > 0xFFFF) throw std::invalid_argument("expected a fault code 1..65535");
+         const int code = argument<int>(in, std::nullopt, 1, 0xFFFF, "expected a fault code 1..65535");
          std::lock_guard lock(s.lock_);
          s.stand_.latch_fault(a, static_cast<std::uint16_t>(code));
          return std::string("ok");
@@ -488,16 +496,14 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
        }},
       {"probe-corrupt", "RATE", "flip one byte (after the sync) in this fraction of data frames",
        [](Simulator& s, In& in) {
-         double rate = -1;
-         if (!(in >> rate) || !(rate >= 0.0 && rate <= 1.0)) throw std::invalid_argument("expected a rate 0..1");
+         const double rate = argument<double>(in, std::nullopt, 0.0, 1.0, "expected a rate 0..1");
          std::lock_guard lock(s.probe_mutex_);
          s.corrupt_rate_ = rate;
          return std::string("ok");
        }},
       {"probe-stall", "MS", "the probe sends nothing for MS ms (its sequence goes on: a gap)",
        [](Simulator& s, In& in) {
-         int ms = 0;
-         if (!(in >> ms) || ms < 0) throw std::invalid_argument("expected a stall in ms");
+         const int ms = argument<int>(in, std::nullopt, 0, kMaxMs, "expected a stall in ms");
          std::lock_guard lock(s.probe_mutex_);
          s.stall_until_ = Clock::now() + std::chrono::milliseconds(ms);
          return std::string("ok");
@@ -513,7 +519,7 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
        "unplug the probe's pty: its link goes, the reader sees a hang-up; after MS ms (500) a new pty, the link points "
        "at it (docs/probe-protocol.md)",
        [](Simulator& s, In& in) {
-         const int ms = integer_argument(in, 500, 0, 3'600'000, "expected a replug time in ms");
+         const int ms = argument<int>(in, 500, 0, kMaxMs, "expected a replug time in ms");
          std::lock_guard lock(s.probe_mutex_);
          s.pty_hangup_ms_ = ms;
          s.wake_probe();
