@@ -32,7 +32,7 @@ fogcal_test(test_allan test_allan.cpp)
 target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(test_allan PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(wire_test wire_test.cpp)
+fogcal_test(wire_test wire_test.cpp coefficient_image_test.cpp)
 target_link_libraries(wire_test PRIVATE fogcal_wire)
 
 fogcal_test(sim_modbus_test sim_modbus_test.cpp)
@@ -56,6 +56,23 @@ if(EXISTS ${FOGCAL_VENV_PYTHON})
 else()
   message(WARNING "no ${FOGCAL_VENV_PYTHON}: run scripts/setup to enable the pymodbus test")
 endif()
+
+# The coefficient file: canonical form, JSON <-> image, the atomic writer; Python's hashlib as an
+# independent reader of the canonical form when the .venv is there.
+fogcal_test(coefficient_file_test coefficient_file_test.cpp)
+target_link_libraries(coefficient_file_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_compile_definitions(coefficient_file_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+if(EXISTS ${FOGCAL_VENV_PYTHON})
+  target_compile_definitions(coefficient_file_test PRIVATE FOGCAL_VENV_PYTHON="${FOGCAL_VENV_PYTHON}")
+endif()
+
+# solve -> export -> inspect -> upload to fogcal-sim over loopback.
+fogcal_test(coefficient_e2e_test coefficient_e2e_test.cpp)
+target_link_libraries(coefficient_e2e_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
+target_compile_definitions(coefficient_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                        FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
+                                                        FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(coefficient_e2e_test fogcal fogcal-sim)
 
 fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)
@@ -123,7 +140,7 @@ add_dependencies(allan_store_test fogcal)
 
 # Internal headers are on no public include path: compiled with every include path a user of
 # fogcal_bench and fogcal_calib gets (those of test_full_fit), `#include "NAME"` is not found.
-foreach(header full_fit_model.hpp full_fit_ceres.hpp toml_reader.hpp)
+foreach(header full_fit_model.hpp full_fit_ceres.hpp full_fit_diagnostics.hpp toml_reader.hpp)
   set(probe ${CMAKE_CURRENT_BINARY_DIR}/include_${header}.cpp)
   file(WRITE ${probe} "#include \"${header}\"\n")
   add_test(NAME InternalHeader.${header}IsPrivate

@@ -18,22 +18,22 @@
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
 #include "fogcal_cli.hpp"
-#include "test_directory.hpp"
+#include "temp_dir.hpp"
 
 namespace fogcal {
 namespace {
 
 namespace fs = std::filesystem;
 using test::run_fogcal;
-using test::slurp;
 
 const std::string kSource = FOGCAL_SOURCE_DIR;
 
 class CliInput : public ::testing::Test {
  protected:
-  std::string path(const std::string& name) const { return tmp_.path(name); }
+  static std::string slurp(const std::string& p) { return test::read_file(p); }
+  std::string path(const std::string& name) const { return tmp_.file(name); }
   std::string file(const std::string& name, const std::string& text) const { return tmp_.write(name, text); }
-  std::vector<std::string> listing() const { return tmp_.listing(); }
+  std::vector<std::string> listing() const { return tmp_.names(); }
   std::string bench_with(const std::string& from, const std::string& to, const std::string& base = "sim.toml") const {
     std::string text = slurp(kSource + "/benches/" + base);
     const std::size_t at = text.find(from);
@@ -61,7 +61,7 @@ class CliInput : public ::testing::Test {
            " --operator auto";
   }
 
-  test::TestDirectory tmp_{"cli-input"};
+  test::TempDir tmp_{"fogcal-cli-input"};
   const fs::path& dir_ = tmp_.dir();
   std::string store_ = path("runs.db");
 };
@@ -69,8 +69,9 @@ class CliInput : public ::testing::Test {
 TEST_F(CliInput, UnknownOptionsAndSubcommandsAreNamedWithTheNearestValidOne) {
   expect_refused("run --bnech x --plan y --store z", "fogcal run: unknown option '--bnech'; did you mean '--bench'? (fogcal run --help)");
   expect_refused("sovle --points x", "fogcal: unknown subcommand 'sovle'; did you mean 'solve'? (subcommands: simulate, "
-                                     "allan, runs, points, solve, run) (fogcal --help)");
-  expect_refused("", "fogcal: a subcommand is required: one of simulate, allan, runs, points, solve, run (fogcal --help)");
+                                     "allan, runs, points, solve, run, export, inspect, upload) (fogcal --help)");
+  expect_refused("", "fogcal: a subcommand is required: one of simulate, allan, runs, points, solve, run, export, "
+                     "inspect, upload (fogcal --help)");
   expect_refused("runs", "fogcal runs: --store is required (fogcal runs --help)");                   // CLI11's 106
   expect_refused("runs --store x y", "fogcal runs: unexpected argument 'y' (fogcal runs --help)");    // CLI11's 109
   expect_refused("run --bench b --store s --operator robot", "fogcal run: --operator: robot not in {console,auto} (fogcal run --help)");
@@ -234,13 +235,14 @@ TEST_F(CliPoints, PointsOutputNeverReplacesWhatIsNotARegularFile) {
   const std::string target = file("target.csv", "precious\n");
   fs::create_symlink(target, path("link.csv"));
   expect_refused("points --store " + store_ + " --csv " + path("link.csv"),
-                 "fogcal: " + path("link.csv") + ": a symbolic link, not a regular file: not replaced");
+                 "fogcal: " + path("link.csv") + ": is a symbolic link, not a regular file; refusing to replace it");
   ASSERT_EQ(::mkfifo(path("fifo.csv").c_str(), 0644), 0);
   expect_refused("points --store " + store_ + " --csv " + path("fifo.csv"),
-                 "fogcal: " + path("fifo.csv") + ": a FIFO, not a regular file: not replaced");
+                 "fogcal: " + path("fifo.csv") + ": is a FIFO, not a regular file; refusing to replace it");
   expect_refused("points --store " + store_ + " --csv " + dir_.string(),
-                 "fogcal: " + dir_.string() + ": a directory, not a regular file: not replaced");
-  expect_refused("points --store " + store_ + " --csv /dev/full", "fogcal: /dev/full: a device, not a regular file: not replaced");
+                 "fogcal: " + dir_.string() + ": is a directory, not a regular file; refusing to replace it");
+  expect_refused("points --store " + store_ + " --csv /dev/full",
+                 "fogcal: /dev/full: is a character device, not a regular file; refusing to replace it");
   EXPECT_EQ(slurp(target), "precious\n");
   EXPECT_EQ(run_fogcal("points --store " + store_ + " --csv " + target).exit_code, 0);
   EXPECT_EQ(slurp(target).rfind("# fogcal-points,1\n", 0), 0u);

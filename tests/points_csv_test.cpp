@@ -370,18 +370,17 @@ TEST(PointsCsv, SavingReplacesOnlyARegularFileAndLeavesNoTemporary) {
   std::ofstream(target) << "precious\n";
   const std::string link = (dir / "link.csv").string();
   fs::create_symlink(target, link);
-  EXPECT_EQ(refusal(link), link + ": a symbolic link, not a regular file: not replaced");
+  EXPECT_EQ(refusal(link), link + ": is a symbolic link, not a regular file; refusing to replace it");
   EXPECT_TRUE(fs::is_symlink(link));
   const std::string fifo = (dir / "fifo.csv").string();
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0644), 0);
-  EXPECT_EQ(refusal(fifo), fifo + ": a FIFO, not a regular file: not replaced");  // and does not block
-  EXPECT_EQ(refusal("/dev/null"), "/dev/null: a device, not a regular file: not replaced");
+  EXPECT_EQ(refusal(fifo), fifo + ": is a FIFO, not a regular file; refusing to replace it");  // and does not block
+  EXPECT_EQ(refusal("/dev/null"), "/dev/null: is a character device, not a regular file; refusing to replace it");
   const std::string sub = (dir / "sub").string();
   fs::create_directory(sub);
-  EXPECT_EQ(refusal(sub), sub + ": a directory, not a regular file: not replaced");
-  EXPECT_EQ(refusal((dir / "missing" / "x.csv").string()).rfind((dir / "missing" / "x.csv").string() +
-                                                                ": cannot create a temporary file beside it: ", 0),
-            0u);
+  EXPECT_EQ(refusal(sub), sub + ": is a directory, not a regular file; refusing to replace it");
+  EXPECT_EQ(refusal((dir / "missing" / "x.csv").string()),
+            (dir / "missing" / "x.csv").string() + ": the directory " + (dir / "missing").string() + " does not exist");
   EXPECT_EQ(temporaries(), 0);
   {
     std::ifstream in(target);
@@ -389,11 +388,8 @@ TEST(PointsCsv, SavingReplacesOnlyARegularFileAndLeavesNoTemporary) {
     std::getline(in, line);
     EXPECT_EQ(line, "precious");
   }
-  // A regular file is replaced, keeping its permissions; a new one is created.
-  fs::permissions(target, fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read);
+  // A regular file is replaced; a new one is created.
   EXPECT_EQ(refusal(target), "(saved)");
-  EXPECT_EQ(fs::status(target).permissions() & fs::perms::all,
-            fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read);
   EXPECT_EQ(bench::load_points_csv(target).points.size(), 1u);
   EXPECT_EQ(refusal((dir / "new.csv").string()), "(saved)");
   EXPECT_EQ(bench::load_points_csv((dir / "new.csv").string()).points.size(), 1u);

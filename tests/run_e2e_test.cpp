@@ -32,13 +32,12 @@
 #include "fogcal/sim/in_process_bench.hpp"
 #include "fogcal/sim/world.hpp"
 #include "sim_process.hpp"
-#include "test_directory.hpp"
+#include "temp_dir.hpp"
 
 namespace {
 
 using namespace fogcal;
 namespace fs = std::filesystem;
-using test::slurp;
 
 struct Child {
   pid_t pid = -1;
@@ -80,6 +79,10 @@ int wait_for(Child& c, std::chrono::seconds timeout) {
 
 class RunEndToEnd : public ::testing::Test {
  protected:
+  void TearDown() override {
+    if (HasFailure()) tmp_.keep();  // its logs and store, to look at
+  }
+  static std::string slurp(const std::string& path) { return test::read_file(path); }
 
   std::unique_ptr<test::SimProcess> start_sim(int stand_axes, double time_scale) {
     return std::make_unique<test::SimProcess>(std::vector<std::string>{
@@ -132,9 +135,9 @@ class RunEndToEnd : public ::testing::Test {
     return path;
   }
 
-  test::TestDirectory tmp_{"e2e"};
+  test::TempDir tmp_{"fogcal-e2e"};
   const fs::path& dir_ = tmp_.dir();
-  std::string store_ = tmp_.path("runs.db"), truth_ = tmp_.path("truth.json");
+  std::string store_ = tmp_.file("runs.db"), truth_ = tmp_.file("truth.json");
 };
 
 TEST_F(RunEndToEnd, FullPlanOverModbusTcpMatchesTheTruth) {

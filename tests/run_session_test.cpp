@@ -14,7 +14,7 @@
 
 #include "fogcal/bench/run_session.hpp"
 #include "fogcal/sim/world.hpp"
-#include "test_directory.hpp"
+#include "temp_dir.hpp"
 #include "world_bench.hpp"
 
 namespace fogcal {
@@ -26,7 +26,6 @@ using bench::PreparedRun;
 using bench::RunRequest;
 using bench::RunSession;
 using bench::StoreError;
-using test::slurp;
 
 const std::string kSource = FOGCAL_SOURCE_DIR;
 
@@ -41,6 +40,7 @@ class RunSessionTest : public ::testing::Test {
     return r;
   }
   std::string file(const std::string& name, const std::string& text) const { return tmp_.write(name, text); }
+  static std::string slurp(const std::string& path) { return test::read_file(path); }
   /// The bench file `benches/sim.toml` with `from` replaced by `to`.
   std::string bench_with(const std::string& from, const std::string& to) const {
     std::string text = slurp(kSource + "/benches/sim.toml");
@@ -66,7 +66,7 @@ class RunSessionTest : public ::testing::Test {
     EXPECT_EQ(listing(), before) << message;
     return message;
   }
-  std::vector<std::string> listing() const { return tmp_.listing(); }
+  std::vector<std::string> listing() const { return tmp_.names(); }
 
   /// A new run in the store through a session, as `fogcal run` begins one.
   std::int64_t begin_run(const RunRequest& r) {
@@ -91,9 +91,9 @@ class RunSessionTest : public ::testing::Test {
     return out;
   }
 
-  test::TestDirectory tmp_{"session"};
+  test::TempDir tmp_{"fogcal-session"};
   const fs::path& dir_ = tmp_.dir();
-  std::string store_ = tmp_.path("runs.db");
+  std::string store_ = tmp_.file("runs.db");
 };
 
 // ---------------------------------------------------------------- checked before anything

@@ -161,9 +161,10 @@ TEST(ClosedFormInput, UnpairedTurnIsNamed) {
   const calib::Observations obs = sim::run_plan(w, plan);
   try {
     calib::solve_closed_form(obs);
-    FAIL() << "no error for an unpaired turn";
+    FAIL() << "no error for a turn without its opposite";
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("with the Z axis vertical"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("no pair of opposite rate turns with the Z axis vertical"), std::string::npos)
+        << e.what();
   }
 }
 

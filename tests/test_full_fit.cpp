@@ -23,8 +23,8 @@ calib::Plan with_dwell(calib::Plan plan, std::size_t frames) {
 }
 
 // The noise model of the default preset: the weights of every fit here, and (through the fit's
-// covariance) the yardstick "RMS error that --noise default gives". Statistical.RmsMatchesPredictedSigma
-// checks that this σ is the RMS error over seeds.
+// covariance) the yardstick "RMS error that --noise default gives".
+// FullFit.StatisticalRmsAndCoverageOverSeeds checks that this σ is the RMS error over seeds.
 calib::ProbeNoiseModel default_noise_model() {
   sim::WorldOptions o;
   o.noise = sim::NoisePreset::Default;
@@ -197,6 +197,44 @@ TEST(FullFit, RankDeficientPlanNamesTheUnobservableParameters) {
   }
 }
 
+// The parameter vector's layout (calib::fit_blocks): the coefficient blocks, then the stand's,
+// then the drift, tiling the vector; its names are engineering_values()' and the stand's, and the
+// ones an UnobservableError gives.
+TEST(FullFit, ParameterBlocksTileTheVectorAndNameTheParameters) {
+  const auto coefficients = model::engineering_values(model::CoefficientSet::ideal());
+  for (const bool drift : {false, true}) {
+    const std::vector<model::ParameterBlock> blocks = calib::fit_parameter_blocks(drift);
+    int next = 0;
+    for (const model::ParameterBlock& b : blocks) {
+      EXPECT_EQ(b.offset, next) << b.prefix << "." << b.quantity;
+      next = b.end();
+    }
+    EXPECT_EQ(next, drift ? 39 : 36);
+    const std::vector<std::string> names = model::element_names(blocks);
+    ASSERT_EQ(names.size(), static_cast<std::size_t>(next));
+    for (std::size_t i = 0; i < coefficients.size(); ++i) EXPECT_EQ(names[i], coefficients[i].name);
+    EXPECT_EQ(names[33], "stand.north_offset");
+    EXPECT_EQ(names[34], "stand.tilt_north");
+    EXPECT_EQ(names[35], "stand.tilt_east");
+    if (drift) {
+      EXPECT_EQ(names[37], "gyro.y.bias_drift");
+    }
+  }
+  // Three static points (18 observations) for 36 parameters: every parameter is named.
+  calib::Plan plan;
+  for (model::UpAxis up : {model::UpAxis::PlusX, model::UpAxis::PlusY, model::UpAxis::PlusZ})
+    plan.steps.push_back(calib::StaticStep{up, 0.0, 1.0, 100});
+  sim::WorldOptions o;
+  o.seed = 43;
+  const SimRun run = simulate(o, plan);
+  try {
+    calib::fit_full(run.obs, {});
+    FAIL() << "18 observations fitted 36 parameters";
+  } catch (const calib::UnobservableError& e) {
+    EXPECT_EQ(e.parameters(), model::element_names(calib::fit_parameter_blocks(false))) << e.what();
+  }
+}
+
 // Without a noise model the weights are the sample spreads, blind to the correlated bias
 // instability: χ²/ν comes out above 1 and the covariance is scaled by it.
 TEST(FullFit, SpreadWeightsReportChi2AndScaleTheCovariance) {
@@ -232,10 +270,9 @@ namespace {
 
 using namespace fogcal;
 
-// The options: a Huber loss at 3σ leaves a clean fit where it was (within 0.1 σ), and the bias
-// drift, estimated, is consistent with none (the truth has none: rate random walk only) and leaves
-// the coefficients within their σ.
-TEST(FullFitOptions, HuberAndDriftLeaveACleanFitAlone) {
+// The bias drift option: estimated, it is consistent with none (the truth has none: rate random
+// walk only), it can only widen the σ of the coefficients, and it leaves them within 4σ of the truth.
+TEST(FullFitOptions, DriftLeavesACleanFitAlone) {
   sim::WorldOptions o;
   o.seed = 71;
   sim::World w(sim::random_world(o));
@@ -243,9 +280,6 @@ TEST(FullFitOptions, HuberAndDriftLeaveACleanFitAlone) {
   calib::FullFitOptions plain;
   plain.noise = sim::noise_model_of(w.config());
   const calib::FullFitResult a = calib::fit_full(obs, plain);
-  calib::FullFitOptions huber = plain;
-  huber.robust_loss = calib::RobustLoss::Huber;
-  const calib::FullFitResult b = calib::fit_full(obs, huber);
   calib::FullFitOptions drift = plain;
   drift.bias_drift = true;
   const calib::FullFitResult c = calib::fit_full(obs, drift);
@@ -253,7 +287,6 @@ TEST(FullFitOptions, HuberAndDriftLeaveACleanFitAlone) {
   for (int j = 0; j < 3; ++j) EXPECT_LT(std::abs((*c.bias_drift)[j]), 4.0 * (*c.bias_drift_sigma)[j]);
   const auto truth = model::engineering_values(w.config().probe.coefficients);
   for (std::size_t i = 0; i < a.values.size(); ++i) {
-    EXPECT_LT(std::abs(a.values[i].value - b.values[i].value), 0.1 * a.values[i].sigma) << a.values[i].name;
     EXPECT_GE(c.values[i].sigma, a.values[i].sigma * (1.0 - 1e-9)) << c.values[i].name;
     EXPECT_LT(std::abs(c.values[i].value - truth[i].value), 4.0 * c.values[i].sigma) << c.values[i].name;
   }

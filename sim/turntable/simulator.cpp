@@ -16,6 +16,7 @@
 #include <stdexcept>
 
 #include "fogcal/model/positions.hpp"
+#include "fogcal/model/units.hpp"
 #include "net.hpp"
 
 namespace fogcal::sim {
@@ -140,6 +141,7 @@ void Simulator::emit_frame(const Frame& f) {
   }
   const auto cdeg = static_cast<std::int16_t>(std::lround(temperature_sum_ / accumulated_ * 100.0));
   out.gyro_temperature_cdeg = out.accel_temperature_cdeg = cdeg;
+  out.status = coeff_image_ ? 0 : probe::data_status::kCoefficientsInvalid;
   temperature_sum_ = 0.0;
   accumulated_ = 0;
   if (!streaming_) return;
@@ -187,8 +189,19 @@ void Simulator::probe_command(Output& from, const probe::Packet& p) {
       probe::Identity id;
       id.base_rate_hz = static_cast<std::uint16_t>(std::lround(world_.config().probe.sample_rate));
       id.sample_rate_hz = static_cast<std::uint16_t>(id.base_rate_hz / base_per_output_);
-      id.serial_number = "SIM-" + std::to_string(options_.world.seed);
+      id.serial_number = serial();
       id.firmware = std::string("fogcal-sim ") + FOGCAL_VERSION;
+      id.protocol_minor = probe::kProtocolMinor;  // 1.1: which coefficient file it runs
+      probe::StoredCoefficientFile f;
+      if (coeff_image_) {
+        f.valid = true;
+        f.length = static_cast<std::uint32_t>(coeff_file_.size());
+        f.crc32 = wire::coeff::file_crc32(coeff_file_);
+        f.image_major = coeff_image_->major;
+        f.image_minor = coeff_image_->minor;
+        f.source_sha256 = coeff_image_->source_sha256;
+      }
+      id.coefficient_file = f;
       reply(probe::encode_identity(id));
       return;
     }
@@ -234,6 +247,10 @@ void Simulator::coeff_command(Output& from, const probe::Packet& p) {
       if (end > probe::kCoeffFileMax) return ack(probe::Result::BadValue);
       if (coeff_staging_.size() < end) coeff_staging_.resize(end, 0);
       std::copy(d + 4, d + n, coeff_staging_.begin() + static_cast<std::ptrdiff_t>(offset));
+      if (coeff_corrupt_writes_ > 0 && end > offset) {  // fault: the chunk lands damaged (Ack Ok all the same)
+        --coeff_corrupt_writes_;
+        coeff_staging_[offset] ^= 0x01;
+      }
       return ack(probe::Result::Ok);
     }
     case probe::Type::CoeffCommit: {  // u32 length, u32 CRC-32 of staging[0, length)
@@ -243,6 +260,13 @@ void Simulator::coeff_command(Output& from, const probe::Packet& p) {
       if (coeff_staging_.size() < length) coeff_staging_.resize(length, 0);
       const std::span<const std::uint8_t> file(coeff_staging_.data(), length);
       if (probe::crc32(file) != crc) return ack(probe::Result::BadCrc);  // the stored file is unchanged
+      try {  // as firmware would: only a valid image for this probe is kept
+        coeff_image_ = wire::coeff::decode(file, serial());
+      } catch (const wire::coeff::ImageError& e) {
+        ++coeff_refused_;
+        coeff_last_refusal_ = e.what();
+        return ack(probe::Result::BadValue);  // the stored file (and its decoded image) unchanged
+      }
       coeff_file_.assign(file.begin(), file.end());
       coeff_staging_.clear();
       return ack(probe::Result::Ok);
@@ -410,7 +434,8 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
        }},
       {"status", "",
        "`ok {json}`: stand time, axis status and faults, frame and Modbus counters, the probe's pty path and link, "
-       "replugs, stored coefficient-file size",
+       "replugs, stored coefficient-file size (`coeff_file_bytes`), whether it is a valid image (`coeff_valid`), "
+       "commits refused for an invalid image (`coeff_refused`) and why the last was (`coeff_last_refusal`)",
        [](Simulator& s, In&) {
          nlohmann::json j;
          {
@@ -419,7 +444,7 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
            j["estop"] = s.stand_.estop_latched();
            for (int a = 0; a < s.stand_.axis_count(); ++a)
              j["axes"].push_back({{"status", s.stand_.status(a)}, {"fault", s.stand_.fault(a)},
-                                  {"position_deg", s.world_.encoder(a) * 180.0 / std::numbers::pi}});
+                                  {"position_deg", s.world_.encoder(a) / units::kDeg}});
            j["mounted"] = s.mounted_;
          }
          {
@@ -434,6 +459,9 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
            j["probe_tty_link"] = s.probe_link_;
            j["probe_tty_replugs"] = s.pty_replugs_;
            j["coeff_file_bytes"] = s.coeff_file_.size();
+           j["coeff_valid"] = s.coeff_image_.has_value();
+           j["coeff_refused"] = s.coeff_refused_;
+           j["coeff_last_refusal"] = s.coeff_last_refusal_;
          }
          const ModbusServer::Counters mb = s.modbus_.counters();
          j["modbus_requests"] = mb.requests;
@@ -499,6 +527,15 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
          const double rate = argument<double>(in, std::nullopt, 0.0, 1.0, "expected a rate 0..1");
          std::lock_guard lock(s.probe_mutex_);
          s.corrupt_rate_ = rate;
+         return std::string("ok");
+       }},
+      {"coeff-corrupt-write", "[N]",
+       "the next N (1) CoeffWrite chunks land in the probe's staging buffer with their first byte flipped "
+       "(acknowledged Ok all the same), so the commit's CRC-32 does not match: BadCrc",
+       [](Simulator& s, In& in) {
+         const int n = argument<int>(in, 1, 0, kMaxCount, "expected a count");
+         std::lock_guard lock(s.probe_mutex_);
+         s.coeff_corrupt_writes_ = n;
          return std::string("ok");
        }},
       {"probe-stall", "MS", "the probe sends nothing for MS ms (its sequence goes on: a gap)",

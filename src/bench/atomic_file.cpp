@@ -1,3 +1,4 @@
+// Atomic replacement of an output file (fogcal/bench/atomic_file.hpp).
 #include "fogcal/bench/atomic_file.hpp"
 
 #include <fcntl.h>
@@ -5,8 +6,11 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
-#include <sstream>
+#include <filesystem>
+#include <random>
+#include <stdexcept>
 
 #include "fogcal/bench/input_error.hpp"
 
@@ -15,84 +19,106 @@ namespace fogcal::bench {
 namespace {
 
 const char* kind_of(mode_t mode) {
-  if (S_ISDIR(mode)) return "a directory";
   if (S_ISLNK(mode)) return "a symbolic link";
   if (S_ISFIFO(mode)) return "a FIFO";
-  if (S_ISCHR(mode) || S_ISBLK(mode)) return "a device";
+  if (S_ISCHR(mode)) return "a character device";
+  if (S_ISBLK(mode)) return "a block device";
   if (S_ISSOCK(mode)) return "a socket";
+  if (S_ISDIR(mode)) return "a directory";
   return "not a regular file";
 }
 
-/// The temporary, removed unless it was renamed into place.
+[[noreturn]] void io_error(const std::string& path, const std::string& what, int err) {
+  throw std::runtime_error(path + ": " + what + ": " + std::strerror(err));
+}
+
+/// Closes and removes the temporary unless released.
 class Temporary {
  public:
-  explicit Temporary(const std::string& path) : name_(path + ".tmp.XXXXXX") {
-    fd_ = ::mkstemp(name_.data());
-    if (fd_ < 0) name_.clear();
-  }
+  Temporary(std::string path, int fd) : path_(std::move(path)), fd_(fd) {}
   ~Temporary() {
     if (fd_ >= 0) ::close(fd_);
-    if (!name_.empty()) ::unlink(name_.c_str());
+    if (!path_.empty()) ::unlink(path_.c_str());
   }
   Temporary(const Temporary&) = delete;
   Temporary& operator=(const Temporary&) = delete;
   int fd() const { return fd_; }
-  const std::string& name() const { return name_; }
-  bool close() {
-    const int fd = fd_;
+  const std::string& path() const { return path_; }
+  int close() {
+    const int rc = ::close(fd_);
     fd_ = -1;
-    return ::close(fd) == 0;
+    return rc;
   }
-  void kept() { name_.clear(); }
+  void release() { path_.clear(); }
 
  private:
-  std::string name_;
-  int fd_ = -1;
+  std::string path_;
+  int fd_;
 };
+
+std::filesystem::path directory_of(const std::string& path) {
+  const std::filesystem::path target(path);
+  return target.has_parent_path() ? target.parent_path() : std::filesystem::path(".");
+}
 
 }  // namespace
 
-void write_file_atomically(const std::string& path, const std::function<void(std::ostream&)>& write) {
-  const auto fail = [&](const std::string& what) { throw InputError(path + ": " + what); };
-  const auto failed = [&](const std::string& what) { fail(what + ": " + std::strerror(errno)); };
-  struct stat st{};
-  const bool exists = ::lstat(path.c_str(), &st) == 0;
-  if (exists && !S_ISREG(st.st_mode)) fail(std::string(kind_of(st.st_mode)) + ", not a regular file: not replaced");
-  if (!exists && errno != ENOENT) failed("cannot write");
-
-  std::ostringstream text;
-  write(text);
-  const std::string bytes = std::move(text).str();
-
-  Temporary tmp(path);
-  if (tmp.fd() < 0) failed("cannot create a temporary file beside it");
-  // The new file gets the old one's permissions, or those a new file gets here.
-  mode_t mode = 0;
-  if (exists) {
-    mode = st.st_mode & 07777;
-  } else {
-    const mode_t mask = ::umask(0);
-    ::umask(mask);
-    mode = 0666 & ~mask;
+void check_output_file(const std::string& path) {
+  if (path.empty()) throw InputError("no output file given");
+  struct stat st {};
+  if (::lstat(path.c_str(), &st) == 0) {
+    if (!S_ISREG(st.st_mode))
+      throw InputError(path + ": is " + std::string(kind_of(st.st_mode)) + ", not a regular file; refusing to replace it");
+  } else if (errno != ENOENT) {
+    io_error(path, "cannot look at the output file", errno);
   }
-  if (::fchmod(tmp.fd(), mode) != 0) failed("cannot set the permissions of " + tmp.name());
-  for (std::size_t at = 0; at < bytes.size();) {
-    const ssize_t n = ::write(tmp.fd(), bytes.data() + at, bytes.size() - at);
+  const std::filesystem::path dir = directory_of(path);
+  struct stat ds {};
+  if (::stat(dir.c_str(), &ds) != 0 || !S_ISDIR(ds.st_mode))
+    throw InputError(path + ": the directory " + dir.string() + " does not exist");
+}
+
+void write_file_atomically(const std::string& path, std::span<const std::uint8_t> bytes) {
+  check_output_file(path);
+  const std::filesystem::path target(path);
+  const std::filesystem::path dir = directory_of(path);
+
+  // A fresh name in the same directory (so that rename is atomic), created exclusively.
+  std::random_device random;
+  int fd = -1;
+  std::string temp;
+  for (int attempt = 0; attempt < 100 && fd < 0; ++attempt) {
+    char suffix[24];
+    std::snprintf(suffix, sizeof suffix, ".tmp-%08x", static_cast<unsigned>(random()));
+    std::string name(".");  // (built by appends: GCC 12 warns falsely on "." + string)
+    name.append(target.filename().string()).append(suffix);
+    temp = (dir / name).string();
+    fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC | O_NOFOLLOW, 0666);
+    if (fd < 0 && errno != EEXIST) io_error(path, "cannot create a temporary file in " + dir.string(), errno);
+  }
+  if (fd < 0) throw std::runtime_error(path + ": cannot find a free temporary name in " + dir.string());
+  Temporary tmp(temp, fd);
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(tmp.fd(), bytes.data() + done, bytes.size() - done);
     if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) failed("cannot write");
-    at += static_cast<std::size_t>(n);
+    if (n <= 0) io_error(path, "cannot write", n < 0 ? errno : EIO);
+    done += static_cast<std::size_t>(n);
   }
-  if (::fsync(tmp.fd()) != 0) failed("cannot write (fsync)");
-  if (!tmp.close()) failed("cannot write (close)");
-  if (::rename(tmp.name().c_str(), path.c_str()) != 0) failed("cannot rename " + tmp.name() + " over it");
-  tmp.kept();
-  // The rename itself is durable once the directory is synced.
-  const std::size_t slash = path.rfind('/');
-  const std::string dir = slash == std::string::npos ? "." : slash == 0 ? "/" : path.substr(0, slash);
-  if (const int d = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC); d >= 0) {
-    ::fsync(d);
-    ::close(d);
-  }
+  if (::fsync(tmp.fd()) != 0) io_error(path, "cannot fsync", errno);
+  if (tmp.close() != 0) io_error(path, "cannot close", errno);
+  if (::rename(tmp.path().c_str(), path.c_str()) != 0) io_error(path, "cannot rename the temporary file to it", errno);
+  tmp.release();  // it is the target now
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd < 0) io_error(path, "written, but cannot open its directory to fsync it", errno);
+  const int rc = ::fsync(dfd);
+  const int err = errno;
+  ::close(dfd);
+  if (rc != 0) io_error(path, "written, but cannot fsync its directory", err);
+}
+
+void write_file_atomically(const std::string& path, std::string_view text) {
+  write_file_atomically(path, std::span(reinterpret_cast<const std::uint8_t*>(text.data()), text.size()));
 }
 
 }  // namespace fogcal::bench

@@ -310,7 +310,9 @@ void save_points_csv(const std::string& path, const calib::Observations& obs) {
     if (!std::cout) throw std::runtime_error("stdout: cannot write the points CSV");
     return;
   }
-  write_file_atomically(path, [&](std::ostream& out) { write_points_csv(out, obs); });
+  std::ostringstream text;
+  write_points_csv(text, obs);
+  write_file_atomically(path, text.view());
 }
 
 calib::Observations parse_points_csv(std::istream& in, const std::string& source) {

@@ -1,17 +1,27 @@
 #pragma once
-// Output files written whole or not at all (points CSV; the coefficient files to come).
+// Writing an output file so that a reader sees either the old file or the whole new one, never a
+// part: a temporary file in the same directory, written and fsync'ed, renamed over the target,
+// then the directory fsync'ed (so the rename survives a power cut). Every output writer of fogcal
+// should use this.
 
-#include <functional>
-#include <iosfwd>
+#include <cstdint>
+#include <span>
 #include <string>
+#include <string_view>
 
 namespace fogcal::bench {
 
-/// Writes `path` through a temporary in the same directory: `write` fills it, it is flushed to
-/// disk (fsync) and renamed over `path`, and the directory is synced. A `path` that exists and is
-/// not a regular file (a directory, a symbolic link, a FIFO, a device) is refused, not replaced.
-/// The temporary never stays behind, and a file already at `path` is unchanged unless the new one
-/// is complete. Throws InputError, one line naming `path` and what is wrong.
-void write_file_atomically(const std::string& path, const std::function<void(std::ostream&)>& write);
+/// Replaces (or creates) `path` with `bytes` atomically. The target must be absent or a regular
+/// file: a symlink, FIFO, device, socket or directory is refused with InputError ("PATH: ...
+/// refusing to replace it"), as is a missing directory. I/O failures (disk full, permissions)
+/// throw std::runtime_error naming the path. On any error no temporary file is left behind and
+/// the target is unchanged. The new file gets mode 0666 less the umask.
+void write_file_atomically(const std::string& path, std::span<const std::uint8_t> bytes);
+void write_file_atomically(const std::string& path, std::string_view text);
+
+/// The checks write_file_atomically makes of `path` before it writes (absent or a regular file,
+/// in a directory that exists), for a command that writes several files and must refuse before
+/// writing the first. Throws InputError.
+void check_output_file(const std::string& path);
 
 }  // namespace fogcal::bench
