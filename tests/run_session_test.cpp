@@ -251,12 +251,15 @@ TEST_F(RunSessionTest, ACompleteRunIsNotResumedAndAnotherProbeIsRefused) {
     ASSERT_EQ(sqlite3_open(store_.c_str(), &db), SQLITE_OK);
     ASSERT_EQ(sqlite3_exec(db, "UPDATE runs SET probe_serial = 'FOG-0042'", nullptr, nullptr, nullptr), SQLITE_OK);
     sqlite3_close(db);
-    RunSession session(bench::prepare_run(r, -1), {});
+    std::vector<std::string> log;
+    RunSession session(bench::prepare_run(r, -1), [&](const std::string& line, bool) { log.push_back(line); });
     try {
       session.connect(stand, probe);
       ADD_FAILURE() << "another probe accepted";
     } catch (const InputError& e) {
       EXPECT_EQ(std::string(e.what()), store_ + ": run 1 was of probe FOG-0042, the probe on world probe is SIM-0001");
+      ASSERT_FALSE(log.empty());
+      EXPECT_EQ(log.back(), e.what());  // in STORE.log too
     }
   }
   bench::RunStore::open_existing(store_)->set_status(id, bench::RunStatus::Complete);

@@ -263,6 +263,15 @@ void RunSession::unreachable(const char* what, const std::string& uri, const std
 }
 
 void RunSession::connect(Turntable& stand, ProbeLink& probe) {
+  try {
+    connect_and_begin(stand, probe);
+  } catch (const InputError& e) {  // only the devices could tell: the log says it too
+    record(e.what(), true);
+    throw;
+  }
+}
+
+void RunSession::connect_and_begin(Turntable& stand, ProbeLink& probe) {
   const std::string& stand_uri = p_.bench.turntable.uri;
   const std::string& probe_uri = p_.bench.probe.uri;
   record((p_.resumed ? "resuming " + run_name(run_) : std::string("a new run")) + " in " + p_.request.store_path +

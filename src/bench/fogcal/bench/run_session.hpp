@@ -99,8 +99,8 @@ class RunSession {
   /// Connects the stand and the probe and checks they are the ones the run needs, then begins
   /// the new run (recording the probe's identity) or marks the resumed run running. Throws
   /// InputError when the stand is not the one the bench file describes or the probe is not the
-  /// resumed run's (nothing written), BenchUnreachable when either cannot be reached (the line
-  /// names the link; it goes to the log, and to the resumed run's events).
+  /// resumed run's (nothing written to the store), BenchUnreachable when either cannot be reached
+  /// (the line names the link). Either line goes to the log, and to a resumed run's events.
   void connect(Turntable& stand, ProbeLink& probe);
 
   /// One line for the run's log: the log sink (console and STORE.log) and, once the run is
@@ -123,6 +123,7 @@ class RunSession {
   std::string resume_command() const;
 
  private:
+  void connect_and_begin(Turntable& stand, ProbeLink& probe);
   [[noreturn]] void unreachable(const char* what, const std::string& uri, const std::string& why);
 
   PreparedRun p_;
