@@ -297,15 +297,15 @@ TEST(PointsCsv, ValuesOutsideTheirPhysicalRangeAreRefused) {
             0u)
       << error_of(with_field(8, "accel_x_counts_per_s", "1e308"));
   EXPECT_EQ(error_of(with_field(8, "gyro_spread_y_counts_per_s", "-1")).rfind("pts.csv:8: gyro_spread_y_counts_per_s: -1 is outside 0 to", 0), 0u);
-  EXPECT_EQ(error_of(with_field(9, "duration_s", "0")), "pts.csv:9: duration_s: 0 is outside above 0, up to 1e+09 (seconds of probe clock)");
+  EXPECT_EQ(error_of(with_field(9, "duration_s", "0")), "pts.csv:9: duration_s: 0 must be above 0 and at most 1e+09 (seconds of probe clock)");
   EXPECT_EQ(error_of(with_field(9, "temperature_degC", "400")),
             "pts.csv:9: temperature_degC: 400 is outside -60 to 250 (degrees Celsius a probe works at)");
   EXPECT_EQ(error_of(with_field(9, "heading_deg", "1000")), "pts.csv:9: heading_deg: 1000 is outside -720 to 720 (a plan's headings)");
   EXPECT_EQ(error_of(with_field(9, "samples", "0")), "pts.csv:9: samples: 0 is outside 1 to 1e9 (frames of a step)");
-  EXPECT_EQ(error_of(with_field(10, "turn_angle_deg", "0")), "pts.csv:10: turn_angle_deg: 0 is outside non-zero, -3600 to 3600 (10 turns)");
+  EXPECT_EQ(error_of(with_field(10, "turn_angle_deg", "0")), "pts.csv:10: turn_angle_deg: 0 must be non-zero, -3600 to 3600 (10 turns)");
   EXPECT_EQ(error_of(with_field(10, "motion_start_s", "50")), "pts.csv:10: motion_start_s: 50 is outside 0 to 43.1 (within the window)");
   EXPECT_EQ(error_of(with_field(10, "gyro_z_counts", "1e12")).rfind("pts.csv:10: gyro_z_counts: 1e12 is outside", 0), 0u);
-  EXPECT_EQ(error_of(with_field(10, "peak_rate_deg_per_s", "-3")).rfind("pts.csv:10: peak_rate_deg_per_s: -3 is outside above 0, up to 1000", 0), 0u);
+  EXPECT_EQ(error_of(with_field(10, "peak_rate_deg_per_s", "-3")).rfind("pts.csv:10: peak_rate_deg_per_s: -3 must be above 0 and at most 1000", 0), 0u);
 }
 
 TEST(PointsCsv, OnlyDecimalNumbersAreRead) {

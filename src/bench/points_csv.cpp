@@ -143,7 +143,7 @@ std::string format_site_real(double v) { return format_real(v, Scale::None); }
 /// A column's range in its own units (degrees for degree columns), docs/points-csv.md §Ranges.
 struct Range {
   double lo, hi;
-  bool open;     // the bounds themselves excluded (a positive quantity)
+  bool open;     // the lower bound excluded (a positive quantity)
   bool nonzero;  // 0 excluded
   const char* why;
 };
@@ -175,12 +175,13 @@ bool within(double v, const Range& r) {
   return (r.open ? v > r.lo : v >= r.lo) && v <= r.hi;
 }
 
+/// "is outside LO to HI (why)", "must be above LO and at most HI (why)", "must be non-zero, LO to HI (why)".
 std::string range_text(const Range& r) {
   std::ostringstream s;
   s.precision(6);
-  if (r.open) s << "above " << r.lo << ", up to " << r.hi;
-  else if (r.nonzero) s << "non-zero, " << r.lo << " to " << r.hi;
-  else s << r.lo << " to " << r.hi;
+  if (r.open) s << "must be above " << r.lo << " and at most " << r.hi;
+  else if (r.nonzero) s << "must be non-zero, " << r.lo << " to " << r.hi;
+  else s << "is outside " << r.lo << " to " << r.hi;
   s << " (" << r.why << ")";
   return s.str();
 }
@@ -449,7 +450,7 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
       key.push_back(std::bit_cast<std::uint64_t>(*value));
       const double in_units = c.scale == Scale::Deg ? static_cast<double>(static_cast<long double>(*value) / kDegL) : *value;
       const Range range = range_of(c.bound, obs, is_static ? p.duration : t.duration);
-      if (!within(in_units, range)) r.fail(n, c.name, fields[i] + " is outside " + range_text(range));
+      if (!within(in_units, range)) r.fail(n, c.name, fields[i] + " " + range_text(range));
     }
     // An identical row is the same observation written twice, not a second one: counting it would
     // halve its variance in the fit. Refused, naming both lines.
