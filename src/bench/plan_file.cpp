@@ -16,8 +16,9 @@ namespace {
 using fogcal::units::kDeg;
 
 // A plan's size is bounded when it is read (docs/plan-format.md §Limits): the full fit's time and
-// memory grow faster than the square of the points (480 static points and 12 turns: 9.5 s and
-// 220 MB in `fogcal simulate`; 960: 85 s and 820 MB; 20 000 headings ran out of memory).
+// memory grow faster than the square of the points (one `fogcal simulate` of 432 static points and
+// 12 turns: 6.8 s and 183 MB; of 960: 85 s and 820 MB, scripts/bench-plan-size; 20 000 headings
+// ran out of memory).
 constexpr std::size_t kMaxPositions = 64;
 constexpr std::size_t kMaxHeadings = 72;         // per position: one every 5°
 constexpr std::size_t kMaxSteps = 500;
