@@ -2,7 +2,18 @@ include(GoogleTest)
 function(fogcal_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  # Only a deliberate skip (a missing Python peer, outside CI) is a skip: GoogleTest also prints
+  # "[  SKIPPED ]" for the tests of a suite whose SetUpTestSuite failed, which must fail.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: no allantools venv")
+endfunction()
+
+# An end-to-end suite: fogcal and fogcal-sim as child processes over loopback (tests/e2e_harness.hpp).
+function(fogcal_e2e_test name)
+  fogcal_test(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
+  target_compile_definitions(${name} PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
+                                             FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+  add_dependencies(${name} fogcal fogcal-sim)
 endfunction()
 
 fogcal_test(test_calib test_calib.cpp)
@@ -126,17 +137,19 @@ fogcal_test(sequencer_test sequencer_test.cpp)
 target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_in_process_bench)
 target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(run_e2e_test run_e2e_test.cpp)
-target_link_libraries(run_e2e_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
-target_compile_definitions(run_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
-                                                FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-add_dependencies(run_e2e_test fogcal fogcal-sim)
+fogcal_e2e_test(run_e2e_test)
 
 fogcal_test(allan_store_test allan_store_test.cpp)
 target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 target_compile_definitions(allan_store_test PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(allan_store_test fogcal)
+
+fogcal_test(probe_clock_test probe_clock_test.cpp)
+target_link_libraries(probe_clock_test PRIVATE fogcal_bench)
+
+fogcal_e2e_test(fault_matrix_test)
+
+fogcal_e2e_test(kill_resume_test)
 
 # Internal headers are on no public include path: compiled with every include path a user of
 # fogcal_bench and fogcal_calib gets (those of test_full_fit), `#include "NAME"` is not found.

@@ -13,6 +13,7 @@
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
+#include "points_at_rest.hpp"
 #include "world_bench.hpp"
 
 namespace {
@@ -35,13 +36,6 @@ sim::WorldOptions noise_free(int axes) {
   return o;
 }
 
-bench::SequencerOptions fast_options() {
-  bench::SequencerOptions o;
-  o.poll_period = std::chrono::milliseconds(0);  // in-process: poll the stand at every frame
-  o.operator_thread = false;                     // the World is not thread-safe
-  return o;
-}
-
 struct Bench {
   explicit Bench(const sim::WorldOptions& o) : world(sim::random_world(o)), stand(world), probe(world), op(world) {}
   std::int64_t begin(const calib::Plan& plan) {
@@ -54,7 +48,7 @@ struct Bench {
   }
   bench::RunState run(const calib::Plan& plan, std::int64_t id, bench::Sequencer::ProgressSink progress = {},
                       const std::atomic<bool>* stop = nullptr) {
-    bench::SequencerOptions o = fast_options();
+    bench::SequencerOptions o = doubles::in_process_options(world);
     o.stop_request = stop;
     bench::Sequencer s(stand, probe, store, op, o, std::move(progress));
     return s.run(plan, id, world.config().site);
@@ -112,6 +106,13 @@ TEST(Sequencer, SingleAxisWrongFlipsAreCaughtAndNoPointIsInTheWrongPosition) {
   const std::int64_t id = b.begin(plan);
   ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
   EXPECT_EQ(b.op.flips, 6 + 2);  // six positions, two of them flipped wrongly first
+  // The operator is told which position of how many, and what to do.
+  ASSERT_GE(b.op.instructions.size(), 3u);
+  EXPECT_EQ(b.op.instructions[0].rfind("position 1 of 6 (+X up): mount the fixture with the probe's +X axis up (the accelerometers now see", 0), 0u)
+      << b.op.instructions[0];
+  EXPECT_TRUE(std::any_of(b.op.instructions.begin(), b.op.instructions.end(), [](const std::string& i) {
+    return i.rfind("position 2 of 6 (+Y up): mount the fixture with the probe's +Y axis up", 0) == 0;
+  }));
   EXPECT_EQ(std::count_if(b.store.events.begin(), b.store.events.end(),
                           [](const std::string& e) { return e.rfind("wrong flip", 0) == 0; }),
             2);
@@ -122,6 +123,24 @@ TEST(Sequencer, SingleAxisWrongFlipsAreCaughtAndNoPointIsInTheWrongPosition) {
     EXPECT_NEAR(p.accel_rate[k] / g_counts, model::axis_sign(p.up), 0.01) << model::to_string(p.up);
   }
   expect_exact(obs, b.world.config());
+}
+
+TEST(Sequencer, TheEtaCountsTheHandFlipsStillToCome) {
+  // In-process the machine's part of the ETA is milliseconds; on a single-axis table each of the
+  // six flips still to come counts 30 s until the operator's own pace is known.
+  const calib::Plan plan = default_plan();
+  for (int axes : {1, 3}) {
+    Bench b(noise_free(axes));
+    const std::int64_t id = b.begin(plan);
+    std::optional<double> first_eta;
+    ASSERT_EQ(b.run(plan, id, [&](const bench::Progress& p) {
+                if (!first_eta && p.eta_s > 0.0) first_eta = p.eta_s;
+              }),
+              bench::RunState::Complete);
+    ASSERT_TRUE(first_eta) << axes << " axes";
+    if (axes == 1) EXPECT_GE(*first_eta, 6 * 30.0 - 1e-9);
+    else EXPECT_LT(*first_eta, 30.0);
+  }
 }
 
 TEST(Sequencer, LostFramesMeanTheStepIsAcquiredAgainAndNothingIsLost) {
@@ -291,3 +310,132 @@ TEST(Sequencer, StopRequestHoldsAtTheNextFrameAndKeepsItsFrames) {
 }
 
 }  // namespace
+
+// ---- time: which frames belong to a step (docs/sequencer.md §Time) ----------------------------
+
+/// Whether any event contains `text`.
+bool logged(const MemoryStore& store, const std::string& text) {
+  return std::any_of(store.events.begin(), store.events.end(), [&](const std::string& e) { return e.find(text) != std::string::npos; });
+}
+
+/// A clean run: every step acquired once, every point at rest, the result exact.
+void expect_each_step_once_at_rest_and_exact(const Bench& b, const calib::Plan& plan, std::int64_t id) {
+  for (std::size_t s = 0; s < plan.steps.size(); ++s) EXPECT_EQ(b.store.attempts(id, s), 1) << "step " << s + 1;
+  test::expect_points_at_rest(b.store, id, 0.1);
+  expect_exact(b.store.observations(id), b.world.config());
+}
+
+TEST(SequencerTime, StaleFramesOfAMoveNeverEnterAPointWhateverTheBacklog) {
+  // Right after every move command the reader stops for 40 s of probe time (fogcal SIGSTOPped,
+  // or starved on a loaded machine): the frames of the move wait in the link and arrive after the
+  // stand has already said it is in position. Counted by frames, they would be the orientation
+  // check, the settle and the first 400 frames of the point.
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  bench::RunState state = bench::RunState::Idle;
+  double hold_until = -1.0;
+  int holds = 0;
+  b.stand.on_move = [&](int) {
+    if (state != bench::RunState::Moving) return;  // not the turns' own motion
+    hold_until = b.world.time() + 40.0;
+    ++holds;
+  };
+  b.probe.deliver_at = [&](std::uint64_t, double made) { return made < hold_until ? hold_until : made; };
+  ASSERT_EQ(b.run(plan, id, [&](const bench::Progress& p) { state = p.state; }), bench::RunState::Complete);
+  EXPECT_GE(holds, 24);
+  expect_each_step_once_at_rest_and_exact(b, plan, id);
+}
+
+TEST(SequencerTime, ABurstyLinkIsFollowed) {
+  // A USB adapter that hands the frames over seven at a time.
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  b.probe.deliver_at = [](std::uint64_t n, double made) { return made + static_cast<double>(6 - (n - 1) % 7) * 0.1; };
+  ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
+  expect_each_step_once_at_rest_and_exact(b, plan, id);
+}
+
+TEST(SequencerTime, TheStandMovingAndComingBackDuringADwellIsSeen) {
+  // Encoders equal before and after, but the stand moved in between: the polls during the
+  // window see it (before, only the two ends were compared).
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  int nudged = 0;
+  auto progress = [&](const bench::Progress& p) {
+    if (p.step != 7 || p.state != bench::RunState::Acquiring) return;
+    if (nudged == 0 && p.frames >= 200) {
+      b.world.move_by(sim::kAzimuth, 60.0 * units::kArcsec, 0.01, 0.01);
+      nudged = 1;
+    } else if (nudged == 1 && p.frames >= 300) {
+      b.world.move_by(sim::kAzimuth, -60.0 * units::kArcsec, 0.01, 0.01);
+      nudged = 2;
+    }
+  };
+  ASSERT_EQ(b.run(plan, id, progress), bench::RunState::Complete);
+  ASSERT_EQ(nudged, 2);
+  EXPECT_EQ(b.store.attempts(id, 7), 2);
+  EXPECT_TRUE(logged(b.store, "step 8 attempt 1 not kept: the stand reported axis 0 moving")) << "events";
+  expect_exact(b.store.observations(id), b.world.config());
+}
+
+struct AbsurdFrame {
+  const char* name;
+  std::function<void(wire::probe::DataFrame&, doubles::WorldProbe&)> make;
+  const char* reason;  // in the event that gives the attempt up; empty: the frame is believed
+};
+
+class SequencerAbsurdFrames : public ::testing::TestWithParam<AbsurdFrame> {};
+
+TEST_P(SequencerAbsurdFrames, AreNotKeptAndAreNamed) {
+  // One CRC-valid frame of nonsense in the dwell of step 3: that attempt is given up with the
+  // frame and the reason named, the step acquired again, and the run's result exact.
+  const calib::Plan plan = default_plan();
+  Bench b(noise_free(3));
+  const std::int64_t id = b.begin(plan);
+  std::uint64_t target = 0;
+  auto progress = [&](const bench::Progress& p) {
+    if (target == 0 && p.step == 2 && p.state == bench::RunState::Acquiring && p.frames >= 100) target = b.probe.frames_made + 1;
+  };
+  std::uint32_t sequence = 0;
+  b.probe.mangle = [&](std::uint64_t n, wire::probe::DataFrame& d) {
+    if (n != target) return;
+    GetParam().make(d, b.probe);
+    sequence = d.sequence;
+  };
+  ASSERT_EQ(b.run(plan, id, progress), bench::RunState::Complete);
+  ASSERT_NE(target, 0u);
+  const std::string reason = GetParam().reason;
+  if (reason.empty()) {
+    EXPECT_EQ(b.store.attempts(id, 2), 1);
+  } else {
+    EXPECT_EQ(b.store.attempts(id, 2), 2);
+    EXPECT_TRUE(logged(b.store, "step 3 attempt 1 not kept: frame " + std::to_string(sequence) + ": " + reason))
+        << [&] { std::string all; for (const auto& e : b.store.events) if (e.find("not kept") != std::string::npos) all += e + "\n"; return all; }();
+  }
+  EXPECT_FALSE(logged(b.store, "4294967295"));  // a repeated frame is not 2³² − 1 frames missing
+  EXPECT_FALSE(logged(b.store, "8589934590"));
+  for (const bench::StepRecord& r : b.store.steps(id)) EXPECT_EQ(r.frames_missing, 0u) << "step " << r.index + 1;
+  expect_exact(b.store.observations(id), b.world.config());
+}
+
+using Frame = wire::probe::DataFrame;
+INSTANTIATE_TEST_SUITE_P(
+    Kinds, SequencerAbsurdFrames,
+    ::testing::Values(
+        AbsurdFrame{"GyroOverRange", [](Frame& d, auto&) { d.status |= wire::probe::data_status::kGyroOverrange; }, "gyro over-range (status 0x0001)"},
+        AbsurdFrame{"AccelOverRange", [](Frame& d, auto&) { d.status |= wire::probe::data_status::kAccelOverrange; },
+                    "accelerometer over-range (status 0x0002)"},
+        AbsurdFrame{"ReservedStatusBit", [](Frame& d, auto&) { d.status |= 0x0100; }, "unknown status bits 0x0100"},
+        AbsurdFrame{"CoefficientsInvalidIsNoReason", [](Frame& d, auto&) { d.status |= wire::probe::data_status::kCoefficientsInvalid; }, ""},
+        AbsurdFrame{"GyroCountsAtTheI32Limit", [](Frame& d, auto&) { d.gyro[1] = 2147483647; }, "gyro y counts 2147483647 beyond what the probe type can measure"},
+        AbsurdFrame{"AccelCountsAtTheI32Limit", [](Frame& d, auto&) { d.accel[0] = -2147483647 - 1; },
+                    "accelerometer x counts -2147483648 beyond what the probe type can measure"},
+        AbsurdFrame{"ProbeTimeZero", [](Frame& d, auto&) { d.time_us = 0; }, "probe time 0"},
+        AbsurdFrame{"ProbeTimeBack", [](Frame& d, auto&) { d.time_us -= 1'000'000; }, "probe time went back"},
+        AbsurdFrame{"ProbeTimeJump", [](Frame& d, auto&) { d.time_us += 300'000; }, "probe time advanced 400000 µs over 1 period"},
+        AbsurdFrame{"Repeated", [](Frame& d, doubles::WorldProbe& p) { p.repeat.insert(d.sequence); }, "sequence repeated"},
+        AbsurdFrame{"SequenceBack", [](Frame& d, auto&) { d.sequence -= 5; }, "sequence went back"}),
+    [](const ::testing::TestParamInfo<AbsurdFrame>& i) { return std::string(i.param.name); });

@@ -67,7 +67,7 @@ void ModbusServer::disconnect_clients() { disconnect_ = true; }
 void ModbusServer::restart(int ms) { restart_ms_ = std::max(ms, 0); }
 
 ModbusServer::Counters ModbusServer::counters() const {
-  return {requests_.load(), dropped_.load(), delayed_.load(), exceptions_.load()};
+  return {requests_.load(), dropped_.load(), delayed_.load(), exceptions_.load(), connections_.load()};
 }
 
 bool ModbusServer::send(const Connection& c, const std::vector<std::uint8_t>& bytes) const {
@@ -137,6 +137,7 @@ void ModbusServer::accept_client(bool restarting) {
   const int one = 1;
   ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
   clients_.push_back({fd, false, {}});
+  ++connections_;
 }
 
 void ModbusServer::close_clients() {

@@ -47,6 +47,7 @@ class ModbusServer {
 
   struct Counters {
     std::uint64_t requests = 0, dropped = 0, delayed = 0, exceptions = 0;
+    std::uint64_t connections = 0;  // TCP connections accepted
   };
   Counters counters() const;
 
@@ -87,7 +88,7 @@ class ModbusServer {
   std::atomic<int> delay_ms_{0}, delay_count_{0}, drop_count_{0};
   std::atomic<bool> disconnect_{false};
   std::atomic<int> restart_ms_{-1};
-  std::atomic<std::uint64_t> requests_{0}, dropped_{0}, delayed_{0}, exceptions_{0};
+  std::atomic<std::uint64_t> requests_{0}, dropped_{0}, delayed_{0}, exceptions_{0}, connections_{0};
 };
 
 }  // namespace fogcal::sim

@@ -24,7 +24,10 @@ namespace fogcal::sim {
 namespace probe = wire::probe;
 
 namespace {
-constexpr std::size_t kMaxBacklog = 16 * 1024;  // bytes queued per probe endpoint
+// Bytes queued per probe endpoint before frames are dropped for it: 1 MiB is ≈ 20 s of frames at
+// ×100, so a time-scaled simulator on a loaded machine (its writer descheduled) drops none, while
+// an endpoint nobody reads (the pty when the probe is on TCP) stays bounded.
+constexpr std::size_t kMaxBacklog = 1024 * 1024;
 
 bool hung_up(int fd) {
   pollfd p{fd, POLLIN, 0};
@@ -433,9 +436,10 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
          return "ok " + j.dump();
        }},
       {"status", "",
-       "`ok {json}`: stand time, axis status and faults, frame and Modbus counters, the probe's pty path and link, "
-       "replugs, stored coefficient-file size (`coeff_file_bytes`), whether it is a valid image (`coeff_valid`), "
-       "commits refused for an invalid image (`coeff_refused`) and why the last was (`coeff_last_refusal`)",
+       "`ok {json}`: stand time, axis status and faults, frame and Modbus counters (requests, dropped, delayed, "
+       "exceptions, TCP connections accepted), the probe's pty path and link, replugs, stored coefficient-file size "
+       "(`coeff_file_bytes`), whether it is a valid image (`coeff_valid`), commits refused for an invalid image "
+       "(`coeff_refused`) and why the last was (`coeff_last_refusal`)",
        [](Simulator& s, In&) {
          nlohmann::json j;
          {
@@ -468,6 +472,7 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
          j["modbus_dropped"] = mb.dropped;
          j["modbus_delayed"] = mb.delayed;
          j["modbus_exceptions"] = mb.exceptions;
+         j["modbus_connections"] = mb.connections;
          return "ok " + j.dump();
        }},
       {"modbus-delay", "MS [N]",
