@@ -10,14 +10,14 @@ endfunction()
 # An end-to-end suite: fogcal and fogcal-sim as child processes over loopback (tests/e2e_harness.hpp).
 function(fogcal_e2e_test name)
   fogcal_test(${name} ${name}.cpp)
-  target_link_libraries(${name} PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+  target_link_libraries(${name} PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
   target_compile_definitions(${name} PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
                                              FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
   add_dependencies(${name} fogcal fogcal-sim)
 endfunction()
 
 fogcal_test(test_calib test_calib.cpp)
-target_link_libraries(test_calib PRIVATE fogcal_world fogcal_bench)
+target_link_libraries(test_calib PRIVATE fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(test_calib PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(test_bench test_bench.cpp)
@@ -40,7 +40,7 @@ fogcal_test(test_gaussian test_gaussian.cpp)
 target_link_libraries(test_gaussian PRIVATE fogcal_world)
 
 fogcal_test(test_allan test_allan.cpp)
-target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_world fogcal_bench)
+target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(test_allan PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(wire_test wire_test.cpp coefficient_image_test.cpp)
@@ -48,7 +48,8 @@ target_link_libraries(wire_test PRIVATE fogcal_wire)
 
 fogcal_test(sim_modbus_test sim_modbus_test.cpp)
 target_link_libraries(sim_modbus_test PRIVATE fogcal_wire PkgConfig::MODBUS nlohmann_json::nlohmann_json)
-target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>"
+                                                  FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(sim_modbus_test fogcal-sim)
 
 find_package(ZLIB REQUIRED)  # an independent CRC-32 for the coefficient-file test
@@ -78,7 +79,7 @@ endif()
 
 # solve -> export -> inspect -> upload to fogcal-sim over loopback.
 fogcal_test(coefficient_e2e_test coefficient_e2e_test.cpp)
-target_link_libraries(coefficient_e2e_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_link_libraries(coefficient_e2e_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 target_compile_definitions(coefficient_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                         FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
                                                         FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
@@ -88,20 +89,26 @@ fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)
 
 fogcal_test(run_store_test run_store_test.cpp)
-target_link_libraries(run_store_test PRIVATE fogcal_bench fogcal_world PkgConfig::SQLITE3)
+target_link_libraries(run_store_test PRIVATE fogcal_bench fogcal_in_process_bench PkgConfig::SQLITE3)
 target_compile_definitions(run_store_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(points_csv_test points_csv_test.cpp)
 target_link_libraries(points_csv_test PRIVATE fogcal_bench)
 
 fogcal_test(store_cli_test store_cli_test.cpp)
-target_link_libraries(store_cli_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_link_libraries(store_cli_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 target_compile_definitions(store_cli_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                   FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(store_cli_test fogcal)
 
+fogcal_test(cli_input_test cli_input_test.cpp)
+target_link_libraries(cli_input_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
+target_compile_definitions(cli_input_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                  FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
+add_dependencies(cli_input_test fogcal)
+
 fogcal_test(test_full_fit test_full_fit.cpp)
-target_link_libraries(test_full_fit PRIVATE fogcal_calib fogcal_world fogcal_bench)
+target_link_libraries(test_full_fit PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(test_full_fit PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # The application's stand driver and probe link against fogcal-sim over loopback.
@@ -119,14 +126,21 @@ fogcal_test(bench_file_test bench_file_test.cpp)
 target_link_libraries(bench_file_test PRIVATE fogcal_bench)
 target_compile_definitions(bench_file_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+fogcal_test(link_uri_test link_uri_test.cpp)
+target_link_libraries(link_uri_test PRIVATE fogcal_bench)
+
+fogcal_test(run_session_test run_session_test.cpp)
+target_link_libraries(run_session_test PRIVATE fogcal_bench fogcal_world PkgConfig::SQLITE3)
+target_compile_definitions(run_session_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 fogcal_test(sequencer_test sequencer_test.cpp)
-target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_world)
+target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_in_process_bench)
 target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_e2e_test(run_e2e_test)
 
 fogcal_test(allan_store_test allan_store_test.cpp)
-target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
+target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 target_compile_definitions(allan_store_test PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(allan_store_test fogcal)
 
@@ -136,3 +150,22 @@ target_link_libraries(probe_clock_test PRIVATE fogcal_bench)
 fogcal_e2e_test(fault_matrix_test)
 
 fogcal_e2e_test(kill_resume_test)
+
+# Internal headers are on no public include path: compiled with every include path a user of
+# fogcal_bench and fogcal_calib gets (those of test_full_fit), `#include "NAME"` is not found.
+foreach(header full_fit_model.hpp full_fit_ceres.hpp full_fit_diagnostics.hpp toml_reader.hpp)
+  set(probe ${CMAKE_CURRENT_BINARY_DIR}/include_${header}.cpp)
+  file(WRITE ${probe} "#include \"${header}\"\n")
+  add_test(NAME InternalHeader.${header}IsPrivate
+           COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
+                   "-I$<JOIN:$<TARGET_PROPERTY:test_full_fit,INCLUDE_DIRECTORIES>,;-I>" ${probe}
+           COMMAND_EXPAND_LISTS)
+  set_tests_properties(InternalHeader.${header}IsPrivate PROPERTIES PASS_REGULAR_EXPRESSION "${header}: No such file")
+endforeach()
+# The control: with the same paths the public headers are found.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/include_public.cpp
+     "#include \"fogcal/calib/full_fit.hpp\"\n#include \"fogcal/bench/bench_file.hpp\"\n")
+add_test(NAME InternalHeader.PublicHeadersAreFound
+         COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
+                 "-I$<JOIN:$<TARGET_PROPERTY:test_full_fit,INCLUDE_DIRECTORIES>,;-I>" ${CMAKE_CURRENT_BINARY_DIR}/include_public.cpp
+         COMMAND_EXPAND_LISTS)

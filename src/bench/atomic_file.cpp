@@ -12,7 +12,7 @@
 #include <random>
 #include <stdexcept>
 
-#include "fogcal/bench/plan_file.hpp"  // InputError
+#include "fogcal/bench/input_error.hpp"
 
 namespace fogcal::bench {
 

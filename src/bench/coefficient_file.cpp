@@ -17,7 +17,7 @@
 #include "fogcal/bench/build_info.hpp"
 #include "fogcal/bench/sha256.hpp"
 #include "fogcal/model/units.hpp"
-#include "json_text.hpp"
+#include "fogcal/bench/json_text.hpp"
 
 namespace fogcal::bench {
 

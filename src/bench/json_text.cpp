@@ -1,4 +1,4 @@
-#include "json_text.hpp"
+#include "fogcal/bench/json_text.hpp"
 
 #include <algorithm>
 #include <cmath>

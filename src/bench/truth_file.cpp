@@ -6,7 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/input_error.hpp"
 #include "fogcal/model/units.hpp"
 
 namespace fogcal::bench {

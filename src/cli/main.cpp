@@ -8,6 +8,7 @@
 #include "allan_command.hpp"
 #include "export_command.hpp"
 #include "inspect_command.hpp"
+#include "parse_errors.hpp"
 #include "run_command.hpp"
 #include "points_command.hpp"
 #include "runs_command.hpp"
@@ -33,7 +34,7 @@ int main(int argc, char** argv) {
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code
     return e.get_exit_code();
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    return fogcal::cli::report_parse_error(app, e);
   } catch (const fogcal::bench::InputError& e) {
     std::fprintf(stderr, "fogcal: %s\n", e.what());
     return 2;

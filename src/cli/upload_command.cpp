@@ -43,12 +43,7 @@ int run(const UploadOptions& o) {
   const bench::LoadedCoefficientFile file = bench::load_coefficient_file(o.path);  // verified, or exit 2
   std::unique_ptr<bench::RunStore> store;
   if (!o.store_path.empty()) store = bench::RunStore::open_existing(o.store_path);
-  std::unique_ptr<bench::ProbeLink> link;
-  try {
-    link = bench::make_probe_link(o.probe_uri);
-  } catch (const std::invalid_argument& e) {
-    throw bench::InputError(e.what());
-  }
+  const std::unique_ptr<bench::ProbeLink> link = bench::make_probe_link(o.probe_uri);  // a bad URI: InputError
   const auto timeout = milliseconds(o.timeout_ms);
   const std::uint32_t crc = wire::coeff::file_crc32(file.image_bytes);
 

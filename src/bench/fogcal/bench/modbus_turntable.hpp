@@ -16,6 +16,7 @@
 #include <string>
 
 #include "fogcal/bench/bench_file.hpp"
+#include "fogcal/bench/link_uri.hpp"
 #include "fogcal/bench/turntable.hpp"
 
 typedef struct _modbus modbus_t;
@@ -33,9 +34,9 @@ struct ModbusCounters {
 
 class ModbusTurntable final : public Turntable {
  public:
-  /// `config.uri` is `tcp://HOST:PORT` or `rtu://DEVICE?baud=115200&parity=N&data=8&stop=1`
-  /// (parity N|E|O, also none|even|odd). Throws std::invalid_argument naming the URI. Does not
-  /// connect: call connect().
+  /// `config.uri` is `tcp://HOST:PORT` or `rtu:///dev/DEVICE?baud=115200&parity=N&data=8&stop=1`
+  /// (bench::parse_link_uri). Throws InputError naming the URI and the field. Does not connect:
+  /// call connect().
   explicit ModbusTurntable(TurntableConfig config);
   ~ModbusTurntable() override;
   ModbusTurntable(const ModbusTurntable&) = delete;
@@ -68,6 +69,13 @@ class ModbusTurntable final : public Turntable {
   const AxisLimits& limits(int axis) const { return limits_.at(static_cast<std::size_t>(axis)); }
   std::uint32_t counts_per_rev() const { return counts_per_rev_; }
   const ModbusCounters& counters() const { return counters_; }
+
+  /// Receives one line for each thing the driver does about a faulty link: a request that timed
+  /// out or lost the link (and whether it is retried), each failed connect attempt, each
+  /// reconnect. For the run's log (`fogcal run` sends them to the store's events and STORE.log).
+  /// Called on the driver's thread; an exception from it is ignored.
+  using EventSink = std::function<void(const std::string&)>;
+  void set_event_sink(EventSink sink) { events_ = std::move(sink); }
   const TurntableConfig& config() const { return config_; }
 
  private:
@@ -89,6 +97,9 @@ class ModbusTurntable final : public Turntable {
   // Runs `request` (returns libmodbus' rc, < 0 on error) with retries and recovery.
   int transact(int axis, const std::string& what, const std::function<int()>& request);
   Link classify(int err) const;
+  /// Reports a failed attempt at `what` (attempt counts from 0) to the event sink.
+  void report_failure(int axis, const std::string& what, Link why, int err, int attempt);
+  void event(const std::string& line) noexcept;
   void read_regs(int addr, int count, std::uint16_t* out, int axis, const std::string& what);
   void write_reg(int addr, std::uint16_t value, int axis, const std::string& what);
   void command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what);
@@ -97,10 +108,7 @@ class ModbusTurntable final : public Turntable {
   double from_reg_angle(float units) const;
 
   TurntableConfig config_;
-  bool rtu_ = false;
-  std::string host_, device_;
-  int port_ = 0, baud_ = 115200, data_bits_ = 8, stop_bits_ = 1;
-  char parity_ = 'N';
+  LinkUri link_;  // config_.uri parsed; a TCP host resolved to its IPv4 address
 
   modbus_t* ctx_ = nullptr;
   bool connected_ = false;   // modbus_connect succeeded and the identity matched
@@ -113,6 +121,7 @@ class ModbusTurntable final : public Turntable {
   std::array<std::uint16_t, 3> ack_{};      // the last acknowledged sequence number
   std::array<bool, 3> homed_{};             // as last read
   ModbusCounters counters_;
+  EventSink events_;
 };
 
 }  // namespace fogcal::bench
