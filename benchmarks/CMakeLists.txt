@@ -1,7 +1,7 @@
 find_package(benchmark QUIET)
 if(benchmark_FOUND)
   add_executable(allan_benchmark allan_benchmark.cpp)
-  target_link_libraries(allan_benchmark PRIVATE fogcal_calib fogcal_bench benchmark::benchmark)
+  target_link_libraries(allan_benchmark PRIVATE fogcal_calib fogcal_bench fogcal_world benchmark::benchmark)
 endif()
 if(benchmark_FOUND)
   add_executable(full_fit_benchmark full_fit_benchmark.cpp)
@@ -16,3 +16,7 @@ if(benchmark_FOUND)
   target_compile_definitions(modbus_latency_benchmark PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
   add_dependencies(modbus_latency_benchmark fogcal-sim)
 endif()
+
+# A run store with one record step of N synthetic frames, for timing `fogcal allan STORE.db`.
+add_executable(make_record_store make_record_store.cpp)
+target_link_libraries(make_record_store PRIVATE fogcal_bench fogcal_world)

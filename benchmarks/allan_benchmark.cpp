@@ -16,6 +16,7 @@
 
 #include "fogcal/bench/allan_input.hpp"
 #include "fogcal/calib/allan.hpp"
+#include "fogcal/sim/gaussian.hpp"
 
 namespace {
 
@@ -42,13 +43,15 @@ void BM_OverlappingAdevOctave(benchmark::State& state) {
   state.counters["peak_rss_mb"] = peak_rss_mb();
 }
 
-// Counts 100 + round(5·g), g standard normal, made on demand: no array of the record anywhere.
+// Counts 100 + round(5·g), g standard normal (the simulator's generator, ≈ 3 ns a draw), made
+// on demand: no array of the record anywhere.
 class GeneratedCounts final : public fogcal::bench::CountStream {
  public:
   explicit GeneratedCounts(std::int64_t n) : left_(n) {}
   std::size_t next(std::span<std::int64_t> out) override {
     const auto k = static_cast<std::size_t>(std::min<std::int64_t>(left_, static_cast<std::int64_t>(out.size())));
-    for (std::size_t i = 0; i < k; ++i) out[i] = 100 + std::llround(5.0 * g_(rng_));
+    // 100 + round(5 g): rounding by truncation of a positive value (5g > −100.5 always here).
+    for (std::size_t i = 0; i < k; ++i) out[i] = static_cast<std::int64_t>(100.5 + 5.0 * rng_.normal());
     left_ -= static_cast<std::int64_t>(k);
     return k;
   }
@@ -56,30 +59,46 @@ class GeneratedCounts final : public fogcal::bench::CountStream {
 
  private:
   std::int64_t left_;
-  std::mt19937_64 rng_{3};
-  std::normal_distribution<double> g_;
+  fogcal::sim::Rng rng_{3};
 };
 
 void BM_StreamedCountsOctave(benchmark::State& state) {
   const std::int64_t n = state.range(0);
+  const int threads = static_cast<int>(state.range(2));
   for (auto _ : state) {
     GeneratedCounts counts(n);
     fogcal::bench::AllanInputOptions io;
     io.kind = fogcal::bench::AllanInputKind::counts;
+    io.threads = threads;
     const auto in = fogcal::bench::allan_input_from_counts(counts, io);
     fogcal::calib::DeviationOptions o;
     o.modified = state.range(1) != 0;
+    o.threads = threads;
     auto r = fogcal::calib::allan_deviation(*in.phase, fogcal::calib::averaging_factors(n, fogcal::calib::TauSpacing::octave), o);
+    fogcal::calib::identify_noise(*in.phase, r);
     benchmark::DoNotOptimize(fogcal::calib::fit_noise_terms(r));
     state.counters["taus"] = static_cast<double>(r.points.size());
   }
   state.counters["peak_rss_mb"] = peak_rss_mb();
 }
 
+// The counts alone: what GeneratedCounts costs inside BM_StreamedCountsOctave.
+void BM_GeneratedCounts(benchmark::State& state) {
+  std::vector<std::int64_t> chunk(1 << 16);
+  for (auto _ : state) {
+    GeneratedCounts counts(state.range(0));
+    std::int64_t sum = 0;
+    while (const std::size_t k = counts.next(chunk)) sum += chunk[k - 1];
+    benchmark::DoNotOptimize(sum);
+  }
+}
+
 }  // namespace
 
 BENCHMARK(BM_OverlappingAdevOctave)->Args({10'000'000, 0})->Args({10'000'000, 1})->Args({100'000'000, 0})
     ->Unit(benchmark::kMillisecond)->Iterations(3);
-BENCHMARK(BM_StreamedCountsOctave)->Args({10'000'000, 0})->Args({100'000'000, 0})->Args({100'000'000, 1})
-    ->Unit(benchmark::kMillisecond)->Iterations(1);
+// Args: N, MDEV (0/1), threads.
+BENCHMARK(BM_StreamedCountsOctave)->Args({10'000'000, 0, 1})->Args({100'000'000, 0, 1})->Args({100'000'000, 0, 2})
+    ->Args({100'000'000, 1, 2})->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_GeneratedCounts)->Arg(100'000'000)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK_MAIN();

@@ -525,3 +525,327 @@ record = { frames = 32768, settle_s = 5, label = "noise-z" }
     EXPECT_STREQ(e.what(), "noise.toml: record 'noise-z' gz: only 5 samples; the Allan analysis needs at least 8");
   }
 }
+
+// ---- The one-pass kernel against the textbook sums ----
+
+namespace {
+// NIST SP 1065 eqs. (11) and (14), summed directly: O(N·m) per τ, in long double.
+void direct_sums(const std::vector<double>& x, std::int64_t m, double& avar, double& mvar) {
+  const auto N = static_cast<std::int64_t>(x.size());
+  long double a = 0.0L;
+  for (std::int64_t i = 0; i + 2 * m < N; ++i) {
+    const long double d = static_cast<long double>(x[i + 2 * m]) - 2.0L * x[i + m] + x[i];
+    a += d * d;
+  }
+  avar = static_cast<double>(a / (2.0L * m * m * (N - 2 * m)));
+  long double s = 0.0L;
+  for (std::int64_t j = 0; j + 3 * m <= N; ++j) {
+    long double w = 0.0L;
+    for (std::int64_t i = j; i < j + m; ++i) w += static_cast<long double>(x[i + 2 * m]) - 2.0L * x[i + m] + x[i];
+    s += w * w;
+  }
+  mvar = N - 3 * m >= 0 ? static_cast<double>(s / (2.0L * m * m * m * m * (N - 3 * m + 1))) : 0.0;
+}
+}  // namespace
+
+// Every path of the kernel (chained and single ADEV, moving-sum and running-sum MDEV, whole
+// blocks and the last partial ones, memory and read(), one and several threads) gives the
+// textbook sums. The phase is a random walk with white phase noise and an offset, N = 6001.
+TEST(Allan, KernelMatchesDirectSums) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> g;
+  std::vector<double> x(6001);
+  double walk = 1234.5;
+  for (double& v : x) v = (walk += g(rng)) + 0.3 * g(rng);
+  std::vector<std::int64_t> m = calib::averaging_factors(6000, calib::TauSpacing::octave);
+  for (std::int64_t extra : {3, 5, 100, 1499}) m.push_back(extra);
+  std::vector<double> want_a, want_m;
+  std::sort(m.begin(), m.end());
+  for (std::int64_t f : m) {
+    double a, mv;
+    direct_sums(x, f, a, mv);
+    want_a.push_back(a);
+    want_m.push_back(mv);
+  }
+  struct Copying final : calib::PhaseSource {
+    const std::vector<double>& v;
+    explicit Copying(const std::vector<double>& w) : v(w) {}
+    std::int64_t size() const override { return static_cast<std::int64_t>(v.size()); }
+    void read(std::int64_t first, std::span<double> out) const override {
+      std::copy_n(v.begin() + first, out.size(), out.begin());
+    }
+  } copying(x);
+  calib::SpanPhaseSource span(x);
+  for (const calib::PhaseSource* src : {static_cast<const calib::PhaseSource*>(&span), static_cast<const calib::PhaseSource*>(&copying)})
+    for (std::int64_t block : {64, 100, 1024, 1 << 15})
+      for (int threads : {1, 3}) {
+        calib::DeviationOptions o;
+        o.block = block;
+        o.threads = threads;
+        const auto r = calib::allan_deviation(*src, m, o);
+        ASSERT_EQ(r.points.size(), m.size());
+        for (std::size_t i = 0; i < m.size(); ++i) {
+          EXPECT_NEAR(r.points[i].avar, want_a[i], 1e-11 * want_a[i]) << "m " << m[i] << " block " << block << " threads " << threads;
+          EXPECT_NEAR(r.points[i].mvar, want_m[i], 1e-10 * want_m[i]) << "m " << m[i] << " block " << block << " threads " << threads;
+        }
+      }
+}
+
+// ---- Text records ----
+
+namespace {
+std::string temp_file(const std::string& name, const std::string& text) {
+  const auto path = (std::filesystem::path(testing::TempDir()) / name).string();
+  std::ofstream(path, std::ios::binary) << text;
+  return path;
+}
+
+std::vector<double> phase_of(const bench::AllanInput& in) {
+  std::vector<double> x(static_cast<std::size_t>(in.phase->size()));
+  in.phase->read(0, x);
+  return x;
+}
+
+std::string input_error(const std::string& path, const bench::AllanInputOptions& o) {
+  try {
+    bench::load_allan_input(path, o);
+  } catch (const bench::InputError& e) {
+    return e.what();
+  }
+  return "no error";
+}
+}  // namespace
+
+// A record published as one line (blanks or commas between the values) is one series: the same
+// phase as the same values one per line.
+TEST(AllanInput, OneLineRecordIsOneSeries) {
+  std::string column, blanks, commas;
+  for (int i = 0; i < 40; ++i) {
+    const std::string v = std::to_string(0.25 * (i % 7) - 0.5);
+    column += v + "\n";
+    blanks += (i ? (i % 3 ? " " : "\t ") : "") + v;
+    commas += (i ? ", " : "") + v;
+  }
+  bench::AllanInputOptions o;
+  o.sample_period = 0.1;
+  const auto want = phase_of(bench::load_allan_input(temp_file("fogcal_col.txt", column), o));
+  for (const std::string& text : {blanks + "\n", commas + ",\r\n# trailing comment\n\n", "# header comment\n" + commas}) {
+    const auto in = bench::load_allan_input(temp_file("fogcal_row.txt", text), o);
+    EXPECT_EQ(in.samples, 40);
+    EXPECT_EQ(in.column, text.front() == '#' ? "line 2" : "line 1");
+    EXPECT_EQ(phase_of(in), want);
+  }
+  // Counts on one line, across the parser's buffer: 300000 values, ≈ 2 MB.
+  std::string counts;
+  for (int i = 0; i < 300000; ++i) counts += std::to_string(100 + (i % 11) - 5) + (i % 2 ? "," : ", ");
+  bench::AllanInputOptions c;
+  c.kind = bench::AllanInputKind::counts;
+  const auto in = bench::load_allan_input(temp_file("fogcal_row_counts.txt", counts), c);
+  EXPECT_EQ(in.samples, 300000);
+  const auto x = phase_of(in);
+  std::int64_t acc = 0;  // the exact phase less the trend 100 (the first 65536 counts' mean)
+  bool exact = true;
+  for (int i = 0; i < 300000; ++i) {
+    acc += (i % 11) - 5;
+    exact = exact && x[static_cast<std::size_t>(i) + 1] == static_cast<double>(acc);
+  }
+  EXPECT_TRUE(exact);
+
+  const std::string two = temp_file("fogcal_row2.txt", blanks + "\n1 2 3\n");
+  EXPECT_EQ(input_error(two, o), two + ":2: a second line of values after line 1's 40 (a record on one line; a table needs "
+                                       "a header line naming its columns)");
+  const std::string empty = temp_file("fogcal_row3.txt", "1, 2,, 3\n");
+  EXPECT_EQ(input_error(empty, o), empty + ":1: value 3: empty");
+  const std::string word = temp_file("fogcal_row4.txt", "1 2 x3 4\n");
+  EXPECT_EQ(input_error(word, o), word + ":1: value 3: expected a number, got 'x3'");
+}
+
+// inf and nan are numbers, not column names: a first line `inf` is an error, not a header.
+TEST(AllanInput, NonFiniteValuesAreErrorsNotHeaders) {
+  bench::AllanInputOptions o;
+  for (const std::string v : {"inf", "-inf", "nan", "1e999"}) {
+    const std::string path = temp_file("fogcal_inf.txt", v + "\n1\n2\n3\n4\n5\n6\n7\n8\n");
+    EXPECT_EQ(input_error(path, o), path + ":1: expected a finite number, got '" + v + "'") << v;
+  }
+  const std::string later = temp_file("fogcal_inf2.txt", "gz\n1\n2\nnan\n");
+  EXPECT_EQ(input_error(later, o), later + ":4: expected a finite number, got 'nan'");
+  const std::string two = temp_file("fogcal_two.txt", "1\n2 3\n");
+  EXPECT_EQ(input_error(two, o), two + ":2: more than one value on the line (a file without a header has one column)");
+}
+
+// Several threads parse a long file into the same phase, bit for bit, and report the same (the
+// first) bad line.
+TEST(AllanInput, ParallelParseGivesTheSamePhaseAndError) {
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> g;
+  std::string text = "# rate record\nt,gz\n";
+  char line[64];
+  for (int i = 0; i < 700000; ++i) {  // ≈ 14 MB, past the threshold for parallel parsing
+    std::snprintf(line, sizeof line, "%d,%.9e\n", i, 1e-4 * g(rng) + 2e-5);
+    text += line;
+    if (i % 100000 == 5) text += "# a comment line\n\n";
+  }
+  const std::string path = temp_file("fogcal_long.csv", text);
+  bench::AllanInputOptions o;
+  o.channel = "gz";
+  o.sample_period = 0.01;
+  const auto one = phase_of(bench::load_allan_input(path, o));
+  o.threads = 3;
+  const auto in = bench::load_allan_input(path, o);
+  EXPECT_EQ(in.samples, 700000);
+  EXPECT_EQ(phase_of(in), one);
+
+  // Two bad lines: the first in the file is named, whichever thread meets it.
+  std::string bad = text;
+  const std::size_t at = bad.find("\n600000,") + 1, late = bad.find("\n650000,") + 1;
+  bad.replace(late + 7, 1, "x");
+  bad.replace(at + 7, 1, "y");
+  const std::string bad_path = temp_file("fogcal_long_bad.csv", bad);
+  const std::int64_t line_no = std::count(bad.begin(), bad.begin() + static_cast<std::ptrdiff_t>(at), '\n') + 1;
+  for (int threads : {1, 2, 3}) {
+    o.threads = threads;
+    const std::string e = input_error(bad_path, o);
+    EXPECT_EQ(e.substr(0, e.find(": expected")), bad_path + ":" + std::to_string(line_no)) << threads << ": " << e;
+  }
+}
+
+// A spilled store written in the background, mapped after finish(): every value as appended,
+// through data() and read(), also after release().
+TEST(SpillStore, BackgroundWritesAndTheMapping) {
+  bench::SpillStore s(1000, true);
+  for (int i = 0; i < 1'000'000; ++i) s.append(0.5 * i);
+  s.finish();
+  ASSERT_TRUE(s.spilled());
+  ASSERT_NE(s.data(), nullptr);
+  std::vector<double> part(1000);
+  s.read(123'456, part);
+  EXPECT_EQ(part[0], 0.5 * 123'456);
+  s.release(0, 1'000'000);
+  bool same = true;
+  for (int i = 0; i < 1'000'000; ++i) same = same && s.data()[i] == 0.5 * i;
+  EXPECT_TRUE(same);
+}
+
+// ---- Noise type per τ ----
+
+// Known power-law noise of the simulator's generator, one type at a time: white PM (white angle
+// noise), white FM (white rate noise: angle random walk) and RW FM (rate random walk). 2^17
+// samples, fixed seed; with ≥ 2^10 decimated points (m ≤ 128) δ's standard error is ≤ 0.03
+// against the 0.25 that separates two types. RW FM's α estimate is −2.4 (δ = 0.2 at d = 2, the
+// method's known value for it), which rounds to −2; at m = 1 the simulator's rate, averaged over
+// the sample period, makes the second differences of the phase correlated (δ = 1/3), so m = 1 is
+// left out for it. Flicker FM is tested against allantools below: the simulator's Gauss-Markov
+// bank is flicker only over part of the τ range (docs/allan.md §Fit).
+TEST(NoiseId, IdentifiesKnownPowerLawNoise) {
+  struct Case { model::GyroNoise noise; int alpha; std::int64_t m_from, m_to; };
+  model::GyroNoise q, n, k;
+  q.quantization = 1e-6;
+  n.angle_random_walk = 1e-5;
+  k.rate_random_walk = 1e-6;
+  const std::vector<Case> cases = {{q, 2, 1, 128}, {n, 0, 1, 128}, {k, -2, 2, 128}};
+  for (const Case& c : cases) {
+    const auto x = simulate_phase(c.noise, 0.1, std::size_t{1} << 17, 77);
+    auto r = run(x, calib::averaging_factors(1 << 17, calib::TauSpacing::octave), 0.1);
+    calib::SpanPhaseSource src(x);
+    calib::identify_noise(src, r);
+    for (const auto& p : r.points) {
+      if (p.m < c.m_from || p.m > c.m_to) continue;
+      ASSERT_TRUE(p.noise.identified) << p.m;
+      EXPECT_EQ(p.noise.alpha, c.alpha) << "m " << p.m << " δ " << p.noise.delta << " d " << p.noise.differences;
+    }
+    // Too few decimated points: not identified.
+    EXPECT_FALSE(r.points.back().noise.identified);
+    EXPECT_LT(r.points.back().noise.points, calib::kMinNoiseIdPoints);
+  }
+  EXPECT_EQ(calib::noise_type_name(-1), "flicker FM");
+}
+
+// The same δ, d and α as allantools' autocorr_noise_id on the same phase: white FM with white
+// PM and a drift (the quadratic fit and the differencing are exercised), and flicker FM from
+// allantools' own Kasdin generator (b = −3, seeded), which both must call flicker FM (α = −1)
+// where there are enough points.
+TEST(NoiseId, AgreesWithAllantools) {
+  if (!std::filesystem::exists(python())) GTEST_SKIP() << "no allantools venv at " << python();
+  const auto dir = std::filesystem::path(testing::TempDir());
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> g;
+  std::vector<double> mixed(20001);
+  double walk = 0.0;
+  for (std::size_t i = 0; i < mixed.size(); ++i) {
+    const double t = static_cast<double>(i);
+    mixed[i] = (walk += g(rng)) + 3.0 * g(rng) + 1e-3 * t + 2e-7 * t * t;
+  }
+  const auto mixed_file = dir / "fogcal_noise_id.txt", flicker_file = dir / "fogcal_noise_id_ffm.txt";
+  {
+    std::ofstream f(mixed_file);
+    f.precision(17);
+    for (double v : mixed) f << v << "\n";
+  }
+  auto python_run = [&](const std::string& text) {
+    const auto path = dir / "fogcal_noise_id.py";
+    std::ofstream(path) << text;
+    FILE* p = popen((python() + " " + path.string()).c_str(), "r");
+    std::string out;
+    char buf[256];
+    while (p && std::fgets(buf, sizeof buf, p)) out += buf;
+    if (p) pclose(p);
+    return out;
+  };
+  python_run("import numpy as np, allantools\nnp.random.seed(1)\nn = allantools.Noise(2**15, 1.0, -3)\nn.generateNoise()\n"
+             "np.savetxt('" + flicker_file.string() + "', n.time_series, fmt='%.17g')\n");
+  std::vector<double> flicker;
+  {
+    std::ifstream f(flicker_file);
+    for (double v; f >> v;) flicker.push_back(v);
+  }
+  ASSERT_EQ(flicker.size(), std::size_t{1} << 15) << "allantools produced no flicker series";
+  const std::vector<std::int64_t> m = {1, 2, 4, 16, 64, 256};
+  for (const auto& [file, x] : {std::pair{mixed_file, mixed}, std::pair{flicker_file, flicker}}) {
+    auto r = run(x, m);
+    calib::SpanPhaseSource src(x);
+    calib::identify_noise(src, r);
+    std::ostringstream script;
+    script << "import numpy as np\nfrom allantools import ci\nx = np.loadtxt('" << file.string() << "')\n";
+    for (std::int64_t f : m)
+      script << "a, al, d, rho = ci.autocorr_noise_id(x, " << f << ", data_type='phase')\nprint(a, d, repr(float(rho)))\n";
+    std::istringstream out(python_run(script.str()));
+    for (std::size_t i = 0; i < m.size(); ++i) {
+      int alpha = 0, d = 0;
+      double rho = 0.0;
+      ASSERT_TRUE(out >> alpha >> d >> rho) << "allantools produced no output";
+      ASSERT_TRUE(r.points[i].noise.identified);
+      EXPECT_EQ(r.points[i].noise.alpha, alpha) << file << " m " << m[i];
+      EXPECT_EQ(r.points[i].noise.differences, d) << file << " m " << m[i];
+      EXPECT_NEAR(r.points[i].noise.delta, rho, 1e-9) << file << " m " << m[i];
+      // Flicker's α estimate lies near −1.5, the boundary to RW FM: only with many points (here
+      // ≥ 2048, m ≤ 16) is its rounding safe to assert.
+      if (file == flicker_file && m[i] <= 16) EXPECT_EQ(alpha, -1) << "m " << m[i];
+    }
+  }
+}
+
+// ---- The term fit's χ² test ----
+
+// A record the five terms describe is kept (p above 1 %); one with a sinusoidal rate that none
+// of them has (period 200 s, amplitude 10 N/√τ0) is rejected, with the covariance scaled by χ²/ν.
+// The threshold is the 99 % quantile of χ² with ν = points − free terms degrees of freedom.
+TEST(AllanFit, RejectsAModelThatDoesNotDescribeTheRecord) {
+  model::GyroNoise n;
+  n.angle_random_walk = 1e-5;
+  const double dt = 0.1;
+  auto x = simulate_phase(n, dt, std::size_t{1} << 18, 21);
+  auto r = run(x, calib::averaging_factors(1 << 18, calib::TauSpacing::octave), dt);
+  const calib::NoiseFit good = calib::fit_noise_terms(r);
+  EXPECT_FALSE(good.rejected) << good.chi2 << " / " << good.dof;
+  EXPECT_GT(good.p_value, calib::kFitRejection);
+  EXPECT_EQ(good.scale, 1.0);
+  const double amplitude = 10.0 * n.angle_random_walk / std::sqrt(dt);  // rad/s
+  for (std::size_t i = 1; i < x.size(); ++i)
+    x[i] += amplitude * 200.0 / (2.0 * std::numbers::pi) * (1.0 - std::cos(2.0 * std::numbers::pi * dt * static_cast<double>(i) / 200.0));
+  auto s = run(x, calib::averaging_factors(1 << 18, calib::TauSpacing::octave), dt);
+  const calib::NoiseFit bad = calib::fit_noise_terms(s);
+  EXPECT_TRUE(bad.rejected);
+  EXPECT_GT(bad.chi2, calib::chi2_quantile(1.0 - calib::kFitRejection, bad.dof));
+  EXPECT_LT(bad.p_value, calib::kFitRejection);
+  EXPECT_DOUBLE_EQ(bad.scale, bad.chi2 / bad.dof);
+}

@@ -1,4 +1,4 @@
 add_library(fogcal_calib observations.cpp closed_form.cpp error_prediction.cpp full_fit.cpp full_fit_ceres.cpp
-            allan.cpp allan_fit.cpp allan_covariance.cpp allan_psd.cpp)
+            allan.cpp allan_fit.cpp allan_covariance.cpp allan_noise_id.cpp allan_psd.cpp)
 target_include_directories(fogcal_calib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fogcal_calib PUBLIC fogcal_model PRIVATE Ceres::ceres)

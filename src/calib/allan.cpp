@@ -4,8 +4,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <limits>
 #include <numbers>
+#include <thread>
 #include <tuple>
 #include <utility>
 #include <stdexcept>
@@ -156,42 +158,295 @@ FOGCAL_CLONES void sum_sq_second_difference_chain(const double* const* p, int g,
   }
 }
 
-// e_j = x_{j+3m} − 3x_{j+2m} + 3x_{j+m} − x_j: the step of the modified-Allan window sum.
-FOGCAL_CLONES void third_difference(const double* a, const double* b, const double* c, const double* d,
-                                    std::int64_t n, double* e) {
-  for (std::int64_t i = 0; i < n; ++i) e[i] = (d[i] - 3.0 * c[i]) + (3.0 * b[i] - a[i]);
+// Σ_j W_j² for the window sums W_j, W_{j+1} = W_j + e_j, j over n steps, starting at w, with
+// e_j = x_{j+3m} − 3x_{j+2m} + 3x_{j+m} − x_j from the four streams x0 = x_j, x1 = x_{j+m}, ….
+// Eight segments of the block run as independent chains in the lanes of two vectors: the e of
+// four segments' four consecutive steps are made from vector loads and transposed into four steps
+// of the four lanes. Σ(Ws + E)² = n Ws² + 2 Ws ΣE + ΣE² joins the segments; the rest after them
+// runs as one scalar chain.
+FOGCAL_INLINE void transpose4(Lanes4& a, Lanes4& b, Lanes4& c, Lanes4& d) {
+  using Mask = long long __attribute__((vector_size(32)));
+  const Lanes4 t0 = __builtin_shuffle(a, b, Mask{0, 4, 2, 6}), t1 = __builtin_shuffle(a, b, Mask{1, 5, 3, 7});
+  const Lanes4 t2 = __builtin_shuffle(c, d, Mask{0, 4, 2, 6}), t3 = __builtin_shuffle(c, d, Mask{1, 5, 3, 7});
+  a = __builtin_shuffle(t0, t2, Mask{0, 1, 4, 5});
+  b = __builtin_shuffle(t1, t3, Mask{0, 1, 4, 5});
+  c = __builtin_shuffle(t0, t2, Mask{2, 3, 6, 7});
+  d = __builtin_shuffle(t1, t3, Mask{2, 3, 6, 7});
 }
 
-// Adds Σ_j W_j² for the window sums W_j, W_{j+1} = W_j + e_j, j over n steps, starting at w.
-// Four segments run as independent chains; Σ(Ws + E)² = n Ws² + 2 Ws ΣE + ΣE² joins them.
-double sum_sq_running(const double* e, std::int64_t n, double& w) {
-  const std::int64_t seg = n / 4;
-  double E[4] = {}, S1[4] = {}, S2[4] = {};
-  for (std::int64_t t = 0; t < seg; ++t)
-    for (int k = 0; k < 4; ++k) {
-      S1[k] += E[k];
-      S2[k] += E[k] * E[k];
-      E[k] += e[k * seg + t];
+FOGCAL_INLINE double third_difference_at(const double* x0, const double* x1, const double* x2, const double* x3,
+                                         std::int64_t t) {
+  return (x3[t] - 3.0 * x2[t]) + (3.0 * x1[t] - x0[t]);
+}
+
+FOGCAL_CLONES double sum_sq_running(const double* x0, const double* x1, const double* x2, const double* x3,
+                                    std::int64_t n, double& w) {
+  const std::int64_t seg = n / 32 * 4;  // a multiple of 4
+  Lanes4 E[2] = {}, S1[2] = {}, S2[2] = {};
+  const Lanes4 three = {3.0, 3.0, 3.0, 3.0};
+  for (std::int64_t t = 0; t < seg; t += 4)
+    for (int h = 0; h < 2; ++h) {
+      Lanes4 v[4];
+      for (int k = 0; k < 4; ++k) {
+        const std::int64_t at = (4 * h + k) * seg + t;
+        Lanes4 a, b, c, d;
+        load4(a, x0 + at);
+        load4(b, x1 + at);
+        load4(c, x2 + at);
+        load4(d, x3 + at);
+        v[k] = (d - three * c) + (three * b - a);
+      }
+      transpose4(v[0], v[1], v[2], v[3]);
+      for (int r = 0; r < 4; ++r) {
+        S1[h] += E[h];
+        S2[h] += E[h] * E[h];
+        E[h] += v[r];
+      }
     }
-  const std::int64_t last = n - 3 * seg;  // the fourth segment takes the remainder
-  for (std::int64_t t = seg; t < last; ++t) {
-    S1[3] += E[3];
-    S2[3] += E[3] * E[3];
-    E[3] += e[3 * seg + t];
-  }
   double total = 0.0;
-  for (int k = 0; k < 4; ++k) {
-    const double cnt = static_cast<double>(k < 3 ? seg : last);
-    total += cnt * w * w + 2.0 * w * S1[k] + S2[k];
-    w += E[k];
+  const double cnt = static_cast<double>(seg);
+  for (int k = 0; k < 8; ++k) {
+    total += cnt * w * w + 2.0 * w * S1[k / 4][k % 4] + S2[k / 4][k % 4];
+    w += E[k / 4][k % 4];
+  }
+  for (std::int64_t t = 8 * seg; t < n; ++t) {
+    total += w * w;
+    w += third_difference_at(x0, x1, x2, x3, t);
   }
   return total;
+}
+
+// One level of modified_octaves in one pass: Σ_{j<n} (s_{j+2m} − 2s_{j+m} + s_j)² and, for k < u,
+// s_k += s_{k+m}. Every s_k is read (as s_j, s_{j+m}, s_{j+2m}) before it is overwritten, also in
+// the vector loop: it writes s_k … s_{k+7} after loading s_k … s_{k+2m+7}.
+FOGCAL_CLONES double second_difference_and_double(double* s, std::int64_t m, std::int64_t n, std::int64_t u) {
+  Lanes4 lo = {}, hi = {};
+  const std::int64_t both = std::min(n, u);
+  std::int64_t k = 0;
+  for (; k + 8 <= both; k += 8) {
+    Lanes4 a0, a1, b0, b1, c0, c1;
+    load4(a0, s + k);
+    load4(a1, s + k + 4);
+    load4(b0, s + k + m);
+    load4(b1, s + k + m + 4);
+    load4(c0, s + k + 2 * m);
+    load4(c1, s + k + 2 * m + 4);
+    const Lanes4 d0 = (c0 - (b0 + b0)) + a0, d1 = (c1 - (b1 + b1)) + a1;
+    lo += d0 * d0;
+    hi += d1 * d1;
+    const Lanes4 s0 = a0 + b0, s1 = a1 + b1;
+    std::memcpy(s + k, &s0, sizeof s0);
+    std::memcpy(s + k + 4, &s1, sizeof s1);
+  }
+  double total = ((lo[0] + lo[1]) + (lo[2] + lo[3])) + ((hi[0] + hi[1]) + (hi[2] + hi[3]));
+  for (std::int64_t j = k; j < n; ++j) {
+    const double d = (s[j + 2 * m] - (s[j + m] + s[j + m])) + s[j];
+    total += d * d;
+    if (j < u) s[j] += s[j + m];
+  }
+  for (std::int64_t j = std::max(k, n); j < u; ++j) s[j] += s[j + m];
+  return total;
+}
+
+// Σ_j W_j² of the modified variance for the octave factors 1, 2, 4, …, 2^(levels−1) over one block,
+// from the moving sums S^(m)_k = Σ_{i<m} x_{k+i}: W_j = S_{j+2m} − 2S_{j+m} + S_j, and
+// S^(2m)_k = S^(m)_k + S^(m)_{k+m} (one vector add per value and level, no running sum). `s` holds
+// x_{i0+k} − x_{i0} for k < valid on entry (the constant cancels: it adds m·x_{i0} to every
+// S^(m)); it is overwritten level by level. terms[l] is the number of W_j of factor 2^l in this block.
+void modified_octaves(double* s, std::int64_t valid, int levels, const std::int64_t* terms, long double* totals) {
+  for (int l = 0; l < levels; ++l) {
+    const std::int64_t m = std::int64_t{1} << l;
+    const std::int64_t next = l + 1 < levels ? valid - m : 0;  // values of S^(2m)
+    const double sum = second_difference_and_double(s, m, std::max<std::int64_t>(terms[l], 0), next);
+    if (terms[l] > 0) totals[l] += sum;
+    valid = next;
+  }
 }
 
 struct Cluster {
   std::int64_t first_offset = 0, last_offset = 0;
   std::vector<double> buffer;
   const double* base = nullptr;  // x at i0 + first_offset
+};
+
+// What one pass over a range of blocks adds up, per factor.
+struct PartialSums {
+  std::vector<long double> adev, mdev;  // Σ d², Σ W²
+  std::vector<double> w_end;            // running window sum after the range (far MDEV factors)
+  std::vector<char> reached;            // the range held W_j of the factor
+};
+
+// The plan of one call: factors, lags and their clusters, shared by the passes.
+class DeviationPass {
+ public:
+  DeviationPass(const PhaseSource& phase, std::vector<std::int64_t> factors, const DeviationOptions& o)
+      : phase_(phase), N_(phase.size()), L_(std::max<std::int64_t>(64, o.block)), modified_(o.modified),
+        factors_(std::move(factors)) {
+    // Near factors: the octaves 1, 2, 4, … up to L_near/8 (modified_octaves over blocks of L_near).
+    L_near_ = 4 * L_;
+    if (modified_)
+      while (near_ < static_cast<int>(factors_.size()) && factors_[near_] == (std::int64_t{1} << near_) &&
+             8 * factors_[near_] <= L_near_ && N_ - 3 * factors_[near_] >= 0)
+        ++near_;
+    // Distinct lags, grouped into clusters whose windows [o, o+L) overlap: one read per cluster.
+    offsets_.push_back(0);
+    for (std::size_t f = 0; f < factors_.size(); ++f) {
+      const std::int64_t m = factors_[f];
+      offsets_.push_back(m);
+      offsets_.push_back(2 * m);
+      if (modified_ && static_cast<int>(f) >= near_ && N_ - 3 * m >= 1) offsets_.push_back(3 * m);
+    }
+    std::sort(offsets_.begin(), offsets_.end());
+    offsets_.erase(std::unique(offsets_.begin(), offsets_.end()), offsets_.end());
+    cluster_of_.resize(offsets_.size());
+    for (std::size_t k = 0; k < offsets_.size(); ++k) {
+      if (clusters_.empty() || offsets_[k] > clusters_.back().last_offset + L_)
+        clusters_.push_back({offsets_[k], offsets_[k], {}, nullptr});
+      clusters_.back().last_offset = offsets_[k];
+      cluster_of_[k] = clusters_.size() - 1;
+    }
+    // Chains of octave factors (m, 2m, 4m, …, at most kChain) share their streams in one kernel.
+    for (std::size_t f = 0; f < factors_.size(); ++f) {
+      if (!chains_.empty() && chains_.back().second < static_cast<std::size_t>(kChain) &&
+          factors_[f] == 2 * factors_[f - 1])
+        ++chains_.back().second;
+      else
+        chains_.emplace_back(f, 1);
+    }
+  }
+
+  std::int64_t blocks() const { return (N_ - 2 + L_ - 1) / L_; }
+  std::int64_t near_blocks() const { return near_ > 0 ? (N_ - 3 + L_near_) / L_near_ : 0; }
+  int near() const { return near_; }
+
+  /// ADEV of every factor and MDEV of the far ones over blocks [b0, b1) (of L values), then the
+  /// near factors' MDEV over near blocks [n0, n1) (of L_near values).
+  PartialSums run(std::int64_t b0, std::int64_t b1, std::int64_t n0, std::int64_t n1) const {
+    const std::size_t F = factors_.size();
+    PartialSums out{std::vector<long double>(F, 0.0L), std::vector<long double>(F, 0.0L), std::vector<double>(F, 0.0),
+                    std::vector<char>(F, 0)};
+    blocked_pass(b0, b1, out);
+    near_pass(n0, n1, out);
+    return out;
+  }
+
+ private:
+  // W_j = Σ_{i=j}^{j+m−1} d_i, read in chunks (bounded memory): where a range's running sum starts.
+  double window_sum(std::int64_t j, std::int64_t m) const {
+    std::vector<double> a, b, c;
+    long double s = 0.0L;
+    for (std::int64_t i0 = j; i0 < j + m; i0 += L_) {
+      const auto n = static_cast<std::size_t>(std::min(L_, j + m - i0));
+      a.resize(n);
+      b.resize(n);
+      c.resize(n);
+      phase_.read(i0, a);
+      phase_.read(i0 + m, b);
+      phase_.read(i0 + 2 * m, c);
+      double chunk = 0.0;  // chunks summed in double, the chunks in long double
+      for (std::size_t i = 0; i < n; ++i) chunk += (c[i] - 2.0 * b[i]) + a[i];
+      s += chunk;
+    }
+    return static_cast<double>(s);
+  }
+
+  void blocked_pass(std::int64_t b0, std::int64_t b1, PartialSums& out) const {
+    const std::size_t F = factors_.size();
+    std::vector<Cluster> clusters = clusters_;
+    const double* whole = phase_.data();
+    auto at = [&](std::int64_t offset) {
+      const auto k = static_cast<std::size_t>(std::lower_bound(offsets_.begin(), offsets_.end(), offset) - offsets_.begin());
+      const Cluster& c = clusters[cluster_of_[k]];
+      return c.base + (offset - c.first_offset);
+    };
+    std::vector<double> sum_a(F, 0.0), w(F, 0.0);
+    if (modified_)
+      for (std::size_t f = static_cast<std::size_t>(near_); f < F; ++f)
+        if (b0 * L_ <= N_ - 3 * factors_[f]) w[f] = window_sum(b0 * L_, factors_[f]);
+    for (std::int64_t b = b0; b < b1; ++b) {
+      const std::int64_t i0 = b * L_;
+      if (whole && b > b0)  // the part of each window the next block does not read again
+        for (const Cluster& c : clusters)
+          if (c.base) phase_.release(i0 - L_ + c.first_offset, L_);
+      for (Cluster& c : clusters) {
+        const std::int64_t begin = i0 + c.first_offset;
+        if (begin >= N_) {
+          c.base = nullptr;
+          continue;
+        }
+        const std::int64_t len = std::min(N_, i0 + c.last_offset + L_) - begin;
+        if (whole) {
+          c.base = whole + begin;
+        } else {
+          c.buffer.resize(static_cast<std::size_t>(len));
+          phase_.read(begin, c.buffer);
+          c.base = c.buffer.data();
+        }
+      }
+      for (const auto& [f0, g] : chains_) {
+        const std::int64_t top = factors_[f0 + g - 1];
+        if (N_ - 2 * top - i0 >= L_) {  // a whole block for every factor of the chain
+          const double* p[kChain + 2] = {at(0)};
+          for (std::size_t j = 0; j <= g; ++j) p[j + 1] = at(factors_[f0] << j);
+          sum_sq_second_difference_chain(p, static_cast<int>(g), L_, &sum_a[f0]);
+          for (std::size_t f = f0; f < f0 + g; ++f) out.adev[f] += sum_a[f];
+          continue;
+        }
+        for (std::size_t f = f0; f < f0 + g; ++f) {
+          const std::int64_t m = factors_[f];
+          const std::int64_t na = std::min(L_, N_ - 2 * m - i0);
+          if (na > 0) out.adev[f] += sum_sq_second_difference(at(0), at(m), at(2 * m), na);
+        }
+      }
+      if (modified_)
+        for (std::size_t f = static_cast<std::size_t>(near_); f < F; ++f) {
+          const std::int64_t m = factors_[f];
+          const std::int64_t nm = std::min(L_, N_ - 3 * m - i0);
+          if (nm > 0) {
+            out.mdev[f] += sum_sq_running(at(0), at(m), at(2 * m), at(3 * m), nm, w[f]);
+            out.reached[f] = 1;
+          }
+        }
+    }
+    if (whole && b1 > b0)
+      for (const Cluster& c : clusters)
+        if (c.base) phase_.release((b1 - 1) * L_ + c.first_offset, c.last_offset - c.first_offset + L_);
+    out.w_end = w;
+  }
+
+  void near_pass(std::int64_t n0, std::int64_t n1, PartialSums& out) const {
+    if (near_ == 0 || n1 <= n0) return;
+    const std::int64_t span = L_near_ + 3 * factors_[near_ - 1] - 1;  // x values a block needs
+    std::vector<double> moving(static_cast<std::size_t>(span)), read;
+    const double* whole = phase_.data();
+    std::int64_t terms[64];
+    for (std::int64_t b = n0; b < n1; ++b) {
+      const std::int64_t i0 = b * L_near_;
+      const std::int64_t valid = std::min(N_ - i0, span);
+      const double* x = whole ? whole + i0 : nullptr;
+      if (!whole) {
+        read.resize(static_cast<std::size_t>(valid));
+        phase_.read(i0, read);
+        x = read.data();
+      }
+      const double x0 = x[0];
+      for (std::int64_t k = 0; k < valid; ++k) moving[k] = x[k] - x0;
+      if (whole) phase_.release(i0, std::min(L_near_, valid));
+      for (int l = 0; l < near_; ++l) terms[l] = std::min(L_near_, N_ - 3 * factors_[l] + 1 - i0);
+      modified_octaves(moving.data(), valid, near_, terms, out.mdev.data());
+    }
+    if (whole) phase_.release((n1 - 1) * L_near_, span);
+  }
+
+  const PhaseSource& phase_;
+  std::int64_t N_, L_, L_near_ = 0;
+  bool modified_;
+  std::vector<std::int64_t> factors_;
+  int near_ = 0;
+  std::vector<std::int64_t> offsets_;
+  std::vector<Cluster> clusters_;
+  std::vector<std::size_t> cluster_of_;
+  std::vector<std::pair<std::size_t, std::size_t>> chains_;  // first factor, length
 };
 
 }  // namespace
@@ -207,112 +462,51 @@ AllanResult allan_deviation(const PhaseSource& phase, std::span<const std::int64
   std::sort(factors.begin(), factors.end());
   factors.erase(std::unique(factors.begin(), factors.end()), factors.end());
   std::erase_if(factors, [N](std::int64_t m) { return m < 1 || N - 2 * m < 1; });
-  const std::int64_t L = std::max<std::int64_t>(64, o.block);
+  const DeviationPass pass(phase, factors, o);
 
-  // Distinct lags, grouped into clusters whose windows [o, o+L) overlap: one read per cluster.
-  std::vector<std::int64_t> offsets{0};
-  for (std::int64_t m : factors) {
-    offsets.push_back(m);
-    offsets.push_back(2 * m);
-    if (o.modified && N - 3 * m >= 1) offsets.push_back(3 * m);
-  }
-  std::sort(offsets.begin(), offsets.end());
-  offsets.erase(std::unique(offsets.begin(), offsets.end()), offsets.end());
-  std::vector<Cluster> clusters;
-  std::vector<std::size_t> cluster_of(offsets.size());
-  for (std::size_t k = 0; k < offsets.size(); ++k) {
-    if (clusters.empty() || offsets[k] > clusters.back().last_offset + L)
-      clusters.push_back({offsets[k], offsets[k], {}, nullptr});
-    clusters.back().last_offset = offsets[k];
-    cluster_of[k] = clusters.size() - 1;
-  }
-  const double* whole = phase.data();
-  auto at = [&](std::int64_t offset) {
-    const auto k = static_cast<std::size_t>(std::lower_bound(offsets.begin(), offsets.end(), offset) - offsets.begin());
-    const Cluster& c = clusters[cluster_of[k]];
-    return c.base + (offset - c.first_offset);
-  };
-
-  std::vector<double> sum_a(factors.size(), 0.0), sum_m(factors.size(), 0.0), w(factors.size(), 0.0);
-  std::vector<long double> total_a(factors.size(), 0.0L), total_m(factors.size(), 0.0L);
-  // W_0 = Σ_{i<m} d_i for the modified variance, read in chunks (bounded memory).
-  if (o.modified) {
-    std::vector<double> a, b, c;
-    for (std::size_t f = 0; f < factors.size(); ++f) {
-      const std::int64_t m = factors[f];
-      if (N - 3 * m < 0) continue;
-      long double s = 0.0L;
-      for (std::int64_t i0 = 0; i0 < m; i0 += L) {
-        const std::int64_t n = std::min(L, m - i0);
-        a.resize(n); b.resize(n); c.resize(n);
-        phase.read(i0, a); phase.read(i0 + m, b); phase.read(i0 + 2 * m, c);
-        for (std::int64_t i = 0; i < n; ++i) s += (c[i] - 2.0 * b[i]) + a[i];
-      }
-      w[f] = static_cast<double>(s);
-    }
-  }
-  // Chains of octave factors (m, 2m, 4m, …, at most kChain) share their streams in one kernel.
-  std::vector<std::pair<std::size_t, std::size_t>> chains;  // first factor, length
-  for (std::size_t f = 0; f < factors.size(); ++f) {
-    if (!chains.empty() && chains.back().second < static_cast<std::size_t>(kChain) &&
-        factors[f] == 2 * factors[f - 1])
-      ++chains.back().second;
-    else
-      chains.emplace_back(f, 1);
-  }
-  std::vector<double> e(static_cast<std::size_t>(L));
-  for (std::int64_t i0 = 0; i0 < N - 2; i0 += L) {
-    for (Cluster& c : clusters) {
-      const std::int64_t begin = i0 + c.first_offset;
-      if (begin >= N) { c.base = nullptr; continue; }
-      const std::int64_t len = std::min(N, i0 + c.last_offset + L) - begin;
-      if (whole) {
-        c.base = whole + begin;
-      } else {
-        c.buffer.resize(static_cast<std::size_t>(len));
-        phase.read(begin, c.buffer);
-        c.base = c.buffer.data();
-      }
-    }
-    for (const auto& [f0, g] : chains) {
-      const std::int64_t top = factors[f0 + g - 1];
-      if (N - 2 * top - i0 >= L) {  // a whole block for every factor of the chain
-        const double* p[kChain + 2] = {at(0)};
-        for (std::size_t j = 0; j <= g; ++j) p[j + 1] = at(factors[f0] << j);
-        sum_sq_second_difference_chain(p, static_cast<int>(g), L, &sum_a[f0]);
-        for (std::size_t f = f0; f < f0 + g; ++f) total_a[f] += sum_a[f];
-        continue;
-      }
-      for (std::size_t f = f0; f < f0 + g; ++f) {
-        const std::int64_t m = factors[f];
-        const std::int64_t na = std::min(L, N - 2 * m - i0);
-        if (na > 0) sum_a[f] = sum_sq_second_difference(at(0), at(m), at(2 * m), na);
-        else sum_a[f] = 0.0;
-        total_a[f] += sum_a[f];
-      }
-    }
-    if (o.modified)
-      for (std::size_t f = 0; f < factors.size(); ++f) {
-        const std::int64_t m = factors[f];
-        const std::int64_t nm = std::min(L, N - 3 * m - i0);
-        if (nm > 0) {
-          third_difference(at(0), at(m), at(2 * m), at(3 * m), nm, e.data());
-          total_m[f] += sum_sq_running(e.data(), nm, w[f]);
+  // The record's blocks in `threads` contiguous ranges, one thread each; the sums are added in
+  // range order, so a thread count gives the same result every time.
+  const std::int64_t blocks = pass.blocks(), near_blocks = pass.near_blocks();
+  const int threads = static_cast<int>(std::clamp<std::int64_t>(o.threads, 1, std::max<std::int64_t>(1, blocks / 4)));
+  std::vector<PartialSums> parts(static_cast<std::size_t>(threads));
+  std::vector<std::exception_ptr> failed(static_cast<std::size_t>(threads));
+  {
+    std::vector<std::jthread> pool;
+    for (int t = 0; t < threads; ++t) {
+      auto job = [&, t] {
+        try {
+          parts[static_cast<std::size_t>(t)] = pass.run(blocks * t / threads, blocks * (t + 1) / threads,
+                                                        near_blocks * t / threads, near_blocks * (t + 1) / threads);
+        } catch (...) {  // a source's read error: rethrown once every thread has finished
+          failed[static_cast<std::size_t>(t)] = std::current_exception();
         }
-      }
+      };
+      if (t + 1 < threads) pool.emplace_back(job);
+      else job();
+    }
   }
+  for (const std::exception_ptr& e : failed)
+    if (e) std::rethrow_exception(e);
   const double tau0 = o.sample_period, s2 = o.phase_scale * o.phase_scale;
   for (std::size_t f = 0; f < factors.size(); ++f) {
     const std::int64_t m = factors[f];
+    long double total_a = 0.0L, total_m = 0.0L;
+    double last_window = 0.0;  // W_{N−3m} of the running sum (far factors)
+    for (const PartialSums& part : parts) {
+      total_a += part.adev[f];
+      total_m += part.mdev[f];
+      if (part.reached[f]) last_window = part.w_end[f];
+    }
     AllanPoint p;
     p.m = m;
     p.tau = static_cast<double>(m) * tau0;
     p.terms = N - 2 * m;
     const double md = static_cast<double>(m);
-    p.avar = static_cast<double>(total_a[f]) * s2 / (2.0 * md * md * tau0 * tau0 * static_cast<double>(p.terms));
+    p.avar = static_cast<double>(total_a) * s2 / (2.0 * md * md * tau0 * tau0 * static_cast<double>(p.terms));
     p.adev = std::sqrt(p.avar);
     if (o.modified && N - 3 * m >= 0) {
-      const double sm = static_cast<double>(total_m[f]) + w[f] * w[f];  // the last window W_{N−3m}
+      const bool near = static_cast<int>(f) < pass.near();  // moving sums include the last window
+      const double sm = static_cast<double>(total_m) + (near ? 0.0 : last_window * last_window);
       p.mvar = sm * s2 / (2.0 * md * md * md * md * tau0 * tau0 * static_cast<double>(N - 3 * m + 1));
       p.mdev = std::sqrt(p.mvar);
     }

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 
 #include "fogcal/calib/allan.hpp"
 #include "fogcal/model/units.hpp"
@@ -67,16 +68,25 @@ Solution nnls(const Eigen::MatrixXd& A, const Eigen::VectorXd& b, bool nonnegati
 
 }  // namespace
 
-NoiseFit fit_noise_terms(AllanResult& all, int max_iterations, bool nonnegative) {
-  // With many τ (`--taus all`, long lists) the fit uses a subset at most four points per octave:
-  // closer points are nearly perfectly correlated and add no information, and the covariance is
-  // O(points²).
+namespace {
+// With many τ (`--taus all`, long lists) the fit uses a subset at most four points per octave:
+// closer points are nearly perfectly correlated and add no information, and the covariance is
+// O(points²).
+AllanResult fitted_points(const AllanResult& all) {
   AllanResult r = all;
   if (all.points.size() > 48) {
     r.points.clear();
     for (const AllanPoint& p : all.points)
       if (r.points.empty() || p.tau >= r.points.back().tau * std::pow(2.0, 0.25)) r.points.push_back(p);
   }
+  return r;
+}
+}  // namespace
+
+AvarCovariance fit_covariance(const AllanResult& result) { return AvarCovariance(fitted_points(result)); }
+
+NoiseFit fit_noise_terms(AllanResult& all, int max_iterations, bool nonnegative, const AvarCovariance* prepared) {
+  AllanResult r = fitted_points(all);
   const Eigen::Index n = static_cast<Eigen::Index>(r.points.size());
   NoiseFit fit;
   if (n == 0) return fit;
@@ -86,7 +96,9 @@ NoiseFit fit_noise_terms(AllanResult& all, int max_iterations, bool nonnegative)
     A0.row(i) = basis(r.points[static_cast<std::size_t>(i)].tau);
     b0[i] = r.points[static_cast<std::size_t>(i)].avar;
   }
-  const AvarCovariance covariance(r);
+  std::optional<AvarCovariance> own;
+  if (!prepared || prepared->size() != r.points.size()) own.emplace(r);
+  const AvarCovariance& covariance = own ? *own : *prepared;
 
   // Whitening W with WᵀW = Σ⁻¹: the GLS problem min ‖W(Ac − b)‖² becomes an ordinary NNLS.
   Eigen::MatrixXd W;
@@ -141,7 +153,9 @@ NoiseFit fit_noise_terms(AllanResult& all, int max_iterations, bool nonnegative)
   for (int k = 0; k < kTerms; ++k) free_terms += (sol.free_mask >> k) & 1u;
   fit.chi2 = (A * sol.c - W * b0).squaredNorm();
   fit.dof = static_cast<int>(n) - free_terms;
-  fit.scale = fit.dof > 0 && fit.chi2 > chi2_quantile(0.99, fit.dof) ? fit.chi2 / fit.dof : 1.0;
+  fit.p_value = fit.dof > 0 ? 1.0 - gamma_p(0.5 * fit.dof, 0.5 * fit.chi2) : 1.0;
+  fit.rejected = fit.dof > 0 && fit.chi2 > chi2_quantile(1.0 - kFitRejection, fit.dof);
+  fit.scale = fit.rejected ? fit.chi2 / fit.dof : 1.0;
   const double birge = fit.scale;
   Eigen::Matrix<double, kTerms, 1> var_c = Eigen::Matrix<double, kTerms, 1>::Constant(std::numeric_limits<double>::infinity());
   {

@@ -1,364 +1,487 @@
-// fogcal allan: Allan deviation, confidence intervals and Q, N, B, K, R of a static record.
+// fogcal allan: Allan and modified Allan deviation, confidence intervals, the noise type per τ and
+// Q, N, B, K, R of a static record (docs/allan.md, docs/allan-input.md).
 #include "allan_command.hpp"
 
-#include <unistd.h>
-
+#include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
+#include <future>
 #include <iostream>
-#include <array>
 #include <memory>
-#include <optional>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
+#include <limits>
+#include <thread>
 
 #include "fogcal/bench/allan_input.hpp"
+#include "fogcal/bench/atomic_file.hpp"
 #include "fogcal/bench/plan_file.hpp"
-#include "fogcal/bench/run_store.hpp"
 #include "fogcal/calib/allan.hpp"
 #include "fogcal/calib/allan_psd.hpp"
+#include "fogcal/model/units.hpp"
 
 namespace fogcal::cli {
 
 namespace {
 
-struct AllanOptions {
+// The command line as given: every value is checked here, so that a bad one is a one-line error
+// naming the option with exit status 2 (bench::InputError), not a CLI11 validator's message.
+struct AllanArguments {
   std::string input;
-  double rate = 0.0;  // Hz
-  std::string channel;
-  std::string kind = "rate";
-  double scale = 1.0;
-  std::string taus = "octave";
-  std::int64_t max_taus = 10000;
-  bool json = false;
-  bool no_mdev = false;
-  double confidence = 0.683;
+  std::string rate, scale, max_taus = "10000", confidence = "0.683", threads, run;
+  std::string channel, kind = "rate", units = "rad/s", output_units, taus = "octave", record;
+  bool json = false, no_mdev = false;
   std::string csv, svg;
-  std::optional<std::int64_t> run;  // run-store input: the run (default: the latest)
-  std::string record;                // run-store input: the record step's label
 };
 
-/// A run store is an SQLite file: its first 16 bytes say so.
-bool is_run_store(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  char head[16] = {};
-  in.read(head, sizeof head);
-  return in.gcount() == 16 && std::string(head, 16) == std::string("SQLite format 3\0", 16);
-}
+// ---- Units ----
 
-/// One gyro channel of a completed record step, frame by frame from the store.
-class StoreRecordStream final : public bench::CountStream {
- public:
-  StoreRecordStream(std::unique_ptr<bench::FrameReader> reader, std::size_t channel, std::uint32_t first,
-                    std::size_t samples, std::string name)
-      : reader_(std::move(reader)), channel_(channel), first_(first), left_(samples), name_(std::move(name)) {}
-  std::size_t next(std::span<std::int64_t> out) override {
-    std::size_t n = 0;
-    while (n < out.size() && left_ > 0) {
-      if (at_ == have_) {
-        have_ = reader_->read(buffer_);
-        at_ = 0;
-        if (have_ == 0) throw bench::InputError(name_ + ": the store holds fewer frames than the record's summary");
-      }
-      const wire::probe::DataFrame& f = buffer_[at_++];
-      if (!started_) {
-        if (f.sequence != first_) continue;  // the move and settling before the record
-        started_ = true;
-      }
-      out[n++] = f.gyro[channel_];
-      --left_;
-    }
-    return n;
+/// A rate unit of the input and output, with the units of the five terms that go with it.
+struct RateUnit {
+  const char* name;   // as on the command line and in headings
+  const char* token;  // in CSV column names (docs/conventions.md)
+  double si;          // rad/s per unit
+  double angle_si;    // rad per unit of its angle (the --scale of counts)
+  const char* term_unit[5];
+  double term_si[5];  // SI per term unit
+};
+
+const RateUnit kUnits[] = {
+    {"rad/s", "rad_per_s", 1.0, 1.0, {"rad", "rad/√s", "rad/s", "rad/s^1.5", "rad/s²"}, {1.0, 1.0, 1.0, 1.0, 1.0}},
+    {"deg/s", "deg_per_s", units::kDeg, units::kDeg, {"°", "°/√s", "°/s", "°/s^1.5", "°/s²"},
+     {units::kDeg, units::kDeg, units::kDeg, units::kDeg, units::kDeg}},
+    // FOG practice and the paper's Table 1 (Stable32 users read °/h).
+    {"deg/h", "deg_per_h", units::kDegPerHour, units::kDeg, {"µrad", "°/√h", "°/h", "°/h^1.5", "°/h²"},
+     {units::kMicroRad, units::kDegPerRootHour, units::kDegPerHour, units::kDegPerHourPow1_5, units::kDegPerHour2}},
+};
+
+const RateUnit& rate_unit(const std::string& option, const std::string& text) {
+  for (const RateUnit& u : kUnits) {
+    const std::string name = u.name;
+    if (text == name || (name.starts_with("deg") && text == "°" + name.substr(3))) return u;
   }
-  std::string name() const override { return name_; }
-
- private:
-  std::unique_ptr<bench::FrameReader> reader_;
-  std::size_t channel_;
-  std::uint32_t first_;
-  std::size_t left_;
-  std::string name_;
-  std::array<wire::probe::DataFrame, 1024> buffer_{};
-  std::size_t at_ = 0, have_ = 0;
-  bool started_ = false;
-};
-
-/// The record step of a run in a store, as Allan input (docs/allan-input.md §Run store). Sets
-/// o.rate to the run's probe rate.
-bench::AllanInput load_store_record(AllanOptions& o, bench::AllanInputOptions io) {
-  const auto store = bench::RunStore::open_existing(o.input);
-  const std::int64_t id = o.run ? *o.run : store->latest_run().value_or(0);
-  if (id == 0) throw bench::InputError(o.input + ": the store holds no run");
-  const bench::RunHeader h = store->run(id);
-  const std::string where = o.input + " run " + std::to_string(id);
-  if (o.rate > 0.0 && std::abs(o.rate - h.sample_rate) > 1e-9 * h.sample_rate)
-    throw bench::InputError(where + ": --rate " + std::to_string(o.rate) + " Hz, but the run's probe ran at " +
-                            std::to_string(h.sample_rate) + " Hz (leave --rate out)");
-  o.rate = h.sample_rate;
-  const calib::Plan plan = bench::parse_plan(h.plan_text, where + " (plan)");
-  std::vector<std::pair<std::string, bench::StepRecord>> records;
-  for (const bench::StepRecord& r : store->steps(id))
-    if (r.noise_record && r.index < plan.steps.size())
-      if (const auto* re = std::get_if<calib::RecordStep>(&plan.steps[r.index])) records.emplace_back(re->label, r);
-  std::string labels;
-  for (const auto& [label, r] : records) labels += (labels.empty() ? "'" : ", '") + label + "'";
-  if (records.empty())
-    throw bench::InputError(where + ": no completed record step (a plan position's `record = {...}`, docs/plan-format.md)");
-  const bench::StepRecord* chosen = nullptr;
-  std::string label;
-  for (const auto& [l, r] : records)
-    if (o.record.empty() ? records.size() == 1 : l == o.record) chosen = &r, label = l;
-  if (!chosen)
-    throw bench::InputError(where + (o.record.empty() ? ": several record steps, choose one with --record: "
-                                                      : ": no completed record step '" + o.record + "'; it has ") +
-                            labels);
-  const std::string channels[3] = {"gx", "gy", "gz"};
-  std::size_t channel = 3;
-  for (std::size_t k = 0; k < 3; ++k)
-    if (o.channel == channels[k]) channel = k;
-  if (channel == 3)
-    throw bench::InputError(where + ": --channel " + (o.channel.empty() ? std::string("is needed") : "'" + o.channel + "' is not a gyro") +
-                            " (gx, gy or gz)");
-  io.kind = bench::AllanInputKind::counts;
-  io.sample_period = 1.0 / h.sample_rate;
-  io.scale = 1.0 / h.nominal.gyro;  // rad per count, the probe type's nominal scale
-  StoreRecordStream stream(store->read_frames(id, chosen->index, chosen->attempt),
-                           channel, static_cast<std::uint32_t>(chosen->first_sequence),
-                           std::get<calib::StaticPoint>(chosen->summary).samples,
-                           where + " record '" + label + "' " + o.channel);
-  bench::AllanInput in = bench::allan_input_from_counts(stream, io);
-  in.column = "record '" + label + "' " + o.channel;
-  return in;
+  throw bench::InputError(option + ": '" + text + "' is not a unit (rad/s, deg/s or deg/h; °/s and °/h also do)");
 }
 
-std::vector<std::int64_t> factors(const AllanOptions& o, std::int64_t samples) {
-  if (o.taus == "octave" || o.taus == "decade" || o.taus == "all") {
-    auto m = calib::averaging_factors(samples, calib::parse_tau_spacing(o.taus));
+// ---- Checked values ----
+
+double number(const std::string& option, const std::string& text, double lo, double hi, const std::string& what) {
+  double v = 0.0;
+  const char* end = text.data() + text.size();
+  const auto [p, ec] = std::from_chars(text.data(), end, v);
+  if (text.empty() || ec != std::errc() || p != end || !std::isfinite(v))
+    throw bench::InputError(option + ": '" + text + "' is not a number");
+  if (!(v >= lo && v <= hi)) throw bench::InputError(option + ": " + text + " is out of range: " + what);
+  return v;
+}
+
+std::int64_t integer(const std::string& option, const std::string& text, std::int64_t lo, std::int64_t hi) {
+  std::int64_t v = 0;
+  const char* end = text.data() + text.size();
+  const auto [p, ec] = std::from_chars(text.data(), end, v);
+  if (text.empty() || ec != std::errc() || p != end) throw bench::InputError(option + ": '" + text + "' is not a whole number");
+  if (v < lo || v > hi)
+    throw bench::InputError(option + ": " + text + " is out of range: " + std::to_string(lo) + " … " + std::to_string(hi));
+  return v;
+}
+
+constexpr double kMaxRate = 1e7;  // Hz: far above any gyro's output rate, far below nonsense
+
+struct AllanSettings {
+  double rate = 0.0;  // Hz; 0 until known (a run store knows it)
+  double scale = 1.0;
+  bool counts = false;
+  const RateUnit* in = &kUnits[0];
+  const RateUnit* out = &kUnits[0];
+  std::int64_t max_taus = 10000;
+  double confidence = 0.683;
+  int threads = 1;
+  std::optional<std::int64_t> run;
+};
+
+AllanSettings check(const AllanArguments& a, bool from_store) {
+  AllanSettings s;
+  if (!a.rate.empty()) s.rate = number("--rate", a.rate, 1e-6, kMaxRate, "a sample rate from 1e-6 to 1e7 Hz");
+  if (a.kind != "rate" && a.kind != "counts")
+    throw bench::InputError("--input: '" + a.kind + "' is neither rate nor counts");
+  s.counts = a.kind == "counts";
+  s.in = &rate_unit("--units", a.units);
+  s.out = a.output_units.empty() ? s.in : &rate_unit("--output-units", a.output_units);
+  if (!a.scale.empty()) s.scale = number("--scale", a.scale, 1e-300, 1e300, "a positive factor");
+  s.max_taus = integer("--max-taus", a.max_taus, 1, std::int64_t{1} << 40);
+  s.confidence = number("--confidence", a.confidence, 0.01, 0.999, "a probability from 0.01 to 0.999");
+  const auto cores = static_cast<std::int64_t>(std::max(1u, std::thread::hardware_concurrency()));
+  s.threads = static_cast<int>(a.threads.empty() ? std::min<std::int64_t>(cores, 8) : integer("--threads", a.threads, 1, 256));
+  if (!a.run.empty()) s.run = integer("--run", a.run, 1, std::numeric_limits<std::int64_t>::max());
+  if (from_store) {
+    if (a.kind != "rate" || !a.scale.empty())
+      throw bench::InputError(a.input + ": --input and --scale are for text records; a run store's counts are turned into "
+                                        "angle with the probe type's nominal gyro scale");
+  } else {
+    if (s.rate == 0.0) throw bench::InputError(a.input + ": --rate HZ is needed for a text or CSV record");
+    if (s.run || !a.record.empty())
+      throw bench::InputError(a.input + ": --run and --record are for a run store, this is a text or CSV record");
+  }
+  return s;
+}
+
+// τ as factors m of τ0.
+std::vector<std::int64_t> factors(const AllanArguments& a, const AllanSettings& s, std::int64_t samples) {
+  if (a.taus == "octave" || a.taus == "decade" || a.taus == "all") {
+    auto m = calib::averaging_factors(samples, calib::parse_tau_spacing(a.taus));
     // Each τ is one O(N) pass (docs/allan.md §Cost): `all` on a long record is O(N²).
-    if (static_cast<std::int64_t>(m.size()) > o.max_taus)
-      throw CLI::ValidationError("--taus", o.taus + " gives " + std::to_string(m.size()) + " τ for " +
-                                               std::to_string(samples) + " samples (limit --max-taus " +
-                                               std::to_string(o.max_taus) +
-                                               "); each τ costs a pass over the record: use octave, decade or a list");
+    if (static_cast<std::int64_t>(m.size()) > s.max_taus)
+      throw bench::InputError("--taus: " + a.taus + " gives " + std::to_string(m.size()) + " τ for " +
+                              std::to_string(samples) + " samples (limit --max-taus " + std::to_string(s.max_taus) +
+                              "); each τ costs a pass over the record: use octave, decade or a list");
     return m;
   }
   std::vector<std::int64_t> m;  // a comma-separated list of τ in seconds
-  std::stringstream ss(o.taus);
+  std::stringstream ss(a.taus);
   std::string item;
   while (std::getline(ss, item, ',')) {
     double tau = 0.0;
-    try {
-      tau = std::stod(item);
-    } catch (const std::exception&) {
-      throw CLI::ValidationError("--taus", "'" + item + "' is not octave, decade, all or a number of seconds");
-    }
-    const auto k = static_cast<std::int64_t>(std::llround(tau * o.rate));
-    if (k < 1 || std::abs(static_cast<double>(k) / o.rate - tau) > 1e-9 * tau)
-      throw CLI::ValidationError("--taus", item + " s is not a whole number of sample periods");
-    if (2 * k >= samples + 1) throw CLI::ValidationError("--taus", item + " s is longer than half the record");
+    const auto [p, ec] = std::from_chars(item.data(), item.data() + item.size(), tau);
+    if (item.empty() || ec != std::errc() || p != item.data() + item.size() || !std::isfinite(tau))
+      throw bench::InputError("--taus: '" + item + "' is not octave, decade, all or a number of seconds");
+    if (!(tau > 0.0)) throw bench::InputError("--taus: " + item + " s is not a positive τ");
+    const double k_real = tau * s.rate;
+    const auto k = static_cast<std::int64_t>(std::llround(std::min(k_real, 9e18)));
+    if (k < 1 || std::abs(static_cast<double>(k) / s.rate - tau) > 1e-9 * tau)
+      throw bench::InputError("--taus: " + item + " s is not a whole number of sample periods (" + std::to_string(1.0 / s.rate) +
+                              " s)");
+    if (2 * k >= samples + 1) throw bench::InputError("--taus: " + item + " s is longer than half the record");
     m.push_back(k);
   }
+  if (m.empty()) throw bench::InputError("--taus: no τ given");
   return m;
 }
 
-// Writes through a temporary beside the target, renamed into place: never half a file.
-void write_atomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    f << text;
-    f.close();
-    if (!f) {
-      std::filesystem::remove(tmp);
-      throw std::runtime_error("cannot write " + path);
-    }
-  }
-  std::filesystem::rename(tmp, path);
+// ---- Outputs ----
+
+double term_in(const calib::Term& t, const RateUnit& u, int k) { return t.value / u.term_si[k]; }
+
+std::string fit_warning(const calib::NoiseFit& fit) {
+  if (!fit.rejected) return {};
+  char text[320];
+  std::snprintf(text, sizeof text,
+                "the five-term model does not describe the record: chi2/dof = %.3g (dof %d), p = %.2g below %.2g "
+                "(docs/allan.md §Fit); the terms' uncertainties are scaled by sqrt(chi2/dof)",
+                fit.chi2 / fit.dof, fit.dof, fit.p_value, calib::kFitRejection);
+  return text;
 }
 
-std::string csv_text(const calib::AllanResult& r, const calib::NoiseFit& fit) {
+std::string csv_text(const calib::AllanResult& r, const calib::NoiseFit& fit, const RateUnit& u) {
   std::ostringstream s;
   s.precision(10);
-  s << "tau_s,m,adev_rad_per_s,adev_lo,adev_hi,edf,mdev_rad_per_s,mdev_lo,mdev_hi,mdev_edf,model_adev\n";
-  for (const auto& p : r.points)
-    s << p.tau << "," << p.m << "," << p.adev << "," << p.adev_lo << "," << p.adev_hi << "," << p.edf << ","
-      << p.mdev << "," << p.mdev_lo << "," << p.mdev_hi << "," << p.mdev_edf << ","
-      << std::sqrt(model::allan_variance(fit.noise, p.tau)) << "\n";
+  const std::string t = std::string("_") + u.token;
+  s << "tau_s,m,adev" << t << ",adev_lo" << t << ",adev_hi" << t << ",edf,mdev" << t << ",mdev_lo" << t << ",mdev_hi" << t
+    << ",mdev_edf,model_adev" << t << ",alpha,noise_type\n";
+  const double k = 1.0 / u.si;
+  for (const auto& p : r.points) {
+    s << p.tau << "," << p.m << "," << k * p.adev << "," << k * p.adev_lo << "," << k * p.adev_hi << "," << p.edf << ","
+      << k * p.mdev << "," << k * p.mdev_lo << "," << k * p.mdev_hi << "," << p.mdev_edf << ","
+      << k * std::sqrt(model::allan_variance(fit.noise, p.tau)) << ",";
+    if (p.noise.identified) s << p.noise.alpha << "," << calib::noise_type_name(p.noise.alpha);
+    else s << ",";
+    s << "\n";
+  }
   return s.str();
 }
 
-std::string svg_text(const calib::AllanResult& r, const calib::NoiseFit& fit, const std::string& title) {
-  const double W = 760, H = 520, left = 90, right = 20, top = 40, bottom = 60;
+// A log-log plot: ADEV and MDEV with their intervals, the fitted total and every term, a legend,
+// the noise type per τ and decade ticks labelled 10ⁿ.
+std::string svg_text(const calib::AllanResult& r, const calib::NoiseFit& fit, const std::string& title, const RateUnit& u,
+                     bool with_mdev) {
+  const double W = 860, H = 600, left = 90, right = 280, top = 56, bottom = 64;
+  const double k = 1.0 / u.si;
   double tmin = r.points.front().tau, tmax = r.points.back().tau, dmin = 1e300, dmax = 0;
   for (const auto& p : r.points) {
-    dmin = std::min({dmin, p.adev_lo > 0 ? p.adev_lo : p.adev});
-    dmax = std::max(dmax, p.adev_hi);
+    for (double v : {p.adev_lo, p.adev, with_mdev ? p.mdev_lo : 0.0, with_mdev ? p.mdev : 0.0})
+      if (v > 0) dmin = std::min(dmin, k * v);
+    dmax = std::max({dmax, k * p.adev_hi, with_mdev ? k * p.mdev_hi : 0.0});
   }
-  const double lx0 = std::floor(std::log10(tmin)), lx1 = std::ceil(std::log10(tmax));
-  const double ly0 = std::floor(std::log10(dmin)), ly1 = std::ceil(std::log10(dmax));
-  auto X = [&](double t) { return left + (std::log10(t) - lx0) / std::max(1.0, lx1 - lx0) * (W - left - right); };
-  auto Y = [&](double d) {
-    return top + (ly1 - std::log10(std::max(d, 1e-300))) / std::max(1.0, ly1 - ly0) * (H - top - bottom);
-  };
+  if (!(dmax > 0)) dmax = 1, dmin = 0.1;
+  const double lx0 = std::floor(std::log10(tmin)), lx1 = std::max(lx0 + 1, std::ceil(std::log10(tmax)));
+  const double ly0 = std::floor(std::log10(dmin)), ly1 = std::max(ly0 + 1, std::ceil(std::log10(dmax)));
+  auto X = [&](double t) { return left + (std::log10(t) - lx0) / (lx1 - lx0) * (W - left - right); };
+  auto Y = [&](double d) { return top + (ly1 - std::log10(std::max(d, 1e-300))) / (ly1 - ly0) * (H - top - bottom); };
   std::ostringstream s;
   s.precision(6);
-  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << W << "\" height=\"" << H
-    << "\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
-  s << "<text x=\"" << W / 2 << "\" y=\"22\" text-anchor=\"middle\" font-size=\"14\">Allan deviation: " << title
-    << "</text>\n<g stroke=\"#ddd\">\n";
+  auto power = [](double e) {  // 10 with a superscript exponent
+    std::ostringstream t;
+    t << "10<tspan dy=\"-6\" font-size=\"10\">" << (e < 0 ? "−" : "") << std::abs(static_cast<int>(e)) << "</tspan>";
+    return t.str();
+  };
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << W << "\" height=\"" << H << "\" viewBox=\"0 0 " << W << " "
+    << H << "\" font-family=\"sans-serif\" font-size=\"13\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
+  s << "<text x=\"" << (left + W - right) / 2 << "\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">Allan deviation: "
+    << title << "</text>\n";
+  // Grid: decades and their 2…9 subdivisions.
+  s << "<g stroke=\"#eee\">\n";
+  for (double e = lx0; e < lx1; ++e)
+    for (int f = 2; f <= 9; ++f)
+      s << "<line x1=\"" << X(f * std::pow(10, e)) << "\" y1=\"" << top << "\" x2=\"" << X(f * std::pow(10, e)) << "\" y2=\""
+        << H - bottom << "\"/>\n";
+  for (double e = ly0; e < ly1; ++e)
+    for (int f = 2; f <= 9; ++f)
+      s << "<line x1=\"" << left << "\" y1=\"" << Y(f * std::pow(10, e)) << "\" x2=\"" << W - right << "\" y2=\""
+        << Y(f * std::pow(10, e)) << "\"/>\n";
+  s << "</g>\n<g stroke=\"#bbb\">\n";
   for (double e = lx0; e <= lx1; ++e)
     s << "<line x1=\"" << X(std::pow(10, e)) << "\" y1=\"" << top << "\" x2=\"" << X(std::pow(10, e)) << "\" y2=\""
       << H - bottom << "\"/>\n";
   for (double e = ly0; e <= ly1; ++e)
     s << "<line x1=\"" << left << "\" y1=\"" << Y(std::pow(10, e)) << "\" x2=\"" << W - right << "\" y2=\""
       << Y(std::pow(10, e)) << "\"/>\n";
-  s << "</g>\n";
+  s << "</g>\n<rect x=\"" << left << "\" y=\"" << top << "\" width=\"" << W - left - right << "\" height=\""
+    << H - top - bottom << "\" fill=\"none\" stroke=\"black\"/>\n";
   for (double e = lx0; e <= lx1; ++e)
-    s << "<text x=\"" << X(std::pow(10, e)) << "\" y=\"" << H - bottom + 18 << "\" text-anchor=\"middle\">1e" << e
+    s << "<text x=\"" << X(std::pow(10, e)) << "\" y=\"" << H - bottom + 20 << "\" text-anchor=\"middle\">" << power(e)
       << "</text>\n";
   for (double e = ly0; e <= ly1; ++e)
-    s << "<text x=\"" << left - 6 << "\" y=\"" << Y(std::pow(10, e)) + 4 << "\" text-anchor=\"end\">1e" << e
+    s << "<text x=\"" << left - 8 << "\" y=\"" << Y(std::pow(10, e)) + 5 << "\" text-anchor=\"end\">" << power(e)
       << "</text>\n";
-  s << "<text x=\"" << W / 2 << "\" y=\"" << H - 15 << "\" text-anchor=\"middle\">τ (s)</text>\n"
-    << "<text x=\"20\" y=\"" << H / 2 << "\" transform=\"rotate(-90 20 " << H / 2
-    << ")\" text-anchor=\"middle\">σ(τ) (rad/s)</text>\n";
-  // Fitted terms, each alone and the sum.
+  s << "<text x=\"" << (left + W - right) / 2 << "\" y=\"" << H - 18 << "\" text-anchor=\"middle\">τ (s)</text>\n"
+    << "<text x=\"22\" y=\"" << (top + H - bottom) / 2 << "\" transform=\"rotate(-90 22 " << (top + H - bottom) / 2
+    << ")\" text-anchor=\"middle\">σ(τ) (" << u.name << ")</text>\n";
+  // The noise type per τ along the top of the plot (α: 2 white PM … −2 RW FM).
+  s << "<text x=\"" << left - 8 << "\" y=\"" << top + 14 << "\" text-anchor=\"end\" font-size=\"11\" fill=\"#555\">α</text>\n";
+  for (const auto& p : r.points)
+    if (p.noise.identified)
+      s << "<text x=\"" << X(p.tau) << "\" y=\"" << top + 14 << "\" text-anchor=\"middle\" font-size=\"11\" fill=\"#555\">"
+        << (p.noise.alpha < 0 ? "−" : "") << std::abs(p.noise.alpha) << "</text>\n";
+  // Fitted terms, each alone (dashed) and the sum (solid).
   const char* colours[5] = {"#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2"};
-  for (int k = -1; k < 5; ++k) {
-    model::GyroNoise n{};
-    if (k < 0) n = fit.noise;
-    else if (fit.terms[static_cast<std::size_t>(k)].value <= 0.0) continue;
-    else {
-      const double v = fit.terms[static_cast<std::size_t>(k)].value;
-      (k == 0 ? n.quantization : k == 1 ? n.angle_random_walk : k == 2 ? n.bias_instability
-       : k == 3 ? n.rate_random_walk : n.rate_ramp) = v;
-    }
-    s << "<polyline fill=\"none\" stroke=\"" << (k < 0 ? "#d62728" : colours[k]) << "\" stroke-width=\""
-      << (k < 0 ? 2 : 1) << "\"" << (k < 0 ? "" : " stroke-dasharray=\"5,4\"") << " points=\"";
-    for (int i = 0; i <= 200; ++i) {
-      const double t = std::pow(10.0, std::log10(tmin) + (std::log10(tmax) - std::log10(tmin)) * i / 200.0);
-      const double d = std::sqrt(model::allan_variance(n, t));
+  auto curve = [&](const model::GyroNoise& n, const char* colour, bool total) {
+    s << "<polyline fill=\"none\" stroke=\"" << colour << "\" stroke-width=\"" << (total ? 2 : 1.3) << "\""
+      << (total ? "" : " stroke-dasharray=\"6,4\"") << " points=\"";
+    for (int i = 0; i <= 240; ++i) {
+      const double t = std::pow(10.0, std::log10(tmin) + (std::log10(tmax) - std::log10(tmin)) * i / 240.0);
+      const double d = k * std::sqrt(model::allan_variance(n, t));
       if (d >= std::pow(10, ly0) && d <= std::pow(10, ly1)) s << X(t) << "," << Y(d) << " ";
     }
     s << "\"/>\n";
-    if (k >= 0)
-      s << "<text x=\"" << W - right - 150 << "\" y=\"" << top + 16 * (k + 1) << "\" fill=\"" << colours[k] << "\">"
-        << fit.terms[static_cast<std::size_t>(k)].name << " = " << fit.terms[static_cast<std::size_t>(k)].paper_value
-        << " " << fit.terms[static_cast<std::size_t>(k)].paper_unit << "</text>\n";
+  };
+  for (int t = 0; t < 5; ++t) {
+    if (!(fit.terms[static_cast<std::size_t>(t)].value > 0.0)) continue;
+    model::GyroNoise n{};
+    const double v = fit.terms[static_cast<std::size_t>(t)].value;
+    (t == 0 ? n.quantization : t == 1 ? n.angle_random_walk : t == 2 ? n.bias_instability : t == 3 ? n.rate_random_walk : n.rate_ramp) = v;
+    curve(n, colours[t], false);
   }
+  curve(fit.noise, "#d62728", true);
   for (const auto& p : r.points) {
-    s << "<line stroke=\"black\" x1=\"" << X(p.tau) << "\" y1=\"" << Y(p.adev_lo) << "\" x2=\"" << X(p.tau)
-      << "\" y2=\"" << Y(p.adev_hi) << "\"/>\n<circle fill=\"black\" r=\"2.5\" cx=\"" << X(p.tau) << "\" cy=\""
-      << Y(p.adev) << "\"/>\n";
+    s << "<line stroke=\"black\" x1=\"" << X(p.tau) << "\" y1=\"" << Y(k * p.adev_lo) << "\" x2=\"" << X(p.tau) << "\" y2=\""
+      << Y(k * p.adev_hi) << "\"/>\n<circle fill=\"black\" r=\"3\" cx=\"" << X(p.tau) << "\" cy=\"" << Y(k * p.adev) << "\"/>\n";
+    if (with_mdev && p.mdev > 0)
+      s << "<line stroke=\"#1f4e9a\" x1=\"" << X(p.tau) + 3 << "\" y1=\"" << Y(k * p.mdev_lo) << "\" x2=\"" << X(p.tau) + 3
+        << "\" y2=\"" << Y(k * p.mdev_hi) << "\"/>\n<rect fill=\"white\" stroke=\"#1f4e9a\" x=\"" << X(p.tau) + 0.5
+        << "\" y=\"" << Y(k * p.mdev) - 2.5 << "\" width=\"5\" height=\"5\"/>\n";
   }
+  // Legend.
+  const double lx = W - right + 16;
+  double ly = top + 8;
+  auto entry = [&](const std::string& mark, const std::string& text, const char* colour = "black") {
+    s << mark << "<text x=\"" << lx + 30 << "\" y=\"" << ly + 4 << "\" fill=\"" << colour << "\">" << text << "</text>\n";
+    ly += 20;
+  };
+  const std::string conf = std::to_string(static_cast<int>(std::lround(100 * r.confidence))) + " %";
+  entry("<circle fill=\"black\" r=\"3\" cx=\"" + std::to_string(lx + 12) + "\" cy=\"" + std::to_string(ly) + "\"/>",
+        "ADEV (overlapping), " + conf);
+  if (with_mdev)
+    entry("<rect fill=\"white\" stroke=\"#1f4e9a\" x=\"" + std::to_string(lx + 9.5) + "\" y=\"" + std::to_string(ly - 2.5) +
+              "\" width=\"5\" height=\"5\"/>",
+          "MDEV, " + conf, "#1f4e9a");
+  entry("<line stroke=\"#d62728\" stroke-width=\"2\" x1=\"" + std::to_string(lx) + "\" y1=\"" + std::to_string(ly) + "\" x2=\"" +
+            std::to_string(lx + 24) + "\" y2=\"" + std::to_string(ly) + "\"/>",
+        "fit: sum of the terms", "#d62728");
+  for (int t = 0; t < 5; ++t) {
+    const calib::Term& term = fit.terms[static_cast<std::size_t>(t)];
+    char text[160];
+    if (term.at_bound)
+      std::snprintf(text, sizeof text, "%s = 0 (1σ limit %.3g %s)", term.name.c_str(), term.sigma / u.term_si[t], u.term_unit[t]);
+    else
+      std::snprintf(text, sizeof text, "%s = %.4g ± %.2g %s", term.name.c_str(), term_in(term, u, t), term.sigma / u.term_si[t],
+                    u.term_unit[t]);
+    entry("<line stroke=\"" + std::string(colours[t]) + "\" stroke-dasharray=\"6,4\" x1=\"" + std::to_string(lx) + "\" y1=\"" +
+              std::to_string(ly) + "\" x2=\"" + std::to_string(lx + 24) + "\" y2=\"" + std::to_string(ly) + "\"/>",
+          text, colours[t]);
+  }
+  char chi[96];
+  std::snprintf(chi, sizeof chi, "χ²/ν = %.3g (ν = %d)%s", fit.dof > 0 ? fit.chi2 / fit.dof : 0.0, fit.dof,
+                fit.rejected ? ": model rejected" : "");
+  entry("", chi, fit.rejected ? "#d62728" : "black");
+  entry("", "α: noise type by lag-1 ACF");
+  entry("", "2 W PM, 1 F PM, 0 W FM,", "#555");
+  entry("", "−1 F FM, −2 RW FM", "#555");
   s << "</svg>\n";
   return s.str();
 }
 
-int run(AllanOptions o) {
-  bench::AllanInputOptions io;
-  io.kind = o.kind == "counts" ? bench::AllanInputKind::counts : bench::AllanInputKind::rate;
-  io.scale = o.scale;
-  io.channel = o.channel;
-  const bool from_store = is_run_store(o.input);
-  if (!from_store && !(o.rate > 0.0)) throw bench::InputError(o.input + ": --rate HZ is needed for a text or CSV record");
-  if (!from_store && (o.run || !o.record.empty()))
-    throw bench::InputError(o.input + ": --run and --record are for a run store, this is a text or CSV record");
-  io.sample_period = from_store ? 1.0 : 1.0 / o.rate;
-  const bench::AllanInput in = from_store ? load_store_record(o, io) : bench::load_allan_input(o.input, io);
-  io.sample_period = 1.0 / o.rate;
-  const auto m = factors(o, in.samples);
-  if (m.empty()) throw bench::InputError(o.input + ": too few samples for any τ");
-  calib::DeviationOptions d;
-  d.sample_period = io.sample_period;
-  d.phase_scale = in.phase_scale;
-  d.modified = !o.no_mdev;
-  d.confidence = o.confidence;
-  calib::AllanResult r = calib::allan_deviation(*in.phase, m, d);
-  const calib::NoiseFit fit = calib::fit_noise_terms(r);
-  const calib::Psd psd = calib::welch_psd(*in.phase, io.sample_period, in.phase_scale);
-
-  if (!o.csv.empty()) write_atomically(o.csv, csv_text(r, fit));
-  if (!o.svg.empty()) write_atomically(o.svg, svg_text(r, fit, o.input + " [" + in.column + "]"));
-
-  if (o.json) {
-    nlohmann::json j;
-    j["input"] = o.input;
-    j["channel"] = in.column;
-    j["sample_rate_hz"] = o.rate;
-    j["samples"] = in.samples;
-    j["confidence"] = o.confidence;
-    for (const auto& p : r.points) {
-      j["taus"].push_back(p.tau);
-      j["adev"].push_back(p.adev);
-      j["adev_lo"].push_back(p.adev_lo);
-      j["adev_hi"].push_back(p.adev_hi);
-      j["edf"].push_back(p.edf);
-      if (d.modified) {
-        j["mdev"].push_back(p.mdev);
-        j["mdev_lo"].push_back(p.mdev_lo);
-        j["mdev_hi"].push_back(p.mdev_hi);
-        j["mdev_edf"].push_back(p.mdev_edf);
-      }
-    }
-    for (const auto& t : fit.terms)
-      j["terms"][t.name] = {{"value", t.value},          {"sigma", t.sigma},
-                            {"unit", t.unit_si},          {"paper_value", t.paper_value},
-                            {"paper_sigma", t.paper_sigma}, {"paper_unit", t.paper_unit},
-                            {"at_bound", t.at_bound}};
-    j["fit"] = {{"chi2", fit.chi2}, {"dof", fit.dof}, {"iterations", fit.iterations}, {"scale", fit.scale}};
-    j["psd"] = {{"frequency_hz", psd.frequency}, {"density", psd.density}, {"segment", psd.segment},
-                {"segments", psd.segments}};
-    std::cout << j.dump(2) << "\n";
-    return 0;
-  }
-  std::printf("fogcal allan: %s [%s], %lld samples at %g Hz, %s τ\n", o.input.c_str(), in.column.c_str(),
-              static_cast<long long>(in.samples), o.rate, o.taus.c_str());
-  std::printf("%12s %10s %13s %13s %13s %9s", "tau_s", "m", "adev_rad/s", "lo", "hi", "edf");
-  if (d.modified) std::printf(" %13s %13s %13s %9s", "mdev_rad/s", "lo", "hi", "edf");
-  std::printf("\n");
+nlohmann::json json_output(const AllanArguments& a, const AllanSettings& st, const bench::AllanInput& in,
+                           const calib::AllanResult& r, const calib::NoiseFit& fit, const calib::Psd& psd, bool modified) {
+  nlohmann::json j;
+  j["input"] = a.input;
+  j["channel"] = in.column;
+  j["sample_rate_hz"] = st.rate;
+  j["samples"] = in.samples;
+  j["confidence"] = st.confidence;
   for (const auto& p : r.points) {
-    std::printf("%12.5g %10lld %13.6e %13.6e %13.6e %9.4g", p.tau, static_cast<long long>(p.m), p.adev, p.adev_lo,
-                p.adev_hi, p.edf);
-    if (d.modified) std::printf(" %13.6e %13.6e %13.6e %9.4g", p.mdev, p.mdev_lo, p.mdev_hi, p.mdev_edf);
-    std::printf("\n");
+    j["taus"].push_back(p.tau);
+    j["adev"].push_back(p.adev);
+    j["adev_lo"].push_back(p.adev_lo);
+    j["adev_hi"].push_back(p.adev_hi);
+    j["edf"].push_back(p.edf);
+    if (modified) {
+      j["mdev"].push_back(p.mdev);
+      j["mdev_lo"].push_back(p.mdev_lo);
+      j["mdev_hi"].push_back(p.mdev_hi);
+      j["mdev_edf"].push_back(p.mdev_edf);
+    }
+    j["noise_alpha"].push_back(p.noise.identified ? nlohmann::json(p.noise.alpha) : nlohmann::json());
+    j["noise_type"].push_back(p.noise.identified ? nlohmann::json(calib::noise_type_name(p.noise.alpha)) : nlohmann::json());
+    j["noise_delta"].push_back(p.noise.identified ? nlohmann::json(p.noise.delta) : nlohmann::json());
   }
-  std::printf("(%.1f %% χ² intervals)\n\n%-3s %14s %12s %-10s %14s %12s %s\n", 100.0 * o.confidence, "", "value",
-              "±1σ", "unit", "value_si", "±1σ", "unit_si");
   for (const auto& t : fit.terms)
-    std::printf("%-3s %14.6g %12.3g %-10s %14.6g %12.3g %s%s\n", t.name.c_str(), t.paper_value, t.paper_sigma,
-                t.paper_unit.c_str(), t.value, t.sigma, t.unit_si.c_str(), t.at_bound ? "  (at zero: upper limit)" : "");
+    j["terms"][t.name] = {{"value", t.value},          {"sigma", t.sigma},
+                          {"unit", t.unit_si},          {"paper_value", t.paper_value},
+                          {"paper_sigma", t.paper_sigma}, {"paper_unit", t.paper_unit},
+                          {"at_bound", t.at_bound}};
+  j["fit"] = {{"chi2", fit.chi2}, {"dof", fit.dof},         {"iterations", fit.iterations}, {"scale", fit.scale},
+              {"p_value", fit.p_value}, {"rejected", fit.rejected}};
+  j["psd"] = {{"frequency_hz", psd.frequency}, {"density", psd.density}, {"segment", psd.segment}, {"segments", psd.segments}};
+  return j;
+}
+
+void print_table(const AllanArguments& a, const AllanSettings& st, const bench::AllanInput& in, const calib::AllanResult& r,
+                 const calib::NoiseFit& fit, bool modified) {
+  const RateUnit& u = *st.out;
+  const double k = 1.0 / u.si;
+  std::printf("fogcal allan: %s [%s], %lld samples at %g Hz, %s τ, deviations in %s\n", a.input.c_str(), in.column.c_str(),
+              static_cast<long long>(in.samples), st.rate, a.taus.c_str(), u.name);
+  std::printf("%12s %10s %13s %13s %13s %9s", "tau_s", "m", "adev", "lo", "hi", "edf");
+  if (modified) std::printf(" %13s %13s %13s %9s", "mdev", "lo", "hi", "edf");
+  std::printf("  %s\n", "noise");
+  for (const auto& p : r.points) {
+    std::printf("%12.5g %10lld %13.6e %13.6e %13.6e %9.4g", p.tau, static_cast<long long>(p.m), k * p.adev, k * p.adev_lo,
+                k * p.adev_hi, p.edf);
+    if (modified) std::printf(" %13.6e %13.6e %13.6e %9.4g", k * p.mdev, k * p.mdev_lo, k * p.mdev_hi, p.mdev_edf);
+    if (p.noise.identified) std::printf("  %+d %s\n", p.noise.alpha, calib::noise_type_name(p.noise.alpha).c_str());
+    else std::printf("  -\n");
+  }
+  std::printf("(%.1f %% χ² intervals; noise: α of S_y ∝ f^α by the lag-1 autocorrelation, - with fewer than %lld points)\n\n",
+              100.0 * st.confidence, static_cast<long long>(calib::kMinNoiseIdPoints));
+  std::printf("%-3s %14s %12s %-10s %14s %12s %s\n", "", "value", "±1σ", "unit", "value_si", "±1σ", "unit_si");
+  for (std::size_t t = 0; t < fit.terms.size(); ++t) {
+    const calib::Term& term = fit.terms[t];
+    const int ti = static_cast<int>(t);
+    std::printf("%-3s %14.6g %12.3g %-10s %14.6g %12.3g %s%s\n", term.name.c_str(), term_in(term, u, ti),
+                term.sigma / u.term_si[t], u.term_unit[t], term.value, term.sigma, term.unit_si.c_str(),
+                term.at_bound ? "  (at zero: upper limit)" : "");
+  }
+  std::printf("fit: chi2/dof = %.3g (dof %d), p = %.2g%s\n", fit.dof > 0 ? fit.chi2 / fit.dof : 0.0, fit.dof, fit.p_value,
+              fit.rejected ? ": the model is rejected, see the warning" : "");
+}
+
+int run(const AllanArguments& a) {
+  const bool from_store = bench::is_run_store(a.input);
+  AllanSettings st = check(a, from_store);
+  bench::AllanInput in;
+  if (from_store) {
+    bench::StoreRecordChoice c;
+    c.run = st.run;
+    c.record = a.record;
+    c.channel = a.channel;
+    c.rate = st.rate;
+    bench::StoreRecord rec = bench::load_store_record(a.input, c, st.threads);
+    st.rate = rec.sample_rate;
+    in = std::move(rec.input);
+  } else {
+    bench::AllanInputOptions io;
+    io.kind = st.counts ? bench::AllanInputKind::counts : bench::AllanInputKind::rate;
+    io.scale = st.scale * (st.counts ? st.in->angle_si : st.in->si);  // to rad per count, or rad/s per unit
+    io.channel = a.channel;
+    io.sample_period = 1.0 / st.rate;
+    io.threads = st.threads;
+    in = bench::load_allan_input(a.input, io);
+  }
+  const std::vector<std::int64_t> m = factors(a, st, in.samples);
+  const double tau0 = 1.0 / st.rate;
+  calib::DeviationOptions d;
+  d.sample_period = tau0;
+  d.phase_scale = in.phase_scale;
+  d.modified = !a.no_mdev;
+  d.confidence = st.confidence;
+  d.threads = st.threads;
+
+  // The fit's covariance needs only the factors, N and τ0, and the PSD (--json) only the phase:
+  // both run beside the deviations.
+  calib::AllanResult skeleton;
+  skeleton.phase_points = in.samples + 1;
+  skeleton.sample_period = tau0;
+  for (std::int64_t f : m)
+    if (f >= 1 && in.samples + 1 - 2 * f >= 1) {
+      calib::AllanPoint p;
+      p.m = f;
+      p.tau = static_cast<double>(f) * tau0;
+      p.terms = in.samples + 1 - 2 * f;
+      skeleton.points.push_back(p);
+    }
+  std::sort(skeleton.points.begin(), skeleton.points.end(), [](const auto& x, const auto& y) { return x.m < y.m; });
+  skeleton.points.erase(std::unique(skeleton.points.begin(), skeleton.points.end(),
+                                    [](const auto& x, const auto& y) { return x.m == y.m; }),
+                        skeleton.points.end());
+  if (skeleton.points.empty()) throw bench::InputError(a.input + ": too few samples for any τ");
+  const auto policy = st.threads > 1 ? std::launch::async : std::launch::deferred;
+  auto covariance = std::async(policy, [&skeleton] { return calib::fit_covariance(skeleton); });
+  auto psd = std::async(a.json && st.threads > 1 ? std::launch::async : std::launch::deferred,
+                        [&] { return a.json ? calib::welch_psd(*in.phase, tau0, in.phase_scale) : calib::Psd{}; });
+
+  calib::AllanResult r = calib::allan_deviation(*in.phase, m, d);
+  calib::identify_noise(*in.phase, r);
+  const calib::AvarCovariance prepared = covariance.get();
+  const calib::NoiseFit fit = calib::fit_noise_terms(r, 12, true, &prepared);
+  const std::string warning = fit_warning(fit);
+  if (!warning.empty()) std::fprintf(stderr, "fogcal: warning: %s: %s\n", a.input.c_str(), warning.c_str());
+
+  if (!a.csv.empty()) bench::write_file_atomically(a.csv, csv_text(r, fit, *st.out));
+  if (!a.svg.empty()) bench::write_file_atomically(a.svg, svg_text(r, fit, a.input + " [" + in.column + "]", *st.out, d.modified));
+  if (a.json) std::cout << json_output(a, st, in, r, fit, psd.get(), d.modified).dump(2) << "\n";
+  else print_table(a, st, in, r, fit, d.modified);
   return 0;
 }
 
 }  // namespace
 
 void add_allan_command(CLI::App& app) {
-  auto o = std::make_shared<AllanOptions>();
-  CLI::App* c = app.add_subcommand("allan", "Allan deviation and Q, N, B, K, R of a static record (docs/allan.md)");
-  c->add_option("INPUT", o->input,
-                "Text/CSV file, one column of rates or counts, or a run store with a record step (docs/allan-input.md)")
+  auto a = std::make_shared<AllanArguments>();
+  CLI::App* c = app.add_subcommand("allan", "Allan deviation, noise types and Q, N, B, K, R of a static record (docs/allan.md)");
+  c->add_option("INPUT", a->input,
+                "Text/CSV file: one column, or one line, of rates or counts; or a run store with a record step "
+                "(docs/allan-input.md)")
       ->required();
-  c->add_option("--rate", o->rate, "Sample rate, Hz (text/CSV input; a run store knows its rate)")->check(CLI::PositiveNumber);
-  c->add_option("--channel", o->channel, "Column name in the file's header line; for a run store gx, gy or gz");
-  c->add_option("--run", o->run, "Run store: the run (default: the latest)");
-  c->add_option("--record", o->record, "Run store: the record step's label (needed if the run has several)");
-  c->add_option("--input", o->kind, "What the column holds: rate (default) or counts (integer angle increments)")
-      ->check(CLI::IsMember({"rate", "counts"}));
-  c->add_option("--scale", o->scale, "SI per input unit: rad/s per rate unit, or rad per count (default 1)")
-      ->check(CLI::PositiveNumber);
-  c->add_option("--taus", o->taus, "octave (default), decade, all, or a comma list of τ in s");
-  c->add_option("--max-taus", o->max_taus, "Most τ allowed for octave/decade/all (default 10000; each τ is a pass)")
-      ->check(CLI::PositiveNumber);
-  c->add_option("--confidence", o->confidence, "Two-sided confidence of the intervals (default 0.683)")
-      ->check(CLI::Range(0.01, 0.999));
-  c->add_flag("--json", o->json, "Print one JSON object (keys taus, adev, terms, ...)");
-  c->add_flag("--no-mdev", o->no_mdev, "Skip the modified Allan deviation");
-  c->add_option("--csv", o->csv, "Write the deviations as CSV to FILE");
-  c->add_option("--svg", o->svg, "Write a log-log plot to FILE");
-  c->callback([o] { throw CLI::RuntimeError(run(*o)); });
+  c->add_option("--rate", a->rate, "Sample rate, Hz (text/CSV input; a run store knows its rate)");
+  c->add_option("--channel", a->channel, "Column name in the file's header line; for a run store gx, gy or gz");
+  c->add_option("--run", a->run, "Run store: the run (default: the latest)");
+  c->add_option("--record", a->record, "Run store: the record step's label (needed if the run has several)");
+  c->add_option("--input", a->kind, "What the column holds: rate (default) or counts (integer angle increments)");
+  c->add_option("--units", a->units,
+                "Rate unit of the input column and of the output: rad/s (default), deg/s or deg/h");
+  c->add_option("--output-units", a->output_units, "Rate unit of the table, CSV and plot if not --units's");
+  c->add_option("--scale", a->scale,
+                "Factor on the column: rates × S are in --units; counts × S are angles in its angle (rad or °) (default 1)");
+  c->add_option("--taus", a->taus, "octave (default), decade, all, or a comma list of τ in s");
+  c->add_option("--max-taus", a->max_taus, "Most τ allowed for octave/decade/all (default 10000; each τ is a pass)");
+  c->add_option("--confidence", a->confidence, "Two-sided confidence of the intervals (default 0.683)");
+  c->add_option("--threads", a->threads, "Threads for the deviations (default: the cores, at most 8)");
+  c->add_flag("--json", a->json, "Print one JSON object (keys taus, adev, terms, ...; SI units)");
+  c->add_flag("--no-mdev", a->no_mdev, "Skip the modified Allan deviation");
+  c->add_option("--csv", a->csv, "Write the deviations as CSV to FILE");
+  c->add_option("--svg", a->svg, "Write a log-log plot to FILE");
+  c->callback([a] { throw CLI::RuntimeError(run(*a)); });
 }
 
 }  // namespace fogcal::cli

@@ -1,10 +1,11 @@
 #pragma once
-// Static records for the Allan analysis: one column of a text/CSV file (docs/allan-input.md),
-// turned into phase with bounded memory (spilled to an unnamed temporary file when long).
+// Static records for the Allan analysis: one channel of a text/CSV file (docs/allan-input.md), a
+// run store's record step, or any stream of integer counts, turned into phase in one pass with
+// bounded memory (spilled to an unnamed temporary file when long).
 
 #include <cstdint>
-#include <cstdio>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -14,26 +15,40 @@
 namespace fogcal::bench {
 
 /// Doubles appended once, then read at random: in memory up to `memory_values`, else in an
-/// unnamed temporary file (deleted when closed). Memory O(memory_values).
+/// unnamed temporary file in $TMPDIR (or /tmp), deleted when closed. After finish() a spilled
+/// store is also mapped read-only: data() is the whole record without a copy, and the pages a
+/// reader release()s leave the process's resident memory (they stay in the page cache), so a
+/// reader that releases what it has passed keeps its memory bounded. Memory O(memory_values).
+/// With `background_writes` the file is written by a thread of its own while appends go on.
 class SpillStore final : public calib::PhaseSource {
  public:
-  explicit SpillStore(std::int64_t memory_values = std::int64_t{1} << 21);
+  explicit SpillStore(std::int64_t memory_values = std::int64_t{1} << 21, bool background_writes = false);
   ~SpillStore() override;
   SpillStore(const SpillStore&) = delete;
   SpillStore& operator=(const SpillStore&) = delete;
-  void append(double v);
-  void finish();  // flush; no appends after
+  void append(double v) {
+    if (buffer_.size() == buffer_.capacity()) make_room();
+    buffer_.push_back(v);
+    ++size_;
+  }
+  void finish();  // flush and map; no appends after
   std::int64_t size() const override { return size_; }
-  const double* data() const override { return file_ ? nullptr : memory_.data(); }
+  const double* data() const override { return fd_ < 0 ? buffer_.data() : mapped_; }
   void read(std::int64_t first, std::span<double> out) const override;
-  bool spilled() const { return file_ != nullptr; }
+  void release(std::int64_t first, std::int64_t count) const override;
+  bool spilled() const { return fd_ >= 0; }
 
  private:
-  void flush();
+  void make_room();
+  void write_all(const std::vector<double>& values);
+  void wait_for_writer();  // the background write under way finished (rethrows its error)
   std::int64_t limit_;
   std::int64_t size_ = 0;
-  std::vector<double> memory_;  // all values, or the pending ones when spilled
-  std::FILE* file_ = nullptr;
+  std::vector<double> buffer_;  // all values, or the pending ones when spilled
+  int fd_ = -1;
+  const double* mapped_ = nullptr;  // the file, after finish() (nullptr if it could not be mapped)
+  struct Writer;                    // the background writer, when there is one
+  std::unique_ptr<Writer> writer_;
 };
 
 enum class AllanInputKind { rate, counts };
@@ -42,15 +57,16 @@ struct AllanInputOptions {
   AllanInputKind kind = AllanInputKind::rate;
   double sample_period = 1.0;  // s
   double scale = 1.0;          // rate: rad/s per input unit; counts: rad per count
-  std::string channel;         // column name (header) or empty for a one-column file
+  std::string channel;         // column name (header) or empty for a one-column or one-line file
   std::int64_t memory_values = std::int64_t{1} << 21;
+  int threads = 1;             // parsing threads for a long one-value-per-line file (the phase is the same)
 };
 
 struct AllanInput {
   std::unique_ptr<SpillStore> phase;  // counts (exact integers) or rad
   double phase_scale = 1.0;           // rad per phase unit
   std::int64_t samples = 0;
-  std::string column;                 // name, or "1"
+  std::string column;                 // the column's name, "1" (one column) or "line 1" (one line)
 };
 
 /// Reads and checks a record. Throws InputError ("FILE:LINE: what is wrong").
@@ -68,9 +84,32 @@ class CountStream {
   virtual std::string name() const = 0;
 };
 
-/// Builds the phase of a count stream exactly: the 64-bit cumulative sum, its integer trend
-/// round(mean)·i removed (docs/allan.md §Precision). `options.memory_values` bounds the memory;
-/// `options.scale` is rad per count. Throws InputError naming the stream.
+/// Builds the phase of a count stream exactly in one pass: the 64-bit cumulative sum less an
+/// integer trend t·i (t the rounded mean of the first counts; docs/allan.md §Precision).
+/// `options.memory_values` bounds the memory; `options.scale` is rad per count. Throws
+/// InputError naming the stream.
 AllanInput allan_input_from_counts(CountStream& stream, const AllanInputOptions& options);
+
+/// Which record of a run store to analyse (docs/allan-input.md §Run store).
+struct StoreRecordChoice {
+  std::optional<std::int64_t> run;  // default: the latest
+  std::string record;               // the record step's label; may be empty if there is only one
+  std::string channel;              // gx, gy or gz
+  double rate = 0.0;                // Hz; 0: the run's (else it must agree with the run's)
+};
+
+struct StoreRecord {
+  AllanInput input;                 // counts turned into rad with the probe type's nominal gyro scale
+  double sample_rate = 0.0;         // Hz, the run's
+};
+
+/// True if `path` is a run store (an SQLite file: its first 16 bytes say so).
+bool is_run_store(const std::string& path);
+
+/// A completed record step of a run in a store, read a chunk at a time through a CountStream
+/// (`threads` > 1: the phase is written to its file by a thread of its own). Throws InputError
+/// or StoreError naming the store and run.
+StoreRecord load_store_record(const std::string& path, const StoreRecordChoice& choice, int threads = 1,
+                              std::int64_t memory_values = std::int64_t{1} << 21);
 
 }  // namespace fogcal::bench

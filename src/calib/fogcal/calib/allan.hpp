@@ -18,10 +18,16 @@ class PhaseSource {
  public:
   virtual ~PhaseSource() = default;
   virtual std::int64_t size() const = 0;
-  /// The whole record, when it is in memory (nullptr otherwise).
+  /// The whole record, when it is in memory or mapped (nullptr otherwise).
   virtual const double* data() const { return nullptr; }
   /// Copies x_first … x_{first+out.size()−1} into out.
   virtual void read(std::int64_t first, std::span<double> out) const = 0;
+  /// The reader of data() is done with x_first … x_{first+count−1} for now (it may come back to
+  /// them): a source whose data() maps a file drops those pages from the process's memory.
+  virtual void release(std::int64_t first, std::int64_t count) const {
+    (void)first;
+    (void)count;
+  }
 };
 
 /// A PhaseSource over memory the caller owns.
@@ -55,10 +61,26 @@ struct DeviationOptions {
   bool modified = true;        // also the modified Allan deviation
   double confidence = 0.683;   // two-sided, for the χ² intervals
   std::int64_t block = 1 << 15;  // samples per block of the one-pass kernel
+  int threads = 1;               // the record's blocks in this many contiguous ranges, one thread each
 };
 
 /// Power-law noise types by α (S_y ∝ f^α): the types the EDF formulas know.
 enum class PowerLaw { white_pm = 2, flicker_pm = 1, white_fm = 0, flicker_fm = -1, random_walk_fm = -2 };
+
+/// The power-law type of the noise at one τ, by the lag-1 autocorrelation of the phase decimated
+/// by m (Riley & Greenhall 2004; the algorithm of Stable32 and of allantools' autocorr_noise_id,
+/// docs/allan.md §Noise type): the decimated phase less its quadratic fit, differenced d = 0, 1, 2
+/// times until δ = r1/(1 + r1) < 0.25 (r1 its lag-1 autocorrelation); α = 2 − 2(δ + d).
+struct NoiseType {
+  bool identified = false;       // false: fewer than kMinNoiseIdPoints decimated points
+  int alpha = 0;                 // α rounded, 2 − round(2δ) − 2d: 2 white PM (Q), 1 flicker PM,
+                                 // 0 white FM (N), −1 flicker FM (B), −2 random-walk FM (K)
+  double alpha_estimate = 0.0;   // 2 − 2(δ + d)
+  int differences = 0;           // d
+  double delta = 0.0;            // δ
+  std::int64_t points = 0;       // decimated points used
+};
+inline constexpr std::int64_t kMinNoiseIdPoints = 30;
 
 struct AllanPoint {
   std::int64_t m = 0;     // averaging factor
@@ -73,6 +95,7 @@ struct AllanPoint {
   double adev_lo = 0.0, adev_hi = 0.0;  // χ² confidence interval of adev
   double mdev_edf = 0.0;  // equivalent degrees of freedom of mvar (Greenhall & Riley)
   double mdev_lo = 0.0, mdev_hi = 0.0;  // χ² confidence interval of mdev (0 when not computed)
+  NoiseType noise;        // filled by identify_noise()
 };
 
 struct AllanResult {
@@ -156,8 +179,13 @@ struct NoiseFit {
   double chi2 = 0.0;       // weighted residual sum at the solution
   int dof = 0;             // points − free terms
   int iterations = 0;
-  double scale = 1.0;      // factor on the covariance of the terms: χ²/dof when the fit is rejected at 1 %
+  double scale = 1.0;      // factor on the covariance of the terms: χ²/dof when the fit is rejected
+  double p_value = 1.0;    // P(χ²_dof ≥ chi2): how likely a χ² this large is if the five terms describe the record
+  bool rejected = false;   // p_value < kFitRejection: the five-term model does not describe the record
 };
+
+/// Significance at which the term fit is rejected: χ² above the (1 − 0.01) quantile of χ²_dof.
+inline constexpr double kFitRejection = 0.01;
 
 /// Generalized non-negative least squares of σ²(τ) = 3Q²/τ² + N²/τ + (2 ln2/π)B² + K²τ/3 + R²τ²/2
 /// (linear in the squares) with the full covariance of the σ̂²(τ) (AvarCovariance) at the
@@ -166,6 +194,20 @@ struct NoiseFit {
 /// final model.
 /// `nonnegative = false` solves the unconstrained GLS (squares may come out negative; for tests of
 /// the covariance).
-NoiseFit fit_noise_terms(AllanResult& result, int max_iterations = 12, bool nonnegative = true);
+/// `prepared`: fit_covariance() of the same points, computed beforehand (it needs only the factors,
+/// the record length and τ0, so it can be built while the deviations are computed).
+NoiseFit fit_noise_terms(AllanResult& result, int max_iterations = 12, bool nonnegative = true,
+                         const AvarCovariance* prepared = nullptr);
+/// The covariance fit_noise_terms uses for these points (m, τ, terms and τ0 are all it reads).
+AvarCovariance fit_covariance(const AllanResult& result);
+
+// ---- Noise type per τ ----
+
+/// The power-law type's name ("white PM", …, "RW FM"; "α = k" outside 2 … −2).
+std::string noise_type_name(int alpha);
+/// Fills every point's `noise`. At most `max_points` decimated points per τ (the record's start:
+/// m·max_points samples), which bounds the cost and the memory; δ's standard error is then
+/// ≈ 1/√max_points, far below the 0.25 between types.
+void identify_noise(const PhaseSource& phase, AllanResult& result, std::int64_t max_points = std::int64_t{1} << 18);
 
 }  // namespace fogcal::calib
