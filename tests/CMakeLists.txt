@@ -106,3 +106,11 @@ fogcal_test(allan_store_test allan_store_test.cpp)
 target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
 target_compile_definitions(allan_store_test PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(allan_store_test fogcal)
+
+fogcal_test(atomic_file_test atomic_file_test.cpp)
+target_link_libraries(atomic_file_test PRIVATE fogcal_bench)
+
+fogcal_test(allan_cli_test allan_cli_test.cpp)
+target_link_libraries(allan_cli_test PRIVATE fogcal_model nlohmann_json::nlohmann_json)
+target_compile_definitions(allan_cli_test PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
+add_dependencies(allan_cli_test fogcal)

@@ -819,7 +819,9 @@ TEST(NoiseId, AgreesWithAllantools) {
       EXPECT_NEAR(r.points[i].noise.delta, rho, 1e-9) << file << " m " << m[i];
       // Flicker's α estimate lies near −1.5, the boundary to RW FM: only with many points (here
       // ≥ 2048, m ≤ 16) is its rounding safe to assert.
-      if (file == flicker_file && m[i] <= 16) EXPECT_EQ(alpha, -1) << "m " << m[i];
+      if (file == flicker_file && m[i] <= 16) {
+        EXPECT_EQ(alpha, -1) << "m " << m[i];
+      }
     }
   }
 }
@@ -848,4 +850,28 @@ TEST(AllanFit, RejectsAModelThatDoesNotDescribeTheRecord) {
   EXPECT_GT(bad.chi2, calib::chi2_quantile(1.0 - calib::kFitRejection, bad.dof));
   EXPECT_LT(bad.p_value, calib::kFitRejection);
   EXPECT_DOUBLE_EQ(bad.scale, bad.chi2 / bad.dof);
+}
+
+// ---- Welch PSD ----
+
+// White rate noise of σ per sample at τ0 has the one-sided density 2σ²τ0 at every frequency
+// (N² two-sided, N = σ√τ0). 2^22 samples, 64 segments of 2^16 (the cap, spread over the record):
+// the mean over the 32767 bins is within 1 % (its standard error is ≈ 1/√(64·32767) = 0.07 %,
+// the Hann window's correlation between neighbouring bins doubles it at most).
+TEST(WelchPsd, WhiteRateNoiseHasItsLevel) {
+  model::GyroNoise n;
+  n.angle_random_walk = 1e-5;
+  const double dt = 0.1;
+  const auto x = simulate_phase(n, dt, std::size_t{1} << 22, 3);
+  calib::SpanPhaseSource src(x);
+  const calib::Psd psd = calib::welch_psd(src, dt);
+  EXPECT_EQ(psd.segment, 1 << 16);
+  EXPECT_EQ(psd.segments, 64);
+  ASSERT_EQ(psd.frequency.size(), static_cast<std::size_t>(1 << 15));
+  EXPECT_DOUBLE_EQ(psd.frequency.back(), 0.5 / dt);
+  double mean = 0.0;
+  for (std::size_t k = 0; k + 1 < psd.density.size(); ++k) mean += psd.density[k];
+  mean /= static_cast<double>(psd.density.size() - 1);
+  const double want = 2.0 * n.angle_random_walk * n.angle_random_walk;  // 2σ²τ0 with σ = N/√τ0
+  EXPECT_NEAR(mean, want, 0.01 * want);
 }

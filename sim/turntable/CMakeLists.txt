@@ -5,3 +5,5 @@ target_link_libraries(fogcal_stand PUBLIC fogcal_world fogcal_wire PkgConfig::MO
 add_executable(fogcal-sim main.cpp simulator.cpp net.cpp)
 target_link_libraries(fogcal-sim PRIVATE fogcal_stand fogcal_wire fogcal_bench CLI11::CLI11 nlohmann_json::nlohmann_json util)
 set_target_properties(fogcal-sim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+target_include_directories(fogcal-sim PRIVATE ${PROJECT_BINARY_DIR}/generated)
+install(TARGETS fogcal-sim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -10,6 +10,7 @@
 #include <pthread.h>
 #include <thread>
 
+#include "fogcal_commit.hpp"
 #include "fogcal/bench/bench_file.hpp"
 #include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/units.hpp"
@@ -58,7 +59,7 @@ nlohmann::json truth_json(const sim::WorldConfig& w, const std::string& noise) {
 
 int main(int argc, char** argv) {
   CLI::App app{"fogcal-sim: simulated calibration stand (Modbus) and probe (serial frames)"};
-  app.set_version_flag("--version", FOGCAL_VERSION);
+  app.set_version_flag("--version", "fogcal-sim " FOGCAL_VERSION " (commit " FOGCAL_COMMIT ")");
   std::uint64_t seed = 1;
   std::string noise = "default", truth_out, word_order = "ABCD", host = "127.0.0.1";
   double time_scale = 1.0;

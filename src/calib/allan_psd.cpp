@@ -6,7 +6,7 @@
 
 namespace fogcal::calib {
 
-Psd welch_psd(const PhaseSource& phase, double dt, double phase_scale, std::int64_t seg) {
+Psd welch_psd(const PhaseSource& phase, double dt, double phase_scale, std::int64_t seg, std::int64_t max_segments) {
   Psd psd;
   const std::int64_t samples = phase.size() - 1;
   if (seg <= 0) {
@@ -24,7 +24,14 @@ Psd welch_psd(const PhaseSource& phase, double dt, double phase_scale, std::int6
   std::vector<double> acc(L / 2 + 1, 0.0);
   std::vector<std::complex<double>> spectrum;
   Eigen::FFT<double> fft;
-  for (std::int64_t start = 0; start + seg <= samples; start += seg / 2) {
+  // Segment starts: 50 % overlap, or max_segments spread evenly over a longer record.
+  std::vector<std::int64_t> starts;
+  for (std::int64_t start = 0; start + seg <= samples; start += seg / 2) starts.push_back(start);
+  if (max_segments > 1 && static_cast<std::int64_t>(starts.size()) > max_segments) {
+    starts.clear();
+    for (std::int64_t k = 0; k < max_segments; ++k) starts.push_back(k * (samples - seg) / (max_segments - 1));
+  }
+  for (const std::int64_t start : starts) {
     phase.read(start, x);
     double mean = 0.0;
     for (std::size_t i = 0; i < L; ++i) mean += (y[i] = (x[i + 1] - x[i]) * phase_scale / dt);

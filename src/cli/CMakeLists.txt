@@ -2,3 +2,5 @@ add_executable(fogcal main.cpp simulate_command.cpp allan_command.cpp coefficien
                       points_command.cpp solve_command.cpp run_command.cpp)
 target_link_libraries(fogcal PRIVATE fogcal_bench fogcal_world fogcal_calib CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
 set_target_properties(fogcal PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+target_include_directories(fogcal PRIVATE ${PROJECT_BINARY_DIR}/generated)
+install(TARGETS fogcal RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

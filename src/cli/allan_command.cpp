@@ -89,6 +89,14 @@ std::int64_t integer(const std::string& option, const std::string& text, std::in
 
 constexpr double kMaxRate = 1e7;  // Hz: far above any gyro's output rate, far below nonsense
 
+// τ (s) as its factor m of τ0 = 1/rate, which must be whole.
+std::int64_t whole_periods(const std::string& item, double tau, double rate) {
+  const auto k = static_cast<std::int64_t>(std::llround(std::min(tau * rate, 9e18)));
+  if (k < 1 || std::abs(static_cast<double>(k) / rate - tau) > 1e-9 * tau)
+    throw bench::InputError("--taus: " + item + " s is not a whole number of sample periods (" + std::to_string(1.0 / rate) + " s)");
+  return k;
+}
+
 struct AllanSettings {
   double rate = 0.0;  // Hz; 0 until known (a run store knows it)
   double scale = 1.0;
@@ -99,6 +107,7 @@ struct AllanSettings {
   double confidence = 0.683;
   int threads = 1;
   std::optional<std::int64_t> run;
+  std::vector<std::int64_t> tau_list;  // --taus as a list: τ/τ0
 };
 
 AllanSettings check(const AllanArguments& a, bool from_store) {
@@ -115,6 +124,21 @@ AllanSettings check(const AllanArguments& a, bool from_store) {
   const auto cores = static_cast<std::int64_t>(std::max(1u, std::thread::hardware_concurrency()));
   s.threads = static_cast<int>(a.threads.empty() ? std::min<std::int64_t>(cores, 8) : integer("--threads", a.threads, 1, 256));
   if (!a.run.empty()) s.run = integer("--run", a.run, 1, std::numeric_limits<std::int64_t>::max());
+  if (a.taus != "octave" && a.taus != "decade" && a.taus != "all") {  // a comma-separated list of τ in seconds
+    std::stringstream ss(a.taus);
+    std::string item;
+    while (std::getline(ss, item, ',')) {
+      double tau = 0.0;
+      const auto [p, ec] = std::from_chars(item.data(), item.data() + item.size(), tau);
+      if (item.empty() || ec != std::errc() || p != item.data() + item.size() || !std::isfinite(tau))
+        throw bench::InputError("--taus: '" + item + "' is not octave, decade, all or a number of seconds");
+      if (!(tau > 0.0)) throw bench::InputError("--taus: " + item + " s is not a positive τ");
+      s.tau_list.push_back(0);
+      if (s.rate == 0.0) continue;  // a run store's rate: checked once it is known
+      s.tau_list.back() = whole_periods(item, tau, s.rate);
+    }
+    if (s.tau_list.empty()) throw bench::InputError("--taus: no τ given");
+  }
   if (from_store) {
     if (a.kind != "rate" || !a.scale.empty())
       throw bench::InputError(a.input + ": --input and --scale are for text records; a run store's counts are turned into "
@@ -138,24 +162,14 @@ std::vector<std::int64_t> factors(const AllanArguments& a, const AllanSettings& 
                               "); each τ costs a pass over the record: use octave, decade or a list");
     return m;
   }
-  std::vector<std::int64_t> m;  // a comma-separated list of τ in seconds
+  std::vector<std::int64_t> m = s.tau_list;
   std::stringstream ss(a.taus);
   std::string item;
-  while (std::getline(ss, item, ',')) {
-    double tau = 0.0;
-    const auto [p, ec] = std::from_chars(item.data(), item.data() + item.size(), tau);
-    if (item.empty() || ec != std::errc() || p != item.data() + item.size() || !std::isfinite(tau))
-      throw bench::InputError("--taus: '" + item + "' is not octave, decade, all or a number of seconds");
-    if (!(tau > 0.0)) throw bench::InputError("--taus: " + item + " s is not a positive τ");
-    const double k_real = tau * s.rate;
-    const auto k = static_cast<std::int64_t>(std::llround(std::min(k_real, 9e18)));
-    if (k < 1 || std::abs(static_cast<double>(k) / s.rate - tau) > 1e-9 * tau)
-      throw bench::InputError("--taus: " + item + " s is not a whole number of sample periods (" + std::to_string(1.0 / s.rate) +
-                              " s)");
+  for (std::int64_t& k : m) {
+    std::getline(ss, item, ',');
+    if (k == 0) k = whole_periods(item, std::stod(item), s.rate);  // a run store's rate is known now
     if (2 * k >= samples + 1) throw bench::InputError("--taus: " + item + " s is longer than half the record");
-    m.push_back(k);
   }
-  if (m.empty()) throw bench::InputError("--taus: no τ given");
   return m;
 }
 
@@ -248,7 +262,7 @@ std::string svg_text(const calib::AllanResult& r, const calib::NoiseFit& fit, co
     << "<text x=\"22\" y=\"" << (top + H - bottom) / 2 << "\" transform=\"rotate(-90 22 " << (top + H - bottom) / 2
     << ")\" text-anchor=\"middle\">σ(τ) (" << u.name << ")</text>\n";
   // The noise type per τ along the top of the plot (α: 2 white PM … −2 RW FM).
-  s << "<text x=\"" << left - 8 << "\" y=\"" << top + 14 << "\" text-anchor=\"end\" font-size=\"11\" fill=\"#555\">α</text>\n";
+  s << "<text x=\"" << left - 16 << "\" y=\"" << top + 14 << "\" text-anchor=\"end\" font-size=\"11\" fill=\"#555\">α</text>\n";
   for (const auto& p : r.points)
     if (p.noise.identified)
       s << "<text x=\"" << X(p.tau) << "\" y=\"" << top + 14 << "\" text-anchor=\"middle\" font-size=\"11\" fill=\"#555\">"

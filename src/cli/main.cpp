@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <exception>
 
+#include "fogcal_commit.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "allan_command.hpp"
@@ -14,7 +15,7 @@
 
 int main(int argc, char** argv) {
   CLI::App app{"fogcal: calibration bench for fibre-optic-gyro inclinometer probes"};
-  app.set_version_flag("--version", FOGCAL_VERSION);
+  app.set_version_flag("--version", "fogcal " FOGCAL_VERSION " (commit " FOGCAL_COMMIT ")");
   app.require_subcommand(1);
   fogcal::cli::add_simulate_command(app);
   fogcal::cli::add_allan_command(app);

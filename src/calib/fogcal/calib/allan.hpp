@@ -208,6 +208,6 @@ std::string noise_type_name(int alpha);
 /// Fills every point's `noise`. At most `max_points` decimated points per τ (the record's start:
 /// m·max_points samples), which bounds the cost and the memory; δ's standard error is then
 /// ≈ 1/√max_points, far below the 0.25 between types.
-void identify_noise(const PhaseSource& phase, AllanResult& result, std::int64_t max_points = std::int64_t{1} << 18);
+void identify_noise(const PhaseSource& phase, AllanResult& result, std::int64_t max_points = std::int64_t{1} << 16);
 
 }  // namespace fogcal::calib

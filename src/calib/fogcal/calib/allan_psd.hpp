@@ -17,7 +17,11 @@ struct Psd {
 };
 
 /// Welch PSD of the rate y_i = (x_{i+1} − x_i)/τ0 · phase_scale, each segment's mean removed.
-/// segment = 0 chooses the largest power of two ≤ min(samples/8, 2^16). Memory O(segment).
-Psd welch_psd(const PhaseSource& phase, double sample_period, double phase_scale = 1.0, std::int64_t segment = 0);
+/// segment = 0 chooses the largest power of two ≤ min(samples/8, 2^16). Segments overlap by half;
+/// a record longer than max_segments such segments gives max_segments spread evenly over it (the
+/// cost stays that of max_segments FFTs; each bin's relative standard error is ≈ 1/√max_segments).
+/// Memory O(segment).
+Psd welch_psd(const PhaseSource& phase, double sample_period, double phase_scale = 1.0, std::int64_t segment = 0,
+              std::int64_t max_segments = 64);
 
 }  // namespace fogcal::calib
