@@ -854,17 +854,18 @@ TEST(AllanFit, RejectsAModelThatDoesNotDescribeTheRecord) {
 
 // ---- Welch PSD ----
 
-// White rate noise of σ per sample at τ0 has the one-sided density 2σ²τ0 at every frequency
-// (N² two-sided, N = σ√τ0). 2^22 samples, 64 segments of 2^16 (the cap, spread over the record):
-// the mean over the 32767 bins is within 1 % (its standard error is ≈ 1/√(64·32767) = 0.07 %,
-// the Hann window's correlation between neighbouring bins doubles it at most).
-TEST(WelchPsd, WhiteRateNoiseHasItsLevel) {
+// With a cap on the segments (as `fogcal allan` uses, 64), a long record gives that many spread
+// over it and the same level: white rate noise of σ per sample at τ0 has the one-sided density
+// 2σ²τ0 (N² two-sided, N = σ√τ0). 2^22 samples (127 half-overlapping segments of 2^16 without the
+// cap): the mean over the 32767 bins is within 1 % (its standard error is ≈ 1/√(64·32767) =
+// 0.07 %, the Hann window's correlation between neighbouring bins doubles it at most).
+TEST(WelchPsd, CappedSegmentsKeepTheLevel) {
   model::GyroNoise n;
   n.angle_random_walk = 1e-5;
   const double dt = 0.1;
   const auto x = simulate_phase(n, dt, std::size_t{1} << 22, 3);
   calib::SpanPhaseSource src(x);
-  const calib::Psd psd = calib::welch_psd(src, dt);
+  const calib::Psd psd = calib::welch_psd(src, dt, 1.0, 0, 64);
   EXPECT_EQ(psd.segment, 1 << 16);
   EXPECT_EQ(psd.segments, 64);
   ASSERT_EQ(psd.frequency.size(), static_cast<std::size_t>(1 << 15));
@@ -875,3 +876,54 @@ TEST(WelchPsd, WhiteRateNoiseHasItsLevel) {
   const double want = 2.0 * n.angle_random_walk * n.angle_random_walk;  // 2σ²τ0 with σ = N/√τ0
   EXPECT_NEAR(mean, want, 0.01 * want);
 }
+
+namespace {
+
+// welch_psd on white rate noise of known variance σ² at sample period dt: the one-sided PSD is
+// 2σ²·dt at every frequency. N = 2^18 samples in segments of L = 256 with 50 % overlap give
+// K = 2·1024 − 1 = 2047 Hann-windowed periodograms per bin. The estimator's variance: each
+// periodogram of bin k (1 < k < L/2) is σ_k²·χ²(2)/2, relative variance 1; overlapping neighbours
+// correlate by ρ² = (Σ w_n w_{n+L/2} / Σ w_n²)² = (1/3)² = 1/9 (Hann), so the average has relative
+// variance (1 + 2ρ²(K−1)/K)/K = 5.97e-4, σ = 2.44 %. Each bin must lie within 4.5σ (126 bins: a
+// false alarm ≈ 1e-3). Adjacent bins correlate too (Hann: |ρ|² = 4/9, next 1/36), so the mean over
+// the M = 126 bins has σ ≤ 2.44 % · √((1 + 2·4/9 + 2/36)/M) = 0.30 %: within 1.2 % (4σ).
+// Bin 1 expects 5/6 of the density (the segment mean removed leaks through the window's first
+// sidelobe: 1 − |W(1)|²/(L Σw²) = 1 − (1/16)/(3/8)); the Nyquist bin, not doubled (as scipy's
+// welch), 1/2 of it with twice the relative variance (a real DFT value: χ²(1)).
+TEST(WelchPsd, WhiteNoiseOfKnownVariance) {
+  constexpr std::size_t kSamples = 1 << 18;
+  constexpr std::int64_t kSegment = 256;
+  const double dt = 0.1, sigma = 0.01;  // s, rad/s
+  std::mt19937_64 rng(8675309);
+  std::normal_distribution<double> gauss(0.0, sigma);
+  std::vector<double> x(kSamples + 1, 0.0);  // angle, rad
+  for (std::size_t i = 0; i < kSamples; ++i) x[i + 1] = x[i] + gauss(rng) * dt;
+  const calib::SpanPhaseSource src(x);
+  const calib::Psd psd = calib::welch_psd(src, dt, 1.0, kSegment);
+  const double expected = 2.0 * sigma * sigma * dt;
+  const std::int64_t k_segments = 2 * static_cast<std::int64_t>(kSamples) / kSegment - 1;
+  ASSERT_EQ(psd.segment, kSegment);
+  ASSERT_EQ(psd.segments, k_segments);
+  ASSERT_EQ(psd.frequency.size(), static_cast<std::size_t>(kSegment / 2));
+  ASSERT_EQ(psd.density.size(), psd.frequency.size());
+  const double k = static_cast<double>(k_segments);
+  const double rel_sigma = std::sqrt((1.0 + 2.0 / 9.0 * (k - 1.0) / k) / k);
+  double sum = 0.0;
+  for (std::size_t i = 0; i < psd.density.size(); ++i) {
+    const std::size_t bin = i + 1;
+    EXPECT_DOUBLE_EQ(psd.frequency[i], static_cast<double>(bin) / (static_cast<double>(kSegment) * dt));
+    double mean = expected, sd = rel_sigma;
+    if (bin == 1) mean *= 5.0 / 6.0;
+    if (bin == static_cast<std::size_t>(kSegment / 2)) {
+      mean *= 0.5;
+      sd *= std::sqrt(2.0);
+    }
+    EXPECT_NEAR(psd.density[i] / mean, 1.0, 4.5 * sd) << "bin " << bin;
+    if (bin > 1 && bin < static_cast<std::size_t>(kSegment / 2)) sum += psd.density[i];
+  }
+  const double m = static_cast<double>(kSegment / 2 - 2);
+  const double mean_sigma = rel_sigma * std::sqrt((1.0 + 2.0 * 4.0 / 9.0 + 2.0 / 36.0) / m);
+  EXPECT_NEAR(sum / m / expected, 1.0, 4.0 * mean_sigma);
+}
+
+}  // namespace

@@ -88,6 +88,7 @@ std::int64_t integer(const std::string& option, const std::string& text, std::in
 }
 
 constexpr double kMaxRate = 1e7;  // Hz: far above any gyro's output rate, far below nonsense
+constexpr std::int64_t kPsdSegments = 64;  // the PSD's segments at most (docs/allan.md §PSD)
 
 // τ (s) as its factor m of τ0 = 1/rate, which must be whole.
 std::int64_t whole_periods(const std::string& item, double tau, double rate) {
@@ -452,7 +453,7 @@ int run(const AllanArguments& a) {
   const auto policy = st.threads > 1 ? std::launch::async : std::launch::deferred;
   auto covariance = std::async(policy, [&skeleton] { return calib::fit_covariance(skeleton); });
   auto psd = std::async(a.json && st.threads > 1 ? std::launch::async : std::launch::deferred,
-                        [&] { return a.json ? calib::welch_psd(*in.phase, tau0, in.phase_scale) : calib::Psd{}; });
+                        [&] { return a.json ? calib::welch_psd(*in.phase, tau0, in.phase_scale, 0, kPsdSegments) : calib::Psd{}; });
 
   calib::AllanResult r = calib::allan_deviation(*in.phase, m, d);
   calib::identify_noise(*in.phase, r);
