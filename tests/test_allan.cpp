@@ -35,6 +35,16 @@ std::vector<double> nbs14(int n) {
   return y;
 }
 
+// A phase source without data(): the kernel reads it through read() into buffers.
+struct CopyingSource final : calib::PhaseSource {
+  const std::vector<double>& v;
+  explicit CopyingSource(const std::vector<double>& w) : v(w) {}
+  std::int64_t size() const override { return static_cast<std::int64_t>(v.size()); }
+  void read(std::int64_t first, std::span<double> out) const override {
+    std::copy_n(v.begin() + first, out.size(), out.begin());
+  }
+};
+
 calib::AllanResult run(const std::vector<double>& x, std::vector<std::int64_t> m, double dt = 1.0,
                        std::int64_t block = 1 << 14) {
   calib::SpanPhaseSource src(x);
@@ -67,15 +77,7 @@ TEST(Allan, BlockSizeAndMemoryLayoutDoNotChangeTheResult) {
   const auto x = calib::phase_from_rate(y, 0.5);
   const auto m = calib::averaging_factors(5000, calib::TauSpacing::all);
   const auto a = run(x, m, 0.5, 1 << 14), b = run(x, m, 0.5, 64);
-  // A source without data(): read() into buffers.
-  struct Copying final : calib::PhaseSource {
-    const std::vector<double>& v;
-    explicit Copying(const std::vector<double>& w) : v(w) {}
-    std::int64_t size() const override { return static_cast<std::int64_t>(v.size()); }
-    void read(std::int64_t first, std::span<double> out) const override {
-      std::copy_n(v.begin() + first, out.size(), out.begin());
-    }
-  } copying(x);
+  const CopyingSource copying(x);  // a source without data(): read() into buffers
   calib::DeviationOptions o;
   o.sample_period = 0.5;
   o.block = 100;
@@ -567,14 +569,7 @@ TEST(Allan, KernelMatchesDirectSums) {
     want_a.push_back(a);
     want_m.push_back(mv);
   }
-  struct Copying final : calib::PhaseSource {
-    const std::vector<double>& v;
-    explicit Copying(const std::vector<double>& w) : v(w) {}
-    std::int64_t size() const override { return static_cast<std::int64_t>(v.size()); }
-    void read(std::int64_t first, std::span<double> out) const override {
-      std::copy_n(v.begin() + first, out.size(), out.begin());
-    }
-  } copying(x);
+  const CopyingSource copying(x);
   calib::SpanPhaseSource span(x);
   for (const calib::PhaseSource* src : {static_cast<const calib::PhaseSource*>(&span), static_cast<const calib::PhaseSource*>(&copying)})
     for (std::int64_t block : {64, 100, 1024, 1 << 15})
