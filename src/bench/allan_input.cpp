@@ -68,15 +68,18 @@ SpillStore::SpillStore(std::int64_t memory_values, bool background_writes)
   if (background_writes) writer_ = std::make_unique<Writer>();
 }
 
-SpillStore::~SpillStore() {
-  if (writer_ && writer_->thread.joinable()) {
-    {
-      std::lock_guard<std::mutex> lock(writer_->mutex);
-      writer_->done = true;
-    }
-    writer_->changed.notify_all();
-    writer_->thread.join();
+void SpillStore::stop_writer() {
+  if (!writer_ || !writer_->thread.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lock(writer_->mutex);
+    writer_->done = true;
   }
+  writer_->changed.notify_all();
+  writer_->thread.join();
+}
+
+SpillStore::~SpillStore() {
+  stop_writer();
   if (mapped_) ::munmap(const_cast<double*>(mapped_), static_cast<std::size_t>(size_) * sizeof(double));
   if (fd_ >= 0) ::close(fd_);
 }
@@ -146,7 +149,10 @@ void SpillStore::make_room() {
 
 void SpillStore::finish() {
   if (fd_ < 0 || mapped_) return;
-  if (writer_) wait_for_writer();
+  if (writer_) {
+    wait_for_writer();
+    stop_writer();
+  }
   write_all(buffer_);
   std::vector<double>().swap(buffer_);
   void* m = ::mmap(nullptr, static_cast<std::size_t>(size_) * sizeof(double), PROT_READ, MAP_SHARED, fd_, 0);

@@ -42,6 +42,7 @@ class SpillStore final : public calib::PhaseSource {
   void make_room();
   void write_all(const std::vector<double>& values);
   void wait_for_writer();  // the background write under way finished (rethrows its error)
+  void stop_writer();      // the background writer's thread ended
   std::int64_t limit_;
   std::int64_t size_ = 0;
   std::vector<double> buffer_;  // all values, or the pending ones when spilled
