@@ -477,25 +477,25 @@ void add_allan_command(CLI::App& app) {
   c->add_option("INPUT", a->input,
                 "Text/CSV file: one column, or one line, of rates or counts; or a run store with a record step "
                 "(docs/allan-input.md)")
-      ->required();
-  c->add_option("--rate", a->rate, "Sample rate, Hz (text/CSV input; a run store knows its rate)");
-  c->add_option("--channel", a->channel, "Column name in the file's header line; for a run store gx, gy or gz");
-  c->add_option("--run", a->run, "Run store: the run (default: the latest)");
-  c->add_option("--record", a->record, "Run store: the record step's label (needed if the run has several)");
-  c->add_option("--input", a->kind, "What the column holds: rate (default) or counts (integer angle increments)");
+      ->type_name("FILE")->required();
+  c->add_option("--rate", a->rate, "Sample rate, Hz (text/CSV input; a run store knows its rate)")->type_name("HZ");
+  c->add_option("--channel", a->channel, "Column name in the file's header line; for a run store gx, gy or gz")->type_name("NAME");
+  c->add_option("--run", a->run, "Run store: the run (default: the latest)")->type_name("ID");
+  c->add_option("--record", a->record, "Run store: the record step's label (needed if the run has several)")->type_name("LABEL");
+  c->add_option("--input", a->kind, "What the column holds: rate (default) or counts (integer angle increments)")->type_name("rate|counts");
   c->add_option("--units", a->units,
-                "Rate unit of the input column and of the output: rad/s (default), deg/s or deg/h");
-  c->add_option("--output-units", a->output_units, "Rate unit of the table, CSV and plot if not --units's");
+                "Rate unit of the input column and of the output: rad/s (default), deg/s or deg/h")->type_name("UNIT");
+  c->add_option("--output-units", a->output_units, "Rate unit of the table, CSV and plot if not --units's")->type_name("UNIT");
   c->add_option("--scale", a->scale,
-                "Factor on the column: rates × S are in --units; counts × S are angles in its angle (rad or °) (default 1)");
-  c->add_option("--taus", a->taus, "octave (default), decade, all, or a comma list of τ in s");
-  c->add_option("--max-taus", a->max_taus, "Most τ allowed for octave/decade/all (default 10000; each τ is a pass)");
-  c->add_option("--confidence", a->confidence, "Two-sided confidence of the intervals (default 0.683)");
-  c->add_option("--threads", a->threads, "Threads for the deviations (default: the cores, at most 8)");
+                "Factor on the column: rates × S are in --units; counts × S are angles in its angle (rad or °) (default 1)")->type_name("S");
+  c->add_option("--taus", a->taus, "octave (default), decade, all, or a comma list of τ in s")->type_name("TAUS");
+  c->add_option("--max-taus", a->max_taus, "Most τ allowed for octave/decade/all (default 10000; each τ is a pass)")->type_name("K");
+  c->add_option("--confidence", a->confidence, "Two-sided confidence of the intervals (default 0.683)")->type_name("P");
+  c->add_option("--threads", a->threads, "Threads for parsing and the deviations (default: the cores, at most 8)")->type_name("N");
   c->add_flag("--json", a->json, "Print one JSON object (keys taus, adev, terms, ...; SI units)");
   c->add_flag("--no-mdev", a->no_mdev, "Skip the modified Allan deviation");
-  c->add_option("--csv", a->csv, "Write the deviations as CSV to FILE");
-  c->add_option("--svg", a->svg, "Write a log-log plot to FILE");
+  c->add_option("--csv", a->csv, "Write the deviations as CSV to FILE")->type_name("FILE");
+  c->add_option("--svg", a->svg, "Write a log-log plot to FILE")->type_name("FILE");
   c->callback([a] { throw CLI::RuntimeError(run(*a)); });
 }
 
