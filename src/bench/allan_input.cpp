@@ -207,10 +207,8 @@ class CountPhase {
     first_.reserve(kFirstValues);
   }
   bool add(std::int64_t c) {
-    if (first_.size() < kFirstValues && !trend_known_) {
-      first_.push_back(c);
-      return first_.size() < kFirstValues || fix_trend();
-    }
+    if (!trend_known_) [[unlikely]]
+      return add_first(c);
     acc_ += c - trend_;
     if (acc_ >= kExact || acc_ <= -kExact) return false;
     phase_->append(static_cast<double>(acc_));
@@ -225,6 +223,10 @@ class CountPhase {
   std::unique_ptr<SpillStore> take() { return std::move(phase_); }
 
  private:
+  [[gnu::noinline]] bool add_first(std::int64_t c) {
+    first_.push_back(c);
+    return first_.size() < kFirstValues || fix_trend();
+  }
   bool fix_trend() {
     long double total = 0.0L;
     for (std::int64_t c : first_) total += static_cast<long double>(c);
@@ -253,11 +255,8 @@ class RatePhase {
     first_.reserve(kFirstValues);
   }
   void add(double y) {
-    if (!mean_known_) {
-      first_.push_back(y);
-      if (first_.size() == kFirstValues) fix_mean();
-      return;
-    }
+    if (!mean_known_) [[unlikely]]
+      return add_first(y);
     acc_ += (static_cast<long double>(y) - mean_) * step_;
     phase_->append(static_cast<double>(acc_));
   }
@@ -269,6 +268,10 @@ class RatePhase {
   std::unique_ptr<SpillStore> take() { return std::move(phase_); }
 
  private:
+  [[gnu::noinline]] void add_first(double y) {
+    first_.push_back(y);
+    if (first_.size() == kFirstValues) fix_mean();
+  }
   void fix_mean() {
     long double total = 0.0L;
     for (double y : first_) total += y;

@@ -390,23 +390,24 @@ class DeviationPass {
           for (std::size_t j = 0; j <= g; ++j) p[j + 1] = at(factors_[f0] << j);
           sum_sq_second_difference_chain(p, static_cast<int>(g), L_, &sum_a[f0]);
           for (std::size_t f = f0; f < f0 + g; ++f) out.adev[f] += sum_a[f];
-          continue;
-        }
-        for (std::size_t f = f0; f < f0 + g; ++f) {
-          const std::int64_t m = factors_[f];
-          const std::int64_t na = std::min(L_, N_ - 2 * m - i0);
-          if (na > 0) out.adev[f] += sum_sq_second_difference(at(0), at(m), at(2 * m), na);
-        }
-      }
-      if (modified_)
-        for (std::size_t f = static_cast<std::size_t>(near_); f < F; ++f) {
-          const std::int64_t m = factors_[f];
-          const std::int64_t nm = std::min(L_, N_ - 3 * m - i0);
-          if (nm > 0) {
-            out.mdev[f] += sum_sq_running(at(0), at(m), at(2 * m), at(3 * m), nm, w[f]);
-            out.reached[f] = 1;
+        } else {
+          for (std::size_t f = f0; f < f0 + g; ++f) {
+            const std::int64_t m = factors_[f];
+            const std::int64_t na = std::min(L_, N_ - 2 * m - i0);
+            if (na > 0) out.adev[f] += sum_sq_second_difference(at(0), at(m), at(2 * m), na);
           }
         }
+        // The far MDEV factors of the chain while its windows x_{i+m}, x_{i+2m} are still in cache.
+        if (modified_)
+          for (std::size_t f = std::max(f0, static_cast<std::size_t>(near_)); f < f0 + g; ++f) {
+            const std::int64_t m = factors_[f];
+            const std::int64_t nm = std::min(L_, N_ - 3 * m - i0);
+            if (nm > 0) {
+              out.mdev[f] += sum_sq_running(at(0), at(m), at(2 * m), at(3 * m), nm, w[f]);
+              out.reached[f] = 1;
+            }
+          }
+      }
     }
     if (whole && b1 > b0)
       for (const Cluster& c : clusters)
