@@ -206,6 +206,11 @@ class CountPhase {
     phase_->append(0.0);
     first_.reserve(kFirstValues);
   }
+  bool add(std::span<const std::int64_t> cs) {
+    for (std::int64_t c : cs)
+      if (!add(c)) return false;
+    return true;
+  }
   bool add(std::int64_t c) {
     if (!trend_known_) [[unlikely]]
       return add_first(c);
@@ -259,6 +264,14 @@ class RatePhase {
       return add_first(y);
     acc_ += (static_cast<long double>(y) - mean_) * step_;
     phase_->append(static_cast<double>(acc_));
+  }
+  void add(std::span<const double> ys) {
+    std::size_t i = 0;
+    for (; i < ys.size() && !mean_known_; ++i) add_first(ys[i]);
+    long double acc = acc_;  // in a register for the loop
+    SpillStore& phase = *phase_;
+    for (; i < ys.size(); ++i) phase.append(static_cast<double>(acc += (static_cast<long double>(ys[i]) - mean_) * step_));
+    acc_ = acc;
   }
   std::int64_t samples() const { return phase_->size() - 1 + static_cast<std::int64_t>(first_.size()); }
   void finish() {
@@ -701,12 +714,8 @@ void parse_lines_in_parallel(const std::string& path, const Layout& layout, Chun
       lock.unlock();
       std::string refused;  // the builder's verdict, in file order
       if (!ok) refused = path + ":" + std::to_string(lines + err.line) + ": " + err.what;
-      else
-        for (Value v : values)
-          if (!add(v)) {
-            refused = path + ": cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)";
-            break;
-          }
+      else if (!add(std::span<const Value>(values)))
+        refused = path + ": cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)";
       lock.lock();
       lines += block_lines;
       ++turn;
@@ -760,17 +769,25 @@ AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o)
   auto parse = [&](auto value_type, auto& add) {
     using Value = decltype(value_type);
     if (parallel) return parse_lines_in_parallel<Value>(path, layout, chunks, parser.lines(), o.threads, add);
+    // Values a batch at a time, so that the builder's sum stays in a register.
+    std::vector<Value> batch;
+    batch.reserve(4096);
     bool overflow = false;
     auto sink = [&](Value v) {
-      if (!overflow && !add(v)) overflow = true;
+      batch.push_back(v);
+      if (batch.size() == 4096) {
+        overflow = overflow || !add(std::span<const Value>(batch));
+        batch.clear();
+      }
     };
     if (layout.kind == Layout::one_line) parser.parse_row<Value>(layout, sink);
     else parser.parse_lines<Value>(layout, sink);
+    overflow = overflow || !add(std::span<const Value>(batch));
     if (overflow) throw InputError(path + ": " + kCountOverflow);
   };
   if (o.kind == AllanInputKind::counts) {
     CountPhase phase(o.memory_values, o.threads > 1);
-    auto add = [&](std::int64_t c) { return phase.add(c); };
+    auto add = [&](std::span<const std::int64_t> c) { return phase.add(c); };
     parse(std::int64_t{}, add);
     in.samples = phase.samples();
     if (in.samples < kMinSamples) throw InputError(path + ": " + too_few(in.samples));
@@ -780,7 +797,7 @@ AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o)
     return in;
   }
   RatePhase phase(o.memory_values, o.threads > 1, static_cast<long double>(o.sample_period) * static_cast<long double>(o.scale));
-  auto add = [&](double y) {
+  auto add = [&](std::span<const double> y) {
     phase.add(y);
     return true;
   };
