@@ -16,6 +16,7 @@
 #include <cstring>
 #include <condition_variable>
 #include <fstream>
+#include <atomic>
 #include <mutex>
 #include <thread>
 #include <stdexcept>
@@ -147,6 +148,16 @@ void SpillStore::make_room() {
   buffer_.reserve(kPending);
 }
 
+void SpillStore::append(std::span<const double> values) {
+  while (!values.empty()) {
+    if (buffer_.size() == buffer_.capacity()) make_room();
+    const std::size_t n = std::min(values.size(), buffer_.capacity() - buffer_.size());
+    buffer_.insert(buffer_.end(), values.begin(), values.begin() + static_cast<std::ptrdiff_t>(n));
+    size_ += static_cast<std::int64_t>(n);
+    values = values.subspan(n);
+  }
+}
+
 void SpillStore::finish() {
   if (fd_ < 0 || mapped_) return;
   if (writer_) {
@@ -249,58 +260,6 @@ class CountPhase {
   std::int64_t trend_ = 0, acc_ = 0;
 };
 
-// Rates: x_{i+1} = x_i + τ0·s·(y_i − ȳ0) summed in 80-bit long double, ȳ0 the mean of the first
-// kFirstValues rates. The rest of the mean is a linear trend of the phase, which no second or
-// third difference sees (docs/allan.md §Precision).
-class RatePhase {
- public:
-  RatePhase(std::int64_t memory_values, bool background_writes, long double step)
-      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)), step_(step) {
-    phase_->append(0.0);
-    first_.reserve(kFirstValues);
-  }
-  void add(double y) {
-    if (!mean_known_) [[unlikely]]
-      return add_first(y);
-    acc_ += (static_cast<long double>(y) - mean_) * step_;
-    phase_->append(static_cast<double>(acc_));
-  }
-  void add(std::span<const double> ys) {
-    std::size_t i = 0;
-    for (; i < ys.size() && !mean_known_; ++i) add_first(ys[i]);
-    long double acc = acc_;  // in a register for the loop
-    SpillStore& phase = *phase_;
-    for (; i < ys.size(); ++i) phase.append(static_cast<double>(acc += (static_cast<long double>(ys[i]) - mean_) * step_));
-    acc_ = acc;
-  }
-  std::int64_t samples() const { return phase_->size() - 1 + static_cast<std::int64_t>(first_.size()); }
-  void finish() {
-    if (!mean_known_) fix_mean();
-    phase_->finish();
-  }
-  std::unique_ptr<SpillStore> take() { return std::move(phase_); }
-
- private:
-  [[gnu::noinline]] void add_first(double y) {
-    first_.push_back(y);
-    if (first_.size() == kFirstValues) fix_mean();
-  }
-  void fix_mean() {
-    long double total = 0.0L;
-    for (double y : first_) total += y;
-    mean_ = first_.empty() ? 0.0L : total / static_cast<long double>(first_.size());
-    mean_known_ = true;
-    std::vector<double> first;
-    first.swap(first_);
-    for (double y : first) add(y);
-  }
-  std::unique_ptr<SpillStore> phase_;
-  long double step_;
-  std::vector<double> first_;
-  bool mean_known_ = false;
-  long double mean_ = 0.0L, acc_ = 0.0L;
-};
-
 // ---- Text records ----
 
 bool blank(char c) { return c == ' ' || c == '\t' || c == '\r'; }
@@ -344,51 +303,46 @@ bool is_number(std::string_view s) {
   return !s.empty() && p == s.data() + s.size() && (ec == std::errc() || ec == std::errc::result_out_of_range);
 }
 
-// The file, read in chunks into one buffer: the parser works on whole lines (whole fields for a
-// one-line record), the unread rest is moved to the front before the next read. At the end of
-// the file a '\n' is added if the last line has none, so every line ends with one.
-class Chunks {
+// ---- The file, mapped ----
+
+// The input, mapped read-only (no copy into the process); the parse releases what it has passed,
+// so the pages stay in the page cache but not in the resident memory.
+class MappedFile {
  public:
-  Chunks(std::string path, int fd) : path_(std::move(path)), fd_(fd), buffer_(kChunk + 1) {}
-  char* begin() { return buffer_.data() + at_; }
-  char* end() { return buffer_.data() + have_; }
-  bool eof() const { return eof_; }
-  int fd() const { return fd_; }
-  void consume_to(const char* p) { at_ = static_cast<std::size_t>(p - buffer_.data()); }
-  /// Reads more; returns false at the end of the file (nothing more to add).
-  bool more() {
-    if (eof_) return false;
-    if (at_ > 0) {
-      std::memmove(buffer_.data(), buffer_.data() + at_, have_ - at_);
-      have_ -= at_;
-      at_ = 0;
-    }
-    if (have_ + kChunk / 2 > buffer_.size() - 1) {  // a line longer than the buffer: grow
-      if (buffer_.size() > kMaxLine) throw InputError(path_ + ": a line longer than 64 MB");
-      buffer_.resize(buffer_.size() * 2);
-    }
-    for (;;) {
-      const ssize_t got = ::read(fd_, buffer_.data() + have_, buffer_.size() - 1 - have_);
-      if (got < 0 && errno == EINTR) continue;
-      if (got < 0) throw InputError(system_error(path_ + ": read error"));
-      if (got == 0) {
-        eof_ = true;
-        if (have_ > 0 && buffer_[have_ - 1] != '\n') buffer_[have_++] = '\n';
-        return have_ > at_;
-      }
-      have_ += static_cast<std::size_t>(got);
-      return true;
-    }
+  explicit MappedFile(const std::string& path) {
+    fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd_ < 0) throw InputError(system_error(path + ": cannot open"));
+    struct stat st{};
+    if (::fstat(fd_, &st) != 0) throw InputError(system_error(path + ": cannot read"));
+    if (!S_ISREG(st.st_mode))
+      throw InputError(path + ": not a regular file (a pipe, device or directory): write the record to a file first");
+    size_ = static_cast<std::size_t>(st.st_size);
+    if (size_ == 0) return;
+    void* m = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd_, 0);
+    if (m == MAP_FAILED) throw InputError(system_error(path + ": cannot map"));
+    data_ = static_cast<const char*>(m);
+    ::madvise(m, size_, MADV_SEQUENTIAL);
+  }
+  ~MappedFile() {
+    if (data_) ::munmap(const_cast<char*>(data_), size_);
+    if (fd_ >= 0) ::close(fd_);
+  }
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+  const char* data() const { return data_; }
+  std::size_t size() const { return size_; }
+  /// Drops [from, to) from the resident memory (whole pages, rounded outwards).
+  void release(std::size_t from, std::size_t to) const {
+    static const auto page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
+    from = from / page * page;
+    to = std::min(size_, (to + page - 1) / page * page);
+    if (data_ && to > from) ::madvise(const_cast<char*>(data_) + from, to - from, MADV_DONTNEED);
   }
 
  private:
-  static constexpr std::size_t kChunk = std::size_t{1} << 20;
-  static constexpr std::size_t kMaxLine = std::size_t{1} << 26;
-  std::string path_;
-  int fd_;
-  std::vector<char> buffer_;
-  std::size_t at_ = 0, have_ = 0;
-  bool eof_ = false;
+  int fd_ = -1;
+  const char* data_ = nullptr;
+  std::size_t size_ = 0;
 };
 
 struct Layout {
@@ -479,243 +433,242 @@ bool parse_lines(const Layout& layout, const char* p, const char* e, std::int64_
   return true;
 }
 
-// The first content line decides the layout (docs/allan-input.md); then the data, whole lines
-// (whole fields for a one-line record) at a time. Errors name the file and the line and, on a
-// one-line record, the value's index.
-class TextParser {
- public:
-  TextParser(std::string path, Chunks& chunks) : path_(std::move(path)), in_(chunks) {}
-
-  [[noreturn]] void fail(std::int64_t line, const std::string& what) const {
-    throw InputError(path_ + (line > 0 ? ":" + std::to_string(line) : std::string()) + ": " + what);
-  }
-  std::int64_t lines() const { return line_; }
-
-  /// Finds the first content line and decides the layout; consumes a header line. Returns
-  /// false for a file without content.
-  bool detect(const std::string& channel, Layout& layout) {
-    constexpr std::size_t kJudge = std::size_t{1} << 16;  // a first line longer than this is judged by its start
-    for (;;) {
-      char* p = in_.begin();
-      char* e = in_.end();
-      char* nl = static_cast<char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p)));
-      if (!nl && static_cast<std::size_t>(e - p) < kJudge) {
-        if (in_.more()) continue;
-        return false;
-      }
-      std::string_view view(p, static_cast<std::size_t>((nl ? nl : e) - p));
-      if (!nl)  // the start of a long line: its last field may be cut
-        while (!view.empty() && !blank(view.back()) && view.back() != ',' && view.back() != ';') view.remove_suffix(1);
-      const std::string_view content = trim(view);
-      if (content.empty() || content.front() == '#') {  // skipped
-        if (!nl) {
-          if (!in_.more()) return false;
-          continue;
-        }
-        ++line_;
-        in_.consume_to(nl + 1);
-        continue;
-      }
-      // The first content line (or the start of it: a one-line record of many values).
-      layout.delim = content.find(',') != std::string_view::npos   ? ','
-                     : content.find(';') != std::string_view::npos ? ';'
-                                                                    : ' ';
-      std::vector<std::string_view> fields = split(content, layout.delim);
-      if (fields.size() > 1 && fields.back().empty()) fields.pop_back();  // a trailing delimiter
-      // A header names its columns: no field of it is a number (a line of numbers with a word
-      // among them is data with a bad value, reported as such).
-      const bool header =
-          std::none_of(fields.begin(), fields.end(), [](std::string_view s) { return s.empty() || is_number(s); });
-      if (!header) {
-        if (!channel.empty()) fail(line_ + 1, "--channel given but the file has no header line naming its columns");
-        layout.kind = nl && fields.size() == 1 ? Layout::one_per_line : Layout::one_line;
-        layout.name = layout.kind == Layout::one_per_line ? "1" : "line " + std::to_string(line_ + 1);
-        return true;
-      }
-      if (!nl) {  // a header line longer than kJudge: read all of it
-        if (!in_.more()) return false;
-        continue;
-      }
-      layout.header = true;
-      if (channel.empty()) {
-        if (fields.size() != 1) fail(line_ + 1, std::to_string(fields.size()) + " columns: choose one with --channel NAME");
-      } else {
-        const auto it = std::find(fields.begin(), fields.end(), channel);
-        if (it == fields.end()) {
-          std::string names;
-          for (auto s : fields) names.append(names.empty() ? "" : ", ").append(s);
-          fail(line_ + 1, "no column '" + channel + "' (columns: " + names + ")");
-        }
-        layout.column = static_cast<std::size_t>(it - fields.begin());
-      }
-      layout.name = std::string(fields[layout.column]);
-      ++line_;
-      in_.consume_to(nl + 1);
+// The first content line of [p, e) decides the layout (docs/allan-input.md): sets `data` to where
+// the values begin (after a header) and `lines` to the lines before it. Returns false for a file
+// without content.
+bool detect(const std::string& path, const char* begin, const char* e, const std::string& channel, Layout& layout,
+            const char*& data, std::int64_t& lines) {
+  auto fail = [&](std::int64_t line, const std::string& what) {
+    throw InputError(path + ":" + std::to_string(line) + ": " + what);
+  };
+  constexpr std::size_t kJudge = std::size_t{1} << 16;  // a longer first line is judged by its start
+  for (const char* p = begin; p < e;) {
+    const char* nl = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p)));
+    const char* end = nl ? nl : e;
+    const std::string_view content = trim(std::string_view(p, static_cast<std::size_t>(end - p)));
+    if (content.empty() || content.front() == '#') {  // skipped
+      ++lines;
+      p = end + 1;
+      continue;
+    }
+    std::string_view start = content.substr(0, kJudge);
+    if (start.size() < content.size())  // its last field may be cut
+      while (!start.empty() && !blank(start.back()) && start.back() != ',' && start.back() != ';') start.remove_suffix(1);
+    layout.delim = start.find(',') != std::string_view::npos   ? ','
+                   : start.find(';') != std::string_view::npos ? ';'
+                                                                : ' ';
+    std::vector<std::string_view> fields = split(start, layout.delim);
+    if (fields.size() > 1 && fields.back().empty()) fields.pop_back();  // a trailing delimiter
+    // A header names its columns: no field of it is a number (a line of numbers with a word
+    // among them is data with a bad value, reported as such).
+    const bool header = std::none_of(fields.begin(), fields.end(), [](std::string_view f) { return f.empty() || is_number(f); });
+    if (!header) {
+      if (!channel.empty()) fail(lines + 1, "--channel given but the file has no header line naming its columns");
+      layout.kind = fields.size() == 1 && start.size() == content.size() ? Layout::one_per_line : Layout::one_line;
+      layout.name = layout.kind == Layout::one_per_line ? "1" : "line " + std::to_string(lines + 1);
+      data = p;
       return true;
     }
-  }
-
-  /// The rest of a one-value-per-line file into sink(value).
-  template <class Value, class Sink>
-  void parse_lines(const Layout& layout, Sink& sink) {
-    for (;;) {
-      char* p = in_.begin();
-      char* last = in_.end();
-      while (last > p && last[-1] != '\n') --last;  // whole lines only
-      if (last == p) {
-        if (in_.more()) continue;
-        return;
+    fields = split(content, layout.delim);
+    layout.header = true;
+    if (channel.empty()) {
+      if (fields.size() != 1) fail(lines + 1, std::to_string(fields.size()) + " columns: choose one with --channel NAME");
+    } else {
+      const auto it = std::find(fields.begin(), fields.end(), channel);
+      if (it == fields.end()) {
+        std::string names;
+        for (auto f : fields) names.append(names.empty() ? "" : ", ").append(f);
+        fail(lines + 1, "no column '" + channel + "' (columns: " + names + ")");
       }
-      LineError err;
-      if (!bench::parse_lines<Value>(layout, p, last, line_, sink, err)) fail(err.line, err.what);
-      in_.consume_to(last);
+      layout.column = static_cast<std::size_t>(it - fields.begin());
     }
+    layout.name = std::string(fields[layout.column]);
+    ++lines;
+    data = nl ? nl + 1 : e;
+    return true;
   }
+  return false;
+}
 
-  /// A one-line record: fields up to the last separator in the buffer at a time; a later
-  /// content line is an error.
-  template <class Value, class Sink>
-  void parse_row(const Layout& layout, Sink& sink) {
-    const char d = layout.delim;
-    const auto separator = [d](char c) { return c == '\n' || c == d || blank(c); };
-    ++line_;
-    std::int64_t index = 0;
-    bool line_done = false;
-    auto bad = [&](const std::string& what) { fail(line_, "value " + std::to_string(index + 1) + ": " + what); };
-    for (;;) {
-      char* p = in_.begin();
-      char* e = in_.end();
-      if (line_done) {  // only empty and comment lines may follow
-        char* nl = static_cast<char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p)));
-        if (!nl) {
-          if (in_.more()) continue;
-          return;
-        }
-        ++line_;
-        const std::string_view rest = trim(std::string_view(p, static_cast<std::size_t>(nl - p)));
-        if (!rest.empty() && rest.front() != '#')
-          fail(line_, "a second line of values after line " + std::to_string(line_ - 1) + "'s " + std::to_string(index) +
-                          " (a record on one line; a table needs a header line naming its columns)");
-        in_.consume_to(nl + 1);
-        continue;
-      }
-      char* last = e;
-      while (last > p && !separator(last[-1])) --last;
-      if (last == p) {
-        if (in_.more()) continue;
-        return;
-      }
-      bool need_more = false;
-      while (p < last) {
-        while (p < last && blank(*p)) ++p;
-        if (p == last) break;
-        if (*p == '\n') {
-          ++p;
-          line_done = true;
-          break;
-        }
-        if (*p == d) {  // an empty field, or the trailing delimiter of the line
-          const char* q = p + 1;
-          while (q < last && blank(*q)) ++q;
-          if (q == last) {  // decided by what follows
-            need_more = true;
-            break;
-          }
-          if (*q != '\n') bad("empty");
-          p = const_cast<char*>(q);
-          continue;
-        }
-        Value v;
-        const char* q = number<Value>(p, last, v);
-        if (!q || !separator(*q)) bad(expected<Value>(p, d));
-        if (const char* wrong = value_error(v)) bad(*wrong ? wrong : expected<Value>(p, d));
-        while (q < last && blank(*q)) ++q;
-        if (d != ' ' && q < last && *q == d) ++q;
-        sink(v);
-        ++index;
-        p = const_cast<char*>(q);
-      }
-      in_.consume_to(p);
-      if (need_more && !in_.more()) return;
+// ---- The phase, a block of values at a time ----
+//
+// The values come in blocks (1 MB of the file, or 65 536 values of a one-line record). Each
+// block's own part is made alone, by whichever thread parsed it; the blocks are joined in file
+// order. The arithmetic depends only on the blocks, never on the threads: any thread count gives
+// the same phase, bit for bit.
+
+// Integer counts: the exact 64-bit prefix sums P_i of the block; joined, x = X + P_i − t·(i+1)
+// with X the phase before the block and t the rounded mean count of the first block (any integer
+// trend leaves every difference of the phase unchanged: this one keeps it small).
+class CountBlocks {
+ public:
+  struct Block {
+    std::vector<std::int64_t> prefix;
+  };
+  explicit CountBlocks(std::int64_t memory_values, bool background_writes)
+      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)) {
+    phase_->append(0.0);
+  }
+  /// Worker side; false if a prefix leaves ±2^62.
+  static bool prepare(std::span<const std::int64_t> values, Block& out) {
+    out.prefix.resize(values.size());
+    std::int64_t acc = 0;
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      if (__builtin_add_overflow(acc, values[i], &acc) || acc >= kLimit || acc <= -kLimit) return false;
+      out.prefix[i] = acc;
     }
+    return true;
+  }
+  /// In file order; false when the phase leaves ±2^53.
+  bool join(const Block& b) {
+    if (b.prefix.empty()) return true;
+    const auto n = static_cast<std::int64_t>(b.prefix.size());
+    if (!started_) {
+      trend_ = static_cast<std::int64_t>(std::llround(static_cast<long double>(b.prefix.back()) / static_cast<long double>(n)));
+      started_ = true;
+    }
+    x_.resize(b.prefix.size());
+    for (std::int64_t i = 0; i < n; ++i) {
+      std::int64_t t, x;  // base + P_i − trend·(i+1), exact or refused
+      if (__builtin_mul_overflow(trend_, i + 1, &t) || __builtin_sub_overflow(b.prefix[i], t, &x) ||
+          __builtin_add_overflow(x, base_, &x) || x >= kExact || x <= -kExact)
+        return false;
+      x_[static_cast<std::size_t>(i)] = static_cast<double>(x);
+    }
+    phase_->append(x_);
+    base_ = static_cast<std::int64_t>(x_.back());
+    return true;
+  }
+  std::int64_t samples() const { return phase_->size() - 1; }
+  std::unique_ptr<SpillStore> finish() {
+    phase_->finish();
+    return std::move(phase_);
   }
 
  private:
-  std::string path_;
-  Chunks& in_;
-  std::int64_t line_ = 0;  // lines consumed
+  static constexpr std::int64_t kLimit = std::int64_t{1} << 62;
+  std::unique_ptr<SpillStore> phase_;
+  std::vector<double> x_;  // the joined block's phase
+  bool started_ = false;
+  std::int64_t trend_ = 0, base_ = 0;
 };
 
-// A one-value-per-line file parsed by `threads` threads: each takes the next block of whole
-// lines (read in file order under a lock), parses it into values on its own, and hands them to
-// `add` in file order (a turn per block), so the phase is built exactly as by one thread. The
-// first bad line in file order is the error reported.
-template <class Value, class Add>
-void parse_lines_in_parallel(const std::string& path, const Layout& layout, Chunks& chunks, std::int64_t lines_before,
-                             int threads, Add&& add) {
-  constexpr std::size_t kBlock = std::size_t{1} << 20;
-  std::mutex read_mutex, turn_mutex;
+// Rates: the block's mean μ and its prefix sums L_i of y − μ in 80-bit long double; joined,
+// x = X + τ0·s·(L_i + (μ − ȳ0)·(i+1)), ȳ0 the mean of the first block: the phase of y − ȳ0. What
+// is left of the record's mean is a linear trend of the phase, which no difference of it sees
+// (docs/allan.md §Precision).
+class RateBlocks {
+ public:
+  struct Block {
+    std::vector<double> local;  // L_i, rounded
+    long double mean = 0.0L, total = 0.0L;  // μ, L_{n−1}
+  };
+  RateBlocks(std::int64_t memory_values, bool background_writes, long double step)
+      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)), step_(step) {
+    phase_->append(0.0);
+  }
+  static bool prepare(std::span<const double> values, Block& out) {
+    out.local.resize(values.size());
+    long double sum = 0.0L;
+    for (double y : values) sum += y;
+    out.mean = values.empty() ? 0.0L : sum / static_cast<long double>(values.size());
+    long double acc = 0.0L;
+    for (std::size_t i = 0; i < values.size(); ++i) out.local[i] = static_cast<double>(acc += values[i] - out.mean);
+    out.total = acc;
+    return true;
+  }
+  bool join(const Block& b) {
+    if (b.local.empty()) return true;
+    if (!started_) {
+      mean_ = b.mean;
+      started_ = true;
+    }
+    // In double (vectorised): each value rounded a few times, none of it carried on; the base
+    // from block to block in long double.
+    const long double c = b.mean - mean_;
+    const double x0 = static_cast<double>(base_), s = static_cast<double>(step_), cd = static_cast<double>(c);
+    x_.resize(b.local.size());
+    for (std::size_t i = 0; i < b.local.size(); ++i) x_[i] = x0 + s * (b.local[i] + cd * static_cast<double>(i + 1));
+    phase_->append(x_);
+    base_ += step_ * (b.total + c * static_cast<long double>(b.local.size()));
+    return true;
+  }
+  std::int64_t samples() const { return phase_->size() - 1; }
+  std::unique_ptr<SpillStore> finish() {
+    phase_->finish();
+    return std::move(phase_);
+  }
+
+ private:
+  std::unique_ptr<SpillStore> phase_;
+  long double step_;
+  std::vector<double> x_;  // the joined block's phase
+  bool started_ = false;
+  long double mean_ = 0.0L, base_ = 0.0L;
+};
+
+// ---- Parsing ----
+
+constexpr std::size_t kBlockBytes = std::size_t{1} << 20;
+constexpr std::size_t kRowBlock = std::size_t{1} << 16;  // values of a one-line record per block
+const char* const kCountOverflow = "cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)";
+
+// A one-value-per-line file from `data` on, in blocks of whole lines: block k holds the lines that
+// begin in [data + k·kBlockBytes, data + (k+1)·kBlockBytes). `threads` threads each take the next
+// block, parse it and make its part of the phase alone, then join it in file order (a turn per
+// block). The first bad line of the file is the one reported.
+template <class Value, class Blocks>
+void parse_lines_in_blocks(const std::string& path, const MappedFile& file, const Layout& layout, const char* data,
+                           std::int64_t lines_before, int threads, Blocks& blocks) {
+  const char* const begin = file.data();
+  const std::size_t size = file.size();
+  const auto first = static_cast<std::size_t>(data - begin);
+  const std::size_t count = size > first ? (size - first + kBlockBytes - 1) / kBlockBytes : 0;
+  auto block_start = [&](std::size_t k) -> std::size_t {  // where block k's first line begins
+    if (k == 0) return first;
+    const std::size_t pos = first + k * kBlockBytes;
+    if (pos >= size) return size;
+    if (begin[pos - 1] == '\n') return pos;
+    const char* nl = static_cast<const char*>(std::memchr(begin + pos, '\n', size - pos));
+    return nl ? static_cast<std::size_t>(nl - begin) + 1 : size;
+  };
+  std::atomic<std::size_t> next{0};
+  std::mutex turn_mutex;
   std::condition_variable turn_changed;
-  std::vector<char> carry(chunks.begin(), chunks.end());  // what the sequential reader had buffered
-  bool eof = chunks.eof();
-  std::int64_t next_block = 0, turn = 0, lines = lines_before;
+  std::size_t turn = 0;
+  std::int64_t lines = lines_before;
   bool stop = false;
   std::string error;
-  std::exception_ptr failure;
-  // Under read_mutex: the next block of whole lines (ends with '\n'); false at the end.
-  auto read_block = [&](std::vector<char>& text, std::int64_t& index) {
-    text.swap(carry);
-    carry.clear();
-    while (!eof && (text.size() < kBlock || !std::memchr(text.data(), '\n', text.size()))) {
-      const std::size_t had = text.size();
-      text.resize(had + kBlock);
-      ssize_t got;
-      do got = ::read(chunks.fd(), text.data() + had, kBlock);
-      while (got < 0 && errno == EINTR);
-      if (got < 0) throw InputError(system_error(path + ": read error"));
-      text.resize(had + static_cast<std::size_t>(got));
-      eof = got == 0;
-    }
-    if (eof && !text.empty() && text.back() != '\n') text.push_back('\n');
-    std::size_t end = text.size();
-    while (end > 0 && text[end - 1] != '\n') --end;
-    carry.assign(text.begin() + static_cast<std::ptrdiff_t>(end), text.end());
-    text.resize(end);
-    if (text.empty()) return false;
-    index = next_block++;
-    return true;
-  };
   auto worker = [&] {
-    std::vector<char> text;
     std::vector<Value> values;
+    typename Blocks::Block block;
+    std::string tail;
     for (;;) {
-      std::int64_t index = 0;
-      LineError err;
-      bool ok = true;
+      const std::size_t k = next++;
+      if (k >= count) return;
+      const std::size_t s = block_start(k), e = block_start(k + 1);
+      // Whole lines up to the last '\n'; a last line without one is parsed from a copy that has it.
+      std::size_t whole = e;
+      while (whole > s && begin[whole - 1] != '\n') --whole;
+      values.clear();
+      auto keep = [&](Value v) { values.push_back(v); };
       std::int64_t block_lines = 0;
-      try {
-        {
-          std::lock_guard<std::mutex> lock(read_mutex);
-          if (stop || !read_block(text, index)) return;
-        }
-        values.clear();
-        auto keep = [&](Value v) { values.push_back(v); };
-        ok = parse_lines<Value>(layout, text.data(), text.data() + text.size(), block_lines, keep, err);
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(turn_mutex);
-        if (!failure) failure = std::current_exception();
-        stop = true;
-        turn_changed.notify_all();
-        return;
+      LineError err;
+      bool ok = parse_lines<Value>(layout, begin + s, begin + whole, block_lines, keep, err);
+      if (ok && whole < e) {
+        tail.assign(begin + whole, begin + e);
+        tail.push_back('\n');
+        ok = parse_lines<Value>(layout, tail.data(), tail.data() + tail.size(), block_lines, keep, err);
       }
+      file.release(s, e);
+      const bool prepared = ok && Blocks::prepare(values, block);
       std::unique_lock<std::mutex> lock(turn_mutex);
-      turn_changed.wait(lock, [&] { return stop || turn == index; });
+      turn_changed.wait(lock, [&] { return stop || turn == k; });
       if (stop) return;
       lock.unlock();
-      std::string refused;  // the builder's verdict, in file order
+      std::string refused;  // in file order
       if (!ok) refused = path + ":" + std::to_string(lines + err.line) + ": " + err.what;
-      else if (!add(std::span<const Value>(values)))
-        refused = path + ": cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)";
+      else if (!prepared || !blocks.join(block)) refused = path + ": " + kCountOverflow;
       lock.lock();
       lines += block_lines;
       ++turn;
@@ -728,11 +681,82 @@ void parse_lines_in_parallel(const std::string& path, const Layout& layout, Chun
   };
   {
     std::vector<std::jthread> pool;
-    for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+    for (int t = 1; t < std::min<int>(threads, static_cast<int>(std::max<std::size_t>(count, 1))); ++t)
+      pool.emplace_back(worker);
     worker();
   }
-  if (failure) std::rethrow_exception(failure);
   if (!error.empty()) throw InputError(error);
+}
+
+// A one-line record: its fields, a block of kRowBlock values at a time; later content lines are an
+// error. Bounds are checked everywhere: the line may end the file without a '\n'.
+template <class Value, class Blocks>
+void parse_row(const std::string& path, const MappedFile& file, const Layout& layout, const char* data,
+               std::int64_t lines_before, Blocks& blocks) {
+  const char* const e = file.data() + file.size();
+  const char d = layout.delim;
+  const std::int64_t line = lines_before + 1;
+  auto fail = [&](std::int64_t at, const std::string& what) {
+    throw InputError(path + ":" + std::to_string(at) + ": " + what);
+  };
+  const char* end = static_cast<const char*>(std::memchr(data, '\n', static_cast<std::size_t>(e - data)));
+  if (!end) end = e;
+  std::vector<Value> values;
+  typename Blocks::Block block;
+  std::int64_t index = 0;
+  auto flush = [&] {
+    if (!Blocks::prepare(values, block) || !blocks.join(block)) fail(line, kCountOverflow);
+    values.clear();
+  };
+  auto bad = [&](const std::string& what) { fail(line, "value " + std::to_string(index + 1) + ": " + what); };
+  auto text = [&](const char* p) {  // a field's text for a message
+    const char* q = p;
+    while (q < end && *q != d && !blank(*q)) ++q;
+    return std::string(p, q);
+  };
+  for (const char* p = data; p < end;) {
+    while (p < end && blank(*p)) ++p;
+    if (p == end) break;
+    if (*p == d) {  // an empty field, or the trailing delimiter of the line
+      const char* q = p + 1;
+      while (q < end && blank(*q)) ++q;
+      if (q != end) bad("empty");
+      break;
+    }
+    Value v;
+    const char* q = p;
+    if (*q == '+') ++q;
+    const auto [r, ec] = std::from_chars(q, end, v);
+    const bool separated = r == end || *r == d || blank(*r);
+    if ((*p == '+' && q < end && (*q == '-' || *q == '+')) || ec != std::errc() || !separated) {
+      const std::string t = text(p);
+      if constexpr (std::is_integral_v<Value>) bad("expected an integer count, got '" + t + "'");
+      bad(is_number(t) ? "expected a finite number, got '" + t + "'" : "expected a number, got '" + t + "'");
+    }
+    if (const char* wrong = value_error(v)) bad(*wrong ? std::string(wrong) : "expected a finite number, got '" + text(p) + "'");
+    values.push_back(v);
+    ++index;
+    if (values.size() == kRowBlock) {
+      flush();
+      file.release(0, static_cast<std::size_t>(r - file.data()));
+    }
+    p = r;
+    while (p < end && blank(*p)) ++p;
+    if (d != ' ' && p < end && *p == d) ++p;
+  }
+  flush();
+  // Only empty and comment lines may follow.
+  std::int64_t at = line;
+  for (const char* p = end < e ? end + 1 : e; p < e;) {
+    const char* nl = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p)));
+    const char* stop = nl ? nl : e;
+    ++at;
+    const std::string_view rest = trim(std::string_view(p, static_cast<std::size_t>(stop - p)));
+    if (!rest.empty() && rest.front() != '#')
+      fail(at, "a second line of values after line " + std::to_string(line) + "'s " + std::to_string(index) +
+                   " (a record on one line; a table needs a header line naming its columns)");
+    p = stop + 1;
+  }
 }
 
 constexpr std::int64_t kMinSamples = 8;
@@ -741,72 +765,39 @@ std::string too_few(std::int64_t n) {
   return "only " + std::to_string(n) + " samples; the Allan analysis needs at least " + std::to_string(kMinSamples);
 }
 
-const char* const kCountOverflow = "cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)";
-
 }  // namespace
 
 AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw InputError(system_error(path + ": cannot open"));
-  struct Closer {
-    int fd;
-    ~Closer() { ::close(fd); }
-  } closer{fd};
-  ::posix_fadvise(fd, 0, 0, POSIX_FADV_SEQUENTIAL);
-  struct stat st{};
-  const bool big = ::fstat(fd, &st) == 0 && st.st_size > (std::int64_t{8} << 20);
-  Chunks chunks(path, fd);
-  if (chunks.more() && chunks.end() - chunks.begin() >= 16 && std::memcmp(chunks.begin(), "SQLite format 3", 16) == 0)
+  const MappedFile file(path);
+  const char* begin = file.data();
+  const char* end = begin + file.size();
+  if (file.size() >= 16 && std::memcmp(begin, "SQLite format 3", 16) == 0)
     throw InputError(path + ": a run store is not a text record: use fogcal allan STORE.db --channel gx|gy|gz (docs/allan-input.md)");
-
-  TextParser parser(path, chunks);
   Layout layout;
+  const char* data = nullptr;
+  std::int64_t lines = 0;
+  if (!begin || !detect(path, begin, end, o.channel, layout, data, lines)) throw InputError(path + ": " + too_few(0));
   AllanInput in;
-  if (!parser.detect(o.channel, layout)) throw InputError(path + ": " + too_few(0));
   in.column = layout.name;
-  const bool parallel = o.threads > 1 && big && layout.kind == Layout::one_per_line;
-  // The values into a phase builder, one parse or another.
-  auto parse = [&](auto value_type, auto& add) {
+  // Threads for a long file only: a short one is parsed before a thread would have started.
+  const int threads = file.size() > 8 * kBlockBytes ? std::max(1, o.threads) : 1;
+  auto parse = [&](auto value_type, auto& blocks) {
     using Value = decltype(value_type);
-    if (parallel) return parse_lines_in_parallel<Value>(path, layout, chunks, parser.lines(), o.threads, add);
-    // Values a batch at a time, so that the builder's sum stays in a register.
-    std::vector<Value> batch;
-    batch.reserve(4096);
-    bool overflow = false;
-    auto sink = [&](Value v) {
-      batch.push_back(v);
-      if (batch.size() == 4096) {
-        overflow = overflow || !add(std::span<const Value>(batch));
-        batch.clear();
-      }
-    };
-    if (layout.kind == Layout::one_line) parser.parse_row<Value>(layout, sink);
-    else parser.parse_lines<Value>(layout, sink);
-    overflow = overflow || !add(std::span<const Value>(batch));
-    if (overflow) throw InputError(path + ": " + kCountOverflow);
+    if (layout.kind == Layout::one_line) parse_row<Value>(path, file, layout, data, lines, blocks);
+    else parse_lines_in_blocks<Value>(path, file, layout, data, lines, threads, blocks);
+    in.samples = blocks.samples();
+    if (in.samples < kMinSamples) throw InputError(path + ": " + too_few(in.samples));
+    in.phase = blocks.finish();
   };
   if (o.kind == AllanInputKind::counts) {
-    CountPhase phase(o.memory_values, o.threads > 1);
-    auto add = [&](std::span<const std::int64_t> c) { return phase.add(c); };
-    parse(std::int64_t{}, add);
-    in.samples = phase.samples();
-    if (in.samples < kMinSamples) throw InputError(path + ": " + too_few(in.samples));
-    if (!phase.finish()) throw InputError(path + ": " + kCountOverflow);
-    in.phase = phase.take();
+    CountBlocks blocks(o.memory_values, o.threads > 1);
+    parse(std::int64_t{}, blocks);
     in.phase_scale = o.scale;
-    return in;
+  } else {
+    RateBlocks blocks(o.memory_values, o.threads > 1, static_cast<long double>(o.sample_period) * static_cast<long double>(o.scale));
+    parse(double{}, blocks);
+    in.phase_scale = 1.0;
   }
-  RatePhase phase(o.memory_values, o.threads > 1, static_cast<long double>(o.sample_period) * static_cast<long double>(o.scale));
-  auto add = [&](std::span<const double> y) {
-    phase.add(y);
-    return true;
-  };
-  parse(double{}, add);
-  in.samples = phase.samples();
-  if (in.samples < kMinSamples) throw InputError(path + ": " + too_few(in.samples));
-  phase.finish();
-  in.phase = phase.take();
-  in.phase_scale = 1.0;
   return in;
 }
 

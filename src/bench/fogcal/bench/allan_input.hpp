@@ -31,6 +31,7 @@ class SpillStore final : public calib::PhaseSource {
     buffer_.push_back(v);
     ++size_;
   }
+  void append(std::span<const double> values);
   void finish();  // flush and map; no appends after
   std::int64_t size() const override { return size_; }
   const double* data() const override { return fd_ < 0 ? buffer_.data() : mapped_; }
