@@ -88,7 +88,7 @@ std::int64_t integer(const std::string& option, const std::string& text, std::in
 }
 
 constexpr double kMaxRate = 1e7;  // Hz: far above any gyro's output rate, far below nonsense
-constexpr std::int64_t kPsdSegments = 64;  // the PSD's segments at most (docs/allan.md §PSD)
+constexpr std::int64_t kPsdSegments = 32;  // the PSD's segments at most (docs/allan.md §PSD)
 
 // τ (s) as its factor m of τ0 = 1/rate, which must be whole.
 std::int64_t whole_periods(const std::string& item, double tau, double rate) {
