@@ -23,6 +23,8 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(MODBUS REQUIRED IMPORTED_TARGET libmodbus)
 pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
+find_package(ZLIB REQUIRED)
+find_package(OpenSSL REQUIRED)  # libcrypto for SHA-256 (OpenSSL::Crypto)
 
 # The tests and benchmarks (GoogleTest, Google Benchmark, the Python peers in .venv) are not
 # needed to build the product: BUILD_TESTING=OFF builds fogcal and fogcal-sim alone. The default
@@ -31,25 +33,10 @@ find_package(GTest QUIET)
 option(BUILD_TESTING "Build the tests and benchmarks" ${GTest_FOUND})
 
 add_compile_definitions(FOGCAL_VERSION="${PROJECT_VERSION}")
+# The git commit, captured at configure time into one generated source (cmake/git_commit.cmake);
+# "unknown" outside a git checkout.
+include(cmake/git_commit.cmake)
 
-# The git commit built, for --version: taken when CMake configures ("unknown" outside a git
-# checkout), "-dirty" with uncommitted changes. In a generated header, so that a new commit
-# recompiles only what prints it.
-set(FOGCAL_COMMIT "unknown")
-find_package(Git QUIET)
-if(GIT_FOUND AND EXISTS "${PROJECT_SOURCE_DIR}/.git")
-  execute_process(COMMAND "${GIT_EXECUTABLE}" -C "${PROJECT_SOURCE_DIR}" rev-parse --short=12 HEAD
-                  OUTPUT_VARIABLE commit RESULT_VARIABLE failed OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-  if(NOT failed)
-    execute_process(COMMAND "${GIT_EXECUTABLE}" -C "${PROJECT_SOURCE_DIR}" diff --quiet HEAD --
-                    RESULT_VARIABLE dirty OUTPUT_QUIET ERROR_QUIET)
-    set(FOGCAL_COMMIT "${commit}")
-    if(dirty)
-      string(APPEND FOGCAL_COMMIT "-dirty")
-    endif()
-  endif()
-endif()
-configure_file(src/cli/fogcal_commit.hpp.in "${PROJECT_BINARY_DIR}/generated/fogcal_commit.hpp" @ONLY)
 
 add_subdirectory(src/bench/wire)
 add_subdirectory(src/model)

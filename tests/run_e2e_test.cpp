@@ -1,154 +1,25 @@
 // End to end over loopback: fogcal-sim (default noise, 6′ tilt, 10″ positioning error, random
 // north offset) driven by `fogcal run` through Modbus TCP or RTU on a pty and the probe link;
-// `fogcal solve` on the store; every coefficient against the simulator's --truth-out.
-//
-// Tolerance: 5 σ, σ being the closed form's error predicted from the noise model of the
-// simulator's default preset for these very observations (calib::predict_errors). The default
-// solver (the full fit) is at least as good as the closed form where the closed form has no
-// floor, and has none of its floors; 5 σ over 33 values fails by chance with p < 2e-5.
+// `fogcal solve` on the store; every coefficient against the simulator's --truth-out within 5 σ
+// (tests/e2e_harness.hpp).
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
-#include <sys/file.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <chrono>
-#include <cmath>
-#include <filesystem>
-#include <fstream>
-#include <nlohmann/json.hpp>
-#include <sstream>
-#include <thread>
-
+#include "e2e_harness.hpp"
 #include "fogcal/bench/plan_file.hpp"
-#include "fogcal/bench/run_store.hpp"
-#include "fogcal/bench/truth_file.hpp"
-#include "fogcal/calib/closed_form.hpp"
-#include "fogcal/calib/error_prediction.hpp"
-#include "fogcal/sim/in_process_bench.hpp"
-#include "fogcal/sim/world.hpp"
-#include "sim_process.hpp"
+#include "points_at_rest.hpp"
 
 namespace {
 
 using namespace fogcal;
-namespace fs = std::filesystem;
+using namespace fogcal::test;
 
-struct Child {
-  pid_t pid = -1;
-  std::string output_path;
-};
-
-/// Starts a program with stdout and stderr to `output_path`.
-Child spawn(const std::vector<std::string>& args, const std::string& output_path) {
-  Child c;
-  c.output_path = output_path;
-  c.pid = ::fork();
-  if (c.pid == 0) {
-    const int fd = ::open(output_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    ::dup2(fd, 1);
-    ::dup2(fd, 2);
-    const int null = ::open("/dev/null", O_RDONLY);
-    ::dup2(null, 0);
-    std::vector<char*> argv;
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    ::execv(argv[0], argv.data());
-    ::_exit(127);
-  }
-  return c;
-}
-
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-/// Waits for the child; its exit code, or −1 after `timeout` (then it is killed).
-int wait_for(Child& c, std::chrono::seconds timeout) {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  int status = 0;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (::waitpid(c.pid, &status, WNOHANG) == c.pid) return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  ::kill(c.pid, SIGKILL);
-  ::waitpid(c.pid, nullptr, 0);
-  return -1;
-}
-
-class RunEndToEnd : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("fogcal-e2e-" + std::to_string(::getpid()) + "-" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    store_ = (dir_ / "runs.db").string();
-    truth_ = (dir_ / "truth.json").string();
-  }
-  void TearDown() override {
-    if (!HasFailure()) fs::remove_all(dir_);
-  }
-
-  std::unique_ptr<test::SimProcess> start_sim(int stand_axes, double time_scale) {
-    return std::make_unique<test::SimProcess>(std::vector<std::string>{
-        "--bench", FOGCAL_SOURCE_DIR "/benches/sim.toml", "--seed", "11", "--noise", "default", "--time-scale",
-        std::to_string(time_scale), "--stand-axes", std::to_string(stand_axes), "--truth-out", truth_});
-  }
-
-  static std::string bench_file(int stand_axes) {
-    return stand_axes == 3 ? FOGCAL_SOURCE_DIR "/benches/sim.toml" : FOGCAL_SOURCE_DIR "/benches/sim-single-axis.toml";
-  }
-
-  std::vector<std::string> run_args(const test::SimProcess& sim, const std::string& plan, bool rtu, int stand_axes = 3) {
-    const std::string stand = rtu ? "rtu://" + sim.endpoints["modbus_rtu"].get<std::string>() + "?baud=115200"
-                                  : "tcp://" + sim.endpoints["modbus_tcp"].get<std::string>();
-    return {FOGCAL_BINARY, "run", "--bench", bench_file(stand_axes), "--plan", plan, "--store", store_,
-            "--turntable", stand, "--probe", "tcp://" + sim.endpoints["probe_tcp"].get<std::string>(), "--operator", "auto",
-            "--sim-control", sim.endpoints["control"].get<std::string>()};
-  }
-
-  /// `fogcal solve --store --json` against the truth, 5 σ of the closed form's predicted error.
-  void check_solution() {
-    Child solve = spawn({FOGCAL_BINARY, "solve", "--store", store_, "--json", "--truth", truth_}, (dir_ / "solve.json").string());
-    ASSERT_EQ(wait_for(solve, std::chrono::seconds(60)), 0) << slurp(solve.output_path);
-    const nlohmann::json out = nlohmann::json::parse(slurp(solve.output_path));
-
-    const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
-    const calib::Observations obs = store->observations(*store->latest_run());
-    const model::CoefficientSet truth = bench::load_truth_coefficients(truth_);
-    sim::WorldConfig w;
-    w.probe.noise = sim::ProbeNoise::preset(sim::NoisePreset::Default);
-    w.probe.sample_rate = 10.0;
-    const std::vector<double> sigma = calib::predict_errors(obs, sim::noise_model_of(w), truth,
-                                                            [](const calib::Observations& o) { return calib::solve_closed_form(o); });
-    const auto t = model::engineering_values(truth);
-    ASSERT_EQ(out["coefficients"].size(), t.size());
-    for (std::size_t i = 0; i < t.size(); ++i) {
-      const nlohmann::json& c = out["coefficients"][i];
-      ASSERT_EQ(c["name"], t[i].name);
-      EXPECT_LE(std::abs(c["estimate"].get<double>() - t[i].value), 5.0 * sigma[i])
-          << t[i].name << ": estimate " << c["estimate"] << ", truth " << t[i].value << ", σ " << sigma[i];
-    }
-  }
-
-  std::string short_plan(std::size_t dwell_frames) {
-    std::string text = slurp(FOGCAL_SOURCE_DIR "/plans/six-position-24.toml");
-    const std::string key = "dwell_frames = 600";
-    text.replace(text.find(key), key.size(), "dwell_frames = " + std::to_string(dwell_frames));
-    const std::string path = (dir_ / "plan.toml").string();
-    std::ofstream(path) << text;
-    return path;
-  }
-
-  fs::path dir_;
-  std::string store_, truth_;
-};
+class RunEndToEnd : public EndToEnd {};
 
 TEST_F(RunEndToEnd, FullPlanOverModbusTcpMatchesTheTruth) {
   auto sim = start_sim(3, 100.0);
@@ -201,14 +72,68 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
   ASSERT_EQ(wait_for(resume, std::chrono::seconds(240)), 0) << slurp(resume.output_path);
 
   const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  expect_one_complete_run(*store, plan);
   const std::int64_t id = *store->latest_run();
-  EXPECT_EQ(store->runs().size(), 1u);
-  EXPECT_EQ(store->run(id).status, "complete");
-  const std::vector<bench::StepRecord> steps = store->steps(id);
-  ASSERT_EQ(steps.size(), bench::load_plan(plan).steps.size());
-  for (std::size_t i = 0; i < steps.size(); ++i) EXPECT_EQ(steps[i].index, i);
   // The step that was under way when the run was killed was acquired again; its first frames kept.
   EXPECT_GE(store->attempts(id, done_before), 2);
+  check_solution();
+}
+
+TEST_F(RunEndToEnd, StoppedRightAfterMoveCommandsKeepsNoFrameOfTheMove) {
+  // The reproduction: `fogcal run` stopped (SIGSTOP) for 0.8 s right after a move
+  // command, then continued. At ×100 the move ends while it is stopped and 800 frames of probe
+  // time wait in the socket, the move's among them; before the frames were assigned by time,
+  // the kept point held frames of the move (flagged at thousands of σ by the solve), or the
+  // orientation check saw them and held the run.
+  auto sim = start_sim(3, 100.0);
+  Child run = spawn(run_args(*sim, short_plan(200), false), (dir_ / "run.log").string());
+  int stops = 0;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (stops < 8 && std::chrono::steady_clock::now() < deadline) {
+    if (count_in_log(store_, "-> Moving") > static_cast<std::size_t>(stops)) {
+      ::kill(run.pid, SIGSTOP);
+      std::this_thread::sleep_for(std::chrono::milliseconds(800));
+      ::kill(run.pid, SIGCONT);
+      ++stops;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  ASSERT_EQ(stops, 8) << slurp(run.output_path);
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(240)), 0) << slurp(run.output_path);
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  const std::int64_t id = *store->latest_run();
+  test::expect_points_at_rest(*store, id, 0.1);
+  check_solution();
+}
+
+TEST_F(RunEndToEnd, AStandLateOrSilentWhileTheProbeStreamsLosesNothing) {
+  // Stand replies past the driver's timeout (300 ms) and lost ones, every 1.2 s of wall time
+  // through the run (far enough apart for the driver to recover from each: a timeout costs a
+  // reconnect, ≈ 0.4 s), while the probe streams at ×100 (≥ 40 s of probe time each recovery):
+  // the probe is read on its own thread, so no frame is lost, and each step's frames are chosen
+  // by time, so none is misassigned; the driver's retries make the stand's hiccups invisible.
+  auto sim = start_sim(3, 100.0);
+  Child run = spawn(run_args(*sim, short_plan(200), false), (dir_ / "run.log").string());
+  int faults = 0, status = 0, code = -2;
+  while (faults < 40) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+    if (::waitpid(run.pid, &status, WNOHANG) == run.pid) {
+      code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      break;
+    }
+    ASSERT_EQ(sim->control(faults % 2 == 0 ? "modbus-delay 450 2" : "modbus-drop 1"), "ok");
+    ++faults;
+  }
+  if (code == -2) code = wait_for(run, std::chrono::seconds(240));
+  ASSERT_EQ(code, 0) << slurp(run.output_path);
+  ASSERT_GE(faults, 6);
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  const std::int64_t id = *store->latest_run();
+  for (const bench::StepRecord& r : store->steps(id)) {
+    EXPECT_EQ(r.frames_missing, 0u) << "step " << r.index + 1;
+    EXPECT_EQ(store->attempts(id, r.index), 1) << "step " << r.index + 1;
+  }
+  test::expect_points_at_rest(*store, id, 0.1);
   check_solution();
 }
 

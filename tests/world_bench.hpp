@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <functional>
 #include <map>
 #include <set>
@@ -16,6 +17,18 @@
 #include "fogcal/sim/world.hpp"
 
 namespace fogcal::doubles {
+
+/// Sequencer options for the in-process doubles: the World advances only as frames are read and
+/// is not thread-safe, so the probe is read and the operator asked on the sequencer's thread, the
+/// stand polled at every frame, and the host clock is the World's time (frames arrive as made).
+inline bench::SequencerOptions in_process_options(const sim::World& world) {
+  bench::SequencerOptions o;
+  o.poll_period = std::chrono::milliseconds(0);
+  o.operator_thread = false;
+  o.reader_thread = false;
+  o.clock = [&world] { return world.time(); };
+  return o;
+}
 
 class WorldStand : public bench::Turntable {
  public:
@@ -96,7 +109,10 @@ class WorldProbe : public bench::ProbeLink {
  public:
   explicit WorldProbe(sim::World& world) : w_(world) {}
   std::string describe() const override { return "world probe"; }
-  void open() override { open_ = true; }
+  void open() override {
+    open_ = true;
+    queue_.clear();  // what the link held is gone with it
+  }
   void close() override { open_ = false; }
   wire::probe::Identity identify(std::chrono::milliseconds) override {
     wire::probe::Identity id;
@@ -113,14 +129,38 @@ class WorldProbe : public bench::ProbeLink {
   void start_stream(std::chrono::milliseconds) override {}
   void stop_stream(std::chrono::milliseconds) override {}
 
+  /// The next frame delivered. Frames are made as the World advances and delivered at the World
+  /// time `deliver_at` gives (default: as made); the World goes on while a frame waits, so the
+  /// stand is read as it is while stale frames are still to come (a stopped reader, a bursty link).
   std::optional<wire::probe::DataFrame> next_frame(std::chrono::milliseconds) override {
     if (!open_) throw bench::ProbeLinkError(bench::ProbeLinkError::Kind::ConnectionLost, "world probe: not open");
+    while (queue_.empty() || w_.time() < queue_.front().second - 1e-9) make();
+    const wire::probe::DataFrame d = queue_.front().first;
+    queue_.pop_front();
+    if (repeat.erase(d.sequence)) queue_.emplace_front(d, w_.time());  // sent twice
+    return d;
+  }
+  wire::probe::DecoderStats stats() const override { return stats_; }
+
+  std::set<std::uint64_t> drop, corrupt;  // frame numbers (1-based, as made) lost or corrupted
+  std::set<std::uint32_t> repeat;          // sequence numbers delivered twice
+  std::uint64_t lose_link_at = 0;
+  std::uint64_t frames_made = 0;
+  std::function<void(std::uint64_t)> on_frame;
+  /// Changes frame n (1-based, as made) before it is sent: a probe or relay sending nonsense.
+  std::function<void(std::uint64_t, wire::probe::DataFrame&)> mangle;
+  /// World time at which frame n, made at `made`, is delivered (≥ made; in order).
+  std::function<double(std::uint64_t, double)> deliver_at;
+
+ private:
+  void make() {
     for (;;) {
       const sim::Frame f = w_.next_frame();
       ++frames_made;
       if (on_frame) on_frame(frames_made);
       if (lose_link_at == frames_made) {
         open_ = false;
+        queue_.clear();
         throw bench::ProbeLinkError(bench::ProbeLinkError::Kind::ConnectionLost, "world probe: hang-up");
       }
       wire::probe::DataFrame d;
@@ -141,18 +181,15 @@ class WorldProbe : public bench::ProbeLink {
         ++stats_.crc_errors;
         continue;
       }
+      if (mangle) mangle(frames_made, d);
       ++stats_.data_frames;
-      return d;
+      double at = deliver_at ? deliver_at(frames_made, f.time) : f.time;
+      if (!queue_.empty()) at = std::max(at, queue_.back().second);
+      queue_.emplace_back(d, at);
+      return;
     }
   }
-  wire::probe::DecoderStats stats() const override { return stats_; }
 
-  std::set<std::uint64_t> drop, corrupt;  // frame numbers (1-based, as made) lost or corrupted
-  std::uint64_t lose_link_at = 0;
-  std::uint64_t frames_made = 0;
-  std::function<void(std::uint64_t)> on_frame;
-
- private:
   static std::int32_t carry(double value, double& remainder) {
     const double total = value + remainder;
     const double whole = std::floor(total + 0.5);
@@ -161,6 +198,7 @@ class WorldProbe : public bench::ProbeLink {
   }
   sim::World& w_;
   bool open_ = false;
+  std::deque<std::pair<wire::probe::DataFrame, double>> queue_;  // made, not yet delivered
   std::array<double, 3> gyro_rem_{}, accel_rem_{};
   wire::probe::DecoderStats stats_;
 };
@@ -240,6 +278,23 @@ class MemoryStore : public bench::RunStore {
     return obs;
   }
 
+  std::int64_t save_solution(const bench::SavedSolution& s) override {
+    solutions_.push_back(s);
+    solutions_.back().id = static_cast<std::int64_t>(solutions_.size());
+    return solutions_.back().id;
+  }
+  std::optional<bench::SavedSolution> latest_solution(std::int64_t id) const override {
+    for (auto it = solutions_.rbegin(); it != solutions_.rend(); ++it)
+      if (it->run == id) return *it;
+    return std::nullopt;
+  }
+  std::int64_t record_upload(const bench::UploadRecord& u) override {
+    uploads_.push_back(u);
+    uploads_.back().id = static_cast<std::int64_t>(uploads_.size());
+    return uploads_.back().id;
+  }
+  std::vector<bench::UploadRecord> uploads() const override { return uploads_; }
+
   std::vector<std::string> events;
   int completions = 0;
   std::map<std::tuple<std::int64_t, std::size_t, int>, std::vector<wire::probe::DataFrame>> frames_;
@@ -249,6 +304,8 @@ class MemoryStore : public bench::RunStore {
   std::vector<bench::RunHeader> runs_;
   std::map<std::pair<std::int64_t, std::size_t>, bench::StepRecord> steps_;
   std::map<std::pair<std::int64_t, std::size_t>, int> attempts_;
+  std::vector<bench::SavedSolution> solutions_;
+  std::vector<bench::UploadRecord> uploads_;
 };
 
 /// An operator who does what is asked: flips the World's fixture (wrong first when told), and
@@ -256,8 +313,9 @@ class MemoryStore : public bench::RunStore {
 class ScriptedOperator : public bench::Operator {
  public:
   explicit ScriptedOperator(sim::World& world) : w_(world) {}
-  bool request_flip(model::UpAxis up, const std::string&) override {
+  bool request_flip(model::UpAxis up, const std::string& text) override {
     ++flips;
+    instructions.push_back(text);
     if (wrong_flips > 0) {
       --wrong_flips;
       w_.mount(static_cast<model::UpAxis>((static_cast<int>(up) + 1) % 6));
@@ -274,7 +332,7 @@ class ScriptedOperator : public bench::Operator {
     return true;
   }
   int wrong_flips = 0, flips = 0, recoveries = 3;
-  std::vector<std::string> problems;
+  std::vector<std::string> problems, instructions;
   std::function<void()> before_recovery;
 
  private:

@@ -86,6 +86,13 @@ std::vector<std::string> parameter_names(int count) {
   return model::element_names(fit_parameter_blocks(count > kParameters));
 }
 
+std::vector<std::string> parameter_units(int count) {
+  std::vector<std::string> units;
+  for (const model::ParameterBlock& block : fit_parameter_blocks(count > kParameters))
+    units.insert(units.end(), static_cast<std::size_t>(block.size()), std::string(block.unit));
+  return units;
+}
+
 Eigen::Matrix3d mount_of(const Observations& obs, model::UpAxis up) {
   return obs.stand_axes == 1 ? model::fixture_mount_for(up) : Eigen::Matrix3d::Identity();
 }
@@ -481,6 +488,20 @@ StandEstimate stand_estimate(const Eigen::VectorXd& p, const Eigen::MatrixXd& c)
   return s;
 }
 
+// Every observation's residual per channel (observed − μ − predicted, unwhitened) at the final
+// parameters `p`, flagged observations included: `all` is the problem of all of them.
+void put_residuals(const Observations& obs, const Setup& all, const Eigen::VectorXd& p, FullFitResult& result) {
+  Eigen::VectorXd predicted(all.model.residuals());
+  all.model.predict(p.data(), predicted.data());
+  const Eigen::VectorXd residual = all.problem.target - predicted;
+  for (std::size_t g = 0; g < result.diagnostics.size(); ++g) {
+    const Eigen::Matrix<double, 6, 1> r6 = residual.segment<6>(static_cast<Eigen::Index>(6 * g));
+    const bool point = g < obs.points.size();  // points: accel, gyro; turns: gyro, accel (observation_vector)
+    result.diagnostics[g].accel_residual = point ? r6.head<3>() : r6.tail<3>();
+    result.diagnostics[g].gyro_residual = point ? r6.tail<3>() : r6.head<3>();
+  }
+}
+
 void put_bias_drift(const Eigen::VectorXd& p, const Eigen::MatrixXd& c, FullFitResult& result) {
   Eigen::Vector3d d, ds;
   for (int j = 0; j < 3; ++j) {
@@ -504,8 +525,13 @@ FullFitResult fit_full(const Observations& obs, const FullFitOptions& options) {
   result.noise_model_weights = options.noise.has_value();
   const Screened screened = screen(obs, options, *all, start, n, p, result);
   result.solver_report = screened.report.brief;
+  put_residuals(obs, *all, p, result);
   const Eigen::MatrixXd c = parameter_uncertainty(*screened.final_setup, p, options, result);
   put_coefficients(p, c, obs.nominal, result);
+  result.parameter_names = parameter_names(n);
+  result.parameter_units = parameter_units(n);
+  result.parameter_values = p;
+  result.parameter_covariance = c;
   result.stand = stand_estimate(p, c);
   if (options.bias_drift) put_bias_drift(p, c, result);
   return result;

@@ -3,19 +3,23 @@
 #include <cstdio>
 #include <exception>
 
-#include "fogcal_commit.hpp"
+#include "fogcal/bench/build_info.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "allan_command.hpp"
+#include "export_command.hpp"
+#include "inspect_command.hpp"
 #include "run_command.hpp"
 #include "points_command.hpp"
 #include "runs_command.hpp"
 #include "simulate_command.hpp"
 #include "solve_command.hpp"
+#include "upload_command.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"fogcal: calibration bench for fibre-optic-gyro inclinometer probes"};
-  app.set_version_flag("--version", "fogcal " FOGCAL_VERSION " (commit " FOGCAL_COMMIT ")");
+  app.set_version_flag("--version", std::string("fogcal ") + fogcal::bench::software_version() + " (commit " +
+                                         fogcal::bench::git_commit() + ")");
   app.require_subcommand(1);
   fogcal::cli::add_simulate_command(app);
   fogcal::cli::add_allan_command(app);
@@ -23,6 +27,9 @@ int main(int argc, char** argv) {
   fogcal::cli::add_points_command(app);
   fogcal::cli::add_solve_command(app);
   fogcal::cli::add_run_command(app);
+  fogcal::cli::add_export_command(app);
+  fogcal::cli::add_inspect_command(app);
+  fogcal::cli::add_upload_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code
