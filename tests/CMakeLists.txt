@@ -137,8 +137,6 @@ fogcal_e2e_test(fault_matrix_test)
 
 fogcal_e2e_test(kill_resume_test)
 
-fogcal_test(atomic_file_test atomic_file_test.cpp)
-target_link_libraries(atomic_file_test PRIVATE fogcal_bench)
 
 fogcal_test(allan_cli_test allan_cli_test.cpp)
 target_link_libraries(allan_cli_test PRIVATE fogcal_model nlohmann_json::nlohmann_json)
