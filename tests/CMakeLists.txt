@@ -169,3 +169,8 @@ add_test(NAME InternalHeader.PublicHeadersAreFound
          COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
                  "-I$<JOIN:$<TARGET_PROPERTY:test_full_fit,INCLUDE_DIRECTORIES>,;-I>" ${CMAKE_CURRENT_BINARY_DIR}/include_public.cpp
          COMMAND_EXPAND_LISTS)
+
+fogcal_test(allan_cli_test allan_cli_test.cpp)
+target_link_libraries(allan_cli_test PRIVATE fogcal_model nlohmann_json::nlohmann_json)
+target_compile_definitions(allan_cli_test PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
+add_dependencies(allan_cli_test fogcal)

@@ -1,84 +1,286 @@
+// Allan input: text/CSV records, count streams and run-store record steps turned into phase in
+// one pass (docs/allan-input.md).
 #include "fogcal/bench/allan_input.hpp"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <array>
+#include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <condition_variable>
+#include <atomic>
+#include <mutex>
+#include <thread>
 #include <stdexcept>
 #include <string_view>
+#include <utility>
 
 #include "fogcal/bench/plan_file.hpp"
 
 namespace fogcal::bench {
 
-SpillStore::SpillStore(std::int64_t memory_values) : limit_(std::max<std::int64_t>(1, memory_values)) {}
-SpillStore::~SpillStore() {
-  if (file_) std::fclose(file_);
+// ---- SpillStore ----
+
+namespace {
+
+constexpr std::size_t kPending = std::size_t{1} << 17;  // values written to the file at a time
+
+std::string system_error(const std::string& what) { return what + ": " + std::strerror(errno); }
+
+// An unnamed file in $TMPDIR (or /tmp): O_TMPFILE where the file system has it, else a named one
+// unlinked at once. Either way nothing is left behind.
+int open_temporary() {
+  const char* env = std::getenv("TMPDIR");
+  const std::string dir = env && *env ? env : "/tmp";
+  int fd = ::open(dir.c_str(), O_TMPFILE | O_RDWR | O_CLOEXEC, 0600);
+  if (fd >= 0) return fd;
+  std::string name = dir + "/fogcal-allan-XXXXXX";
+  fd = ::mkostemp(name.data(), O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error(system_error("cannot create a temporary file in " + dir));
+  ::unlink(name.c_str());
+  return fd;
 }
 
-void SpillStore::append(double v) {
-  memory_.push_back(v);
-  ++size_;
-  if (static_cast<std::int64_t>(memory_.size()) >= limit_ || (file_ && memory_.size() >= (1u << 16))) flush();
+}  // namespace
+
+// A thread that writes one buffer at a time to the file, in the order they are handed over.
+struct SpillStore::Writer {
+  std::mutex mutex;
+  std::condition_variable changed;
+  std::vector<double> job;  // being written while `busy`
+  bool busy = false, done = false;
+  std::exception_ptr error;
+  std::thread thread;
+};
+
+SpillStore::SpillStore(std::int64_t memory_values, bool background_writes)
+    : limit_(std::max<std::int64_t>(1, memory_values)) {
+  // Reserved, not touched: resident memory grows only with what is appended.
+  buffer_.reserve(static_cast<std::size_t>(limit_));
+  if (background_writes) writer_ = std::make_unique<Writer>();
 }
 
-void SpillStore::flush() {
-  if (!file_) {
-    if (static_cast<std::int64_t>(memory_.size()) < limit_) return;
-    file_ = std::tmpfile();
-    if (!file_) throw std::runtime_error(std::string("cannot create a temporary file: ") + std::strerror(errno));
+void SpillStore::stop_writer() {
+  if (!writer_ || !writer_->thread.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lock(writer_->mutex);
+    writer_->done = true;
   }
-  if (!memory_.empty() && std::fwrite(memory_.data(), sizeof(double), memory_.size(), file_) != memory_.size())
-    throw std::runtime_error(std::string("cannot write the temporary file: ") + std::strerror(errno));
-  memory_.clear();
-  memory_.shrink_to_fit();
+  writer_->changed.notify_all();
+  writer_->thread.join();
+}
+
+SpillStore::~SpillStore() {
+  stop_writer();
+  if (mapped_) ::munmap(const_cast<double*>(mapped_), static_cast<std::size_t>(size_) * sizeof(double));
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void SpillStore::write_all(const std::vector<double>& values) {
+  const auto* p = reinterpret_cast<const char*>(values.data());
+  std::size_t left = values.size() * sizeof(double);
+  while (left > 0) {
+    const ssize_t put = ::write(fd_, p, left);
+    if (put < 0 && errno == EINTR) continue;
+    if (put <= 0) throw std::runtime_error(system_error("cannot write the temporary file"));
+    p += put;
+    left -= static_cast<std::size_t>(put);
+  }
+}
+
+void SpillStore::wait_for_writer() {
+  std::unique_lock<std::mutex> lock(writer_->mutex);
+  writer_->changed.wait(lock, [&] { return !writer_->busy; });
+  if (writer_->error) std::rethrow_exception(std::exchange(writer_->error, nullptr));
+}
+
+void SpillStore::make_room() {
+  if (fd_ < 0) {  // the memory part is full: spill it and go on through a smaller buffer
+    fd_ = open_temporary();
+    write_all(buffer_);
+    std::vector<double>().swap(buffer_);
+    buffer_.reserve(kPending);
+    if (writer_)
+      writer_->thread = std::thread([w = writer_.get(), this] {
+        std::unique_lock<std::mutex> lock(w->mutex);
+        for (;;) {
+          w->changed.wait(lock, [&] { return w->busy || w->done; });
+          if (!w->busy) return;
+          lock.unlock();
+          try {
+            write_all(w->job);
+          } catch (...) {
+            lock.lock();
+            w->error = std::current_exception();
+            w->busy = false;
+            w->changed.notify_all();
+            continue;
+          }
+          lock.lock();
+          w->busy = false;
+          w->changed.notify_all();
+        }
+      });
+    return;
+  }
+  if (!writer_) {
+    write_all(buffer_);
+    buffer_.clear();
+    return;
+  }
+  wait_for_writer();  // hand the full buffer over, take the written one back
+  {
+    std::lock_guard<std::mutex> lock(writer_->mutex);
+    std::swap(writer_->job, buffer_);
+    writer_->busy = true;
+  }
+  writer_->changed.notify_all();
+  buffer_.clear();
+  buffer_.reserve(kPending);
+}
+
+void SpillStore::append(std::span<const double> values) {
+  while (!values.empty()) {
+    if (buffer_.size() == buffer_.capacity()) make_room();
+    const std::size_t n = std::min(values.size(), buffer_.capacity() - buffer_.size());
+    buffer_.insert(buffer_.end(), values.begin(), values.begin() + static_cast<std::ptrdiff_t>(n));
+    size_ += static_cast<std::int64_t>(n);
+    values = values.subspan(n);
+  }
 }
 
 void SpillStore::finish() {
-  if (file_) {
-    flush();
-    if (std::fflush(file_) != 0) throw std::runtime_error("cannot write the temporary file");
+  if (fd_ < 0 || mapped_) return;
+  if (writer_) {
+    wait_for_writer();
+    stop_writer();
   }
+  write_all(buffer_);
+  std::vector<double>().swap(buffer_);
+  void* m = ::mmap(nullptr, static_cast<std::size_t>(size_) * sizeof(double), PROT_READ, MAP_SHARED, fd_, 0);
+  mapped_ = m == MAP_FAILED ? nullptr : static_cast<const double*>(m);  // without a mapping: read() only
 }
 
 void SpillStore::read(std::int64_t first, std::span<double> out) const {
-  if (!file_) {
-    std::copy_n(memory_.begin() + first, out.size(), out.begin());
+  if (fd_ < 0) {
+    std::copy_n(buffer_.begin() + first, out.size(), out.begin());
     return;
   }
+  // pread, not the mapping: a copy does not make the pages resident in this process.
   auto* p = reinterpret_cast<char*>(out.data());
   std::size_t want = out.size_bytes();
   auto offset = static_cast<off_t>(first * static_cast<std::int64_t>(sizeof(double)));
   while (want > 0) {
-    const ssize_t got = ::pread(fileno(file_), p, want, offset);
-    if (got <= 0) throw std::runtime_error("cannot read the temporary file");
+    const ssize_t got = ::pread(fd_, p, want, offset);
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0) throw std::runtime_error(system_error("cannot read the temporary file"));
     p += got;
     want -= static_cast<std::size_t>(got);
     offset += got;
   }
 }
 
+void SpillStore::release(std::int64_t first, std::int64_t count) const {
+  if (!mapped_ || count <= 0) return;
+  // Whole pages, rounded outwards: a page still needed is simply mapped again from the page cache.
+  static const auto page = static_cast<std::uintptr_t>(::sysconf(_SC_PAGESIZE));
+  const auto begin = reinterpret_cast<std::uintptr_t>(mapped_ + first) & ~(page - 1);
+  const auto end = reinterpret_cast<std::uintptr_t>(mapped_ + std::min(first + count, size_));
+  if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_DONTNEED);
+}
+
+// ---- Phase builders ----
+
 namespace {
 
+constexpr std::size_t kFirstValues = std::size_t{1} << 16;  // values that fix the mean taken out
+constexpr std::int64_t kMaxCount = std::int64_t{1} << 52;
+constexpr std::int64_t kExact = std::int64_t{1} << 53;
+
+// Integer counts: x_{i+1} = x_i + (c_i − t), exact in 64 bits, t the rounded mean of the first
+// kFirstValues counts (any integer trend leaves every difference of the phase unchanged; this one
+// keeps the phase small). add() returns false when the phase leaves ±2^53, where doubles stop
+// being exact integers.
+class CountPhase {
+ public:
+  CountPhase(std::int64_t memory_values, bool background_writes)
+      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)) {
+    phase_->append(0.0);
+    first_.reserve(kFirstValues);
+  }
+  bool add(std::span<const std::int64_t> cs) {
+    for (std::int64_t c : cs)
+      if (!add(c)) return false;
+    return true;
+  }
+  bool add(std::int64_t c) {
+    if (!trend_known_) [[unlikely]]
+      return add_first(c);
+    acc_ += c - trend_;
+    if (acc_ >= kExact || acc_ <= -kExact) return false;
+    phase_->append(static_cast<double>(acc_));
+    return true;
+  }
+  std::int64_t samples() const { return phase_->size() - 1 + (trend_known_ ? 0 : static_cast<std::int64_t>(first_.size())); }
+  bool finish() {
+    if (!trend_known_ && !fix_trend()) return false;
+    phase_->finish();
+    return true;
+  }
+  std::unique_ptr<SpillStore> take() { return std::move(phase_); }
+
+ private:
+  [[gnu::noinline]] bool add_first(std::int64_t c) {
+    first_.push_back(c);
+    return first_.size() < kFirstValues || fix_trend();
+  }
+  bool fix_trend() {
+    long double total = 0.0L;
+    for (std::int64_t c : first_) total += static_cast<long double>(c);
+    trend_ = first_.empty() ? 0 : static_cast<std::int64_t>(std::llround(total / static_cast<long double>(first_.size())));
+    trend_known_ = true;
+    std::vector<std::int64_t> first;
+    first.swap(first_);
+    for (std::int64_t c : first)
+      if (!add(c)) return false;
+    return true;
+  }
+  std::unique_ptr<SpillStore> phase_;
+  std::vector<std::int64_t> first_;
+  bool trend_known_ = false;
+  std::int64_t trend_ = 0, acc_ = 0;
+};
+
+// ---- Text records ----
+
+bool blank(char c) { return c == ' ' || c == '\t' || c == '\r'; }
+
 std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t' || s.front() == '\r')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  while (!s.empty() && blank(s.front())) s.remove_prefix(1);
+  while (!s.empty() && blank(s.back())) s.remove_suffix(1);
   return s;
 }
 
-void split(std::string_view line, char delim, std::vector<std::string_view>& out) {
-  out.clear();
-  if (delim == ' ') {  // runs of blanks
+// Fields of one line: runs of blanks (delim ' ') or separated by delim, each trimmed.
+std::vector<std::string_view> split(std::string_view line, char delim) {
+  std::vector<std::string_view> out;
+  if (delim == ' ') {
     std::size_t i = 0;
     while (i < line.size()) {
-      while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
+      while (i < line.size() && blank(line[i])) ++i;
       std::size_t j = i;
-      while (j < line.size() && line[j] != ' ' && line[j] != '\t') ++j;
+      while (j < line.size() && !blank(line[j])) ++j;
       if (j > i) out.push_back(line.substr(i, j - i));
       i = j;
     }
-    return;
+    return out;
   }
   std::size_t start = 0;
   for (;;) {
@@ -87,220 +289,536 @@ void split(std::string_view line, char delim, std::vector<std::string_view>& out
     if (k == std::string_view::npos) break;
     start = k + 1;
   }
+  return out;
 }
 
-bool parse_double(std::string_view s, double& v) {
+// A number as std::from_chars reads it (with an optional leading '+'), inf and nan included:
+// the test for a header line, which holds at least one field that is not a number.
+bool is_number(std::string_view s) {
   if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+  double v;
   const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
-  return ec == std::errc() && p == s.data() + s.size() && std::isfinite(v);
+  return !s.empty() && p == s.data() + s.size() && (ec == std::errc() || ec == std::errc::result_out_of_range);
 }
 
-bool parse_count(std::string_view s, std::int64_t& v) {
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
-  return ec == std::errc() && p == s.data() + s.size();
-}
+// ---- The file, mapped ----
 
-// Calls f(line_number, line) for every line, reading in large chunks.
-template <class F>
-void for_each_line(std::FILE* f, F&& fn) {
-  std::vector<char> buf(1 << 20);
-  std::string carry;
-  std::int64_t line_no = 0;
-  std::size_t got;
-  while ((got = std::fread(buf.data(), 1, buf.size(), f)) > 0) {
-    std::string_view chunk(buf.data(), got);
-    std::size_t start = 0;
-    for (;;) {
-      const std::size_t nl = chunk.find('\n', start);
-      if (nl == std::string_view::npos) {
-        carry.append(chunk.substr(start));
-        break;
-      }
-      ++line_no;
-      if (!carry.empty()) {
-        carry.append(chunk.substr(start, nl - start));
-        fn(line_no, std::string_view(carry));
-        carry.clear();
-      } else {
-        fn(line_no, chunk.substr(start, nl - start));
-      }
-      start = nl + 1;
-    }
-  }
-  if (!carry.empty()) fn(++line_no, std::string_view(carry));
-}
-
-// The exact phase of integer counts in one pass plus one sequential pass: the raw 64-bit running
-// sum goes to a spill store as int64 bit patterns; the integer trend round(mean)·i, known only at
-// the end, is removed when the phase store is written.
-class CountPhaseBuilder {
+// The input, mapped read-only (no copy into the process); the parse releases what it has passed,
+// so the pages stay in the page cache but not in the resident memory.
+class MappedFile {
  public:
-  CountPhaseBuilder(std::string name, std::int64_t memory_values) : name_(std::move(name)), raw_(memory_values),
-                                                                    memory_(memory_values) {}
-  // Returns false if the running sum would leave ±2^62.
-  bool add(std::int64_t c) {
-    acc_ += c;
-    if (acc_ >= kLimit || acc_ <= -kLimit) return false;
-    double bits;
-    std::memcpy(&bits, &acc_, sizeof bits);
-    raw_.append(bits);
-    ++n_;
+  explicit MappedFile(const std::string& path) {
+    fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd_ < 0) throw InputError(system_error(path + ": cannot open"));
+    struct stat st{};
+    if (::fstat(fd_, &st) != 0) throw InputError(system_error(path + ": cannot read"));
+    if (!S_ISREG(st.st_mode))
+      throw InputError(path + ": not a regular file (a pipe, device or directory): write the record to a file first");
+    size_ = static_cast<std::size_t>(st.st_size);
+    if (size_ == 0) return;
+    void* m = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd_, 0);
+    if (m == MAP_FAILED) throw InputError(system_error(path + ": cannot map"));
+    data_ = static_cast<const char*>(m);
+    ::madvise(m, size_, MADV_SEQUENTIAL);
+  }
+  ~MappedFile() {
+    if (data_) ::munmap(const_cast<char*>(data_), size_);
+    if (fd_ >= 0) ::close(fd_);
+  }
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+  const char* data() const { return data_; }
+  std::size_t size() const { return size_; }
+  /// Drops [from, to) from the resident memory (whole pages, rounded outwards).
+  void release(std::size_t from, std::size_t to) const {
+    static const auto page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
+    from = from / page * page;
+    to = std::min(size_, (to + page - 1) / page * page);
+    if (data_ && to > from) ::madvise(const_cast<char*>(data_) + from, to - from, MADV_DONTNEED);
+  }
+
+ private:
+  int fd_ = -1;
+  const char* data_ = nullptr;
+  std::size_t size_ = 0;
+};
+
+struct Layout {
+  enum Kind { one_per_line, one_line } kind = one_per_line;
+  char delim = ' ';           // ',', ';' or ' ' (runs of blanks)
+  std::size_t column = 0;     // the field used (one per line)
+  bool header = false;        // the file names its columns; false: exactly one value per line
+  std::string name;
+};
+
+struct LineError {
+  std::int64_t line = 0;  // 1-based, counted from where the parse began
+  std::string what;
+};
+
+// Parses a number at p (after an optional '+'); returns the end of it, or nullptr.
+template <class Value>
+const char* number(const char* p, const char* e, Value& v) {
+  if (*p == '+') {
+    ++p;
+    if (*p == '-' || *p == '+') return nullptr;
+  }
+  const auto [q, ec] = std::from_chars(p, e, v);
+  return ec == std::errc() ? q : nullptr;
+}
+
+// A field's text for a message: up to the next separator.
+std::string field_text(const char* p, char delim) {
+  const char* q = p;
+  while (*q != '\n' && *q != delim && !(delim == ' ' && blank(*q))) ++q;
+  return std::string(trim(std::string_view(p, static_cast<std::size_t>(q - p))));
+}
+
+template <class Value>
+std::string expected(const char* field, char delim) {
+  const std::string text = field_text(field, delim);
+  if constexpr (std::is_integral_v<Value>) return "expected an integer count, got '" + text + "'";
+  return is_number(text) ? "expected a finite number, got '" + text + "'" : "expected a number, got '" + text + "'";
+}
+
+// What a value may be: finite (rates), within ±2^52 (counts). nullptr or what is wrong.
+template <class Value>
+const char* value_error(Value v) {
+  if constexpr (std::is_integral_v<Value>) return v > kMaxCount || v < -kMaxCount ? "count out of range (|c| > 2^52)" : nullptr;
+  return std::isfinite(v) ? nullptr : "";  // "": the field's text says it (expected a finite number)
+}
+
+// Whole lines [p, e) (e just after a '\n') of a one-value-per-line layout into sink(value);
+// `line` counts the lines passed. False on the first bad line, described in err.
+template <class Value, class Sink>
+bool parse_lines(const Layout& layout, const char* p, const char* e, std::int64_t& line, Sink& sink, LineError& err) {
+  const char d = layout.delim;
+  auto fail = [&](std::string what) {
+    err = {line, std::move(what)};
+    return false;
+  };
+  while (p < e) {
+    ++line;
+    while (blank(*p)) ++p;
+    if (*p == '\n' || *p == '#') {  // empty or comment
+      p = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p))) + 1;
+      continue;
+    }
+    for (std::size_t k = 0; k < layout.column; ++k) {  // to the chosen field
+      if (d == ' ') {
+        while (!blank(*p) && *p != '\n') ++p;
+        while (blank(*p)) ++p;
+      } else {
+        while (*p != d && *p != '\n') ++p;
+        if (*p == d) ++p;
+      }
+      if (*p == '\n') return fail("missing column '" + layout.name + "'");
+    }
+    while (blank(*p)) ++p;
+    if ((d != ' ' && *p == d) || *p == '\n') return fail("missing column '" + layout.name + "'");
+    Value v;
+    const char* q = number<Value>(p, e, v);
+    if (!q || !(*q == '\n' || *q == d || blank(*q))) return fail(expected<Value>(p, d));
+    if (const char* bad = value_error(v)) return fail(*bad ? bad : expected<Value>(p, d));
+    while (blank(*q)) ++q;
+    if (*q != '\n') {
+      if (!layout.header) return fail("more than one value on the line (a file without a header has one column)");
+      q = static_cast<const char*>(std::memchr(q, '\n', static_cast<std::size_t>(e - q)));
+    }
+    sink(v);
+    p = q + 1;
+  }
+  return true;
+}
+
+// The first content line of [p, e) decides the layout (docs/allan-input.md): sets `data` to where
+// the values begin (after a header) and `lines` to the lines before it. Returns false for a file
+// without content.
+bool detect(const std::string& path, const char* begin, const char* e, const std::string& channel, Layout& layout,
+            const char*& data, std::int64_t& lines) {
+  auto fail = [&](std::int64_t line, const std::string& what) {
+    throw InputError(path + ":" + std::to_string(line) + ": " + what);
+  };
+  constexpr std::size_t kJudge = std::size_t{1} << 16;  // a longer first line is judged by its start
+  for (const char* p = begin; p < e;) {
+    const char* nl = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p)));
+    const char* end = nl ? nl : e;
+    const std::string_view content = trim(std::string_view(p, static_cast<std::size_t>(end - p)));
+    if (content.empty() || content.front() == '#') {  // skipped
+      ++lines;
+      p = end + 1;
+      continue;
+    }
+    std::string_view start = content.substr(0, kJudge);
+    if (start.size() < content.size())  // its last field may be cut
+      while (!start.empty() && !blank(start.back()) && start.back() != ',' && start.back() != ';') start.remove_suffix(1);
+    layout.delim = start.find(',') != std::string_view::npos   ? ','
+                   : start.find(';') != std::string_view::npos ? ';'
+                                                                : ' ';
+    std::vector<std::string_view> fields = split(start, layout.delim);
+    if (fields.size() > 1 && fields.back().empty()) fields.pop_back();  // a trailing delimiter
+    // A header names its columns: no field of it is a number (a line of numbers with a word
+    // among them is data with a bad value, reported as such).
+    const bool header = std::none_of(fields.begin(), fields.end(), [](std::string_view f) { return f.empty() || is_number(f); });
+    if (!header) {
+      if (!channel.empty()) fail(lines + 1, "--channel given but the file has no header line naming its columns");
+      layout.kind = fields.size() == 1 && start.size() == content.size() ? Layout::one_per_line : Layout::one_line;
+      layout.name = layout.kind == Layout::one_per_line ? "1" : "line " + std::to_string(lines + 1);
+      data = p;
+      return true;
+    }
+    fields = split(content, layout.delim);
+    layout.header = true;
+    if (channel.empty()) {
+      if (fields.size() != 1) fail(lines + 1, std::to_string(fields.size()) + " columns: choose one with --channel NAME");
+    } else {
+      const auto it = std::find(fields.begin(), fields.end(), channel);
+      if (it == fields.end()) {
+        std::string names;
+        for (auto f : fields) names.append(names.empty() ? "" : ", ").append(f);
+        fail(lines + 1, "no column '" + channel + "' (columns: " + names + ")");
+      }
+      layout.column = static_cast<std::size_t>(it - fields.begin());
+    }
+    layout.name = std::string(fields[layout.column]);
+    ++lines;
+    data = nl ? nl + 1 : e;
     return true;
   }
-  std::int64_t size() const { return n_; }
-  AllanInput finish(double rad_per_count) {
-    raw_.finish();
-    AllanInput in;
-    in.samples = n_;
-    in.phase_scale = rad_per_count;
-    in.phase = std::make_unique<SpillStore>(memory_);
-    in.phase->append(0.0);
-    if (n_ == 0) return in;
-    const auto trend = static_cast<std::int64_t>(std::llround(static_cast<long double>(acc_) / static_cast<long double>(n_)));
-    std::vector<double> block;
-    constexpr std::int64_t kExact = std::int64_t{1} << 53;
-    for (std::int64_t i = 0; i < n_; i += 1 << 16) {
-      block.resize(static_cast<std::size_t>(std::min<std::int64_t>(1 << 16, n_ - i)));
-      raw_.read(i, block);
-      for (std::size_t j = 0; j < block.size(); ++j) {
-        std::int64_t cum;
-        std::memcpy(&cum, &block[j], sizeof cum);
-        const std::int64_t x = cum - trend * (i + static_cast<std::int64_t>(j) + 1);  // exact
-        if (x >= kExact || x <= -kExact)
-          throw InputError(name_ + ": cumulative count exceeds 2^53 even without its trend");
-        in.phase->append(static_cast<double>(x));
-      }
+  return false;
+}
+
+// ---- The phase, a block of values at a time ----
+//
+// The values come in blocks (1 MB of the file, or 65 536 values of a one-line record). Each
+// block's own part is made alone, by whichever thread parsed it; the blocks are joined in file
+// order. The arithmetic depends only on the blocks, never on the threads: any thread count gives
+// the same phase, bit for bit.
+
+// Integer counts: the exact 64-bit prefix sums P_i of the block; joined, x = X + P_i − t·(i+1)
+// with X the phase before the block and t the rounded mean count of the first block (any integer
+// trend leaves every difference of the phase unchanged: this one keeps it small).
+class CountBlocks {
+ public:
+  struct Block {
+    std::vector<std::int64_t> prefix;
+  };
+  explicit CountBlocks(std::int64_t memory_values, bool background_writes)
+      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)) {
+    phase_->append(0.0);
+  }
+  /// Worker side; false if a prefix leaves ±2^62.
+  static bool prepare(std::span<const std::int64_t> values, Block& out) {
+    out.prefix.resize(values.size());
+    std::int64_t acc = 0;
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      if (__builtin_add_overflow(acc, values[i], &acc) || acc >= kLimit || acc <= -kLimit) return false;
+      out.prefix[i] = acc;
     }
-    in.phase->finish();
-    return in;
+    return true;
+  }
+  /// In file order; false when the phase leaves ±2^53.
+  bool join(const Block& b) {
+    if (b.prefix.empty()) return true;
+    const auto n = static_cast<std::int64_t>(b.prefix.size());
+    if (!started_) {
+      trend_ = static_cast<std::int64_t>(std::llround(static_cast<long double>(b.prefix.back()) / static_cast<long double>(n)));
+      started_ = true;
+    }
+    x_.resize(b.prefix.size());
+    for (std::int64_t i = 0; i < n; ++i) {
+      std::int64_t t, x;  // base + P_i − trend·(i+1), exact or refused
+      if (__builtin_mul_overflow(trend_, i + 1, &t) || __builtin_sub_overflow(b.prefix[i], t, &x) ||
+          __builtin_add_overflow(x, base_, &x) || x >= kExact || x <= -kExact)
+        return false;
+      x_[static_cast<std::size_t>(i)] = static_cast<double>(x);
+    }
+    phase_->append(x_);
+    base_ = static_cast<std::int64_t>(x_.back());
+    return true;
+  }
+  std::int64_t samples() const { return phase_->size() - 1; }
+  std::unique_ptr<SpillStore> finish() {
+    phase_->finish();
+    return std::move(phase_);
   }
 
  private:
   static constexpr std::int64_t kLimit = std::int64_t{1} << 62;
-  std::string name_;
-  SpillStore raw_;
-  std::int64_t memory_;
-  std::int64_t acc_ = 0, n_ = 0;
+  std::unique_ptr<SpillStore> phase_;
+  std::vector<double> x_;  // the joined block's phase
+  bool started_ = false;
+  std::int64_t trend_ = 0, base_ = 0;
 };
+
+// Rates: the block's mean μ and its prefix sums L_i of y − μ in 80-bit long double; joined,
+// x = X + τ0·s·(L_i + (μ − ȳ0)·(i+1)), ȳ0 the mean of the first block: the phase of y − ȳ0. What
+// is left of the record's mean is a linear trend of the phase, which no difference of it sees
+// (docs/allan.md §Precision).
+class RateBlocks {
+ public:
+  struct Block {
+    std::vector<double> local;  // L_i, rounded
+    long double mean = 0.0L, total = 0.0L;  // μ, L_{n−1}
+  };
+  RateBlocks(std::int64_t memory_values, bool background_writes, long double step)
+      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)), step_(step) {
+    phase_->append(0.0);
+  }
+  static bool prepare(std::span<const double> values, Block& out) {
+    out.local.resize(values.size());
+    long double sum = 0.0L;
+    for (double y : values) sum += y;
+    out.mean = values.empty() ? 0.0L : sum / static_cast<long double>(values.size());
+    long double acc = 0.0L;
+    for (std::size_t i = 0; i < values.size(); ++i) out.local[i] = static_cast<double>(acc += values[i] - out.mean);
+    out.total = acc;
+    return true;
+  }
+  bool join(const Block& b) {
+    if (b.local.empty()) return true;
+    if (!started_) {
+      mean_ = b.mean;
+      started_ = true;
+    }
+    // In double (vectorised): each value rounded a few times, none of it carried on; the base
+    // from block to block in long double.
+    const long double c = b.mean - mean_;
+    const double x0 = static_cast<double>(base_), s = static_cast<double>(step_), cd = static_cast<double>(c);
+    x_.resize(b.local.size());
+    for (std::size_t i = 0; i < b.local.size(); ++i) x_[i] = x0 + s * (b.local[i] + cd * static_cast<double>(i + 1));
+    phase_->append(x_);
+    base_ += step_ * (b.total + c * static_cast<long double>(b.local.size()));
+    return true;
+  }
+  std::int64_t samples() const { return phase_->size() - 1; }
+  std::unique_ptr<SpillStore> finish() {
+    phase_->finish();
+    return std::move(phase_);
+  }
+
+ private:
+  std::unique_ptr<SpillStore> phase_;
+  long double step_;
+  std::vector<double> x_;  // the joined block's phase
+  bool started_ = false;
+  long double mean_ = 0.0L, base_ = 0.0L;
+};
+
+// ---- Parsing ----
+
+constexpr std::size_t kBlockBytes = std::size_t{1} << 20;
+constexpr std::size_t kRowBlock = std::size_t{1} << 16;  // values of a one-line record per block
+const char* const kCountOverflow = "cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)";
+
+// A one-value-per-line file from `data` on, in blocks of whole lines: block k holds the lines that
+// begin in [data + k·kBlockBytes, data + (k+1)·kBlockBytes). `threads` threads each take the next
+// block, parse it and make its part of the phase alone, then join it in file order (a turn per
+// block). The first bad line of the file is the one reported.
+template <class Value, class Blocks>
+void parse_lines_in_blocks(const std::string& path, const MappedFile& file, const Layout& layout, const char* data,
+                           std::int64_t lines_before, int threads, Blocks& blocks) {
+  const char* const begin = file.data();
+  const std::size_t size = file.size();
+  const auto first = static_cast<std::size_t>(data - begin);
+  const std::size_t count = size > first ? (size - first + kBlockBytes - 1) / kBlockBytes : 0;
+  auto block_start = [&](std::size_t k) -> std::size_t {  // where block k's first line begins
+    if (k == 0) return first;
+    const std::size_t pos = first + k * kBlockBytes;
+    if (pos >= size) return size;
+    if (begin[pos - 1] == '\n') return pos;
+    const char* nl = static_cast<const char*>(std::memchr(begin + pos, '\n', size - pos));
+    return nl ? static_cast<std::size_t>(nl - begin) + 1 : size;
+  };
+  std::atomic<std::size_t> next{0};
+  std::mutex turn_mutex;
+  std::condition_variable turn_changed;
+  std::size_t turn = 0;
+  std::int64_t lines = lines_before;
+  bool stop = false;
+  std::string error;
+  auto worker = [&] {
+    std::vector<Value> values;
+    typename Blocks::Block block;
+    std::string tail;
+    for (;;) {
+      const std::size_t k = next++;
+      if (k >= count) return;
+      const std::size_t s = block_start(k), e = block_start(k + 1);
+      // Whole lines up to the last '\n'; a last line without one is parsed from a copy that has it.
+      std::size_t whole = e;
+      while (whole > s && begin[whole - 1] != '\n') --whole;
+      values.clear();
+      auto keep = [&](Value v) { values.push_back(v); };
+      std::int64_t block_lines = 0;
+      LineError err;
+      bool ok = parse_lines<Value>(layout, begin + s, begin + whole, block_lines, keep, err);
+      if (ok && whole < e) {
+        tail.assign(begin + whole, begin + e);
+        tail.push_back('\n');
+        ok = parse_lines<Value>(layout, tail.data(), tail.data() + tail.size(), block_lines, keep, err);
+      }
+      file.release(s, e);
+      const bool prepared = ok && Blocks::prepare(values, block);
+      std::unique_lock<std::mutex> lock(turn_mutex);
+      turn_changed.wait(lock, [&] { return stop || turn == k; });
+      if (stop) return;
+      lock.unlock();
+      std::string refused;  // in file order
+      if (!ok) refused = path + ":" + std::to_string(lines + err.line) + ": " + err.what;
+      else if (!prepared || !blocks.join(block)) refused = path + ": " + kCountOverflow;
+      lock.lock();
+      lines += block_lines;
+      ++turn;
+      if (!refused.empty()) {
+        error = refused;
+        stop = true;
+      }
+      turn_changed.notify_all();
+    }
+  };
+  {
+    std::vector<std::jthread> pool;
+    for (int t = 1; t < std::min<int>(threads, static_cast<int>(std::max<std::size_t>(count, 1))); ++t)
+      pool.emplace_back(worker);
+    worker();
+  }
+  if (!error.empty()) throw InputError(error);
+}
+
+// A one-line record: its fields, a block of kRowBlock values at a time; later content lines are an
+// error. Bounds are checked everywhere: the line may end the file without a '\n'.
+template <class Value, class Blocks>
+void parse_row(const std::string& path, const MappedFile& file, const Layout& layout, const char* data,
+               std::int64_t lines_before, Blocks& blocks) {
+  const char* const e = file.data() + file.size();
+  const char d = layout.delim;
+  const std::int64_t line = lines_before + 1;
+  auto fail = [&](std::int64_t at, const std::string& what) {
+    throw InputError(path + ":" + std::to_string(at) + ": " + what);
+  };
+  const char* end = static_cast<const char*>(std::memchr(data, '\n', static_cast<std::size_t>(e - data)));
+  if (!end) end = e;
+  std::vector<Value> values;
+  typename Blocks::Block block;
+  std::int64_t index = 0;
+  auto flush = [&] {
+    if (!Blocks::prepare(values, block) || !blocks.join(block)) fail(line, kCountOverflow);
+    values.clear();
+  };
+  auto bad = [&](const std::string& what) { fail(line, "value " + std::to_string(index + 1) + ": " + what); };
+  auto text = [&](const char* p) {  // a field's text for a message
+    const char* q = p;
+    while (q < end && *q != d && !blank(*q)) ++q;
+    return std::string(p, q);
+  };
+  for (const char* p = data; p < end;) {
+    while (p < end && blank(*p)) ++p;
+    if (p == end) break;
+    if (*p == d) {  // an empty field, or the trailing delimiter of the line
+      const char* q = p + 1;
+      while (q < end && blank(*q)) ++q;
+      if (q != end) bad("empty");
+      break;
+    }
+    Value v;
+    const char* q = p;
+    if (*q == '+') ++q;
+    const auto [r, ec] = std::from_chars(q, end, v);
+    const bool separated = r == end || *r == d || blank(*r);
+    if ((*p == '+' && q < end && (*q == '-' || *q == '+')) || ec != std::errc() || !separated) {
+      const std::string t = text(p);
+      if constexpr (std::is_integral_v<Value>) bad("expected an integer count, got '" + t + "'");
+      bad(is_number(t) ? "expected a finite number, got '" + t + "'" : "expected a number, got '" + t + "'");
+    }
+    if (const char* wrong = value_error(v)) bad(*wrong ? std::string(wrong) : "expected a finite number, got '" + text(p) + "'");
+    values.push_back(v);
+    ++index;
+    if (values.size() == kRowBlock) {
+      flush();
+      file.release(0, static_cast<std::size_t>(r - file.data()));
+    }
+    p = r;
+    while (p < end && blank(*p)) ++p;
+    if (d != ' ' && p < end && *p == d) ++p;
+  }
+  flush();
+  // Only empty and comment lines may follow.
+  std::int64_t at = line;
+  for (const char* p = end < e ? end + 1 : e; p < e;) {
+    const char* nl = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p)));
+    const char* stop = nl ? nl : e;
+    ++at;
+    const std::string_view rest = trim(std::string_view(p, static_cast<std::size_t>(stop - p)));
+    if (!rest.empty() && rest.front() != '#')
+      fail(at, "a second line of values after line " + std::to_string(line) + "'s " + std::to_string(index) +
+                   " (a record on one line; a table needs a header line naming its columns)");
+    p = stop + 1;
+  }
+}
+
+constexpr std::int64_t kMinSamples = 8;
+
+std::string too_few(std::int64_t n) {
+  return "only " + std::to_string(n) + " samples; the Allan analysis needs at least " + std::to_string(kMinSamples);
+}
 
 }  // namespace
 
 AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o) {
-  auto fail = [&](std::int64_t line, const std::string& what) -> void {
-    throw InputError(path + (line > 0 ? ":" + std::to_string(line) : std::string()) + ": " + what);
-  };
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(std::fopen(path.c_str(), "rb"), &std::fclose);
-  if (!f) fail(0, std::string("cannot open: ") + std::strerror(errno));
-  char magic[16] = {};
-  if (std::fread(magic, 1, 16, f.get()) == 16 && std::memcmp(magic, "SQLite format 3", 16) == 0)
-    fail(0, "a run store is not a text record: use fogcal allan STORE.db --channel gx|gy|gz (docs/allan-input.md)");
-  std::rewind(f.get());
-
-  const bool counts = o.kind == AllanInputKind::counts;
-  // Rates: raw values first (the mean is needed before the phase); counts: the running sum directly.
-  SpillStore raw(counts ? 1 : o.memory_values);
-  CountPhaseBuilder count_phase(path, o.memory_values);
-  long double sum = 0.0L;
-  char delim = 0;
-  std::int64_t column = -1;  // index of the channel
-  std::string column_name;
-  std::vector<std::string_view> fields;
-  for_each_line(f.get(), [&](std::int64_t line_no, std::string_view line) {
-    line = trim(line);
-    if (line.empty() || line.front() == '#') return;
-    if (delim == 0) {  // the first content line fixes the delimiter and tells if there is a header
-      delim = line.find(',') != std::string_view::npos ? ',' : line.find(';') != std::string_view::npos ? ';' : ' ';
-      split(line, delim, fields);
-      double probe;
-      bool header = false;
-      for (auto s : fields) header = header || !parse_double(s, probe);
-      if (header) {
-        if (o.channel.empty()) {
-          if (fields.size() != 1)
-            fail(line_no, std::to_string(fields.size()) + " columns: choose one with --channel NAME");
-          column = 0;
-        } else {
-          for (std::size_t k = 0; k < fields.size(); ++k)
-            if (fields[k] == o.channel) column = static_cast<std::int64_t>(k);
-          if (column < 0) {
-            std::string names;
-            for (auto s : fields) {
-              if (!names.empty()) names.append(", ");
-              names.append(s);
-            }
-            fail(line_no, "no column '" + o.channel + "' (columns: " + names + ")");
-          }
-        }
-        column_name = std::string(fields[static_cast<std::size_t>(column)]);
-        return;
-      }
-      if (!o.channel.empty()) fail(line_no, "--channel given but the file has no header line naming its columns");
-      if (fields.size() != 1) fail(line_no, std::to_string(fields.size()) + " columns but no header: name them to use --channel");
-      column = 0;
-      column_name.assign(1, '1');  // not = "1": GCC 12 -Wrestrict false positive (PR 105329)
-    }
-    split(line, delim, fields);
-    if (static_cast<std::int64_t>(fields.size()) <= column)
-      fail(line_no, "missing column '" + column_name + "'");
-    const std::string_view s = fields[static_cast<std::size_t>(column)];
-    double v;
-    if (counts) {
-      std::int64_t c;
-      if (!parse_count(s, c)) fail(line_no, "expected an integer count, got '" + std::string(s) + "'");
-      if (c > (std::int64_t{1} << 52) || c < -(std::int64_t{1} << 52)) fail(line_no, "count out of range (|c| > 2^52)");
-      if (!count_phase.add(c)) fail(line_no, "cumulative count overflows");
-      return;
-    }
-    if (!parse_double(s, v)) fail(line_no, "expected a number, got '" + std::string(s) + "'");
-    sum += v;
-    raw.append(v);
-  });
-  if (std::ferror(f.get())) fail(0, "read error");
-  const std::int64_t n = counts ? count_phase.size() : (raw.finish(), raw.size());
-  if (n < 8) fail(0, "only " + std::to_string(n) + " samples; the Allan analysis needs at least 8");
-  if (counts) {
-    AllanInput in = count_phase.finish(o.scale);
-    in.column = column_name;
-    return in;
-  }
-
+  const MappedFile file(path);
+  const char* begin = file.data();
+  const char* end = begin + file.size();
+  if (file.size() >= 16 && std::memcmp(begin, "SQLite format 3", 16) == 0)
+    throw InputError(path + ": a run store is not a text record: use fogcal allan STORE.db --channel gx|gy|gz (docs/allan-input.md)");
+  Layout layout;
+  const char* data = nullptr;
+  std::int64_t lines = 0;
+  if (!begin || !detect(path, begin, end, o.channel, layout, data, lines)) throw InputError(path + ": " + too_few(0));
   AllanInput in;
-  in.samples = n;
-  in.column = column_name;
-  in.phase = std::make_unique<SpillStore>(o.memory_values);
-  in.phase->append(0.0);
-  std::vector<double> chunk;
-  const long double mean = sum / static_cast<long double>(n);
-  long double acc = 0.0L;
-  const long double dt = o.sample_period * static_cast<long double>(o.scale);
-  for (std::int64_t i = 0; i < n; i += 1 << 16) {
-    chunk.resize(static_cast<std::size_t>(std::min<std::int64_t>(1 << 16, n - i)));
-    raw.read(i, chunk);
-    for (double y : chunk) in.phase->append(static_cast<double>(acc += (y - mean) * dt));
+  in.column = layout.name;
+  // Threads for a long file only: a short one is parsed before a thread would have started.
+  const int threads = file.size() > 8 * kBlockBytes ? std::max(1, o.threads) : 1;
+  auto parse = [&](auto value_type, auto& blocks) {
+    using Value = decltype(value_type);
+    if (layout.kind == Layout::one_line) parse_row<Value>(path, file, layout, data, lines, blocks);
+    else parse_lines_in_blocks<Value>(path, file, layout, data, lines, threads, blocks);
+    in.samples = blocks.samples();
+    if (in.samples < kMinSamples) throw InputError(path + ": " + too_few(in.samples));
+    in.phase = blocks.finish();
+  };
+  if (o.kind == AllanInputKind::counts) {
+    CountBlocks blocks(o.memory_values, o.threads > 1);
+    parse(std::int64_t{}, blocks);
+    in.phase_scale = o.scale;
+  } else {
+    RateBlocks blocks(o.memory_values, o.threads > 1, static_cast<long double>(o.sample_period) * static_cast<long double>(o.scale));
+    parse(double{}, blocks);
+    in.phase_scale = 1.0;
   }
-  in.phase_scale = 1.0;
-  in.phase->finish();
   return in;
 }
 
 AllanInput allan_input_from_counts(CountStream& stream, const AllanInputOptions& o) {
   const std::string name = stream.name();
-  auto fail = [&](const std::string& what) -> void { throw InputError(name + ": " + what); };
-  CountPhaseBuilder builder(name, o.memory_values);
+  auto fail = [&](const std::string& what) { throw InputError(name + ": " + what); };
+  CountPhase phase(o.memory_values, o.threads > 1);
   std::vector<std::int64_t> chunk(1 << 16);
-  for (;;) {
-    const std::size_t got = stream.next(chunk);
-    if (got == 0) break;
-    for (std::size_t i = 0; i < got; ++i) {
+  std::int64_t frame = 0;
+  while (const std::size_t got = stream.next(chunk)) {
+    for (std::size_t i = 0; i < got; ++i, ++frame) {
       const std::int64_t c = chunk[i];
-      if (c > (std::int64_t{1} << 52) || c < -(std::int64_t{1} << 52))
-        fail("count " + std::to_string(c) + " at frame " + std::to_string(builder.size()) + " out of range (|c| > 2^52)");
-      if (!builder.add(c)) fail("cumulative count overflows");
+      if (c > kMaxCount || c < -kMaxCount)
+        fail("count " + std::to_string(c) + " at frame " + std::to_string(frame) + " out of range (|c| > 2^52)");
+      if (!phase.add(c)) fail("cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)");
     }
   }
-  if (builder.size() < 8) fail("only " + std::to_string(builder.size()) + " samples; the Allan analysis needs at least 8");
-  AllanInput in = builder.finish(o.scale);
+  AllanInput in;
+  in.samples = phase.samples();
+  if (in.samples < kMinSamples) fail(too_few(in.samples));
+  if (!phase.finish()) fail("cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)");
+  in.phase = phase.take();
+  in.phase_scale = o.scale;
   in.column = name;
   return in;
 }

@@ -3,3 +3,4 @@ add_executable(fogcal main.cpp simulate_command.cpp allan_command.cpp coefficien
                       export_command.cpp inspect_command.cpp upload_command.cpp)
 target_link_libraries(fogcal PRIVATE fogcal_bench fogcal_in_process_bench fogcal_calib CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
 set_target_properties(fogcal PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+install(TARGETS fogcal RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <exception>
 
+#include "fogcal/bench/build_info.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "allan_command.hpp"
@@ -18,7 +19,8 @@
 
 int main(int argc, char** argv) {
   CLI::App app{"fogcal: calibration bench for fibre-optic-gyro inclinometer probes"};
-  app.set_version_flag("--version", FOGCAL_VERSION);
+  app.set_version_flag("--version", std::string("fogcal ") + fogcal::bench::software_version() + " (commit " +
+                                         fogcal::bench::git_commit() + ")");
   app.require_subcommand(1);
   fogcal::cli::add_simulate_command(app);
   fogcal::cli::add_allan_command(app);
