@@ -164,15 +164,22 @@ FOGCAL_CLONES void sum_sq_second_difference_chain(const double* const* p, int g,
 // four segments' four consecutive steps are made from vector loads and transposed into four steps
 // of the four lanes. Σ(Ws + E)² = n Ws² + 2 Ws ΣE + ΣE² joins the segments; the rest after them
 // runs as one scalar chain.
+// GCC's and clang's spelling of the same two-vector shuffle (clang builds the fuzz targets).
+#if defined(__clang__)
+#define FOGCAL_SHUFFLE(x, y, i, j, k, l) __builtin_shufflevector(x, y, i, j, k, l)
+#else
+#define FOGCAL_SHUFFLE(x, y, i, j, k, l) __builtin_shuffle(x, y, Mask{i, j, k, l})
+#endif
 FOGCAL_INLINE void transpose4(Lanes4& a, Lanes4& b, Lanes4& c, Lanes4& d) {
-  using Mask = long long __attribute__((vector_size(32)));
-  const Lanes4 t0 = __builtin_shuffle(a, b, Mask{0, 4, 2, 6}), t1 = __builtin_shuffle(a, b, Mask{1, 5, 3, 7});
-  const Lanes4 t2 = __builtin_shuffle(c, d, Mask{0, 4, 2, 6}), t3 = __builtin_shuffle(c, d, Mask{1, 5, 3, 7});
-  a = __builtin_shuffle(t0, t2, Mask{0, 1, 4, 5});
-  b = __builtin_shuffle(t1, t3, Mask{0, 1, 4, 5});
-  c = __builtin_shuffle(t0, t2, Mask{2, 3, 6, 7});
-  d = __builtin_shuffle(t1, t3, Mask{2, 3, 6, 7});
+  [[maybe_unused]] typedef long long Mask __attribute__((vector_size(32)));
+  const Lanes4 t0 = FOGCAL_SHUFFLE(a, b, 0, 4, 2, 6), t1 = FOGCAL_SHUFFLE(a, b, 1, 5, 3, 7);
+  const Lanes4 t2 = FOGCAL_SHUFFLE(c, d, 0, 4, 2, 6), t3 = FOGCAL_SHUFFLE(c, d, 1, 5, 3, 7);
+  a = FOGCAL_SHUFFLE(t0, t2, 0, 1, 4, 5);
+  b = FOGCAL_SHUFFLE(t1, t3, 0, 1, 4, 5);
+  c = FOGCAL_SHUFFLE(t0, t2, 2, 3, 6, 7);
+  d = FOGCAL_SHUFFLE(t1, t3, 2, 3, 6, 7);
 }
+#undef FOGCAL_SHUFFLE
 
 FOGCAL_INLINE double third_difference_at(const double* x0, const double* x1, const double* x2, const double* x3,
                                          std::int64_t t) {
