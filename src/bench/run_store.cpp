@@ -304,6 +304,10 @@ class Statement {
     check(sqlite3_bind_blob(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT));
     return *this;
   }
+  Statement& bind_null(int i) {
+    check(sqlite3_bind_null(stmt_, i));
+    return *this;
+  }
   Statement& bind(int i, const Cell& v) {
     std::visit(
         [&](const auto& x) {
@@ -901,7 +905,7 @@ class SqliteRunStore final : public RunStore {
     if (known_run)
       s.bind(1, *u.run);
     else
-      s.bind(1, Cell());  // NULL
+      s.bind_null(1);  // (not bind(1, Cell()): GCC 12 -O1 with ASan warns maybe-uninitialized inside std::visit)
     s.bind(2, u.at.empty() ? now_iso8601() : u.at).bind(3, u.file).bind(4, u.source_sha256).bind(5, u.image_sha256);
     s.bind(6, std::int64_t{u.image_crc32}).bind(7, static_cast<std::int64_t>(u.image_bytes)).bind(8, u.probe_uri);
     s.bind(9, u.probe_serial).bind(10, u.result).bind(11, u.detail);
