@@ -255,6 +255,12 @@ TEST(CoefficientFile, ChangedContentIsRefusedRewrittenFormIsNot) {
                   .starts_with("f.json: not valid JSON: "));
   EXPECT_EQ(input_error_of([&] { bench::parse_coefficient_file("[1]", "f.json"); }),
             "f.json: not a JSON object (a coefficient file is one)");
+  // A number past the double range (found by fuzz/coefficient_file_fuzz.cpp: nlohmann throws
+  // out_of_range, not parse_error, and it escaped as an unnamed error).
+  std::string huge = text;
+  huge.replace(huge.find("\"estimate\": ") + 12, 1, "-7.9e962140, \"x\": 1");
+  EXPECT_TRUE(input_error_of([&] { bench::parse_coefficient_file(huge, "f.json"); })
+                  .starts_with("f.json: not valid JSON: number overflow parsing '-7.9e962140'"));
   // A future schema, hashed right: refused on the version.
   auto j = nlohmann::json::parse(text);
   j["schema_version"] = 2;

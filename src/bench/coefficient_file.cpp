@@ -377,8 +377,10 @@ CoefficientFile from_json(const json& j, const std::string& source) {
 json parse_json_text(std::string_view text, const std::string& source) {
   try {
     return json::parse(text.begin(), text.end());
-  } catch (const json::parse_error& e) {
-    // nlohmann's message: "[json.exception.parse_error.101] parse error at line 3, column 5: ..."
+  } catch (const json::exception& e) {
+    // Found by fuzz/coefficient_file_fuzz.cpp: a number past the double range is not a
+    // parse_error but an out_of_range (406). nlohmann's message:
+    // "[json.exception.parse_error.101] parse error at line 3, column 5: ...".
     std::string what = e.what();
     if (const auto at = what.find("] "); at != std::string::npos) what = what.substr(at + 2);
     throw InputError(source + ": not valid JSON: " + what);
