@@ -147,16 +147,16 @@ INSTANTIATE_TEST_SUITE_P(
     // Five replies late or lost: the driver's retries (3) run out, or its recovery outlasts the
     // stand's watchdog (2 s), which quick-stops the stand with fault 3.
     ::testing::Values(
-        Fault{.name = "ReplyPastTheTimeout", .commands = {"modbus-delay 450 5"}, .evidence = {"no reply within", "faulted (code 3)"}},
-        Fault{.name = "DroppedReplies", .commands = {"modbus-drop 5"}, .evidence = {"no reply within", "faulted (code 3)"}},
+        Fault{.name = "ReplyPastTheTimeout", .commands = {"modbus-delay 450 5"}, .evidence = {"no reply within", "faulted (code 3, watchdog)"}},
+        Fault{.name = "DroppedReplies", .commands = {"modbus-drop 5"}, .evidence = {"no reply within", "faulted (code 3, watchdog)"}},
         // The driver reconnects under the step: the simulator sees a new connection.
         Fault{.name = "StandDisconnect", .commands = {"modbus-disconnect"}, .sim_counter = "modbus_connections"},
         Fault{.name = "ControllerRestart", .commands = {"modbus-restart 500"}, .evidence = {"homing again", "no longer homed"},
               .moves_table = true},
-        Fault{.name = "LatchedFault", .commands = {"fault 0 16"}, .evidence = {"faulted (code 16)"}, .moves_table = true},
+        Fault{.name = "LatchedFault", .commands = {"fault 0 16"}, .evidence = {"faulted (code 16, drive fault)"}, .moves_table = true},
         Fault{.name = "EStop", .commands = {"estop"}, .evidence = {"-> Held: e-stop on"}, .moves_table = true},
         // Armed for the next move of the azimuth axis, which then stops off target.
-        Fault{.name = "NeverSettles", .commands = {"no-settle 0"}, .evidence = {"faulted (code 1)"}},
+        Fault{.name = "NeverSettles", .commands = {"no-settle 0"}, .evidence = {"faulted (code 1, settle timeout)"}},
         Fault{.name = "ProbeCorruption", .commands = {"probe-corrupt 0.05"}, .undo = "probe-corrupt 0", .evidence = {"corrupted packets"}},
         Fault{.name = "ProbeStall", .commands = {"probe-stall 2500"}, .evidence = {"stalled"}},
         Fault{.name = "ProbeDisconnect", .commands = {"probe-disconnect"}, .evidence = {"the probe link is lost"}},

@@ -188,7 +188,7 @@ TEST(Sequencer, StandFaultDuringATurnIsRecoveredAndTheTurnAcquiredAgain) {
   EXPECT_GT(b.stand.homings, homings_before + 3);  // homed at the start, and again after the fault
   EXPECT_EQ(b.store.attempts(id, turn_step), 2);
   ASSERT_EQ(b.op.problems.size(), 1u);
-  EXPECT_NE(b.op.problems[0].find("faulted (code 16)"), std::string::npos) << b.op.problems[0];
+  EXPECT_NE(b.op.problems[0].find("faulted (code 16, drive fault)"), std::string::npos) << b.op.problems[0];
   EXPECT_EQ(b.store.steps(id).size(), plan.steps.size());
 }
 

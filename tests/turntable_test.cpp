@@ -294,6 +294,36 @@ TEST(Turntable, StandGoneIsConnectionLost) {
   EXPECT_LT(Clock::now() - t0, 3s);  // bounded: never retries forever
 }
 
+// A stand that takes the connection but never answers: the message says it was reached and what
+// failed after (not "cannot connect", which sends the operator to the cabling), for each attempt
+// and at the end.
+TEST(Turntable, AStandThatConnectsButNeverAnswersIsNamedSo) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof addr;
+  ASSERT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  ASSERT_EQ(::listen(fd, 8), 0);  // the kernel completes the handshakes; nobody reads or answers
+  ASSERT_EQ(::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  auto c = config_for("tcp://127.0.0.1:" + std::to_string(ntohs(addr.sin_port)));
+  c.retries = 0;
+  c.reconnect_attempts = 2;
+  ModbusTurntable t(c);
+  std::vector<std::string> events;
+  t.set_event_sink([&](const std::string& line) { events.push_back(line); });
+  const std::string m = message_of([&] { t.connect(); }, Kind::ConnectionLost);
+  ::close(fd);
+  EXPECT_NE(m.find("no working connection after 2 attempts; the last: connected, but reading its identity failed: "),
+            std::string::npos)
+      << m;
+  EXPECT_EQ(m.find("cannot connect"), std::string::npos) << m;
+  ASSERT_EQ(events.size(), 2u) << ::testing::PrintToString(events);
+  EXPECT_NE(events[1].find("connect attempt 2 of 2 failed (connected, but reading its identity failed: "), std::string::npos)
+      << events[1];
+}
+
 // What the driver does about a faulty link reaches its event sink (the run's log), one line each,
 // naming the stand, the request and what happens next; not only its counters.
 TEST(Turntable, LinkTroubleIsReportedToTheEventSink) {

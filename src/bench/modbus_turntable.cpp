@@ -188,7 +188,9 @@ void ModbusTurntable::disconnect() {
 
 void ModbusTurntable::establish(bool reconnect) {
   auto backoff = config_.backoff;
-  int last = 0;
+  // What the last attempt saw: the connection refused or timed out, or a connection made whose
+  // identity read then failed (a stand that accepts but does not answer is not "cannot connect").
+  std::string last;
   for (int attempt = 1; attempt <= config_.reconnect_attempts; ++attempt) {
     modbus_close(ctx_);
     if (modbus_connect(ctx_) == 0) {
@@ -201,7 +203,7 @@ void ModbusTurntable::establish(bool reconnect) {
         ever_connected_ = true;
         return;
       } catch (const LinkFailure& f) {
-        last = f.err;
+        last = std::string("connected, but reading its identity failed: ") + modbus_strerror(f.err);
       } catch (const TurntableError& e) {
         if (e.kind() != TurntableError::Kind::NotHomed) {
           modbus_close(ctx_);
@@ -213,12 +215,12 @@ void ModbusTurntable::establish(bool reconnect) {
         throw;
       }
     } else {
-      last = errno;
+      last = modbus_strerror(errno);
     }
     modbus_close(ctx_);
     connected_ = false;
     event(stand() + ": " + (reconnect ? "reconnect" : "connect") + " attempt " + std::to_string(attempt) + " of " +
-          std::to_string(config_.reconnect_attempts) + " failed (" + modbus_strerror(last) + ")" +
+          std::to_string(config_.reconnect_attempts) + " failed (" + last + ")" +
           (attempt < config_.reconnect_attempts ? "; next in " + std::to_string(backoff.count()) + " ms" : ""));
     if (attempt < config_.reconnect_attempts) {
       std::this_thread::sleep_for(backoff);
@@ -226,8 +228,8 @@ void ModbusTurntable::establish(bool reconnect) {
     }
   }
   throw TurntableError(TurntableError::Kind::ConnectionLost,
-                       stand() + ": cannot connect after " + std::to_string(config_.reconnect_attempts) +
-                           " attempts: " + modbus_strerror(last));
+                       stand() + ": no working connection after " + std::to_string(config_.reconnect_attempts) +
+                           " attempts; the last: " + last);
 }
 
 void ModbusTurntable::read_identity_and_axes(bool reconnect) {

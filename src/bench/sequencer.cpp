@@ -11,6 +11,7 @@
 #include "fogcal/bench/probe_clock.hpp"
 #include "fogcal/calib/observations.hpp"
 #include "fogcal/model/stand.hpp"
+#include "fogcal/wire/stand_registers.hpp"
 
 namespace fogcal::bench {
 
@@ -293,7 +294,9 @@ class Sequencer::Impl {
                                                               ": make the stand safe, release and reset the e-stop");
       if (ax.fault || ax.watchdog_tripped)
         throw TurntableError(TurntableError::Kind::Fault, "stand axis " + std::to_string(a) + " faulted (code " +
-                                                              std::to_string(ax.fault_code) + ") on " + s_.stand_.describe());
+                                                              std::to_string(ax.fault_code) + ", " +
+                                                              wire::stand::fault_code_name(ax.fault_code) + ") on " +
+                                                              s_.stand_.describe());
       if (homed_ && !ax.homed)
         throw TurntableError(TurntableError::Kind::Fault, "stand axis " + std::to_string(a) +
                                                               " is no longer homed (controller restart?) on " + s_.stand_.describe());
