@@ -495,18 +495,34 @@ bool detect(const std::string& path, const char* begin, const char* e, const std
 // order. The arithmetic depends only on the blocks, never on the threads: any thread count gives
 // the same phase, bit for bit.
 
+// What both joiners below share: the phase, from 0, built block by block in file order.
+class PhaseJoiner {
+ public:
+  std::int64_t samples() const { return phase_->size() - 1; }
+  std::unique_ptr<SpillStore> finish() {
+    phase_->finish();
+    return std::move(phase_);
+  }
+
+ protected:
+  PhaseJoiner(std::int64_t memory_values, bool background_writes)
+      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)) {
+    phase_->append(0.0);
+  }
+  std::unique_ptr<SpillStore> phase_;
+  std::vector<double> x_;  // the joined block's phase
+  bool started_ = false;
+};
+
 // Integer counts: the exact 64-bit prefix sums P_i of the block; joined, x = X + P_i − t·(i+1)
 // with X the phase before the block and t the rounded mean count of the first block (any integer
 // trend leaves every difference of the phase unchanged: this one keeps it small).
-class CountBlocks {
+class CountBlocks : public PhaseJoiner {
  public:
   struct Block {
     std::vector<std::int64_t> prefix;
   };
-  explicit CountBlocks(std::int64_t memory_values, bool background_writes)
-      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)) {
-    phase_->append(0.0);
-  }
+  CountBlocks(std::int64_t memory_values, bool background_writes) : PhaseJoiner(memory_values, background_writes) {}
   /// Worker side; false if a prefix leaves ±2^62.
   static bool prepare(std::span<const std::int64_t> values, Block& out) {
     out.prefix.resize(values.size());
@@ -537,17 +553,9 @@ class CountBlocks {
     base_ = static_cast<std::int64_t>(x_.back());
     return true;
   }
-  std::int64_t samples() const { return phase_->size() - 1; }
-  std::unique_ptr<SpillStore> finish() {
-    phase_->finish();
-    return std::move(phase_);
-  }
 
  private:
   static constexpr std::int64_t kLimit = std::int64_t{1} << 62;
-  std::unique_ptr<SpillStore> phase_;
-  std::vector<double> x_;  // the joined block's phase
-  bool started_ = false;
   std::int64_t trend_ = 0, base_ = 0;
 };
 
@@ -555,16 +563,14 @@ class CountBlocks {
 // x = X + τ0·s·(L_i + (μ − ȳ0)·(i+1)), ȳ0 the mean of the first block: the phase of y − ȳ0. What
 // is left of the record's mean is a linear trend of the phase, which no difference of it sees
 // (docs/allan.md §Precision).
-class RateBlocks {
+class RateBlocks : public PhaseJoiner {
  public:
   struct Block {
     std::vector<double> local;  // L_i, rounded
     long double mean = 0.0L, total = 0.0L;  // μ, L_{n−1}
   };
   RateBlocks(std::int64_t memory_values, bool background_writes, long double step)
-      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)), step_(step) {
-    phase_->append(0.0);
-  }
+      : PhaseJoiner(memory_values, background_writes), step_(step) {}
   static bool prepare(std::span<const double> values, Block& out) {
     out.local.resize(values.size());
     long double sum = 0.0L;
@@ -591,17 +597,9 @@ class RateBlocks {
     base_ += step_ * (b.total + c * static_cast<long double>(b.local.size()));
     return true;
   }
-  std::int64_t samples() const { return phase_->size() - 1; }
-  std::unique_ptr<SpillStore> finish() {
-    phase_->finish();
-    return std::move(phase_);
-  }
 
  private:
-  std::unique_ptr<SpillStore> phase_;
   long double step_;
-  std::vector<double> x_;  // the joined block's phase
-  bool started_ = false;
   long double mean_ = 0.0L, base_ = 0.0L;
 };
 

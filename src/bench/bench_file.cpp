@@ -265,14 +265,7 @@ void read_simulator(const Reader& r, const toml::table& t, SimulatorConfig& s) {
 }  // namespace
 
 BenchFile parse_bench(const std::string& text, const std::string& source) {
-  toml::table root;
-  try {
-    root = toml::parse(text, source);
-  } catch (const toml::parse_error& e) {
-    std::ostringstream m;
-    m << source << ":" << e.source().begin.line << ": " << e.description();
-    throw InputError(m.str());
-  }
+  const toml::table root = Reader::parse(text, source);
   Reader r(source);
   r.only_keys(root, "", {"bench", "site", "turntable", "probe", "simulator"});
   BenchFile b;

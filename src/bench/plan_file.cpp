@@ -79,14 +79,7 @@ double step_frames(const calib::PlanStep& step, double rate) {
 }  // namespace
 
 calib::Plan parse_plan(const std::string& text, const std::string& source) {
-  toml::table root;
-  try {
-    root = toml::parse(text, source);
-  } catch (const toml::parse_error& e) {
-    std::ostringstream m;
-    m << source << ":" << e.source().begin.line << ": " << e.description();
-    throw InputError(m.str());
-  }
+  const toml::table root = Reader::parse(text, source);
   Reader r(source);
   r.only_keys(root, "", {"plan", "turns", "position"});
   calib::Plan plan;

@@ -16,6 +16,17 @@ class TomlReader {
  public:
   explicit TomlReader(std::string source) : source_(std::move(source)) {}
 
+  /// The file's TOML syntax; a syntax error is "SOURCE:LINE: what toml++ says".
+  static toml::table parse(const std::string& text, const std::string& source) {
+    try {
+      return toml::parse(text, source);
+    } catch (const toml::parse_error& e) {
+      std::ostringstream m;
+      m << source << ":" << e.source().begin.line << ": " << e.description();
+      throw InputError(m.str());
+    }
+  }
+
   [[noreturn]] void fail(const toml::node* node, const std::string& field, const std::string& what) const {
     std::ostringstream m;
     m << source_;
