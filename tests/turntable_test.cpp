@@ -80,6 +80,13 @@ std::uint16_t ack_of(test::SimProcess& sim, int axis) {
   return v;
 }
 
+/// Moves an axis, waits until it is in position and checks it is there (to the stand's 30″).
+void move_and_settle(ModbusTurntable& t, int axis, double target) {
+  t.move_to(axis, target);
+  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[axis].in_position; }));
+  EXPECT_NEAR(t.read_state().axes[axis].position, target, 30.0 * kArcsec);
+}
+
 std::string message_of(const std::function<void()>& f, Kind expected) {
   try {
     f();
@@ -188,9 +195,7 @@ TEST(Turntable, RtuOnThePty) {
                                "?baud=115200&parity=N&data=8&stop=1"));
   t.connect();
   home(t, 0);
-  t.move_to(0, -12.5 * kDeg);
-  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
-  EXPECT_NEAR(t.read_state().axes[0].position, -12.5 * kDeg, 30.0 * kArcsec);
+  ASSERT_NO_FATAL_FAILURE(move_and_settle(t, 0, -12.5 * kDeg));
   message_of([&] { t.move_to(0, 1e9 * kDeg); }, Kind::Refused);
 }
 
@@ -211,9 +216,7 @@ TEST(Turntable, LateReplyTcpNeitherDesynchronisesNorRepeatsTheCommand) {
   EXPECT_NEAR(t.read_state().axes[0].position, 30.0 * kDeg, 30.0 * kArcsec);
   EXPECT_EQ(sim.status()["modbus_exceptions"].get<int>(), exceptions);  // no BUSY from a second execute
   // The next command and reads are in step.
-  t.move_to(0, -5.0 * kDeg);
-  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
-  EXPECT_NEAR(t.read_state().axes[0].position, -5.0 * kDeg, 30.0 * kArcsec);
+  ASSERT_NO_FATAL_FAILURE(move_and_settle(t, 0, -5.0 * kDeg));
   EXPECT_EQ(ack_of(sim, 0), 3);
 }
 
@@ -244,9 +247,7 @@ TEST(Turntable, LateReplyRtuIsFlushed) {
   EXPECT_NEAR(s.axes[0].position, 15.0 * kDeg, 30.0 * kArcsec);
   EXPECT_TRUE(s.axes[0].homed);
   EXPECT_FALSE(s.axes[1].homed);
-  t.move_to(0, 25.0 * kDeg);
-  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
-  EXPECT_NEAR(t.read_state().axes[0].position, 25.0 * kDeg, 30.0 * kArcsec);
+  ASSERT_NO_FATAL_FAILURE(move_and_settle(t, 0, 25.0 * kDeg));
   EXPECT_EQ(ack_of(sim, 0), 3);
 }
 
@@ -277,9 +278,7 @@ TEST(Turntable, RestartThatLosesHomingIsReported) {
   EXPECT_FALSE(t.read_state().axes[2].homed);
   message_of([&] { t.move_to(2, 10.0 * kDeg); }, Kind::NotHomed);
   home(t, 2);
-  t.move_to(2, 10.0 * kDeg);
-  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[2].in_position; }));
-  EXPECT_NEAR(t.read_state().axes[2].position, 10.0 * kDeg, 30.0 * kArcsec);
+  ASSERT_NO_FATAL_FAILURE(move_and_settle(t, 2, 10.0 * kDeg));
 }
 
 TEST(Turntable, StandGoneIsConnectionLost) {
@@ -600,9 +599,7 @@ TEST(SimBench, SimulatorAndDriverFromOneBenchFile) {
   EXPECT_EQ(t.axis_count(), 1);
   EXPECT_EQ(t.read_state().axes.size(), 1u);
   home(t, 0);
-  t.move_to(0, 33.0 * kDeg);
-  ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
-  EXPECT_NEAR(t.read_state().axes[0].position, 33.0 * kDeg, 30.0 * kArcsec);
+  ASSERT_NO_FATAL_FAILURE(move_and_settle(t, 0, 33.0 * kDeg));
   // The command line wins over the file.
   test::SimProcess three({"--bench", path, "--stand-axes", "3"});
   auto c = b.turntable;
