@@ -521,20 +521,192 @@ TEST(RunStore, SchemaIsVersionedWalAndIdentified) {
     return v;
   };
   EXPECT_EQ(pragma("PRAGMA application_id"), std::to_string(0x46474331));
-  EXPECT_EQ(pragma("PRAGMA user_version"), "2");
+  EXPECT_EQ(pragma("PRAGMA user_version"), "3");
   EXPECT_EQ(pragma("PRAGMA journal_mode"), "wal");
   EXPECT_EQ(pragma("SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE type = 'table' "
                    "ORDER BY name)"),
-            "events,frame_chunks,runs,solutions,steps,uploads");
+            "attitude_frames,events,frame_chunks,runs,solutions,steps,uploads,verifications");
   // A newer schema is refused, naming the file.
-  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 3", nullptr, nullptr, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 4", nullptr, nullptr, nullptr), SQLITE_OK);
   sqlite3_close(db);
   EXPECT_EQ(error_of([&] { RunStore::open(path); }),
-            path + ": run store schema version 3 is newer than this fogcal reads (2)");
+            path + ": run store schema version 4 is newer than this fogcal reads (3)");
+}
+
+// Makes a store what an older fogcal wrote: version 2 (fogcal 0.1 with solutions and uploads:
+// `steps` without stations, no attitude frames, no verifications) or version 1 (neither
+// solutions nor uploads). The `steps` table as those versions created it.
+void make_older(const std::string& path, int version) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  const std::string v2_columns =
+      "run, step, attempt, kind, up, heading_rad, azimuth_rad, inclination_rad, toolface_rad, samples, duration_s, "
+      "start_time_s, accel_x_counts_per_s, accel_y_counts_per_s, accel_z_counts_per_s, gyro_x_counts_per_s, "
+      "gyro_y_counts_per_s, gyro_z_counts_per_s, accel_spread_x_counts_per_s, accel_spread_y_counts_per_s, "
+      "accel_spread_z_counts_per_s, gyro_spread_x_counts_per_s, gyro_spread_y_counts_per_s, "
+      "gyro_spread_z_counts_per_s, temperature_degc, angle_rad, motion_start_s, peak_rate_rad_per_s, "
+      "accel_rad_per_s2, gyro_x_counts, gyro_y_counts, gyro_z_counts, accel_x_counts, accel_y_counts, "
+      "accel_z_counts, first_sequence, last_sequence, crc_errors, frames_missing, completed_at";
+  std::string sql = R"sql(
+BEGIN;
+DROP TABLE verifications;
+DROP TABLE attitude_frames;
+CREATE TABLE steps_old (
+  run INTEGER NOT NULL REFERENCES runs(id),
+  step INTEGER NOT NULL CHECK (step >= 0),
+  attempt INTEGER NOT NULL CHECK (attempt >= 0),
+  kind TEXT NOT NULL CHECK (kind IN ('static', 'turn', 'record')),
+  up TEXT NOT NULL,
+  heading_rad REAL,
+  azimuth_rad REAL, inclination_rad REAL, toolface_rad REAL,
+  samples INTEGER NOT NULL,
+  duration_s REAL, start_time_s REAL,
+  accel_x_counts_per_s REAL, accel_y_counts_per_s REAL, accel_z_counts_per_s REAL,
+  gyro_x_counts_per_s REAL, gyro_y_counts_per_s REAL, gyro_z_counts_per_s REAL,
+  accel_spread_x_counts_per_s REAL, accel_spread_y_counts_per_s REAL, accel_spread_z_counts_per_s REAL,
+  gyro_spread_x_counts_per_s REAL, gyro_spread_y_counts_per_s REAL, gyro_spread_z_counts_per_s REAL,
+  temperature_degc REAL,
+  angle_rad REAL, motion_start_s REAL, peak_rate_rad_per_s REAL, accel_rad_per_s2 REAL,
+  gyro_x_counts REAL, gyro_y_counts REAL, gyro_z_counts REAL,
+  accel_x_counts REAL, accel_y_counts REAL, accel_z_counts REAL,
+  first_sequence INTEGER NOT NULL, last_sequence INTEGER NOT NULL,
+  crc_errors INTEGER NOT NULL, frames_missing INTEGER NOT NULL,
+  completed_at TEXT NOT NULL,
+  PRIMARY KEY (run, step)
+) STRICT;
+)sql";
+  sql += "INSERT INTO steps_old (" + v2_columns + ") SELECT " + v2_columns + " FROM steps;\n";
+  sql += "DROP TABLE steps; ALTER TABLE steps_old RENAME TO steps;\n";
+  if (version == 1) sql += "DROP TABLE uploads; DROP INDEX solutions_by_run; DROP TABLE solutions;\n";
+  sql += "PRAGMA user_version = " + std::to_string(version) + "; COMMIT;";
+  char* err = nullptr;
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &err), SQLITE_OK) << (err ? err : "");
+  sqlite3_free(err);
+  sqlite3_close(db);
+}
+
+int user_version(const std::string& path) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &st, nullptr), SQLITE_OK);
+  EXPECT_EQ(sqlite3_step(st), SQLITE_ROW);
+  const int v = sqlite3_column_int(st, 0);
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  return v;
+}
+
+// A version-2 store is migrated in place when opened: `steps` is rebuilt to take stations with
+// every row as it was (bit for bit), attitude frames and verifications can be kept, user_version
+// becomes 3.
+TEST(RunStore, Version2StoreIsMigrated) {
+  TempDir d;
+  const std::string path = d.file("v2.db");
+  std::vector<bench::StepRecord> before;
+  std::int64_t id = 0;
+  {
+    FilledStore setup = filled_store(path, 5, 30);
+    id = setup.filled.run;
+    before = setup.store->steps(id);
+  }
+  make_older(path, 2);
+  ASSERT_EQ(user_version(path), 2);
+  {
+    auto s = RunStore::open_existing(path);
+    const std::vector<bench::StepRecord> after = s->steps(id);
+    ASSERT_EQ(after.size(), before.size());
+    for (std::size_t i = 0; i < after.size(); ++i) {
+      EXPECT_EQ(after[i].index, before[i].index);
+      EXPECT_EQ(after[i].noise_record, before[i].noise_record);
+      EXPECT_FALSE(after[i].station);
+      EXPECT_EQ(after[i].completed_at, before[i].completed_at);
+      if (const auto* p = std::get_if<calib::StaticPoint>(&before[i].summary)) {
+        const auto& q = std::get<calib::StaticPoint>(after[i].summary);
+        EXPECT_EQ(q.accel_rate, p->accel_rate);
+        EXPECT_EQ(q.gyro_spread, p->gyro_spread);
+        EXPECT_EQ(q.encoder.azimuth, p->encoder.azimuth);
+      } else {
+        EXPECT_EQ(std::get<calib::RateTurn>(after[i].summary).gyro_counts,
+                  std::get<calib::RateTurn>(before[i].summary).gyro_counts);
+      }
+    }
+    EXPECT_EQ(s->observations(id).points.size(), 24u);
+    EXPECT_TRUE(s->verifications().empty());
+    EXPECT_TRUE(s->attitude_frames(id, 0, 0).empty());
+  }
+  EXPECT_EQ(user_version(path), 3);
+}
+
+// Verification stations, the probe's attitude frames and verifications are kept: a station is a
+// step with its frames and summary that is never an observation for the solvers.
+TEST(RunStore, StationsAttitudeFramesAndVerificationsAreKept) {
+  TempDir d;
+  auto s = RunStore::open(d.file("runs.db"));
+  bench::RunHeader h = sample_header(2);
+  const std::int64_t id = s->begin_run(h);
+  bench::StepRecord r;
+  r.index = 0;
+  calib::StaticPoint p;
+  p.up = model::UpAxis::PlusX;
+  p.heading = 1.5;
+  p.accel_rate = Eigen::Vector3d(1e5, 2.0, 3.0);
+  p.samples = 10;
+  r.summary = p;
+  r.station = calib::StandAngles{1.5, 0.5, 0.7853981633974483};
+  s->complete_step(id, r);
+  wire::probe::AttitudeFrame a;
+  a.sequence = 41;
+  a.time_us = 4200000;
+  a.frames = 40;
+  a.inclination_udeg = 30'000'000;
+  a.azimuth_udeg = 123'456'789;
+  wire::probe::AttitudeFrame none;
+  none.sequence = 51;
+  none.status = wire::probe::attitude_status::kMoving;
+  s->append_attitude_frames(id, 0, 0, std::vector{a, none});
+  s->append_attitude_frames(id, 1, 2, std::vector{a});
+  const auto back = s->steps(id);
+  ASSERT_EQ(back.size(), 1u);
+  ASSERT_TRUE(back[0].station);
+  EXPECT_EQ(back[0].station->azimuth, 1.5);
+  EXPECT_EQ(back[0].station->inclination, 0.5);
+  EXPECT_EQ(back[0].station->toolface, 0.7853981633974483);
+  EXPECT_TRUE(s->observations(id).points.empty());  // never an observation
+  EXPECT_EQ(s->attitude_frames(id, 0, -1), (std::vector{a, none}));  // −1: the completed attempt
+  EXPECT_EQ(s->attitude_frames(id, 1, 2), std::vector{a});
+  EXPECT_TRUE(s->attitude_frames(id, 1, 0).empty());
+  EXPECT_THROW(s->attitude_frames(id, 1, -1), StoreError);  // step 1 is not completed
+  r.noise_record = true;
+  r.index = 1;
+  EXPECT_THROW(s->complete_step(id, r), StoreError);  // a record or a station, not both
+
+  bench::VerificationRecord v;
+  v.run = id;
+  v.calibration_run = 99;  // not in this store: kept as unknown
+  v.software_version = "0.1.0";
+  v.git_commit = "unknown";
+  v.coefficient_file = "/tmp/FOG-1.json";
+  v.coefficients_sha256 = std::string(64, 'a');
+  v.coefficients_json = "{}";
+  v.stations = 1;
+  v.specification = true;
+  v.result = "{\"stations\": []}";
+  const std::int64_t vid = s->save_verification(v);
+  const auto all = s->verifications();
+  ASSERT_EQ(all.size(), 1u);
+  EXPECT_EQ(all[0].id, vid);
+  EXPECT_FALSE(all[0].calibration_run);
+  EXPECT_TRUE(all[0].specification);
+  EXPECT_FALSE(all[0].target);
+  EXPECT_EQ(all[0].result, v.result);
+  EXPECT_FALSE(all[0].verified_at.empty());
+  v.run = 77;
+  EXPECT_THROW(s->save_verification(v), StoreError);
 }
 
 // A version-1 store (no solutions, no uploads) is migrated in place when opened: its runs, steps
-// and frames stay as they were, the new tables appear, user_version becomes 2.
+// and frames stay as they were, the new tables appear, user_version becomes 3.
 TEST(RunStore, Version1StoreIsMigrated) {
   TempDir d;
   const std::string path = d.file("v1.db");
@@ -544,25 +716,16 @@ TEST(RunStore, Version1StoreIsMigrated) {
     id = s->begin_run(sample_header(3));
     s->log_event(id, "before the migration");
   }
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);  // make it what fogcal 0.1.0 wrote
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE uploads; DROP INDEX solutions_by_run; DROP TABLE solutions; PRAGMA user_version = 1",
-                         nullptr, nullptr, nullptr),
-            SQLITE_OK);
-  sqlite3_close(db);
+  make_older(path, 1);  // what fogcal 0.1.0 wrote
+  ASSERT_EQ(user_version(path), 1);
   {
     auto s = RunStore::open_existing(path);
     EXPECT_EQ(s->run(id).probe_serial, "FOG-0042");
     EXPECT_FALSE(s->latest_solution(id));
     EXPECT_TRUE(s->uploads().empty());
+    EXPECT_TRUE(s->verifications().empty());
   }
-  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  sqlite3_stmt* st = nullptr;
-  ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &st, nullptr), SQLITE_OK);
-  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
-  EXPECT_EQ(sqlite3_column_int(st, 0), 2);
-  sqlite3_finalize(st);
-  sqlite3_close(db);
+  EXPECT_EQ(user_version(path), 3);  // through version 2, in one transaction
 }
 
 // A full fit kept in the store reads back bit for bit: estimates, σ, the covariance of every

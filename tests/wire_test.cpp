@@ -287,5 +287,174 @@ TEST(StreamDecoder, WrongLengthDataFrameIsMalformed) {
   EXPECT_EQ(d.stats().malformed, 1u);
 }
 
+// ------------------------------------------------------------------ attitude frames (type 0x02)
+probe::AttitudeFrame sample_attitude(std::uint32_t seq) {
+  probe::AttitudeFrame a;
+  a.sequence = seq;
+  a.time_us = 100000ull * (seq + 1ull);
+  a.frames = 1200;
+  a.status = probe::attitude_status::kNearVertical;
+  a.inclination_udeg = 180'000'000;
+  a.azimuth_udeg = 359'999'999;
+  a.toolface_udeg = 0;
+  a.gyro_toolface_udeg = 123'456'789;
+  a.specific_force_ug = {-1, 1'000'000, -2'000'000'000};
+  a.rate_1e4_deg_per_h = {150'400, -7, 2'147'483'647};
+  return a;
+}
+
+TEST(AttitudeFrame, FixedLayout) {
+  probe::AttitudeFrame a = sample_attitude(0x01020304);
+  a.time_us = 0x1122334455667788ull;
+  const auto bytes = probe::encode_attitude(a);
+  ASSERT_EQ(bytes.size(), probe::kHeaderSize + probe::kAttitudePayloadSize + probe::kTrailerSize);
+  EXPECT_EQ(bytes[2], 0x02);
+  EXPECT_EQ(bytes[3], 56);
+  EXPECT_EQ(bytes[4], 0x04);   // sequence, little-endian
+  EXPECT_EQ(bytes[8], 0x88);   // time
+  EXPECT_EQ(bytes[16], 1200 & 0xFF);  // frames at offset 12
+  EXPECT_EQ(bytes[17], 1200 >> 8);
+  EXPECT_EQ(bytes[18], 0x08);  // status at 14
+  // inclination 180 000 000 = 0x0ABA9500 at offset 16
+  EXPECT_EQ(bytes[20], 0x00);
+  EXPECT_EQ(bytes[21], 0x95);
+  EXPECT_EQ(bytes[22], 0xBA);
+  EXPECT_EQ(bytes[23], 0x0A);
+  EXPECT_EQ(bytes[36], 0xFF);  // specific force x = −1 at offset 32
+  EXPECT_EQ(bytes[39], 0xFF);
+  const std::uint16_t crc = probe::crc16(std::span(bytes).subspan(2, 58));
+  EXPECT_EQ(bytes[60], crc & 0xFF);
+  EXPECT_EQ(bytes[61], crc >> 8);
+}
+
+TEST(AttitudeFrame, RoundTripInterleavedWithDataFrames) {
+  std::mt19937_64 rng(12);
+  StreamDecoder d;
+  std::vector<probe::AttitudeFrame> sent;
+  for (int k = 0; k < 200; ++k) {
+    probe::AttitudeFrame a;
+    a.sequence = static_cast<std::uint32_t>(rng());
+    a.time_us = rng();
+    a.frames = static_cast<std::uint16_t>(1 + rng() % 65535);
+    a.status = static_cast<std::uint16_t>(rng() % 16) & ~probe::attitude_status::kNoEstimate;
+    a.inclination_udeg = static_cast<std::int32_t>(rng() % 180'000'001);
+    a.azimuth_udeg = static_cast<std::int32_t>(rng() % 360'000'000);
+    a.toolface_udeg = static_cast<std::int32_t>(rng() % 360'000'000);
+    a.gyro_toolface_udeg = static_cast<std::int32_t>(rng() % 360'000'000);
+    for (auto& v : a.specific_force_ug) v = static_cast<std::int32_t>(rng());
+    for (auto& v : a.rate_1e4_deg_per_h) v = static_cast<std::int32_t>(rng());
+    sent.push_back(a);
+    d.feed(probe::encode_data(sample_frame(static_cast<std::uint32_t>(k))));
+    d.feed(probe::encode_attitude(a));
+  }
+  probe::AttitudeFrame none;  // what a probe without a valid coefficient file sends
+  none.sequence = 7;
+  none.time_us = 800000;
+  none.status = probe::attitude_status::kNoCoefficients;
+  sent.push_back(none);
+  d.feed(probe::encode_attitude(none));
+  std::size_t data = 0, k = 0;
+  while (auto p = d.next()) {
+    if (probe::decode_data(*p)) {
+      ++data;
+      continue;
+    }
+    const auto a = probe::decode_attitude(*p);
+    ASSERT_TRUE(a);
+    ASSERT_LT(k, sent.size());
+    EXPECT_EQ(*a, sent[k++]);
+  }
+  EXPECT_EQ(data, 200u);
+  EXPECT_EQ(k, sent.size());
+  EXPECT_EQ(d.stats().attitude_frames, sent.size());
+  EXPECT_EQ(d.stats().attitude_refused, 0u);
+  EXPECT_EQ(d.stats().sequence_gaps, 0u);  // attitude frames are not data frames
+  EXPECT_EQ(d.stats().data_frames, 200u);
+}
+
+TEST(AttitudeFrame, RefusedWhenMalformedOrOutOfRange) {
+  const auto good = sample_attitude(5);
+  auto refused = [](const probe::AttitudeFrame& a) {
+    StreamDecoder d;
+    d.feed(probe::encode_attitude(a));
+    d.feed(probe::encode_data(sample_frame(6)));  // the next packet is still found
+    const auto p = d.next();
+    EXPECT_TRUE(p && probe::decode_data(*p));
+    return d.stats().attitude_refused == 1 && d.stats().attitude_frames == 0;
+  };
+  {
+    StreamDecoder d;
+    d.feed(probe::encode_attitude(good));
+    const auto p = d.next();
+    ASSERT_TRUE(p);
+    ASSERT_TRUE(probe::decode_attitude(*p));
+    probe::Packet shorter = *p;
+    shorter.payload.pop_back();
+    EXPECT_FALSE(probe::decode_attitude(shorter));
+    probe::Packet as_data = *p;
+    as_data.type = static_cast<std::uint8_t>(probe::Type::Data);
+    EXPECT_FALSE(probe::decode_attitude(as_data));
+    EXPECT_FALSE(probe::decode_data(*p));  // nor is an attitude frame a data frame
+  }
+  auto a = good;
+  a.inclination_udeg = 180'000'001;
+  EXPECT_TRUE(refused(a));
+  a = good;
+  a.inclination_udeg = -1;
+  EXPECT_TRUE(refused(a));
+  a = good;
+  a.azimuth_udeg = 360'000'000;
+  EXPECT_TRUE(refused(a));
+  a = good;
+  a.toolface_udeg = -5;
+  EXPECT_TRUE(refused(a));
+  a = good;
+  a.gyro_toolface_udeg = 400'000'000;
+  EXPECT_TRUE(refused(a));
+  a = good;
+  a.status = 0x0010;  // reserved
+  EXPECT_TRUE(refused(a));
+  a = good;
+  a.frames = 0;  // an estimate over no frames
+  EXPECT_TRUE(refused(a));
+  a = good;
+  a.status = probe::attitude_status::kNoCoefficients;  // no file, yet numbers
+  a.frames = 0;
+  EXPECT_TRUE(refused(a));
+  a = good;
+  a.status = probe::attitude_status::kMoving;  // no estimate, yet a frame count
+  a.inclination_udeg = a.azimuth_udeg = a.toolface_udeg = a.gyro_toolface_udeg = 0;
+  a.specific_force_ug = a.rate_1e4_deg_per_h = {0, 0, 0};
+  EXPECT_TRUE(refused(a));
+  // A wrong length with a good CRC.
+  StreamDecoder d;
+  const std::uint8_t payload[55] = {};
+  d.feed(probe::encode_packet(probe::Type::Attitude, payload));
+  EXPECT_FALSE(d.next());
+  EXPECT_EQ(d.stats().attitude_refused, 1u);
+  EXPECT_EQ(d.stats().malformed, 0u);  // not a data frame: the link's data health is untouched
+}
+
+// The wire's rounding: angles to the nearest µdeg (a full turn wraps to 0, the inclination is
+// clamped to [0, 180°]), the specific force to µg, the rate to 1e-4 °/h.
+TEST(AttitudeFrame, MakeRoundsToTheWiresResolution) {
+  constexpr double deg = 3.14159265358979323846 / 180.0;
+  const auto a = probe::make_attitude_frame(3, 400000, 10, 0, 30.0000004 * deg, 359.9999996 * deg, -90.0000006 * deg,
+                                            720.0000014 * deg, {9.80665e-6 * 2.5, -9.80665, 0.0},
+                                            {1e-4 * deg / 3600.0 * 0.49, -15.0 * deg / 3600.0, 0.0});
+  EXPECT_EQ(a.inclination_udeg, 30'000'000);
+  EXPECT_EQ(a.azimuth_udeg, 0);
+  EXPECT_EQ(a.toolface_udeg, 269'999'999);
+  EXPECT_EQ(a.gyro_toolface_udeg, 1);
+  EXPECT_EQ(a.specific_force_ug[0], 2);  // 2.5 rounds to even
+  EXPECT_EQ(a.specific_force_ug[1], -1'000'000);
+  EXPECT_EQ(a.rate_1e4_deg_per_h[0], 0);
+  EXPECT_EQ(a.rate_1e4_deg_per_h[1], -150'000);
+  EXPECT_EQ(probe::make_attitude_frame(0, 1, 1, 0, 180.2 * deg, 0, 0, 0, {}, {}).inclination_udeg, 180'000'000);
+  EXPECT_NEAR(probe::udeg_to_rad(90'000'000), 90.0 * deg, 1e-15);
+  EXPECT_THROW(probe::make_attitude_frame(0, 1, 1, 0, std::nan(""), 0, 0, 0, {}, {}), std::invalid_argument);
+  EXPECT_THROW(probe::make_attitude_frame(0, 1, 1, 0, 0, 0, 0, 0, {1e6, 0, 0}, {}), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace fogcal::wire

@@ -64,6 +64,11 @@ Simulator::Simulator(const SimOptions& o)
   link_dir_ = dir;
   probe_link_ = link_dir_ + "/probe";
   link_probe_tty();
+  attitude_.configure(std::nullopt, output_rate_hz());
+}
+
+int Simulator::output_rate_hz() const {
+  return static_cast<int>(std::lround(world_.config().probe.sample_rate)) / base_per_output_;
 }
 
 void Simulator::link_probe_tty() {
@@ -151,6 +156,8 @@ void Simulator::emit_frame(const Frame& f) {
   out.status = coeff_image_ ? 0 : probe::data_status::kCoefficientsInvalid;
   temperature_sum_ = 0.0;
   accumulated_ = 0;
+  // The probe computes its attitude from every frame it makes, streamed or not.
+  const std::optional<probe::AttitudeFrame> attitude = attitude_.add(out);
   if (!streaming_) return;
   if (Clock::now() < stall_until_) {
     ++frames_stalled_;
@@ -164,6 +171,10 @@ void Simulator::emit_frame(const Frame& f) {
   }
   ++frames_sent_;
   queue_packet(bytes, true);
+  if (attitude) {  // after the data frame that ends its window
+    ++attitude_sent_;
+    queue_packet(probe::encode_attitude(*attitude), false);
+  }
 }
 
 void Simulator::queue_packet(const std::vector<std::uint8_t>& packet, bool is_frame) {
@@ -229,6 +240,7 @@ void Simulator::probe_command(Output& from, const probe::Packet& p) {
       accumulated_ = 0;
       sums_.fill(0.0);
       temperature_sum_ = 0.0;
+      attitude_.configure(coeff_image_ ? std::optional(coeff_image_->correction) : std::nullopt, rate);
       return ack(probe::Result::Ok);
     }
     case probe::Type::CoeffWrite:
@@ -276,6 +288,7 @@ void Simulator::coeff_command(Output& from, const probe::Packet& p) {
       }
       coeff_file_.assign(file.begin(), file.end());
       coeff_staging_.clear();
+      attitude_.configure(coeff_image_->correction, output_rate_hz());  // applied from the next frame on
       return ack(probe::Result::Ok);
     }
     case probe::Type::CoeffRead: {  // u32 offset, u8 count: from the stored file
@@ -607,6 +620,7 @@ std::string Simulator::control(const std::string& line) {
         j["coeff_valid"] = coeff_image_.has_value();
         j["coeff_refused"] = coeff_refused_;
         j["coeff_last_refusal"] = coeff_last_refusal_;
+        j["attitude_frames_sent"] = attitude_sent_;
       }
       j["modbus_requests"] = mb_requests_.load();
       j["modbus_dropped"] = mb_dropped_.load();

@@ -19,6 +19,7 @@
 #include "fogcal/sim/world.hpp"
 #include "fogcal/wire/coefficient_image.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
+#include "probe_attitude.hpp"
 #include "stand_controller.hpp"
 
 namespace fogcal::sim {
@@ -103,6 +104,9 @@ class Simulator {
   std::uint64_t coeff_refused_ = 0;                // commits refused for an invalid image
   std::string coeff_last_refusal_;                 // why the last one was refused
   int coeff_corrupt_writes_ = 0;                   // fault: damage the next N CoeffWrite chunks
+  ProbeAttitude attitude_;                         // the probe's own attitude from the stored file
+  std::uint64_t attitude_sent_ = 0;
+  int output_rate_hz() const;
   std::string serial() const { return "SIM-" + std::to_string(options_.world.seed); }
   std::vector<std::unique_ptr<Output>> probe_outputs_;  // the pty first, then TCP clients
   bool streaming_ = true;

@@ -19,6 +19,17 @@ class Runner {
     for (std::size_t k = 0; k < s.frames; ++k) frame(true);
   }
 
+  /// A verification station: its frames reach the observer only (no observation).
+  void operator()(const calib::StationStep& s) {
+    if (w_.config().stand.axis_count != 3) throw std::invalid_argument("a verification station needs a 3-axis stand");
+    w_.move_to(kInclination, s.inclination);
+    w_.move_to(kToolface, s.toolface);
+    w_.move_to(kAzimuth, s.azimuth);
+    while (w_.moving()) frame(false);
+    wait(s.settle);
+    for (std::size_t k = 0; k < s.dwell_frames; ++k) frame(true);
+  }
+
   void operator()(const calib::StaticStep& s) {
     pose(s.up, s.heading);
     wait(s.settle);
@@ -82,10 +93,11 @@ class Runner {
       const StandPose p = stand_pose_for(up);
       if (std::abs(w_.encoder(kInclination) - p.inclination) > 1e-3) w_.move_to(kInclination, p.inclination);
       if (std::abs(w_.encoder(kToolface) - p.toolface) > 1e-3) w_.move_to(kToolface, p.toolface);
-    } else if (current_up_ != up) {
+    } else if (!mounted_ || current_up_ != up) {
       w_.mount(up);  // the operator's hand flip
     }
     current_up_ = up;
+    mounted_ = true;
     if (heading && std::abs(w_.encoder(kAzimuth) - *heading) > 1e-3) w_.move_to(kAzimuth, *heading);
     while (w_.moving()) frame(false);
   }
@@ -108,7 +120,9 @@ class Runner {
   World& w_;
   calib::Observations& obs_;
   const FrameObserver& observer_;
-  std::optional<model::UpAxis> current_up_;
+  // (a flag and a value rather than a std::optional: GCC 12 warns falsely that one is used uninitialised)
+  bool mounted_ = false;
+  model::UpAxis current_up_ = model::UpAxis::MinusZ;
 };
 
 }  // namespace

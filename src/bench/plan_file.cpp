@@ -1,5 +1,6 @@
 #include "fogcal/bench/plan_file.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <set>
@@ -59,6 +60,63 @@ class Reader : public detail::TomlReader {
 
 };
 
+/// Verification stations (docs/plan-format.md §Verification stations): the [stations] grid, then
+/// each [[station]], after every position's steps.
+void read_stations(const Reader& r, const toml::table& root, calib::Plan& plan, double settle, std::size_t dwell) {
+  auto angles = [&](const toml::table& t, const std::string& where, const std::string& key, double min, double max) {
+    const toml::node* n = t.get(key);
+    const std::string field = where + "." + key;
+    if (!n) r.fail(&t, field, "missing");
+    const toml::array* a = n->as_array();
+    if (!a || a->empty()) r.fail(n, field, "must be a non-empty array of degrees");
+    std::vector<double> out;
+    for (const toml::node& e : *a) {
+      const std::optional<double> v = e.value<double>();
+      if (!v || !std::isfinite(*v) || *v < min || *v > max)
+        r.fail(&e, field, "each angle must be a number of degrees in [" + r.fmt(min) + ", " + r.fmt(max) + "]");
+      out.push_back(*v * kDeg);
+    }
+    return out;
+  };
+  auto station = [&](double inclination, double azimuth, double toolface, double s, std::size_t d) {
+    calib::StationStep st{inclination, azimuth, toolface, s, d, calib::nearest_up(inclination, toolface)};
+    plan.steps.push_back(st);
+  };
+  if (const toml::node* grid_node = root.get("stations")) {
+    const toml::table* grid = grid_node->as_table();
+    if (!grid) r.fail(grid_node, "stations", "must be a table ([stations])");
+    r.only_keys(*grid, "stations", {"inclinations_deg", "azimuths_deg", "toolfaces_deg", "dwell_frames", "settle_s"});
+    const std::vector<double> inclinations = angles(*grid, "stations", "inclinations_deg", 0.0, 180.0);
+    std::vector<double> azimuths = angles(*grid, "stations", "azimuths_deg", -720.0, 720.0);
+    std::vector<double> toolfaces = angles(*grid, "stations", "toolfaces_deg", -720.0, 720.0);
+    const double s = r.number(*grid, "settle_s", "stations", settle, 0.0, 3600.0);
+    const std::size_t d = r.count(*grid, "dwell_frames", "stations", dwell, 1);
+    // Serpentine: the azimuths reverse from one inclination to the next and the toolfaces from one
+    // station pair to the next, so that every move is short.
+    for (std::size_t i = 0; i < inclinations.size(); ++i) {
+      for (std::size_t a = 0; a < azimuths.size(); ++a) {
+        for (double t : toolfaces) station(inclinations[i], azimuths[a], t, s, d);
+        std::reverse(toolfaces.begin(), toolfaces.end());
+      }
+      std::reverse(azimuths.begin(), azimuths.end());
+    }
+  }
+  if (const toml::node* list_node = root.get("station")) {
+    const toml::array* list = list_node->as_array();
+    if (!list || list->empty() || !list->is_array_of_tables())
+      r.fail(list_node, "station", "must be a non-empty array of tables ([[station]])");
+    for (std::size_t k = 0; k < list->size(); ++k) {
+      const toml::table& t = *list->get(k)->as_table();
+      const std::string where = "station[" + std::to_string(k) + "]";
+      r.only_keys(t, where, {"inclination_deg", "azimuth_deg", "toolface_deg", "dwell_frames", "settle_s"});
+      station(r.number(t, "inclination_deg", where, std::nullopt, 0.0, 180.0) * kDeg,
+              r.number(t, "azimuth_deg", where, std::nullopt, -720.0, 720.0) * kDeg,
+              r.number(t, "toolface_deg", where, std::nullopt, -720.0, 720.0) * kDeg, r.number(t, "settle_s", where, settle, 0.0, 3600.0),
+              r.count(t, "dwell_frames", where, dwell, 1));
+    }
+  }
+}
+
 }  // namespace
 
 calib::Plan parse_plan(const std::string& text, const std::string& source) {
@@ -71,7 +129,7 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
     throw InputError(m.str());
   }
   Reader r(source);
-  r.only_keys(root, "", {"plan", "turns", "position"});
+  r.only_keys(root, "", {"plan", "turns", "position", "stations", "station"});
   calib::Plan plan;
   plan.source = source;
 
@@ -98,12 +156,13 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
   }
 
   const toml::node* positions_node = root.get("position");
-  if (!positions_node) r.fail(&root, "position", "missing: the plan needs [[position]] entries");
-  const toml::array* positions = positions_node->as_array();
-  if (!positions || positions->empty() || !positions->is_array_of_tables())
+  if (!positions_node && !root.get("stations") && !root.get("station"))
+    r.fail(&root, "position", "missing: the plan needs [[position]] entries, or verification stations ([stations], [[station]])");
+  const toml::array* positions = positions_node ? positions_node->as_array() : nullptr;
+  if (positions_node && (!positions || positions->empty() || !positions->is_array_of_tables()))
     r.fail(positions_node, "position", "must be a non-empty array of tables ([[position]])");
 
-  for (std::size_t k = 0; k < positions->size(); ++k) {
+  for (std::size_t k = 0; positions && k < positions->size(); ++k) {
     const toml::table& p = *positions->get(k)->as_table();
     const std::string where = "position[" + std::to_string(k) + "]";
     r.only_keys(p, where, {"up", "headings_deg", "turns", "dwell_frames", "settle_s", "record"});
@@ -172,6 +231,7 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
       plan.steps.push_back(step);
     }
   }
+  read_stations(r, root, plan, settle, dwell);
   return plan;
 }
 

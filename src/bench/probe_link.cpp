@@ -17,6 +17,7 @@
 #include <cstring>
 #include <deque>
 #include <map>
+#include <utility>
 #include <stdexcept>
 
 namespace fogcal::bench {
@@ -71,6 +72,7 @@ class FdProbeLink : public ProbeLink {
     fd_ = open_fd();
     decoder_ = probe::StreamDecoder{};
     pending_.clear();
+    attitude_.clear();
   }
   void close() override { close_fd(); }
 
@@ -100,10 +102,14 @@ class FdProbeLink : public ProbeLink {
       return f;
     }
     const auto deadline = Clock::now() + timeout;
-    while (auto p = next_packet(deadline))
+    while (auto p = next_packet(deadline)) {
       if (auto f = probe::decode_data(*p)) return f;
+      keep_attitude(*p);
+    }
     return std::nullopt;
   }
+
+  std::vector<probe::AttitudeFrame> take_attitude_frames() override { return std::exchange(attitude_, {}); }
 
   probe::DecoderStats stats() const override { return decoder_.stats(); }
 
@@ -210,6 +216,7 @@ class FdProbeLink : public ProbeLink {
         pending_.push_back(*f);
         continue;
       }
+      if (keep_attitude(*p)) continue;
       if (wants_identity && p->type == static_cast<std::uint8_t>(probe::Type::Identity)) return *p;
       if (wants_coeff_data && p->type == static_cast<std::uint8_t>(probe::Type::CoeffData)) return *p;
       if (auto a = probe::decode_ack(*p)) {
@@ -224,9 +231,20 @@ class FdProbeLink : public ProbeLink {
                                             std::to_string(timeout.count()) + " ms");
   }
 
+  /// An attitude frame is kept aside (the decoder has checked it); true if `p` was one.
+  bool keep_attitude(const probe::Packet& p) {
+    auto a = probe::decode_attitude(p);
+    if (!a) return false;
+    if (attitude_.size() >= kAttitudeKept) attitude_.erase(attitude_.begin());
+    attitude_.push_back(*a);
+    return true;
+  }
+  static constexpr std::size_t kAttitudeKept = 4096;
+
   int fd_ = -1;
   probe::StreamDecoder decoder_;
   std::deque<probe::DataFrame> pending_;
+  std::vector<probe::AttitudeFrame> attitude_;
 };
 
 class TcpProbeLink final : public FdProbeLink {

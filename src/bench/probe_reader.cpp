@@ -49,6 +49,11 @@ std::deque<ReceivedFrame> ProbeReader::drain() {
   return std::exchange(queue_, {});
 }
 
+std::vector<wire::probe::AttitudeFrame> ProbeReader::drain_attitude() {
+  std::lock_guard lock(mutex_);
+  return std::exchange(attitude_, {});
+}
+
 void ProbeReader::loop() {
   auto last_frame = Clock::now();
   for (;;) {
@@ -58,11 +63,13 @@ void ProbeReader::loop() {
     }
     try {
       std::optional<wire::probe::DataFrame> f = link_.next_frame(kSlice);
+      std::vector<wire::probe::AttitudeFrame> attitude = link_.take_attitude_frames();
+      std::lock_guard lock(mutex_);
+      attitude_.insert(attitude_.end(), attitude.begin(), attitude.end());
       if (f) {
-        ReceivedFrame r{*f, clock_(), link_.stats()};
+        ReceivedFrame r{*f, clock_(), link_.stats(), std::exchange(attitude_, {})};
         last_frame = Clock::now();
-        std::lock_guard lock(mutex_);
-        queue_.push_back(r);
+        queue_.push_back(std::move(r));
         arrived_.notify_one();
       } else if (Clock::now() - last_frame >= stall_timeout_) {
         throw stalled(link_, stall_timeout_);
@@ -82,7 +89,7 @@ std::optional<ReceivedFrame> ProbeReader::next(std::chrono::milliseconds wait) {
     if (!running_) throw ProbeLinkError(ProbeLinkError::Kind::ConnectionLost, "probe " + link_.describe() + ": not being read");
     std::optional<wire::probe::DataFrame> f = link_.next_frame(stall_timeout_);
     if (!f) throw stalled(link_, stall_timeout_);
-    return ReceivedFrame{*f, clock_(), link_.stats()};
+    return ReceivedFrame{*f, clock_(), link_.stats(), link_.take_attitude_frames()};
   }
   std::unique_lock lock(mutex_);
   arrived_.wait_for(lock, wait, [&] { return !queue_.empty() || error_ || !running_; });

@@ -21,7 +21,7 @@ namespace fogcal::bench {
 namespace {
 
 constexpr std::int32_t kApplicationId = 0x46474331;  // "FGC1"
-constexpr int kSchemaVersion = 2;  // 2: solutions and uploads (a version-1 store is migrated)
+constexpr int kSchemaVersion = 3;  // 2: solutions and uploads; 3: stations, attitude frames, verifications (older stores are migrated)
 constexpr std::size_t kMaxFramesPerChunk = 4096;     // bounds the memory a streaming read needs
 
 const char* const kSchema = R"sql(
@@ -127,16 +127,76 @@ CREATE TABLE uploads (
 ) STRICT;
 )sql";
 
+// Schema version 3 (created with a new store, or by the migration of a version-2 store): `steps`
+// rebuilt to take verification stations (kind 'station' and their set angles; SQLite changes a
+// CHECK constraint only by rebuilding the table), the probe's attitude frames, verifications.
+#define FOGCAL_STEP_COLUMNS_V2                                                                                         \
+  "run, step, attempt, kind, up, heading_rad, azimuth_rad, inclination_rad, toolface_rad, samples, duration_s, "   \
+  "start_time_s, accel_x_counts_per_s, accel_y_counts_per_s, accel_z_counts_per_s, gyro_x_counts_per_s, "          \
+  "gyro_y_counts_per_s, gyro_z_counts_per_s, accel_spread_x_counts_per_s, accel_spread_y_counts_per_s, "           \
+  "accel_spread_z_counts_per_s, gyro_spread_x_counts_per_s, gyro_spread_y_counts_per_s, "                          \
+  "gyro_spread_z_counts_per_s, temperature_degc, angle_rad, motion_start_s, peak_rate_rad_per_s, "                 \
+  "accel_rad_per_s2, gyro_x_counts, gyro_y_counts, gyro_z_counts, accel_x_counts, accel_y_counts, "                \
+  "accel_z_counts, first_sequence, last_sequence, crc_errors, frames_missing, completed_at"
+const char* const kSchemaV3 =
+    "CREATE TABLE steps_v3 ("
+    "  run INTEGER NOT NULL REFERENCES runs(id),"
+    "  step INTEGER NOT NULL CHECK (step >= 0),"
+    "  attempt INTEGER NOT NULL CHECK (attempt >= 0),"
+    "  kind TEXT NOT NULL CHECK (kind IN ('static', 'turn', 'record', 'station')),"
+    "  up TEXT NOT NULL,"
+    "  heading_rad REAL,"
+    "  azimuth_rad REAL, inclination_rad REAL, toolface_rad REAL,"
+    "  samples INTEGER NOT NULL,"
+    "  duration_s REAL, start_time_s REAL,"
+    "  accel_x_counts_per_s REAL, accel_y_counts_per_s REAL, accel_z_counts_per_s REAL,"
+    "  gyro_x_counts_per_s REAL, gyro_y_counts_per_s REAL, gyro_z_counts_per_s REAL,"
+    "  accel_spread_x_counts_per_s REAL, accel_spread_y_counts_per_s REAL, accel_spread_z_counts_per_s REAL,"
+    "  gyro_spread_x_counts_per_s REAL, gyro_spread_y_counts_per_s REAL, gyro_spread_z_counts_per_s REAL,"
+    "  temperature_degc REAL,"
+    "  angle_rad REAL, motion_start_s REAL, peak_rate_rad_per_s REAL, accel_rad_per_s2 REAL,"
+    "  gyro_x_counts REAL, gyro_y_counts REAL, gyro_z_counts REAL,"
+    "  accel_x_counts REAL, accel_y_counts REAL, accel_z_counts REAL,"
+    "  first_sequence INTEGER NOT NULL, last_sequence INTEGER NOT NULL,"
+    "  crc_errors INTEGER NOT NULL, frames_missing INTEGER NOT NULL,"
+    "  completed_at TEXT NOT NULL,"
+    "  set_azimuth_rad REAL, set_inclination_rad REAL, set_toolface_rad REAL,"
+    "  PRIMARY KEY (run, step)"
+    ") STRICT;"
+    "INSERT INTO steps_v3 (" FOGCAL_STEP_COLUMNS_V2 ") SELECT " FOGCAL_STEP_COLUMNS_V2 " FROM steps;"
+    "DROP TABLE steps;"
+    "ALTER TABLE steps_v3 RENAME TO steps;"
+    "CREATE TABLE attitude_frames ("
+    "  id INTEGER PRIMARY KEY,"
+    "  run INTEGER NOT NULL REFERENCES runs(id),"
+    "  step INTEGER NOT NULL CHECK (step >= 0),"
+    "  attempt INTEGER NOT NULL CHECK (attempt >= 0),"
+    "  sequence INTEGER NOT NULL,"
+    "  data BLOB NOT NULL CHECK (length(data) = 56),"
+    "  written_at TEXT NOT NULL"
+    ") STRICT;"
+    "CREATE INDEX attitude_frames_by_attempt ON attitude_frames (run, step, attempt, id);"
+    "CREATE TABLE verifications ("
+    "  id INTEGER PRIMARY KEY,"
+    "  run INTEGER NOT NULL REFERENCES runs(id),"
+    "  calibration_run INTEGER REFERENCES runs(id),"
+    "  verified_at TEXT NOT NULL,"
+    "  software_version TEXT NOT NULL,"
+    "  git_commit TEXT NOT NULL,"
+    "  coefficient_file TEXT NOT NULL,"
+    "  coefficients_sha256 TEXT NOT NULL,"
+    "  coefficients_json TEXT NOT NULL,"
+    "  stations INTEGER NOT NULL CHECK (stations >= 0),"
+    "  specification TEXT NOT NULL CHECK (specification IN ('pass', 'fail')),"
+    "  target TEXT NOT NULL CHECK (target IN ('pass', 'fail')),"
+    "  result TEXT NOT NULL"
+    ") STRICT;"
+    "CREATE INDEX verifications_by_run ON verifications (run, id);";
+
 // Column order of the summary columns of `steps` (bound and read in this order).
-const char* const kStepColumns =
-    "run, step, attempt, kind, up, heading_rad, azimuth_rad, inclination_rad, toolface_rad, samples, duration_s, "
-    "start_time_s, accel_x_counts_per_s, accel_y_counts_per_s, accel_z_counts_per_s, gyro_x_counts_per_s, "
-    "gyro_y_counts_per_s, gyro_z_counts_per_s, accel_spread_x_counts_per_s, accel_spread_y_counts_per_s, "
-    "accel_spread_z_counts_per_s, gyro_spread_x_counts_per_s, gyro_spread_y_counts_per_s, "
-    "gyro_spread_z_counts_per_s, temperature_degc, angle_rad, motion_start_s, peak_rate_rad_per_s, "
-    "accel_rad_per_s2, gyro_x_counts, gyro_y_counts, gyro_z_counts, accel_x_counts, accel_y_counts, "
-    "accel_z_counts, first_sequence, last_sequence, crc_errors, frames_missing, completed_at";
-constexpr int kStepColumnCount = 40;
+const char* const kStepColumns = FOGCAL_STEP_COLUMNS_V2 ", set_azimuth_rad, set_inclination_rad, set_toolface_rad";
+constexpr int kStepColumnCount = 43;
+#undef FOGCAL_STEP_COLUMNS_V2
 
 const char* const kRunColumns =
     "id, status, started_at, software_version, probe_serial, probe_firmware, plan_name, plan_text, plan_sha256, "
@@ -619,8 +679,10 @@ class SqliteRunStore final : public RunStore {
     const auto bind_encoder = [&](const calib::StandAngles& a) {
       s.bind(7, a.azimuth).bind(8, a.inclination).bind(9, a.toolface);
     };
+    if (r.noise_record && r.station) throw StoreError(path_ + ": a step is a noise record or a station, not both");
     if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary)) {
-      s.bind(4, std::string(r.noise_record ? "record" : "static")).bind(5, model::to_string(p->up)).bind(6, p->heading);
+      s.bind(4, std::string(r.noise_record ? "record" : r.station ? "station" : "static")).bind(5, model::to_string(p->up)).bind(6, p->heading);
+      if (r.station) s.bind(41, r.station->azimuth).bind(42, r.station->inclination).bind(43, r.station->toolface);
       bind_encoder(p->encoder);
       s.bind(10, static_cast<std::int64_t>(p->samples)).bind(11, p->duration).bind(12, p->start_time);
       bind3(13, p->accel_rate);
@@ -629,7 +691,7 @@ class SqliteRunStore final : public RunStore {
       bind3(22, p->gyro_spread);
       s.bind(25, p->temperature);
     } else {
-      if (r.noise_record) throw StoreError(path_ + ": a noise record's summary must be a static point");
+      if (r.noise_record || r.station) throw StoreError(path_ + ": a noise record's or a station's summary must be a static point");
       const auto& t = std::get<calib::RateTurn>(r.summary);
       s.bind(4, std::string("turn")).bind(5, model::to_string(t.up));
       bind_encoder(t.encoder);
@@ -658,8 +720,9 @@ class SqliteRunStore final : public RunStore {
       if (!up) corrupt("a step with an unknown position '" + s.text(4) + "'");
       const auto read3 = [&](int first) { return Eigen::Vector3d(s.real(first), s.real(first + 1), s.real(first + 2)); };
       const calib::StandAngles encoder{s.real(6), s.real(7), s.real(8)};
-      if (kind == "static" || kind == "record") {
+      if (kind == "static" || kind == "record" || kind == "station") {
         r.noise_record = kind == "record";
+        if (kind == "station") r.station = calib::StandAngles{s.real(40), s.real(41), s.real(42)};
         calib::StaticPoint p;
         p.up = *up;
         p.heading = s.real(5);
@@ -741,10 +804,15 @@ class SqliteRunStore final : public RunStore {
 
   std::optional<SavedSolution> latest_solution(std::int64_t run_id) const override {
     run(run_id);
+    return read_solution("WHERE run = ?1 ORDER BY id DESC LIMIT 1", run_id);
+  }
+
+  std::optional<SavedSolution> solution(std::int64_t id) const override { return read_solution("WHERE id = ?1", id); }
+
+  std::optional<SavedSolution> read_solution(const std::string& where, std::int64_t key) const {
     Statement s(db_, path_,
-                "SELECT id, run, solved_at, software_version, git_commit, method, noise_source, solution "
-                "FROM solutions WHERE run = ?1 ORDER BY id DESC LIMIT 1");
-    s.bind(1, run_id);
+                ("SELECT id, run, solved_at, software_version, git_commit, method, noise_source, solution FROM solutions " + where).c_str());
+    s.bind(1, key);
     if (!s.step()) return std::nullopt;
     SavedSolution sol;
     sol.id = s.integer(0);
@@ -812,6 +880,96 @@ class SqliteRunStore final : public RunStore {
     return out;
   }
 
+  void append_attitude_frames(std::int64_t run_id, std::size_t step, int attempt,
+                              std::span<const wire::probe::AttitudeFrame> frames) override {
+    if (frames.empty()) return;
+    if (attempt < 0) throw StoreError(path_ + ": attempt " + std::to_string(attempt) + " is negative");
+    Transaction tx(*this);
+    check_step(run_id, step);
+    Statement s(db_, path_,
+                "INSERT INTO attitude_frames (run, step, attempt, sequence, data, written_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+    const std::string at = now_iso8601();
+    for (const wire::probe::AttitudeFrame& a : frames) {
+      const std::vector<std::uint8_t> packet = wire::probe::encode_attitude(a);
+      const std::span<const std::uint8_t> payload(packet.data() + wire::probe::kHeaderSize, wire::probe::kAttitudePayloadSize);
+      s.reset();
+      s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{attempt});
+      s.bind(4, static_cast<std::int64_t>(a.sequence)).bind(5, payload).bind(6, at);
+      s.run();
+    }
+    tx.commit();
+  }
+
+  std::vector<wire::probe::AttitudeFrame> attitude_frames(std::int64_t run_id, std::size_t step, int attempt) const override {
+    const int a = resolve_attempt(run_id, step, attempt);
+    Statement s(db_, path_, "SELECT data FROM attitude_frames WHERE run = ?1 AND step = ?2 AND attempt = ?3 ORDER BY id");
+    s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{a});
+    std::vector<wire::probe::AttitudeFrame> out;
+    wire::probe::Packet packet;
+    packet.type = static_cast<std::uint8_t>(wire::probe::Type::Attitude);
+    while (s.step()) {
+      const auto data = s.blob(0);
+      packet.payload.assign(data.begin(), data.end());
+      const auto frame = wire::probe::decode_attitude(packet);
+      if (!frame) corrupt("an undecodable attitude frame");
+      out.push_back(*frame);
+    }
+    return out;
+  }
+
+  std::int64_t save_verification(const VerificationRecord& v) override {
+    Transaction tx(*this);
+    run(v.run);
+    bool known_run = false;  // the file's run may be in another store
+    if (v.calibration_run) {
+      Statement r(db_, path_, "SELECT 1 FROM runs WHERE id = ?1");
+      r.bind(1, *v.calibration_run);
+      known_run = r.step();
+    }
+    Statement s(db_, path_,
+                "INSERT INTO verifications (run, calibration_run, verified_at, software_version, git_commit, coefficient_file, "
+                "coefficients_sha256, coefficients_json, stations, specification, target, result) "
+                "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)");
+    s.bind(1, v.run);
+    if (known_run)
+      s.bind(2, *v.calibration_run);
+    else
+      s.bind_null(2);
+    s.bind(3, v.verified_at.empty() ? now_iso8601() : v.verified_at).bind(4, v.software_version).bind(5, v.git_commit);
+    s.bind(6, v.coefficient_file).bind(7, v.coefficients_sha256).bind(8, v.coefficients_json);
+    s.bind(9, static_cast<std::int64_t>(v.stations)).bind(10, std::string(v.specification ? "pass" : "fail"));
+    s.bind(11, std::string(v.target ? "pass" : "fail")).bind(12, v.result);
+    s.run();
+    const std::int64_t id = sqlite3_last_insert_rowid(db_);
+    tx.commit();
+    return id;
+  }
+
+  std::vector<VerificationRecord> verifications() const override {
+    Statement s(db_, path_,
+                "SELECT id, run, calibration_run, verified_at, software_version, git_commit, coefficient_file, "
+                "coefficients_sha256, coefficients_json, stations, specification, target, result FROM verifications ORDER BY id");
+    std::vector<VerificationRecord> out;
+    while (s.step()) {
+      VerificationRecord v;
+      v.id = s.integer(0);
+      v.run = s.integer(1);
+      if (!s.is_null(2)) v.calibration_run = s.integer(2);
+      v.verified_at = s.text(3);
+      v.software_version = s.text(4);
+      v.git_commit = s.text(5);
+      v.coefficient_file = s.text(6);
+      v.coefficients_sha256 = s.text(7);
+      v.coefficients_json = s.text(8);
+      v.stations = static_cast<std::size_t>(s.integer(9));
+      v.specification = s.text(10) == "pass";
+      v.target = s.text(11) == "pass";
+      v.result = s.text(12);
+      out.push_back(std::move(v));
+    }
+    return out;
+  }
+
   calib::Observations observations(std::int64_t run_id) const override {
     const RunHeader h = run(run_id);
     calib::Observations obs;
@@ -819,7 +977,7 @@ class SqliteRunStore final : public RunStore {
     obs.nominal = h.nominal;
     obs.stand_axes = h.stand_axes;
     for (const StepRecord& r : steps(run_id)) {
-      if (r.noise_record) continue;  // for the noise analysis (fogcal allan), not the solvers
+      if (r.noise_record || r.station) continue;  // for the noise analysis (fogcal allan) or verification, not the solvers
       if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary))
         obs.points.push_back(*p);
       else
@@ -885,6 +1043,7 @@ class SqliteRunStore final : public RunStore {
       Transaction tx(*this);
       exec(kSchema);
       exec(kSchemaV2);
+      exec(kSchemaV3);
       exec(("PRAGMA application_id = " + std::to_string(kApplicationId)).c_str());
       exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
       tx.commit();
@@ -899,14 +1058,17 @@ class SqliteRunStore final : public RunStore {
       throw StoreError(path_ + ": run store schema version " + std::to_string(version) +
                        " is newer than this fogcal reads (" + std::to_string(kSchemaVersion) + ")");
     if (version < 1) throw StoreError(path_ + ": corrupt run store: schema version " + std::to_string(version));
-    if (version == 1) {  // migrate in place: version 2 only adds tables
+    if (version < kSchemaVersion) {  // migrate in place, one version at a time, in one transaction
       Transaction tx(*this);
-      Statement again(db_, path_, "PRAGMA user_version");  // another process may have migrated it
-      again.step();
-      if (again.integer(0) == 1) {
-        exec(kSchemaV2);
-        exec("PRAGMA user_version = 2");
-      }
+      std::int64_t now = 0;
+      {
+        Statement again(db_, path_, "PRAGMA user_version");  // another process may have migrated it
+        again.step();
+        now = again.integer(0);
+      }  // (finalised: a pending statement would lock the table the migration drops)
+      if (now <= 1) exec(kSchemaV2);  // version 2 only adds tables
+      if (now <= 2) exec(kSchemaV3);  // version 3 rebuilds `steps` and adds tables
+      exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
       tx.commit();
     }
   }
@@ -954,6 +1116,20 @@ class SqliteRunStore final : public RunStore {
 };
 
 }  // namespace
+
+void RunStore::append_attitude_frames(std::int64_t, std::size_t, int, std::span<const wire::probe::AttitudeFrame> frames) {
+  if (!frames.empty()) throw StoreError(path() + ": this run store keeps no attitude frames");
+}
+std::vector<wire::probe::AttitudeFrame> RunStore::attitude_frames(std::int64_t, std::size_t, int) const { return {}; }
+std::int64_t RunStore::save_verification(const VerificationRecord&) {
+  throw StoreError(path() + ": this run store keeps no verifications");
+}
+std::vector<VerificationRecord> RunStore::verifications() const { return {}; }
+std::optional<SavedSolution> RunStore::solution(std::int64_t id) const {
+  for (const RunHeader& h : runs())
+    if (auto s = latest_solution(h.id); s && s->id == id) return s;
+  return std::nullopt;
+}
 
 std::unique_ptr<RunStore> RunStore::open(const std::string& path) {
   return std::make_unique<SqliteRunStore>(path, true);

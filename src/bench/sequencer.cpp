@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "fogcal/bench/frame_check.hpp"
+#include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/probe_clock.hpp"
 #include "fogcal/calib/observations.hpp"
 #include "fogcal/model/stand.hpp"
@@ -128,9 +129,12 @@ class Sequencer::Impl {
     }
     reader_.stop();
     s_.stand_.quick_stop_all();
-    const double total = static_cast<double>(frames_seen_) * dt_, acquired = dwell_time_ + turn_time_ + record_time_;
+    const double total = static_cast<double>(frames_seen_) * dt_,
+                 acquired = dwell_time_ + turn_time_ + record_time_ + station_time_;
     log("probe time " + format(total, 1) + " s: static dwell " + format(dwell_time_, 1) + " s, turn windows " + format(turn_time_, 1) +
-        " s, noise records " + format(record_time_, 1) + " s; bench overhead ratio " + format(acquired > 0 ? total / acquired : 0.0, 3) + " (to the static dwell alone " +
+        " s, noise records " + format(record_time_, 1) + " s" +
+        (station_time_ > 0 ? ", verification stations " + format(station_time_, 1) + " s" : std::string()) +
+        "; bench overhead ratio " + format(acquired > 0 ? total / acquired : 0.0, 3) + " (to the static dwell alone " +
         format(dwell_time_ > 0 ? total / dwell_time_ : 0.0, 3) + ")");
     return finish(RunState::Complete, "all " + std::to_string(step_count_) + " steps complete");
   }
@@ -185,6 +189,7 @@ class Sequencer::Impl {
     for (std::size_t i = step_; i < step_count_; ++i) {
       if (const auto* st = std::get_if<calib::StaticStep>(&plan_.steps[i])) t += st->settle + static_cast<double>(st->dwell_frames) * dt_ + 5.0;
       else if (const auto* re = std::get_if<calib::RecordStep>(&plan_.steps[i])) t += re->settle + static_cast<double>(re->frames) * dt_ + 5.0;
+      else if (const auto* sn = std::get_if<calib::StationStep>(&plan_.steps[i])) t += sn->settle + static_cast<double>(sn->dwell_frames) * dt_ + 5.0;
       else {
         const auto& tu = std::get<calib::TurnStep>(plan_.steps[i]);
         t += tu.settle + profile_duration(tu.angle, tu.rate, tu.accel) + 2.0 * static_cast<double>(tu.margin_frames) * dt_;
@@ -241,6 +246,7 @@ class Sequencer::Impl {
   /// Books a frame read off the link: into the attempt and the clock.
   void take(const ReceivedFrame& r) {
     if (attempt_open_) {
+      attitude_.insert(attitude_.end(), r.attitude.begin(), r.attitude.end());
       buffer_.push_back(r.frame);
       if (buffer_.size() >= s_.options_.flush_frames) flush();
     }
@@ -254,9 +260,12 @@ class Sequencer::Impl {
   }
 
   void flush() {
-    if (!attempt_open_ || buffer_.empty()) return;
-    s_.store_.append_frames(run_, step_, attempt_, buffer_);
+    if (!attempt_open_) return;
+    if (!buffer_.empty()) s_.store_.append_frames(run_, step_, attempt_, buffer_);
     buffer_.clear();
+    // The probe's attitude frames after the data frames they follow (docs/probe-protocol.md).
+    if (!attitude_.empty()) s_.store_.append_attitude_frames(run_, step_, attempt_, attitude_);
+    attitude_.clear();
   }
 
   /// Before the link is touched or the attempt closed: stop reading, book every frame read so far
@@ -265,6 +274,10 @@ class Sequencer::Impl {
   void keep_what_was_read() {
     reader_.stop();
     for (const ReceivedFrame& r : reader_.drain()) take(r);
+    if (attempt_open_) {
+      const std::vector<wire::probe::AttitudeFrame> last = reader_.drain_attitude();
+      attitude_.insert(attitude_.end(), last.begin(), last.end());
+    }
     flush();
   }
 
@@ -345,6 +358,9 @@ class Sequencer::Impl {
     connect_stand();
     if (s_.stand_.axis_count() != 1 && s_.stand_.axis_count() != 3)
       throw TurntableError(TurntableError::Kind::Protocol, "stand reports " + std::to_string(s_.stand_.axis_count()) + " axes (1 or 3 expected)");
+    if (plan_.station_count() > 0 && s_.stand_.axis_count() != 3)
+      throw InputError("plan " + plan_.source + ": verification stations need a 3-axis stand; " + s_.stand_.describe() + " has " +
+                       std::to_string(s_.stand_.axis_count()));
     measure_polling();
     s_.probe_.open();
     const wire::probe::Identity id = s_.probe_.identify(s_.options_.command_timeout);
@@ -475,6 +491,7 @@ class Sequencer::Impl {
         StepRecord record = execute(step);
         s_.store_.complete_step(run_, record);
         if (record.noise_record) record_time_ += std::get<calib::StaticPoint>(record.summary).duration;
+        else if (record.station) station_time_ += std::get<calib::StaticPoint>(record.summary).duration;
         else if (const auto* p = std::get_if<calib::StaticPoint>(&record.summary)) dwell_time_ += p->duration;
         else turn_time_ += std::get<calib::RateTurn>(record.summary).duration;
         log("step " + std::to_string(step + 1) + " complete (attempt " + std::to_string(attempt_ + 1) + ")");
@@ -500,6 +517,7 @@ class Sequencer::Impl {
   void open_attempt(std::size_t step) {
     attempt_ = s_.store_.attempts(run_, step);
     buffer_.clear();
+    attitude_.clear();
     attempt_open_ = true;
     step_frames_ = 0;
     step_frames_wanted_ = 0;
@@ -509,6 +527,7 @@ class Sequencer::Impl {
     open_attempt(step);
     if (const auto* st = std::get_if<calib::StaticStep>(&plan_.steps[step])) return static_point(step, *st);
     if (const auto* re = std::get_if<calib::RecordStep>(&plan_.steps[step])) return noise_record(step, *re);
+    if (const auto* sn = std::get_if<calib::StationStep>(&plan_.steps[step])) return station(step, *sn);
     return rate_turn(step, std::get<calib::TurnStep>(plan_.steps[step]));
   }
 
@@ -524,12 +543,7 @@ class Sequencer::Impl {
     if (s_.stand_.axis_count() == 3) {
       const model::StandPose p = model::stand_pose_for(up);
       if (std::abs(cache_.axes[1].position - p.inclination) > 1e-3) targets.emplace_back(1, p.inclination);
-      // The toolface turns freely: take the equivalent angle nearest to where it is, within one
-      // turn of zero (least motion, no cable wind-up).
-      const double here = cache_.axes[2].position;
-      double toolface = p.toolface + 2.0 * kPi * std::round((here - p.toolface) / (2.0 * kPi));
-      if (toolface > 2.0 * kPi) toolface -= 2.0 * kPi;
-      if (toolface < -2.0 * kPi) toolface += 2.0 * kPi;
+      const double here = cache_.axes[2].position, toolface = nearest_toolface(p.toolface);
       if (std::abs(here - toolface) > 1e-3) targets.emplace_back(2, toolface);
     }
     if (heading && std::abs(cache_.axes[0].position - *heading) > 1e-3) targets.emplace_back(0, *heading);
@@ -550,6 +564,52 @@ class Sequencer::Impl {
       known_up_ = up;
     }
     // From here on every poll is kept: a point needs the stand still from `ready` to its end.
+    reference_ = cache_;
+    watched_.clear();
+    watching_ = true;
+    return ready;
+  }
+
+  /// The toolface turns freely: the angle equivalent to `toolface` nearest to where the axis is,
+  /// within one turn of zero (least motion, no cable wind-up).
+  double nearest_toolface(double toolface) const {
+    const double here = cache_.axes[2].position;
+    double t = toolface + 2.0 * kPi * std::round((here - toolface) / (2.0 * kPi));
+    if (t > 2.0 * kPi) t -= 2.0 * kPi;
+    if (t < -2.0 * kPi) t += 2.0 * kPi;
+    return t;
+  }
+
+  /// A verification station's pose on a 3-axis stand: the three axes to the plan's angles, then
+  /// the accelerometers against the gravity direction those angles give (§Orientation check): a
+  /// probe that does not see it is mounted wrongly (a fault). Returns the host time of the
+  /// stand's in-position reply.
+  double station_pose(const calib::StationStep& st) {
+    position_ = model::to_string(st.up);
+    heading_deg_ = to_deg(st.azimuth);
+    poll_stand();
+    double ready = last_reply_;
+    std::vector<std::pair<int, double>> targets;
+    if (std::abs(cache_.axes[1].position - st.inclination) > 1e-3) targets.emplace_back(1, st.inclination);
+    if (const double t = nearest_toolface(st.toolface); std::abs(cache_.axes[2].position - t) > 1e-3) targets.emplace_back(2, t);
+    if (std::abs(cache_.axes[0].position - st.azimuth) > 1e-3) targets.emplace_back(0, st.azimuth);
+    const std::string where = "inclination " + format(to_deg(st.inclination), 1) + ", azimuth " + format(to_deg(st.azimuth), 1) +
+                              ", toolface " + format(to_deg(st.toolface), 1) + " deg";
+    if (!targets.empty()) {
+      enter(RunState::Moving, "station at " + where);
+      for (const auto& [axis, target] : targets) s_.stand_.move_to(axis, target);
+      ready = wait_in_position(targets, "the move");
+    }
+    // At rest f_b = g (sin i cos t, −sin i sin t, −cos i) (docs/conventions.md §Tool angles).
+    const Eigen::Vector3d expected(std::sin(st.inclination) * std::cos(st.toolface),
+                                   -std::sin(st.inclination) * std::sin(st.toolface), -std::cos(st.inclination));
+    const Eigen::Vector3d seen = mean_accel_g(ready, 0.0, false);
+    if ((seen - expected).cwiseAbs().maxCoeff() >= s_.options_.orientation_tolerance)
+      throw TurntableError(TurntableError::Kind::Fault, "the stand's pose for the station at " + where + " has the accelerometers at (" +
+                                                            format(seen[0]) + ", " + format(seen[1]) + ", " + format(seen[2]) +
+                                                            ") g, not (" + format(expected[0]) + ", " + format(expected[1]) + ", " +
+                                                            format(expected[2]) + ") g: check the probe's mounting on the stand");
+    known_up_.reset();  // the next calibration pose is checked again
     reference_ = cache_;
     watched_.clear();
     watching_ = true;
@@ -596,10 +656,12 @@ class Sequencer::Impl {
     return answered;
   }
 
-  /// Empty if the accelerometers agree `up` is up; otherwise what they see ("−Y up", "no axis up").
-  /// The frames averaged are the first `check_frames` at rest made wholly after `ready_host` +
-  /// `rest_s`: a frame made before (queued, or during the move or the flip) never counts.
-  std::string check_orientation(model::UpAxis up, double ready_host, double rest_s, bool hand_flip) {
+  /// The accelerometers averaged over the first `check_frames` frames at rest made wholly after
+  /// `ready_host` + `rest_s`, in g of the site with the nominal scale: a frame made before
+  /// (queued, or during the move or the flip) never counts. On a table (`hand_flip`) frames that
+  /// show the fixture still moving are skipped; on a 3-axis stand that said it is in position
+  /// the probe must not turn.
+  Eigen::Vector3d mean_accel_g(double ready_host, double rest_s, bool hand_flip) {
     FrameChecker checker(limits_);
     ReceivedFrame r = first_frame_after(ready_host, rest_s);
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -621,8 +683,12 @@ class Sequencer::Impl {
       r = pump();
     }
     const model::NominalScales nominal;
-    const double g = site_.gravity();
-    const Eigen::Vector3d f = sum / (static_cast<double>(n) * dt_ * nominal.accel * g);  // in g
+    return sum / (static_cast<double>(n) * dt_ * nominal.accel * site_.gravity());
+  }
+
+  /// Empty if the accelerometers agree `up` is up; otherwise what they see ("−Y up", "no axis up").
+  std::string check_orientation(model::UpAxis up, double ready_host, double rest_s, bool hand_flip) {
+    const Eigen::Vector3d f = mean_accel_g(ready_host, rest_s, hand_flip);
     Eigen::Index k = 0;
     f.cwiseAbs().maxCoeff(&k);
     const double tol = s_.options_.orientation_tolerance;
@@ -683,25 +749,45 @@ class Sequencer::Impl {
   }
 
   StepRecord static_point(std::size_t step, const calib::StaticStep& st) {
-    return dwell(step, st.up, st.heading, st.settle, st.dwell_frames, "");
+    const double ready = pose(st.up, st.heading);
+    return dwell(step, ready, st.up, st.heading, st.settle, st.dwell_frames,
+                 position_ + " at " + format(to_deg(st.heading), 1) + " deg, " + std::to_string(st.dwell_frames) + " frames");
+  }
+
+  /// A verification station: acquired like a static point at the station's pose (its frames, and
+  /// the probe's attitude frames, are in the store), summarised, not an observation for the
+  /// solvers. One frame more is read after the dwell, so that the probe's attitude frame for a
+  /// window ending with the dwell's last frame (sent right after it) is in the attempt too.
+  StepRecord station(std::size_t step, const calib::StationStep& st) {
+    const double ready = station_pose(st);
+    std::size_t n = 0;
+    for (std::size_t i = 0; i <= step; ++i) n += std::holds_alternative<calib::StationStep>(plan_.steps[i]);
+    StepRecord r = dwell(step, ready, st.up, st.azimuth, st.settle, st.dwell_frames,
+                         "station " + std::to_string(n) + " of " + std::to_string(plan_.station_count()) + ", " +
+                             std::to_string(st.dwell_frames) + " frames",
+                         true);
+    r.station = calib::StandAngles{st.azimuth, st.inclination, st.toolface};
+    return r;
   }
 
   /// A plan's static record for the noise analysis: acquired like a static point (all its frames
   /// are in the store), summarised, but not an observation for the solvers.
   StepRecord noise_record(std::size_t step, const calib::RecordStep& re) {
-    StepRecord r = dwell(step, re.up, re.heading, re.settle, re.frames, re.label);
+    const double ready = pose(re.up, re.heading);
+    StepRecord r = dwell(step, ready, re.up, re.heading, re.settle, re.frames,
+                         position_ + " at " + format(to_deg(re.heading), 1) + " deg, " + std::to_string(re.frames) +
+                             " frames (noise record '" + re.label + "')");
     r.noise_record = true;
     return r;
   }
 
-  StepRecord dwell(std::size_t step, model::UpAxis up, double heading, double settle_s, std::size_t frames,
-                   const std::string& label) {
-    const double ready = pose(up, heading);
+  /// From the pose reached at host time `ready`: settle, then `frames` consecutive frames at rest.
+  StepRecord dwell(std::size_t step, double ready, model::UpAxis up, double heading, double settle_s, std::size_t frames,
+                   const std::string& what, bool one_more_frame = false) {
     enter(RunState::Settling, format(settle_s, 1) + " s");
     ReceivedFrame f = first_frame_after(ready, settle_s);
     const wire::probe::DecoderStats before = stats_before_;
-    enter(RunState::Acquiring, position_ + " at " + format(to_deg(heading), 1) + " deg, " + std::to_string(frames) + " frames" +
-                                   (label.empty() ? "" : " (noise record '" + label + "')"));
+    enter(RunState::Acquiring, what);
     StepRecord r;
     r.index = step;
     r.attempt = attempt_;
@@ -724,6 +810,7 @@ class Sequencer::Impl {
     poll_stand();
     check_stand_still("settle and dwell");
     check_health(r, before);
+    if (one_more_frame) pump();
     acc.finish(p);
     const calib::StandAngles start = angles(reference_), end = angles(cache_);
     p.encoder.azimuth = 0.5 * (start.azimuth + end.azimuth);
@@ -854,10 +941,11 @@ class Sequencer::Impl {
   int attempt_ = 0;
   bool attempt_open_ = false;
   std::vector<DataFrame> buffer_;
+  std::vector<wire::probe::AttitudeFrame> attitude_;  // the probe's attitude frames of the open attempt
   std::size_t frames_seen_ = 0, step_frames_ = 0, step_frames_wanted_ = 0;
   std::string position_;
   std::optional<double> heading_deg_;
-  double dwell_time_ = 0.0, turn_time_ = 0.0, record_time_ = 0.0;  // probe time of the kept acquisitions
+  double dwell_time_ = 0.0, turn_time_ = 0.0, record_time_ = 0.0, station_time_ = 0.0;  // probe time of the kept acquisitions
   double flip_wall_s_ = 0.0;    // wall time spent waiting for the operator's flips
   std::size_t flips_ = 0;
   std::map<std::size_t, double> turn_start_;  // azimuth at the start of each turn's first attempt

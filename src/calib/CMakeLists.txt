@@ -1,5 +1,5 @@
 add_library(fogcal_calib observations.cpp closed_form.cpp error_prediction.cpp full_fit.cpp full_fit_ceres.cpp
-            full_fit_diagnostics.cpp
+            full_fit_diagnostics.cpp verification.cpp
             allan.cpp allan_fit.cpp allan_covariance.cpp allan_psd.cpp)
 target_include_directories(fogcal_calib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fogcal_calib PUBLIC fogcal_model PRIVATE Ceres::ceres)

@@ -80,7 +80,7 @@ Observations with_observation_vector(const Observations& obs, const Eigen::Vecto
 }
 
 ObservationErrors observation_errors(const Observations& obs, const ProbeNoiseModel& noise,
-                                     const model::CoefficientSet& c) {
+                                     const model::CoefficientSet& c, double longest_correlation) {
   // Windows of every observation, and which channel each vector element belongs to.
   std::vector<Window> windows;
   for (const StaticPoint& p : obs.points) windows.push_back({p.start_time, p.start_time + p.duration, 1.0 / p.duration});
@@ -109,7 +109,8 @@ ObservationErrors observation_errors(const Observations& obs, const ProbeNoiseMo
         white = noise.accel[axis].white;
         bias_instability = noise.accel[axis].bias_instability;
       }
-      const auto stages = model::flicker_stages(bias_instability, noise.sample_period);
+      auto stages = model::flicker_stages(bias_instability, noise.sample_period);
+      std::erase_if(stages, [&](const model::MarkovStage& s) { return s.tau > longest_correlation; });
       for (std::size_t i = 0; i < windows.size(); ++i) {
         const Window& wi = windows[i];
         const Eigen::Index oi = offset(i, gyro != 0, axis);
@@ -134,6 +135,16 @@ ObservationErrors observation_errors(const Observations& obs, const ProbeNoiseMo
     }
   }
   return e;
+}
+
+Eigen::Matrix<double, 6, 6> window_rate_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& c,
+                                                    double duration) {
+  Observations one;
+  StaticPoint p;
+  p.duration = duration;  // from time 0: the rate random walk starts with the window
+  one.points.push_back(p);
+  const ObservationErrors e = observation_errors(one, noise, c, duration);
+  return e.covariance;  // a point's vector is accel_rate(3), gyro_rate(3)
 }
 
 std::vector<double> predict_errors(const Observations& obs, const ProbeNoiseModel& noise,

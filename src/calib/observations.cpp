@@ -24,6 +24,22 @@ std::size_t Plan::record_count() const {
   return n;
 }
 
+std::size_t Plan::station_count() const {
+  std::size_t n = 0;
+  for (const auto& s : steps) n += std::holds_alternative<StationStep>(s);
+  return n;
+}
+
+model::UpAxis nearest_up(double inclination, double toolface) {
+  // Up in the body, C_n^b (0, 0, −1) for C_b^n = Rz(a) Ry(i) Rz(t): the direction of the specific
+  // force at rest, f_b / g = (sin i cos t, −sin i sin t, −cos i) (docs/conventions.md).
+  const Eigen::Vector3d up(std::sin(inclination) * std::cos(toolface), -std::sin(inclination) * std::sin(toolface),
+                           -std::cos(inclination));
+  Eigen::Index k = 0;
+  up.cwiseAbs().maxCoeff(&k);
+  return up[k] > 0 ? static_cast<model::UpAxis>(k) : static_cast<model::UpAxis>(k + 3);
+}
+
 void StaticAccumulator::add(double period, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double temperature) {
   ++n_;
   duration_ += period;

@@ -14,6 +14,7 @@
 #include "simulate_command.hpp"
 #include "solve_command.hpp"
 #include "upload_command.hpp"
+#include "verify_command.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"fogcal: calibration bench for fibre-optic-gyro inclinometer probes"};
@@ -28,6 +29,7 @@ int main(int argc, char** argv) {
   fogcal::cli::add_export_command(app);
   fogcal::cli::add_inspect_command(app);
   fogcal::cli::add_upload_command(app);
+  fogcal::cli::add_verify_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code

@@ -37,12 +37,6 @@ namespace {
 std::atomic<bool> g_stop{false};
 extern "C" void request_stop(int) { g_stop.store(true); }
 
-struct RunOptions {
-  std::string bench_path, plan_path, store_path, turntable_uri, probe_uri, operator_kind = "console", sim_control;
-  bool resume = false;
-  std::int64_t run_id = 0;
-};
-
 std::string read_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw bench::InputError(path + ": cannot read");
@@ -116,7 +110,9 @@ std::shared_ptr<spdlog::logger> make_logger(const std::string& store_path) {
   return log;
 }
 
-int run(const RunOptions& o) {
+}  // namespace
+
+RunOutcome execute_run(const RunOptions& o) {
   bench::BenchFile bench_file = bench::load_bench(o.bench_path);
   const std::string bench_text = read_text(o.bench_path);
   if (!o.turntable_uri.empty()) bench_file.turntable.uri = o.turntable_uri;
@@ -186,6 +182,7 @@ int run(const RunOptions& o) {
   if (resumed && resumed->probe_serial != identity.serial_number)
     throw bench::InputError(o.store_path + ": run " + std::to_string(id) + " was of probe " + resumed->probe_serial +
                             ", the probe on " + probe->describe() + " is " + identity.serial_number);
+  if (o.check) o.check(bench_file, plan, identity, stand);
   if (!resumed) {
     bench::RunHeader h;
     h.software_version = FOGCAL_VERSION;
@@ -249,36 +246,41 @@ int run(const RunOptions& o) {
     } catch (const std::exception& also) {
       log->error("and the run's status could not be recorded: {}", also.what());
     }
-    log->error("resume with: fogcal run --bench {} --store {} --resume --run {}", o.bench_path, o.store_path, id);
-    return 3;
+    log->error("resume with: fogcal {} --bench {} --store {} --resume --run {}", o.check ? "verify" : "run", o.bench_path,
+               o.store_path, id);
+    return {3, id, stand.counts_per_rev()};
   }
   display.clear();
   if (end == bench::RunState::Complete) {
-    log->info("run {} complete; solve with: fogcal solve --store {} --run {}", id, o.store_path, id);
-    return 0;
+    if (!o.check) log->info("run {} complete; solve with: fogcal solve --store {} --run {}", id, o.store_path, id);
+    return {0, id, stand.counts_per_rev()};
   }
-  log->warn("run {} {}; resume with: fogcal run --bench {} --store {} --resume --run {}", id,
-            end == bench::RunState::Aborted ? "aborted" : "held", o.bench_path, o.store_path, id);
-  return 3;
+  log->warn("run {} {}; resume with: fogcal {} --bench {} --store {} --resume --run {}", id,
+            end == bench::RunState::Aborted ? "aborted" : "held", o.check ? "verify" : "run", o.bench_path, o.store_path, id);
+  return {3, id, stand.counts_per_rev()};
 }
 
-}  // namespace
+void add_run_options(CLI::App* cmd, RunOptions& o, bool plan_required_unless_resume) {
+  cmd->add_option("--bench", o.bench_path, "Bench file (TOML, docs/bench-file.md)")->required();
+  cmd->add_option("--plan", o.plan_path,
+                  plan_required_unless_resume ? "Plan file (TOML, docs/plan-format.md); with --resume, optional and checked"
+                                              : "Plan file (TOML, docs/plan-format.md)");
+  cmd->add_option("--store", o.store_path, "Run store (SQLite), created if missing; the log goes to STORE.log")->required();
+  cmd->add_option("--turntable", o.turntable_uri, "Stand URI, e.g. tcp://127.0.0.1:1502 or rtu:///dev/pts/5?baud=115200");
+  cmd->add_option("--probe", o.probe_uri, "Probe URI, e.g. tcp://127.0.0.1:4001 or serial:///dev/pts/6?baud=115200");
+  cmd->add_flag("--resume", o.resume, "Continue an unfinished run from its first incomplete step");
+  cmd->add_option("--run", o.run_id, "With --resume: the run to continue (default: the latest unfinished)");
+  cmd->add_option("--operator", o.operator_kind, "console (a person at the terminal) or auto (script for fogcal-sim)")
+      ->check(CLI::IsMember({"console", "auto"}));
+  cmd->add_option("--sim-control", o.sim_control, "fogcal-sim's control port HOST:PORT, for --operator auto");
+}
 
 void add_run_command(CLI::App& app) {
   auto o = std::make_shared<RunOptions>();
   CLI::App* cmd = app.add_subcommand("run", "Run a plan on a stand and a probe into a run store");
-  cmd->add_option("--bench", o->bench_path, "Bench file (TOML, docs/bench-file.md)")->required();
-  cmd->add_option("--plan", o->plan_path, "Plan file (TOML, docs/plan-format.md); with --resume, optional and checked");
-  cmd->add_option("--store", o->store_path, "Run store (SQLite), created if missing; the log goes to STORE.log")->required();
-  cmd->add_option("--turntable", o->turntable_uri, "Stand URI, e.g. tcp://127.0.0.1:1502 or rtu:///dev/pts/5?baud=115200");
-  cmd->add_option("--probe", o->probe_uri, "Probe URI, e.g. tcp://127.0.0.1:4001 or serial:///dev/pts/6?baud=115200");
-  cmd->add_flag("--resume", o->resume, "Continue an unfinished run from its first incomplete step");
-  cmd->add_option("--run", o->run_id, "With --resume: the run to continue (default: the latest unfinished)");
-  cmd->add_option("--operator", o->operator_kind, "console (a person at the terminal) or auto (script for fogcal-sim)")
-      ->check(CLI::IsMember({"console", "auto"}));
-  cmd->add_option("--sim-control", o->sim_control, "fogcal-sim's control port HOST:PORT, for --operator auto");
+  add_run_options(cmd, *o, true);
   cmd->callback([o] {
-    const int rc = run(*o);
+    const int rc = execute_run(*o).exit_code;
     if (rc != 0) throw CLI::RuntimeError(rc);
   });
 }

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <bit>
+#include <cmath>
+#include <numbers>
 #include <stdexcept>
 
 namespace fogcal::wire::probe {
@@ -89,6 +91,96 @@ std::optional<DataFrame> decode_data(const Packet& packet) {
   f.accel_temperature_cdeg = std::bit_cast<std::int16_t>(get_u16(p + 38));
   f.status = get_u16(p + 40);
   return f;
+}
+
+namespace {
+
+constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+constexpr double kStandardGravity = 9.80665;                       // m/s² per g (µg = 1e-6 of it)
+constexpr double kRadPerSTo1e4DegPerH = kRadToDeg * 3600.0 * 1e4;  // rad/s → 1e-4 °/h
+
+std::int32_t whole(double v, const char* what) {
+  const double r = std::nearbyint(v);
+  if (!std::isfinite(r) || r < -2147483648.0 || r > 2147483647.0)
+    throw std::invalid_argument(std::string("attitude frame: ") + what + " is not finite or beyond its field");
+  return static_cast<std::int32_t>(r);
+}
+
+/// A turning angle (rad) as whole µdeg in [0, 360e6): rounded, then wrapped (360e6 is 0).
+std::int32_t turn_udeg(double rad, const char* what) {
+  if (!std::isfinite(rad)) throw std::invalid_argument(std::string("attitude frame: ") + what + " is not finite");
+  const double turns = rad / (2.0 * std::numbers::pi);
+  auto u = static_cast<std::int64_t>(std::nearbyint((turns - std::floor(turns)) * kMicroDegreesPerTurn));
+  u %= kMicroDegreesPerTurn;
+  if (u < 0) u += kMicroDegreesPerTurn;
+  return static_cast<std::int32_t>(u);
+}
+
+}  // namespace
+
+double udeg_to_rad(std::int32_t udeg) { return static_cast<double>(udeg) * 1e-6 / kRadToDeg; }
+
+AttitudeFrame make_attitude_frame(std::uint32_t sequence, std::uint64_t time_us, std::uint16_t frames, std::uint16_t status,
+                                  double inclination, double azimuth, double toolface, double gyro_toolface,
+                                  const std::array<double, 3>& specific_force, const std::array<double, 3>& rate) {
+  AttitudeFrame a;
+  a.sequence = sequence;
+  a.time_us = time_us;
+  a.frames = frames;
+  a.status = status;
+  if (!std::isfinite(inclination)) throw std::invalid_argument("attitude frame: inclination is not finite");
+  a.inclination_udeg = whole(std::clamp(inclination * kRadToDeg, 0.0, 180.0) * 1e6, "inclination");
+  a.azimuth_udeg = turn_udeg(azimuth, "azimuth");
+  a.toolface_udeg = turn_udeg(toolface, "toolface");
+  a.gyro_toolface_udeg = turn_udeg(gyro_toolface, "gyro toolface");
+  for (std::size_t i = 0; i < 3; ++i) {
+    a.specific_force_ug[i] = whole(specific_force[i] / kStandardGravity * 1e6, "specific force");
+    a.rate_1e4_deg_per_h[i] = whole(rate[i] * kRadPerSTo1e4DegPerH, "rate");
+  }
+  return a;
+}
+
+std::vector<std::uint8_t> encode_attitude(const AttitudeFrame& a) {
+  std::vector<std::uint8_t> p;
+  p.reserve(kAttitudePayloadSize);
+  put_u32(p, a.sequence);
+  put_u64(p, a.time_us);
+  put_u16(p, a.frames);
+  put_u16(p, a.status);
+  for (std::int32_t v : {a.inclination_udeg, a.azimuth_udeg, a.toolface_udeg, a.gyro_toolface_udeg})
+    put_u32(p, std::bit_cast<std::uint32_t>(v));
+  for (std::int32_t v : a.specific_force_ug) put_u32(p, std::bit_cast<std::uint32_t>(v));
+  for (std::int32_t v : a.rate_1e4_deg_per_h) put_u32(p, std::bit_cast<std::uint32_t>(v));
+  return encode_packet(Type::Attitude, p);
+}
+
+std::optional<AttitudeFrame> decode_attitude(const Packet& packet) {
+  if (packet.type != static_cast<std::uint8_t>(Type::Attitude) || packet.payload.size() != kAttitudePayloadSize)
+    return std::nullopt;
+  const std::uint8_t* p = packet.payload.data();
+  auto i32 = [&](std::size_t at) { return std::bit_cast<std::int32_t>(get_u32(p + at)); };
+  AttitudeFrame a;
+  a.sequence = get_u32(p);
+  a.time_us = get_u64(p + 4);
+  a.frames = get_u16(p + 12);
+  a.status = get_u16(p + 14);
+  a.inclination_udeg = i32(16);
+  a.azimuth_udeg = i32(20);
+  a.toolface_udeg = i32(24);
+  a.gyro_toolface_udeg = i32(28);
+  for (std::size_t i = 0; i < 3; ++i) a.specific_force_ug[i] = i32(32 + 4 * i);
+  for (std::size_t i = 0; i < 3; ++i) a.rate_1e4_deg_per_h[i] = i32(44 + 4 * i);
+  if (a.status & ~attitude_status::kKnown) return std::nullopt;
+  if (a.status & attitude_status::kNoEstimate) {
+    if (!std::all_of(packet.payload.begin() + 16, packet.payload.end(), [](std::uint8_t b) { return b == 0; }) || a.frames != 0)
+      return std::nullopt;
+    return a;
+  }
+  if (a.frames == 0) return std::nullopt;
+  if (a.inclination_udeg < 0 || a.inclination_udeg > 180'000'000) return std::nullopt;
+  for (std::int32_t v : {a.azimuth_udeg, a.toolface_udeg, a.gyro_toolface_udeg})
+    if (v < 0 || v >= kMicroDegreesPerTurn) return std::nullopt;
+  return a;
 }
 
 std::vector<std::uint8_t> encode_identity(const Identity& id) {
@@ -260,6 +352,12 @@ std::optional<Packet> StreamDecoder::next() {
       }
       have_sequence_ = true;
       last_sequence_ = frame->sequence;
+    } else if (packet.type == static_cast<std::uint8_t>(Type::Attitude)) {
+      if (!decode_attitude(packet)) {
+        ++stats_.attitude_refused;
+        continue;
+      }
+      ++stats_.attitude_frames;
     }
     return packet;
   }

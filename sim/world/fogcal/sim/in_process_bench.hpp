@@ -14,8 +14,8 @@ namespace fogcal::sim {
 
 /// Sees every frame the world produces while a plan runs: the plan step's index, the frame, and
 /// whether the frame is one the step summarises or records (a static dwell, a turn's window, a
-/// record step's frames) rather than one of moving or settling. Record steps add no observation:
-/// their frames reach only the observer.
+/// record step's frames, a station's dwell) rather than one of moving or settling. Record steps
+/// and verification stations add no observation: their frames reach only the observer.
 using FrameObserver = std::function<void(std::size_t step, const Frame& frame, bool summarised)>;
 
 calib::Observations run_plan(World& world, const calib::Plan& plan, const FrameObserver& observer = {});

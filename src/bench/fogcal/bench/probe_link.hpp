@@ -9,6 +9,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "fogcal/wire/probe_protocol.hpp"
 
@@ -48,6 +49,12 @@ class ProbeLink {
   /// The next well-formed data frame, or nullopt if none came within `timeout` (a stall).
   /// Throws ProbeLinkError::ConnectionLost when the link drops.
   virtual std::optional<wire::probe::DataFrame> next_frame(std::chrono::milliseconds timeout) = 0;
+
+  /// The probe's attitude frames (docs/probe-protocol.md §Attitude frame) the link has read since
+  /// the last call, in the order received. They are not data frames: the link keeps them aside
+  /// while it reads data frames and command replies (the latest 4096; older ones are counted as
+  /// dropped). A link without them (the in-process test doubles) has none.
+  virtual std::vector<wire::probe::AttitudeFrame> take_attitude_frames() { return {}; }
 
   /// Counters since open(): CRC errors, malformed packets, sequence gaps, missing frames.
   virtual wire::probe::DecoderStats stats() const = 0;

@@ -15,6 +15,7 @@
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <vector>
 
 #include "fogcal/bench/probe_link.hpp"
 
@@ -29,6 +30,9 @@ struct ReceivedFrame {
   wire::probe::DataFrame frame;
   double received = 0.0;             // host time it was read off the link, s
   wire::probe::DecoderStats stats;   // the link's counters right after it (CRC errors before it…)
+  /// The probe's attitude frames read since the data frame before this one (so they came before
+  /// it: an attitude frame follows the data frame that ends its window).
+  std::vector<wire::probe::AttitudeFrame> attitude;
 };
 
 class ProbeReader {
@@ -47,6 +51,8 @@ class ProbeReader {
   /// After stop(): the frames read and not yet taken, in order; forgets an error that ended
   /// reading (the caller is recovering from something anyway).
   std::deque<ReceivedFrame> drain();
+  /// After stop(): attitude frames read after the last data frame (none came after them).
+  std::vector<wire::probe::AttitudeFrame> drain_attitude();
 
   /// The next frame in the order received. Waits up to `wait` for one (threaded; inline it reads
   /// until a frame comes or the stall timeout) and returns nullopt if none came. Once the frames
@@ -66,6 +72,7 @@ class ProbeReader {
   mutable std::mutex mutex_;
   std::condition_variable arrived_;
   std::deque<ReceivedFrame> queue_;
+  std::vector<wire::probe::AttitudeFrame> attitude_;  // read, waiting for the next data frame
   std::exception_ptr error_;  // what ended reading, after the queued frames
   bool stop_ = false;
   bool running_ = false;

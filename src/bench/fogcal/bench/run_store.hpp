@@ -53,6 +53,9 @@ struct StepRecord {
   /// A plan's record step (a static record for the noise analysis): the summary is its static
   /// point (means, spreads), kept for the record but not an observation for the solvers.
   bool noise_record = false;
+  /// A verification station (docs/verification.md): the plan's stand angles. The summary is its
+  /// static point (means, spreads, encoder angles), kept but not an observation for the solvers.
+  std::optional<calib::StandAngles> station;
   std::uint64_t first_sequence = 0;  // probe sequence numbers of the summarised frames
   std::uint64_t last_sequence = 0;
   std::uint64_t crc_errors = 0;      // during this attempt
@@ -90,6 +93,23 @@ struct UploadRecord {
   std::string probe_serial;             // as the probe identified itself ("" if it never did)
   std::string result;                   // "ok", "refused" (by fogcal or the probe) or "failed"
   std::string detail;                   // one line
+};
+
+/// A `fogcal verify` of a coefficient file at a run's stations (docs/verification.md), its whole
+/// result kept as the JSON the command prints.
+struct VerificationRecord {
+  std::int64_t id = 0;                          // assigned by save_verification
+  std::int64_t run = 0;                         // the run whose stations were verified
+  std::optional<std::int64_t> calibration_run;  // the run the file was made from, when this store holds it
+  std::string verified_at;                      // ISO 8601 UTC, set by save_verification when empty
+  std::string software_version, git_commit;
+  std::string coefficient_file;                 // the path given to fogcal verify
+  std::string coefficients_sha256;              // the file's content_sha256
+  std::string coefficients_json;                // the file's text as read (the certificate's table)
+  std::size_t stations = 0;
+  bool specification = false;                   // the paper's specification met at every station
+  bool target = false;                          // our target met
+  std::string result;                           // the JSON of `fogcal verify --json`
 };
 
 /// Frames read back in order, a chunk at a time (memory does not grow with the record).
@@ -148,11 +168,27 @@ class RunStore {
   virtual std::int64_t save_solution(const SavedSolution& solution) = 0;
   /// The latest solution saved for `run`, nullopt when none.
   virtual std::optional<SavedSolution> latest_solution(std::int64_t run) const = 0;
+  /// The solution with this id (a coefficient file names the one it was made from), nullopt
+  /// when the store has none such.
+  virtual std::optional<SavedSolution> solution(std::int64_t id) const;
 
   /// Records an upload (one transaction); returns its id.
   virtual std::int64_t record_upload(const UploadRecord& upload) = 0;
   /// All uploads in the order recorded.
   virtual std::vector<UploadRecord> uploads() const = 0;
+
+  /// The probe's attitude frames received during an attempt at a step (docs/probe-protocol.md
+  /// §Attitude frame), committed on return. A store without them (the in-process test double)
+  /// throws StoreError.
+  virtual void append_attitude_frames(std::int64_t run, std::size_t step, int attempt,
+                                      std::span<const wire::probe::AttitudeFrame> frames);
+  /// In arrival order; attempt −1: the completed attempt. None from a store that keeps none.
+  virtual std::vector<wire::probe::AttitudeFrame> attitude_frames(std::int64_t run, std::size_t step, int attempt) const;
+
+  /// Keeps a verification (one transaction); returns its id. Throws StoreError for an unknown run.
+  virtual std::int64_t save_verification(const VerificationRecord& verification);
+  /// All verifications in the order kept.
+  virtual std::vector<VerificationRecord> verifications() const;
 };
 
 }  // namespace fogcal::bench

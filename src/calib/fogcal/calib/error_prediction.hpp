@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <functional>
+#include <limits>
 #include <vector>
 
 #include "fogcal/calib/observations.hpp"
@@ -32,8 +33,20 @@ struct ObservationErrors {
   Eigen::VectorXd mean;
   Eigen::MatrixXd covariance;
 };
+/// `longest_correlation` (s) leaves out the bias instability's Gauss–Markov stages whose
+/// correlation time is longer (their errors look like a constant bias over the observations).
 ObservationErrors observation_errors(const Observations& obs, const ProbeNoiseModel& noise,
-                                     const model::CoefficientSet& coefficients);
+                                     const model::CoefficientSet& coefficients,
+                                     double longest_correlation = std::numeric_limits<double>::infinity());
+
+/// The covariance of the mean count rates (accelerometer x, y, z, then gyro x, y, z; (counts/s)²)
+/// of one static window of `duration` s, from the noise model: white noise (angle and velocity
+/// random walk), quantisation, the bias instability's stages whose correlation time is at most
+/// the window, and the rate random walk grown within the window. The slower parts of the bias
+/// (longer correlation, or the walk since the calibration) are a constant over the window: they
+/// are what the calibration's bias uncertainty covers (docs/verification.md §Uncertainty).
+Eigen::Matrix<double, 6, 6> window_rate_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& coefficients,
+                                                    double duration);
 
 using Solver = std::function<model::CoefficientSet(const Observations&)>;
 

@@ -41,7 +41,22 @@ struct RecordStep {
   std::string label;             // unique within the plan
 };
 
-using PlanStep = std::variant<StaticStep, TurnStep, RecordStep>;
+/// Hold still at the given angles of a 3-axis stand, settle, then average `dwell_frames`: a
+/// verification station (docs/verification.md). Its frames and summary are kept; it is not an
+/// observation for the solvers.
+struct StationStep {
+  double inclination = 0.0;      // rad, stand inclination axis (0: the tool points down)
+  double azimuth = 0.0;          // rad, stand azimuth axis
+  double toolface = 0.0;         // rad, stand toolface axis
+  double settle = 0.0;           // s after the stand reports in position
+  std::size_t dwell_frames = 0;  // probe frames averaged
+  /// The body axis nearest to up at these angles (for messages and the run store's `up`).
+  model::UpAxis up = model::UpAxis::MinusZ;
+};
+/// The body axis nearest to up for stand angles (inclination, toolface) of a 3-axis stand.
+model::UpAxis nearest_up(double inclination, double toolface);
+
+using PlanStep = std::variant<StaticStep, TurnStep, RecordStep, StationStep>;
 
 struct Plan {
   std::string name;
@@ -52,6 +67,7 @@ struct Plan {
   std::size_t static_count() const;
   std::size_t turn_count() const;
   std::size_t record_count() const;
+  std::size_t station_count() const;
 };
 
 }  // namespace fogcal::calib

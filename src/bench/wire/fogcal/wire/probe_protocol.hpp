@@ -27,6 +27,7 @@ inline constexpr std::uint8_t kProtocolVersion = 1;
 enum class Type : std::uint8_t {
   // probe -> host
   Data = 0x01,
+  Attitude = 0x02,     // the probe's own corrected attitude over its averaging window
   Ack = 0x80,          // u8 command type, u8 Result
   Identity = 0x90,     // reply to Identify
   CoeffData = 0xA2,    // reply to CoeffRead: u32 offset, bytes
@@ -81,6 +82,54 @@ inline constexpr std::uint16_t kCoefficientsInvalid = 1u << 2;
 std::vector<std::uint8_t> encode_data(const DataFrame& frame);
 /// Refuses (nullopt) anything but a Data packet of exactly kDataPayloadSize bytes.
 std::optional<DataFrame> decode_data(const Packet& packet);
+
+/// The probe's own attitude (docs/probe-protocol.md §Attitude frame): its stored coefficients
+/// applied to its raw counts, averaged over a window of data frames at rest, as inclination,
+/// azimuth (gyrocompassing), high-side toolface and gyro toolface. Angles on the wire are whole
+/// µdeg (1e-6°, rounded to nearest), the mean specific force whole µg (9.80665e-6 m/s²), the
+/// mean rate whole 1e-4 °/h; decode gives them back in those units (integers), and the helpers
+/// below in SI.
+struct AttitudeFrame {
+  std::uint32_t sequence = 0;        // the data frame that ends the window
+  std::uint64_t time_us = 0;         // its probe time (the end of the window), µs
+  std::uint16_t frames = 0;          // data frames averaged (0: no estimate)
+  std::uint16_t status = 0;          // AttitudeStatus bits
+  std::int32_t inclination_udeg = 0;     // 0 … 180 000 000
+  std::int32_t azimuth_udeg = 0;         // 0 … 359 999 999
+  std::int32_t toolface_udeg = 0;        // high-side, 0 … 359 999 999
+  std::int32_t gyro_toolface_udeg = 0;   // A + T, 0 … 359 999 999
+  std::array<std::int32_t, 3> specific_force_ug{};      // mean over the window, body x, y, z
+  std::array<std::int32_t, 3> rate_1e4_deg_per_h{};     // mean over the window, body x, y, z
+  bool operator==(const AttitudeFrame&) const = default;
+  /// The sequence number of the window's first data frame (sequence − frames + 1, modulo 2³²).
+  std::uint32_t first_sequence() const { return sequence - frames + 1u; }
+};
+inline constexpr std::size_t kAttitudePayloadSize = 56;
+inline constexpr std::int32_t kMicroDegreesPerTurn = 360'000'000;
+
+namespace attitude_status {
+inline constexpr std::uint16_t kNoCoefficients = 1u << 0;  // no valid coefficient file: frames 0, every field after status 0
+inline constexpr std::uint16_t kMoving = 1u << 1;          // turning, or at rest for less than 1 s: frames 0, fields 0
+inline constexpr std::uint16_t kWindowFilling = 1u << 2;   // fewer frames than the full window since the probe came to rest
+inline constexpr std::uint16_t kNearVertical = 1u << 3;    // inclination below 1° (or above 179°): azimuth and toolface not defined
+inline constexpr std::uint16_t kKnown = kNoCoefficients | kMoving | kWindowFilling | kNearVertical;
+inline constexpr std::uint16_t kNoEstimate = kNoCoefficients | kMoving;
+}  // namespace attitude_status
+
+/// Angles in rad (wrapped into [0, 2π) for the three that turn; inclination clamped to [0, π])
+/// and vectors in SI, rounded to the wire's resolution. Throws std::invalid_argument for a
+/// non-finite value or a vector component beyond the field's range.
+AttitudeFrame make_attitude_frame(std::uint32_t sequence, std::uint64_t time_us, std::uint16_t frames,
+                                  std::uint16_t status, double inclination, double azimuth, double toolface,
+                                  double gyro_toolface, const std::array<double, 3>& specific_force,
+                                  const std::array<double, 3>& rate);
+std::vector<std::uint8_t> encode_attitude(const AttitudeFrame& frame);
+/// Refuses (nullopt) anything but an Attitude packet of exactly kAttitudePayloadSize bytes whose
+/// fields are in range: angles within the ranges above, no reserved status bit; with kNoEstimate
+/// bits frames 0 and every field after status 0, else frames ≥ 1.
+std::optional<AttitudeFrame> decode_attitude(const Packet& packet);
+/// A wire angle (µdeg) in rad.
+double udeg_to_rad(std::int32_t udeg);
 
 /// The protocol's minor version: 1 appends the stored coefficient file to the Identity reply.
 inline constexpr std::uint8_t kProtocolMinor = 1;
@@ -156,6 +205,8 @@ struct DecoderStats {
   std::uint64_t bytes_discarded = 0;  // bytes skipped while searching for a sync
   std::uint64_t sequence_gaps = 0;    // data frames whose sequence was not the previous + 1
   std::uint64_t frames_missing = 0;   // sample periods lost in forward gaps
+  std::uint64_t attitude_frames = 0;  // well-formed attitude frames (type 0x02)
+  std::uint64_t attitude_refused = 0; // attitude packets with a good CRC that decode_attitude refuses
 };
 
 /// Streaming decoder: feed it bytes as they arrive, take packets out. After garbage, a bad CRC
