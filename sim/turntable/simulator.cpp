@@ -35,7 +35,7 @@ bool hung_up(int fd) {
 }  // namespace
 
 Simulator::Simulator(const SimOptions& o)
-    : options_(o), world_(o.world), stand_(world_, o.stand) {
+    : options_(o), time_scale_(o.time_scale), world_(o.world), stand_(world_, o.stand) {
   const double base = world_.config().probe.sample_rate;
   const double ratio = base / o.output_rate_hz;
   if (o.output_rate_hz <= 0 || std::abs(ratio - std::round(ratio)) > 1e-9 || ratio < 1.0)
@@ -115,21 +115,27 @@ void Simulator::run() {
 
 // ---------------------------------------------------------------- the clock
 void Simulator::world_loop() {
-  const auto start = Clock::now();
+  auto start = Clock::now();
   const double dt = world_.sample_period();
-  const double scale = options_.time_scale;
-  std::uint64_t produced = 0;
+  double scale = time_scale_.load();
+  std::uint64_t produced = 0, produced_at_start = 0;
   while (!stop_) {
+    if (const double s = time_scale_.load(); s != scale) {  // `time-scale X`: the clock goes on from here at X
+      start = Clock::now();
+      produced_at_start = produced;
+      scale = s;
+    }
     const auto now = Clock::now();
-    const auto due = static_cast<std::uint64_t>(std::chrono::duration<double>(now - start).count() * scale / dt);
+    const auto due = produced_at_start +
+                     static_cast<std::uint64_t>(std::chrono::duration<double>(now - start).count() * scale / dt);
     for (int n = 0; produced < due && n < 2000; ++n, ++produced) {
       std::lock_guard lock(lock_);
       const Frame f = world_.next_frame();
       stand_.tick(now);
       emit_frame(f);
     }
-    const auto next = start + std::chrono::duration_cast<Clock::duration>(
-                                  std::chrono::duration<double>(static_cast<double>(produced + 1) * dt / scale));
+    const auto next = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                                  static_cast<double>(produced + 1 - produced_at_start) * dt / scale));
     std::this_thread::sleep_until(std::min(next, Clock::now() + std::chrono::milliseconds(10)));
   }
 }
@@ -599,6 +605,7 @@ std::string Simulator::control(const std::string& line) {
       {
         std::lock_guard lock(lock_);
         j["time"] = world_.time();
+        j["time_scale"] = time_scale_.load();
         j["estop"] = stand_.estop_latched();
         for (int a = 0; a < stand_.axis_count(); ++a)
           j["axes"].push_back({{"status", stand_.status(a)}, {"fault", stand_.fault(a)},
@@ -733,6 +740,12 @@ std::string Simulator::control(const std::string& line) {
       world_.mount(*up);
       mounted_ = model::to_string(*up);
       return "ok mounted " + mounted_;
+    }
+    if (cmd == "time-scale") {
+      double x = 0.0;
+      if (!(in >> x) || !(x >= 0.01 && x <= 10000.0)) throw std::invalid_argument("expected a time scale 0.01..10000");
+      time_scale_ = x;
+      return "ok";
     }
     if (cmd == "quit") {
       stop_ = true;

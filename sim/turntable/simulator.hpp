@@ -70,6 +70,7 @@ class Simulator {
 
   SimOptions options_;
   std::atomic<bool> stop_{false};
+  std::atomic<double> time_scale_;  // world time per wall time; the control port's `time-scale` changes it
 
   // World and stand: one mutex around both (and around the Modbus register image).
   std::mutex lock_;
