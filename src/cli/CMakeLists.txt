@@ -1,5 +1,6 @@
 add_executable(fogcal main.cpp simulate_command.cpp allan_command.cpp coefficients_json.cpp runs_command.cpp
                       points_command.cpp solve_command.cpp run_command.cpp
-                      export_command.cpp inspect_command.cpp upload_command.cpp verify_command.cpp)
+                      export_command.cpp inspect_command.cpp upload_command.cpp verify_command.cpp report_command.cpp
+                      report_svg.cpp)
 target_link_libraries(fogcal PRIVATE fogcal_bench fogcal_world fogcal_calib CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog)
 set_target_properties(fogcal PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

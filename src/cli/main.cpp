@@ -10,6 +10,7 @@
 #include "inspect_command.hpp"
 #include "run_command.hpp"
 #include "points_command.hpp"
+#include "report_command.hpp"
 #include "runs_command.hpp"
 #include "simulate_command.hpp"
 #include "solve_command.hpp"
@@ -30,6 +31,7 @@ int main(int argc, char** argv) {
   fogcal::cli::add_inspect_command(app);
   fogcal::cli::add_upload_command(app);
   fogcal::cli::add_verify_command(app);
+  fogcal::cli::add_report_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code

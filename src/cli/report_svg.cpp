@@ -74,6 +74,7 @@ std::string Chart::render() const {
       y1 = std::max(y1, log_y ? s.y[i] : s.y[i] + e);
     }
   for (const Band& b : bands) {
+    if (fit_data) continue;
     y0 = std::min(y0, b.low);
     y1 = std::max(y1, b.high);
   }
@@ -121,7 +122,7 @@ std::string Chart::render() const {
     << "\" class=\"chart\" role=\"img\" aria-label=\"" << escape(title) << "\" font-family=\"Helvetica, Arial, sans-serif\" font-size=\"11\">\n";
   s << "<rect x=\"0\" y=\"0\" width=\"" << num(width) << "\" height=\"" << num(height) << "\" fill=\"white\"/>\n";
   s << "<text x=\"" << num(left) << "\" y=\"16\" font-size=\"12\" font-weight=\"bold\" fill=\"#222\">" << escape(title) << "</text>\n";
-  for (const Band& b : bands)
+  for (const Band& b : bands)  // Y clamps to the plot: a band wider than the data fills it
     s << "<rect x=\"" << num(left) << "\" y=\"" << num(Y(b.high)) << "\" width=\"" << num(pw) << "\" height=\""
       << num(Y(b.low) - Y(b.high)) << "\" fill=\"" << b.fill << "\"/>\n";
   s << "<g stroke=\"#d0d0d0\" stroke-width=\"0.6\">\n";

@@ -32,6 +32,9 @@ struct Chart {
   std::vector<Series> series;
   std::vector<double> x_ticks;        // empty: chosen from the data
   std::vector<double> y_guides;       // y values drawn as a dashed line (e.g. ±4σ)
+  /// The y range from the data (and the guides) alone: bands wider than the data are clipped to
+  /// it (a plot whose every point lies well within a band shows the band filling it).
+  bool fit_data = false;
   /// The SVG element.
   std::string render() const;
 };
