@@ -20,7 +20,7 @@
 #include "fogcal/bench/sha256.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/world.hpp"
-#include "json_text.hpp"
+#include "fogcal/bench/json_text.hpp"
 #include "temp_dir.hpp"
 
 namespace fs = std::filesystem;

@@ -157,7 +157,7 @@ class EndToEnd : public ::testing::Test {
 inline void expect_one_complete_run(const bench::RunStore& store, const std::string& plan_path) {
   ASSERT_EQ(store.runs().size(), 1u);
   const std::int64_t id = *store.latest_run();
-  EXPECT_EQ(store.run(id).status, "complete");
+  EXPECT_EQ(store.run(id).status, bench::RunStatus::Complete);
   const std::vector<bench::StepRecord> steps = store.steps(id);
   ASSERT_EQ(steps.size(), bench::load_plan(plan_path).steps.size());
   for (std::size_t i = 0; i < steps.size(); ++i) EXPECT_EQ(steps[i].index, i);

@@ -122,7 +122,7 @@ class Sequencer::Impl {
       }
       s_.stand_.quick_stop_all();
       try {
-        s_.store_.set_status(run_, "held");
+        s_.store_.set_status(run_, RunStatus::Held);
       } catch (...) {
       }
       throw;
@@ -158,7 +158,9 @@ class Sequencer::Impl {
 
   RunState finish(RunState state, const std::string& what) {
     enter(state, what);
-    s_.store_.set_status(run_, state == RunState::Complete ? "complete" : state == RunState::Aborted ? "aborted" : "held");
+    s_.store_.set_status(run_, state == RunState::Complete  ? RunStatus::Complete
+                               : state == RunState::Aborted ? RunStatus::Aborted
+                                                            : RunStatus::Held);
     return state;
   }
 

@@ -10,7 +10,7 @@
 #include "fogcal/calib/full_fit.hpp"
 #include "fogcal/model/rotation.hpp"
 #include "fogcal/model/units.hpp"
-#include "json_text.hpp"
+#include "fogcal/bench/json_text.hpp"
 
 namespace fogcal::bench {
 

@@ -4,7 +4,7 @@
 #include <stdexcept>
 
 #include "fogcal/model/units.hpp"
-#include "json_text.hpp"  // src/bench
+#include "fogcal/bench/json_text.hpp"
 
 namespace fogcal::cli {
 

@@ -26,7 +26,7 @@ namespace {
 using calib::Angle;
 
 struct VerifyOptions {
-  RunOptions run;
+  bench::RunRequest run;
   std::string coefficients_path;
   bool json = false;
 };
@@ -115,7 +115,7 @@ int run(VerifyOptions& o) {
   bool probe_runs_file = false;
   std::string probe_file_note;
   o.run.check = [&](const bench::BenchFile& b, const calib::Plan& plan, const wire::probe::Identity& id,
-                    const bench::ModbusTurntable& stand) {
+                    const bench::Turntable& stand) {
     if (plan.station_count() == 0 || plan.station_count() != plan.steps.size())
       throw bench::InputError(plan.source + ": a verification plan has verification stations only ([stations], [[station]])");
     if (stand.axis_count() != 3)
@@ -138,6 +138,8 @@ int run(VerifyOptions& o) {
       probe_runs_file = true;
     }
   };
+  o.run.command = "verify";
+  o.run.command_options = "--coefficients " + o.coefficients_path;
   const RunOutcome outcome = execute_run(o.run);
   if (outcome.exit_code != 0) return outcome.exit_code;
 
@@ -195,7 +197,7 @@ int run(VerifyOptions& o) {
 void add_verify_command(CLI::App& app) {
   auto o = std::make_shared<VerifyOptions>();
   CLI::App* cmd = app.add_subcommand("verify", "Verify a coefficient file at the stations of a plan (docs/verification.md)");
-  add_run_options(cmd, o->run, true);
+  add_run_options(cmd, o->run);
   cmd->add_option("--coefficients", o->coefficients_path, "The coefficient file (JSON) the probe runs")->required();
   cmd->add_flag("--json", o->json, "Print the result as JSON (docs/verification.md §Result)");
   cmd->callback([o] {

@@ -1,7 +1,8 @@
 #pragma once
 // JSON text with exactly reproducible numbers, for the files fogcal writes and hashes
 // (docs/coefficient-file.md §Canonical form) and for the solutions kept in the run store.
-// Internal to src/bench (nlohmann-json is a private dependency of fogcal_bench).
+// Used by src/bench and src/cli (each links nlohmann-json itself: it is a private dependency of
+// fogcal_bench).
 //
 // Numbers: an integer (a JSON number without fraction or exponent, as parsed) in decimal; any
 // other number as C's printf("%.17g") — 17 significant digits, which read back to the same
