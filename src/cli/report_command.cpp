@@ -298,11 +298,22 @@ int run(const ReportOptions& o) {
   const bench::VerificationRecord v = choose(*store, o.run);
   const bench::CoefficientFile file = bench::parse_coefficient_file(v.coefficients_json, o.store_path + " (verification " + std::to_string(v.id) + ")");
   const json result = json::parse(v.result);
+  // What the certificate stands on must all be in this store: both runs complete and the
+  // calibration's saved solution (fogcal solve) that the coefficient file was written from.
+  const std::string where = o.store_path + ": verification " + std::to_string(v.id);
   const bench::RunHeader vrun = store->run(v.run);
-  std::optional<bench::RunHeader> crun;
-  if (v.calibration_run) crun = store->run(*v.calibration_run);
-  std::optional<bench::SavedSolution> solution;
-  if (crun) solution = store->solution(file.solution_id);
+  if (vrun.status != bench::RunStatus::Complete)
+    throw bench::InputError(where + ": its run " + std::to_string(v.run) + " is " + bench::to_string(vrun.status) + ", not complete");
+  if (!v.calibration_run)
+    throw bench::InputError(where + ": the calibration run of " + v.coefficient_file + " (run " + std::to_string(file.run_id) + " of probe " +
+                            file.probe_serial + ") is not in this store; verify into the calibration's run store");
+  const bench::RunHeader crun = store->run(*v.calibration_run);
+  if (crun.status != bench::RunStatus::Complete)
+    throw bench::InputError(where + ": its calibration run " + std::to_string(crun.id) + " is " + bench::to_string(crun.status) + ", not complete");
+  const std::optional<bench::SavedSolution> solution = store->solution(file.solution_id);
+  if (!solution || solution->run != crun.id)
+    throw bench::InputError(where + ": solution " + std::to_string(file.solution_id) + " of run " + std::to_string(crun.id) +
+                            ", which the coefficient file was written from, is not in this store (fogcal solve keeps it)");
   const std::vector<std::uint8_t> image = bench::encode_image(file);
   std::vector<bench::UploadRecord> uploads;
   for (const bench::UploadRecord& u : store->uploads())
@@ -382,13 +393,9 @@ int run(const ReportOptions& o) {
 
   // 3. The fit's residuals.
   h << "<h2>3 Calibration residuals</h2>\n";
-  if (solution) {
-    h << "<figure>" << residual_plot(solution->fit) << "<figcaption>Each observation's residual, whitened by the noise model, as an equivalent "
+  h << "<figure>" << residual_plot(solution->fit) << "<figcaption>Each observation's residual, whitened by the noise model, as an equivalent "
       << "normal deviate (docs/model.md &sect;Diagnostics); an observation beyond 4&sigma; is to be re-acquired. Flagged and accepted: "
-      << file.flagged.size() << ".</figcaption></figure>\n";
-  } else {
-    h << "<p class=\"note\">The calibration run is not in this store: its residuals are not shown.</p>\n";
-  }
+    << file.flagged.size() << ".</figcaption></figure>\n";
 
   // 4. Verification.
   const json& stations = result.at("stations");
@@ -446,9 +453,7 @@ int run(const ReportOptions& o) {
   // 5. Noise.
   h << "<h2>5 Gyro noise</h2>\n";
   std::string caption;
-  if (!crun)
-    h << "<p class=\"note\">The calibration run is not in this store.</p>\n";
-  else if (const std::optional<std::string> plot = allan_plot(*store, crun->id, caption))
+  if (const std::optional<std::string> plot = allan_plot(*store, crun.id, caption))
     h << "<figure>" << *plot << "<figcaption>" << escape(caption) << "</figcaption></figure>\n";
   else
     h << "<p class=\"note\">The calibration had no noise record (a plan position's <span class=\"mono\">record = {&hellip;}</span>, "
