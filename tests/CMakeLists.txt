@@ -169,3 +169,20 @@ add_test(NAME InternalHeader.PublicHeadersAreFound
          COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
                  "-I$<JOIN:$<TARGET_PROPERTY:test_full_fit,INCLUDE_DIRECTORIES>,;-I>" ${CMAKE_CURRENT_BINARY_DIR}/include_public.cpp
          COMMAND_EXPAND_LISTS)
+
+# What leaves the bench, end to end (calibrate, export, upload, verify, report over loopback), and
+# the certificate it writes rendered in headless Chromium (Debian chromium, scripts/setup): the
+# rendering test needs the end-to-end test's certificate (a ctest fixture, run first).
+set(FOGCAL_CERTIFICATE_DIR ${CMAKE_CURRENT_BINARY_DIR}/certificate)
+add_executable(verify_e2e_test verify_e2e_test.cpp)
+target_link_libraries(verify_e2e_test PRIVATE GTest::gtest_main fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
+target_compile_definitions(verify_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
+                                                   FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>"
+                                                   FOGCAL_CERTIFICATE_DIR="${FOGCAL_CERTIFICATE_DIR}")
+add_dependencies(verify_e2e_test fogcal fogcal-sim)
+gtest_discover_tests(verify_e2e_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_SETUP certificate TIMEOUT 180)
+
+add_executable(report_render_test report_render_test.cpp)
+target_link_libraries(report_render_test PRIVATE GTest::gtest_main ZLIB::ZLIB)
+target_compile_definitions(report_render_test PRIVATE FOGCAL_CERTIFICATE_DIR="${FOGCAL_CERTIFICATE_DIR}")
+gtest_discover_tests(report_render_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED certificate TIMEOUT 60)
