@@ -6,6 +6,8 @@
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/calib/closed_form.hpp"
 #include "fogcal/calib/error_prediction.hpp"
+#include "fogcal/calib/full_fit.hpp"
+#include "fogcal/calib/verification.hpp"
 #include "fogcal/model/rotation.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
@@ -256,3 +258,135 @@ TEST(ErrorPrediction, MatchesRmsErrorOverSeeds) {
 }
 
 }  // namespace
+
+// ------------------------------------------------------------------ verification (docs/verification.md)
+namespace {
+
+using fogcal::calib::Angle;
+
+/// The calibration's knowledge when it is the truth: the world's coefficients, north offset and
+/// tilt (components as the fit defines them: rot_vec(tilt_north, tilt_east, 0), model::stand_tilt),
+/// with no covariance.
+fogcal::calib::CalibrationKnowledge truth_of(const fogcal::sim::WorldConfig& w) {
+  namespace fb = fogcal::calib::fit_blocks;
+  fogcal::calib::CalibrationKnowledge k;
+  k.nominal = w.probe.coefficients.nominal;
+  const auto values = fogcal::model::engineering_values(w.probe.coefficients);
+  for (std::size_t i = 0; i < values.size(); ++i) k.values[static_cast<int>(i)] = values[i].value;
+  k.values[fb::kNorthOffset.offset] = w.stand.north_offset / fogcal::units::kDeg;
+  k.values[fb::kTiltNorth.offset] = -w.stand.tilt * std::sin(w.stand.tilt_direction) / fogcal::units::kArcmin;
+  k.values[fb::kTiltEast.offset] = w.stand.tilt * std::cos(w.stand.tilt_direction) / fogcal::units::kArcmin;
+  return k;
+}
+
+struct StationMeans {
+  fogcal::calib::StationInput input;
+  double duration = 0.0;
+};
+
+/// Every station of `plan` on `world` in-process: the dwell's mean count rates and encoders.
+std::vector<StationMeans> run_stations(fogcal::sim::World& world, const fogcal::calib::Plan& plan) {
+  std::vector<StationMeans> out(plan.steps.size());
+  std::vector<std::size_t> frames(plan.steps.size(), 0);
+  fogcal::sim::run_plan(world, plan, [&](std::size_t step, const fogcal::sim::Frame& f, bool summarised) {
+    if (!summarised) return;
+    fogcal::calib::StationInput& in = out[step].input;
+    in.accel_rate += f.accel_counts;
+    in.gyro_rate += f.gyro_counts;
+    in.encoder = {world.encoder(fogcal::sim::kAzimuth), world.encoder(fogcal::sim::kInclination), world.encoder(fogcal::sim::kToolface)};
+    ++frames[step];
+  });
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    const auto& st = std::get<fogcal::calib::StationStep>(plan.steps[i]);
+    out[i].duration = static_cast<double>(frames[i]) * world.sample_period();
+    out[i].input.accel_rate /= out[i].duration;
+    out[i].input.gyro_rate /= out[i].duration;
+    out[i].input.set = {st.azimuth, st.inclination, st.toolface};
+  }
+  return out;
+}
+
+fogcal::calib::Plan station_grid(std::size_t dwell) {
+  fogcal::calib::Plan plan;
+  plan.name = "stations";
+  for (double i : {0.0, 10.0, 60.0, 90.0, 120.0})
+    for (double a : {0.0, 130.0, 250.0})
+      for (double t : {45.0, 225.0}) {
+        const double d = fogcal::units::kDeg;
+        plan.steps.push_back(fogcal::calib::StationStep{i * d, a * d, t * d, 2.0, dwell, fogcal::calib::nearest_up(i * d, t * d)});
+      }
+  return plan;
+}
+
+}  // namespace
+
+// Without noise, the truth's coefficients measure exactly the attitude the stand's encoders, tilt
+// and north offset give (the inverse sensor model and gyrocompassing against the world's own
+// body-to-NED): errors at the 1e-9° level of floating point, at every station and angle.
+TEST(Verification, TheTruthMeasuresTheStandsAttitudeExactly) {
+  fogcal::sim::WorldOptions o;
+  o.seed = 21;
+  o.noise = fogcal::sim::NoisePreset::None;
+  fogcal::sim::World world(fogcal::sim::random_world(o));
+  const auto k = truth_of(world.config());
+  for (const StationMeans& s : run_stations(world, station_grid(100))) {
+    const fogcal::calib::StationCheck c = fogcal::calib::check_station(k, s.input);
+    for (Angle a : fogcal::calib::kAngles) {
+      if (!c[a].reported) continue;
+      EXPECT_LT(std::abs(c[a].error), 1e-9 * fogcal::units::kDeg)
+          << fogcal::calib::to_string(a) << " at inclination " << s.input.set.inclination / fogcal::units::kDeg;
+      EXPECT_EQ(c[a].expanded_uncertainty, 0.0);  // nothing uncertain was given
+    }
+    EXPECT_TRUE(c.spec_pass && c.target_pass);
+  }
+}
+
+// With white noise only (angle random walk, accelerometer white noise: what the station's own
+// rate covariance models exactly over its dwell), the truth's normalised errors E_n = error/U(k=2)
+// are normal with σ = 1/2: of the 30 stations' ~85 reported angles at most 16 have |E_n| > 1
+// (expected 4.55 %, 3.9; P(> 16) < 1e-6 for independent draws) and none |E_n| > 2.5 (5σ).
+TEST(Verification, TheStationsOwnNoiseGivesItsUncertainty) {
+  fogcal::sim::WorldOptions o;
+  o.seed = 22;
+  o.noise = fogcal::sim::NoisePreset::Default;
+  fogcal::sim::WorldConfig w = fogcal::sim::random_world(o);
+  for (auto& g : w.probe.noise.gyro) g.bias_instability = g.rate_random_walk = g.quantization = g.rate_ramp = 0.0;
+  for (auto& a : w.probe.noise.accel) a.bias_instability = 0.0;
+  w.probe.noise.quantize = false;
+  fogcal::sim::World world(w);
+  const auto k = truth_of(w);
+  const fogcal::calib::ProbeNoiseModel noise = fogcal::sim::noise_model_of(w);
+  std::size_t count = 0, beyond_one = 0;
+  double largest = 0.0;
+  for (StationMeans& s : run_stations(world, station_grid(600))) {
+    s.input.rate_covariance = fogcal::calib::window_rate_covariance(noise, w.probe.coefficients, s.duration);
+    const fogcal::calib::StationCheck c = fogcal::calib::check_station(k, s.input);
+    for (Angle a : fogcal::calib::kAngles) {
+      if (!c[a].reported) continue;
+      EXPECT_GT(c[a].expanded_uncertainty, 0.0);
+      EXPECT_EQ(c[a].calibration_part, 0.0);
+      ++count;
+      beyond_one += std::abs(c[a].normalised) > 1.0;
+      largest = std::max(largest, std::abs(c[a].normalised));
+    }
+  }
+  EXPECT_GE(count, 80u);
+  EXPECT_LE(beyond_one, 16u) << "of " << count;
+  EXPECT_LT(largest, 2.5);
+}
+
+// The consistency rule of the target: the binomial allowance at 1 % and the 4σ limit.
+TEST(Verification, NormalisedConsistencyAllowsWhatChanceGives) {
+  const auto none = fogcal::calib::normalised_consistency({});
+  EXPECT_TRUE(none.consistent);
+  std::vector<double> e(136, 0.3);
+  // n = 136, p = 0.0455: mean 6.2; P(X > 12) ≈ 0.9 %, P(X > 11) ≈ 2 %: 12 allowed.
+  EXPECT_EQ(fogcal::calib::normalised_consistency(e).allowed, 12u);
+  for (int i = 0; i < 12; ++i) e[static_cast<std::size_t>(i)] = 1.5;
+  EXPECT_TRUE(fogcal::calib::normalised_consistency(e).consistent);
+  e[12] = 1.5;
+  EXPECT_FALSE(fogcal::calib::normalised_consistency(e).consistent);
+  std::vector<double> one(10, 0.1);
+  one[3] = -2.01;  // beyond 4σ
+  EXPECT_FALSE(fogcal::calib::normalised_consistency(one).consistent);
+}
