@@ -58,7 +58,7 @@ TEST_F(VerifyEndToEnd, CalibrateExportUploadVerifyAndCertify) {
   const test::CliResult solve = fogcal("solve --store " + store_ + " 2>&1");
   ASSERT_EQ(solve.exit_code, 0) << solve.out;
   const std::string json = (dir_ / "probe.json").string();
-  const test::CliResult exported = fogcal("export --store " + store_ + " --out " + json + " 2>&1");
+  const test::CliResult exported = fogcal("export --store " + store_ + " --out " + json + " --image " + (dir_ / "probe.bin").string() + " 2>&1");
   ASSERT_EQ(exported.exit_code, 0) << exported.out;
   const test::CliResult upload = fogcal("upload --probe " + probe + " " + json + " --store " + store_ + " 2>&1");
   ASSERT_EQ(upload.exit_code, 0) << upload.out;
@@ -67,6 +67,28 @@ TEST_F(VerifyEndToEnd, CalibrateExportUploadVerifyAndCertify) {
   ASSERT_EQ(sim->control("time-scale 300"), "ok");
   const std::string plan = (dir_ / "stations.toml").string();
   std::ofstream(plan) << kStations;
+
+  // What verify refuses, one line each, exit 2, before any run is begun.
+  auto refused = [&](const std::string& args, const std::string& line) {
+    const test::CliResult r = fogcal("verify " + args + " --store " + store_ + links + " 2>&1");
+    EXPECT_EQ(r.exit_code, 2) << r.out;
+    EXPECT_NE(r.out.find("fogcal: " + line), std::string::npos) << r.out;
+    EXPECT_EQ(r.out.rfind("fogcal: "), r.out.find("fogcal: ")) << "one error line: " << r.out;
+  };
+  refused("--bench " + bench + " --plan " + short_plan(300) + " --coefficients " + json,
+          (dir_ / "plan.toml").string() + ": a verification plan has verification stations only");
+  refused("--bench " + bench + " --plan " + plan + " --coefficients " + (dir_ / "probe.bin").string(),
+          (dir_ / "probe.bin").string() + ": verify needs the JSON coefficient file (its covariance gives the uncertainties), not the firmware image");
+  std::string other_bench = test::slurp(bench);
+  other_bench.replace(other_bench.find("name = \"fogcal-sim\""), 19, "name = \"lab-2\"");
+  const std::string other = (dir_ / "lab-2.toml").string();
+  std::ofstream(other) << other_bench;
+  refused("--bench " + other + " --plan " + plan + " --coefficients " + json,
+          json + " was calibrated on bench 'fogcal-sim' (its stand tilt and north offset), not on 'lab-2'");
+  {
+    const auto store = bench::RunStore::open_existing(store_);
+    EXPECT_EQ(store->runs().size(), 1u) << "a refused verify begins no run";
+  }
   const test::CliResult verify = fogcal("verify --bench " + bench + " --plan " + plan + " --coefficients " + json + " --store " +
                                         store_ + links + " --json 2>" + (dir_ / "verify.log").string());
   ASSERT_EQ(verify.exit_code, 0) << verify.out << test::slurp((dir_ / "verify.log").string());
