@@ -168,7 +168,8 @@ TEST(ReportRender, TheCertificateRendersInHeadlessChromium) {
   const std::string d = read_file(dom);
   for (const char* expected : {"Calibration certificate", "SIM-11", "Paper's specification", "PASS", "content_sha256",
                                "Coefficients loaded into the probe", "Verification at 8 stations", "Inclination error against set inclination",
-                               "Azimuth error against set inclination", "Normalised residual of every static point", "<svg"})
+                               "Azimuth error against set inclination", "Normalised residual of every static point",
+                               "Allan deviation of the gyros", "<svg"})
     EXPECT_NE(d.find(expected), std::string::npos) << "the rendered DOM lacks '" << expected << "'";
 }
 

@@ -52,8 +52,11 @@ TEST_F(VerifyEndToEnd, CalibrateExportUploadVerifyAndCertify) {
                             " --operator auto --sim-control " + sim->endpoints["control"].get<std::string>();
   const std::string bench = bench_file(3);
 
-  // Calibrate: the 24-point plan at 30 s a point.
-  const test::CliResult run = fogcal("run --bench " + bench + " --plan " + short_plan(300) + " --store " + store_ + links + " 2>&1");
+  // Calibrate: the 24-point plan at 30 s a point, and a noise record at the end (the
+  // certificate's Allan deviation).
+  const std::string calibration = short_plan(300);
+  std::ofstream(calibration, std::ios::app) << "record = { frames = 2400, label = \"noise-z\" }\n";
+  const test::CliResult run = fogcal("run --bench " + bench + " --plan " + calibration + " --store " + store_ + links + " 2>&1");
   ASSERT_EQ(run.exit_code, 0) << run.out;
   const test::CliResult solve = fogcal("solve --store " + store_ + " 2>&1");
   ASSERT_EQ(solve.exit_code, 0) << solve.out;
@@ -75,7 +78,7 @@ TEST_F(VerifyEndToEnd, CalibrateExportUploadVerifyAndCertify) {
     EXPECT_NE(r.out.find("fogcal: " + line), std::string::npos) << r.out;
     EXPECT_EQ(r.out.rfind("fogcal: "), r.out.find("fogcal: ")) << "one error line: " << r.out;
   };
-  refused("--bench " + bench + " --plan " + short_plan(300) + " --coefficients " + json,
+  refused("--bench " + bench + " --plan " + calibration + " --coefficients " + json,
           (dir_ / "plan.toml").string() + ": a verification plan has verification stations only");
   refused("--bench " + bench + " --plan " + plan + " --coefficients " + (dir_ / "probe.bin").string(),
           (dir_ / "probe.bin").string() + ": verify needs the JSON coefficient file (its covariance gives the uncertainties), not the firmware image");
@@ -134,6 +137,7 @@ TEST_F(VerifyEndToEnd, CalibrateExportUploadVerifyAndCertify) {
   for (const char* fetch : {"src=\"", "href=\"http", "url(", "@import", "<link", "<img"})  // nothing to fetch: no network
     EXPECT_EQ(text.find(fetch), std::string::npos) << "the certificate fetches something: " << fetch;
   EXPECT_EQ(text.find("<script"), std::string::npos);
+  EXPECT_NE(text.find("Allan deviation of the gyros, noise record 'noise-z'"), std::string::npos);
   fs::create_directories(FOGCAL_CERTIFICATE_DIR);
   fs::copy_file(html, fs::path(FOGCAL_CERTIFICATE_DIR) / "certificate.html", fs::copy_options::overwrite_existing);
 }

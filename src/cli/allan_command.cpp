@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "fogcal/bench/allan_input.hpp"
+#include "fogcal/bench/record_stream.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/calib/allan.hpp"
@@ -47,43 +48,6 @@ bool is_run_store(const std::string& path) {
   in.read(head, sizeof head);
   return in.gcount() == 16 && std::string(head, 16) == std::string("SQLite format 3\0", 16);
 }
-
-/// One gyro channel of a completed record step, frame by frame from the store.
-class StoreRecordStream final : public bench::CountStream {
- public:
-  StoreRecordStream(std::unique_ptr<bench::FrameReader> reader, std::size_t channel, std::uint32_t first,
-                    std::size_t samples, std::string name)
-      : reader_(std::move(reader)), channel_(channel), first_(first), left_(samples), name_(std::move(name)) {}
-  std::size_t next(std::span<std::int64_t> out) override {
-    std::size_t n = 0;
-    while (n < out.size() && left_ > 0) {
-      if (at_ == have_) {
-        have_ = reader_->read(buffer_);
-        at_ = 0;
-        if (have_ == 0) throw bench::InputError(name_ + ": the store holds fewer frames than the record's summary");
-      }
-      const wire::probe::DataFrame& f = buffer_[at_++];
-      if (!started_) {
-        if (f.sequence != first_) continue;  // the move and settling before the record
-        started_ = true;
-      }
-      out[n++] = f.gyro[channel_];
-      --left_;
-    }
-    return n;
-  }
-  std::string name() const override { return name_; }
-
- private:
-  std::unique_ptr<bench::FrameReader> reader_;
-  std::size_t channel_;
-  std::uint32_t first_;
-  std::size_t left_;
-  std::string name_;
-  std::array<wire::probe::DataFrame, 1024> buffer_{};
-  std::size_t at_ = 0, have_ = 0;
-  bool started_ = false;
-};
 
 /// The record step of a run in a store, as Allan input (docs/allan-input.md §Run store). Sets
 /// o.rate to the run's probe rate.
@@ -124,7 +88,7 @@ bench::AllanInput load_store_record(AllanOptions& o, bench::AllanInputOptions io
   io.kind = bench::AllanInputKind::counts;
   io.sample_period = 1.0 / h.sample_rate;
   io.scale = 1.0 / h.nominal.gyro;  // rad per count, the probe type's nominal scale
-  StoreRecordStream stream(store->read_frames(id, chosen->index, chosen->attempt),
+  bench::StoreRecordStream stream(store->read_frames(id, chosen->index, chosen->attempt),
                            channel, static_cast<std::uint32_t>(chosen->first_sequence),
                            std::get<calib::StaticPoint>(chosen->summary).samples,
                            where + " record '" + label + "' " + o.channel);

@@ -19,6 +19,7 @@
 #include "fogcal/bench/build_info.hpp"
 #include "fogcal/bench/coefficient_file.hpp"
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/record_stream.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/bench/sha256.hpp"
 #include "fogcal/calib/allan.hpp"
@@ -71,40 +72,6 @@ bench::VerificationRecord choose(const bench::RunStore& store, std::optional<std
   }
   throw bench::InputError(store.path() + ": no verification in this store; run `fogcal verify` first");
 }
-
-/// One gyro channel of a completed record step, frame by frame from the store (for its Allan deviation).
-class RecordCounts final : public bench::CountStream {
- public:
-  RecordCounts(const bench::RunStore& store, std::int64_t run, const bench::StepRecord& r, std::size_t channel)
-      : reader_(store.read_frames(run, r.index, r.attempt)), channel_(channel), first_(static_cast<std::uint32_t>(r.first_sequence)),
-        left_(std::get<calib::StaticPoint>(r.summary).samples) {}
-  std::size_t next(std::span<std::int64_t> out) override {
-    std::size_t n = 0;
-    while (n < out.size() && left_ > 0) {
-      if (at_ == have_) {
-        have_ = reader_->read(buffer_);
-        at_ = 0;
-        if (have_ == 0) throw bench::InputError("the store holds fewer frames than the record's summary");
-      }
-      const wire::probe::DataFrame& f = buffer_[at_++];
-      if (!started_ && f.sequence != first_) continue;  // the move and settling before the record
-      started_ = true;
-      out[n++] = f.gyro[channel_];
-      --left_;
-    }
-    return n;
-  }
-  std::string name() const override { return "record gyro channel " + std::to_string(channel_); }
-
- private:
-  std::unique_ptr<bench::FrameReader> reader_;
-  std::size_t channel_;
-  std::uint32_t first_;
-  std::size_t left_;
-  std::array<wire::probe::DataFrame, 1024> buffer_{};
-  std::size_t at_ = 0, have_ = 0;
-  bool started_ = false;
-};
 
 const char* kCss = R"css(
 @page { size: A4; margin: 14mm 13mm 16mm 13mm; }
@@ -257,7 +224,9 @@ std::optional<std::string> allan_plot(const bench::RunStore& store, std::int64_t
     const char* colours[3] = {"#1f4e79", "#c0562b", "#2e7d32"};
     std::string terms;
     for (std::size_t axis = 0; axis < 3; ++axis) {
-      RecordCounts counts(store, run, r, axis);
+      bench::StoreRecordStream counts(store.read_frames(run, r.index, r.attempt), axis, static_cast<std::uint32_t>(r.first_sequence),
+                                      std::get<calib::StaticPoint>(r.summary).samples,
+                                      store.path() + " run " + std::to_string(run) + " record '" + re->label + "'");
       bench::AllanInputOptions io;
       io.kind = bench::AllanInputKind::counts;
       io.sample_period = 1.0 / h.sample_rate;
