@@ -36,7 +36,7 @@ bool hung_up(int fd) {
 }  // namespace
 
 Simulator::Simulator(const SimOptions& o)
-    : options_(o), world_(o.world), stand_(world_, o.stand), modbus_(lock_, stand_, o.host, o.modbus_port) {
+    : options_(o), time_scale_(o.time_scale), world_(o.world), stand_(world_, o.stand), modbus_(lock_, stand_, o.host, o.modbus_port) {
   const double base = world_.config().probe.sample_rate;
   const double ratio = base / o.output_rate_hz;
   if (o.output_rate_hz <= 0 || std::abs(ratio - std::round(ratio)) > 1e-9 || ratio < 1.0)
@@ -61,6 +61,11 @@ Simulator::Simulator(const SimOptions& o)
   link_dir_ = dir;
   probe_link_ = link_dir_ + "/probe";
   link_probe_tty();
+  attitude_.configure(std::nullopt, output_rate_hz());
+}
+
+int Simulator::output_rate_hz() const {
+  return static_cast<int>(std::lround(world_.config().probe.sample_rate)) / base_per_output_;
 }
 
 void Simulator::link_probe_tty() {
@@ -106,21 +111,27 @@ void Simulator::run() {
 
 // ---------------------------------------------------------------- the clock
 void Simulator::world_loop() {
-  const auto start = Clock::now();
+  auto start = Clock::now();
   const double dt = world_.sample_period();
-  const double scale = options_.time_scale;
-  std::uint64_t produced = 0;
+  double scale = time_scale_.load();
+  std::uint64_t produced = 0, produced_at_start = 0;
   while (!stop_) {
+    if (const double s = time_scale_.load(); s != scale) {  // `time-scale X`: the clock goes on from here at X
+      start = Clock::now();
+      produced_at_start = produced;
+      scale = s;
+    }
     const auto now = Clock::now();
-    const auto due = static_cast<std::uint64_t>(std::chrono::duration<double>(now - start).count() * scale / dt);
+    const auto due = produced_at_start +
+                     static_cast<std::uint64_t>(std::chrono::duration<double>(now - start).count() * scale / dt);
     for (int n = 0; produced < due && n < 2000; ++n, ++produced) {
       std::lock_guard lock(lock_);
       const Frame f = world_.next_frame();
       stand_.tick(now);
       emit_frame(f);
     }
-    const auto next = start + std::chrono::duration_cast<Clock::duration>(
-                                  std::chrono::duration<double>(static_cast<double>(produced + 1) * dt / scale));
+    const auto next = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                                  static_cast<double>(produced + 1 - produced_at_start) * dt / scale));
     std::this_thread::sleep_until(std::min(next, Clock::now() + std::chrono::milliseconds(10)));
   }
 }
@@ -147,6 +158,8 @@ void Simulator::emit_frame(const Frame& f) {
   out.status = coeff_image_ ? 0 : probe::data_status::kCoefficientsInvalid;
   temperature_sum_ = 0.0;
   accumulated_ = 0;
+  // The probe computes its attitude from every frame it makes, streamed or not.
+  const std::optional<probe::AttitudeFrame> attitude = attitude_.add(out);
   if (!streaming_) return;
   if (Clock::now() < stall_until_) {
     ++frames_stalled_;
@@ -160,6 +173,10 @@ void Simulator::emit_frame(const Frame& f) {
   }
   ++frames_sent_;
   queue_packet(bytes, true);
+  if (attitude) {  // after the data frame that ends its window
+    ++attitude_sent_;
+    queue_packet(probe::encode_attitude(*attitude), false);
+  }
 }
 
 void Simulator::queue_packet(const std::vector<std::uint8_t>& packet, bool is_frame) {
@@ -225,6 +242,7 @@ void Simulator::probe_command(Output& from, const probe::Packet& p) {
       accumulated_ = 0;
       sums_.fill(0.0);
       temperature_sum_ = 0.0;
+      attitude_.configure(coeff_image_ ? std::optional(coeff_image_->correction) : std::nullopt, rate);
       return ack(probe::Result::Ok);
     }
     case probe::Type::CoeffWrite:
@@ -272,6 +290,7 @@ void Simulator::coeff_command(Output& from, const probe::Packet& p) {
       }
       coeff_file_.assign(file.begin(), file.end());
       coeff_staging_.clear();
+      attitude_.configure(coeff_image_->correction, output_rate_hz());  // applied from the next frame on
       return ack(probe::Result::Ok);
     }
     case probe::Type::CoeffRead: {  // u32 offset, u8 count: from the stored file
@@ -439,7 +458,8 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
        "`ok {json}`: stand time, axis status and faults, frame and Modbus counters (requests, dropped, delayed, "
        "exceptions, TCP connections accepted), the probe's pty path and link, replugs, stored coefficient-file size "
        "(`coeff_file_bytes`), whether it is a valid image (`coeff_valid`), commits refused for an invalid image "
-       "(`coeff_refused`) and why the last was (`coeff_last_refusal`)",
+       "(`coeff_refused`) and why the last was (`coeff_last_refusal`), attitude frames sent (`attitude_frames_sent`), "
+        "the time scale (`time_scale`)",
        [](Simulator& s, In&) {
          nlohmann::json j;
          {
@@ -466,6 +486,7 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
            j["coeff_valid"] = s.coeff_image_.has_value();
            j["coeff_refused"] = s.coeff_refused_;
            j["coeff_last_refusal"] = s.coeff_last_refusal_;
+          j["attitude_frames_sent"] = s.attitude_sent_;
          }
          const ModbusServer::Counters mb = s.modbus_.counters();
          j["modbus_requests"] = mb.requests;
@@ -591,7 +612,12 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
          s.wrong_flip_next_ = true;
          return std::string("ok");
        }},
-      {"quit", "", "stop",
+      {"time-scale", "X", "the world clock runs at X (0.01 … 10000) times wall time from now on (`--time-scale` at start)",
+        [](Simulator& s, In& in) {
+          s.time_scale_ = argument<double>(in, std::nullopt, 0.01, 10000.0, "expected a time scale 0.01..10000");
+          return std::string("ok");
+        }},
+       {"quit", "", "stop",
        [](Simulator& s, In&) {
          s.stop_ = true;
          return std::string("ok");

@@ -291,6 +291,7 @@ void RunSession::connect_and_begin(Turntable& stand, ProbeLink& probe) {
   } catch (const ProbeLinkError& e) {
     unreachable("probe", probe_uri, e.what());
   }
+  if (p_.request.check) p_.request.check(p_.bench, p_.plan, identity, stand);
   if (p_.resumed) {
     const RunHeader h = store_->run(run_);
     if (h.probe_serial != identity.serial_number)
@@ -322,8 +323,8 @@ void RunSession::connect_and_begin(Turntable& stand, ProbeLink& probe) {
 }
 
 std::string RunSession::resume_command() const {
-  return "fogcal run --bench " + p_.request.bench_path + " --store " + p_.request.store_path + " --resume --run " +
-         std::to_string(run_);
+  return "fogcal " + p_.request.command + " --bench " + p_.request.bench_path + " --store " + p_.request.store_path +
+         (p_.request.command_options.empty() ? "" : " " + p_.request.command_options) + " --resume --run " + std::to_string(run_);
 }
 
 std::string RunSession::closing_line(RunState end) const {
@@ -333,10 +334,11 @@ std::string RunSession::closing_line(RunState end) const {
   std::vector<std::string> records;
   for (const calib::PlanStep& s : p_.plan.steps) {
     if (const auto* r = std::get_if<calib::RecordStep>(&s)) records.push_back(r->label);
-    else points = true;
+    else if (!std::holds_alternative<calib::StationStep>(s)) points = true;  // stations: fogcal verify goes on
   }
   const std::string store = p_.request.store_path, id = std::to_string(run_);
-  std::string line = run_name(run_) + " complete; ";
+  std::string line = run_name(run_) + " complete";
+  if (points || !records.empty()) line += "; ";
   if (points) line += "solve with: fogcal solve --store " + store + " --run " + id;
   if (points && !records.empty()) line += "; ";
   if (!records.empty()) {

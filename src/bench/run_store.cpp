@@ -23,7 +23,7 @@ namespace fogcal::bench {
 namespace {
 
 constexpr std::int32_t kApplicationId = 0x46474331;  // "FGC1"
-constexpr int kSchemaVersion = 2;  // 2: solutions and uploads (a version-1 store is migrated)
+constexpr int kSchemaVersion = 3;  // 2: solutions and uploads; 3: stations, attitude frames, verifications (older stores are migrated)
 constexpr std::size_t kMaxFramesPerChunk = 4096;     // bounds the memory a streaming read needs
 
 const char* const kSchema = R"sql(
@@ -128,6 +128,73 @@ CREATE TABLE uploads (
   detail TEXT NOT NULL
 ) STRICT;
 )sql";
+
+// Schema version 3 (created with a new store, or by the migration of a version-2 store): `steps`
+// rebuilt to take verification stations (kind 'station' and their set angles; SQLite changes a
+// CHECK constraint only by rebuilding the table), the probe's attitude frames, verifications.
+#define FOGCAL_STEP_COLUMNS_V2                                                                                         \
+  "run, step, attempt, kind, up, heading_rad, azimuth_rad, inclination_rad, toolface_rad, samples, duration_s, "   \
+  "start_time_s, accel_x_counts_per_s, accel_y_counts_per_s, accel_z_counts_per_s, gyro_x_counts_per_s, "          \
+  "gyro_y_counts_per_s, gyro_z_counts_per_s, accel_spread_x_counts_per_s, accel_spread_y_counts_per_s, "           \
+  "accel_spread_z_counts_per_s, gyro_spread_x_counts_per_s, gyro_spread_y_counts_per_s, "                          \
+  "gyro_spread_z_counts_per_s, temperature_degc, angle_rad, motion_start_s, peak_rate_rad_per_s, "                 \
+  "accel_rad_per_s2, gyro_x_counts, gyro_y_counts, gyro_z_counts, accel_x_counts, accel_y_counts, "                \
+  "accel_z_counts, first_sequence, last_sequence, crc_errors, frames_missing, completed_at"
+const char* const kSchemaV3 =
+    "CREATE TABLE steps_v3 ("
+    "  run INTEGER NOT NULL REFERENCES runs(id),"
+    "  step INTEGER NOT NULL CHECK (step >= 0),"
+    "  attempt INTEGER NOT NULL CHECK (attempt >= 0),"
+    "  kind TEXT NOT NULL CHECK (kind IN ('static', 'turn', 'record', 'station')),"
+    "  up TEXT NOT NULL,"
+    "  heading_rad REAL,"
+    "  azimuth_rad REAL, inclination_rad REAL, toolface_rad REAL,"
+    "  samples INTEGER NOT NULL,"
+    "  duration_s REAL, start_time_s REAL,"
+    "  accel_x_counts_per_s REAL, accel_y_counts_per_s REAL, accel_z_counts_per_s REAL,"
+    "  gyro_x_counts_per_s REAL, gyro_y_counts_per_s REAL, gyro_z_counts_per_s REAL,"
+    "  accel_spread_x_counts_per_s REAL, accel_spread_y_counts_per_s REAL, accel_spread_z_counts_per_s REAL,"
+    "  gyro_spread_x_counts_per_s REAL, gyro_spread_y_counts_per_s REAL, gyro_spread_z_counts_per_s REAL,"
+    "  temperature_degc REAL,"
+    "  angle_rad REAL, motion_start_s REAL, peak_rate_rad_per_s REAL, accel_rad_per_s2 REAL,"
+    "  gyro_x_counts REAL, gyro_y_counts REAL, gyro_z_counts REAL,"
+    "  accel_x_counts REAL, accel_y_counts REAL, accel_z_counts REAL,"
+    "  first_sequence INTEGER NOT NULL, last_sequence INTEGER NOT NULL,"
+    "  crc_errors INTEGER NOT NULL, frames_missing INTEGER NOT NULL,"
+    "  completed_at TEXT NOT NULL,"
+    "  set_azimuth_rad REAL, set_inclination_rad REAL, set_toolface_rad REAL,"
+    "  PRIMARY KEY (run, step)"
+    ") STRICT;"
+    "INSERT INTO steps_v3 (" FOGCAL_STEP_COLUMNS_V2 ") SELECT " FOGCAL_STEP_COLUMNS_V2 " FROM steps;"
+    "DROP TABLE steps;"
+    "ALTER TABLE steps_v3 RENAME TO steps;"
+    "CREATE TABLE attitude_frames ("
+    "  id INTEGER PRIMARY KEY,"
+    "  run INTEGER NOT NULL REFERENCES runs(id),"
+    "  step INTEGER NOT NULL CHECK (step >= 0),"
+    "  attempt INTEGER NOT NULL CHECK (attempt >= 0),"
+    "  sequence INTEGER NOT NULL,"
+    "  data BLOB NOT NULL CHECK (length(data) = 56),"
+    "  written_at TEXT NOT NULL"
+    ") STRICT;"
+    "CREATE INDEX attitude_frames_by_attempt ON attitude_frames (run, step, attempt, id);"
+    "CREATE TABLE verifications ("
+    "  id INTEGER PRIMARY KEY,"
+    "  run INTEGER NOT NULL REFERENCES runs(id),"
+    "  calibration_run INTEGER REFERENCES runs(id),"
+    "  verified_at TEXT NOT NULL,"
+    "  software_version TEXT NOT NULL,"
+    "  git_commit TEXT NOT NULL,"
+    "  coefficient_file TEXT NOT NULL,"
+    "  coefficients_sha256 TEXT NOT NULL,"
+    "  coefficients_json TEXT NOT NULL,"
+    "  stations INTEGER NOT NULL CHECK (stations >= 0),"
+    "  specification TEXT NOT NULL CHECK (specification IN ('pass', 'fail')),"
+    "  target TEXT NOT NULL CHECK (target IN ('pass', 'fail')),"
+    "  result TEXT NOT NULL"
+    ") STRICT;"
+    "CREATE INDEX verifications_by_run ON verifications (run, id);";
+#undef FOGCAL_STEP_COLUMNS_V2
 
 std::string now_iso8601() {
   const auto now = std::chrono::system_clock::now();
@@ -469,7 +536,7 @@ using calib::StaticPoint;
 
 const char* step_kind(const StepRecord& r) {
   if (std::holds_alternative<RateTurn>(r.summary)) return "turn";
-  return r.noise_record ? "record" : "static";
+  return r.noise_record ? "record" : r.station ? "station" : "static";
 }
 
 /// `steps` after its key `run`. `kind` comes before every summary column: reading it chooses the
@@ -481,10 +548,11 @@ const std::vector<Column<StepRecord>>& step_columns() {
       {"kind", [](const StepRecord& r) -> Cell { return std::string(step_kind(r)); },
        [](StepRecord& r, const Cell& cell) {
          const std::string& kind = text_of(cell);
-         if (kind == "static" || kind == "record") r.summary = StaticPoint{};
+         if (kind == "static" || kind == "record" || kind == "station") r.summary = StaticPoint{};
          else if (kind == "turn") r.summary = RateTurn{};
          else throw BadCell("a step of unknown kind '" + kind + "'");
          r.noise_record = kind == "record";
+         if (kind == "station") r.station = calib::StandAngles{};  // its set angles: the set_* columns
        }},
       column<StepRecord>("up", of_either([](auto& s) { return &s.up; })),
       column<StepRecord>("heading_rad", of<StaticPoint>([](auto& p) { return &p.heading; })),
@@ -522,6 +590,10 @@ const std::vector<Column<StepRecord>>& step_columns() {
       column<StepRecord>("crc_errors", [](auto& r) { return &r.crc_errors; }),
       column<StepRecord>("frames_missing", [](auto& r) { return &r.frames_missing; }),
       column<StepRecord>("completed_at", [](auto& r) { return &r.completed_at; }),
+      // A verification station's set angles (schema 3).
+      column<StepRecord>("set_azimuth_rad", [](auto& r) { return r.station ? &r.station->azimuth : nullptr; }),
+      column<StepRecord>("set_inclination_rad", [](auto& r) { return r.station ? &r.station->inclination : nullptr; }),
+      column<StepRecord>("set_toolface_rad", [](auto& r) { return r.station ? &r.station->toolface : nullptr; }),
   };
   return c;
 }
@@ -799,8 +871,9 @@ class SqliteRunStore final : public RunStore {
     if (completed(run_id, r.index))
       throw StoreError(path_ + ": run " + std::to_string(run_id) + " step " + std::to_string(r.index + 1) +
                        " is already completed");
-    if (r.noise_record && !std::holds_alternative<StaticPoint>(r.summary))
-      throw StoreError(path_ + ": a noise record's summary must be a static point");
+    if (r.noise_record && r.station) throw StoreError(path_ + ": a step is a noise record or a station, not both");
+    if ((r.noise_record || r.station) && !std::holds_alternative<StaticPoint>(r.summary))
+      throw StoreError(path_ + ": a noise record's or a station's summary must be a static point");
     StepRecord row = r;
     if (row.completed_at.empty()) row.completed_at = now_iso8601();
     Statement s(db_, path_, insert_sql("steps", "run", step_columns()).c_str());
@@ -868,10 +941,15 @@ class SqliteRunStore final : public RunStore {
 
   std::optional<SavedSolution> latest_solution(std::int64_t run_id) const override {
     run(run_id);
+    return read_solution("WHERE run = ?1 ORDER BY id DESC LIMIT 1", run_id);
+  }
+
+  std::optional<SavedSolution> solution(std::int64_t id) const override { return read_solution("WHERE id = ?1", id); }
+
+  std::optional<SavedSolution> read_solution(const std::string& where, std::int64_t key) const {
     Statement s(db_, path_,
-                "SELECT id, run, solved_at, software_version, git_commit, method, noise_source, solution "
-                "FROM solutions WHERE run = ?1 ORDER BY id DESC LIMIT 1");
-    s.bind(1, run_id);
+                ("SELECT id, run, solved_at, software_version, git_commit, method, noise_source, solution FROM solutions " + where).c_str());
+    s.bind(1, key);
     if (!s.step()) return std::nullopt;
     SavedSolution sol;
     sol.id = s.integer(0);
@@ -939,6 +1017,96 @@ class SqliteRunStore final : public RunStore {
     return out;
   }
 
+  void append_attitude_frames(std::int64_t run_id, std::size_t step, int attempt,
+                              std::span<const wire::probe::AttitudeFrame> frames) override {
+    if (frames.empty()) return;
+    if (attempt < 0) throw StoreError(path_ + ": attempt " + std::to_string(attempt) + " is negative");
+    Transaction tx(*this);
+    check_step(run_id, step);
+    Statement s(db_, path_,
+                "INSERT INTO attitude_frames (run, step, attempt, sequence, data, written_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+    const std::string at = now_iso8601();
+    for (const wire::probe::AttitudeFrame& a : frames) {
+      const std::vector<std::uint8_t> packet = wire::probe::encode_attitude(a);
+      const std::span<const std::uint8_t> payload(packet.data() + wire::probe::kHeaderSize, wire::probe::kAttitudePayloadSize);
+      s.reset();
+      s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{attempt});
+      s.bind(4, static_cast<std::int64_t>(a.sequence)).bind(5, payload).bind(6, at);
+      s.run();
+    }
+    tx.commit();
+  }
+
+  std::vector<wire::probe::AttitudeFrame> attitude_frames(std::int64_t run_id, std::size_t step, int attempt) const override {
+    const int a = resolve_attempt(run_id, step, attempt);
+    Statement s(db_, path_, "SELECT data FROM attitude_frames WHERE run = ?1 AND step = ?2 AND attempt = ?3 ORDER BY id");
+    s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{a});
+    std::vector<wire::probe::AttitudeFrame> out;
+    wire::probe::Packet packet;
+    packet.type = static_cast<std::uint8_t>(wire::probe::Type::Attitude);
+    while (s.step()) {
+      const auto data = s.blob(0);
+      packet.payload.assign(data.begin(), data.end());
+      const auto frame = wire::probe::decode_attitude(packet);
+      if (!frame) corrupt("an undecodable attitude frame");
+      out.push_back(*frame);
+    }
+    return out;
+  }
+
+  std::int64_t save_verification(const VerificationRecord& v) override {
+    Transaction tx(*this);
+    run(v.run);
+    bool known_run = false;  // the file's run may be in another store
+    if (v.calibration_run) {
+      Statement r(db_, path_, "SELECT 1 FROM runs WHERE id = ?1");
+      r.bind(1, *v.calibration_run);
+      known_run = r.step();
+    }
+    Statement s(db_, path_,
+                "INSERT INTO verifications (run, calibration_run, verified_at, software_version, git_commit, coefficient_file, "
+                "coefficients_sha256, coefficients_json, stations, specification, target, result) "
+                "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)");
+    s.bind(1, v.run);
+    if (known_run)
+      s.bind(2, *v.calibration_run);
+    else
+      s.bind(2, Cell{});
+    s.bind(3, v.verified_at.empty() ? now_iso8601() : v.verified_at).bind(4, v.software_version).bind(5, v.git_commit);
+    s.bind(6, v.coefficient_file).bind(7, v.coefficients_sha256).bind(8, v.coefficients_json);
+    s.bind(9, static_cast<std::int64_t>(v.stations)).bind(10, std::string(v.specification ? "pass" : "fail"));
+    s.bind(11, std::string(v.target ? "pass" : "fail")).bind(12, v.result);
+    s.run();
+    const std::int64_t id = sqlite3_last_insert_rowid(db_);
+    tx.commit();
+    return id;
+  }
+
+  std::vector<VerificationRecord> verifications() const override {
+    Statement s(db_, path_,
+                "SELECT id, run, calibration_run, verified_at, software_version, git_commit, coefficient_file, "
+                "coefficients_sha256, coefficients_json, stations, specification, target, result FROM verifications ORDER BY id");
+    std::vector<VerificationRecord> out;
+    while (s.step()) {
+      VerificationRecord v;
+      v.id = s.integer(0);
+      v.run = s.integer(1);
+      if (!s.is_null(2)) v.calibration_run = s.integer(2);
+      v.verified_at = s.text(3);
+      v.software_version = s.text(4);
+      v.git_commit = s.text(5);
+      v.coefficient_file = s.text(6);
+      v.coefficients_sha256 = s.text(7);
+      v.coefficients_json = s.text(8);
+      v.stations = static_cast<std::size_t>(s.integer(9));
+      v.specification = s.text(10) == "pass";
+      v.target = s.text(11) == "pass";
+      v.result = s.text(12);
+      out.push_back(std::move(v));
+    }
+    return out;
+  }
+
   calib::Observations observations(std::int64_t run_id) const override {
     const RunHeader h = run(run_id);
     calib::Observations obs;
@@ -946,7 +1114,7 @@ class SqliteRunStore final : public RunStore {
     obs.nominal = h.nominal;
     obs.stand_axes = h.stand_axes;
     for (const StepRecord& r : steps(run_id)) {
-      if (r.noise_record) continue;  // for the noise analysis (fogcal allan), not the solvers
+      if (r.noise_record || r.station) continue;  // for the noise analysis (fogcal allan) or verification, not the solvers
       if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary))
         obs.points.push_back(*p);
       else
@@ -1012,6 +1180,7 @@ class SqliteRunStore final : public RunStore {
       Transaction tx(*this);
       exec(kSchema);
       exec(kSchemaV2);
+      exec(kSchemaV3);
       exec(("PRAGMA application_id = " + std::to_string(kApplicationId)).c_str());
       exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
       tx.commit();
@@ -1026,14 +1195,17 @@ class SqliteRunStore final : public RunStore {
       throw StoreError(path_ + ": run store schema version " + std::to_string(version) +
                        " is newer than this fogcal reads (" + std::to_string(kSchemaVersion) + ")");
     if (version < 1) throw StoreError(path_ + ": corrupt run store: schema version " + std::to_string(version));
-    if (version == 1) {  // migrate in place: version 2 only adds tables
+    if (version < kSchemaVersion) {  // migrate in place, one version at a time, in one transaction
       Transaction tx(*this);
-      Statement again(db_, path_, "PRAGMA user_version");  // another process may have migrated it
-      again.step();
-      if (again.integer(0) == 1) {
-        exec(kSchemaV2);
-        exec("PRAGMA user_version = 2");
-      }
+      std::int64_t now = 0;
+      {
+        Statement again(db_, path_, "PRAGMA user_version");  // another process may have migrated it
+        again.step();
+        now = again.integer(0);
+      }  // (finalised: a pending statement would lock the table the migration drops)
+      if (now <= 1) exec(kSchemaV2);  // version 2 only adds tables
+      if (now <= 2) exec(kSchemaV3);  // version 3 rebuilds `steps` and adds tables
+      exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
       tx.commit();
     }
   }
@@ -1073,6 +1245,20 @@ class SqliteRunStore final : public RunStore {
 };
 
 }  // namespace
+
+void RunStore::append_attitude_frames(std::int64_t, std::size_t, int, std::span<const wire::probe::AttitudeFrame> frames) {
+  if (!frames.empty()) throw StoreError(path() + ": this run store keeps no attitude frames");
+}
+std::vector<wire::probe::AttitudeFrame> RunStore::attitude_frames(std::int64_t, std::size_t, int) const { return {}; }
+std::int64_t RunStore::save_verification(const VerificationRecord&) {
+  throw StoreError(path() + ": this run store keeps no verifications");
+}
+std::vector<VerificationRecord> RunStore::verifications() const { return {}; }
+std::optional<SavedSolution> RunStore::solution(std::int64_t id) const {
+  for (const RunHeader& h : runs())
+    if (auto s = latest_solution(h.id); s && s->id == id) return s;
+  return std::nullopt;
+}
 
 const char* to_string(RunStatus status) {
   switch (status) {

@@ -12,10 +12,12 @@
 #include "parse_errors.hpp"
 #include "run_command.hpp"
 #include "points_command.hpp"
+#include "report_command.hpp"
 #include "runs_command.hpp"
 #include "simulate_command.hpp"
 #include "solve_command.hpp"
 #include "upload_command.hpp"
+#include "verify_command.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"fogcal: calibration bench for fibre-optic-gyro inclinometer probes"};
@@ -31,6 +33,8 @@ int main(int argc, char** argv) {
   fogcal::cli::add_export_command(app);
   fogcal::cli::add_inspect_command(app);
   fogcal::cli::add_upload_command(app);
+  fogcal::cli::add_verify_command(app);
+  fogcal::cli::add_report_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code

@@ -93,7 +93,9 @@ std::shared_ptr<spdlog::logger> make_logger(const std::string& store_path) {
   return log;
 }
 
-int run(const bench::RunRequest& request) {
+}  // namespace
+
+RunOutcome execute_run(const bench::RunRequest& request) {
   // Everything that can be checked is checked before anything is written or connected.
   bench::PreparedRun prepared = bench::prepare_run(request, STDIN_FILENO);
   const auto log = make_logger(request.store_path);
@@ -110,7 +112,7 @@ int run(const bench::RunRequest& request) {
   try {
     session.connect(stand, *probe);
   } catch (const bench::BenchUnreachable&) {
-    return 3;  // logged, with what to do
+    return {3, session.run_id(), 0};  // logged, with what to do
   }
 
   std::unique_ptr<bench::Operator> op;
@@ -146,22 +148,19 @@ int run(const bench::RunRequest& request) {
     display.clear();
     stand.quick_stop_all();
     log->error("{}", session.stopped(e.what()));
-    return 3;
+    return {3, session.run_id(), stand.counts_per_rev()};
   }
   display.clear();
   if (end == bench::RunState::Complete) {
     log->info("{}", session.closing_line(end));
-    return 0;
+    return {0, session.run_id(), stand.counts_per_rev()};
   }
   log->warn("{}", session.closing_line(end));
-  return 3;
+  return {3, session.run_id(), stand.counts_per_rev()};
 }
 
-}  // namespace
-
-void add_run_command(CLI::App& app) {
-  auto o = std::make_shared<bench::RunRequest>();
-  CLI::App* cmd = app.add_subcommand("run", "Run a plan on a stand and a probe into a run store");
+void add_run_options(CLI::App* cmd, bench::RunRequest& r) {
+  bench::RunRequest* o = &r;
   cmd->add_option("--bench", o->bench_path, "Bench file (TOML, docs/bench-file.md)")->required();
   cmd->add_option("--plan", o->plan_path, "Plan file (TOML, docs/plan-format.md); with --resume, optional and checked");
   cmd->add_option("--store", o->store_path, "Run store (SQLite), created if missing; the log goes to STORE.log")->required();
@@ -176,8 +175,14 @@ void add_run_command(CLI::App& app) {
   cmd->add_option("--operator", o->operator_kind, "console (a person at the terminal) or auto (script for fogcal-sim)")
       ->check(CLI::IsMember({"console", "auto"}));
   cmd->add_option("--sim-control", o->sim_control, "fogcal-sim's control port HOST:PORT, for --operator auto");
+}
+
+void add_run_command(CLI::App& app) {
+  auto o = std::make_shared<bench::RunRequest>();
+  CLI::App* cmd = app.add_subcommand("run", "Run a plan on a stand and a probe into a run store");
+  add_run_options(cmd, *o);
   cmd->callback([o] {
-    const int rc = run(*o);
+    const int rc = execute_run(*o).exit_code;
     if (rc != 0) throw CLI::RuntimeError(rc);
   });
 }

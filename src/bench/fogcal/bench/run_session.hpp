@@ -57,6 +57,12 @@ struct RunRequest {
   std::optional<std::int64_t> run;       // with resume: the run to continue (default the latest unfinished)
   std::string operator_kind = "console";  // console | auto
   std::string sim_control;               // fogcal-sim's control port, for --operator auto
+  /// The fogcal subcommand and its own options, for the resume line (`fogcal verify` runs its
+  /// stations through the same session: "verify", "--coefficients FILE").
+  std::string command = "run", command_options;
+  /// Called once the stand and the probe answered and before anything is written to the store;
+  /// throws InputError to refuse (fogcal verify checks the plan, the stand and the probe here).
+  std::function<void(const BenchFile&, const calib::Plan&, const wire::probe::Identity&, const Turntable&)> check;
 };
 
 /// Everything checked before anything is written or connected.
@@ -119,7 +125,8 @@ class RunSession {
   /// The run stopped by an error outside the sequencer's handling: the run is held, the reason
   /// recorded; returns the closing line.
   std::string stopped(const std::string& why);
-  /// `fogcal run --bench B --store S --resume --run N`: works as printed (the links are the run's).
+  /// `fogcal run --bench B --store S --resume --run N` (the request's command and its options):
+  /// works as printed (the links are the run's).
   std::string resume_command() const;
 
  private:
