@@ -103,14 +103,16 @@ TEST(SimProbe, CorruptedFramesAreCountedNeverDecoded) {
   ASSERT_EQ(sim.control("probe-corrupt 0.2"), "ok");
   const auto before = sim.status();
   link.decoder.reset_sequence();
-  ASSERT_TRUE(link.command(probe::encode_packet(probe::Type::StartStream)));
   std::vector<probe::DataFrame> frames;
+  ASSERT_TRUE(link.command(probe::encode_packet(probe::Type::StartStream), &frames));
   while (frames.size() < 300) {
     auto f = link.next_frame();
     ASSERT_TRUE(f);
     frames.push_back(*f);
   }
-  ack = link.command(probe::encode_packet(probe::Type::StopStream));
+  // The frames sent before the stop's Ack count too (at ×100 a few arrive while it is awaited;
+  // dropping them failed the count below now and then).
+  ack = link.command(probe::encode_packet(probe::Type::StopStream), &frames);
   ASSERT_TRUE(ack);
   while (auto f = link.next_frame(200)) frames.push_back(*f);  // none after the ack, but be sure
   const auto after = sim.status();

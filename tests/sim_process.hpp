@@ -73,14 +73,18 @@ class Link {
     return std::nullopt;
   }
   /// Sends a command and returns the first Ack, within 5 s (data frames keep coming while the
-  /// probe streams: without a deadline a lost reply would be waited for forever).
-  std::optional<wire::probe::Ack> command(const std::vector<std::uint8_t>& bytes) {
+  /// probe streams: without a deadline a lost reply would be waited for forever). The data frames
+  /// that arrive before the Ack go to `frames` when given, else they are dropped.
+  std::optional<wire::probe::Ack> command(const std::vector<std::uint8_t>& bytes,
+                                          std::vector<wire::probe::DataFrame>* frames = nullptr) {
     if (!send(bytes)) return std::nullopt;
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
     while (std::chrono::steady_clock::now() < deadline) {
       auto p = next();
       if (!p) break;
       if (auto a = wire::probe::decode_ack(*p)) return a;
+      if (frames)
+        if (auto f = wire::probe::decode_data(*p)) frames->push_back(*f);
     }
     return std::nullopt;
   }
