@@ -99,8 +99,8 @@ double check(const Link& l, std::size_t n, std::uint64_t seed) {
     ++queries;
     const double truth = last_made_by(frames, h);
     // Never earlier than the last frame made by then, less the least latency and the least jitter
-    // among the recent frames (the minimum of 64 exponentials: below its mean jitter with
-    // probability 1 − e⁻⁶⁴), in probe time; the sequencer's one-period guard covers both.
+    // of the frames so far (the minimum of hundreds of exponentials: below their mean), in probe
+    // time; the sequencer's one-period guard covers both.
     EXPECT_GE(*p, truth - (l.least_latency + l.jitter) / l.host_per_probe) << std::setprecision(12) << "frame " << i << " host " << h << " p " << *p << " truth " << truth;
     worst_late = std::max(worst_late, *p - truth);
   }
@@ -125,12 +125,14 @@ TEST(ProbeClock, TimeScaledSimulatorOnLoopback) {
 }
 
 TEST(ProbeClock, AReaderStoppedForAWhileReadsItsBacklogWithoutBeingFooled) {
-  // SIGSTOP for 0.8 s at ×50: 40 s of probe time, 400 frames, read in one burst on resume.
+  // SIGSTOP for 0.8 s at ×50: 40 s of probe time, 400 frames (far more than the clock's recent
+  // frames), read in one burst on resume, 3 s of host time (1500 frames) into the 4000 frames'
+  // 8 s.
   Link l;
   l.host_per_probe = 1.0 / 50.0;
   l.least_latency = 50e-6;
   l.jitter = 100e-6;
-  l.stop_at = 100.0 + 30.0;
+  l.stop_at = 100.0 + 3.0;
   l.stop_for = 0.8;
   EXPECT_LE(check(l, 4000, 3), l.period + 10.0 * l.jitter / l.host_per_probe);
 }

@@ -23,8 +23,6 @@ void ProbeClock::add(double probe_s, double received_s) {
     hull_.pop_back();
   }
   hull_.push_back(p);
-  recent_[recent_next_] = p;
-  recent_next_ = (recent_next_ + 1) % kRecent;
   sum_x_ += p.x;
   ++count_;
   last_x_ = probe_s;
@@ -54,8 +52,12 @@ std::optional<double> ProbeClock::probe_time_at(double host_s) const {
   if (!covers(host_s)) return std::nullopt;
   const std::optional<double> s = slope();
   if (!s) return std::nullopt;
+  // The line of that slope below every frame so far: the lowest y − s·x of all frames is at a
+  // vertex of their lower hull. (Not the lowest of the recent frames only: a backlog longer than
+  // they are, the sequencer behind the stream after a stand recovery, lifts them all, and a line
+  // on them would date host moments too early.)
   double offset = std::numeric_limits<double>::infinity();
-  for (std::size_t k = 0; k < std::min(count_, kRecent); ++k) offset = std::min(offset, recent_[k].y - *s * recent_[k].x);
+  for (const Point& v : hull_) offset = std::min(offset, v.y - *s * v.x);
   return x0_ + (host_s - y0_ - offset) / *s;
 }
 
