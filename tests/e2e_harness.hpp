@@ -10,6 +10,7 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -46,6 +47,7 @@ inline Child spawn(const std::vector<std::string>& args, const std::string& outp
   c.output_path = output_path;
   c.pid = ::fork();
   if (c.pid == 0) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // dies with the test (see SimProcess)
     const int fd = ::open(output_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     ::dup2(fd, 1);
     ::dup2(fd, 2);

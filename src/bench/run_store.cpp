@@ -375,14 +375,13 @@ class Statement {
     check(sqlite3_bind_null(stmt_, i));
     return *this;
   }
+  // Not std::visit: GCC 12 at -O1 with ASan warns maybe-uninitialized inside it for a NULL cell
+  // (and -Werror makes that a build failure).
   Statement& bind(int i, const Cell& v) {
-    std::visit(
-        [&](const auto& x) {
-          if constexpr (std::is_same_v<std::decay_t<decltype(x)>, std::monostate>) check(sqlite3_bind_null(stmt_, i));
-          else bind(i, x);
-        },
-        v);
-    return *this;
+    if (const auto* n = std::get_if<std::int64_t>(&v)) return bind(i, *n);
+    if (const auto* d = std::get_if<double>(&v)) return bind(i, *d);
+    if (const auto* t = std::get_if<std::string>(&v)) return bind(i, *t);
+    return bind_null(i);
   }
   /// true: a row is ready; false: done.
   bool step() {
@@ -983,7 +982,7 @@ class SqliteRunStore final : public RunStore {
     if (known_run)
       s.bind(1, *u.run);
     else
-      s.bind_null(1);  // (not bind(1, Cell()): GCC 12 -O1 with ASan warns maybe-uninitialized inside std::visit)
+      s.bind_null(1);
     s.bind(2, u.at.empty() ? now_iso8601() : u.at).bind(3, u.file).bind(4, u.source_sha256).bind(5, u.image_sha256);
     s.bind(6, std::int64_t{u.image_crc32}).bind(7, static_cast<std::int64_t>(u.image_bytes)).bind(8, u.probe_uri);
     s.bind(9, u.probe_serial).bind(10, u.result).bind(11, u.detail);
@@ -1071,7 +1070,7 @@ class SqliteRunStore final : public RunStore {
     if (known_run)
       s.bind(2, *v.calibration_run);
     else
-      s.bind(2, Cell{});
+      s.bind_null(2);
     s.bind(3, v.verified_at.empty() ? now_iso8601() : v.verified_at).bind(4, v.software_version).bind(5, v.git_commit);
     s.bind(6, v.coefficient_file).bind(7, v.coefficients_sha256).bind(8, v.coefficients_json);
     s.bind(9, static_cast<std::int64_t>(v.stations)).bind(10, std::string(v.specification ? "pass" : "fail"));
