@@ -23,6 +23,8 @@ void ProbeClock::add(double probe_s, double received_s) {
     hull_.pop_back();
   }
   hull_.push_back(p);
+  recent_.push_back(p);
+  while (recent_.size() > kRecentFrames && p.y - recent_.front().y > kRecentHost) recent_.pop_front();
   sum_x_ += p.x;
   ++count_;
   last_x_ = probe_s;
@@ -52,12 +54,15 @@ std::optional<double> ProbeClock::probe_time_at(double host_s) const {
   if (!covers(host_s)) return std::nullopt;
   const std::optional<double> s = slope();
   if (!s) return std::nullopt;
-  // The line of that slope below every frame so far: the lowest y − s·x of all frames is at a
-  // vertex of their lower hull. (Not the lowest of the recent frames only: a backlog longer than
-  // they are, the sequencer behind the stream after a stand recovery, lifts them all, and a line
-  // on them would date host moments too early.)
+  // The line of that slope below the recent frames: those received in the last kRecentHost
+  // seconds, and at least the last kRecentFrames. Not below every frame since the start: the
+  // rate is known only to a fraction of itself and a time-scaled simulator's is not constant, so
+  // over a long lever arm the line falls far below the recent frames and dates host moments
+  // seconds late (the sequencer then waited past the stand's watchdog). Not the last 64 frames
+  // only: a backlog longer than that (frames read together after the reader was starved) lifts
+  // them all, and the line on them dated host moments up to 34 s of probe time early.
   double offset = std::numeric_limits<double>::infinity();
-  for (const Point& v : hull_) offset = std::min(offset, v.y - *s * v.x);
+  for (const Point& v : recent_) offset = std::min(offset, v.y - *s * v.x);
   return x0_ + (host_s - y0_ - offset) / *s;
 }
 

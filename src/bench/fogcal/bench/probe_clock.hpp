@@ -10,15 +10,18 @@
 // time-scaled simulator) is the slope of the lower convex hull's supporting line at the mean
 // probe time: the linear programme of Moon, Skelly & Towsley (1999, "Estimation and removal of
 // clock skew from network delay measurements"), over every frame since the link was opened, so a
-// backlog or a burst does not bend it. The line's offset puts it below every frame so far (and so
-// below the recent ones too): a line on the recent frames alone rises with a backlog longer than
-// they are and dates host moments too early. A stand event the host saw at time H is placed on
-// the probe's clock where that line reaches H: no frame made before the event is ever dated after
-// it, whatever the backlog, except by the link's least latency (a frame's transmission time on a
-// serial line) and its least jitter; an error in the rate only makes the estimate later (the line
-// touches the frames from below), never earlier.
+// backlog or a burst does not bend it. The line's offset puts it below the recent frames: those
+// received in the last kRecentHost seconds of the host's clock and at least the last
+// kRecentFrames, so a backlog read at once after the reader was starved (shorter than that) still
+// has frames received on time below it, and a slowly changing rate is followed. A stand event the
+// host saw at time H is placed on the probe's clock where that line reaches H: no frame made
+// before the event is ever dated after it, except by the link's least latency (a frame's
+// transmission time on a serial line) and its least jitter among the recent frames; an error in
+// the rate only makes the estimate later (the line touches the recent frames from below), never
+// earlier.
 
 #include <cstddef>
+#include <deque>
 #include <optional>
 #include <vector>
 
@@ -49,7 +52,11 @@ class ProbeClock {
   /// The rate: the slope of the lower hull's supporting line at the mean probe time.
   std::optional<double> slope() const;
 
+  static constexpr std::size_t kRecentFrames = 64;
+  static constexpr double kRecentHost = 2.0;  // s of host time
+
   std::vector<Point> hull_;  // lower convex hull, x increasing
+  std::deque<Point> recent_;  // the frames received in the last kRecentHost s, at least kRecentFrames
   double x0_ = 0.0, y0_ = 0.0;
   double sum_x_ = 0.0;
   std::size_t count_ = 0;
