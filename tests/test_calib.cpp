@@ -1,7 +1,9 @@
 // Closed-form solver against the simulator's truth.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
+#include <cstdio>
 
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/calib/closed_form.hpp"
@@ -373,6 +375,84 @@ TEST(Verification, TheStationsOwnNoiseGivesItsUncertainty) {
   EXPECT_GE(count, 80u);
   EXPECT_LE(beyond_one, 16u) << "of " << count;
   EXPECT_LT(largest, 2.5);
+}
+
+// Is U honest with everything the default noise has (bias instability, rate random walk, 6′ tilt,
+// 10″ positioning error)? 100 worlds (seeds 9000–9099), each calibrated with the full fit on the
+// default plan, then verified at two stations of 600 s: A at 0° inclination just after the
+// calibration (its gyro toolface), B at 60° inclination, azimuth 130°, toolface 45° after 8 h
+// (inclination, azimuth, toolface). Per world, z = 2·E_n = error/σ is one draw of N(0, 1) if U is
+// honest, independent across worlds; the three angles of B rest on different sensor components
+// (the accelerometers' vertical and horizontal parts, the gyros) and are taken as independent.
+// Σz² over n draws is then χ²(n): by Wilson–Hilferty its 0.05 % and 99.95 % quantiles (±3.29σ)
+// are [59.8, 153] for n = 100 and [226, 387] for n = 300. Without the bias's drift since the
+// calibration (the station's noise of its own window alone, as before) the 8 h station gives
+// Σz²/n ≈ 1.6 (these worlds: inclination 166, azimuth 168, toolface 159, pooled 492): it fails.
+TEST(Verification, UncertaintyIsHonestAgainstTheTruthOverWorlds) {
+  const calib::Plan calibration = default_plan();
+  calib::Plan stations;
+  const double d = units::kDeg;
+  stations.steps.push_back(calib::StationStep{0.0, 0.0, 45.0 * d, 5.0, 6000, calib::nearest_up(0.0, 45.0 * d)});
+  stations.steps.push_back(calib::StationStep{60.0 * d, 130.0 * d, 45.0 * d, 8.0 * 3600.0, 6000, calib::nearest_up(60.0 * d, 45.0 * d)});
+  constexpr int kWorlds = 100;
+  std::array<double, 4> chi2{};
+  std::array<int, 4> draws{};
+  for (int n = 0; n < kWorlds; ++n) {
+    sim::WorldOptions o;
+    o.seed = 9000 + static_cast<std::uint64_t>(n);
+    sim::World world(sim::random_world(o));
+    const calib::ProbeNoiseModel noise = sim::noise_model_of(world.config());
+    const calib::Observations obs = sim::run_plan(world, calibration);
+    calib::FullFitOptions fo;
+    fo.noise = noise;
+    const calib::FullFitResult fit = calib::fit_full(obs, fo);
+    calib::CalibrationKnowledge k;
+    constexpr int kP = calib::CalibrationKnowledge::kParameters;
+    k.nominal = obs.nominal;
+    k.values = fit.parameter_values.head(kP);
+    k.covariance = fit.parameter_covariance.topLeftCorner(kP, kP);
+    calib::TimeSpan span{obs.points.front().start_time, obs.points.front().start_time};
+    for (const auto& p : obs.points) span.end = std::max(span.end, p.start_time + p.duration);
+    for (const auto& t : obs.turns) span.end = std::max(span.end, t.start_time + t.duration);
+
+    std::array<calib::StationInput, 2> in{};
+    std::array<double, 2> start{-1.0, -1.0};
+    std::array<std::size_t, 2> frames{};
+    sim::run_plan(world, stations, [&](std::size_t step, const sim::Frame& f, bool summarised) {
+      if (!summarised) return;
+      if (frames[step]++ == 0) start[step] = f.time - world.sample_period();
+      in[step].accel_rate += f.accel_counts;
+      in[step].gyro_rate += f.gyro_counts;
+      in[step].encoder = {world.encoder(sim::kAzimuth), world.encoder(sim::kInclination), world.encoder(sim::kToolface)};
+    });
+    for (std::size_t i = 0; i < 2; ++i) {
+      const auto& st = std::get<calib::StationStep>(stations.steps[i]);
+      const double duration = static_cast<double>(frames[i]) * world.sample_period();
+      in[i].accel_rate /= duration;
+      in[i].gyro_rate /= duration;
+      in[i].set = {st.azimuth, st.inclination, st.toolface};
+      in[i].rate_covariance = calib::station_rate_covariance(noise, k.coefficients(), start[i], duration, span);
+      const calib::StationCheck c = calib::check_station(k, in[i]);
+      for (Angle a : calib::kAngles) {
+        if (!c[a].reported || (i == 0) != (a == Angle::GyroToolface)) continue;  // A: gyro toolface; B: the others
+        const double z = 2.0 * c[a].normalised;
+        chi2[static_cast<std::size_t>(a)] += z * z;
+        ++draws[static_cast<std::size_t>(a)];
+      }
+    }
+  }
+  double pooled = 0.0;
+  std::printf("Σz² over %d worlds: inclination %.1f, azimuth %.1f, toolface %.1f, gyro toolface %.1f\n", kWorlds, chi2[0], chi2[1],
+              chi2[2], chi2[3]);
+  for (Angle a : calib::kAngles) {
+    const auto i = static_cast<std::size_t>(a);
+    ASSERT_EQ(draws[i], kWorlds) << calib::to_string(a);
+    EXPECT_GT(chi2[i], 59.8) << calib::to_string(a) << ": U too large";
+    EXPECT_LT(chi2[i], 153.0) << calib::to_string(a) << ": U too small";
+    if (a != Angle::GyroToolface) pooled += chi2[i];
+  }
+  EXPECT_GT(pooled, 226.0) << "inclination, azimuth and toolface at 8 h: U too large";
+  EXPECT_LT(pooled, 387.0) << "inclination, azimuth and toolface at 8 h: U too small";
 }
 
 // The consistency rule of the target: the binomial allowance at 1 % and the 4σ limit.

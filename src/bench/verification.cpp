@@ -23,11 +23,18 @@ namespace attitude_status = wire::probe::attitude_status;
 
 double deg(double rad) { return rad / kDeg; }
 
-/// The station's mean count rates and their covariance over `frames` frames of `period` s.
+/// The covariance of a window's mean count rates: from the noise model, with the bias's drift since
+/// the calibration (calib::station_rate_covariance); without one, each channel's sample spread as
+/// white noise over the window's frames.
 Eigen::Matrix<double, 6, 6> rate_covariance(const VerificationInputs& in, const calib::CalibrationKnowledge& k,
-                                            const calib::StaticPoint& p, double duration, std::size_t frames) {
-  if (in.noise) return calib::window_rate_covariance(*in.noise, k.coefficients(), duration);
-  // No noise model: each frame's spread as white noise, its mean over the frames.
+                                            const calib::StaticPoint& p, double start, double duration, std::size_t frames,
+                                            const std::optional<calib::TimeSpan>& calibration) {
+  if (in.noise) {
+    // A window dated before the calibration ended is on another probe clock (a restart since).
+    const bool same_clock = calibration && start >= calibration->end;
+    return calib::station_rate_covariance(*in.noise, k.coefficients(), start, duration,
+                                          same_clock ? calibration : std::nullopt);
+  }
   Eigen::Matrix<double, 6, 6> c = Eigen::Matrix<double, 6, 6>::Zero();
   const double n = static_cast<double>(std::max<std::size_t>(frames, 1));
   for (int i = 0; i < 3; ++i) {
@@ -35,6 +42,25 @@ Eigen::Matrix<double, 6, 6> rate_covariance(const VerificationInputs& in, const 
     c(3 + i, 3 + i) = p.gyro_spread[i] * p.gyro_spread[i] / n;
   }
   return c;
+}
+
+/// The span of the probe clock the calibration run's points and turns cover, when the store holds
+/// that run of that probe.
+std::optional<calib::TimeSpan> calibration_span(const RunStore& store, std::int64_t run, const std::string& probe_serial) {
+  try {
+    if (store.run(run).probe_serial != probe_serial) return std::nullopt;
+  } catch (const StoreError&) {
+    return std::nullopt;
+  }
+  std::optional<calib::TimeSpan> span;
+  for (const StepRecord& r : store.steps(run)) {
+    if (r.station || r.noise_record) continue;
+    const auto [begin, duration] = std::visit([](const auto& o) { return std::pair{o.start_time, o.duration}; }, r.summary);
+    if (!span) span = calib::TimeSpan{begin, begin + duration};
+    span->begin = std::min(span->begin, begin);
+    span->end = std::max(span->end, begin + duration);
+  }
+  return span;
 }
 
 /// The probe's attitude frame to compare: not without an estimate, its window wholly within the
@@ -107,7 +133,10 @@ VerificationResult verify_stations(const VerificationInputs& in) {
   out.coefficient_file = in.file_path;
   out.coefficients_sha256 = file.content_sha256;
   out.calibration_run = file.run_id;
-  out.noise_source = in.noise ? in.noise_source : "the stations' sample spreads (white noise only)";
+  const std::optional<calib::TimeSpan> span = calibration_span(store, file.run_id, file.probe_serial);
+  out.noise_source = !in.noise ? "the stations' sample spreads (white noise only)"
+                     : span    ? in.noise_source + "; the bias's drift since calibration run " + std::to_string(file.run_id)
+                               : in.noise_source + "; the bias's drift uncorrelated with the calibration (its run is not in this store)";
   out.encoder_resolution = in.encoder_resolution;
   std::vector<calib::StationCheck> fogcal_checks, probe_checks;
   for (const StepRecord& r : store.steps(in.run)) {
@@ -122,7 +151,7 @@ VerificationResult verify_stations(const VerificationInputs& in) {
     input.encoder = st.point.encoder;
     input.accel_rate = st.point.accel_rate;
     input.gyro_rate = st.point.gyro_rate;
-    input.rate_covariance = rate_covariance(in, k, st.point, st.point.duration, st.point.samples);
+    input.rate_covariance = rate_covariance(in, k, st.point, st.point.start_time, st.point.duration, st.point.samples, span);
     input.encoder_resolution = in.encoder_resolution;
     st.check = calib::check_station(k, input);
     fogcal_checks.push_back(st.check);
@@ -133,8 +162,10 @@ VerificationResult verify_stations(const VerificationInputs& in) {
       Eigen::Vector3d accel = Eigen::Vector3d::Zero(), gyro = Eigen::Vector3d::Zero();
       std::size_t n = 0;
       const std::uint32_t first = a->first_sequence();
+      double window_start = 0.0;
       store.for_each_frame(in.run, r.index, -1, [&](const wire::probe::DataFrame& f) {
         if (f.sequence - first > a->sequence - first) return;  // outside the window (modulo 2³²)
+        if (n == 0) window_start = static_cast<double>(f.time_us) * 1e-6 - period;
         for (std::size_t i = 0; i < 3; ++i) {
           accel[static_cast<Eigen::Index>(i)] += f.accel[i];
           gyro[static_cast<Eigen::Index>(i)] += f.gyro[i];
@@ -150,7 +181,7 @@ VerificationResult verify_stations(const VerificationInputs& in) {
         calib::StationInput pin = input;
         pin.accel_rate = accel / duration;
         pin.gyro_rate = gyro / duration;
-        pin.rate_covariance = rate_covariance(in, k, st.point, duration, n);
+        pin.rate_covariance = rate_covariance(in, k, st.point, window_start, duration, n, span);
         p.fogcal = calib::measured_attitude(k.coefficients(), pin.accel_rate, pin.gyro_rate);
         pin.measured = calib::ToolAngles{wire::probe::udeg_to_rad(a->inclination_udeg), wire::probe::udeg_to_rad(a->azimuth_udeg),
                                          wire::probe::udeg_to_rad(a->toolface_udeg), wire::probe::udeg_to_rad(a->gyro_toolface_udeg)};

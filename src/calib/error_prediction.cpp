@@ -147,6 +147,28 @@ Eigen::Matrix<double, 6, 6> window_rate_covariance(const ProbeNoiseModel& noise,
   return e.covariance;  // a point's vector is accel_rate(3), gyro_rate(3)
 }
 
+Eigen::Matrix<double, 6, 6> station_rate_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& c, double start,
+                                                     double duration, const std::optional<TimeSpan>& calibration) {
+  Observations both;
+  StaticPoint station;
+  station.start_time = start;
+  station.duration = duration;
+  both.points.push_back(station);
+  if (calibration) {
+    StaticPoint span;
+    span.start_time = calibration->begin;
+    span.duration = calibration->end - calibration->begin;
+    both.points.push_back(span);
+  }
+  const ObservationErrors e = observation_errors(both, noise, c);
+  Eigen::Matrix<double, 6, 6> out = e.covariance.topLeftCorner<6, 6>();
+  if (calibration) {
+    const Eigen::Matrix<double, 6, 6> cross = e.covariance.block<6, 6>(0, 6);
+    out -= cross + cross.transpose();
+  }
+  return out;
+}
+
 std::vector<double> predict_errors(const Observations& obs, const ProbeNoiseModel& noise,
                                    const model::CoefficientSet& c, const Solver& solver) {
   const ObservationErrors errors = observation_errors(obs, noise, c);

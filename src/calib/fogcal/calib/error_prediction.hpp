@@ -6,6 +6,7 @@
 #include <array>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <vector>
 
 #include "fogcal/calib/observations.hpp"
@@ -47,6 +48,24 @@ ObservationErrors observation_errors(const Observations& obs, const ProbeNoiseMo
 /// are what the calibration's bias uncertainty covers (docs/verification.md §Uncertainty).
 Eigen::Matrix<double, 6, 6> window_rate_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& coefficients,
                                                     double duration);
+
+/// A span of the probe clock, s.
+struct TimeSpan {
+  double begin = 0.0, end = 0.0;
+};
+
+/// The covariance of a verification station's mean count-rate errors (accelerometer x, y, z, then
+/// gyro x, y, z; (counts/s)²) as they reach its attitude error, from the noise model
+/// (docs/verification.md §What is computed): the window [start, start + duration] of the probe
+/// clock with every bias-instability stage and the rate random walk from time 0, C_ss, less twice
+/// its covariance with the noise averaged over the calibration's span, C_sc. The calibration's
+/// bias estimate absorbed that average, whose variance C_cc its covariance Σ_p already holds, so
+/// that Σ_p + C_ss − 2 C_sc is the variance of the bias's change from the calibration to the
+/// station: nothing between a window and the calibration just before it, the bias instability's
+/// and the rate random walk's drift over hours. Without a calibration span (another store, a
+/// probe clock reset since), C_ss alone: the drift taken as uncorrelated with the calibration.
+Eigen::Matrix<double, 6, 6> station_rate_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& coefficients,
+                                                     double start, double duration, const std::optional<TimeSpan>& calibration);
 
 using Solver = std::function<model::CoefficientSet(const Observations&)>;
 
