@@ -191,3 +191,7 @@ add_executable(report_render_test report_render_test.cpp)
 target_link_libraries(report_render_test PRIVATE GTest::gtest_main ZLIB::ZLIB)
 target_compile_definitions(report_render_test PRIVATE FOGCAL_CERTIFICATE_DIR="${FOGCAL_CERTIFICATE_DIR}")
 gtest_discover_tests(report_render_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED certificate TIMEOUT 60)
+# Not a test: the Monte-Carlo behind docs/benchmarks.md §Verification (U against the truth).
+add_executable(verification_monte_carlo verification_monte_carlo.cpp)
+target_link_libraries(verification_monte_carlo PRIVATE fogcal_in_process_bench fogcal_bench)
+target_compile_definitions(verification_monte_carlo PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

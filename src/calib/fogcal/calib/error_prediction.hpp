@@ -43,9 +43,9 @@ ObservationErrors observation_errors(const Observations& obs, const ProbeNoiseMo
 /// The covariance of the mean count rates (accelerometer x, y, z, then gyro x, y, z; (counts/s)²)
 /// of one static window of `duration` s, from the noise model: white noise (angle and velocity
 /// random walk), quantisation, the bias instability's stages whose correlation time is at most
-/// the window, and the rate random walk grown within the window. The slower parts of the bias
-/// (longer correlation, or the walk since the calibration) are a constant over the window: they
-/// are what the calibration's bias uncertainty covers (docs/verification.md §Uncertainty).
+/// the window, and the rate random walk grown within the window. It leaves out the slower parts of
+/// the bias (longer correlation, the walk before the window); a verification station needs them
+/// (station_rate_covariance).
 Eigen::Matrix<double, 6, 6> window_rate_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& coefficients,
                                                     double duration);
 
