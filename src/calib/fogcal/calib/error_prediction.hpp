@@ -6,6 +6,7 @@
 #include <array>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <vector>
 
 #include "fogcal/calib/observations.hpp"
@@ -42,11 +43,29 @@ ObservationErrors observation_errors(const Observations& obs, const ProbeNoiseMo
 /// The covariance of the mean count rates (accelerometer x, y, z, then gyro x, y, z; (counts/s)²)
 /// of one static window of `duration` s, from the noise model: white noise (angle and velocity
 /// random walk), quantisation, the bias instability's stages whose correlation time is at most
-/// the window, and the rate random walk grown within the window. The slower parts of the bias
-/// (longer correlation, or the walk since the calibration) are a constant over the window: they
-/// are what the calibration's bias uncertainty covers (docs/verification.md §Uncertainty).
+/// the window, and the rate random walk grown within the window. It leaves out the slower parts of
+/// the bias (longer correlation, the walk before the window); a verification station needs them
+/// (station_rate_covariance).
 Eigen::Matrix<double, 6, 6> window_rate_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& coefficients,
                                                     double duration);
+
+/// A span of the probe clock, s.
+struct TimeSpan {
+  double begin = 0.0, end = 0.0;
+};
+
+/// The covariance of a verification station's mean count-rate errors (accelerometer x, y, z, then
+/// gyro x, y, z; (counts/s)²) as they reach its attitude error, from the noise model
+/// (docs/verification.md §What is computed): the window [start, start + duration] of the probe
+/// clock with every bias-instability stage and the rate random walk from time 0, C_ss, less twice
+/// its covariance with the noise averaged over the calibration's span, C_sc. The calibration's
+/// bias estimate absorbed that average, whose variance C_cc its covariance Σ_p already holds, so
+/// that Σ_p + C_ss − 2 C_sc is the variance of the bias's change from the calibration to the
+/// station: nothing between a window and the calibration just before it, the bias instability's
+/// and the rate random walk's drift over hours. Without a calibration span (another store, a
+/// probe clock reset since), C_ss alone: the drift taken as uncorrelated with the calibration.
+Eigen::Matrix<double, 6, 6> station_rate_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& coefficients,
+                                                     double start, double duration, const std::optional<TimeSpan>& calibration);
 
 using Solver = std::function<model::CoefficientSet(const Observations&)>;
 
