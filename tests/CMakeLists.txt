@@ -16,32 +16,32 @@ function(fogcal_e2e_test name)
   add_dependencies(${name} fogcal fogcal-sim)
 endfunction()
 
-fogcal_test(test_calib test_calib.cpp)
-target_link_libraries(test_calib PRIVATE fogcal_in_process_bench fogcal_bench)
-target_compile_definitions(test_calib PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(calib_test calib_test.cpp)
+target_link_libraries(calib_test PRIVATE fogcal_in_process_bench fogcal_bench)
+target_compile_definitions(calib_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(test_bench test_bench.cpp)
-target_link_libraries(test_bench PRIVATE fogcal_bench nlohmann_json::nlohmann_json)
-target_compile_definitions(test_bench PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(bench_test bench_test.cpp)
+target_link_libraries(bench_test PRIVATE fogcal_bench nlohmann_json::nlohmann_json)
+target_compile_definitions(bench_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(test_cli test_cli.cpp)
-target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json)
-target_compile_definitions(test_cli PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+fogcal_test(cli_test cli_test.cpp)
+target_link_libraries(cli_test PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(cli_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                             FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
-add_dependencies(test_cli fogcal)
+add_dependencies(cli_test fogcal)
 
-fogcal_test(test_model test_model.cpp)
-target_link_libraries(test_model PRIVATE fogcal_model)
+fogcal_test(model_test model_test.cpp)
+target_link_libraries(model_test PRIVATE fogcal_model)
 
-fogcal_test(test_world test_world.cpp)
-target_link_libraries(test_world PRIVATE fogcal_world)
+fogcal_test(world_test world_test.cpp)
+target_link_libraries(world_test PRIVATE fogcal_world)
 
-fogcal_test(test_gaussian test_gaussian.cpp)
-target_link_libraries(test_gaussian PRIVATE fogcal_world)
+fogcal_test(gaussian_test gaussian_test.cpp)
+target_link_libraries(gaussian_test PRIVATE fogcal_world)
 
-fogcal_test(test_allan test_allan.cpp)
-target_link_libraries(test_allan PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
-target_compile_definitions(test_allan PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(allan_test allan_test.cpp)
+target_link_libraries(allan_test PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
+target_compile_definitions(allan_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(wire_test wire_test.cpp coefficient_image_test.cpp)
 target_link_libraries(wire_test PRIVATE fogcal_wire)
@@ -107,9 +107,9 @@ target_compile_definitions(cli_input_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_S
                                                   FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(cli_input_test fogcal)
 
-fogcal_test(test_full_fit test_full_fit.cpp)
-target_link_libraries(test_full_fit PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
-target_compile_definitions(test_full_fit PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(full_fit_test full_fit_test.cpp)
+target_link_libraries(full_fit_test PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
+target_compile_definitions(full_fit_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # The application's stand driver and probe link against fogcal-sim over loopback.
 fogcal_test(turntable_test turntable_test.cpp)
@@ -152,13 +152,13 @@ fogcal_e2e_test(fault_matrix_test)
 fogcal_e2e_test(kill_resume_test)
 
 # Internal headers are on no public include path: compiled with every include path a user of
-# fogcal_bench and fogcal_calib gets (those of test_full_fit), `#include "NAME"` is not found.
+# fogcal_bench and fogcal_calib gets (those of full_fit_test), `#include "NAME"` is not found.
 foreach(header full_fit_model.hpp full_fit_ceres.hpp full_fit_diagnostics.hpp toml_reader.hpp)
   set(probe ${CMAKE_CURRENT_BINARY_DIR}/include_${header}.cpp)
   file(WRITE ${probe} "#include \"${header}\"\n")
   add_test(NAME InternalHeader.${header}IsPrivate
            COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
-                   "-I$<JOIN:$<TARGET_PROPERTY:test_full_fit,INCLUDE_DIRECTORIES>,;-I>" ${probe}
+                   "-I$<JOIN:$<TARGET_PROPERTY:full_fit_test,INCLUDE_DIRECTORIES>,;-I>" ${probe}
            COMMAND_EXPAND_LISTS)
   set_tests_properties(InternalHeader.${header}IsPrivate PROPERTIES PASS_REGULAR_EXPRESSION "${header}: No such file")
 endforeach()
@@ -167,7 +167,7 @@ file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/include_public.cpp
      "#include \"fogcal/calib/full_fit.hpp\"\n#include \"fogcal/bench/bench_file.hpp\"\n")
 add_test(NAME InternalHeader.PublicHeadersAreFound
          COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
-                 "-I$<JOIN:$<TARGET_PROPERTY:test_full_fit,INCLUDE_DIRECTORIES>,;-I>" ${CMAKE_CURRENT_BINARY_DIR}/include_public.cpp
+                 "-I$<JOIN:$<TARGET_PROPERTY:full_fit_test,INCLUDE_DIRECTORIES>,;-I>" ${CMAKE_CURRENT_BINARY_DIR}/include_public.cpp
          COMMAND_EXPAND_LISTS)
 
 fogcal_test(allan_cli_test allan_cli_test.cpp)

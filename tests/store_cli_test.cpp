@@ -37,7 +37,7 @@ std::string read_text(const std::string& path) {
 }
 
 // One noise-free world with a level stand and exact stops: the closed form is exact there
-// (tests/test_calib.cpp ClosedForm.ExactWithoutNoiseTiltOrPositioningError), so the commands'
+// (tests/calib_test.cpp ClosedForm.ExactWithoutNoiseTiltOrPositioningError), so the commands'
 // estimates must equal the truth to rounding.
 class StoreCommands : public ::testing::Test {
  protected:

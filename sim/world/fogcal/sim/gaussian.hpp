@@ -6,7 +6,7 @@
 // uniform, so ≈ 98.5 % of draws cost one generator step, one multiply and one compare.
 // The streams are fixed by this file alone (no std:: distributions, whose algorithms differ
 // between standard libraries): a seed gives the same numbers on every platform.
-// See docs/architecture.md (sim/world) and tests/test_gaussian.cpp.
+// See docs/architecture.md (sim/world) and tests/gaussian_test.cpp.
 
 #include <array>
 #include <bit>
