@@ -119,14 +119,24 @@ TEST_F(RunEndToEnd, AStandLateOrSilentWhileTheProbeStreamsLosesNothing) {
   // by time, so none is misassigned; the driver's retries make the stand's hiccups invisible.
   auto sim = start_sim(3, 100.0);
   Child run = spawn(run_args(*sim, short_plan(200), false), (dir_ / "run.log").string());
+  // One fault armed at a time: the simulator keeps an injected fault until requests consume it,
+  // so faults injected while the driver backs off between reconnects would all land on its next
+  // attempts (8 failed reconnects in a row held the run once under load: a stand silent for 10 s,
+  // not one late now and then, which is what this test is about).
   int faults = 0, status = 0, code = -2;
+  std::uint64_t armed_delays = 0, armed_drops = 0;
   while (faults < 40) {
     std::this_thread::sleep_for(std::chrono::milliseconds(1200));
     if (::waitpid(run.pid, &status, WNOHANG) == run.pid) {
       code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
       break;
     }
-    ASSERT_EQ(sim->control(faults % 2 == 0 ? "modbus-delay 450 2" : "modbus-drop 1"), "ok");
+    const nlohmann::json st = sim->status();
+    if (st["modbus_delayed"].get<std::uint64_t>() < armed_delays || st["modbus_dropped"].get<std::uint64_t>() < armed_drops)
+      continue;  // the last fault is still armed
+    const bool delay = faults % 2 == 0;
+    ASSERT_EQ(sim->control(delay ? "modbus-delay 450 2" : "modbus-drop 1"), "ok");
+    (delay ? armed_delays : armed_drops) += delay ? 2 : 1;
     ++faults;
   }
   if (code == -2) code = wait_for(run, std::chrono::seconds(240));
