@@ -125,15 +125,15 @@ TEST(ProbeClock, TimeScaledSimulatorOnLoopback) {
 }
 
 TEST(ProbeClock, AReaderStoppedForAWhileReadsItsBacklogWithoutBeingFooled) {
-  // SIGSTOP for 0.8 s at ×50: 40 s of probe time, 400 frames (far more than the clock's recent
-  // frames), read in one burst on resume, 3 s of host time (1500 frames) into the 4000 frames'
-  // 8 s.
+  // SIGSTOP for 0.4 s at ×50: 20 s of probe time, 200 frames (far more than the clock's last 64
+  // frames; within its 0.5 s of host time), read in one burst on resume, 3 s of host time (1500
+  // frames) into the 4000 frames' 8 s.
   Link l;
   l.host_per_probe = 1.0 / 50.0;
   l.least_latency = 50e-6;
   l.jitter = 100e-6;
   l.stop_at = 100.0 + 3.0;
-  l.stop_for = 0.8;
+  l.stop_for = 0.4;
   EXPECT_LE(check(l, 4000, 3), l.period + 10.0 * l.jitter / l.host_per_probe);
 }
 

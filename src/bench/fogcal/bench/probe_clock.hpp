@@ -53,7 +53,7 @@ class ProbeClock {
   std::optional<double> slope() const;
 
   static constexpr std::size_t kRecentFrames = 64;
-  static constexpr double kRecentHost = 2.0;  // s of host time
+  static constexpr double kRecentHost = 0.5;  // s of host time
 
   std::vector<Point> hull_;  // lower convex hull, x increasing
   std::deque<Point> recent_;  // the frames received in the last kRecentHost s, at least kRecentFrames
