@@ -8,9 +8,15 @@
 //     tcp:// or serial:// probe; unit id 0–247, 1 or 3 axes, timeout 10–60000 ms, retries 0–20,
 //     reconnect attempts 1–100, poll 1–1000 ms, units per degree > 0; travel limits min < max;
 //     a whole probe rate of 1–65535 Hz; noise values finite and ≥ 0; simulator axes 1 or 3.
+//     A [chamber]: a tcp:// or rtu:// link, min set point < max, both −100…300 °C, ramp 0.01…100
+//     °C/min; each described register inside the 16-bit address space, the set point, run and
+//     ramp writable holding registers, the air temperature and alarm readable, run and alarm of
+//     an integer type, scales nonzero and finite, the limits encodable in the set point's
+//     register, run and stop values different and encodable.
 //  3. Reading the same text twice gives the same name, URIs, latitude, axes, rate and faults.
 #include <cmath>
 #include <string>
+#include <vector>
 
 #include "fogcal/bench/bench_file.hpp"
 #include "fogcal/model/units.hpp"
@@ -62,6 +68,25 @@ void check_bench(const bench::BenchFile& b) {
         FUZZ_CHECK(std::isfinite(v) && v >= 0.0);
     }
   }
+  if (b.chamber) {
+    const bench::ChamberConfig& c = *b.chamber;
+    FUZZ_CHECK(c.uri.starts_with("tcp://") || c.uri.starts_with("rtu://"), c.uri);
+    FUZZ_CHECK(in(c.min_set_point_degc, -100.0, 300.0) && in(c.max_set_point_degc, -100.0, 300.0));
+    FUZZ_CHECK(c.min_set_point_degc < c.max_set_point_degc);
+    FUZZ_CHECK(in(c.max_ramp_degc_per_min, 0.01, 100.0));
+    std::vector<const fogcal::wire::RegisterField*> fields = {&c.set_point, &c.air_temperature, &c.run, &c.alarm};
+    if (c.ramp) fields.push_back(&*c.ramp);
+    for (const auto* f : fields) {
+      FUZZ_CHECK(f->address >= 0 && f->address + f->width() <= 65536);
+      FUZZ_CHECK(std::isfinite(f->scale) && f->scale != 0.0 && std::isfinite(f->offset));
+    }
+    for (const auto* f : {&c.set_point, &c.run}) FUZZ_CHECK(f->writable(), "a written field is a writable holding register");
+    if (c.ramp) FUZZ_CHECK(c.ramp->writable());
+    FUZZ_CHECK(c.air_temperature.readable() && c.alarm.readable());
+    FUZZ_CHECK(c.run.type != fogcal::wire::RegisterType::F32 && c.alarm.type != fogcal::wire::RegisterType::F32);
+    FUZZ_CHECK(c.set_point.encode(c.min_set_point_degc).has_value() && c.set_point.encode(c.max_set_point_degc).has_value());
+    FUZZ_CHECK(c.run_value != c.stop_value && c.run.encode(c.run_value).has_value() && c.run.encode(c.stop_value).has_value());
+  }
   if (b.simulator.stand_axes) FUZZ_CHECK(*b.simulator.stand_axes == 1 || *b.simulator.stand_axes == 3);
   if (b.simulator.time_scale) FUZZ_CHECK(in(*b.simulator.time_scale, 0.01, 10000.0));
   if (b.simulator.noise)
@@ -79,6 +104,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const bench::BenchFile again = bench::parse_bench(text, source);
   FUZZ_CHECK(again.name == b.name && again.turntable.uri == b.turntable.uri && again.probe.uri == b.probe.uri &&
              again.site.latitude == b.site.latitude && again.turntable.axes == b.turntable.axes &&
-             again.probe.sample_rate_hz == b.probe.sample_rate_hz && again.simulator.faults == b.simulator.faults);
+             again.probe.sample_rate_hz == b.probe.sample_rate_hz && again.simulator.faults == b.simulator.faults &&
+             again.chamber.has_value() == b.chamber.has_value());
   return 0;
 }

@@ -236,8 +236,101 @@ void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
   }
 }
 
+/// One described register of [chamber]: `[chamber.KEY]` (or KEY = { … }). `what` says which
+/// engineering value it is; `needs` the access the driver needs of it; `integer` that it is a
+/// word of bits or a command (no scale, no offset, no f32); `extra` the field's own further keys.
+wire::RegisterField read_field(const Reader& r, const toml::table& chamber, const std::string& key, wire::RegisterAccess needs,
+                               bool integer, wire::WordOrder order, std::set<std::string> extra = {}) {
+  const std::string where = "chamber." + key;
+  const toml::table& t = *r.table(chamber, key, "chamber", true);
+  std::set<std::string> keys = {"address", "register", "type", "word_order", "access"};
+  if (!integer) keys.insert({"scale", "offset"});
+  keys.merge(extra);
+  r.only_keys(t, where, keys);
+  wire::RegisterField f;
+  f.word_order = r.word_order(t, "word_order", where).value_or(order);
+  if (auto v = r.string(t, "type", where)) {
+    const auto type = wire::parse_register_type(*v);
+    if (!type) r.fail(t.get("type"), where + ".type", "must be u16, i16, u32, i32 or f32, got '" + *v + "'");
+    if (integer && *type == wire::RegisterType::F32)
+      r.fail(t.get("type"), where + ".type", "must be an integer type (u16, i16, u32, i32): it is a word of bits or a command");
+    f.type = *type;
+  }
+  if (auto v = r.string(t, "register", where)) {
+    const auto table = wire::parse_register_table(*v);
+    if (!table) r.fail(t.get("register"), where + ".register", "must be holding or input, got '" + *v + "'");
+    f.table = *table;
+  }
+  if (!t.get("address")) r.fail(&t, where + ".address", "missing");
+  f.address = static_cast<int>(*r.integer(t, "address", where, 0, 65536 - f.width()));
+  f.access = needs;
+  if (auto v = r.string(t, "access", where)) {
+    const auto access = wire::parse_register_access(*v);
+    if (!access) r.fail(t.get("access"), where + ".access", "must be r, w or rw, got '" + *v + "'");
+    f.access = *access;
+  }
+  const bool need_read = needs != wire::RegisterAccess::Write, need_write = needs != wire::RegisterAccess::Read;
+  if (need_read && !f.readable()) r.fail(&t, where, "fogcal reads it: access must be r or rw");
+  if (need_write && f.access == wire::RegisterAccess::Read) r.fail(&t, where, "fogcal writes it: access must be w or rw");
+  if (need_write && f.table == wire::RegisterTable::Input)
+    r.fail(&t, where, "fogcal writes it: input registers are read only (register = \"holding\")");
+  f.scale = r.number(t, "scale", where, 1.0, -1e9, 1e9);
+  if (std::abs(f.scale) < 1e-9) r.fail(t.get("scale"), where + ".scale", "must not be zero (at least 1e-9 in size)");
+  f.offset = r.number(t, "offset", where, 0.0, -1e9, 1e9);
+  return f;
+}
+
+void read_chamber(const Reader& r, const toml::table& t, ChamberConfig& c) {
+  using Access = wire::RegisterAccess;
+  r.only_keys(t, "chamber",
+              {"protocol", "uri", "unit_id", "word_order", "timeout_ms", "retries", "backoff_ms", "reconnect_attempts", "poll_ms",
+               "min_set_point_degc", "max_set_point_degc", "max_ramp_degc_per_min", "set_point", "air_temperature", "run",
+               "alarm", "ramp"});
+  const std::string protocol = r.string(t, "protocol", "chamber").value_or("modbus");
+  if (protocol != "modbus") r.fail(t.get("protocol"), "chamber.protocol", "must be \"modbus\", got '" + protocol + "'");
+  c.uri = r.link_uri(t, "chamber", LinkRole::Stand);
+  c.unit_id = static_cast<int>(r.integer(t, "unit_id", "chamber", 0, 247).value_or(c.unit_id));
+  const wire::WordOrder order = r.word_order(t, "word_order", "chamber").value_or(wire::WordOrder::ABCD);
+  c.timeout = std::chrono::milliseconds(r.integer(t, "timeout_ms", "chamber", 10, 60000).value_or(c.timeout.count()));
+  c.retries = static_cast<int>(r.integer(t, "retries", "chamber", 0, 20).value_or(c.retries));
+  c.backoff = std::chrono::milliseconds(r.integer(t, "backoff_ms", "chamber", 1, 60000).value_or(c.backoff.count()));
+  c.reconnect_attempts = static_cast<int>(r.integer(t, "reconnect_attempts", "chamber", 1, 100).value_or(c.reconnect_attempts));
+  c.poll = std::chrono::milliseconds(r.integer(t, "poll_ms", "chamber", 10, 60000).value_or(c.poll.count()));
+  c.min_set_point_degc = r.required_number(t, "min_set_point_degc", "chamber", -100.0, 300.0);
+  c.max_set_point_degc = r.required_number(t, "max_set_point_degc", "chamber", -100.0, 300.0);
+  if (!(c.min_set_point_degc < c.max_set_point_degc))
+    r.fail(t.get("max_set_point_degc"), "chamber.max_set_point_degc", "must be above min_set_point_degc");
+  c.max_ramp_degc_per_min = r.required_number(t, "max_ramp_degc_per_min", "chamber", 0.01, 100.0);
+
+  c.set_point = read_field(r, t, "set_point", Access::ReadWrite, false, order);
+  if (c.set_point.access == Access::Read) r.fail(t.get("set_point"), "chamber.set_point", "fogcal writes it: access must be w or rw");
+  for (double limit : {c.min_set_point_degc, c.max_set_point_degc})
+    if (!c.set_point.encode(limit))
+      r.fail(t.get("set_point"), "chamber.set_point",
+             "the set point limit " + Reader::fmt(limit) + " °C does not fit its " + wire::to_string(c.set_point.type) +
+                 " register with scale " + Reader::fmt(c.set_point.scale) + " and offset " + Reader::fmt(c.set_point.offset));
+  c.air_temperature = read_field(r, t, "air_temperature", Access::Read, false, order);
+  c.run = read_field(r, t, "run", Access::Write, true, order, {"run_value", "stop_value"});
+  const toml::table& run = *t.get("run")->as_table();
+  c.run_value = static_cast<std::uint32_t>(r.integer(run, "run_value", "chamber.run", 0, 0xFFFFFFFF).value_or(1));
+  c.stop_value = static_cast<std::uint32_t>(r.integer(run, "stop_value", "chamber.run", 0, 0xFFFFFFFF).value_or(0));
+  if (c.run_value == c.stop_value) r.fail(&run, "chamber.run", "run_value and stop_value must differ");
+  for (std::uint32_t v : {c.run_value, c.stop_value})
+    if (!c.run.encode(static_cast<double>(v)))
+      r.fail(&run, "chamber.run", "value " + std::to_string(v) + " does not fit its " + wire::to_string(c.run.type) + " register");
+  c.alarm = read_field(r, t, "alarm", Access::Read, true, order, {"mask"});
+  const toml::table& alarm = *t.get("alarm")->as_table();
+  c.alarm_mask = static_cast<std::uint32_t>(r.integer(alarm, "mask", "chamber.alarm", 1, 0xFFFFFFFF).value_or(0xFFFFFFFF));
+  if (t.get("ramp")) {
+    c.ramp = read_field(r, t, "ramp", Access::Write, false, order);
+    if (!c.ramp->encode(c.max_ramp_degc_per_min))
+      r.fail(t.get("ramp"), "chamber.ramp", "max_ramp_degc_per_min does not fit its " + std::string(wire::to_string(c.ramp->type)) + " register");
+  }
+}
+
 void read_simulator(const Reader& r, const toml::table& t, SimulatorConfig& s) {
-  r.only_keys(t, "simulator", {"seed", "noise", "time_scale", "stand_axes", "word_order", "base_rate_hz", "faults"});
+  r.only_keys(t, "simulator", {"seed", "noise", "time_scale", "stand_axes", "word_order", "base_rate_hz", "faults",
+                               "chamber_air_lag_s", "probe_block_lag_s"});
   if (auto v = r.integer(t, "seed", "simulator", 0, std::numeric_limits<std::int64_t>::max()))
     s.seed = static_cast<std::uint64_t>(*v);
   if (auto v = r.string(t, "noise", "simulator")) {
@@ -252,6 +345,8 @@ void read_simulator(const Reader& r, const toml::table& t, SimulatorConfig& s) {
   }
   s.word_order = r.word_order(t, "word_order", "simulator");
   if (auto v = r.integer(t, "base_rate_hz", "simulator", 1, 1000)) s.base_rate_hz = static_cast<int>(*v);
+  s.chamber_air_lag_s = r.number(t, "chamber_air_lag_s", "simulator", 0.0, 1e6);
+  s.probe_block_lag_s = r.number(t, "probe_block_lag_s", "simulator", 0.0, 1e6);
   if (const toml::node* n = t.get("faults")) {
     const toml::array* a = n->as_array();
     if (!a) r.fail(n, "simulator.faults", "must be an array of strings");
@@ -267,7 +362,7 @@ void read_simulator(const Reader& r, const toml::table& t, SimulatorConfig& s) {
 BenchFile parse_bench(const std::string& text, const std::string& source) {
   const toml::table root = Reader::parse(text, source);
   Reader r(source);
-  r.only_keys(root, "", {"bench", "site", "turntable", "probe", "simulator"});
+  r.only_keys(root, "", {"bench", "site", "turntable", "probe", "chamber", "simulator"});
   BenchFile b;
   b.source = source;
   const toml::table& bench = *r.table(root, "bench", "", true);
@@ -277,6 +372,11 @@ BenchFile parse_bench(const std::string& text, const std::string& source) {
   b.turntable.name = b.name;
   read_turntable(r, *r.table(root, "turntable", "", true), b.turntable);
   read_probe(r, *r.table(root, "probe", "", true), b.probe);
+  if (const toml::table* chamber = r.table(root, "chamber", "", false)) {
+    b.chamber.emplace();
+    b.chamber->name = b.name;
+    read_chamber(r, *chamber, *b.chamber);
+  }
   if (const toml::table* sim = r.table(root, "simulator", "", false)) read_simulator(r, *sim, b.simulator);
   return b;
 }

@@ -14,6 +14,7 @@
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/earth.hpp"
 #include "fogcal/model/noise_model.hpp"
+#include "fogcal/wire/register_field.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
 
@@ -65,6 +66,29 @@ struct ProbeConfig {
   std::optional<calib::ProbeNoiseModel> noise;
 };
 
+/// [chamber]: a thermal chamber's controller over Modbus, its register layout described field by
+/// field (controllers differ), and the bench's limits. Temperatures °C, ramps °C/min.
+struct ChamberConfig {
+  std::string name;        // the bench's name, for messages ("chamber 'lab-2'")
+  std::string protocol = "modbus";
+  std::string uri;         // tcp://HOST:PORT or rtu:///dev/DEVICE?baud=…
+  int unit_id = 1;
+  std::chrono::milliseconds timeout{500};
+  int retries = 3;
+  std::chrono::milliseconds backoff{100};
+  int reconnect_attempts = 5;
+  std::chrono::milliseconds poll{1000};     // how often the chamber is read while a run waits on it
+  wire::RegisterField set_point;            // °C; writable (readable: then read back after a write)
+  wire::RegisterField air_temperature;      // °C; readable
+  wire::RegisterField run;                  // run_value runs, stop_value stops; writable
+  std::uint32_t run_value = 1, stop_value = 0;
+  wire::RegisterField alarm;                // readable: an alarm when (raw & alarm_mask) != 0
+  std::uint32_t alarm_mask = 0xFFFFFFFF;
+  std::optional<wire::RegisterField> ramp;  // °C/min; if given, max_ramp is written to it at connect
+  double min_set_point_degc = 0.0, max_set_point_degc = 0.0;  // a set point outside is refused
+  double max_ramp_degc_per_min = 0.0;
+};
+
 /// [simulator]: read only by fogcal-sim (`fogcal-sim --bench FILE`); the application ignores it.
 struct SimulatorConfig {
   std::optional<std::uint64_t> seed;
@@ -74,6 +98,8 @@ struct SimulatorConfig {
   std::optional<wire::WordOrder> word_order;  // overrides [turntable].word_order for the stand
   std::optional<int> base_rate_hz;
   std::vector<std::string> faults;        // control commands applied at start
+  std::optional<double> chamber_air_lag_s;    // the chamber air's first-order lag (s of world time)
+  std::optional<double> probe_block_lag_s;    // the probe block's lag behind the air
 };
 
 struct BenchFile {
@@ -82,6 +108,7 @@ struct BenchFile {
   model::Site site;    // [site]: latitude (rad), height (m), surveyed gravity (m/s²) if given
   TurntableConfig turntable;
   ProbeConfig probe;
+  std::optional<ChamberConfig> chamber;  // [chamber], if the bench has one
   SimulatorConfig simulator;
 };
 
