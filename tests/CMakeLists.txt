@@ -117,6 +117,12 @@ target_link_libraries(turntable_test PRIVATE fogcal_bench PkgConfig::MODBUS nloh
 target_compile_definitions(turntable_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(turntable_test fogcal-sim)
 
+# The thermal chamber: register codec, [chamber] of the bench file, the driver against fogcal-sim.
+fogcal_test(chamber_test chamber_test.cpp)
+target_link_libraries(chamber_test PRIVATE fogcal_bench nlohmann_json::nlohmann_json)
+target_compile_definitions(chamber_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+add_dependencies(chamber_test fogcal-sim)
+
 fogcal_test(probe_link_test probe_link_test.cpp)
 target_link_libraries(probe_link_test PRIVATE fogcal_bench nlohmann_json::nlohmann_json util)
 target_compile_definitions(probe_link_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
@@ -138,6 +144,7 @@ target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_in_process_benc
 target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_e2e_test(run_e2e_test)
+fogcal_e2e_test(chamber_e2e_test)
 
 fogcal_test(allan_store_test allan_store_test.cpp)
 target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)

@@ -1,4 +1,5 @@
-// fogcal-sim: the simulated stand (Modbus TCP and RTU) and probe (pty and TCP) around one World.
+// fogcal-sim: the simulated stand and thermal chamber (Modbus TCP and RTU) and probe (pty and TCP)
+// around one World.
 #include <CLI/CLI.hpp>
 #include <csignal>
 #include <cstdio>
@@ -64,7 +65,7 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 1;
   std::string noise = "default", truth_out, word_order = "ABCD", host = "127.0.0.1";
   double time_scale = 1.0;
-  int modbus_port = 0, probe_port = 0, control_port = 0, stand_axes = 3, rate = 10, base_rate = 50;
+  int modbus_port = 0, probe_port = 0, control_port = 0, chamber_port = 0, stand_axes = 3, rate = 10, base_rate = 50;
   std::vector<std::string> faults;
   std::string bench_path;
   app.add_option("--bench", bench_path,
@@ -78,6 +79,13 @@ int main(int argc, char** argv) {
   app.add_option("--modbus-port", modbus_port, "Modbus TCP port (0: a free port)")->check(CLI::Range(0, 65535));
   app.add_option("--probe-port", probe_port, "Probe TCP port (0: a free port)")->check(CLI::Range(0, 65535));
   app.add_option("--control-port", control_port, "Control port (0: a free port)")->check(CLI::Range(0, 65535));
+  app.add_option("--chamber-port", chamber_port, "The thermal chamber's Modbus TCP port (0: a free port)")
+      ->check(CLI::Range(0, 65535));
+  double air_lag = 120.0, block_lag = 1200.0;
+  app.add_option("--chamber-air-lag", air_lag, "The chamber air's first-order lag, s of world time (120)")
+      ->check(CLI::Range(0.0, 1e6));
+  app.add_option("--probe-block-lag", block_lag, "The probe block's lag behind the chamber air, s of world time (1200)")
+      ->check(CLI::Range(0.0, 1e6));
   app.add_option("--listen", host, "Address to listen on (default loopback)");
   app.add_option("--stand-axes", stand_axes, "3 (full stand) or 1 (table, hand flips)")->check(CLI::IsMember({1, 3}));
   app.add_option("--word-order", word_order, "Word order of 32-bit registers: ABCD, CDAB, BADC, DCBA");
@@ -93,6 +101,7 @@ int main(int argc, char** argv) {
 
   try {
     std::optional<model::Site> site;
+    sim::ChamberOptions chamber;
     if (!bench_path.empty()) {
       const bench::BenchFile b = bench::load_bench(bench_path);
       const bench::SimulatorConfig& s = b.simulator;
@@ -106,6 +115,12 @@ int main(int argc, char** argv) {
       if (!given("--probe-rate")) rate = static_cast<int>(std::lround(b.probe.sample_rate_hz));
       if (!given("--base-rate") && s.base_rate_hz) base_rate = *s.base_rate_hz;
       faults.insert(faults.begin(), s.faults.begin(), s.faults.end());
+      if (b.chamber) {  // the chamber the bench file describes: its map, its ramp until one is written
+        chamber.map = *b.chamber;
+        chamber.ramp_degc_per_min = b.chamber->max_ramp_degc_per_min;
+      }
+      if (!given("--chamber-air-lag") && s.chamber_air_lag_s) air_lag = *s.chamber_air_lag_s;
+      if (!given("--probe-block-lag") && s.probe_block_lag_s) block_lag = *s.probe_block_lag_s;
       if (rate <= 0 || base_rate % rate != 0)
         throw std::invalid_argument(bench_path + ": probe.sample_rate_hz " + std::to_string(rate) +
                                     " must divide the simulator's base rate " + std::to_string(base_rate));
@@ -131,6 +146,11 @@ int main(int argc, char** argv) {
     o.modbus_port = modbus_port;
     o.probe_port = probe_port;
     o.control_port = control_port;
+    chamber.ambient_degc = o.world.probe.temperature;
+    chamber.air_lag_s = air_lag;
+    chamber.block_lag_s = block_lag;
+    o.chamber = chamber;
+    o.chamber_port = chamber_port;
     o.output_rate_hz = rate;
 
     if (!truth_out.empty()) {

@@ -14,7 +14,6 @@
 #include <algorithm>
 #include <stdexcept>
 
-#include "fogcal/wire/stand_registers.hpp"
 #include "net.hpp"
 
 namespace fogcal::sim {
@@ -26,19 +25,19 @@ bool hung_up(int fd) {
 }
 }  // namespace
 
-ModbusServer::ModbusServer(std::mutex& lock, StandController& stand, const std::string& host, int port)
-    : lock_(lock), stand_(stand) {
+ModbusServer::ModbusServer(std::mutex& lock, ModbusDevice& device, const std::string& host, int port, int unit_id)
+    : lock_(lock), device_(device) {
   listen_fd_ = listen_tcp(host, port);
   int slave = -1;
   rtu_master_ = open_pty(rtu_path_, slave);
   ::close(slave);  // without a client the master then reports a hang-up
   tcp_ = modbus_new_tcp("127.0.0.1", 0);
   rtu_ = modbus_new_rtu(rtu_path_.c_str(), 115200, 'N', 8, 1);
-  mapping_ = modbus_mapping_new(0, 0, StandController::kRegisterCount, 0);
+  mapping_ = modbus_mapping_new(0, 0, device_.register_count(), device_.register_count());
   if (!tcp_ || !rtu_ || !mapping_) throw std::runtime_error("libmodbus: cannot create a context");
   if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, capture_) != 0) throw std::runtime_error("socketpair failed");
   set_nonblocking(capture_[1]);
-  modbus_set_slave(rtu_, wire::stand::kDefaultUnitId);
+  modbus_set_slave(rtu_, unit_id);
   modbus_set_indication_timeout(tcp_, 1, 0);
   modbus_set_indication_timeout(rtu_, 1, 0);
   line_.is_rtu = true;
@@ -94,8 +93,9 @@ bool ModbusServer::serve(Connection& c) {
   const auto now = Clock::now();
   {
     std::lock_guard lock(lock_);
-    const int exception = stand_.handle(query + header, pdu_length, now);
-    stand_.fill(mapping_->tab_registers);
+    const int exception = device_.handle(query + header, pdu_length, now);
+    device_.fill(mapping_->tab_registers);
+    std::copy_n(mapping_->tab_registers, device_.register_count(), mapping_->tab_input_registers);
     modbus_set_socket(ctx, capture_[0]);
     if (exception != 0) {
       ++exceptions_;

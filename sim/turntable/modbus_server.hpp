@@ -1,7 +1,8 @@
 #pragma once
-// fogcal-sim's Modbus side: the stand controller served over Modbus TCP (a listening socket) and
-// RTU (a pty), one poll loop over every connection, with the faults the control port injects
-// (late or dropped replies, disconnects, a controller restart). docs/turntable-modbus.md.
+// fogcal-sim's Modbus side: a device (the stand controller, the chamber controller) served over
+// Modbus TCP (a listening socket) and RTU (a pty), one poll loop over every connection, with the
+// faults the control port injects (late or dropped replies, disconnects, a controller restart).
+// docs/turntable-modbus.md, docs/chamber-modbus.md.
 
 #include <modbus/modbus.h>
 
@@ -13,17 +14,29 @@
 #include <string>
 #include <vector>
 
-#include "stand_controller.hpp"
-
 namespace fogcal::sim {
+
+/// What a ModbusServer serves: one register image, the same in the holding and the input
+/// registers (a map says which one each value is read from).
+class ModbusDevice {
+ public:
+  using Clock = std::chrono::steady_clock;
+  virtual ~ModbusDevice() = default;
+  /// Handles one Modbus request PDU (function code first). Returns 0 when the request is good
+  /// (writes applied), else the Modbus exception code to answer with.
+  virtual int handle(const std::uint8_t* pdu, int length, Clock::time_point now) = 0;
+  /// Fills the register image (register_count() registers) for a reply.
+  virtual void fill(std::uint16_t* registers) const = 0;
+  virtual int register_count() const = 0;
+};
 
 class ModbusServer {
  public:
   using Clock = std::chrono::steady_clock;
 
-  /// Listens on host:port (0: a free port) and opens the RTU pty. `lock` guards `stand` (and
-  /// whatever else the stand's requests touch, the World). Throws std::runtime_error.
-  ModbusServer(std::mutex& lock, StandController& stand, const std::string& host, int port);
+  /// Listens on host:port (0: a free port) and opens the RTU pty (answering as `unit_id`). `lock`
+  /// guards `device` (and whatever else its requests touch, the World). Throws std::runtime_error.
+  ModbusServer(std::mutex& lock, ModbusDevice& device, const std::string& host, int port, int unit_id);
   ~ModbusServer();
   ModbusServer(const ModbusServer&) = delete;
   ModbusServer& operator=(const ModbusServer&) = delete;
@@ -73,7 +86,7 @@ class ModbusServer {
   void close_clients();
 
   std::mutex& lock_;
-  StandController& stand_;
+  ModbusDevice& device_;
   int listen_fd_ = -1, rtu_master_ = -1;
   std::string rtu_path_;
   modbus_t* tcp_ = nullptr;  // codecs only: the sockets are ours

@@ -36,7 +36,9 @@ bool hung_up(int fd) {
 }  // namespace
 
 Simulator::Simulator(const SimOptions& o)
-    : options_(o), time_scale_(o.time_scale), world_(o.world), stand_(world_, o.stand), modbus_(lock_, stand_, o.host, o.modbus_port) {
+    : options_(o), time_scale_(o.time_scale), world_(o.world), stand_(world_, o.stand), modbus_(lock_, stand_, o.host, o.modbus_port, wire::stand::kDefaultUnitId),
+      chamber_(o.chamber), chamber_modbus_(lock_, chamber_, o.host, o.chamber_port, o.chamber.map.unit_id) {
+  world_.set_probe_temperature(chamber_.block_degc());
   const double base = world_.config().probe.sample_rate;
   const double ratio = base / o.output_rate_hz;
   if (o.output_rate_hz <= 0 || std::abs(ratio - std::round(ratio)) > 1e-9 || ratio < 1.0)
@@ -93,6 +95,8 @@ std::string Simulator::endpoints_json() const {
   nlohmann::json j;
   j["modbus_tcp"] = options_.host + ":" + std::to_string(modbus_.tcp_port());
   j["modbus_rtu"] = modbus_.rtu_path();
+  j["chamber_tcp"] = options_.host + ":" + std::to_string(chamber_modbus_.tcp_port());
+  j["chamber_rtu"] = chamber_modbus_.rtu_path();
   j["probe_tty"] = probe_path_;
   j["probe_tty_link"] = probe_link_;
   j["probe_tcp"] = options_.host + ":" + std::to_string(bound_port(probe_listen_));
@@ -103,6 +107,7 @@ std::string Simulator::endpoints_json() const {
 void Simulator::run() {
   threads_.emplace_back([this] { world_loop(); });
   threads_.emplace_back([this] { modbus_.run(stop_); });
+  threads_.emplace_back([this] { chamber_modbus_.run(stop_); });
   threads_.emplace_back([this] { probe_loop(); });
   control_loop();
   stop_ = true;
@@ -126,6 +131,8 @@ void Simulator::world_loop() {
                      static_cast<std::uint64_t>(std::chrono::duration<double>(now - start).count() * scale / dt);
     for (int n = 0; produced < due && n < 2000; ++n, ++produced) {
       std::lock_guard lock(lock_);
+      chamber_.tick(dt);
+      world_.set_probe_temperature(chamber_.block_degc());
       const Frame f = world_.next_frame();
       stand_.tick(now);
       emit_frame(f);
@@ -459,7 +466,8 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
        "exceptions, TCP connections accepted), the probe's pty path and link, replugs, stored coefficient-file size "
        "(`coeff_file_bytes`), whether it is a valid image (`coeff_valid`), commits refused for an invalid image "
        "(`coeff_refused`) and why the last was (`coeff_last_refusal`), attitude frames sent (`attitude_frames_sent`), "
-        "the time scale (`time_scale`)",
+        "the time scale (`time_scale`), and the chamber (`chamber`: air, block and set point in °C, running, alarm "
+        "bits, its Modbus counters)",
        [](Simulator& s, In&) {
          nlohmann::json j;
          {
@@ -494,6 +502,16 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
          j["modbus_delayed"] = mb.delayed;
          j["modbus_exceptions"] = mb.exceptions;
          j["modbus_connections"] = mb.connections;
+         {
+           std::lock_guard lock(s.lock_);
+           j["chamber"] = {{"air_degC", s.chamber_.air_degc()}, {"block_degC", s.chamber_.block_degc()},
+                           {"set_point_degC", s.chamber_.set_point_degc()}, {"running", s.chamber_.running()},
+                           {"alarm", s.chamber_.alarm_bits()}};
+         }
+         const ModbusServer::Counters cm = s.chamber_modbus_.counters();
+         j["chamber"]["modbus_requests"] = cm.requests;
+         j["chamber"]["modbus_dropped"] = cm.dropped;
+         j["chamber"]["modbus_exceptions"] = cm.exceptions;
          return "ok " + j.dump();
        }},
       {"modbus-delay", "MS [N]",
@@ -546,6 +564,40 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
          const int a = axis(s, in);
          std::lock_guard lock(s.lock_);
          s.stand_.never_settle_next_move(a);
+         return std::string("ok");
+       }},
+      {"chamber-no-reply", "[N]",
+       "the chamber's next N requests (default 1000000: until `chamber-no-reply 0`) get no reply and are not applied",
+       [](Simulator& s, In& in) {
+         s.chamber_modbus_.drop_requests(argument<int>(in, 1000000, 0, 1000000, "expected a count of requests"));
+         return std::string("ok");
+       }},
+      {"chamber-alarm", "BITS",
+       "raise the chamber's alarm bits (0 clears them); while any is set the chamber stops and its air drifts back "
+       "to ambient",
+       [](Simulator& s, In& in) {
+         const int bits = argument<int>(in, std::nullopt, 0, 0xFFFF, "expected alarm bits 0..65535");
+         std::lock_guard lock(s.lock_);
+         s.chamber_.set_alarm(static_cast<std::uint32_t>(bits));
+         return std::string("ok");
+       }},
+      {"chamber-refuse", "on/off", "every set-point write is answered with ILLEGAL DATA VALUE (exception 03) while on",
+       [](Simulator& s, In& in) {
+         std::string v;
+         in >> v;
+         if (v != "on" && v != "off") throw std::invalid_argument("expected on or off");
+         std::lock_guard lock(s.lock_);
+         s.chamber_.refuse_set_points(v == "on");
+         return std::string("ok");
+       }},
+      {"chamber-unstable", "AMPLITUDE [PERIOD_S]",
+       "the chamber's air oscillates ±AMPLITUDE °C (0 stops it) around its target with a period of PERIOD_S s of world "
+       "time (600): the probe's block never settles",
+       [](Simulator& s, In& in) {
+         const double a = argument<double>(in, std::nullopt, 0.0, 50.0, "expected an amplitude 0..50 degC");
+         const double p = argument<double>(in, 600.0, 1.0, 1e6, "expected a period 1..1e6 s");
+         std::lock_guard lock(s.lock_);
+         s.chamber_.oscillate(a, p);
          return std::string("ok");
        }},
       {"probe-corrupt", "RATE", "flip one byte (after the sync) in this fraction of data frames",

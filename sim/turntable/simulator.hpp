@@ -18,6 +18,7 @@
 #include "fogcal/sim/world.hpp"
 #include "fogcal/wire/coefficient_image.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
+#include "chamber_controller.hpp"
 #include "modbus_server.hpp"
 #include "probe_attitude.hpp"
 #include "stand_controller.hpp"
@@ -32,6 +33,8 @@ struct SimOptions {
   int modbus_port = 0;
   int probe_port = 0;
   int control_port = 0;
+  ChamberOptions chamber;  // served on its own Modbus port (and RTU pty)
+  int chamber_port = 0;
   int output_rate_hz = 10;  // probe output rate; the World runs at its own (base) rate
 };
 
@@ -90,6 +93,10 @@ class Simulator {
   std::atomic<int> base_per_output_{1};
 
   ModbusServer modbus_;
+  // The thermal chamber: under lock_ too (the world loop ticks it and sets the probe's block
+  // temperature from it), on a Modbus server of its own.
+  ChamberController chamber_;
+  ModbusServer chamber_modbus_;
 
   // Probe.
   std::mutex probe_mutex_;

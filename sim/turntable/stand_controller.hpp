@@ -12,6 +12,7 @@
 #include "fogcal/sim/world.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
+#include "modbus_server.hpp"
 
 namespace fogcal::sim {
 
@@ -29,18 +30,18 @@ struct StandOptions {
   std::uint64_t seed = 1;
 };
 
-class StandController {
+class StandController final : public ModbusDevice {
  public:
-  using Clock = std::chrono::steady_clock;
   static constexpr int kRegisterCount = 400;
 
   StandController(World& world, const StandOptions& options);
 
   /// Handles one Modbus request PDU (function code first). Returns 0 when the request is good
   /// (writes applied), else the Modbus exception code to answer with.
-  int handle(const std::uint8_t* pdu, int length, Clock::time_point now);
+  int handle(const std::uint8_t* pdu, int length, Clock::time_point now) override;
   /// Fills the register image for a reply.
-  void fill(std::uint16_t* registers) const;
+  void fill(std::uint16_t* registers) const override;
+  int register_count() const override { return kRegisterCount; }
   /// Once per world frame, after the frame.
   void tick(Clock::time_point now);
 

@@ -123,6 +123,9 @@ class World {
   void mount(UpAxis up);
   void mount_matrix(const Eigen::Matrix3d& body_to_stand) { mount_ = body_to_stand; }
 
+  /// The probe's block temperature from now on (°C): a thermal chamber around it (fogcal-sim's).
+  void set_probe_temperature(double degc) { config_.probe.temperature = degc; }
+
   /// Advance one sample period and return the probe's frame.
   Frame next_frame();
 
