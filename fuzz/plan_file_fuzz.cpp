@@ -7,6 +7,9 @@
 //     in its documented range (sample rate 0.1–100000 Hz, settle 0–3600 s, frame counts 1–1e8,
 //     records 8–1e8 frames, headings −720…720°, turns of exactly ±360° in +, − pairs at
 //     0.01–1000 °/s and 0.01–10000 °/s²), record labels of 1–64 of [A-Za-z0-9._-], unique.
+//     Temperature set points: at most 16, the first at step 0, each −100…300 °C with a rate of
+//     0.0001…10 °C/min, a stable time of 0.1…1440 min and a longer timeout (at most a week), and
+//     the same steps at each (the position plan repeated); no records with them.
 //  3. Reading the same text twice gives the same plan.
 #include <cmath>
 #include <numbers>
@@ -64,6 +67,26 @@ void check_plan(const calib::Plan& plan) {
   }
 }
 
+bool same_step(const calib::PlanStep& a, const calib::PlanStep& b);
+
+void check_temperatures(const calib::Plan& plan) {
+  const auto& t = plan.temperatures;
+  if (t.empty()) return;
+  FUZZ_CHECK(t.size() <= 16 && t.front().first_step == 0);
+  const std::size_t per = plan.steps.size() / t.size();
+  FUZZ_CHECK(per * t.size() == plan.steps.size(), "the same steps at each set point");
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    const std::string at = "temperature " + std::to_string(k);
+    FUZZ_CHECK(t[k].first_step == k * per, at);
+    FUZZ_CHECK(in(t[k].set_point_degc, -100.0, 300.0), at);
+    FUZZ_CHECK(in(t[k].stable_rate * 60.0, 0.0001 * (1 - 1e-12), 10.0 * (1 + 1e-12)), at);
+    FUZZ_CHECK(in(t[k].stable_for, 6.0 * (1 - 1e-12), 86400.0 * (1 + 1e-12)), at);
+    FUZZ_CHECK(t[k].timeout > t[k].stable_for && t[k].timeout <= 604800.0 * (1 + 1e-12), at);
+    for (std::size_t i = 0; i < per; ++i) FUZZ_CHECK(same_step(plan.steps[i], plan.steps[k * per + i]), at);
+  }
+  for (const calib::PlanStep& step : plan.steps) FUZZ_CHECK(!std::holds_alternative<calib::RecordStep>(step), "a record with set points");
+}
+
 bool same_step(const calib::PlanStep& a, const calib::PlanStep& b) {
   if (a.index() != b.index()) return false;
   if (const auto* s = std::get_if<calib::StaticStep>(&a)) {
@@ -88,8 +111,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   calib::Plan plan;
   if (!fogcal::fuzz::reads_or_refuses(source, [&] { plan = fogcal::bench::parse_plan(text, source); })) return 0;
   check_plan(plan);
+  check_temperatures(plan);
   const calib::Plan again = fogcal::bench::parse_plan(text, source);
-  FUZZ_CHECK(again.name == plan.name && again.sample_rate == plan.sample_rate && again.steps.size() == plan.steps.size());
+  FUZZ_CHECK(again.name == plan.name && again.sample_rate == plan.sample_rate && again.steps.size() == plan.steps.size() &&
+             again.temperatures.size() == plan.temperatures.size());
   for (std::size_t k = 0; k < plan.steps.size(); ++k) FUZZ_CHECK(same_step(plan.steps[k], again.steps[k]));
   return 0;
 }

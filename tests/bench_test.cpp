@@ -92,6 +92,67 @@ TEST(PlanFile, ErrorsNameFileLineAndField) {
   }
 }
 
+// [[temperature]] set points (docs/plan-format.md §Temperatures): the position plan once at each,
+// in order, each stage with its own soak criterion.
+TEST(PlanFile, TemperatureSetPointsRunThePositionPlanAtEach) {
+  const calib::Plan p = bench::parse_plan(
+      "[plan]\nname = \"t\"\ndwell_frames = 5\n[turns]\nrate_deg_per_s = 10\naccel_deg_per_s2 = 10\n"
+      "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n"
+      "[[temperature]]\nset_point_degc = 25\n[[temperature]]\nset_point_degc = 85\nstable_min = 20\ntimeout_min = 600\n"
+      "[[position]]\nup = \"+X\"\nheadings_deg = [0, 90]\nturns = true\n",
+      "t.toml");
+  ASSERT_EQ(p.temperatures.size(), 2u);
+  ASSERT_EQ(p.steps.size(), 8u);  // (2 points + 2 turns) at each set point
+  EXPECT_EQ(p.temperatures[0].set_point_degc, 25.0);
+  EXPECT_EQ(p.temperatures[0].first_step, 0u);
+  EXPECT_DOUBLE_EQ(p.temperatures[0].stable_rate, 0.05 / 60.0);
+  EXPECT_DOUBLE_EQ(p.temperatures[0].stable_for, 600.0);
+  EXPECT_DOUBLE_EQ(p.temperatures[0].timeout, 240.0 * 60.0);  // the default: 4 h, or 4 × stable_min
+  EXPECT_EQ(p.temperatures[1].first_step, 4u);
+  EXPECT_DOUBLE_EQ(p.temperatures[1].stable_for, 1200.0);
+  EXPECT_DOUBLE_EQ(p.temperatures[1].timeout, 36000.0);
+  for (std::size_t i = 0; i < 8; ++i) EXPECT_EQ(p.temperature_of(i), i < 4 ? 0 : 1);
+  EXPECT_TRUE(std::holds_alternative<calib::TurnStep>(p.steps[7]));
+  EXPECT_EQ(std::get<calib::StaticStep>(p.steps[5]).heading, std::get<calib::StaticStep>(p.steps[1]).heading);
+  EXPECT_EQ(bench::parse_plan("[plan]\nname = \"t\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n", "t")
+                .temperature_of(0),
+            -1);
+}
+
+TEST(PlanFile, TemperatureErrorsNameFileLineAndField) {
+  const std::string head = "[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n";
+  struct Case {
+    std::string text, expected;
+  } cases[] = {
+      {head + "[[temperature]]\nset_point_degc = 25\n",
+       "bad.toml:8: soak: missing: a plan with [[temperature]] set points needs a [soak] table"},
+      {head + "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n", "bad.toml:8: soak: is given but the plan has no [[temperature]]"},
+      {head + "[soak]\nrate_degc_per_min = 0.05\n[[temperature]]\nset_point_degc = 25\n", "bad.toml:8: soak.stable_min: missing"},
+      {head + "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n[[temperature]]\nset_point_degc = 400\n",
+       "bad.toml:12: temperature[0].set_point_degc: must be between -100 and 300, got 400"},
+      {head + "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n[[temperature]]\nset_point = 25\n",
+       "bad.toml:12: temperature[0].set_point: unknown field"},
+      {head + "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n[[temperature]]\nset_point_degc = 25\ntimeout_min = 5\n",
+       "bad.toml:13: temperature[0].timeout_min: must be longer than stable_min (10 min)"},
+      {head + "[soak]\nrate_degc_per_min = 0\nstable_min = 10\n[[temperature]]\nset_point_degc = 25\n",
+       "bad.toml:9: soak.rate_degc_per_min: must be between 0.0001 and 10, got 0"},
+      {head + "temperature = 25\n[soak]\nrate_degc_per_min = 1\nstable_min = 10\n",
+       "bad.toml:8: temperature: must be a non-empty array of tables ([[temperature]])"},
+      {"[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nrecord = { frames = 100 }\n"
+       "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n[[temperature]]\nset_point_degc = 25\n",
+       "bad.toml:11: temperature: a plan with temperature set points has no noise records"},
+  };
+  for (const Case& c : cases) {
+    const std::string e = error_of(c.text);
+    EXPECT_EQ(e.rfind(c.expected, 0), 0u) << "got: " << e << "\nexpected to start with: " << c.expected;
+  }
+  // 60 positions of 5 headings at 2 set points: 600 steps, more than 500.
+  std::string big = "[plan]\nname = \"p\"\ndwell_frames = 5\n[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n"
+                    "[[temperature]]\nset_point_degc = 25\n[[temperature]]\nset_point_degc = 45\n";
+  for (int k = 0; k < 60; ++k) big += "[[position]]\nup = \"+X\"\nheadings_deg = [0, 1, 2, 3, 4]\n";
+  EXPECT_EQ(error_of(big).rfind("bad.toml:10: temperature[1]: the plan has 600 steps by this set point", 0), 0u) << error_of(big);
+}
+
 TEST(PlanFile, RecordStepsForNoiseAnalysis) {
   const calib::Plan p = bench::parse_plan(R"(
 [plan]

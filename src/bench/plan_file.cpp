@@ -24,6 +24,7 @@ constexpr std::size_t kMaxPositions = 64;
 constexpr std::size_t kMaxHeadings = 72;         // per position: one every 5°
 constexpr std::size_t kMaxSteps = 500;
 constexpr double kMaxFrames = 1e9;               // acquired by all steps together
+constexpr std::size_t kMaxTemperatures = 16;
 
 class Reader : public detail::TomlReader {
  public:
@@ -137,12 +138,63 @@ void read_stations(const Reader& r, const toml::table& root, calib::Plan& plan, 
   }
 }
 
+/// Temperature set points (docs/plan-format.md §Temperatures): the steps read so far are the
+/// position plan, run once at each [[temperature]] in order, each after its soak.
+void read_temperatures(const Reader& r, const toml::table& root, calib::Plan& plan) {
+  const toml::node* list_node = root.get("temperature");
+  const toml::node* soak_node = root.get("soak");
+  if (!list_node) {
+    if (soak_node) r.fail(soak_node, "soak", "is given but the plan has no [[temperature]] set points");
+    return;
+  }
+  const toml::array* list = list_node->as_array();
+  if (!list || list->empty() || !list->is_array_of_tables())
+    r.fail(list_node, "temperature", "must be a non-empty array of tables ([[temperature]])");
+  if (list->size() > kMaxTemperatures)
+    r.fail(list_node, "temperature", std::to_string(list->size()) + " set points; a plan has at most " + std::to_string(kMaxTemperatures));
+  if (!soak_node) r.fail(list_node, "soak", "missing: a plan with [[temperature]] set points needs a [soak] table");
+  const toml::table* soak = soak_node->as_table();
+  if (!soak) r.fail(soak_node, "soak", "must be a table ([soak])");
+  const std::set<std::string> soak_keys = {"rate_degc_per_min", "stable_min", "timeout_min"};
+  r.only_keys(*soak, "soak", soak_keys);
+  const double rate = r.number(*soak, "rate_degc_per_min", "soak", std::nullopt, 0.0001, 10.0);
+  const double stable = r.number(*soak, "stable_min", "soak", std::nullopt, 0.1, 1440.0);
+  const double timeout = r.number(*soak, "timeout_min", "soak", std::max(240.0, 4.0 * stable), 0.1, 10080.0);
+  for (const calib::PlanStep& step : plan.steps)
+    if (std::holds_alternative<calib::RecordStep>(step))
+      r.fail(list_node, "temperature", "a plan with temperature set points has no noise records (their labels are one per plan): "
+                                       "record the noise in a plan of its own");
+  const std::vector<calib::PlanStep> positions = plan.steps;
+  plan.steps.clear();
+  for (std::size_t k = 0; k < list->size(); ++k) {
+    const toml::table& t = *list->get(k)->as_table();
+    const std::string where = "temperature[" + std::to_string(k) + "]";
+    std::set<std::string> keys = soak_keys;
+    keys.insert("set_point_degc");
+    r.only_keys(t, where, keys);
+    calib::TemperatureStage stage;
+    stage.set_point_degc = r.number(t, "set_point_degc", where, std::nullopt, -100.0, 300.0);
+    stage.stable_rate = r.number(t, "rate_degc_per_min", where, rate, 0.0001, 10.0) / 60.0;
+    stage.stable_for = r.number(t, "stable_min", where, stable, 0.1, 1440.0) * 60.0;
+    stage.timeout = r.number(t, "timeout_min", where, timeout, 0.1, 10080.0) * 60.0;
+    if (stage.timeout <= stage.stable_for)
+      r.fail(t.get("timeout_min") ? t.get("timeout_min") : &t, where + ".timeout_min",
+             "must be longer than stable_min (" + Reader::fmt(stage.stable_for / 60.0) + " min)");
+    stage.first_step = plan.steps.size();
+    plan.temperatures.push_back(stage);
+    plan.steps.insert(plan.steps.end(), positions.begin(), positions.end());
+    if (plan.steps.size() > kMaxSteps)
+      r.fail(&t, where, "the plan has " + std::to_string(plan.steps.size()) + " steps by this set point (its steps at each); at most " +
+                            std::to_string(kMaxSteps));
+  }
+}
+
 }  // namespace
 
 calib::Plan parse_plan(const std::string& text, const std::string& source) {
   const toml::table root = Reader::parse(text, source);
   Reader r(source);
-  r.only_keys(root, "", {"plan", "turns", "position", "stations", "station"});
+  r.only_keys(root, "", {"plan", "turns", "position", "stations", "station", "soak", "temperature"});
   calib::Plan plan;
   plan.source = source;
 
@@ -270,6 +322,11 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
   if (plan_frames > kMaxFrames)
     r.fail(&root, "stations", "the plan's steps acquire " + Reader::fmt(plan_frames) + " frames with its stations; at most " +
                                   Reader::fmt(kMaxFrames) + " in all");
+  read_temperatures(r, root, plan);
+  if (!plan.temperatures.empty() && plan_frames * static_cast<double>(plan.temperatures.size()) > kMaxFrames)
+    r.fail(root.get("temperature"), "temperature",
+           "the plan's steps acquire " + Reader::fmt(plan_frames * static_cast<double>(plan.temperatures.size())) +
+               " frames at its set points; at most " + Reader::fmt(kMaxFrames) + " in all");
   return plan;
 }
 

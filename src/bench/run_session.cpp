@@ -176,6 +176,7 @@ PreparedRun prepare_run(const RunRequest& r, int console_fd) {
     throw InputError("--operator: must be console or auto, got '" + r.operator_kind + "'");
   check_option_uri("--turntable", r.turntable_uri, LinkRole::Stand);
   check_option_uri("--probe", r.probe_uri, LinkRole::Probe);
+  check_option_uri("--chamber", r.chamber_uri, LinkRole::Stand);
   check_option_uri("--sim-control", r.sim_control, LinkRole::SimControl);
   p.bench = load_bench(r.bench_path);
   p.bench_text = read_text(r.bench_path, "bench file");
@@ -218,6 +219,20 @@ PreparedRun prepare_run(const RunRequest& r, int console_fd) {
     if (is_link_uri(stand, LinkRole::Stand)) p.bench.turntable.uri = stand;
     if (is_link_uri(probe, LinkRole::Probe)) p.bench.probe.uri = probe;
     if (is_link_uri(stand, LinkRole::Stand) || is_link_uri(probe, LinkRole::Probe)) p.links_from = run_name(p.resumed->id) + "'s";
+  }
+  // A plan with temperature set points needs the bench's chamber, and each set point within its
+  // limits (docs/plan-format.md §Temperatures): refused here, before anything is written.
+  if (!p.plan.temperatures.empty()) {
+    if (!p.bench.chamber)
+      throw InputError(p.plan.source + ": the plan has temperature set points but " + r.bench_path +
+                       " has no [chamber] (docs/bench-file.md)");
+    for (const calib::TemperatureStage& st : p.plan.temperatures)
+      if (st.set_point_degc < p.bench.chamber->min_set_point_degc || st.set_point_degc > p.bench.chamber->max_set_point_degc)
+        throw InputError(p.plan.source + ": set point " + number(st.set_point_degc) + " degC is outside " + r.bench_path +
+                         "'s chamber limits " + number(p.bench.chamber->min_set_point_degc) + " ... " +
+                         number(p.bench.chamber->max_set_point_degc) + " degC (chamber.min_set_point_degc, "
+                         "chamber.max_set_point_degc)");
+    if (!r.chamber_uri.empty()) p.bench.chamber->uri = r.chamber_uri;
   }
   if (!r.turntable_uri.empty()) p.bench.turntable.uri = r.turntable_uri;
   if (!r.probe_uri.empty()) p.bench.probe.uri = r.probe_uri;

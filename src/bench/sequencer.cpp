@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <future>
 #include <map>
 #include <sstream>
@@ -21,6 +22,7 @@ const char* to_string(RunState s) {
     case RunState::Idle: return "Idle";
     case RunState::Connecting: return "Connecting";
     case RunState::Homing: return "Homing";
+    case RunState::Soaking: return "Soaking";
     case RunState::Moving: return "Moving";
     case RunState::Settling: return "Settling";
     case RunState::Acquiring: return "Acquiring";
@@ -106,6 +108,8 @@ class Sequencer::Impl {
         recover(e.what());
       } catch (const ProbeLinkError& e) {
         recover(e.what());
+      } catch (const ChamberError& e) {
+        recover(e.what());
       }
       while (step < step_count_) {
         if (execute_with_recovery(step)) ++step;
@@ -130,12 +134,13 @@ class Sequencer::Impl {
     }
     reader_.stop();
     s_.stand_.quick_stop_all();
+    stop_chamber();
     const double total = static_cast<double>(frames_seen_) * dt_,
                  acquired = dwell_time_ + turn_time_ + record_time_ + station_time_;
     log("probe time " + format(total, 1) + " s: static dwell " + format(dwell_time_, 1) + " s, turn windows " + format(turn_time_, 1) +
         " s, noise records " + format(record_time_, 1) + " s" +
         (station_time_ > 0 ? ", verification stations " + format(station_time_, 1) + " s" : std::string()) +
-        "; bench overhead ratio " + format(acquired > 0 ? total / acquired : 0.0, 3) + " (to the static dwell alone " +
+        (soak_time_ > 0 ? ", soaks " + format(soak_time_, 1) + " s" : std::string()) + "; bench overhead ratio " + format(acquired > 0 ? total / acquired : 0.0, 3) + " (to the static dwell alone " +
         format(dwell_time_ > 0 ? total / dwell_time_ : 0.0, 3) + ")");
     return finish(RunState::Complete, "all " + std::to_string(step_count_) + " steps complete");
   }
@@ -184,6 +189,9 @@ class Sequencer::Impl {
     const double ratio = probe_done > 0.0 ? p.elapsed_s / probe_done : 0.0;
     const double per_flip = flips_ > 0 ? flip_wall_s_ / static_cast<double>(flips_) : 30.0;
     p.eta_s = probe_done > 0.0 ? probe_time_left() * ratio + static_cast<double>(flips_left()) * per_flip : 0.0;
+    if (const int k = plan_.temperature_of(step_); k >= 0) p.set_point_degc = plan_.temperatures[static_cast<std::size_t>(k)].set_point_degc;
+    p.block_degc = block_degc_;
+    p.block_rate_degc_per_min = block_rate_ * 60.0;
     s_.progress_(p);
   }
 
@@ -198,7 +206,33 @@ class Sequencer::Impl {
         t += tu.settle + profile_duration(tu.angle, tu.rate, tu.accel) + 2.0 * static_cast<double>(tu.margin_frames) * dt_;
       }
     }
-    return std::max(0.0, t - static_cast<double>(step_frames_) * dt_);
+    return std::max(0.0, t - static_cast<double>(step_frames_) * dt_) + soak_time_left();
+  }
+
+  /// Probe time of the soaks still to come (the one under way included): each the ramp from the
+  /// temperature before it at the chamber's maximum ramp plus its stable time, scaled by how
+  /// long the soaks done so far took against that estimate (the block's lag is not known before).
+  double soak_time_left() const {
+    if (plan_.temperatures.empty()) return 0.0;
+    const double ramp = s_.chamber_ ? s_.chamber_->limits().max_ramp_degc_per_min / 60.0 : 0.0;
+    auto estimate = [&](std::size_t k, double from) {
+      const calib::TemperatureStage& st = plan_.temperatures[k];
+      return (ramp > 0.0 ? std::abs(st.set_point_degc - from) / ramp : 0.0) + st.stable_for;
+    };
+    const double learned = soak_estimated_ > 0.0 ? soak_time_ / soak_estimated_ : 1.0;
+    const int now = plan_.temperature_of(step_);
+    double t = 0.0, from = std::isfinite(block_degc_) ? block_degc_ : plan_.temperatures.front().set_point_degc;
+    for (std::size_t k = static_cast<std::size_t>(std::max(now, 0)); k < plan_.temperatures.size(); ++k) {
+      if (static_cast<int>(k) == now && soaked_ == now) {
+        from = plan_.temperatures[k].set_point_degc;
+        continue;
+      }
+      double left = estimate(k, from) * learned;
+      if (static_cast<int>(k) == now && soaking_) left = std::max(0.0, left - (last_probe_s_ - soak_start_));
+      t += left;
+      from = plan_.temperatures[k].set_point_degc;
+    }
+    return t;
   }
 
   /// Hand flips still to come on a single-axis table (including the one under way, if asked).
@@ -238,6 +272,7 @@ class Sequencer::Impl {
         poll_stand();
         until_poll = s_.options_.poll_period;
       }
+      if (chamber_active_ && Clock::now() - last_chamber_poll_ >= s_.options_.chamber_poll_period) poll_chamber();
       if (std::optional<ReceivedFrame> r = reader_.next(std::max(until_poll, std::chrono::milliseconds(1)))) {
         take(*r);
         if (frames_seen_ % 10 == 0) report();
@@ -260,6 +295,8 @@ class Sequencer::Impl {
     stats_before_ = stats_;
     stats_ = r.stats;
     ++frames_seen_;
+    block_degc_ = 0.005 * (static_cast<double>(r.frame.gyro_temperature_cdeg) + static_cast<double>(r.frame.accel_temperature_cdeg));
+    last_probe_s_ = probe_seconds(r.frame);
   }
 
   void flush() {
@@ -318,6 +355,33 @@ class Sequencer::Impl {
     }
   }
 
+  /// Reads the chamber; an alarm holds the run (the air may be anywhere: the set point's soak is
+  /// made again after the recovery).
+  void poll_chamber() {
+    last_chamber_poll_ = Clock::now();
+    const ChamberState c = s_.chamber_->read_state();
+    chamber_air_degc_ = c.air_degc;
+    if (c.alarm) {
+      std::ostringstream bits;
+      bits << std::hex << c.alarm_bits;
+      throw ChamberError(ChamberError::Kind::Alarm, "chamber alarm (bits 0x" + bits.str() + ") on " + s_.chamber_->describe() +
+                                                        " at air " + format(c.air_degc, 1) +
+                                                        " degC: make the chamber safe and clear its alarm, then continue");
+    }
+  }
+
+  /// Stops the chamber's control at the end of a complete run (a failure is logged: the data is in).
+  void stop_chamber() {
+    if (!chamber_active_) return;
+    try {
+      s_.chamber_->stop();
+      log("chamber stopped (" + s_.chamber_->describe() + ")");
+    } catch (const ChamberError& e) {
+      log(std::string("could not stop the chamber: ") + e.what(), LogLevel::Warning);
+    }
+    chamber_active_ = false;
+  }
+
   /// Consumes frames until every axis in `targets` is at rest in position at its target; returns
   /// the host time of the reply that said so.
   double wait_in_position(const std::vector<std::pair<int, double>>& targets, const char* what) {
@@ -367,6 +431,7 @@ class Sequencer::Impl {
       throw InputError("plan " + plan_.source + ": verification stations need a 3-axis stand; " + s_.stand_.describe() + " has " +
                        std::to_string(s_.stand_.axis_count()));
     measure_polling();
+    connect_chamber();
     s_.probe_.open();
     const wire::probe::Identity id = s_.probe_.identify(s_.options_.command_timeout);
     const auto rate = static_cast<std::uint16_t>(std::lround(plan_.sample_rate));
@@ -376,6 +441,23 @@ class Sequencer::Impl {
     if (id.sample_rate_hz != rate) s_.probe_.set_rate(rate, s_.options_.command_timeout);
     start_reading();
     home_all();
+  }
+
+  /// A plan with temperatures: the chamber is there, every set point within its limits (checked
+  /// before anything is written to it), connected and not in alarm.
+  void connect_chamber() {
+    if (plan_.temperatures.empty()) return;
+    if (!s_.chamber_)
+      throw InputError("plan " + plan_.source + ": temperature set points need a thermal chamber ([chamber] in the bench file)");
+    const ChamberLimits& lim = s_.chamber_->limits();
+    for (const calib::TemperatureStage& st : plan_.temperatures)
+      if (st.set_point_degc < lim.min_set_point_degc || st.set_point_degc > lim.max_set_point_degc)
+        throw InputError("plan " + plan_.source + ": set point " + format(st.set_point_degc, 1) + " degC is outside the chamber's limits " +
+                         format(lim.min_set_point_degc, 1) + " ... " + format(lim.max_set_point_degc, 1) + " degC (" +
+                         s_.chamber_->describe() + ")");
+    s_.chamber_->connect();
+    chamber_active_ = true;
+    poll_chamber();
   }
 
   /// Tells the probe to stream and starts reading it (a fresh clock: it may have restarted).
@@ -461,6 +543,11 @@ class Sequencer::Impl {
         enter(RunState::Connecting, "reconnecting after: " + problem);
         s_.stand_.disconnect();
         connect_stand();
+        soaked_ = -1;  // the block must be shown stable again at the set point
+        if (chamber_active_ || !plan_.temperatures.empty()) {
+          if (s_.chamber_) s_.chamber_->disconnect();
+          connect_chamber();
+        }
         // The operator has made the stand safe and said so: reset a latched e-stop.
         if (const TurntableState st = s_.stand_.read_state(); st.estop ||
             std::any_of(st.axes.begin(), st.axes.end(), [](const AxisState& a) { return a.estop; })) {
@@ -477,6 +564,8 @@ class Sequencer::Impl {
       } catch (const TurntableError& e) {
         problem = e.what();  // the operator is asked about the latest reason, not the first
       } catch (const ProbeLinkError& e) {
+        problem = e.what();
+      } catch (const ChamberError& e) {
         problem = e.what();
       }
       s_.stand_.quick_stop_all();
@@ -515,6 +604,9 @@ class Sequencer::Impl {
         recover(e.what());
       } catch (const ProbeLinkError& e) {
         recover(e.what());
+      } catch (const ChamberError& e) {
+        soaking_ = false;
+        recover(e.what());
       }
     }
   }
@@ -530,6 +622,8 @@ class Sequencer::Impl {
 
   StepRecord execute(std::size_t step) {
     open_attempt(step);
+    // The first step at a set point (or after a recovery): soak first, its frames in this attempt.
+    if (const int k = plan_.temperature_of(step); k >= 0 && k != soaked_) soak(static_cast<std::size_t>(k));
     if (const auto* st = std::get_if<calib::StaticStep>(&plan_.steps[step])) return static_point(step, *st);
     if (const auto* re = std::get_if<calib::RecordStep>(&plan_.steps[step])) return noise_record(step, *re);
     if (const auto* sn = std::get_if<calib::StationStep>(&plan_.steps[step])) return station(step, *sn);
@@ -753,6 +847,76 @@ class Sequencer::Impl {
     r.last_sequence = f.frame.sequence;
   }
 
+  /// Commands the chamber to the stage's set point and reads frames until the probe's own block
+  /// temperature has changed at less than the plan's rate for its stable time (docs/sequencer.md
+  /// §Temperatures): the rate is the least-squares slope over the last `soak_rate_window_s` of
+  /// probe time, and the stable time restarts whenever it exceeds the limit. Longer than the
+  /// stage's timeout: ChamberError NotStable (the run is held).
+  void soak(std::size_t k) {
+    const calib::TemperatureStage& st = plan_.temperatures[k];
+    const std::string criterion = "the block's rate below " + format(st.stable_rate * 60.0, 3) + " degC/min for " +
+                                  format(st.stable_for / 60.0, 1) + " min";
+    enter(RunState::Soaking, "set point " + format(st.set_point_degc, 1) + " degC (" + std::to_string(k + 1) + " of " +
+                                 std::to_string(plan_.temperatures.size()) + "); " + criterion);
+    const double from = std::isfinite(block_degc_) ? block_degc_ : st.set_point_degc;
+    s_.chamber_->set_set_point(st.set_point_degc);
+    s_.chamber_->run();
+    poll_chamber();
+    soaking_ = true;
+    block_rate_ = std::nan("");
+    step_frames_wanted_ = 0;
+    const double window = std::min(s_.options_.soak_rate_window_s, st.stable_for);
+    std::deque<std::pair<double, double>> recent;  // (probe time, block °C) of the last `window`
+    std::optional<double> stable_since;
+    ReceivedFrame f = pump();
+    soak_start_ = probe_seconds(f.frame);
+    for (;;) {
+      const double t = probe_seconds(f.frame);
+      recent.emplace_back(t, block_degc_);
+      while (!recent.empty() && recent.front().first < t - window) recent.pop_front();
+      if (recent.size() >= 3 && t - recent.front().first >= 0.9 * window) {
+        block_rate_ = slope(recent);
+        if (std::abs(block_rate_) < st.stable_rate) {
+          if (!stable_since) stable_since = t;
+        } else {
+          stable_since.reset();
+        }
+      }
+      if (stable_since && t - *stable_since >= st.stable_for) break;
+      if (t - soak_start_ > st.timeout)
+        throw ChamberError(ChamberError::Kind::NotStable,
+                           "the probe's block did not stabilise at set point " + format(st.set_point_degc, 1) + " degC within " +
+                               format(st.timeout / 60.0, 1) + " min (" + criterion + "; the last rate " +
+                               format(block_rate_ * 60.0, 3) + " degC/min, block " + format(block_degc_, 2) + " degC, air " +
+                               format(chamber_air_degc_, 1) + " degC): check the chamber's control, then continue");
+      f = pump();
+    }
+    soaking_ = false;
+    soaked_ = static_cast<int>(k);
+    const double took = probe_seconds(f.frame) - soak_start_;
+    soak_time_ += took;
+    const double ramp = s_.chamber_->limits().max_ramp_degc_per_min / 60.0;
+    soak_estimated_ += std::abs(st.set_point_degc - from) / ramp + st.stable_for;
+    log("soaked at " + format(st.set_point_degc, 1) + " degC in " + format(took / 60.0, 1) + " min of probe time (block " +
+        format(block_degc_, 2) + " degC, rate " + format(block_rate_ * 60.0, 4) + " degC/min)");
+  }
+
+  /// Least-squares slope of (t, y) pairs.
+  static double slope(const std::deque<std::pair<double, double>>& v) {
+    const double t0 = v.front().first;
+    double st = 0, sy = 0, stt = 0, sty = 0;
+    for (const auto& [t, y] : v) {
+      const double x = t - t0;
+      st += x;
+      sy += y;
+      stt += x * x;
+      sty += x * y;
+    }
+    const double n = static_cast<double>(v.size());
+    const double d = n * stt - st * st;
+    return d > 0.0 ? (n * sty - st * sy) / d : 0.0;
+  }
+
   StepRecord static_point(std::size_t step, const calib::StaticStep& st) {
     const double ready = pose(st.up, st.heading);
     return dwell(step, ready, st.up, st.heading, st.settle, st.dwell_frames,
@@ -954,6 +1118,16 @@ class Sequencer::Impl {
   double flip_wall_s_ = 0.0;    // wall time spent waiting for the operator's flips
   std::size_t flips_ = 0;
   std::map<std::size_t, double> turn_start_;  // azimuth at the start of each turn's first attempt
+  // The chamber (a plan with temperatures).
+  bool chamber_active_ = false;  // connected for this plan: read every chamber_poll_period
+  Clock::time_point last_chamber_poll_{};
+  int soaked_ = -1;              // the stage whose soak is done (since the last recovery)
+  bool soaking_ = false;
+  double soak_start_ = 0.0;      // probe time the soak under way began
+  double soak_time_ = 0.0;       // probe time of the soaks done
+  double soak_estimated_ = 0.0;  // their estimate (ramp + stable time), for the ETA
+  double last_probe_s_ = 0.0;
+  double block_degc_ = std::nan(""), block_rate_ = std::nan(""), chamber_air_degc_ = std::nan("");
 };
 
 Sequencer::Sequencer(Turntable& stand, ProbeLink& probe, RunStore& store, Operator& op, SequencerOptions options,

@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <iostream>
 
+#include "fogcal/bench/modbus_chamber.hpp"
 #include "fogcal/bench/modbus_turntable.hpp"
 #include "fogcal/bench/operators.hpp"
 #include "fogcal/bench/probe_link.hpp"
@@ -42,11 +43,18 @@ class ProgressDisplay {
     if (now - last_ < period && (!tty_ || p.state == last_state_)) return;
     last_ = now;
     last_state_ = p.state;
-    char line[256];
-    std::snprintf(line, sizeof line, "step %zu/%zu  %-10s %-3s %s table %8.3f deg  frames %zu/%zu  elapsed %s  ETA %s",
+    char line[320];
+    // With a chamber: the probe's block against the set point (and its rate while soaking).
+    const std::string thermal =
+        p.set_point_degc ? "  block " + fixed(p.block_degc, 2) + "/" + fixed(*p.set_point_degc, 1) + " degC" +
+                               (p.state == bench::RunState::Soaking && std::isfinite(p.block_rate_degc_per_min)
+                                    ? " (" + fixed(p.block_rate_degc_per_min, 3) + " degC/min)"
+                                    : "")
+                         : "";
+    std::snprintf(line, sizeof line, "step %zu/%zu  %-10s %-3s %s table %8.3f deg  frames %zu/%zu%s  elapsed %s  ETA %s",
                   p.step + 1, p.step_count, bench::to_string(p.state), p.position.c_str(),
                   p.heading_deg ? ("heading " + fixed(*p.heading_deg, 0) + " deg").c_str() : "", p.table_angle_deg, p.frames,
-                  p.frames_wanted, clock(p.elapsed_s).c_str(), clock(p.eta_s).c_str());
+                  p.frames_wanted, thermal.c_str(), clock(p.elapsed_s).c_str(), clock(p.eta_s).c_str());
     if (tty_) {
       std::fprintf(stderr, "\r\033[K%s", line);
       std::fflush(stderr);
@@ -115,6 +123,13 @@ RunOutcome execute_run(const bench::RunRequest& request) {
     return {3, session.run_id(), 0};  // logged, with what to do
   }
 
+  // The chamber, for a plan with temperature set points (prepare_run checked the bench has one).
+  std::unique_ptr<bench::ModbusChamber> chamber;
+  if (!session.plan().temperatures.empty()) {
+    chamber = std::make_unique<bench::ModbusChamber>(*session.bench().chamber);
+    chamber->set_event_sink([&](const std::string& line) { session.record(line, true); });
+  }
+
   std::unique_ptr<bench::Operator> op;
   if (request.operator_kind == "auto")
     op = std::make_unique<bench::SimulatorOperator>(request.sim_control, 3, std::chrono::milliseconds(1000),
@@ -132,6 +147,7 @@ RunOutcome execute_run(const bench::RunRequest& request) {
   so.accel_limit = bench_file.probe.accel_limit_g * units::kStandardGravity;
   so.rest_rate = bench_file.probe.rest_rate_deg_per_s * units::kDeg;
   so.stop_request = &g_stop;
+  if (bench_file.chamber) so.chamber_poll_period = bench_file.chamber->poll;
   struct sigaction sa{};
   sa.sa_handler = request_stop;
   sigemptyset(&sa.sa_mask);
@@ -140,6 +156,7 @@ RunOutcome execute_run(const bench::RunRequest& request) {
   bench::Sequencer sequencer(
       stand, *probe, session.store(), *op, so, [&](const bench::Progress& p) { display(p); },
       [&](bench::LogLevel level, const std::string& line) { log_line(line, level == bench::LogLevel::Warning); });
+  sequencer.set_chamber(chamber.get());
 
   bench::RunState end;
   try {
@@ -170,6 +187,9 @@ void add_run_options(CLI::App* cmd, bench::RunRequest& r) {
   cmd->add_option("--probe", o->probe_uri,
                   "Probe URI, e.g. tcp://127.0.0.1:4001 or serial:///dev/pts/6?baud=115200 (default: the resumed "
                   "run's, else the bench file's)");
+  cmd->add_option("--chamber", o->chamber_uri,
+                  "Thermal chamber URI, for a plan with temperature set points, e.g. tcp://127.0.0.1:1503 (default: the "
+                  "bench file's [chamber])");
   cmd->add_flag("--resume", o->resume, "Continue an unfinished run from its first incomplete step");
   cmd->add_option("--run", o->run, "With --resume: the run to continue (default: the latest unfinished)");
   cmd->add_option("--operator", o->operator_kind, "console (a person at the terminal) or auto (script for fogcal-sim)")

@@ -53,6 +53,7 @@ std::string shown_status(const RunHeader& run, std::optional<std::int64_t> lock_
 struct RunRequest {
   std::string bench_path, plan_path, store_path;
   std::string turntable_uri, probe_uri;  // empty: the resumed run's links, else the bench file's
+  std::string chamber_uri;               // empty: the bench file's [chamber] (a plan with temperatures)
   bool resume = false;
   std::optional<std::int64_t> run;       // with resume: the run to continue (default the latest unfinished)
   std::string operator_kind = "console";  // console | auto

@@ -14,6 +14,7 @@
 #include "fogcal/bench/probe_link.hpp"
 #include "fogcal/bench/probe_reader.hpp"
 #include "fogcal/bench/run_store.hpp"
+#include "fogcal/bench/thermal_chamber.hpp"
 #include "fogcal/bench/turntable.hpp"
 #include "fogcal/calib/plan.hpp"
 #include "fogcal/model/positions.hpp"
@@ -22,7 +23,7 @@
 namespace fogcal::bench {
 
 enum class RunState {
-  Idle, Connecting, Homing, Moving, Settling, Acquiring, Turning, AwaitingOperator, Held, Faulted,
+  Idle, Connecting, Homing, Soaking, Moving, Settling, Acquiring, Turning, AwaitingOperator, Held, Faulted,
   Aborted, Complete,
 };
 const char* to_string(RunState state);
@@ -48,9 +49,15 @@ struct Progress {
   std::size_t frames = 0;        // frames acquired for the step so far
   std::size_t frames_wanted = 0;
   double elapsed_s = 0.0;        // wall time since the sequencer started
-  /// Wall time left: the probe time still to run at the wall/probe ratio seen so far, plus the
-  /// hand flips still to come at the operator's mean time per flip so far (30 s before the first).
+  /// Wall time left: the probe time still to run (with the soaks still to come) at the
+  /// wall/probe ratio seen so far, plus the hand flips still to come at the operator's mean time
+  /// per flip so far (30 s before the first).
   double eta_s = 0.0;
+  /// A plan with temperatures: the set point of the step under way, the probe's block temperature
+  /// (its two channels' mean, the last frame) and, while soaking, its rate (°C/min, NaN until known).
+  std::optional<double> set_point_degc;
+  double block_degc = 0.0;
+  double block_rate_degc_per_min = 0.0;
 };
 
 enum class LogLevel { Info, Warning };
@@ -86,6 +93,10 @@ struct SequencerOptions {
   bool reader_thread = true;
   /// The host clock that stamps frames and stand replies (a test double's world time in-process).
   HostClock clock = steady_host_clock();
+  /// A plan with temperatures: the chamber is read (its alarm holds the run) this often, wall time.
+  std::chrono::milliseconds chamber_poll_period{1000};
+  /// The probe time over which the block's rate is fitted (a least-squares slope) in a soak.
+  double soak_rate_window_s = 60.0;
 };
 
 class Sequencer {
@@ -102,10 +113,13 @@ class Sequencer {
   RunState run(const calib::Plan& plan, std::int64_t run, const model::Site& site);
 
   RunState state() const { return state_; }
+  /// The chamber a plan with temperature set points needs (docs/sequencer.md §Temperatures).
+  void set_chamber(ThermalChamber* chamber) { chamber_ = chamber; }
 
  private:
   class Impl;
   Turntable& stand_;
+  ThermalChamber* chamber_ = nullptr;
   ProbeLink& probe_;
   RunStore& store_;
   Operator& operator_;

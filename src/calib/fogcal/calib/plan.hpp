@@ -58,11 +58,32 @@ model::UpAxis nearest_up(double inclination, double toolface);
 
 using PlanStep = std::variant<StaticStep, TurnStep, RecordStep, StationStep>;
 
+/// A chamber temperature some of the plan's steps run at (docs/plan-format.md §Temperatures):
+/// the chamber is commanded to `set_point_degc`, the probe's own block temperature is soaked
+/// until its rate stays below `stable_rate` for `stable_for` of probe time (and the run held if
+/// that takes longer than `timeout`), then steps [first_step, the next stage's first_step) run.
+struct TemperatureStage {
+  double set_point_degc = 25.0;  // °C
+  double stable_rate = 0.0;      // °C/s: the block's rate must stay below this …
+  double stable_for = 0.0;       // s of probe time: … for this long
+  double timeout = 0.0;          // s of probe time from the command to stable
+  std::size_t first_step = 0;
+};
+
 struct Plan {
   std::string name;
   std::string source;            // file it came from, for messages
   double sample_rate = 10.0;     // Hz the dwell counts assume (checked against the probe)
   std::vector<PlanStep> steps;
+  /// Empty: no chamber. Otherwise in order, the first at step 0, each step in one stage.
+  std::vector<TemperatureStage> temperatures;
+
+  /// The stage step `step` runs at (its index in `temperatures`), or -1 if the plan has none.
+  int temperature_of(std::size_t step) const {
+    int k = -1;
+    for (std::size_t i = 0; i < temperatures.size() && temperatures[i].first_step <= step; ++i) k = static_cast<int>(i);
+    return k;
+  }
 
   std::size_t static_count() const;
   std::size_t turn_count() const;

@@ -1,0 +1,161 @@
+// Temperature set points end to end: `fogcal run` with a plan of [[temperature]] set points
+// against fogcal-sim's stand, probe and thermal chamber over loopback. The chamber is commanded,
+// the probe's block soaked until stable, the positions run at each set point; each chamber fault
+// (no reply, alarm, set point refused, never stabilises) ends held with a clear message, and the
+// run resumes to complete with every step once. Short: ×200, a 30 s air lag and a 120 s block lag.
+#include <functional>
+#include <regex>
+
+#include "e2e_harness.hpp"
+
+namespace fogcal {
+namespace {
+
+using test::Child;
+using test::slurp;
+using test::spawn;
+using test::wait_for;
+
+class ChamberEndToEnd : public test::EndToEnd {
+ protected:
+  std::unique_ptr<test::SimProcess> start(std::vector<std::string> faults = {}) {
+    std::vector<std::string> extra = {"--chamber-air-lag", "30", "--probe-block-lag", "120"};
+    for (const std::string& f : faults) extra.insert(extra.end(), {"--fault", f});
+    return start_sim(3, 200.0, extra);
+  }
+
+  /// benches/sim.toml with the chamber at the simulator's port, and links that give up quickly.
+  std::string bench(const test::SimProcess& sim) {
+    std::string text = slurp(FOGCAL_SOURCE_DIR "/benches/sim.toml");
+    auto set = [&](const std::string& from, const std::string& to) {
+      const auto at = text.find(from);
+      ASSERT_NE(at, std::string::npos) << from;
+      text.replace(at, from.size(), to);
+    };
+    set("uri = \"tcp://127.0.0.1:1503\"", "uri = \"tcp://" + sim.endpoints["chamber_tcp"].get<std::string>() + "\"");
+    set("reconnect_attempts = 8\npoll_ms = 50", "reconnect_attempts = 2\npoll_ms = 50");
+    const std::string path = (dir_ / "bench.toml").string();
+    std::ofstream(path) << text;
+    return path;
+  }
+
+  /// Two positions of two headings at 25 and 35 °C; a soak: below 0.2 °C/min for 2 min.
+  std::string plan(double timeout_min = 60.0) {
+    const std::string path = (dir_ / "plan.toml").string();
+    std::ofstream(path) << "[plan]\nname = \"two-temperatures\"\nsample_rate_hz = 10\nsettle_s = 0.5\ndwell_frames = 30\n"
+                           "[soak]\nrate_degc_per_min = 0.2\nstable_min = 2\ntimeout_min = "
+                        << timeout_min
+                        << "\n[[temperature]]\nset_point_degc = 25\n[[temperature]]\nset_point_degc = 35\n"
+                           "[[position]]\nup = \"+Z\"\nheadings_deg = [0, 90]\n[[position]]\nup = \"-Z\"\nheadings_deg = [90, 0]\n";
+    return path;
+  }
+
+  std::vector<std::string> args(const test::SimProcess& sim, const std::string& bench_path, const std::string& plan_path) {
+    return {FOGCAL_BINARY, "run", "--bench", bench_path, "--plan", plan_path, "--store", store_, "--turntable",
+            "tcp://" + sim.endpoints["modbus_tcp"].get<std::string>(), "--probe",
+            "tcp://" + sim.endpoints["probe_tcp"].get<std::string>(), "--operator", "auto", "--sim-control",
+            sim.endpoints["control"].get<std::string>()};
+  }
+
+  /// Every static point at the set point of its stage, by the probe's own mean temperature.
+  void expect_points_at_their_set_points(const std::string& plan_path) {
+    const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+    test::expect_one_complete_run(*store, plan_path);
+    const calib::Plan p = bench::load_plan(plan_path);
+    const std::vector<bench::StepRecord> steps = store->steps(*store->latest_run());
+    ASSERT_EQ(steps.size(), 8u);
+    for (const bench::StepRecord& s : steps) {
+      const auto& point = std::get<calib::StaticPoint>(s.summary);
+      const double set_point = p.temperatures[static_cast<std::size_t>(p.temperature_of(s.index))].set_point_degc;
+      // Stable to 0.2 °C/min for 2 min with a 120 s lag: within 0.5 °C of the set point.
+      EXPECT_NEAR(point.temperature, set_point, 0.5) << "step " << s.index;
+    }
+  }
+
+  /// Runs until held (exit 3) with `message` in the log, then resumes after `clear` to complete.
+  void held_then_resumed(const std::string& message, const std::string& clear,
+                         const std::function<void(test::SimProcess&)>& inject) {
+    auto sim = start();
+    held_then_resumed_on(*sim, message, clear, inject, 60.0);
+  }
+
+  void held_then_resumed_on(test::SimProcess& sim, const std::string& message, const std::string& clear,
+                            const std::function<void(test::SimProcess&)>& inject, double timeout_min) {
+    const std::string b = bench(sim), p = plan(timeout_min);
+    Child run = spawn(args(sim, b, p), (dir_ / "run.log").string());
+    if (inject) inject(sim);
+    ASSERT_EQ(wait_for(run, std::chrono::seconds(120)), 3) << slurp(run.output_path);
+    const std::string log = slurp(store_ + ".log");
+    EXPECT_NE(log.find(message), std::string::npos) << log;
+    EXPECT_NE(log.find("-> Held: "), std::string::npos) << log;
+    ASSERT_EQ(sim.control(clear), "ok");
+    Child resume = spawn({FOGCAL_BINARY, "run", "--bench", b, "--store", store_, "--resume", "--operator", "auto", "--sim-control",
+                          sim.endpoints["control"].get<std::string>()},
+                         (dir_ / "resume.log").string());
+    ASSERT_EQ(wait_for(resume, std::chrono::seconds(120)), 0) << slurp(resume.output_path);
+    expect_points_at_their_set_points(p);
+  }
+};
+
+/// Waits (at most 60 s) for `what` in the run's log.
+bool log_shows(const std::string& store, const std::string& what) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (slurp(store + ".log").find(what) != std::string::npos) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return false;
+}
+
+TEST_F(ChamberEndToEnd, SoaksAtEachSetPointThenRunsThePositionsThere) {
+  auto sim = start();
+  const std::string p = plan();
+  // The bench file's chamber URI is a placeholder: --chamber gives the simulator's.
+  std::vector<std::string> a = args(*sim, FOGCAL_SOURCE_DIR "/benches/sim.toml", p);
+  a.insert(a.end(), {"--chamber", "tcp://" + sim->endpoints["chamber_tcp"].get<std::string>()});
+  Child run = spawn(a, (dir_ / "run.log").string());
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(120)), 0) << slurp(run.output_path);
+  const std::string log = slurp(store_ + ".log");
+  EXPECT_NE(log.find("-> Soaking: set point 25.0 degC (1 of 2)"), std::string::npos) << log;
+  EXPECT_NE(log.find("-> Soaking: set point 35.0 degC (2 of 2)"), std::string::npos) << log;
+  EXPECT_NE(log.find("soaked at 35.0 degC"), std::string::npos) << log;
+  EXPECT_NE(log.find("chamber stopped"), std::string::npos) << log;
+  // The 35 °C soak: 5 min of ramp at 2 °C/min, then the 120 s lag down to 0.2 °C/min (≈ 4.6 min)
+  // and the 2 min stable: ≥ 9 min of probe time, and (with a 30 s air lag) not much more than 15.
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(log, m, std::regex("soaked at 35.0 degC in ([0-9.]+) min"))) << log;
+  EXPECT_GE(std::stod(m[1]), 9.0);
+  EXPECT_LE(std::stod(m[1]), 16.0);
+  expect_points_at_their_set_points(p);
+  EXPECT_FALSE(sim->status()["chamber"]["running"].get<bool>());
+}
+
+TEST_F(ChamberEndToEnd, AChamberThatStopsAnsweringHoldsTheRunWhichResumes) {
+  held_then_resumed("chamber 'fogcal-sim'", "chamber-no-reply 0", [&](test::SimProcess& sim) {
+    ASSERT_TRUE(log_shows(store_, "soaked at 25.0 degC"));
+    ASSERT_EQ(sim.control("chamber-no-reply"), "ok");
+  });
+  EXPECT_NE(slurp(store_ + ".log").find("no reply within 300 ms"), std::string::npos);
+}
+
+TEST_F(ChamberEndToEnd, AChamberAlarmHoldsTheRunWhichResumes) {
+  held_then_resumed("chamber alarm (bits 0x4)", "chamber-alarm 0", [&](test::SimProcess& sim) {
+    ASSERT_TRUE(log_shows(store_, "soaked at 25.0 degC"));
+    ASSERT_EQ(sim.control("chamber-alarm 4"), "ok");
+  });
+}
+
+TEST_F(ChamberEndToEnd, ASetPointTheChamberRefusesHoldsTheRunWhichResumes) {
+  auto sim = start({"chamber-refuse on"});
+  held_then_resumed_on(*sim, "writing the set point 25 °C at holding 0 (i16 × 0.1): refused: ILLEGAL DATA VALUE (exception 03)",
+                       "chamber-refuse off", {}, 60.0);
+}
+
+TEST_F(ChamberEndToEnd, ABlockThatNeverStabilisesHoldsTheRunWhichResumes) {
+  auto sim = start({"chamber-unstable 5 300"});
+  held_then_resumed_on(*sim, "the probe's block did not stabilise at set point 25.0 degC within 6.0 min", "chamber-unstable 0", {},
+                       6.0);
+}
+
+}  // namespace
+}  // namespace fogcal
