@@ -125,22 +125,22 @@ TEST(PlanFile, TemperatureErrorsNameFileLineAndField) {
     std::string text, expected;
   } cases[] = {
       {head + "[[temperature]]\nset_point_degc = 25\n",
-       "bad.toml:8: soak: missing: a plan with [[temperature]] set points needs a [soak] table"},
-      {head + "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n", "bad.toml:8: soak: is given but the plan has no [[temperature]]"},
-      {head + "[soak]\nrate_degc_per_min = 0.05\n[[temperature]]\nset_point_degc = 25\n", "bad.toml:8: soak.stable_min: missing"},
+       "bad.toml:7: soak: missing: a plan with [[temperature]] set points needs a [soak] table"},
+      {head + "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n", "bad.toml:7: soak: is given but the plan has no [[temperature]]"},
+      {head + "[soak]\nrate_degc_per_min = 0.05\n[[temperature]]\nset_point_degc = 25\n", "bad.toml:7: soak.stable_min: missing"},
       {head + "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n[[temperature]]\nset_point_degc = 400\n",
-       "bad.toml:12: temperature[0].set_point_degc: must be between -100 and 300, got 400"},
+       "bad.toml:11: temperature[0].set_point_degc: must be between -100 and 300, got 400"},
       {head + "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n[[temperature]]\nset_point = 25\n",
-       "bad.toml:12: temperature[0].set_point: unknown field"},
+       "bad.toml:11: temperature[0].set_point: unknown field"},
       {head + "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n[[temperature]]\nset_point_degc = 25\ntimeout_min = 5\n",
-       "bad.toml:13: temperature[0].timeout_min: must be longer than stable_min (10 min)"},
+       "bad.toml:12: temperature[0].timeout_min: must be longer than stable_min (10 min)"},
       {head + "[soak]\nrate_degc_per_min = 0\nstable_min = 10\n[[temperature]]\nset_point_degc = 25\n",
-       "bad.toml:9: soak.rate_degc_per_min: must be between 0.0001 and 10, got 0"},
-      {head + "temperature = 25\n[soak]\nrate_degc_per_min = 1\nstable_min = 10\n",
-       "bad.toml:8: temperature: must be a non-empty array of tables ([[temperature]])"},
+       "bad.toml:8: soak.rate_degc_per_min: must be between 0.0001 and 10, got 0"},
+      {"temperature = 25\n" + head + "[soak]\nrate_degc_per_min = 1\nstable_min = 10\n",
+       "bad.toml:1: temperature: must be a non-empty array of tables ([[temperature]])"},
       {"[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nrecord = { frames = 100 }\n"
        "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n[[temperature]]\nset_point_degc = 25\n",
-       "bad.toml:11: temperature: a plan with temperature set points has no noise records"},
+       "bad.toml:10: temperature: a plan with temperature set points has no noise records"},
   };
   for (const Case& c : cases) {
     const std::string e = error_of(c.text);
@@ -150,7 +150,7 @@ TEST(PlanFile, TemperatureErrorsNameFileLineAndField) {
   std::string big = "[plan]\nname = \"p\"\ndwell_frames = 5\n[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n"
                     "[[temperature]]\nset_point_degc = 25\n[[temperature]]\nset_point_degc = 45\n";
   for (int k = 0; k < 60; ++k) big += "[[position]]\nup = \"+X\"\nheadings_deg = [0, 1, 2, 3, 4]\n";
-  EXPECT_EQ(error_of(big).rfind("bad.toml:10: temperature[1]: the plan has 600 steps by this set point", 0), 0u) << error_of(big);
+  EXPECT_EQ(error_of(big).rfind("bad.toml:9: temperature[1]: the plan has 600 steps by this set point", 0), 0u) << error_of(big);
 }
 
 TEST(PlanFile, RecordStepsForNoiseAnalysis) {

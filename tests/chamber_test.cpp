@@ -164,8 +164,13 @@ TEST(ChamberBenchFile, EveryBadValueIsOneLineNamingTheFileLineAndKey) {
   EXPECT_EQ(error_of("address = 100, register", "address = 65535, register"),
             "lab.toml:18: chamber.air_temperature.address: must be an integer from 0 to 65534, got 65535");
   EXPECT_EQ(error_of("uri = \"tcp://127.0.0.1:1503\"", "uri = \"serial:///dev/ttyS0\""),
-            "lab.toml:11: chamber.uri: 'serial:///dev/ttyS0': scheme: must be tcp:// or rtu:// for the stand, got 'serial://'");
+            "lab.toml:11: chamber.uri: 'serial:///dev/ttyS0': scheme: serial:// is the probe's line; the chamber is tcp:// "
+            "(Modbus TCP) or rtu:// (Modbus RTU)");
   EXPECT_EQ(error_of("max_ramp_degc_per_min = 3", "max_ramp = 3"), "lab.toml:16: chamber.max_ramp: unknown field");
+  EXPECT_EQ(error_of("ramp = { address = 302,", "ramp = { address = 300,"),
+            "lab.toml:21: chamber.ramp: its registers (holding 300 (u16 × 0.01)) overlap chamber.set_point's (holding 300 (i16 × 0.1))");
+  // The same address in the other table is another register.
+  EXPECT_EQ(error_of("alarm = { address = 401,", "alarm = { address = 100,"), "no error");
 }
 
 // ---------------------------------------------------------------- the driver against fogcal-sim
@@ -253,23 +258,25 @@ TEST(ModbusChamber, TheProbesTemperatureChannelReportsTheBlock) {
   test::SimProcess sim = fast_sim();
   ModbusChamber chamber(sim_chamber("tcp://" + sim.endpoints["chamber_tcp"].get<std::string>()));
   chamber.connect();
+  auto frame_now = [&] {  // a new probe connection gets the frames made from now on
+    const int fd = test::connect_tcp(sim.endpoints["probe_tcp"]);
+    EXPECT_GE(fd, 0);
+    test::Link probe(fd);
+    return probe.next_frame();
+  };
+  const std::optional<wire::probe::DataFrame> first = frame_now();
+  ASSERT_TRUE(first);
+  EXPECT_NEAR(0.01 * first->gyro_temperature_cdeg, 25.0, 0.05);
   chamber.set_set_point(85.0);
   chamber.run();
-  const int fd = test::connect_tcp(sim.endpoints["probe_tcp"]);
-  ASSERT_GE(fd, 0);
-  test::Link probe(fd);
-  // The block's temperature rises through the probe's channel (0.01 °C) as the status says.
-  std::optional<wire::probe::DataFrame> first = probe.next_frame();
-  ASSERT_TRUE(first);
+  // The block's temperature rises through the probe's channels (0.01 °C) as the status says.
   ASSERT_TRUE(wait_for([&] { return sim.status()["chamber"]["block_degC"].get<double>() > 30.0; }));
-  std::optional<wire::probe::DataFrame> f;
-  for (int k = 0; k < 50; ++k) f = probe.next_frame();  // past what queued
+  const std::optional<wire::probe::DataFrame> f = frame_now();
   ASSERT_TRUE(f);
   const double block = sim.status()["chamber"]["block_degC"].get<double>();
-  EXPECT_GT(0.01 * f->gyro_temperature_cdeg, 30.0 - 1.0);
+  EXPECT_GT(0.01 * f->gyro_temperature_cdeg, 30.0 - 0.01);
   EXPECT_LE(0.01 * f->gyro_temperature_cdeg, block + 0.01);
   EXPECT_EQ(f->gyro_temperature_cdeg, f->accel_temperature_cdeg);
-  EXPECT_NEAR(0.01 * first->gyro_temperature_cdeg, 25.0, 0.5);
 }
 
 TEST(ModbusChamber, ASetPointOutsideTheLimitsIsRefusedBeforeAnythingIsWritten) {

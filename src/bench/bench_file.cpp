@@ -263,7 +263,8 @@ wire::RegisterField read_field(const Reader& r, const toml::table& chamber, cons
   }
   if (!t.get("address")) r.fail(&t, where + ".address", "missing");
   f.address = static_cast<int>(*r.integer(t, "address", where, 0, 65536 - f.width()));
-  f.access = needs;
+  // Unless given: what fogcal needs, and read back too where it writes a set point or a command.
+  f.access = key == "set_point" || key == "run" ? wire::RegisterAccess::ReadWrite : needs;
   if (auto v = r.string(t, "access", where)) {
     const auto access = wire::parse_register_access(*v);
     if (!access) r.fail(t.get("access"), where + ".access", "must be r, w or rw, got '" + *v + "'");
@@ -288,7 +289,7 @@ void read_chamber(const Reader& r, const toml::table& t, ChamberConfig& c) {
                "alarm", "ramp"});
   const std::string protocol = r.string(t, "protocol", "chamber").value_or("modbus");
   if (protocol != "modbus") r.fail(t.get("protocol"), "chamber.protocol", "must be \"modbus\", got '" + protocol + "'");
-  c.uri = r.link_uri(t, "chamber", LinkRole::Stand);
+  c.uri = r.link_uri(t, "chamber", LinkRole::Chamber);
   c.unit_id = static_cast<int>(r.integer(t, "unit_id", "chamber", 0, 247).value_or(c.unit_id));
   const wire::WordOrder order = r.word_order(t, "word_order", "chamber").value_or(wire::WordOrder::ABCD);
   c.timeout = std::chrono::milliseconds(r.integer(t, "timeout_ms", "chamber", 10, 60000).value_or(c.timeout.count()));
@@ -326,6 +327,17 @@ void read_chamber(const Reader& r, const toml::table& t, ChamberConfig& c) {
     if (!c.ramp->encode(c.max_ramp_degc_per_min))
       r.fail(t.get("ramp"), "chamber.ramp", "max_ramp_degc_per_min does not fit its " + std::string(wire::to_string(c.ramp->type)) + " register");
   }
+  // One register is one value: two fields of the same table may not share one.
+  std::vector<std::pair<const char*, const wire::RegisterField*>> fields = {
+      {"set_point", &c.set_point}, {"air_temperature", &c.air_temperature}, {"run", &c.run}, {"alarm", &c.alarm}};
+  if (c.ramp) fields.emplace_back("ramp", &*c.ramp);
+  for (std::size_t i = 0; i < fields.size(); ++i)
+    for (std::size_t j = 0; j < i; ++j) {
+      const wire::RegisterField &a = *fields[i].second, &b = *fields[j].second;
+      if (a.table == b.table && a.address < b.address + b.width() && b.address < a.address + a.width())
+        r.fail(t.get(fields[i].first), std::string("chamber.") + fields[i].first,
+               "its registers (" + a.describe() + ") overlap chamber." + fields[j].first + "'s (" + b.describe() + ")");
+    }
 }
 
 void read_simulator(const Reader& r, const toml::table& t, SimulatorConfig& s) {

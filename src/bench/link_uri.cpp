@@ -148,20 +148,22 @@ LinkUri parse_link_uri(const std::string& uri, LinkRole role) {
   const std::size_t sep = uri.find("://");
   const std::string scheme = sep == std::string::npos ? "" : uri.substr(0, sep);
   const std::string_view rest = sep == std::string::npos ? std::string_view(uri) : std::string_view(uri).substr(sep + 3);
-  const char* expected = role == LinkRole::Stand   ? "tcp://HOST:PORT or rtu:///dev/DEVICE?baud=…"
+  const bool modbus = role == LinkRole::Stand || role == LinkRole::Chamber;
+  const char* expected = modbus                    ? "tcp://HOST:PORT or rtu:///dev/DEVICE?baud=…"
                          : role == LinkRole::Probe ? "tcp://HOST:PORT or serial:///dev/DEVICE?baud=…"
                                                    : "HOST:PORT or tcp://HOST:PORT";
   if (uri.empty()) p.fail("scheme", std::string("empty; expected ") + expected);
   if (scheme == "tcp" || (scheme.empty() && role == LinkRole::SimControl)) {
     p.tcp(rest, out);
-  } else if (scheme == "rtu" && role == LinkRole::Stand) {
+  } else if (scheme == "rtu" && modbus) {
     p.line(LinkUri::Scheme::Rtu, rest, out);
   } else if (scheme == "serial" && role == LinkRole::Probe) {
     p.line(LinkUri::Scheme::Serial, rest, out);
   } else if (scheme == "rtu" && role == LinkRole::Probe) {
     p.fail("scheme", "rtu:// is the stand's Modbus line; the probe is tcp:// or serial://");
-  } else if (scheme == "serial" && role == LinkRole::Stand) {
-    p.fail("scheme", "serial:// is the probe's line; the stand is tcp:// (Modbus TCP) or rtu:// (Modbus RTU)");
+  } else if (scheme == "serial" && modbus) {
+    p.fail("scheme", std::string("serial:// is the probe's line; the ") + (role == LinkRole::Stand ? "stand" : "chamber") +
+                         " is tcp:// (Modbus TCP) or rtu:// (Modbus RTU)");
   } else {
     p.fail("scheme", (scheme.empty() ? std::string("missing") : "'" + scheme + "://' is not known") + "; expected " +
                          expected);

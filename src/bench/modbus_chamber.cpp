@@ -44,7 +44,7 @@ std::string fmt(double v) {
 
 ModbusChamber::ModbusChamber(ChamberConfig config) : config_(std::move(config)) {
   limits_ = {config_.min_set_point_degc, config_.max_set_point_degc, config_.max_ramp_degc_per_min};
-  link_ = parse_link_uri(config_.uri, LinkRole::Stand);
+  link_ = parse_link_uri(config_.uri, LinkRole::Chamber);
   if (link_.is_tcp()) link_.host = ipv4_address(link_);
   ctx_ = link_.is_tcp() ? modbus_new_tcp(link_.host.c_str(), link_.port)
                         : modbus_new_rtu(link_.device.c_str(), link_.baud, link_.parity, link_.data_bits, link_.stop_bits);

@@ -176,7 +176,7 @@ PreparedRun prepare_run(const RunRequest& r, int console_fd) {
     throw InputError("--operator: must be console or auto, got '" + r.operator_kind + "'");
   check_option_uri("--turntable", r.turntable_uri, LinkRole::Stand);
   check_option_uri("--probe", r.probe_uri, LinkRole::Probe);
-  check_option_uri("--chamber", r.chamber_uri, LinkRole::Stand);
+  check_option_uri("--chamber", r.chamber_uri, LinkRole::Chamber);
   check_option_uri("--sim-control", r.sim_control, LinkRole::SimControl);
   p.bench = load_bench(r.bench_path);
   p.bench_text = read_text(r.bench_path, "bench file");

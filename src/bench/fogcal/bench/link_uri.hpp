@@ -3,7 +3,7 @@
 //   tcp://HOST:PORT                                          the stand (Modbus TCP), the probe (a
 //                                                            serial-to-Ethernet converter), fogcal-sim's
 //                                                            control port (also plain HOST:PORT)
-//   rtu:///dev/DEVICE?baud=115200&parity=N&data=8&stop=1     the stand (Modbus RTU)
+//   rtu:///dev/DEVICE?baud=115200&parity=N&data=8&stop=1     the stand, the chamber (Modbus RTU)
 //   serial:///dev/DEVICE?baud=115200&parity=N&data=8&stop=1  the probe (a serial line)
 
 #include <cstdint>
@@ -16,6 +16,7 @@ namespace fogcal::bench {
 /// What a link is for: each accepts its own schemes.
 enum class LinkRole {
   Stand,       // tcp:// or rtu://
+  Chamber,     // tcp:// or rtu:// (a thermal chamber's Modbus controller)
   Probe,       // tcp:// or serial://
   SimControl,  // tcp:// or HOST:PORT
 };
