@@ -8,6 +8,8 @@
 // has no floor, and has none of its floors; 5 σ over 33 values fails by chance with p < 2e-5.
 #include <gtest/gtest.h>
 
+#include <optional>
+
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/prctl.h>
@@ -69,12 +71,18 @@ inline std::string slurp(const std::string& path) {
   return s.str();
 }
 
+/// The child's exit code (128 + the signal that ended it) if it has ended, reaping it; else nothing.
+inline std::optional<int> exit_code_if_ended(Child& c) {
+  int status = 0;
+  if (::waitpid(c.pid, &status, WNOHANG) != c.pid) return std::nullopt;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
 /// Waits for the child; its exit code, or −1 after `timeout` (then it is killed).
 inline int wait_for(Child& c, std::chrono::seconds timeout) {
   const auto deadline = std::chrono::steady_clock::now() + timeout;
-  int status = 0;
   while (std::chrono::steady_clock::now() < deadline) {
-    if (::waitpid(c.pid, &status, WNOHANG) == c.pid) return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    if (const std::optional<int> code = exit_code_if_ended(c)) return *code;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   ::kill(c.pid, SIGKILL);

@@ -36,6 +36,9 @@ struct Fault {
   std::array<std::size_t, 3> steps{2, 4, 12};
 };
 
+// The test's name in ctest and in failure messages (not its bytes).
+void PrintTo(const Fault& fault, std::ostream* os) { *os << fault.name; }
+
 class FaultMatrix : public EndToEnd, public ::testing::WithParamInterface<Fault> {};
 
 TEST_P(FaultMatrix, EndsCompleteWithEveryInvariant) {
@@ -74,24 +77,48 @@ TEST_P(FaultMatrix, EndsCompleteWithEveryInvariant) {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
   });
+  // Stopped and joined on every way out, a failed assertion's early return too.
+  const auto join = [&](std::thread* w) {
+    done = true;
+    w->join();
+  };
+  std::unique_ptr<std::thread, decltype(join)> stop_watcher(&watcher, join);
+
+  // Held runs are resumed (the operator script gives up after three recoveries), also while the
+  // faults are still being injected: a run that needed more recoveries than that has ended held
+  // before the next step to inject at.
+  std::vector<int> exits;
+  std::vector<std::string> resume = args;
+  resume.push_back("--resume");
+  Child run = spawn(args, (dir_ / "run-0.log").string());
+  bool ended = false;  // the run has ended for good (complete, or held too often, or failed)
+  const auto on_exit = [&](int code) {
+    exits.push_back(code);
+    if (code != 3 || exits.size() > 6) {
+      ended = true;
+      return;
+    }
+    run = spawn(resume, (dir_ / ("run-" + std::to_string(exits.size()) + ".log")).string());
+  };
 
   // Inject at each step once its acquisition is under way (its Acquiring/Turning line is in the
   // log after the previous step's completion), remembering the probe time of each injection.
   std::vector<double> injected_at;
-  std::vector<int> exits;
   std::uint64_t counter_before = 0;
-  Child run = spawn(args, (dir_ / "run-0.log").string());
   for (std::size_t step : fault.steps) {
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
     bool ready = false;
-    while (!ready && std::chrono::steady_clock::now() < deadline) {
+    while (!ready && !ended && std::chrono::steady_clock::now() < deadline) {
       const std::string log = slurp(store_ + ".log");
       const std::size_t after = step == 0 ? 0 : log.find("step " + std::to_string(step) + " complete");
       ready = after != std::string::npos &&
               (log.find("-> Acquiring", after) != std::string::npos || log.find("-> Turning", after) != std::string::npos);
-      if (!ready) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      if (ready) break;
+      if (const std::optional<int> code = exit_code_if_ended(run)) on_exit(*code);
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
-    ASSERT_TRUE(ready) << "step " << step + 1 << " never under way: " << slurp(run.output_path);
+    ASSERT_TRUE(ready) << "step " << step + 1 << " never under way (exits " << ::testing::PrintToString(exits)
+                       << "): " << slurp(run.output_path);
     std::this_thread::sleep_for(std::chrono::milliseconds(30));  // 3 s of probe time into it
     {
       std::lock_guard lock(sim_mutex);
@@ -105,17 +132,8 @@ TEST_P(FaultMatrix, EndsCompleteWithEveryInvariant) {
       ASSERT_EQ(sim->control(fault.undo).substr(0, 2), "ok") << fault.undo;
     }
   }
-  // Held runs are resumed (the operator script gives up after three recoveries).
-  for (int k = 1;; ++k) {
-    const int code = wait_for(run, std::chrono::seconds(180));
-    exits.push_back(code);
-    if (code != 3 || k > 6) break;
-    std::vector<std::string> resume = args;
-    resume.push_back("--resume");
-    run = spawn(resume, (dir_ / ("run-" + std::to_string(k) + ".log")).string());
-  }
-  done = true;
-  watcher.join();
+  while (!ended) on_exit(wait_for(run, std::chrono::seconds(180)));
+  stop_watcher.reset();
   ASSERT_EQ(exits.back(), 0) << "exits " << ::testing::PrintToString(exits) << "\n" << slurp(run.output_path);
   for (int code : exits) EXPECT_TRUE(code == 0 || code == 3) << ::testing::PrintToString(exits);
   EXPECT_TRUE(slow_stops.empty()) << "the stand still moved 1 s after: " << ::testing::PrintToString(slow_stops);
