@@ -32,7 +32,7 @@ fogcal_fuzz_target(points_csv fogcal_files)
 fogcal_fuzz_target(allan_input fogcal_files)
 fogcal_fuzz_target(truth_file fogcal_files nlohmann_json::nlohmann_json)
 fogcal_fuzz_target(coefficient_image fogcal_wire)
-fogcal_fuzz_target(coefficient_file fogcal_bench nlohmann_json::nlohmann_json)
+fogcal_fuzz_target(coefficient_file fogcal_files nlohmann_json::nlohmann_json)
 
 # The list the scripts run (scripts/test, scripts/fuzz-long): one name per line.
 get_property(names GLOBAL PROPERTY FOGCAL_FUZZ_NAMES)

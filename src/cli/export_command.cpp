@@ -8,6 +8,7 @@
 #include <optional>
 
 #include "fogcal/bench/atomic_file.hpp"
+#include "fogcal/bench/calibration_temperatures.hpp"
 #include "fogcal/bench/coefficient_file.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"

@@ -97,12 +97,12 @@ struct CoefficientFile {
 wire::coeff::Correction correction_of(const model::CoefficientSet& c);
 
 /// Mean, min and max of the gyro- and accelerometer-block temperatures over the frames of every
-/// completed step's summarised attempt. Frames: how many.
+/// completed step's summarised attempt (read from a store by bench::calibration_temperatures,
+/// fogcal/bench/calibration_temperatures.hpp). Frames: how many.
 struct CalibrationTemperatures {
   TemperatureRange gyro, accel;
   std::uint64_t frames = 0;
 };
-CalibrationTemperatures calibration_temperatures(const RunStore& store, std::int64_t run);
 
 /// Everything export needs to build the file.
 struct CoefficientFileSources {
