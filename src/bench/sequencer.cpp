@@ -532,6 +532,7 @@ class Sequencer::Impl {
 
   /// Puts the stand back in a state to acquire after `problem`, if the operator agrees.
   void recover(std::string problem) {
+    soaking_ = false;
     s_.stand_.quick_stop_all();
     keep_what_was_read();
     attempt_open_ = false;
@@ -605,7 +606,6 @@ class Sequencer::Impl {
       } catch (const ProbeLinkError& e) {
         recover(e.what());
       } catch (const ChamberError& e) {
-        soaking_ = false;
         recover(e.what());
       }
     }
@@ -896,7 +896,7 @@ class Sequencer::Impl {
     const double took = probe_seconds(f.frame) - soak_start_;
     soak_time_ += took;
     const double ramp = s_.chamber_->limits().max_ramp_degc_per_min / 60.0;
-    soak_estimated_ += std::abs(st.set_point_degc - from) / ramp + st.stable_for;
+    soak_estimated_ += (ramp > 0.0 ? std::abs(st.set_point_degc - from) / ramp : 0.0) + st.stable_for;
     log("soaked at " + format(st.set_point_degc, 1) + " degC in " + format(took / 60.0, 1) + " min of probe time (block " +
         format(block_degc_, 2) + " degC, rate " + format(block_rate_ * 60.0, 4) + " degC/min)");
   }
