@@ -1,7 +1,32 @@
 include(GoogleTest)
+
+# One precompiled header of what the tests include most (GoogleTest, nlohmann-json, Eigen, the
+# standard library), reused by every test program: a third of a test's compile time is these
+# headers. Off by default under a compiler launcher (ccache compiles whatever uses a precompiled
+# header uncached unless told otherwise, and is the faster of the two for a local rebuild), so on
+# in CI's fresh builds.
+if(CMAKE_CXX_COMPILER_LAUNCHER)
+  set(fogcal_test_pch_default OFF)
+else()
+  set(fogcal_test_pch_default ON)
+endif()
+option(FOGCAL_TEST_PCH "A precompiled header for the test programs" ${fogcal_test_pch_default})
+if(FOGCAL_TEST_PCH)
+  add_library(fogcal_test_pch OBJECT test_pch.cpp)
+  target_link_libraries(fogcal_test_pch PRIVATE GTest::gtest GTest::gmock nlohmann_json::nlohmann_json Eigen3::Eigen)
+  target_precompile_headers(fogcal_test_pch PRIVATE
+    <gtest/gtest.h> <gmock/gmock.h> <nlohmann/json.hpp> <Eigen/Dense>
+    <algorithm> <array> <atomic> <chrono> <cmath> <cstdint> <cstdio> <filesystem> <fstream> <functional>
+    <map> <memory> <optional> <random> <set> <sstream> <string> <thread> <variant> <vector>)
+endif()
+
 function(fogcal_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock)
+  if(TARGET fogcal_test_pch)
+    target_link_libraries(${name} PRIVATE nlohmann_json::nlohmann_json Eigen3::Eigen)
+    target_precompile_headers(${name} REUSE_FROM fogcal_test_pch)
+  endif()
   # Only a deliberate skip (a missing Python peer, outside CI) is a skip: GoogleTest also prints
   # "[  SKIPPED ]" for the tests of a suite whose SetUpTestSuite failed, which must fail.
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: no allantools venv")
