@@ -76,6 +76,25 @@ TEST(BenchFile, MinimalFileHasTheDefaults) {
   EXPECT_EQ(b.turntable.units_per_deg, 1.0);
   EXPECT_FALSE(b.probe.noise);
   EXPECT_EQ(b.probe.frame_timeout, 2000ms);
+  // The simulated probe type, and the plausibility bounds of docs/model.md §Plausibility.
+  EXPECT_EQ(b.probe.nominal.gyro, model::NominalScales{}.gyro);
+  EXPECT_EQ(b.probe.nominal.accel, model::NominalScales{}.accel);
+  EXPECT_EQ(b.probe.type_name, "");
+  EXPECT_EQ(b.probe.scale_error_limit_ppm, 50000.0);
+  EXPECT_EQ(b.probe.misalignment_limit_deg, 1.0);
+}
+
+TEST(BenchFile, ProbeTypeAndPlausibilityBounds) {
+  const auto b = bench::parse_bench(std::string(kGood) +
+                                        "scale_error_limit_ppm = 20000\nmisalignment_limit_deg = 0.5\n"
+                                        "[probe.type]\nname = \"FOG-HALF\"\ngyro_counts_per_rad = 1e6\n"
+                                        "accel_counts_per_m_per_s2_s = 20000\n",
+                                    "type.toml");
+  EXPECT_EQ(b.probe.type_name, "FOG-HALF");
+  EXPECT_EQ(b.probe.nominal.gyro, 1e6);
+  EXPECT_EQ(b.probe.nominal.accel, 20000.0);
+  EXPECT_EQ(b.probe.scale_error_limit_ppm, 20000.0);
+  EXPECT_EQ(b.probe.misalignment_limit_deg, 0.5);
 }
 
 std::string error_of(const std::string& text) {
@@ -101,6 +120,11 @@ TEST(BenchFile, BadFilesGiveOneLineNamingFileLineAndField) {
             "bad.toml:11: probe.noise.gyro_bias_instability_deg_per_h: must be a number or an array of 3 numbers (x, y, z)");
   EXPECT_EQ(error_of(good + "[probe.noise]\naccel_white_ug_per_root_hz = -1\n"),
             "bad.toml:11: probe.noise.accel_white_ug_per_root_hz: must be between 0 and 1e+06, got -1");
+  EXPECT_EQ(error_of(good + "[probe.type]\ngyro_counts_per_rad = 0\n"),
+            "bad.toml:11: probe.type.gyro_counts_per_rad: must be between 1 and 1e+12, got 0");
+  EXPECT_EQ(error_of(good + "[probe.type]\nsign = [1, 1, 1]\n"), "bad.toml:11: probe.type.sign: unknown field");
+  EXPECT_EQ(error_of(good + "scale_error_limit_ppm = 0\n"),
+            "bad.toml:10: probe.scale_error_limit_ppm: must be between 1 and 1e+06, got 0");
   EXPECT_EQ(error_of(good + "[simulator]\nnoise = \"loud\"\n"),
             "bad.toml:11: simulator.noise: must be none, default or table1, got 'loud'");
   std::string t = kGood;

@@ -125,7 +125,7 @@ class EndToEnd : public ::testing::Test {
 
     const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
     const calib::Observations obs = store->observations(*store->latest_run());
-    const model::CoefficientSet truth = bench::load_truth_coefficients(truth_);
+    const model::CoefficientSet truth = bench::load_truth_coefficients(truth_, obs.nominal);  // the run's probe type
     sim::WorldConfig w;
     w.probe.noise = sim::ProbeNoise::preset(sim::NoisePreset::Default);
     w.probe.sample_rate = 10.0;

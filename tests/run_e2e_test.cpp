@@ -26,6 +26,64 @@ TEST_F(RunEndToEnd, FullPlanOverModbusTcpMatchesTheTruth) {
   auto sim = start_sim(3, 100.0);
   Child run = spawn(run_args(*sim, FOGCAL_SOURCE_DIR "/plans/six-position-24.toml", false), (dir_ / "run.log").string());
   ASSERT_EQ(wait_for(run, std::chrono::seconds(240)), 0) << slurp(run.output_path);
+  // A correctly wired stand is not taken for a wrong one (docs/sequencer.md §Wiring).
+  EXPECT_EQ(count_in_log(store_, "Wiring"), 0u) << slurp(store_ + ".log");
+  check_solution();
+}
+
+// A stand whose azimuth turns the other way than its position says (the independent
+// stand with its azimuth reversed): before, the run completed and solved to a gyro scale error
+// of −2e6 ppm. Now the first turn holds the run, naming the axis and the cause, which the earth
+// rate across the position's four headings confirms is the stand's; no turn is kept.
+TEST_F(RunEndToEnd, AReversedAzimuthHoldsAtTheFirstTurnNamingTheAxis) {
+  auto sim = start_sim(3, 100.0, {"--fault", "wiring 0 reversed"});
+  const std::string plan = short_plan(200);
+  Child run = spawn(run_args(*sim, plan, false), (dir_ / "run.log").string());
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(240)), 3) << slurp(run.output_path);
+  const std::string log = slurp(store_ + ".log");
+  EXPECT_NE(log.find("-> Held: step 5, the turn with +X up: azimuth axis (stand axis 0) reversed: "), std::string::npos) << log;
+  EXPECT_NE(log.find("the earth rate across this position's headings turns the wrong way too"), std::string::npos) << log;
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  const std::int64_t id = *store->latest_run();
+  EXPECT_EQ(store->run(id).status, bench::RunStatus::Held);
+  EXPECT_EQ(store->first_incomplete_step(id), 4u);  // the four headings of +X up, then the turn
+  EXPECT_GE(store->attempts(id, 4), 1);             // its frames are kept all the same
+  EXPECT_EQ(store->observations(id).turns.size(), 0u);
+}
+
+// Raw encoder counts that run against the position: held at the first move of the azimuth.
+TEST_F(RunEndToEnd, EncoderCountsAgainstThePositionHoldAtTheFirstMove) {
+  auto sim = start_sim(3, 100.0, {"--fault", "wiring 0 counts-reversed"});
+  Child run = spawn(run_args(*sim, short_plan(200), false), (dir_ / "run.log").string());
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(240)), 3) << slurp(run.output_path);
+  const std::string log = slurp(store_ + ".log");
+  EXPECT_NE(log.find("-> Held: step 2, stand axis 0: its raw encoder counts went -90.0 deg while its position went +90.0 deg"),
+            std::string::npos)
+      << log;
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  EXPECT_EQ(store->first_incomplete_step(*store->latest_run()), 1u);
+}
+
+// A probe type of its own (docs/bench-file.md §[probe.type]): half the simulated type's gyro
+// counts per rad, about twice its accelerometer counts. fogcal-sim and fogcal read the same bench
+// file; the run's header carries the type, the sequencer's checks, the solve and its truth use it.
+TEST_F(RunEndToEnd, AProbeTypeOfItsOwnRunsAndSolvesWithinTheNoise) {
+  std::string text = slurp(FOGCAL_SOURCE_DIR "/benches/sim.toml");
+  text.insert(text.find("[probe.noise]"),
+              "[probe.type]\nname = \"FOG-HALF\"\ngyro_counts_per_rad = 1.0e6\naccel_counts_per_m_per_s2_s = 20000.0\n\n");
+  const std::string bench = (dir_ / "bench.toml").string();
+  std::ofstream(bench) << text;
+  auto sim = std::make_unique<SimProcess>(std::vector<std::string>{"--bench", bench, "--seed", "11", "--noise", "default",
+                                                                   "--time-scale", "100", "--truth-out", truth_});
+  std::vector<std::string> args = run_args(*sim, short_plan(200), false);
+  ASSERT_EQ(args[2], "--bench");
+  args[3] = bench;
+  Child run = spawn(args, (dir_ / "run.log").string());
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(240)), 0) << slurp(run.output_path);
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  const bench::RunHeader h = store->run(*store->latest_run());
+  EXPECT_EQ(h.nominal.gyro, 1.0e6);
+  EXPECT_EQ(h.nominal.accel, 20000.0);
   check_solution();
 }
 

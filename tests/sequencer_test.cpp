@@ -9,6 +9,7 @@
 
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/sequencer.hpp"
+#include "fogcal/bench/wiring_check.hpp"
 #include "fogcal/calib/closed_form.hpp"
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/units.hpp"
@@ -439,3 +440,98 @@ INSTANTIATE_TEST_SUITE_P(
         AbsurdFrame{"Repeated", [](Frame& d, doubles::WorldProbe& p) { p.repeat.insert(d.sequence); }, "sequence repeated"},
         AbsurdFrame{"SequenceBack", [](Frame& d, auto&) { d.sequence -= 5; }, "sequence went back"}),
     [](const ::testing::TestParamInfo<AbsurdFrame>& i) { return std::string(i.param.name); });
+
+// ---- the wiring checks (docs/sequencer.md §Wiring) on a default-noise World's observations ----
+
+namespace wiring {
+
+using namespace fogcal;
+
+struct Position {
+  calib::RateTurn turn;                   // the first +360° turn of the plan, +X up
+  std::vector<calib::StaticPoint> points;  // the four headings of +X up before it
+};
+
+Position first_position(std::uint64_t seed) {
+  sim::WorldOptions o;
+  o.seed = seed;
+  o.noise = sim::NoisePreset::Default;
+  sim::World world(sim::random_world(o));
+  const calib::Observations obs = sim::run_plan(world, default_plan());
+  Position p;
+  p.turn = obs.turns.front();
+  for (const calib::StaticPoint& s : obs.points)
+    if (s.up == p.turn.up) p.points.push_back(s);
+  return p;
+}
+
+/// As a stand reports it whose azimuth turns the other way than its position says.
+Position azimuth_reversed(Position p) {
+  p.turn.angle = -p.turn.angle;
+  for (calib::StaticPoint& s : p.points) s.encoder.azimuth = -s.encoder.azimuth;
+  return p;
+}
+
+/// As a probe reports it whose gyro channel `axis` has the opposite sign.
+Position gyro_reversed(Position p, int axis) {
+  p.turn.gyro_counts[axis] = -p.turn.gyro_counts[axis];
+  for (calib::StaticPoint& s : p.points) s.gyro_rate[axis] = -s.gyro_rate[axis];
+  return p;
+}
+
+std::string check(const Position& p) {
+  return bench::check_turn_wiring(p.turn, model::NominalScales{}, p.points, 0.1).value_or("");
+}
+
+TEST(Wiring, ACorrectBenchPassesOverSeeds) {
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    const Position p = first_position(seed);
+    ASSERT_EQ(p.points.size(), 4u);
+    ASSERT_EQ(p.turn.up, model::UpAxis::PlusX);
+    EXPECT_EQ(check(p), "") << "seed " << seed;
+    EXPECT_EQ(bench::earth_rate_sense(p.points, p.turn.up), 1) << "seed " << seed;
+  }
+}
+
+TEST(Wiring, AReversedAzimuthIsTheStandsByTheEarthRate) {
+  const Position p = azimuth_reversed(first_position(3));
+  EXPECT_EQ(bench::earth_rate_sense(p.points, p.turn.up), -1);
+  EXPECT_EQ(check(p).rfind("the turn with +X up: azimuth axis (stand axis 0) reversed: the stand reported a turn of ", 0), 0u)
+      << check(p);
+}
+
+TEST(Wiring, AReversedUpGyroIsTheProbesByTheEarthRate) {
+  const Position p = gyro_reversed(first_position(3), 0);
+  EXPECT_EQ(check(p).rfind("the turn with +X up: probe gyro x reversed: ", 0), 0u) << check(p);
+}
+
+TEST(Wiring, AReversedHorizontalGyroTurnsTheEarthRateAlone) {
+  const Position p = gyro_reversed(first_position(3), 1);
+  EXPECT_NE(check(p).find("the earth rate across this position's headings turns against the stand's azimuth"), std::string::npos)
+      << check(p);
+}
+
+TEST(Wiring, WithoutTheHeadingsEitherCauseIsNamed) {
+  Position p = azimuth_reversed(first_position(3));
+  p.points.clear();
+  EXPECT_NE(check(p).find("azimuth axis (stand axis 0) or probe gyro x reversed"), std::string::npos) << check(p);
+}
+
+TEST(Wiring, ATurnOnAnotherChannelOrScaleIsNamed) {
+  Position p = first_position(3);
+  std::swap(p.turn.gyro_counts[0], p.turn.gyro_counts[2]);
+  EXPECT_NE(check(p).find("the probe's gyro z saw"), std::string::npos) << check(p);
+  p = first_position(3);
+  p.turn.gyro_counts *= 1.25;  // a probe of another gyro scale than the declared one
+  EXPECT_NE(check(p).find("the probe's gyro scale is not the probe type's nominal"), std::string::npos) << check(p);
+}
+
+TEST(Wiring, EncoderCountsAgainstThePosition) {
+  EXPECT_FALSE(bench::check_encoder_direction(0, 90.0 * units::kDeg, 90.0 * units::kDeg));
+  EXPECT_FALSE(bench::check_encoder_direction(0, 0.5 * units::kDeg, -0.5 * units::kDeg));  // too small to judge
+  EXPECT_EQ(bench::check_encoder_direction(2, 90.0 * units::kDeg, -90.0 * units::kDeg).value_or("").rfind(
+                "stand axis 2: its raw encoder counts went -90.0 deg while its position went +90.0 deg", 0),
+            0u);
+}
+
+}  // namespace wiring

@@ -7,6 +7,7 @@
 
 #include <array>
 #include <bit>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -17,6 +18,7 @@
 #include "fogcal/bench/points_csv.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/calib/closed_form.hpp"
+#include "fogcal/model/units.hpp"
 #include "store_fixture.hpp"
 
 #include "fogcal_cli.hpp"
@@ -197,6 +199,41 @@ TEST_F(StoreCommands, SolveFullWithTheBenchNoiseModelMatchesTheTruth) {
   EXPECT_TRUE(j["reacquire"].empty());
   EXPECT_EQ(j["correlation"].size(), j["coefficients"].size());
   EXPECT_NEAR(j["stand"]["tilt_arcmin"]["estimate"].get<double>(), 0.0, 1e-6);
+}
+
+// The same run as a stand whose azimuth is reversed reports it: every azimuth the stand said is
+// the negative of the one the probe turned through (the independent stand, reversed). The
+// full fit "solves" it to a gyro scale error of about −2e6 ppm; fogcal solve says it is no probe's,
+// points at the wiring rather than at re-acquisition, and exits 4.
+TEST_F(StoreCommands, SolveOfAReversedAzimuthSaysImplausible) {
+  calib::Observations reversed = *observations_;
+  const auto negated = [](double a) { return std::fmod(2.0 * units::kPi - std::fmod(a, 2.0 * units::kPi), 2.0 * units::kPi); };
+  for (calib::StaticPoint& p : reversed.points) {
+    p.heading = negated(p.heading);
+    p.encoder.azimuth = negated(p.encoder.azimuth);
+  }
+  for (calib::RateTurn& t : reversed.turns) {
+    t.angle = -t.angle;
+    t.encoder.azimuth = negated(t.encoder.azimuth);
+  }
+  bench::save_points_csv(file("reversed.csv"), reversed);
+  const std::string args = "solve --points " + file("reversed.csv") + " --bench " + FOGCAL_SOURCE_DIR "/benches/sim.toml";
+  const Result j = run(args + " --json");
+  ASSERT_EQ(j.exit_code, 4) << j.out;
+  const auto out = nlohmann::json::parse(j.out);
+  ASSERT_FALSE(out["implausible"].empty()) << j.out;
+  bool gyro_scale = false;
+  for (const auto& line : out["implausible"]) gyro_scale = gyro_scale || line.get<std::string>().rfind("gyro.", 0) == 0;
+  EXPECT_TRUE(gyro_scale) << out["implausible"].dump();
+  const Result text = run(args);
+  EXPECT_EQ(text.exit_code, 4) << text.out;
+  EXPECT_NE(text.out.find("IMPLAUSIBLE"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("Check the bench's wiring and conventions before re-acquiring anything"), std::string::npos) << text.out;
+  EXPECT_EQ(text.out.find("re-acquire:"), std::string::npos) << text.out;
+  // The same data as measured: plausible.
+  const Result good = run("solve --points " + file("points.csv") + " --bench " + FOGCAL_SOURCE_DIR "/benches/sim.toml --json");
+  ASSERT_EQ(good.exit_code, 0) << good.out;
+  EXPECT_TRUE(nlohmann::json::parse(good.out)["implausible"].empty());
 }
 
 void expect_one_line_error(const Result& r, const std::string& line) {

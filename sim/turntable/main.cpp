@@ -93,11 +93,13 @@ int main(int argc, char** argv) {
 
   try {
     std::optional<model::Site> site;
+    model::NominalScales probe_type;  // the bench file's [probe.type], else the simulated type
     if (!bench_path.empty()) {
       const bench::BenchFile b = bench::load_bench(bench_path);
       const bench::SimulatorConfig& s = b.simulator;
       auto given = [&](const char* option) { return app.count(option) > 0; };
       site = b.site;
+      probe_type = b.probe.nominal;
       if (!given("--seed") && s.seed) seed = *s.seed;
       if (!given("--noise") && s.noise) noise = *s.noise;
       if (!given("--time-scale") && s.time_scale) time_scale = *s.time_scale;
@@ -116,6 +118,7 @@ int main(int argc, char** argv) {
     wo.seed = seed;
     wo.noise = sim::parse_noise_preset(noise);
     wo.stand_axes = stand_axes;
+    wo.nominal = probe_type;
     if (site) {
       wo.latitude = site->latitude;
       wo.height = site->height;

@@ -548,6 +548,21 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
          s.stand_.never_settle_next_move(a);
          return std::string("ok");
        }},
+      {"wiring", "AXIS normal|reversed|counts-reversed",
+       "wire AXIS wrongly (give it at start, `--fault \"wiring 0 reversed\"`, or before homing): `reversed` turns the "
+       "axis the other way than its position says (its motor and encoder wired the other way round, or a stand whose "
+       "positive sense is fogcal's negative); `counts-reversed` makes its raw encoder counts run against its "
+       "position; `normal` as built",
+       [](Simulator& s, In& in) {
+         const int a = axis(s, in);
+         std::string how;
+         in >> how;
+         if (how != "normal" && how != "reversed" && how != "counts-reversed")
+           throw std::invalid_argument("expected normal, reversed or counts-reversed");
+         std::lock_guard lock(s.lock_);
+         s.stand_.set_wiring(a, how == "reversed", how == "counts-reversed");
+         return std::string("ok");
+       }},
       {"probe-corrupt", "RATE", "flip one byte (after the sync) in this fraction of data frames",
        [](Simulator& s, In& in) {
          const double rate = argument<double>(in, std::nullopt, 0.0, 1.0, "expected a rate 0..1");

@@ -39,7 +39,11 @@ void StandController::power_cycle(Clock::time_point now) {
   for (int a = 0; a < 3; ++a) {
     Axis& x = axes_[a];
     if (a < axis_count() && world_.moving(a)) world_.stop(a, 4.0 * max_accel(a));
+    const double sense = x.sense;
+    const bool counts_reversed = x.counts_reversed;
     x = Axis{};
+    x.sense = sense;  // the wiring survives a restart
+    x.counts_reversed = counts_reversed;
     x.offset = zero(rng_);  // an incremental encoder's zero is wherever it powered up
   }
   estop_ = false;
@@ -54,7 +58,7 @@ float StandController::f32(const Axis& a, int offset) const {
 
 double StandController::reported(int axis) const {
   const double cpr = options_.counts_per_rev;
-  const double counts = std::round((world_.encoder(axis) - axes_[axis].offset) / kTwoPi * cpr);
+  const double counts = std::round(axes_[axis].sense * (world_.encoder(axis) - axes_[axis].offset) / kTwoPi * cpr);
   return counts / cpr * kTwoPi;
 }
 
@@ -69,7 +73,7 @@ std::uint16_t StandController::status(int axis) const {
   if (estop_) s |= st::kEStop;
   if (a.at_min) s |= st::kSoftLimitMin;
   if (a.at_max) s |= st::kSoftLimitMax;
-  if (a.rate_mode && a.enabled && std::abs(world_.velocity(axis) - f32(a, reg::kRateDemand) * kDeg) < 1e-9)
+  if (a.rate_mode && a.enabled && std::abs(a.sense * world_.velocity(axis) - f32(a, reg::kRateDemand) * kDeg) < 1e-9)
     s |= st::kRateStable;
   if (watchdog_tripped_) s |= st::kWatchdogTripped;
   if (a.homing) s |= st::kHoming;
@@ -100,8 +104,8 @@ void StandController::fill(std::uint16_t* r) const {
     b[reg::kFaultCode] = x.fault;
     const double pos = reported(a);
     putf(reg::axis_base(a) + reg::kActualPosition, pos / kDeg);
-    putf(reg::axis_base(a) + reg::kActualVelocity, world_.velocity(a) / kDeg);
-    const auto counts = static_cast<std::int64_t>(std::llround(pos / kTwoPi * options_.counts_per_rev));
+    putf(reg::axis_base(a) + reg::kActualVelocity, x.sense * world_.velocity(a) / kDeg);
+    const auto counts = (x.counts_reversed ? -1 : 1) * static_cast<std::int64_t>(std::llround(pos / kTwoPi * options_.counts_per_rev));
     put32(reg::axis_base(a) + reg::kEncoderCounts,
           wire::encode_u32(static_cast<std::uint32_t>(static_cast<std::uint64_t>(counts)), order));
     putf(reg::axis_base(a) + reg::kSoftLimitMin, options_.limits[a].min_deg);
@@ -181,7 +185,7 @@ void StandController::apply_command(int axis, Axis& a) {
     case Mode::Off: break;
     case Mode::Position: {
       a.target = f32(a, reg::kTarget) * kDeg;
-      double world_target = a.target + a.offset;
+      double world_target = a.sense * a.target + a.offset;
       if (a.no_settle) {  // stuck off target: it never comes into the window
         world_target += 3.0 * options_.limits[axis].window_arcsec * kArcsec;
         a.no_settle = false;
@@ -195,7 +199,7 @@ void StandController::apply_command(int axis, Axis& a) {
       break;
     }
     case Mode::Rate:
-      world_.run_at(axis, f32(a, reg::kRateDemand) * kDeg, acc);
+      world_.run_at(axis, a.sense * f32(a, reg::kRateDemand) * kDeg, acc);
       a.rate_mode = true;
       a.position_move = false;
       a.in_position = false;
@@ -300,6 +304,12 @@ void StandController::disable_all_with(std::uint16_t code) {
   }
 }
 
+void StandController::set_wiring(int axis, bool reversed, bool counts_reversed) {
+  Axis& a = axes_.at(static_cast<std::size_t>(axis));
+  a.sense = reversed ? -1.0 : 1.0;
+  a.counts_reversed = counts_reversed;
+}
+
 void StandController::latch_fault(int axis, std::uint16_t code) {
   quick_stop(axis);
   axes_.at(static_cast<std::size_t>(axis)).enabled = false;
@@ -325,7 +335,7 @@ void StandController::tick(Clock::time_point now) {
       x.offset = 0.0;  // the encoder is zeroed on the index mark
     }
     if (x.rate_mode && moving && x.homed) {
-      const double v = world_.velocity(a);
+      const double v = x.sense * world_.velocity(a);
       if ((v < 0.0 && pos <= lim.min_deg) || (v > 0.0 && pos >= lim.max_deg)) {
         latch_fault(a, u16(FaultCode::SoftLimit));
       }

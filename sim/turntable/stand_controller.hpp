@@ -49,6 +49,11 @@ class StandController {
   void estop();
   void latch_fault(int axis, std::uint16_t code);
   void never_settle_next_move(int axis) { axes_.at(static_cast<std::size_t>(axis)).no_settle = true; }
+  /// A wrongly wired stand (docs/turntable-modbus.md §Simulator control): `reversed` turns the
+  /// axis the other way than its reported position says (a motor and encoder wired the other way
+  /// round, or a stand whose positive sense is fogcal's negative); `counts_reversed` makes its
+  /// raw encoder counts run against its position. Set before homing (at start, `--fault`).
+  void set_wiring(int axis, bool reversed, bool counts_reversed);
   int axis_count() const { return world_.config().stand.axis_count; }
   std::uint16_t status(int axis) const;
   std::uint16_t fault(int axis) const { return axes_.at(static_cast<std::size_t>(axis)).fault; }
@@ -64,6 +69,8 @@ class StandController {
     double target = 0.0;          // rad, reported frame
     double settled_since = -1.0;  // stand time the encoder entered the window
     double profile_end = 0.0;     // stand time the position profile ends
+    double sense = 1.0;           // +1, or −1 for a reversed axis: reported = sense·(world − offset)
+    bool counts_reversed = false; // raw encoder counts = −(position in counts)
   };
   float f32(const Axis& a, int offset) const;
   double reported(int axis) const;  // rad, quantised by the encoder

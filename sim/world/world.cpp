@@ -100,7 +100,7 @@ WorldConfig random_world(const WorldOptions& o) {
   const double offset = angle(rng);
   w.stand.north_offset = o.north_offset ? *o.north_offset : offset;
   w.stand.positioning_error = o.positioning_error;
-  w.probe.coefficients = o.coefficients ? *o.coefficients : random_coefficients(rng);
+  w.probe.coefficients = o.coefficients ? *o.coefficients : random_coefficients(rng, o.nominal);
   w.probe.noise = ProbeNoise::preset(o.noise);
   return w;
 }

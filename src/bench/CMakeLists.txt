@@ -9,7 +9,7 @@ target_link_libraries(fogcal_files PUBLIC fogcal_calib fogcal_wire
 
 configure_file(build_info.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/build_info.cpp @ONLY)
 add_library(fogcal_bench sha256.cpp run_store.cpp modbus_turntable.cpp probe_link.cpp probe_reader.cpp probe_clock.cpp
-            frame_check.cpp run_session.cpp sequencer.cpp operators.cpp json_text.cpp
+            frame_check.cpp wiring_check.cpp run_session.cpp sequencer.cpp operators.cpp json_text.cpp
             coefficient_file.cpp coefficient_transfer.cpp allan_store_record.cpp verification.cpp
             ${CMAKE_CURRENT_BINARY_DIR}/build_info.cpp)
 fogcal_include_dirs(fogcal_bench)

@@ -214,7 +214,7 @@ void read_noise(const Reader& r, const toml::table& t, double sample_rate, calib
 void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
   r.only_keys(t, "probe",
               {"uri", "sample_rate_hz", "command_timeout_ms", "frame_timeout_ms", "max_crc_errors_per_point", "gyro_limit_deg_per_s",
-               "accel_limit_g", "rest_rate_deg_per_s", "noise"});
+               "accel_limit_g", "rest_rate_deg_per_s", "scale_error_limit_ppm", "misalignment_limit_deg", "type", "noise"});
   p.uri = r.link_uri(t, "probe", LinkRole::Probe);
   p.sample_rate_hz = r.number(t, "sample_rate_hz", "probe", 10.0, 1.0, 65535.0);
   if (p.sample_rate_hz != std::floor(p.sample_rate_hz))  // the probe's SetRate takes whole Hz
@@ -228,8 +228,16 @@ void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
   p.gyro_limit_deg_per_s = r.number(t, "gyro_limit_deg_per_s", "probe", p.gyro_limit_deg_per_s, 1.0, 100000.0);
   p.accel_limit_g = r.number(t, "accel_limit_g", "probe", p.accel_limit_g, 1.5, 1000.0);
   p.rest_rate_deg_per_s = r.number(t, "rest_rate_deg_per_s", "probe", p.rest_rate_deg_per_s, 0.01, 10.0);
+  p.scale_error_limit_ppm = r.number(t, "scale_error_limit_ppm", "probe", p.scale_error_limit_ppm, 1.0, 1e6);
+  p.misalignment_limit_deg = r.number(t, "misalignment_limit_deg", "probe", p.misalignment_limit_deg, 0.001, 45.0);
   if (p.rest_rate_deg_per_s >= p.gyro_limit_deg_per_s)
     r.fail(t.get("rest_rate_deg_per_s"), "probe.rest_rate_deg_per_s", "must be below gyro_limit_deg_per_s");
+  if (const toml::table* type = r.table(t, "type", "probe", false)) {
+    r.only_keys(*type, "probe.type", {"name", "gyro_counts_per_rad", "accel_counts_per_m_per_s2_s"});
+    p.type_name = r.string(*type, "name", "probe.type").value_or("");
+    p.nominal.gyro = r.number(*type, "gyro_counts_per_rad", "probe.type", p.nominal.gyro, 1.0, 1e12);
+    p.nominal.accel = r.number(*type, "accel_counts_per_m_per_s2_s", "probe.type", p.nominal.accel, 1e-3, 1e12);
+  }
   if (const toml::table* noise = r.table(t, "noise", "probe", false)) {
     p.noise.emplace();
     read_noise(r, *noise, p.sample_rate_hz, *p.noise);

@@ -110,6 +110,9 @@ void check_resumable(const PreparedRun& p, const std::string& store_path) {
       h.site.gravity() != p.bench.site.gravity())
     throw InputError(run + " was at another site than " + p.request.bench_path +
                      " describes (latitude, height or gravity differ)");
+  if (h.nominal.gyro != p.bench.probe.nominal.gyro || h.nominal.accel != p.bench.probe.nominal.accel)
+    throw InputError(run + " was of another probe type than " + p.request.bench_path +
+                     " describes ([probe.type]: the nominal scales differ)");
 }
 
 }  // namespace
@@ -311,6 +314,7 @@ void RunSession::connect_and_begin(Turntable& stand, ProbeLink& probe) {
     h.turntable = stand.describe();
     h.probe_link = probe.describe();
     h.site = p_.bench.site;
+    h.nominal = p_.bench.probe.nominal;  // [probe.type]: what the solvers and the Allan input convert with
     h.sample_rate = p_.plan.sample_rate;
     h.step_count = p_.plan.steps.size();
     h.stand_axes = stand.axis_count();

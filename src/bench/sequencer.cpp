@@ -10,6 +10,7 @@
 #include "fogcal/bench/frame_check.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/probe_clock.hpp"
+#include "fogcal/bench/wiring_check.hpp"
 #include "fogcal/calib/observations.hpp"
 #include "fogcal/model/stand.hpp"
 #include "fogcal/wire/stand_registers.hpp"
@@ -43,6 +44,12 @@ double to_deg(double rad) { return rad / units::kDeg; }
 
 /// The data of an attempt is not good enough to keep: acquire the step again at once.
 struct Reacquire {
+  std::string why;
+};
+
+/// The bench is wired wrongly (docs/sequencer.md §Wiring): acquiring again would not help; the
+/// run is held with what was seen and its likely cause.
+struct WiringFault {
   std::string why;
 };
 
@@ -84,7 +91,7 @@ class Sequencer::Impl {
  public:
   Impl(Sequencer& s, const calib::Plan& plan, std::int64_t run, const model::Site& site)
       : s_(s), plan_(plan), run_(run), site_(site), dt_(1.0 / plan.sample_rate), start_(Clock::now()),
-        limits_(frame_limits(dt_, model::NominalScales{}.accel, model::NominalScales{}.gyro, s.options_.gyro_limit,
+        limits_(frame_limits(dt_, s.options_.nominal.accel, s.options_.nominal.gyro, s.options_.gyro_limit,
                              s.options_.accel_limit, s.options_.rest_rate)),
         reader_(s.probe_, s.options_.clock, s.options_.probe_timeout, s.options_.reader_thread) {
     // Positions in the order the plan first takes them, for "position 2 of 6".
@@ -433,8 +440,9 @@ class Sequencer::Impl {
       const AxisState& ax = cache_.axes.at(static_cast<std::size_t>(a));
       if (ax.fault) s_.stand_.reset_fault(a);
       s_.stand_.enable(a);
-      if (!ax.homed) s_.stand_.home(a);
+      if (!ax.homed || home_again_) s_.stand_.home(a);
     }
+    home_again_ = false;
     const std::size_t limit = static_cast<std::size_t>(std::ceil(s_.options_.home_timeout_s / dt_));
     for (std::size_t k = 0;; ++k) {
       poll_stand();
@@ -511,6 +519,14 @@ class Sequencer::Impl {
           recover("step " + std::to_string(step + 1) + ": " + std::to_string(bad_data) + " attempts not kept, the last: " + r.why);
           bad_data = 0;
         }
+      } catch (const WiringFault& w) {
+        flush();
+        attempt_open_ = false;
+        // Every axis homes again before the step is retried, so that its move (or turn) is made,
+        // and checked, again: a "continue" without a fix must not let the step through.
+        home_again_ = true;
+        recover("step " + std::to_string(step + 1) + ", " + w.why +
+                "; fix it, then continue (the step is acquired again; docs/sequencer.md §Wiring)");
       } catch (const TurntableError& e) {
         recover(e.what());
       } catch (const ProbeLinkError& e) {
@@ -554,8 +570,10 @@ class Sequencer::Impl {
     if (heading && std::abs(cache_.axes[0].position - *heading) > 1e-3) targets.emplace_back(0, *heading);
     if (!targets.empty()) {
       enter(RunState::Moving, position_ + (heading ? " at " + format(to_deg(*heading), 1) + " deg" : ""));
+      const TurntableState before = cache_;
       for (const auto& [axis, target] : targets) s_.stand_.move_to(axis, target);
       ready = wait_in_position(targets, "the move");
+      for (const auto& target : targets) check_encoder(target.first, before, cache_);
     }
     if (known_up_ != up) {
       if (s_.stand_.axis_count() == 1) {
@@ -573,6 +591,20 @@ class Sequencer::Impl {
     watched_.clear();
     watching_ = true;
     return ready;
+  }
+
+  /// Stand axis `axis`'s raw counts against its position over a move (docs/sequencer.md §Wiring).
+  void check_encoder(int axis, const TurntableState& before, const TurntableState& after) const {
+    if (after.counts_per_rev == 0) return;
+    const auto a = static_cast<std::size_t>(axis);
+    const double moved = after.axes.at(a).position - before.axes.at(a).position;
+    // A move of 2^30 counts or more could have wrapped the 32-bit difference: not judged.
+    if (std::abs(moved) / (2.0 * kPi) * static_cast<double>(after.counts_per_rev) >= 1073741824.0) return;
+    const auto counts = static_cast<std::int32_t>(static_cast<std::uint32_t>(after.axes.at(a).encoder_counts) -
+                                                  static_cast<std::uint32_t>(before.axes.at(a).encoder_counts));
+    const double counted = 2.0 * kPi * static_cast<double>(counts) / static_cast<double>(after.counts_per_rev);
+    if (const auto why = check_encoder_direction(axis, moved, counted))
+      throw WiringFault{*why};
   }
 
   /// The toolface turns freely: the angle equivalent to `toolface` nearest to where the axis is,
@@ -687,8 +719,7 @@ class Sequencer::Impl {
       if (k > limit) throw Reacquire{"the probe did not come to rest for the orientation check"};
       r = pump();
     }
-    const model::NominalScales nominal;
-    return sum / (static_cast<double>(n) * dt_ * nominal.accel * site_.gravity());
+    return sum / (static_cast<double>(n) * dt_ * s_.options_.nominal.accel * site_.gravity());
   }
 
   /// Empty if the accelerometers agree `up` is up; otherwise what they see ("−Y up", "no axis up").
@@ -905,6 +936,10 @@ class Sequencer::Impl {
     const std::optional<double> command_probe = clock_.probe_time_at(*commanded);
     turn.motion_start = std::max(0.0, command_probe ? *command_probe - turn.start_time : static_cast<double>(t.margin_frames) * dt_);
     turn.angle = cache_.axes[0].position - start.azimuth;
+    TurntableState at_start = cache_;
+    at_start.axes[0].position = start.azimuth;
+    at_start.axes[0].encoder_counts = start_counts;
+    check_encoder(0, at_start, cache_);
     if (cache_.counts_per_rev > 0) {
       // Exact: the raw counts' difference (modulo 2^32), not two float positions.
       const auto counts = static_cast<std::int32_t>(static_cast<std::uint32_t>(cache_.axes[0].encoder_counts) -
@@ -919,7 +954,19 @@ class Sequencer::Impl {
     r.summary = turn;
     flush();
     attempt_open_ = false;
+    check_turn_signs(turn);
     return r;
+  }
+
+  /// The turn's gyros against the stand's angle and, with the static points of the same position
+  /// acquired before it, the earth rate's sense (docs/sequencer.md §Wiring).
+  void check_turn_signs(const calib::RateTurn& turn) {
+    std::vector<calib::StaticPoint> same_position;
+    for (const StepRecord& done : s_.store_.steps(run_))
+      if (const auto* p = std::get_if<calib::StaticPoint>(&done.summary); p && p->up == turn.up && !done.station)
+        same_position.push_back(*p);
+    if (const auto why = check_turn_wiring(turn, s_.options_.nominal, same_position, s_.options_.turn_scale_tolerance))
+      throw WiringFault{*why};
   }
 
   Sequencer& s_;
@@ -940,6 +987,7 @@ class Sequencer::Impl {
   bool watching_ = false;       // keep every poll in watched_ (from the pose to the end of a window)
   std::vector<Poll> watched_;
   bool homed_ = false;
+  bool home_again_ = false;     // home every axis at the next recovery, homed or not (after a wiring fault)
   std::optional<model::UpAxis> known_up_;
   std::vector<model::UpAxis> positions_;
   std::size_t step_ = 0, step_count_ = 0;

@@ -5,6 +5,10 @@
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
+#include <sstream>
+
+#include "fogcal/calib/full_fit.hpp"
+#include "fogcal/model/units.hpp"
 
 namespace fogcal::calib::detail {
 
@@ -114,3 +118,31 @@ std::size_t worst_beyond(const std::vector<ShiftStatistic>& stats, const std::ve
 }
 
 }  // namespace fogcal::calib::detail
+
+namespace fogcal::calib {
+
+std::vector<std::string> implausibilities(const FullFitResult& fit, const PlausibilityBounds& bounds) {
+  std::vector<std::string> found;
+  const double scale_ppm = bounds.scale_error * 1e6, misalign_arcsec = bounds.misalignment / units::kArcsec;
+  for (const EstimatedValue& v : fit.values) {
+    std::ostringstream line;
+    line.precision(6);
+    if (v.unit == "ppm" && v.name.find(".scale_error") != std::string::npos && std::abs(v.value) > scale_ppm)
+      line << v.name << " = " << v.value << " ppm, beyond ±" << scale_ppm << " ppm";
+    else if (v.unit == "arcsec" && v.name.find(".misalign_") != std::string::npos && std::abs(v.value) > misalign_arcsec)
+      line << v.name << " = " << v.value / 3600.0 << " deg, beyond ±" << misalign_arcsec / 3600.0 << " deg";
+    if (!line.str().empty()) found.push_back(line.str());
+  }
+  const std::size_t flagged = fit.flagged().size(), all = fit.diagnostics.size();
+  if (fit.chi2_per_dof > bounds.chi2_per_dof && all > 0 &&
+      static_cast<double>(flagged) > bounds.flagged_fraction * static_cast<double>(all)) {
+    std::ostringstream line;
+    line.precision(4);
+    line << "chi2/dof " << fit.chi2_per_dof << " with " << flagged << " of " << all
+         << " observations flagged: the model does not describe these data at all";
+    found.push_back(line.str());
+  }
+  return found;
+}
+
+}  // namespace fogcal::calib

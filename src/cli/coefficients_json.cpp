@@ -104,7 +104,7 @@ nlohmann::json full_fit_json(const calib::FullFitResult& fit, const calib::Obser
   return j;
 }
 
-void print_full_fit_table(const calib::FullFitResult& fit, const std::vector<model::EngineeringValue>* truth) {
+void print_full_fit_table(const calib::FullFitResult& fit, const std::vector<model::EngineeringValue>* truth, bool implausible) {
   using namespace units;
   std::printf("%-24s %-16s", "coefficient", "unit");
   if (truth) std::printf(" %14s", "truth");
@@ -134,7 +134,8 @@ void print_full_fit_table(const calib::FullFitResult& fit, const std::vector<mod
               fit.covariance_scale > 1.0 ? "; covariance scaled by chi2/dof" : "");
   for (const calib::ObservationDiagnostic& d : fit.diagnostics)
     if (d.reacquire)
-      std::printf("re-acquire: %s %zu (%s up, %.1f deg): normalised residual %.1f sigma\n",
+      std::printf("%s: %s %zu (%s up, %.1f deg): normalised residual %.1f sigma\n",
+                  implausible ? "flagged (re-acquiring will not help: see below)" : "re-acquire",
                   d.kind == calib::ObservationDiagnostic::Kind::StaticPoint ? "static point" : "turn", d.index,
                   model::to_string(d.up).c_str(), d.heading / kDeg, d.normalised);
   std::printf("(pred_sigma: 1-sigma standard uncertainty of the full fit, weighted by %s; U(k=2) = 2 pred_sigma, the "

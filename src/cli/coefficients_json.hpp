@@ -31,6 +31,9 @@ nlohmann::json full_fit_json(const calib::FullFitResult& fit, const calib::Obser
 /// The coefficient table of `fogcal solve` and `fogcal export`: the columns of `fogcal simulate`
 /// (coefficient, unit, [truth], estimate, [error], pred_sigma, U(k=2)), the stand's rows, χ²/ν,
 /// the flagged observations and a line saying what σ and U are.
-void print_full_fit_table(const calib::FullFitResult& fit, const std::vector<model::EngineeringValue>* truth);
+/// `implausible`: the result is no probe's (calib::implausibilities); the flagged observations
+/// are then not offered for re-acquisition.
+void print_full_fit_table(const calib::FullFitResult& fit, const std::vector<model::EngineeringValue>* truth,
+                          bool implausible = false);
 
 }  // namespace fogcal::cli

@@ -34,10 +34,14 @@ struct SolveOptions {
   bool json = false;
 };
 
+/// `fogcal solve`'s exit code for a result no probe could have (docs/errors.md).
+constexpr int kImplausibleExit = 4;
+
 int run(const SolveOptions& o) {
   calib::Observations obs;
   std::optional<calib::ProbeNoiseModel> noise;  // from the bench file's [probe.noise], if any
   std::string noise_source;                     // where it came from
+  std::optional<bench::ProbeConfig> probe;      // the bench file's [probe]: the plausibility bounds
   std::string source;
   nlohmann::json where;
   std::unique_ptr<bench::RunStore> store;
@@ -51,8 +55,9 @@ int run(const SolveOptions& o) {
       throw bench::StoreError(o.store_path + ": run " + std::to_string(id) + " is incomplete: steps " + missing +
                               " of " + std::to_string(h.step_count) + " not completed");
     obs = store->observations(id);
-    if (o.method == "full" && o.bench_path.empty() && !h.bench_text.empty()) {
-      noise = bench::parse_bench(h.bench_text, o.store_path + " (bench file of run " + std::to_string(id) + ")").probe.noise;
+    if (o.bench_path.empty() && !h.bench_text.empty()) {
+      probe = bench::parse_bench(h.bench_text, o.store_path + " (bench file of run " + std::to_string(id) + ")").probe;
+      if (o.method == "full") noise = probe->noise;
       if (noise) noise_source = "the run's bench file [probe.noise]";
     }
     source = o.store_path + " run " + std::to_string(id) + " (plan " + h.plan_name + ", probe " + h.probe_serial + ")";
@@ -64,7 +69,8 @@ int run(const SolveOptions& o) {
   }
 
   if (!o.bench_path.empty()) {
-    noise = bench::load_bench(o.bench_path).probe.noise;
+    probe = bench::load_bench(o.bench_path).probe;
+    noise = probe->noise;
     noise_source = noise ? o.bench_path + " [probe.noise]" : "";
   }
   // The noise model's sample period is the observations' own (a point's duration over its frames),
@@ -94,9 +100,20 @@ int run(const SolveOptions& o) {
   if (!o.truth_path.empty())
     truth = model::engineering_values(bench::load_truth_coefficients(o.truth_path, obs.nominal));
 
+  // A result no probe could have (docs/model.md §Plausibility) is printed, said so, and not kept:
+  // fogcal export must not make a coefficient file of it.
+  std::vector<std::string> implausible;
+  if (fit) {
+    calib::PlausibilityBounds bounds;
+    if (probe) {
+      bounds.scale_error = probe->scale_error_limit_ppm * 1e-6;
+      bounds.misalignment = probe->misalignment_limit_deg * units::kDeg;
+    }
+    implausible = calib::implausibilities(*fit, bounds);
+  }
   // A stored run's full fit is kept in the store: export and report read it (docs/run-store.md).
   std::optional<std::int64_t> solution_id;
-  if (store && fit) {
+  if (store && fit && implausible.empty()) {
     bench::SavedSolution saved;
     saved.run = id;
     saved.software_version = bench::software_version();
@@ -119,17 +136,27 @@ int run(const SolveOptions& o) {
       }
       j.update(full_fit_json(*fit, obs));
       if (solution_id) j["solution_id"] = *solution_id;
+      j["implausible"] = implausible;
     }
     std::cout << j.dump(2) << "\n";
-    return 0;
+    return implausible.empty() ? 0 : kImplausibleExit;
   }
   std::printf("fogcal solve: %s, %zu static points, %zu turns, %s\n", source.c_str(), obs.points.size(), obs.turns.size(),
               fit ? (fit->noise_model_weights ? "full fit, weighted by the noise model" : "full fit, weighted by the sample spreads")
                   : "closed form");
   if (fit) {
-    print_full_fit_table(*fit, truth ? &*truth : nullptr);
+    print_full_fit_table(*fit, truth ? &*truth : nullptr, !implausible.empty());
     if (solution_id) std::printf("solution %lld saved in %s\n", static_cast<long long>(*solution_id), o.store_path.c_str());
-    return 0;
+    if (!implausible.empty()) {
+      std::printf("IMPLAUSIBLE: no probe has these values; this is not a calibration:\n");
+      for (const std::string& line : implausible) std::printf("  %s\n", line.c_str());
+      std::printf("Check the bench's wiring and conventions before re-acquiring anything (re-acquiring cannot fix "
+                  "this): the stand's positive azimuth turns clockwise seen from above, its inclination and "
+                  "toolface senses, the probe's channel signs and axis mapping and its nominal scales "
+                  "(docs/conventions.md, docs/bench-file.md [probe]). The solution is not saved%s.\n",
+                  store ? ": fogcal export will not use it" : "");
+    }
+    return implausible.empty() ? 0 : kImplausibleExit;
   }
   std::printf("%-24s %-16s", "coefficient", "unit");
   if (truth) std::printf(" %14s", "truth");

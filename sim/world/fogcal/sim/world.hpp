@@ -73,6 +73,7 @@ struct WorldOptions {
   double positioning_error = 10.0 * units::kArcsec;   // rad
   std::optional<double> north_offset;     // rad; random when empty
   std::optional<model::CoefficientSet> coefficients;  // random when empty
+  model::NominalScales nominal;           // the probe type's nominal scales (random coefficients)
 };
 
 /// Plausible true coefficients: gyro bias 0.1–0.2 °/h, g-sensitivity ~0.05 °/h/g, scale errors

@@ -13,6 +13,7 @@
 #include "fogcal/bench/input_error.hpp"
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/earth.hpp"
+#include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/noise_model.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
@@ -61,6 +62,14 @@ struct ProbeConfig {
   /// A frame whose gyros show more than this on any axis is not at rest: a static point or the
   /// margins of a turn that hold one are acquired again.
   double rest_rate_deg_per_s = 0.5;
+  /// A solved scale error or misalignment beyond these is no probe's: `fogcal solve` calls the
+  /// result implausible and points at the bench's wiring (docs/model.md §Plausibility).
+  double scale_error_limit_ppm = 50000.0;
+  double misalignment_limit_deg = 1.0;
+  /// [probe.type]: the probe type's nominal scales (docs/bench-file.md §[probe.type]); the
+  /// sequencer's checks, the run's header and so the solvers and the Allan input use them.
+  std::string type_name;         // empty: not named
+  model::NominalScales nominal;  // the simulated type's unless [probe.type] says otherwise
   /// [probe.noise], if given: the probe's random errors (SI), for solvers' noise models.
   std::optional<calib::ProbeNoiseModel> noise;
 };

@@ -17,6 +17,7 @@
 #include "fogcal/bench/turntable.hpp"
 #include "fogcal/calib/plan.hpp"
 #include "fogcal/model/positions.hpp"
+#include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/units.hpp"
 
 namespace fogcal::bench {
@@ -73,6 +74,12 @@ struct SequencerOptions {
   double accel_limit = 50.0 * units::kStandardGravity;      // m/s²
   /// Gyro rate (nominal scale, any axis) above which a frame is not at rest.
   double rest_rate = 0.5 * units::kDeg;                     // rad/s
+  /// The probe type's nominal scales: the frame limits, the orientation check and the wiring
+  /// checks convert counts with them.
+  model::NominalScales nominal;
+  /// A turn whose up-axis gyro (nominal scale) sees the stand's angle off by more than this
+  /// fraction holds the run (docs/sequencer.md §Wiring); a reversed sign always does.
+  double turn_scale_tolerance = 0.1;
   std::size_t flush_frames = 100;        // raw frames are committed at least this often
   /// Set (e.g. from a SIGINT handler) to stop at the next frame: the frames so far are committed,
   /// the stand quick-stopped, the run held (resumable).

@@ -138,6 +138,19 @@ class UnobservableError : public std::runtime_error {
 /// rank-deficient problem, std::runtime_error when the solver fails.
 FullFitResult fit_full(const Observations& observations, const FullFitOptions& options);
 
+/// What no probe's calibration looks like (docs/model.md §Plausibility): a result beyond these
+/// comes from a bench wired or configured against fogcal's conventions, not from a probe.
+struct PlausibilityBounds {
+  double scale_error = 0.05;       // |scale error| of any accelerometer or gyro, as a fraction
+  double misalignment = 0.01745329251994329577;  // rad (1°): |misalignment| of any axis pair
+  double chi2_per_dof = 10.0;      // far above 1 ...
+  double flagged_fraction = 0.5;   // ... with more than this fraction of the observations flagged
+};
+
+/// Empty if `fit` is plausible; else one finding a line, naming the value and the bound
+/// ("gyro.z.scale_error = -1999914 ppm, beyond ±50000 ppm").
+std::vector<std::string> implausibilities(const FullFitResult& fit, const PlausibilityBounds& bounds);
+
 /// Integrals over a turn's window of cos and sin of the azimuth encoder angle, ∫cos a(t) dt and
 /// ∫sin a(t) dt, from its trapezoidal profile by piecewise Gauss–Legendre quadrature (exact to
 /// rounding). Exposed for tests.
