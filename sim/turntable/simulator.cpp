@@ -548,8 +548,8 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
          s.stand_.never_settle_next_move(a);
          return std::string("ok");
        }},
-      {"wiring", "AXIS normal|reversed|counts-reversed",
-       "wire AXIS wrongly (give it at start, `--fault \"wiring 0 reversed\"`, or before homing): `reversed` turns the "
+      {"wiring", "AXIS HOW",
+       "wire AXIS as HOW says (give it at start, `--fault \"wiring 0 reversed\"`, or before homing): `reversed` turns the "
        "axis the other way than its position says (its motor and encoder wired the other way round, or a stand whose "
        "positive sense is fogcal's negative); `counts-reversed` makes its raw encoder counts run against its "
        "position; `normal` as built",

@@ -55,9 +55,9 @@ int run(const SolveOptions& o) {
       throw bench::StoreError(o.store_path + ": run " + std::to_string(id) + " is incomplete: steps " + missing +
                               " of " + std::to_string(h.step_count) + " not completed");
     obs = store->observations(id);
-    if (o.bench_path.empty() && !h.bench_text.empty()) {
+    if (o.method == "full" && o.bench_path.empty() && !h.bench_text.empty()) {
       probe = bench::parse_bench(h.bench_text, o.store_path + " (bench file of run " + std::to_string(id) + ")").probe;
-      if (o.method == "full") noise = probe->noise;
+      noise = probe->noise;
       if (noise) noise_source = "the run's bench file [probe.noise]";
     }
     source = o.store_path + " run " + std::to_string(id) + " (plan " + h.plan_name + ", probe " + h.probe_serial + ")";
