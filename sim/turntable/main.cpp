@@ -93,8 +93,10 @@ int main(int argc, char** argv) {
 
   try {
     std::optional<model::Site> site;
+    std::optional<bench::BenchFile> bench_file;
     if (!bench_path.empty()) {
-      const bench::BenchFile b = bench::load_bench(bench_path);
+      bench_file = bench::load_bench(bench_path);
+      const bench::BenchFile& b = *bench_file;
       const bench::SimulatorConfig& s = b.simulator;
       auto given = [&](const char* option) { return app.count(option) > 0; };
       site = b.site;
@@ -124,6 +126,12 @@ int main(int argc, char** argv) {
     o.world = sim::random_world(wo);
     o.world.probe.sample_rate = base_rate;
     if (site) o.world.site.surveyed_gravity = site->surveyed_gravity;
+    if (bench_file) {
+      // The stand moves as the bench file says it does (the stand-time model's profile and settle).
+      for (std::size_t a = 0; a < 3; ++a)
+        if (const auto& m = bench_file->turntable.motion[a]) o.world.stand.dynamics[a] = {m->rate, m->accel};
+      if (bench_file->turntable.in_position_settle) o.stand.settle_time = *bench_file->turntable.in_position_settle;
+    }
     o.stand.word_order = *order;
     o.stand.seed = seed;
     o.time_scale = time_scale;

@@ -132,11 +132,18 @@ void read_site(const Reader& r, const toml::table& t, model::Site& site) {
   if (auto g = r.number(t, "gravity_m_per_s2", "site", 9.7, 9.9)) site.surveyed_gravity = *g;
 }
 
-void read_travel(const Reader& r, const toml::table& t, const std::string& where, AxisTravel& travel) {
-  r.only_keys(t, where, {"min_deg", "max_deg"});
+void read_travel(const Reader& r, const toml::table& t, const std::string& where, AxisTravel& travel,
+                 std::optional<calib::AxisProfile>& motion) {
+  r.only_keys(t, where, {"min_deg", "max_deg", "rate_deg_per_s", "accel_deg_per_s2"});
   if (auto v = r.number(t, "min_deg", where, -1e6, 1e6)) travel.min = *v * kDeg;
   if (auto v = r.number(t, "max_deg", where, -1e6, 1e6)) travel.max = *v * kDeg;
   if (!(travel.min < travel.max)) r.fail(&t, where, "min_deg must be below max_deg");
+  // The stand's own move profile (the stand-time model's; docs/plan-design.md): both or neither.
+  const auto rate = r.number(t, "rate_deg_per_s", where, 0.01, 10000.0);
+  const auto accel = r.number(t, "accel_deg_per_s2", where, 0.01, 100000.0);
+  if (rate.has_value() != accel.has_value())
+    r.fail(&t, where, "give both rate_deg_per_s and accel_deg_per_s2 (the axis's move profile), or neither");
+  if (rate) motion = calib::AxisProfile{*rate * kDeg, *accel * kDeg};
 }
 
 void read_turntable(const Reader& r, const toml::table& t, TurntableConfig& c) {
@@ -144,7 +151,7 @@ void read_turntable(const Reader& r, const toml::table& t, TurntableConfig& c) {
   r.only_keys(t, "turntable",
               {"protocol", "uri", "unit_id", "word_order", "axes", "timeout_ms", "retries", "backoff_ms",
                "reconnect_attempts", "watchdog_ms", "poll_ms", "global_base", "axis_base", "units_per_deg", "azimuth",
-               "inclination", "toolface"});
+               "inclination", "toolface", "settle_s", "flip_s"});
   const std::string protocol = r.string(t, "protocol", "turntable").value_or("modbus");
   if (protocol != "modbus") r.fail(t.get("protocol"), "turntable.protocol", "must be \"modbus\", got '" + protocol + "'");
   c.protocol = protocol;
@@ -174,6 +181,8 @@ void read_turntable(const Reader& r, const toml::table& t, TurntableConfig& c) {
     }
   }
   c.units_per_deg = r.number(t, "units_per_deg", "turntable", 1.0, 1e-6, 1e6);
+  c.in_position_settle = r.number(t, "settle_s", "turntable", 0.0, 600.0);
+  c.flip_time = r.number(t, "flip_s", "turntable", 0.0, 36000.0);
   if (c.units_per_deg <= 0.0) r.fail(t.get("units_per_deg"), "turntable.units_per_deg", "must be positive");
   for (int a = 0; a < 3; ++a) {
     const toml::table* lim = r.table(t, axis_names[a], "turntable", false);
@@ -181,7 +190,7 @@ void read_turntable(const Reader& r, const toml::table& t, TurntableConfig& c) {
     if (a >= c.axes)
       r.fail(lim, std::string("turntable.") + axis_names[a],
              "the turntable has " + std::to_string(c.axes) + " axis; only [turntable.azimuth] applies");
-    read_travel(r, *lim, std::string("turntable.") + axis_names[a], c.travel[a]);
+    read_travel(r, *lim, std::string("turntable.") + axis_names[a], c.travel[a], c.motion[a]);
   }
 }
 

@@ -11,6 +11,7 @@
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/probe_clock.hpp"
 #include "fogcal/calib/observations.hpp"
+#include "fogcal/calib/stand_time.hpp"
 #include "fogcal/model/stand.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 
@@ -59,12 +60,7 @@ std::string format(double v, int precision = 3) {
   return s.str();
 }
 
-/// Duration of a trapezoidal move of `distance` at peak `rate` and `accel` (the stand's profile).
-double profile_duration(double distance, double rate, double accel) {
-  const double d = std::abs(distance);
-  if (d < rate * rate / accel) return 2.0 * std::sqrt(d / accel);
-  return 2.0 * rate / accel + (d - rate * rate / accel) / rate;
-}
+using calib::profile_duration;
 
 double probe_seconds(const DataFrame& f) { return static_cast<double>(f.time_us) * 1e-6; }
 
@@ -575,15 +571,7 @@ class Sequencer::Impl {
     return ready;
   }
 
-  /// The toolface turns freely: the angle equivalent to `toolface` nearest to where the axis is,
-  /// within one turn of zero (least motion, no cable wind-up).
-  double nearest_toolface(double toolface) const {
-    const double here = cache_.axes[2].position;
-    double t = toolface + 2.0 * kPi * std::round((here - toolface) / (2.0 * kPi));
-    if (t > 2.0 * kPi) t -= 2.0 * kPi;
-    if (t < -2.0 * kPi) t += 2.0 * kPi;
-    return t;
-  }
+  double nearest_toolface(double toolface) const { return model::nearest_toolface(cache_.axes[2].position, toolface); }
 
   /// A verification station's pose on a 3-axis stand: the three axes to the plan's angles, then
   /// the accelerometers against the gravity direction those angles give (§Orientation check): a

@@ -11,6 +11,7 @@
 #include "inspect_command.hpp"
 #include "parse_errors.hpp"
 #include "run_command.hpp"
+#include "plan_command.hpp"
 #include "points_command.hpp"
 #include "report_command.hpp"
 #include "runs_command.hpp"
@@ -35,6 +36,7 @@ int main(int argc, char** argv) {
   fogcal::cli::add_upload_command(app);
   fogcal::cli::add_verify_command(app);
   fogcal::cli::add_report_command(app);
+  fogcal::cli::add_plan_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::RuntimeError& e) {  // a subcommand finished with this exit code

@@ -20,6 +20,14 @@ StandPose stand_pose_for(UpAxis up) {
   return {};
 }
 
+double nearest_toolface(double here, double toolface) {
+  constexpr double turn = 2.0 * units::kPi;
+  double t = toolface + turn * std::round((here - toolface) / turn);
+  if (t > turn) t -= turn;
+  if (t < -turn) t += turn;
+  return t;
+}
+
 Eigen::Matrix3d fixture_mount_for(UpAxis up) {
   const StandPose p = stand_pose_for(up);
   return (rot_y(p.inclination) * rot_z(p.toolface)).array().round().matrix();

@@ -12,6 +12,7 @@
 
 #include "fogcal/bench/input_error.hpp"
 #include "fogcal/calib/error_prediction.hpp"
+#include "fogcal/calib/stand_time.hpp"
 #include "fogcal/model/earth.hpp"
 #include "fogcal/model/noise_model.hpp"
 #include "fogcal/wire/stand_registers.hpp"
@@ -45,6 +46,11 @@ struct TurntableConfig {
                                wire::stand::reg::axis_base(2)};
   double units_per_deg = 1.0;  // register units of angle per degree (the map is in degrees)
   std::array<AxisTravel, 3> travel{};
+  /// For the stand-time model (docs/plan-design.md), if given: each axis's move profile, the
+  /// stand's settle inside its window before "in position", an operator's time per hand flip.
+  std::array<std::optional<calib::AxisProfile>, 3> motion{};
+  std::optional<double> in_position_settle;  // s
+  std::optional<double> flip_time;           // s
 };
 
 /// [probe]: the probe link and acquisition limits.

@@ -22,6 +22,10 @@ struct StandPose {
 };
 StandPose stand_pose_for(UpAxis up);
 
+/// The toolface turns freely: the angle equivalent to `toolface` (rad) nearest to `here`, within
+/// one turn of zero (least motion, no cable wind-up). The sequencer moves the toolface there.
+double nearest_toolface(double here, double toolface);
+
 /// Signed permutation matrix (body to table) of a fixture mounted with `up` up on a single-axis table.
 Eigen::Matrix3d fixture_mount_for(UpAxis up);
 
