@@ -2,6 +2,7 @@
 // one-line errors.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -177,6 +178,35 @@ TEST(Allan, JsonContractAndTauLimit) {
   const Result ok = run("allan " + file + " --rate 1 --taus all --json");
   ASSERT_EQ(ok.exit_code, 0) << ok.out;
   EXPECT_EQ(nlohmann::json::parse(ok.out)["taus"].size(), 500u);
+}
+
+// fogcal plan (docs/plan-design.md): the predicted stand time and σ as JSON, and a plan that
+// cannot determine a coefficient refused in one line naming it, exit 2.
+TEST(Plan, PredictJsonAndTheRefusalOfAnUnidentifiablePlan) {
+  const std::string bench = std::string(" --bench ") + FOGCAL_SOURCE_DIR "/benches/sim.toml";
+  const Result ok = run("plan predict" + bench + kPlan + " --json");
+  ASSERT_EQ(ok.exit_code, 0) << ok.out;
+  const auto j = nlohmann::json::parse(ok.out);
+  ASSERT_EQ(j["parameters"].size(), 36u);  // 33 coefficients, the north offset and the tilt's two components
+  EXPECT_EQ(j["parameters"][33]["name"], "stand.north_offset");
+  EXPECT_GT(j["stand_time_s"].get<double>(), 1800.0);
+
+  const std::string path = ::testing::TempDir() + "/z-only.toml";
+  std::ofstream(path) << "[plan]\nname = \"z-only\"\ndwell_frames = 100\n"
+                         "[[position]]\nup = \"+Z\"\nheadings_deg = [0, 90, 180, 270]\n"
+                         "[[position]]\nup = \"-Z\"\nheadings_deg = [0, 90, 180, 270]\n";
+  const Result bad = run("plan predict" + bench + " --plan " + path + " 2>&1");
+  EXPECT_EQ(bad.exit_code, 2) << bad.out;
+  EXPECT_EQ(std::count(bad.out.begin(), bad.out.end(), '\n'), 1) << bad.out;
+  EXPECT_NE(bad.out.find(path + ": the plan cannot determine "), std::string::npos) << bad.out;
+  EXPECT_NE(bad.out.find("scale_error"), std::string::npos) << bad.out;
+}
+
+TEST(Plan, TimeNamesTheBenchKeyItNeeds) {
+  const Result r = run(std::string("plan time --bench ") + FOGCAL_SOURCE_DIR "/benches/single-axis-example.toml" + kPlan + " 2>&1");
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find("single-axis-example.toml: turntable.azimuth: the stand-time model needs rate_deg_per_s"), std::string::npos)
+      << r.out;
 }
 
 }  // namespace
