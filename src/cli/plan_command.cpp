@@ -214,6 +214,12 @@ int optimize_command(const PlanOptions& o) {
   so.target_sigma = o.sigma_path.empty()
                         ? std::vector<double>(reference.sigma.begin(), reference.sigma.begin() + static_cast<std::ptrdiff_t>(reference.coefficients))
                         : read_sigma(o.sigma_path, reference.names, reference.coefficients);
+  std::string over;
+  for (std::size_t i = 0; i < so.target_sigma.size(); ++i)
+    if (reference.sigma[i] > so.target_sigma[i]) over += (over.empty() ? "" : ", ") + reference.names[i];
+  if (!over.empty())
+    throw bench::InputError(start_path + ": the search starts from this plan, whose predicted sigma exceeds the target (" +
+                            o.sigma_path + ") for " + over + ": start from a plan that meets it (--target)");
   so.turn_limit = m.axis[0];
   so.min_settle = o.min_settle;
   const double reference_time = calib::predict_stand_time(start_plan, m).total();
