@@ -69,9 +69,9 @@ class CliInput : public ::testing::Test {
 TEST_F(CliInput, UnknownOptionsAndSubcommandsAreNamedWithTheNearestValidOne) {
   expect_refused("run --bnech x --plan y --store z", "fogcal run: unknown option '--bnech'; did you mean '--bench'? (fogcal run --help)");
   expect_refused("sovle --points x", "fogcal: unknown subcommand 'sovle'; did you mean 'solve'? (subcommands: simulate, "
-                                     "allan, runs, points, solve, run, export, inspect, upload, verify, report) (fogcal --help)");
+                                     "allan, runs, points, solve, run, export, inspect, upload, verify, report, plan) (fogcal --help)");
   expect_refused("", "fogcal: a subcommand is required: one of simulate, allan, runs, points, solve, run, export, "
-                     "inspect, upload, verify, report (fogcal --help)");
+                     "inspect, upload, verify, report, plan (fogcal --help)");
   expect_refused("runs", "fogcal runs: --store is required (fogcal runs --help)");                   // CLI11's 106
   expect_refused("runs --store x y", "fogcal runs: unexpected argument 'y' (fogcal runs --help)");    // CLI11's 109
   expect_refused("run --bench b --store s --operator robot", "fogcal run: --operator: robot not in {console,auto} (fogcal run --help)");
