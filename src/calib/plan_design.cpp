@@ -83,8 +83,7 @@ class Search {
 
   DesignEvaluation eval(const PlanDesign& d) {
     ++result_.evaluations;
-    DesignEvaluation e = evaluate_(d);
-    return e;
+    return evaluate_(d);
   }
 
   /// Keeps `d` if it meets the target in less time than the best so far.
@@ -168,24 +167,17 @@ class Search {
         std::size_t lo = o_.min_dwell_frames, hi = d.positions[i].dwell_frames;  // hi meets the target
         if (lo >= hi) continue;
         PlanDesign trial = d;
-        trial.positions[i].dwell_frames = lo;
-        DesignEvaluation at_lo = eval(trial);
-        if (at_lo.meets(o_.target_sigma)) {
-          hi = lo;
-          e = at_lo;
-        } else {
-          while (hi - lo > std::max<std::size_t>(1, hi / 16)) {  // to within 1/16 of the dwell
-            const std::size_t mid = lo + (hi - lo) / 2;
-            trial.positions[i].dwell_frames = mid;
-            DesignEvaluation at = eval(trial);
-            if (at.meets(o_.target_sigma)) {
-              hi = mid;
-              e = at;
-            } else {
-              lo = mid;
-            }
-          }
-        }
+        auto holds = [&](std::size_t frames) {  // keeps `frames` as the least known to meet the target
+          trial.positions[i].dwell_frames = frames;
+          DesignEvaluation at = eval(trial);
+          if (!at.meets(o_.target_sigma)) return false;
+          hi = frames;
+          e = std::move(at);
+          return true;
+        };
+        if (!holds(lo))
+          while (hi - lo > std::max<std::size_t>(1, hi / 16))  // to within 1/16 of the dwell
+            if (const std::size_t mid = lo + (hi - lo) / 2; !holds(mid)) lo = mid;
         if (hi < d.positions[i].dwell_frames) {
           d.positions[i].dwell_frames = hi;
           improved = true;
@@ -217,7 +209,7 @@ class Search {
     TurnDesign fast = start.turns;
     fast.rate = o_.turn_limit.rate;
     fast.accel = o_.turn_limit.accel;
-    fast.settle = std::max(o_.min_settle, std::min(start.turns.settle, o_.min_settle));
+    fast.settle = o_.min_settle;
     if (fast.rate > 0.0 && fast.accel > 0.0) profiles.push_back(fast);
     std::size_t start_points = 0;
     for (const PositionDesign& p : start.positions) start_points += p.headings.size();
@@ -265,7 +257,7 @@ class Search {
               for (std::size_t i = 0; i < start.positions.size(); ++i) {
                 PositionDesign p = start.positions[order[i]];
                 p.turns = pass == 0 && turns[order[i]];
-                p.settle = std::max(o_.min_settle, std::min(p.settle, o_.min_settle));
+                p.settle = o_.min_settle;
                 p.dwell_frames = dwell;
                 // A second pass takes the headings halfway between the first's.
                 const double offset = pass == 0 ? 0.0 : 180.0 / static_cast<double>(headings.size());

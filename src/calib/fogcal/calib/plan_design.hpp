@@ -62,7 +62,7 @@ using DesignEvaluator = std::function<DesignEvaluation(const PlanDesign&)>;
 struct PlanSearchOptions {
   std::vector<double> target_sigma;  // the σ none of the first target_sigma.size() parameters may exceed
   AxisProfile turn_limit;            // the azimuth's fastest profile: the turns' rate and accel at most
-  double min_settle = 1.0;           // s: no settle of the plan below this (the model knows no ringing)
+  double min_settle = 1.0;           // s: every settle the search writes (the model knows no ringing: the bench's floor)
   std::size_t min_dwell_frames = 10;
 };
 
