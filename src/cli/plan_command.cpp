@@ -2,6 +2,7 @@
 // the plan of least stand time that meets a target σ (docs/plan-design.md).
 #include "plan_command.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -9,7 +10,6 @@
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
 #include "fogcal/bench/atomic_file.hpp"
 #include "fogcal/bench/bench_file.hpp"
