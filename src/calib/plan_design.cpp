@@ -23,6 +23,7 @@ Plan to_plan(const PlanDesign& d) {
 }
 
 std::optional<PlanDesign> design_of(const Plan& plan) {
+  if (!plan.temperatures.empty()) return std::nullopt;  // chamber set points: not in the design (yet)
   PlanDesign d;
   d.name = plan.name;
   d.sample_rate = plan.sample_rate;

@@ -45,7 +45,7 @@ struct PlanDesign {
 /// The steps the plan file of `design` expands to (as bench::parse_plan does).
 Plan to_plan(const PlanDesign& design);
 /// The design of a plan made of static points and ±360° turn pairs only (a [[position]] plan
-/// without records or stations); nullopt for any other plan.
+/// without records, stations or chamber temperatures); nullopt for any other plan.
 std::optional<PlanDesign> design_of(const Plan& plan);
 
 /// What a design gives: the predicted 1σ of every fitted parameter (the caller's order; the
