@@ -5,7 +5,7 @@ fogcal_include_dirs(fogcal_calib_types)
 target_link_libraries(fogcal_calib_types PUBLIC fogcal_model)
 
 add_library(fogcal_calib closed_form.cpp error_prediction.cpp full_fit.cpp full_fit_ceres.cpp
-            full_fit_diagnostics.cpp verification.cpp
+            full_fit_diagnostics.cpp verification.cpp stand_time.cpp plan_design.cpp
             allan.cpp allan_fit.cpp allan_covariance.cpp allan_noise_id.cpp allan_psd.cpp)
 fogcal_include_dirs(fogcal_calib)
 target_link_libraries(fogcal_calib PUBLIC fogcal_calib_types fogcal_model PRIVATE Ceres::ceres)
