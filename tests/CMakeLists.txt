@@ -195,3 +195,7 @@ gtest_discover_tests(report_render_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES
 add_executable(verification_monte_carlo verification_monte_carlo.cpp)
 target_link_libraries(verification_monte_carlo PRIVATE fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(verification_monte_carlo PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+fogcal_test(temperature_fit_test temperature_fit_test.cpp)
+target_link_libraries(temperature_fit_test PRIVATE fogcal_in_process_bench fogcal_bench)
+target_compile_definitions(temperature_fit_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -13,6 +13,14 @@ class Runner {
       : w_(world), obs_(obs), observer_(observer) {}
   std::size_t step = 0;
 
+  /// From now on the block temperature is `start` + `rate` · (t − now), rate in °C/s.
+  void temperature_ramp(double start, double rate) {
+    ramp_start_ = start;
+    ramp_rate_ = rate;
+    ramp_time_ = w_.time();
+    w_.set_probe_temperature(start);
+  }
+
   void operator()(const calib::RecordStep& s) {
     pose(s.up, s.heading);
     wait(s.settle);
@@ -68,12 +76,15 @@ class Runner {
     r.peak_rate = rate;
     r.accel = accel;
     const double start = w_.encoder(kAzimuth);
+    double temperature_sum = 0.0;
     for (std::size_t k = 0; k < window; ++k) {
       if (k == t.margin_frames) w_.move_by(kAzimuth, t.angle, rate, accel);
       const Frame f = frame(true);
       r.gyro_counts += f.gyro_counts;
       r.accel_counts += f.accel_counts;
+      temperature_sum += f.temperature;
     }
+    r.temperature = temperature_sum / static_cast<double>(window);
     if (w_.moving()) throw std::logic_error("rate turn window ended before the stand stopped");
     r.samples = window;
     r.duration = static_cast<double>(window) * w_.sample_period();
@@ -83,6 +94,7 @@ class Runner {
 
  private:
   Frame frame(bool summarised) {
+    if (ramp_rate_ != 0.0) w_.set_probe_temperature(ramp_start_ + ramp_rate_ * (w_.time() + 0.5 * w_.sample_period() - ramp_time_));
     const Frame f = w_.next_frame();
     if (observer_) observer_(step, f, summarised);
     return f;
@@ -123,19 +135,40 @@ class Runner {
   // (a flag and a value rather than a std::optional: GCC 12 warns falsely that one is used uninitialised)
   bool mounted_ = false;
   model::UpAxis current_up_ = model::UpAxis::MinusZ;
+  double ramp_start_ = 0.0, ramp_rate_ = 0.0, ramp_time_ = 0.0;
 };
 
-}  // namespace
-
-calib::Observations run_plan(World& world, const calib::Plan& plan, const FrameObserver& observer) {
+calib::Observations empty_observations(const World& world) {
   calib::Observations obs;
   obs.site = world.config().site;
   obs.stand_axes = world.config().stand.axis_count;
   obs.nominal = world.config().probe.coefficients.nominal;
+  return obs;
+}
+
+}  // namespace
+
+calib::Observations run_plan(World& world, const calib::Plan& plan, const FrameObserver& observer) {
+  calib::Observations obs = empty_observations(world);
   Runner runner(world, obs, observer);
   for (const calib::PlanStep& step : plan.steps) {
     std::visit(runner, step);
     ++runner.step;
+  }
+  return obs;
+}
+
+calib::Observations run_plan_at_temperatures(World& world, const calib::Plan& plan,
+                                             const std::vector<TemperatureSetPoint>& set_points,
+                                             const FrameObserver& observer) {
+  calib::Observations obs = empty_observations(world);
+  Runner runner(world, obs, observer);
+  for (const TemperatureSetPoint& sp : set_points) {
+    runner.temperature_ramp(sp.temperature, sp.drift_per_hour / units::kHour);
+    for (const calib::PlanStep& step : plan.steps) {
+      std::visit(runner, step);
+      ++runner.step;
+    }
   }
   return obs;
 }

@@ -102,7 +102,36 @@ WorldConfig random_world(const WorldOptions& o) {
   w.stand.positioning_error = o.positioning_error;
   w.probe.coefficients = o.coefficients ? *o.coefficients : random_coefficients(rng);
   w.probe.noise = ProbeNoise::preset(o.noise);
+  if (o.temperature_dependent) {  // its own stream: the rest of the world is that of the same seed without it
+    std::mt19937_64 thermal(o.seed ^ 0xD1B54A32D192ED03ull);
+    w.probe.temperature_model = random_temperature_model(thermal);
+  }
   return w;
+}
+
+model::TemperatureModel random_temperature_model(std::mt19937_64& rng) {
+  namespace b = model::coefficient_blocks;
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  auto between = [&](double lo, double hi) { return (uniform(rng) < 0.5 ? -1.0 : 1.0) * (lo + (hi - lo) * uniform(rng)); };
+  model::TemperatureModel m;
+  m.reference_temperature = 25.0;
+  const int cubic_axis = static_cast<int>(3.0 * uniform(rng)) % 3;
+  for (int j = 0; j < 3; ++j) {
+    std::vector<double> bias{between(10.0, 40.0), between(0.05, 0.2)};
+    if (j == cubic_axis) bias.push_back(between(1e-3, 3e-3));
+    m.terms.push_back({b::kAccelBias.offset + j, bias});
+  }
+  for (int j = 0; j < 3; ++j) m.terms.push_back({b::kAccelScaleError.offset + j, {between(10.0, 40.0), between(0.02, 0.1)}});
+  for (int j = 0; j < 3; ++j) m.terms.push_back({b::kGyroBias.offset + j, {between(2e-3, 5e-3)}});
+  for (int j = 0; j < 3; ++j) m.terms.push_back({b::kGyroScaleError.offset + j, {between(0.5, 2.0)}});
+  return m;
+}
+
+void World::set_probe_temperature(double degc) {
+  if (!std::isfinite(degc)) throw std::invalid_argument("probe temperature must be finite");
+  if (degc == temperature_ && sequence_ > 0) return;
+  temperature_ = degc;
+  coefficients_ = model::coefficients_at(config_.probe.coefficients, config_.probe.temperature_model, degc);
 }
 
 double World::Profile::end_time() const {
@@ -147,6 +176,8 @@ double World::Profile::position(double t) const {
 }
 
 World::World(const WorldConfig& config) : config_(config), rng_(config.seed) {
+  model::validate(config_.probe.temperature_model);
+  set_probe_temperature(config_.probe.temperature);
   if (config_.stand.axis_count != 1 && config_.stand.axis_count != 3)
     throw std::invalid_argument("stand axis_count must be 1 or 3");
   if (!(config_.probe.sample_rate > 0.0)) throw std::invalid_argument("probe sample_rate must be positive");
@@ -274,7 +305,7 @@ Frame World::next_frame() {
 
   // The sensor model over the period (model/sensor_model.hpp), and the noise: an angle (rad) along
   // each gyro's axis, a velocity (m/s) along each accelerometer's.
-  const model::CoefficientSet& c = config_.probe.coefficients;
+  const model::CoefficientSet& c = coefficients_;
   Eigen::Vector3d gyro_noise, accel_noise;
   for (int i = 0; i < 3; ++i) gyro_noise[i] = gyro_noise_[i].next(rng_);
   for (int i = 0; i < 3; ++i) accel_noise[i] = accel_noise_[i].next(rng_);
@@ -299,7 +330,7 @@ Frame World::next_frame() {
   f.time = time_;
   f.gyro_counts = gyro;
   f.accel_counts = accel;
-  f.temperature = config_.probe.temperature;
+  f.temperature = temperature_;
   if (config_.probe.noise.temperature_white > 0.0)
     f.temperature += config_.probe.noise.temperature_white * rng_.normal();
   return f;

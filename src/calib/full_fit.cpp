@@ -82,23 +82,53 @@ std::string describe_turn(const RateTurn& t, std::size_t k) {
   return s.str();
 }
 
-std::vector<std::string> parameter_names(int count) {
-  return model::element_names(fit_parameter_blocks(count > kParameters));
-}
-
-std::vector<std::string> parameter_units(int count) {
-  std::vector<std::string> units;
-  for (const model::ParameterBlock& block : fit_parameter_blocks(count > kParameters))
-    units.insert(units.end(), static_cast<std::size_t>(block.size()), std::string(block.unit));
-  return units;
+// The parameter layout of a fit with `options`: the model's drift flag, temperature slots,
+// parameter count, names and units (points and turns are added by prepare()).
+FitModel layout(const FullFitOptions& options) {
+  FitModel m;
+  m.bias_drift = options.bias_drift;
+  for (const model::ParameterBlock& block : fit_parameter_blocks(options.bias_drift))
+    for (int k = 0; k < block.size(); ++k) {
+      m.names.push_back(block.element_name(k));
+      m.units.emplace_back(block.unit);
+    }
+  m.parameters = static_cast<int>(m.names.size());
+  std::vector<double> to_units(m.names.size(), 1.0);
+  if (options.temperature)
+    for (const model::TemperatureTerm& term : options.temperature->terms) {
+      m.temperature.push_back({term.coefficient, term.degree(), m.parameters});
+      for (int k = 1; k <= term.degree(); ++k) {
+        m.names.push_back(model::temperature_term_name(term.coefficient, k));
+        m.units.push_back(model::temperature_term_unit(term.coefficient, k));
+        to_units.push_back(std::pow(kTemperatureScale, -k));
+      }
+      m.parameters += term.degree();
+    }
+  m.to_units = Eigen::Map<const Eigen::VectorXd>(to_units.data(), static_cast<Eigen::Index>(to_units.size()));
+  return m;
 }
 
 Eigen::Matrix3d mount_of(const Observations& obs, model::UpAxis up) {
   return obs.stand_axes == 1 ? model::fixture_mount_for(up) : Eigen::Matrix3d::Identity();
 }
 
-void validate(const Observations& obs) {
+void validate(const Observations& obs, const FullFitOptions& options) {
   if (obs.points.empty() && obs.turns.empty()) throw std::invalid_argument("full fit: no static points and no rate turns");
+  if (options.temperature) {
+    model::validate(*options.temperature);
+    int terms = 0;
+    for (const model::TemperatureTerm& term : options.temperature->terms) terms += term.degree();
+    if (terms > kMaxTemperatureTerms)
+      throw std::invalid_argument("full fit: " + std::to_string(terms) + " temperature terms, at most " +
+                                  std::to_string(kMaxTemperatureTerms));
+    for (std::size_t k = 0; k < obs.points.size(); ++k)
+      if (!std::isfinite(obs.points[k].temperature))
+        throw std::invalid_argument("full fit: " + describe_point(obs.points[k], k) + " has no temperature");
+    for (std::size_t k = 0; k < obs.turns.size(); ++k)
+      if (!std::isfinite(obs.turns[k].temperature))
+        throw std::invalid_argument("full fit: " + describe_turn(obs.turns[k], k) +
+                                    " has no temperature (the fit over temperature needs every turn's)");
+  }
   if (obs.stand_axes != 1 && obs.stand_axes != 3)
     throw std::invalid_argument("full fit: stand_axes is " + std::to_string(obs.stand_axes) + ", expected 1 or 3");
   for (std::size_t k = 0; k < obs.points.size(); ++k) {
@@ -157,16 +187,22 @@ Eigen::MatrixXd spread_covariance(const Observations& obs) {
 
 // Start: the closed form where the plan allows it, else the ideal probe; the north offset by
 // gyrocompassing the static points with those coefficients; no tilt, no drift.
-Eigen::VectorXd starting_point(const Observations& obs, int parameters, model::CoefficientSet& start) {
+Eigen::VectorXd starting_point(const Observations& obs, const FullFitOptions& options, const FitModel& layout,
+                               model::CoefficientSet& start) {
   try {
     start = solve_closed_form(obs);
   } catch (const std::invalid_argument&) {
     start = model::CoefficientSet::ideal(obs.nominal);
   }
   start.nominal = obs.nominal;
-  Eigen::VectorXd p = Eigen::VectorXd::Zero(parameters);
+  Eigen::VectorXd p = Eigen::VectorXd::Zero(layout.parameters);
   const std::array<double, model::kCoefficientCount> values = model::coefficient_values(start);
   for (int k = 0; k < model::kCoefficientCount; ++k) p[k] = values[static_cast<std::size_t>(k)];
+  if (options.temperature)
+    for (std::size_t t = 0; t < layout.temperature.size(); ++t)
+      for (int k = 0; k < layout.temperature[t].degree; ++k)
+        p[layout.temperature[t].offset + k] =
+            options.temperature->terms[t].slopes[static_cast<std::size_t>(k)] / layout.to_units[layout.temperature[t].offset + k];
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   for (const StaticPoint& pt : obs.points) {
     const Eigen::Vector3d w_b = start.motion({pt.accel_rate, pt.gyro_rate}).rate;
@@ -178,18 +214,19 @@ Eigen::VectorXd starting_point(const Observations& obs, int parameters, model::C
   return p;
 }
 
-FitModel prepare(const Observations& obs, int parameters) {
-  FitModel m;
+FitModel prepare(const Observations& obs, const FullFitOptions& options) {
+  FitModel m = layout(options);
   m.specific_force_ned = obs.site.specific_force_ned();
   m.earth_rate_ned = obs.site.earth_rate();
   m.nominal = obs.nominal;
-  m.parameters = parameters;
+  const double t0 = options.temperature ? options.temperature->reference_temperature : 0.0;
   for (const StaticPoint& p : obs.points) {
     PreparedPoint q;
     q.table_to_body =
         model::body_to_table(p.encoder.inclination, p.encoder.toolface, mount_of(obs, p.up)).transpose();
     q.azimuth = p.encoder.azimuth;
     q.mid_time = p.start_time + 0.5 * p.duration;
+    if (options.temperature) q.temperature_offset = p.temperature - t0;
     m.points.push_back(q);
   }
   for (const RateTurn& t : obs.turns) {
@@ -202,6 +239,7 @@ FitModel prepare(const Observations& obs, int parameters) {
     q.duration = t.duration;
     q.time_integral = 0.5 * ((t.start_time + t.duration) * (t.start_time + t.duration) - t.start_time * t.start_time);
     q.angle = t.angle;
+    if (options.temperature) q.temperature_offset = t.temperature - t0;
     m.turns.push_back(q);
   }
   return m;
@@ -209,9 +247,10 @@ FitModel prepare(const Observations& obs, int parameters) {
 
 // Null space of the whitened Jacobian (columns scaled to unit norm): the parameters that take part
 // in it. Empty when the problem has full rank.
-std::vector<std::string> unobservable_parameters(const Eigen::MatrixXd& jacobian, double relative_threshold) {
+std::vector<std::string> unobservable_parameters(const Eigen::MatrixXd& jacobian, const std::vector<std::string>& names,
+                                                double relative_threshold) {
   Eigen::VectorXd norms = jacobian.colwise().norm().transpose();
-  std::vector<std::string> names = parameter_names(static_cast<int>(jacobian.cols())), out;
+  std::vector<std::string> out;
   for (Eigen::Index k = 0; k < norms.size(); ++k)
     if (!(norms[k] > 0.0)) out.push_back(names[static_cast<std::size_t>(k)]);
   if (!out.empty()) return out;
@@ -297,12 +336,12 @@ struct Setup {
 };
 
 std::unique_ptr<Setup> set_up(const Observations& obs, const FullFitOptions& options,
-                              const model::CoefficientSet& scales, int n) {
+                              const model::CoefficientSet& scales) {
   auto s = std::make_unique<Setup>();
-  s->model = prepare(obs, n);
-  const int m = s->model.residuals();
+  s->model = prepare(obs, options);
+  const int m = s->model.residuals(), n = s->model.parameters;
   if (m <= n)
-    throw_unobservable(parameter_names(n), std::to_string(m) + " observations for " + std::to_string(n) + " parameters");
+    throw_unobservable(s->model.names, std::to_string(m) + " observations for " + std::to_string(n) + " parameters");
   s->problem.model = &s->model;
   const Eigen::VectorXd y = observation_vector(obs);
   Eigen::MatrixXd sigma;
@@ -378,7 +417,7 @@ struct Screened {
 };
 
 Screened screen(const Observations& obs, const FullFitOptions& options, const Setup& all,
-                const model::CoefficientSet& start, int n, Eigen::VectorXd& p, FullFitResult& result) {
+                const model::CoefficientSet& start, Eigen::VectorXd& p, FullFitResult& result) {
   Screened s;
   s.final_setup = &all;
   s.report = solve(all, p, options, result.iterations);
@@ -408,8 +447,8 @@ Screened screen(const Observations& obs, const FullFitOptions& options, const Se
     // block of the Σ the statistics are whitened with.
     const Observations kept = without(obs, flagged);
     model::CoefficientSet kept_start;
-    p = starting_point(kept, n, kept_start);
-    s.subset = set_up(kept, options, start, n);
+    p = starting_point(kept, options, all.model, kept_start);
+    s.subset = set_up(kept, options, start);
     s.final_setup = s.subset.get();
     s.report = solve(*s.subset, p, options, result.iterations);
     test.linearise(p);
@@ -434,12 +473,12 @@ Eigen::MatrixXd parameter_uncertainty(const Setup& s, const Eigen::VectorXd& p, 
   result.chi2_per_dof = result.chi2 / result.dof;
   result.covariance_scale = options.noise ? 1.0 : std::max(1.0, result.chi2_per_dof);
   // Rank: our own SVD names what is missing; Ceres' DENSE_SVD covariance must agree.
-  if (auto missing = unobservable_parameters(jacobian, 1e-10); !missing.empty())
+  if (auto missing = unobservable_parameters(jacobian, s.model.names, 1e-10); !missing.empty())
     throw_unobservable(std::move(missing), "the Jacobian is rank-deficient");
   const std::optional<Eigen::MatrixXd> cov = parameter_covariance(s.problem, p);
   if (!cov) {
-    auto weakest = unobservable_parameters(jacobian, 1e-7);
-    if (weakest.empty()) weakest = parameter_names(n);
+    auto weakest = unobservable_parameters(jacobian, s.model.names, 1e-7);
+    if (weakest.empty()) weakest = s.model.names;
     throw_unobservable(std::move(weakest), "ceres::Covariance found the problem ill-conditioned");
   }
   return *cov * result.covariance_scale;
@@ -513,27 +552,47 @@ void put_bias_drift(const Eigen::VectorXd& p, const Eigen::MatrixXd& c, FullFitR
   result.bias_drift_sigma = ds;
 }
 
+// The estimated polynomials and their terms with σ, from the parameters and covariance in units.
+void put_temperature_model(const FitModel& m, const model::TemperatureModel& shape, const Eigen::VectorXd& p,
+                           const Eigen::MatrixXd& c, FullFitResult& result) {
+  model::TemperatureModel estimated;
+  estimated.reference_temperature = shape.reference_temperature;
+  for (const TemperatureSlot& slot : m.temperature) {
+    model::TemperatureTerm term{slot.coefficient, {}};
+    for (int k = 0; k < slot.degree; ++k) {
+      const int i = slot.offset + k;
+      term.slopes.push_back(p[i]);
+      const double sd = std::sqrt(c(i, i));
+      result.temperature_values.push_back({m.names[static_cast<std::size_t>(i)], m.units[static_cast<std::size_t>(i)], p[i], sd, 2.0 * sd});
+    }
+    estimated.terms.push_back(std::move(term));
+  }
+  result.temperature_model = std::move(estimated);
+}
+
 }  // namespace
 
 FullFitResult fit_full(const Observations& obs, const FullFitOptions& options) {
-  validate(obs);
-  const int n = options.bias_drift ? kMaxParameters : kParameters;
+  validate(obs, options);
   model::CoefficientSet start;
-  Eigen::VectorXd p = starting_point(obs, n, start);
-  const std::unique_ptr<Setup> all = set_up(obs, options, start, n);
+  Eigen::VectorXd p = starting_point(obs, options, layout(options), start);
+  const std::unique_ptr<Setup> all = set_up(obs, options, start);
   FullFitResult result;
   result.noise_model_weights = options.noise.has_value();
-  const Screened screened = screen(obs, options, *all, start, n, p, result);
+  const Screened screened = screen(obs, options, *all, start, p, result);
   result.solver_report = screened.report.brief;
   put_residuals(obs, *all, p, result);
   const Eigen::MatrixXd c = parameter_uncertainty(*screened.final_setup, p, options, result);
   put_coefficients(p, c, obs.nominal, result);
-  result.parameter_names = parameter_names(n);
-  result.parameter_units = parameter_units(n);
-  result.parameter_values = p;
-  result.parameter_covariance = c;
+  result.parameter_names = all->model.names;
+  result.parameter_units = all->model.units;
+  const Eigen::VectorXd& f = all->model.to_units;
+  result.parameter_values = p.cwiseProduct(f);
+  result.parameter_covariance = f.asDiagonal() * c * f.asDiagonal();
   result.stand = stand_estimate(p, c);
   if (options.bias_drift) put_bias_drift(p, c, result);
+  if (options.temperature)
+    put_temperature_model(all->model, *options.temperature, result.parameter_values, result.parameter_covariance, result);
   return result;
 }
 

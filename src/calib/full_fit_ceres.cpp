@@ -9,29 +9,42 @@
 
 namespace fogcal::calib::detail {
 
-using Jet = ceres::Jet<double, kMaxParameters>;
+namespace {
+
+// The prediction and its Jacobian (−∂f/∂p, m × n) with Jets of N ≥ n parts: the smallest size
+// that holds the parameters, since a Jet's cost grows with N.
+template <int N>
+void predict_with_jacobian(const FitModel& model, const double* p, Eigen::VectorXd& predicted,
+                           Eigen::MatrixXd& jacobian) {
+  using Jet = ceres::Jet<double, N>;
+  const int n = model.parameters, m = model.residuals();
+  std::vector<Jet> x(N), out(static_cast<std::size_t>(m));
+  for (int k = 0; k < N; ++k) x[static_cast<std::size_t>(k)] = Jet(k < n ? p[k] : 0.0, k);
+  model.predict(x.data(), out.data());
+  predicted.resize(m);
+  jacobian.resize(m, n);
+  for (int i = 0; i < m; ++i) {
+    const Jet& o = out[static_cast<std::size_t>(i)];
+    predicted[i] = o.a;
+    for (int k = 0; k < n; ++k) jacobian(i, k) = -o.v[k];
+  }
+}
+
+}  // namespace
 
 void WhitenedProblem::evaluate(const double* p, Eigen::VectorXd& residuals, Eigen::MatrixXd* jacobian) const {
-  const int n = model->parameters, m = model->residuals();
+  const int m = model->residuals();
   residuals.resize(m);
+  Eigen::VectorXd predicted(m);
   if (jacobian == nullptr) {
-    Eigen::VectorXd predicted(m);
     model->predict(p, predicted.data());
-    residuals = lower.triangularView<Eigen::Lower>().solve(target - predicted);
+  } else if (model->parameters <= kMaxParameters) {
+    predict_with_jacobian<kMaxParameters>(*model, p, predicted, *jacobian);
   } else {
-    std::vector<Jet> x(kMaxParameters), out(static_cast<std::size_t>(m));
-    for (int k = 0; k < kMaxParameters; ++k) x[static_cast<std::size_t>(k)] = Jet(k < n ? p[k] : 0.0, k);
-    model->predict(x.data(), out.data());
-    Eigen::VectorXd predicted(m);
-    jacobian->resize(m, n);
-    for (int i = 0; i < m; ++i) {
-      const Jet& o = out[static_cast<std::size_t>(i)];
-      predicted[i] = o.a;
-      for (int k = 0; k < n; ++k) (*jacobian)(i, k) = -o.v[k];
-    }
-    residuals = lower.triangularView<Eigen::Lower>().solve(target - predicted);
-    lower.triangularView<Eigen::Lower>().solveInPlace(*jacobian);
+    predict_with_jacobian<kMaxJointParameters>(*model, p, predicted, *jacobian);
   }
+  residuals = lower.triangularView<Eigen::Lower>().solve(target - predicted);
+  if (jacobian != nullptr) lower.triangularView<Eigen::Lower>().solveInPlace(*jacobian);
 }
 
 namespace {

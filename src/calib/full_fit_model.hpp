@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <string>
 #include <vector>
 
 #include "fogcal/calib/full_fit.hpp"
@@ -18,12 +19,29 @@ namespace fogcal::calib::detail {
 
 constexpr int kParameters = fit_blocks::kTiltEast.end();             // 36
 constexpr int kMaxParameters = fit_blocks::kBiasDrift.end();         // 39, with the bias drift
+constexpr int kMaxJointParameters = kMaxParameters + kMaxTemperatureTerms;  // 75, with temperature terms
 static_assert(fit_blocks::kNorthOffset.offset == model::kCoefficientCount);
+
+/// The joint fit's temperature terms are estimated as a_k · s^k, the term's contribution at
+/// s = 10 °C from the reference, so that the powers of (T − T0)/s stay near 1 over the working
+/// range and the Jacobian's columns of a polynomial are of one size (a_3 in unit/°C³ would be
+/// multiplied by 60³ at 85 °C and ceres::Covariance would find the problem near rank deficient).
+/// Reported in unit/°C^k (FitModel::to_units).
+inline constexpr double kTemperatureScale = 10.0;  // °C
+
+/// One temperature polynomial in the parameter vector: a_1·s … a_degree·s^degree of `coefficient`
+/// at parameters [offset, offset + degree).
+struct TemperatureSlot {
+  int coefficient = 0;
+  int degree = 0;
+  int offset = 0;
+};
 
 struct PreparedPoint {
   Eigen::Matrix3d table_to_body;  // (body_to_table)ᵀ
   double azimuth = 0.0;           // encoder, rad
   double mid_time = 0.0;          // s, window middle
+  double temperature_offset = 0.0;  // T − T0, °C (with temperature slots)
 };
 
 struct PreparedTurn {
@@ -32,6 +50,7 @@ struct PreparedTurn {
   double duration = 0.0;
   double time_integral = 0.0;  // ∫ t dt over the window, absolute time
   double angle = 0.0;          // encoder angle turned, rad
+  double temperature_offset = 0.0;  // T − T0, °C (with temperature slots)
 };
 
 struct FitModel {
@@ -40,13 +59,29 @@ struct FitModel {
   model::NominalScales nominal;
   std::vector<PreparedPoint> points;
   std::vector<PreparedTurn> turns;
-  int parameters = kParameters;  // kParameters, or kMaxParameters with the bias drift
+  bool bias_drift = false;
+  std::vector<TemperatureSlot> temperature;  // the joint fit over temperature
+  int parameters = kParameters;  // kParameters, + 3 with the bias drift, + the temperature terms
+  std::vector<std::string> names, units;  // of the parameters
+  /// Factor from each parameter to its value in `units` (1, except 1/s^k for temperature terms).
+  Eigen::VectorXd to_units;
 
   int residuals() const { return 6 * static_cast<int>(points.size() + turns.size()); }
 
   /// The observation vector (observation_vector() layout) the parameters predict.
   template <class T>
   void predict(const T* p, T* out) const;
+
+  /// The coefficients at an observation `dt` °C from the reference temperature.
+  template <class T>
+  model::CoefficientSetT<T> coefficients_at(const T* p, double dt) const {
+    if (temperature.empty()) return model::coefficients_from_values(p, nominal);
+    T values[model::kCoefficientCount];
+    for (int k = 0; k < model::kCoefficientCount; ++k) values[k] = p[k];
+    for (const TemperatureSlot& s : temperature)
+      values[s.coefficient] += model::temperature_offset(p + s.offset, s.degree, dt / kTemperatureScale);
+    return model::coefficients_from_values(values, nominal);
+  }
 };
 
 template <class T>
@@ -60,8 +95,10 @@ void FitModel::predict(const T* p, T* out) const {
   using std::sin;
   using namespace units;
   namespace fb = fit_blocks;
-  const model::CoefficientSetT<T> c = model::coefficients_from_values(p, nominal);
-  const bool drifting = parameters >= fb::kBiasDrift.end();
+  const bool thermal = !temperature.empty();
+  const model::CoefficientSetT<T> c_reference = coefficients_at(p, 0.0);
+  model::CoefficientSetT<T> c_here;  // at an observation's own temperature
+  const bool drifting = bias_drift;
   Vec3<T> drift = Vec3<T>::Zero();  // rad/s²
   if (drifting)
     for (int j = 0; j < 3; ++j) drift[j] = p[fb::kBiasDrift.offset + j] * (kDegPerHour / kHour);
@@ -76,6 +113,7 @@ void FitModel::predict(const T* p, T* out) const {
 
   T* o = out;
   for (const PreparedPoint& pt : points) {
+    const model::CoefficientSetT<T>& c = thermal ? (c_here = coefficients_at(p, pt.temperature_offset)) : c_reference;
     // Rz(ψ0 + A) by the angle-addition formulas: A is data, so no trigonometry of a parameter per point.
     const T ca = cpsi * cos(pt.azimuth) - spsi * sin(pt.azimuth);
     const T sa = spsi * cos(pt.azimuth) + cpsi * sin(pt.azimuth);
@@ -89,6 +127,7 @@ void FitModel::predict(const T* p, T* out) const {
     o += 6;
   }
   for (const PreparedTurn& tn : turns) {
+    const model::CoefficientSetT<T>& c = thermal ? (c_here = coefficients_at(p, tn.temperature_offset)) : c_reference;
     // ∫ Rz(ψ0 + a(t))ᵀ dt, entry by entry, from ∫cos(ψ0 + a) dt = ic and ∫sin(ψ0 + a) dt = is (its
     // z entry integrates to the window's duration).
     const T ic = cpsi * tn.cos_integral - spsi * tn.sin_integral;

@@ -4,6 +4,7 @@
 
 #include <cstddef>
 #include <functional>
+#include <vector>
 
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/calib/observations.hpp"
@@ -19,6 +20,21 @@ namespace fogcal::sim {
 using FrameObserver = std::function<void(std::size_t step, const Frame& frame, bool summarised)>;
 
 calib::Observations run_plan(World& world, const calib::Plan& plan, const FrameObserver& observer = {});
+
+/// One temperature of an in-process run over temperature: the probe's block is at `temperature`
+/// (°C) when the plan starts there and drifts at `drift_per_hour` (°C per hour of probe time)
+/// while it runs, as a block still approaching its soak does; each point keeps its own mean.
+struct TemperatureSetPoint {
+  double temperature = 25.0;
+  double drift_per_hour = 0.0;
+};
+
+/// Runs the whole plan at each set point in turn (no soak is simulated: the block is set to the
+/// set point's temperature at once) and returns the observations of all of them, in order; the
+/// observer's step index counts on across set points.
+calib::Observations run_plan_at_temperatures(World& world, const calib::Plan& plan,
+                                             const std::vector<TemperatureSetPoint>& set_points,
+                                             const FrameObserver& observer = {});
 
 /// The noise model a solver's error prediction needs, as this world generates it.
 calib::ProbeNoiseModel noise_model_of(const WorldConfig& config);

@@ -14,6 +14,7 @@
 #include "fogcal/model/positions.hpp"
 #include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/stand.hpp"
+#include "fogcal/model/temperature_model.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/noise_source.hpp"
 
@@ -49,10 +50,13 @@ struct StandTruth {
 };
 
 struct ProbeTruth {
-  model::CoefficientSet coefficients;
+  model::CoefficientSet coefficients;  // at temperature_model.reference_temperature
+  /// How the coefficients depend on the block temperature (docs/model.md §Temperature model);
+  /// empty: they do not.
+  model::TemperatureModel temperature_model;
   ProbeNoise noise;
   double sample_rate = 10.0;        // Hz
-  double temperature = 25.0;        // °C
+  double temperature = 25.0;        // °C, the block temperature at the start (World::set_probe_temperature)
 };
 
 struct WorldConfig {
@@ -73,12 +77,20 @@ struct WorldOptions {
   double positioning_error = 10.0 * units::kArcsec;   // rad
   std::optional<double> north_offset;     // rad; random when empty
   std::optional<model::CoefficientSet> coefficients;  // random when empty
+  /// Temperature-dependent coefficients: random_temperature_model() drawn from the seed.
+  bool temperature_dependent = false;
 };
 
 /// Plausible true coefficients: gyro bias 0.1–0.2 °/h, g-sensitivity ~0.05 °/h/g, scale errors
 /// ~100 ppm, misalignment ~100″; accelerometer bias ≤ 1 mg, misalignment ~100″.
 model::CoefficientSet random_coefficients(std::mt19937_64& rng, const model::NominalScales& nominal = {});
 WorldConfig random_world(const WorldOptions& options);
+
+/// Plausible temperature dependence of a quartz-flexure accelerometer triad and FOGs, about 25 °C,
+/// with random signs and sizes: accelerometer bias 10–40 µg/°C, 0.05–0.2 µg/°C², and on one axis
+/// a cubic 1–3·10⁻³ µg/°C³; accelerometer scale 10–40 ppm/°C, 0.02–0.1 ppm/°C²; gyro bias
+/// 2–5·10⁻³ °/h/°C; gyro scale 0.5–2 ppm/°C (docs/model.md §Temperature model).
+model::TemperatureModel random_temperature_model(std::mt19937_64& rng);
 
 /// One probe frame: counts accumulated over one sample period, stamped by the probe's clock.
 struct Frame {
@@ -126,6 +138,13 @@ class World {
   /// Advance one sample period and return the probe's frame.
   Frame next_frame();
 
+  /// The probe's block temperature (°C, truth): what its temperature channel reports (with the
+  /// channel's noise) and what its coefficients are evaluated at. It holds until set again.
+  void set_probe_temperature(double degc);
+  double probe_temperature() const { return temperature_; }
+  /// The true coefficients at the present block temperature.
+  const model::CoefficientSet& coefficients() const { return coefficients_; }
+
   /// Body-to-NED matrix at the current time (truth).
   Eigen::Matrix3d body_to_ned() const { return body_to_ned_at(time_); }
 
@@ -145,6 +164,8 @@ class World {
   bool axis_moving_during(int axis, double t0, double t1) const;
 
   WorldConfig config_;
+  double temperature_ = 25.0;             // °C, the block temperature
+  model::CoefficientSet coefficients_;    // the truth at temperature_
   Rng rng_;  // fogcal/sim/gaussian.hpp: xoshiro256++ and the ziggurat normal
   double time_ = 0.0;
   std::uint64_t sequence_ = 0;

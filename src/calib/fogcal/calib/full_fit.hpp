@@ -16,6 +16,7 @@
 #include "fogcal/calib/observations.hpp"
 #include "fogcal/model/coefficient_layout.hpp"
 #include "fogcal/model/sensor_model.hpp"
+#include "fogcal/model/temperature_model.hpp"
 
 namespace fogcal::calib {
 
@@ -38,7 +39,12 @@ inline constexpr model::ParameterBlock kBiasDrift =
 }  // namespace fit_blocks
 
 /// The blocks of the parameter vector, in order (names as in UnobservableError::parameters()).
+/// With FullFitOptions::temperature the polynomial terms follow them, a_1 … a_d of each term in
+/// the model's order, named model::temperature_term_name ("accel.x.bias.tc1").
 std::vector<model::ParameterBlock> fit_parameter_blocks(bool bias_drift);
+
+/// At most this many temperature polynomial terms in one fit (12 coefficients of degree 3).
+inline constexpr int kMaxTemperatureTerms = 36;
 
 struct FullFitOptions {
   /// With a noise model: generalised least squares with the full covariance of the observation
@@ -48,6 +54,11 @@ struct FullFitOptions {
   std::optional<ProbeNoiseModel> noise;
   /// Estimate a linear drift of each gyro bias over the run time (°/h per hour, from time 0).
   bool bias_drift = false;
+  /// The joint fit over temperature (docs/model.md §Temperature model): these coefficients are
+  /// polynomials of the given degrees in each observation's own mean temperature about the model's
+  /// reference temperature (its slopes are the starting values), and the coefficients reported
+  /// are those at the reference temperature. Every rate turn then needs its temperature.
+  std::optional<model::TemperatureModel> temperature;
   /// A point or turn whose normalised residual exceeds this is flagged to be re-acquired.
   double reacquire_threshold = 4.0;
   /// Refit without the flagged observations (the coefficients then rest on the others; the flagged
@@ -104,13 +115,19 @@ struct FullFitResult {
   StandEstimate stand;
   std::optional<Eigen::Vector3d> bias_drift;        // rad/s², when estimated
   std::optional<Eigen::Vector3d> bias_drift_sigma;  // rad/s²
+  /// With FullFitOptions::temperature: the estimated polynomials, and each a_k with its σ
+  /// (names model::temperature_term_name, units model::temperature_term_unit), in the model's
+  /// order. Their covariance with everything else is in parameter_covariance.
+  std::optional<model::TemperatureModel> temperature_model;
+  std::vector<EstimatedValue> temperature_values;
   double chi2 = 0.0;                      // whitened residual sum of squares at the solution
   int dof = 0;                            // residuals − parameters
   double chi2_per_dof = 0.0;
   bool noise_model_weights = false;       // weights from the noise model (else sample spreads)
   double covariance_scale = 1.0;          // factor applied to the covariance (see options)
   std::vector<ObservationDiagnostic> diagnostics;  // points first, then turns
-  /// Every estimated parameter, nuisance ones included, in fit_parameter_blocks() order: names,
+  /// Every estimated parameter, nuisance ones and temperature terms included, in
+  /// fit_parameter_blocks() order then the temperature terms: names,
   /// units (the blocks' engineering units), values and covariance.
   std::vector<std::string> parameter_names;
   std::vector<std::string> parameter_units;

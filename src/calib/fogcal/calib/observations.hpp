@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 #include "fogcal/model/earth.hpp"
@@ -47,6 +48,9 @@ struct RateTurn {
   Eigen::Vector3d accel_counts = Eigen::Vector3d::Zero();
   std::size_t samples = 0;
   double start_time = 0.0;
+  /// °C, mean over the window; NaN where the bench did not record it (the joint fit over
+  /// temperature needs it, docs/model.md §Temperature model).
+  double temperature = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct Observations {
