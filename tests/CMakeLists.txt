@@ -197,5 +197,10 @@ target_link_libraries(verification_monte_carlo PRIVATE fogcal_in_process_bench f
 target_compile_definitions(verification_monte_carlo PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(temperature_fit_test temperature_fit_test.cpp)
-target_link_libraries(temperature_fit_test PRIVATE fogcal_in_process_bench fogcal_bench)
+target_link_libraries(temperature_fit_test PRIVATE fogcal_in_process_bench fogcal_bench fogcal_probe_firmware)
 target_compile_definitions(temperature_fit_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The fit over temperature over ≥ 100 seeds (docs/benchmarks.md §Fit over temperature); not a test.
+add_executable(temperature_fit_seeds temperature_fit_seeds.cpp)
+target_link_libraries(temperature_fit_seeds PRIVATE fogcal_in_process_bench fogcal_bench)
+target_compile_definitions(temperature_fit_seeds PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -229,6 +229,50 @@ TEST(CoefficientFile, CorrectionInvertsTheSensorModel) {
   }
 }
 
+// A random probe with a random temperature model, and its inverse: at any temperature in the
+// range, the image's temperature section applied by the firmware's equations
+// (wire::coeff::at_temperature, apply) undoes the sensor model of the coefficients at that
+// temperature (model::coefficients_at), to rounding.
+TEST(CoefficientFile, TemperatureSectionInvertsTheSensorModelAtEveryTemperature) {
+  std::mt19937_64 rng(98);
+  std::normal_distribution<double> n01;
+  std::uniform_real_distribution<double> range(-10.0, 85.0);
+  for (int k = 0; k < 200; ++k) {
+    const model::CoefficientSet c = sim::random_coefficients(rng);
+    const model::TemperatureModel tm = sim::random_temperature_model(rng);
+    wire::coeff::Correction corr = bench::correction_of(c);
+    corr.temperature = bench::temperature_correction_of(c, tm, -10.0, 85.0);
+    const double temperature = range(rng);
+    const model::CoefficientSet at = model::coefficients_at(c, tm, temperature);
+    model::BodyMotion m;
+    m.specific_force = Eigen::Vector3d(n01(rng), n01(rng), n01(rng)) * 6.0;
+    m.rate = Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+    const model::CountRates r = at.count_rates(m);
+    const auto out = wire::coeff::apply(wire::coeff::at_temperature(corr, temperature), {r.accel[0], r.accel[1], r.accel[2]},
+                                        {r.gyro[0], r.gyro[1], r.gyro[2]});
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_NEAR(out.specific_force[i], m.specific_force[i], 1e-11) << k;
+      EXPECT_NEAR(out.rate[i], m.rate[i], 1e-11) << k;
+    }
+    // Without the section (a 1.0 reader), the error at 85 °C is that of the polynomials: large.
+    if (k == 0) {
+      const model::CountRates hot = model::coefficients_at(c, tm, 85.0).count_rates(m);
+      const auto stale = wire::coeff::apply(bench::correction_of(c), {hot.accel[0], hot.accel[1], hot.accel[2]},
+                                            {hot.gyro[0], hot.gyro[1], hot.gyro[2]});
+      EXPECT_GT((Eigen::Vector3d(stale.specific_force.data()) - m.specific_force).norm(), 100.0 * units::kMicroG);
+    }
+  }
+  // A polynomial the image cannot carry is refused by name.
+  model::TemperatureModel misalign;
+  misalign.terms.push_back({model::coefficient_index("accel.x.misalign_y"), {1.0}});
+  try {
+    bench::temperature_correction_of(model::CoefficientSet::ideal(), misalign, 0.0, 50.0);
+    FAIL() << "expected a refusal";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("accel.x.misalign_y"), std::string::npos) << e.what();
+  }
+}
+
 // ------------------------------------------------------------------ refusals
 TEST(CoefficientFile, ChangedContentIsRefusedRewrittenFormIsNot) {
   bench::CoefficientFile file = bench::make_coefficient_file(random_sources(8));

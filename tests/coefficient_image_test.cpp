@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <bit>
+#include <cmath>
 #include <cstring>
 #include <random>
 
@@ -221,6 +222,105 @@ TEST(CoefficientImage, NewerMinorOnlyAppends) {
   reseal(short_header);
   std::string message;
   EXPECT_EQ(kind_of(short_header, {}, &message), Kind::BadLength);
+}
+
+// A temperature section that a probe can apply: small terms, a range about the reference.
+coeff::TemperatureCorrection random_temperature(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  coeff::TemperatureCorrection t;
+  t.reference_temperature = 25.0 + 5.0 * u(rng);
+  t.min_temperature = t.reference_temperature - 10.0 - 5.0 * std::abs(u(rng));
+  t.max_temperature = t.reference_temperature + 60.0 + 5.0 * std::abs(u(rng));
+  for (auto* c : {&t.accel_bias, &t.accel_scale, &t.gyro_bias, &t.gyro_scale})
+    for (int k = 0; k < 9; ++k) (*c)[static_cast<std::size_t>(k)] = u(rng) * std::pow(1e-2, 1 + k % 3) * 1e-3;
+  return t;
+}
+
+// Format 1.1: the temperature section round-trips bit for bit, sets its flag, and only appends:
+// header and the 1.0 payload are those of the same image without it, except minor, flags, P and
+// the CRC. A 1.0 reader, which ignores the flag and the bytes after its payload, reads the
+// coefficients at T0 (here: the same image with the section cut off, resealed).
+TEST(CoefficientImage, TemperatureSectionRoundTripsAndOnlyAppends) {
+  std::mt19937_64 rng(11);
+  for (int k = 0; k < 200; ++k) {
+    Image img = random_image(rng);
+    const auto v10 = coeff::encode(img);
+    ASSERT_EQ(v10[6], 0);  // no section: still 1.0, byte for byte
+    img.correction.temperature = random_temperature(rng);
+    const auto v11 = coeff::encode(img);
+    ASSERT_EQ(v11.size(), v10.size() + coeff::kTemperatureSize);
+    EXPECT_EQ(v11[6], 1);
+    const Image back = coeff::decode(v11, std::string_view(img.probe_serial));
+    EXPECT_EQ(back.flags, img.flags | coeff::flags::kTemperatureModel);
+    ASSERT_TRUE(back.correction.temperature);
+    EXPECT_EQ(*back.correction.temperature, *img.correction.temperature);
+    EXPECT_TRUE(same_bits(back.correction, img.correction));
+    EXPECT_EQ(coeff::encode(back), v11);
+    for (std::size_t i = 0; i < v10.size(); ++i)
+      if (i != 6 && i != 10 && !(i >= 12 && i < 14) && !(i >= 16 && i < 20)) {
+        ASSERT_EQ(v11[i], v10[i]) << "byte " << i;
+      }
+    std::vector<std::uint8_t> old(v11.begin(), v11.begin() + static_cast<std::ptrdiff_t>(v10.size()));
+    old[6] = 0;
+    old[10] = v10[10];
+    old[12] = v10[12];
+    old[13] = v10[13];
+    reseal(old);
+    EXPECT_EQ(old, v10);
+  }
+}
+
+TEST(CoefficientImage, TemperatureSectionIsCheckedAndApplied) {
+  std::mt19937_64 rng(12);
+  Image img = random_image(rng);
+  img.correction.temperature = random_temperature(rng);
+  const coeff::TemperatureCorrection t = *img.correction.temperature;
+  // At T0 the correction is the stored one; in range and out of it.
+  const coeff::Correction at0 = coeff::at_temperature(img.correction, t.reference_temperature);
+  EXPECT_TRUE(same_bits(at0, img.correction));
+  EXPECT_TRUE(coeff::within_calibrated_range(img.correction, t.min_temperature));
+  EXPECT_TRUE(coeff::within_calibrated_range(img.correction, t.max_temperature));
+  EXPECT_FALSE(coeff::within_calibrated_range(img.correction, t.max_temperature + 0.01));
+  EXPECT_FALSE(coeff::within_calibrated_range(img.correction, t.min_temperature - 0.01));
+  img.correction.temperature.reset();
+  EXPECT_TRUE(coeff::within_calibrated_range(img.correction, 1000.0));
+  // The equations of the header, term by term, on axis 1 at T0 + 10 °C.
+  coeff::Correction c;
+  c.accel_bias = {1.0, 2.0, 3.0};
+  c.accel_matrix = {1, 2, 3, 4, 5, 6, 7, 8, 9};
+  c.gyro_scale = {10.0, 20.0, 30.0};
+  c.gyro_bias = {0.1, 0.2, 0.3};
+  coeff::TemperatureCorrection s;
+  s.min_temperature = 0.0;
+  s.max_temperature = 100.0;
+  s.accel_bias[3] = 0.5;     // axis 1, per °C
+  s.accel_scale[4] = 1e-4;   // axis 1, per °C²
+  s.gyro_bias[5] = 1e-6;     // axis 1, per °C³
+  s.gyro_scale[3] = 2e-3;    // axis 1, per °C
+  c.temperature = s;
+  const coeff::Correction at = coeff::at_temperature(c, 35.0);
+  const double ra = 1.0 + 1e-4 * 100.0;
+  EXPECT_DOUBLE_EQ(at.accel_bias[1], ra * (2.0 + 0.5 * 10.0));
+  EXPECT_DOUBLE_EQ(at.accel_bias[0], 1.0);
+  EXPECT_DOUBLE_EQ(at.accel_matrix[3 * 2 + 1], 8.0 / ra);
+  EXPECT_DOUBLE_EQ(at.accel_matrix[3 * 2 + 0], 7.0);
+  EXPECT_DOUBLE_EQ(at.gyro_bias[1], 0.2 + 1e-6 * 1000.0);
+  EXPECT_DOUBLE_EQ(at.gyro_scale[1], 20.0 * (1.0 + 2e-3 * 10.0));
+  // Refused: an empty range, a scale ratio that reaches 0, a set flag without the section.
+  Image bad = random_image(rng);
+  bad.correction.temperature = s;
+  bad.correction.temperature->min_temperature = 101.0;
+  EXPECT_THROW(coeff::encode(bad), std::invalid_argument);
+  bad.correction.temperature = s;
+  bad.correction.temperature->gyro_scale[0] = -0.1;  // 1 − 0.1 · 75 < 0 at 100 °C
+  EXPECT_THROW(coeff::encode(bad), std::invalid_argument);
+  bad.correction.temperature.reset();
+  auto bytes = coeff::encode(bad);
+  bytes[10] |= coeff::flags::kTemperatureModel;
+  reseal(bytes);
+  std::string message;
+  EXPECT_EQ(kind_of(bytes, {}, &message), Kind::Malformed);
+  EXPECT_NE(message.find("no temperature section"), std::string::npos) << message;
 }
 
 TEST(CoefficientImage, EncodeRefusesWhatCannotBeStored) {

@@ -5,11 +5,13 @@
 #include <cmath>
 #include <random>
 
+#include "fogcal/bench/coefficient_file.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/calib/temperature_fit.hpp"
 #include "fogcal/model/temperature_model.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/in_process_bench.hpp"
+#include "probe_attitude.hpp"
 #include "temperature_runs.hpp"
 
 namespace {
@@ -210,6 +212,63 @@ TEST(TemperatureFit, PolynomialsAreHonestOverSeeds) {
   EXPECT_GT(ratio, 0.73);
   EXPECT_LT(ratio, 1.21);
   EXPECT_GE(covered, 135);
+}
+
+// ---- the probe ----------------------------------------------------------------------------
+
+// The simulated probe's attitude at a block temperature, from a noiseless World at rest at 60°
+// inclination, with the correction `c`: the last attitude frame after 130 s.
+wire::probe::AttitudeFrame probe_attitude_at(const sim::WorldConfig& config, double degc, const wire::coeff::Correction& c) {
+  sim::World w(config);
+  w.move_to(sim::kInclination, 60.0 * kDeg);
+  w.set_probe_temperature(degc);
+  while (w.moving()) w.next_frame();
+  sim::ProbeAttitude probe;
+  probe.configure(c, 10);
+  std::array<double, 6> remainder{};
+  std::optional<wire::probe::AttitudeFrame> last;
+  for (std::uint32_t k = 0; k < 1300; ++k) {
+    const sim::Frame f = w.next_frame();
+    wire::probe::DataFrame d;
+    d.sequence = k;
+    d.time_us = static_cast<std::uint64_t>(std::llround(f.time * 1e6));
+    for (int i = 0; i < 6; ++i) {  // whole counts, the remainder carried, as fogcal-sim's probe
+      const double total = remainder[static_cast<std::size_t>(i)] + (i < 3 ? f.gyro_counts[i] : f.accel_counts[i - 3]);
+      const double whole = std::floor(total);
+      remainder[static_cast<std::size_t>(i)] = total - whole;
+      (i < 3 ? d.gyro[static_cast<std::size_t>(i)] : d.accel[static_cast<std::size_t>(i - 3)]) = static_cast<std::int32_t>(whole);
+    }
+    d.gyro_temperature_cdeg = d.accel_temperature_cdeg = static_cast<std::int16_t>(std::lround(f.temperature * 100.0));
+    if (auto a = probe.add(d)) last = a;
+  }
+  return *last;
+}
+
+// The probe applies the file's temperature section at its own temperature channel: at 55 °C its
+// inclination is that of the true coefficients at 55 °C (to the wire's rounding), where the same
+// file without the section (what a 1.0 probe applies) is off by the polynomials' effect; outside
+// the calibrated range (25–85 °C) its attitude frames say so.
+TEST(TemperatureProbe, AppliesTheModelAtItsOwnTemperatureAndFlagsOutsideTheRange) {
+  sim::WorldOptions o;
+  o.seed = 77;
+  o.noise = sim::NoisePreset::None;
+  o.temperature_dependent = true;
+  const sim::WorldConfig config = sim::random_world(o);
+  const model::CoefficientSet& reference = config.probe.coefficients;
+  const model::TemperatureModel& tm = config.probe.temperature_model;
+  wire::coeff::Correction file = bench::correction_of(reference);
+  file.temperature = bench::temperature_correction_of(reference, tm, 25.0, 85.0);
+  const auto with_model = probe_attitude_at(config, 55.0, file);
+  const auto truth = probe_attitude_at(config, 55.0, bench::correction_of(model::coefficients_at(reference, tm, 55.0)));
+  const auto stale = probe_attitude_at(config, 55.0, bench::correction_of(reference));
+  namespace st = wire::probe::attitude_status;
+  EXPECT_EQ(with_model.status & st::kOutsideCalibratedTemperature, 0);
+  EXPECT_LE(std::abs(with_model.inclination_udeg - truth.inclination_udeg), 1);  // 1e-6°: the wire's unit
+  // 30 °C × tens of µg/°C on the bias and tens of ppm/°C on the scale: ≳ 0.01° of inclination.
+  EXPECT_GT(std::abs(stale.inclination_udeg - truth.inclination_udeg), 10'000);
+  EXPECT_NE(probe_attitude_at(config, 95.0, file).status & st::kOutsideCalibratedTemperature, 0);
+  EXPECT_NE(probe_attitude_at(config, 20.0, file).status & st::kOutsideCalibratedTemperature, 0);
+  EXPECT_EQ(probe_attitude_at(config, 95.0, bench::correction_of(reference)).status & st::kOutsideCalibratedTemperature, 0);
 }
 
 }  // namespace

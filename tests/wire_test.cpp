@@ -365,7 +365,7 @@ TEST(AttitudeFrame, RoundTripInterleavedWithDataFrames) {
     a.sequence = static_cast<std::uint32_t>(rng());
     a.time_us = rng();
     a.frames = static_cast<std::uint16_t>(1 + rng() % 65535);
-    a.status = static_cast<std::uint16_t>(rng() % 16) & ~probe::attitude_status::kNoEstimate;
+    a.status = static_cast<std::uint16_t>(rng() % 32) & ~probe::attitude_status::kNoEstimate;
     a.inclination_udeg = static_cast<std::int32_t>(rng() % 180'000'001);
     a.azimuth_udeg = static_cast<std::int32_t>(rng() % 360'000'000);
     a.toolface_udeg = static_cast<std::int32_t>(rng() % 360'000'000);
@@ -441,7 +441,7 @@ TEST(AttitudeFrame, RefusedWhenMalformedOrOutOfRange) {
   a.gyro_toolface_udeg = 400'000'000;
   EXPECT_TRUE(refused(a));
   a = good;
-  a.status = 0x0010;  // reserved
+  a.status = 0x0020;  // reserved (bit 5)
   EXPECT_TRUE(refused(a));
   a = good;
   a.frames = 0;  // an estimate over no frames

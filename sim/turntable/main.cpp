@@ -52,6 +52,16 @@ nlohmann::json truth_json(const sim::WorldConfig& w, const std::string& noise) {
   }
   j["noise"] = n;
   j["probe"] = {{"base_rate_hz", w.probe.sample_rate}, {"temperature_degC", w.probe.temperature}};
+  const model::TemperatureModel& tm = w.probe.temperature_model;
+  if (!tm.empty()) {  // docs/truth-file.md: the coefficients above are those at the reference temperature
+    nlohmann::json terms = nlohmann::json::array();
+    for (const model::TemperatureTerm& t : tm.terms)
+      for (int k = 1; k <= t.degree(); ++k)
+        terms.push_back({{"name", model::temperature_term_name(t.coefficient, k)},
+                         {"unit", model::temperature_term_unit(t.coefficient, k)},
+                         {"truth", t.slopes[static_cast<std::size_t>(k - 1)]}});
+    j["temperature_model"] = {{"reference_temperature_degC", tm.reference_temperature}, {"terms", terms}};
+  }
   return j;
 }
 
@@ -67,6 +77,7 @@ int main(int argc, char** argv) {
   int modbus_port = 0, probe_port = 0, control_port = 0, stand_axes = 3, rate = 10, base_rate = 50;
   std::vector<std::string> faults;
   std::string bench_path;
+  bool temperature_dependent = false;
   app.add_option("--bench", bench_path,
                  "Bench file (docs/bench-file.md): site, stand axes, word order, probe rate and [simulator]; "
                  "options given here override it");
@@ -83,6 +94,8 @@ int main(int argc, char** argv) {
   app.add_option("--word-order", word_order, "Word order of 32-bit registers: ABCD, CDAB, BADC, DCBA");
   app.add_option("--probe-rate", rate, "Probe output rate, Hz (divides the base rate)")->check(CLI::PositiveNumber);
   app.add_option("--base-rate", base_rate, "The World's internal sample rate, Hz")->check(CLI::Range(1, 1000));
+  app.add_flag("--temperature-dependent", temperature_dependent,
+               "Temperature-dependent coefficients drawn from the seed (docs/model.md §Temperature model)");
   app.add_option("--fault", faults, "A control command applied at start, e.g. \"probe-corrupt 0.01\" (repeatable)");
   try {
     app.parse(argc, argv);
@@ -116,6 +129,7 @@ int main(int argc, char** argv) {
     wo.seed = seed;
     wo.noise = sim::parse_noise_preset(noise);
     wo.stand_axes = stand_axes;
+    wo.temperature_dependent = temperature_dependent;
     if (site) {
       wo.latitude = site->latitude;
       wo.height = site->height;

@@ -16,6 +16,7 @@ void ProbeAttitude::configure(const std::optional<wire::coeff::Correction>& corr
   window_frames_ = std::min<std::size_t>(65535, static_cast<std::size_t>(std::lround(kWindowSeconds * rate_hz_)));
   hold_off_frames_ = static_cast<std::size_t>(std::lround(kHoldOffSeconds * rate_hz_));
   window_.clear();
+  outside_range_ = 0;
   hold_ = hold_off_frames_;
 }
 
@@ -28,17 +29,25 @@ std::optional<probe::AttitudeFrame> ProbeAttitude::add(const probe::DataFrame& f
       na[i] = f.accel[i] / period;
       ng[i] = f.gyro[i] / period;
     }
-    const wire::coeff::CorrectedSample c = wire::coeff::apply(*correction_, na, ng);
+    // At the frame's temperature: the gyro block's channel, the one the calibration's points carry.
+    const double temperature = 0.01 * f.gyro_temperature_cdeg;
+    const wire::coeff::CorrectedSample c = wire::coeff::apply(wire::coeff::at_temperature(*correction_, temperature), na, ng);
+    const bool outside = !wire::coeff::within_calibrated_range(*correction_, temperature);
     const double rate = std::sqrt(c.rate[0] * c.rate[0] + c.rate[1] * c.rate[1] + c.rate[2] * c.rate[2]);
     const bool overrange = f.status & (probe::data_status::kGyroOverrange | probe::data_status::kAccelOverrange);
     if (overrange || !(rate <= kRestRate)) {
       window_.clear();
+      outside_range_ = 0;
       hold_ = hold_off_frames_;
     } else if (hold_ > 0) {
       --hold_;
     } else {
-      window_.push_back({c.specific_force, c.rate});
-      if (window_.size() > window_frames_) window_.pop_front();
+      window_.push_back({c.specific_force, c.rate, outside});
+      outside_range_ += outside;
+      if (window_.size() > window_frames_) {
+        outside_range_ -= window_.front().outside_range;
+        window_.pop_front();
+      }
     }
   }
   if ((f.sequence + 1u) % static_cast<std::uint32_t>(rate_hz_) != 0) return std::nullopt;
@@ -65,6 +74,7 @@ std::optional<probe::AttitudeFrame> ProbeAttitude::add(const probe::DataFrame& f
   const model::Survey s = model::survey_from_sensors(force, rate);
   std::uint16_t status = 0;
   if (window_.size() < window_frames_) status |= probe::attitude_status::kWindowFilling;
+  if (outside_range_ > 0) status |= probe::attitude_status::kOutsideCalibratedTemperature;
   if (s.inclination < kNearVertical || s.inclination > units::kPi - kNearVertical)
     status |= probe::attitude_status::kNearVertical;
   return probe::make_attitude_frame(f.sequence, f.time_us, static_cast<std::uint16_t>(window_.size()), status, s.inclination,

@@ -1,7 +1,8 @@
 #pragma once
 // The simulated probe's own attitude output, as its firmware computes it (docs/probe-protocol.md
-// §Attitude frame): every data frame's raw counts corrected with the stored coefficient image
-// (wire::coeff::apply, the reference of what firmware computes), averaged over a sliding window
+// §Attitude frame): every data frame's raw counts corrected with the stored coefficient image at
+// the frame's own gyro-block temperature (wire::coeff::at_temperature and apply, the reference of
+// what firmware computes), averaged over a sliding window
 // of frames at rest, turned into inclination, azimuth (gyrocompassing), high-side toolface and
 // gyro toolface with the model's attitude functions (model::survey_from_sensors), and sent as
 // an attitude frame after every data frame whose sequence number is one less than a multiple of
@@ -42,12 +43,14 @@ class ProbeAttitude {
  private:
   struct Sample {
     std::array<double, 3> specific_force{}, rate{};
+    bool outside_range = false;  // its temperature was outside the file's calibrated range
   };
   std::optional<wire::coeff::Correction> correction_;
   int rate_hz_ = 10;
   std::size_t window_frames_ = 1200, hold_off_frames_ = 10;
   std::deque<Sample> window_;
   std::size_t hold_ = 0;  // frames at rest still to skip after motion
+  std::size_t outside_range_ = 0;  // samples of the window with outside_range
 };
 
 }  // namespace fogcal::sim

@@ -427,6 +427,46 @@ wire::coeff::Correction correction_of(const model::CoefficientSet& c) {
   return k;
 }
 
+wire::coeff::TemperatureCorrection temperature_correction_of(const model::CoefficientSet& c,
+                                                             const model::TemperatureModel& m, double min_degc,
+                                                             double max_degc) {
+  namespace b = model::coefficient_blocks;
+  using namespace units;
+  model::validate(m);
+  wire::coeff::TemperatureCorrection t;
+  t.reference_temperature = m.reference_temperature;
+  t.min_temperature = min_degc;
+  t.max_temperature = max_degc;
+  for (const model::TemperatureTerm& term : m.terms) {
+    // Per engineering unit of the term, what one unit is in the section's terms, for axis j.
+    const model::ParameterBlock* block = nullptr;
+    for (const model::ParameterBlock* candidate : {&b::kAccelBias, &b::kAccelScaleError, &b::kGyroBias, &b::kGyroScaleError})
+      if (term.coefficient >= candidate->offset && term.coefficient < candidate->end()) block = candidate;
+    if (block == nullptr)
+      throw std::invalid_argument("coefficient file: the image carries temperature polynomials of accelerometer and gyro "
+                                  "bias and scale error only, not of " + model::coefficient_name(term.coefficient));
+    const int j = term.coefficient - block->offset;
+    const auto ju = static_cast<std::size_t>(j);
+    std::array<double, 9>* out = nullptr;
+    double unit = 0.0;
+    if (block == &b::kAccelBias) {  // k0 = b·1 µg·Ka: counts/s per µg at T0's scale
+      out = &t.accel_bias;
+      unit = kMicroG * c.accel.scale[j];
+    } else if (block == &b::kAccelScaleError) {  // Ka = nominal·(1 + e·1 ppm): relative to Ka(T0)
+      out = &t.accel_scale;
+      unit = kPpm * c.nominal.accel / c.accel.scale[j];
+    } else if (block == &b::kGyroBias) {
+      out = &t.gyro_bias;
+      unit = kDegPerHour;
+    } else {
+      out = &t.gyro_scale;
+      unit = kPpm * c.nominal.gyro / c.gyro.scale[j];
+    }
+    for (int k = 0; k < term.degree(); ++k) (*out)[3 * ju + static_cast<std::size_t>(k)] = term.slopes[static_cast<std::size_t>(k)] * unit;
+  }
+  return t;
+}
+
 CalibrationTemperatures calibration_temperatures(const RunStore& store, std::int64_t run) {
   CalibrationTemperatures t;
   double gyro_sum = 0.0, accel_sum = 0.0;

@@ -64,7 +64,7 @@ int run(const ExportOptions& o) {
   if (!o.image_path.empty()) {
     bench::write_file_atomically(o.image_path, image);
     std::printf("fogcal export: firmware image %s: format %u.%u, %zu bytes, file CRC-32 0x%08x, SHA-256 %s\n",
-                o.image_path.c_str(), unsigned{wire::coeff::kMajor}, unsigned{wire::coeff::kMinor}, image.size(),
+                o.image_path.c_str(), unsigned{wire::coeff::kMajor}, file.correction.temperature ? unsigned{wire::coeff::kMinor} : 0u, image.size(),
                 wire::coeff::file_crc32(image), bench::sha256_hex(image).c_str());
   }
   if (file.flagged_accepted)

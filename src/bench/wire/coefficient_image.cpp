@@ -28,6 +28,12 @@ constexpr std::size_t kOffMajor = 4, kOffMinor = 6, kOffHeaderLength = 8, kOffFl
 constexpr std::size_t kOffAccelBias = 0, kOffAccelMatrix = 24, kOffGyroScale = 96, kOffGyroBias = 120,
                       kOffGyroGSens = 144, kOffGyroAxes = 216;
 
+// The temperature section (1.1), from the payload's start.
+constexpr std::size_t kOffTemperature = kPayloadSize, kOffTempAccelBias = kOffTemperature + 32,
+                      kOffTempAccelScale = kOffTempAccelBias + 72, kOffTempGyroBias = kOffTempAccelScale + 72,
+                      kOffTempGyroScale = kOffTempGyroBias + 72;
+
+static_assert(kOffTempGyroScale + 72 == kPayloadSize + kTemperatureSize);
 static_assert(kOffCreated + 8 == kHeaderSize);
 static_assert(kOffGyroAxes + 72 == kPayloadSize);
 static_assert(kHeaderSize + kPayloadSize <= kImageMax);
@@ -49,6 +55,27 @@ void get_doubles(const std::uint8_t* p, std::array<double, N>& v, const char* wh
       throw ImageError(ImageError::Kind::Malformed, std::string("coefficient image: ") + what + "[" +
                                                         std::to_string(i) + "] is not a finite number");
   }
+}
+
+double poly(const std::array<double, 9>& c, int j, double dt) {
+  return dt * (c[3 * j] + dt * (c[3 * j + 1] + dt * c[3 * j + 2]));
+}
+
+// Why a temperature section cannot be applied, or empty.
+std::string temperature_problem(const TemperatureCorrection& t) {
+  for (double v : {t.reference_temperature, t.min_temperature, t.max_temperature})
+    if (!std::isfinite(v)) return "a temperature of the temperature section is not finite";
+  if (!(t.min_temperature <= t.max_temperature)) return "the calibrated temperature range is empty (min above max)";
+  for (const auto* c : {&t.accel_bias, &t.accel_scale, &t.gyro_bias, &t.gyro_scale})
+    for (double v : *c)
+      if (!std::isfinite(v)) return "a temperature term is not finite";
+  for (double temperature : {t.min_temperature, t.max_temperature})
+    for (int j = 0; j < 3; ++j) {
+      const double dt = temperature - t.reference_temperature;
+      if (!(1.0 + poly(t.accel_scale, j, dt) > 0.0) || !(1.0 + poly(t.gyro_scale, j, dt) > 0.0))
+        return "a scale ratio of the temperature section is not positive in the calibrated range";
+    }
+  return {};
 }
 
 std::string hex32(std::uint32_t v) {
@@ -75,6 +102,25 @@ CorrectedSample apply(const Correction& c, const std::array<double, 3>& na, cons
   return out;
 }
 
+Correction at_temperature(const Correction& c, double degc) {
+  if (!c.temperature) return c;
+  const TemperatureCorrection& t = *c.temperature;
+  const double dt = degc - t.reference_temperature;
+  Correction out = c;
+  for (int j = 0; j < 3; ++j) {
+    const double ra = 1.0 + poly(t.accel_scale, j, dt), rg = 1.0 + poly(t.gyro_scale, j, dt);
+    out.accel_bias[j] = ra * (c.accel_bias[j] + poly(t.accel_bias, j, dt));
+    for (int i = 0; i < 3; ++i) out.accel_matrix[3 * i + j] = c.accel_matrix[3 * i + j] / ra;  // column j
+    out.gyro_scale[j] = c.gyro_scale[j] * rg;
+    out.gyro_bias[j] = c.gyro_bias[j] + poly(t.gyro_bias, j, dt);
+  }
+  return out;
+}
+
+bool within_calibrated_range(const Correction& c, double degc) {
+  return !c.temperature || (degc >= c.temperature->min_temperature && degc <= c.temperature->max_temperature);
+}
+
 std::uint32_t file_crc32(std::span<const std::uint8_t> bytes) { return probe::crc32(bytes); }
 
 std::uint32_t image_crc32(std::span<const std::uint8_t> image) {
@@ -98,14 +144,20 @@ std::vector<std::uint8_t> encode(const Image& image) {
                                 std::to_string(serial.size()));
   if (serial.find('\0') != std::string::npos)
     throw std::invalid_argument("coefficient image: the probe serial holds a NUL byte");
+  const std::optional<TemperatureCorrection>& temperature = image.correction.temperature;
+  if (temperature)
+    if (const std::string why = temperature_problem(*temperature); !why.empty())
+      throw std::invalid_argument("coefficient image: " + why);
+  const std::size_t payload = kPayloadSize + (temperature ? kTemperatureSize : 0);
   std::vector<std::uint8_t> out;
-  out.reserve(kHeaderSize + kPayloadSize);
+  out.reserve(kHeaderSize + payload);
   out.insert(out.end(), kMagic.begin(), kMagic.end());
   put_u16(out, kMajor);
-  put_u16(out, kMinor);
+  put_u16(out, temperature ? kMinor : 0);
   put_u16(out, static_cast<std::uint16_t>(kHeaderSize));
-  put_u16(out, image.flags);
-  put_u32(out, static_cast<std::uint32_t>(kPayloadSize));
+  put_u16(out, static_cast<std::uint16_t>(temperature ? image.flags | flags::kTemperatureModel
+                                                      : image.flags & ~flags::kTemperatureModel));
+  put_u32(out, static_cast<std::uint32_t>(payload));
   put_u32(out, 0);  // the CRC-32, filled in last
   out.push_back(static_cast<std::uint8_t>(serial.size()));
   out.resize(kOffSerial, 0);  // reserved
@@ -121,6 +173,15 @@ std::vector<std::uint8_t> encode(const Image& image) {
   put_doubles(out, c.gyro_bias, "gyro bias");
   put_doubles(out, c.gyro_g_sensitivity, "gyro g-sensitivity");
   put_doubles(out, c.gyro_axis_matrix, "gyro axis correction matrix");
+  if (temperature) {
+    const TemperatureCorrection& t = *temperature;
+    put_doubles(out, std::array<double, 4>{t.reference_temperature, t.min_temperature, t.max_temperature, 0.0},
+                "temperature range");
+    put_doubles(out, t.accel_bias, "accelerometer bias temperature terms");
+    put_doubles(out, t.accel_scale, "accelerometer scale temperature terms");
+    put_doubles(out, t.gyro_bias, "gyro bias temperature terms");
+    put_doubles(out, t.gyro_scale, "gyro scale temperature terms");
+  }
   const std::uint32_t crc = image_crc32(out);
   for (std::size_t i = 0; i < 4; ++i) out[kCrcOffset + i] = static_cast<std::uint8_t>(crc >> (8 * i));
   return out;
@@ -180,6 +241,25 @@ Image decode(std::span<const std::uint8_t> b, std::optional<std::string_view> ex
   get_doubles(q + kOffGyroAxes, c.gyro_axis_matrix, "gyro axis correction matrix");
   for (double k : c.gyro_scale)
     if (k == 0.0) throw ImageError(Kind::Malformed, "coefficient image: a gyro scale of 0");
+  if (img.flags & flags::kTemperatureModel) {
+    if (p < kPayloadSize + kTemperatureSize)
+      throw ImageError(Kind::Malformed, "coefficient image: the temperature-model flag is set but the payload (" +
+                                            std::to_string(p) + " bytes) has no temperature section (" +
+                                            std::to_string(kPayloadSize + kTemperatureSize) + ")");
+    TemperatureCorrection t;
+    std::array<double, 4> range{};
+    get_doubles(q + kOffTemperature, range, "temperature range");
+    t.reference_temperature = range[0];
+    t.min_temperature = range[1];
+    t.max_temperature = range[2];
+    get_doubles(q + kOffTempAccelBias, t.accel_bias, "accelerometer bias temperature terms");
+    get_doubles(q + kOffTempAccelScale, t.accel_scale, "accelerometer scale temperature terms");
+    get_doubles(q + kOffTempGyroBias, t.gyro_bias, "gyro bias temperature terms");
+    get_doubles(q + kOffTempGyroScale, t.gyro_scale, "gyro scale temperature terms");
+    if (const std::string why = temperature_problem(t); !why.empty())
+      throw ImageError(Kind::Malformed, "coefficient image: " + why);
+    c.temperature = t;
+  }
   if (expected_serial && *expected_serial != img.probe_serial)
     throw ImageError(Kind::WrongSerial, "coefficient image is made for probe '" + img.probe_serial + "', not '" +
                                             std::string(*expected_serial) + "'");

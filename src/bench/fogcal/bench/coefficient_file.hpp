@@ -17,6 +17,7 @@
 
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/model/sensor_model.hpp"
+#include "fogcal/model/temperature_model.hpp"
 #include "fogcal/wire/coefficient_image.hpp"
 
 namespace fogcal::bench {
@@ -95,6 +96,16 @@ struct CoefficientFile {
 /// What the probe applies, computed from the coefficients: k0, A = (diag(Ka)·Ua)⁻¹, Kg, d0, Dg,
 /// G = Ug⁻¹ (docs/coefficient-file.md §Correction).
 wire::coeff::Correction correction_of(const model::CoefficientSet& c);
+
+/// The temperature section of the image (wire::coeff::TemperatureCorrection) for coefficients
+/// `at_reference` (those at the model's reference temperature) and `model`, calibrated over
+/// [min_degc, max_degc]: the polynomials of accelerometer bias and scale error and gyro bias and
+/// scale error in the probe's own terms (docs/coefficient-file.md §Temperature section). Throws
+/// std::invalid_argument when the model has a polynomial on another coefficient (the image cannot
+/// carry it) or is not valid.
+wire::coeff::TemperatureCorrection temperature_correction_of(const model::CoefficientSet& at_reference,
+                                                             const model::TemperatureModel& model, double min_degc,
+                                                             double max_degc);
 
 /// Mean, min and max of the gyro- and accelerometer-block temperatures over the frames of every
 /// completed step's summarised attempt. Frames: how many.

@@ -114,7 +114,10 @@ inline constexpr std::uint16_t kNoCoefficients = 1u << 0;  // no valid coefficie
 inline constexpr std::uint16_t kMoving = 1u << 1;          // turning, or at rest for less than 1 s: frames 0, fields 0
 inline constexpr std::uint16_t kWindowFilling = 1u << 2;   // fewer frames than the full window since the probe came to rest
 inline constexpr std::uint16_t kNearVertical = 1u << 3;    // inclination below 1° (or above 179°): azimuth and toolface not defined
-inline constexpr std::uint16_t kKnown = kNoCoefficients | kMoving | kWindowFilling | kNearVertical;
+/// A frame of the window was outside the coefficient file's calibrated temperature range: its
+/// temperature model was extrapolated (docs/coefficient-file.md §Temperature section).
+inline constexpr std::uint16_t kOutsideCalibratedTemperature = 1u << 4;
+inline constexpr std::uint16_t kKnown = kNoCoefficients | kMoving | kWindowFilling | kNearVertical | kOutsideCalibratedTemperature;
 inline constexpr std::uint16_t kNoEstimate = kNoCoefficients | kMoving;
 }  // namespace attitude_status
 
