@@ -183,6 +183,61 @@ TEST(CoefficientFile, RandomFilesRoundTripThroughJsonAndImage) {
   }
 }
 
+// A calibration over temperature: the file carries the polynomials with their σ, the reference
+// temperature and the calibrated range (the gyro block's over the run); read back, they are the
+// same bit for bit and the image (format 1.1) carries the section computed from them. A file
+// without it is unchanged (the test above), and a wrong unit is refused by name.
+TEST(CoefficientFile, TemperatureModelRoundTripsThroughJsonAndImage) {
+  std::mt19937_64 rng(7);
+  for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+    bench::CoefficientFileSources src = random_sources(seed);
+    src.temperatures.gyro = {55.0, 23.5, 86.25};
+    calib::FullFitResult& fit = src.solution.fit;
+    fit.temperature_model = sim::random_temperature_model(rng);
+    for (const model::TemperatureTerm& t : fit.temperature_model->terms)
+      for (int k = 1; k <= t.degree(); ++k) {
+        const double v = t.slopes[static_cast<std::size_t>(k - 1)];
+        fit.temperature_values.push_back({model::temperature_term_name(t.coefficient, k), model::temperature_term_unit(t.coefficient, k), v,
+                                          0.01 * std::abs(v), 0.02 * std::abs(v)});
+      }
+    bench::CoefficientFile file = bench::make_coefficient_file(src);
+    ASSERT_TRUE(file.temperature);
+    EXPECT_EQ(file.temperature->min_degc, 23.5);
+    EXPECT_EQ(file.temperature->max_degc, 86.25);
+    ASSERT_TRUE(file.correction.temperature);
+    const std::string text = bench::coefficient_file_json(file);
+    const bench::CoefficientFile back = bench::parse_coefficient_file(text, "t.json");
+    ASSERT_TRUE(back.temperature);
+    ASSERT_EQ(back.temperature->terms.size(), fit.temperature_values.size());
+    for (std::size_t i = 0; i < back.temperature->terms.size(); ++i) {
+      EXPECT_EQ(back.temperature->terms[i].name, fit.temperature_values[i].name);
+      EXPECT_EQ(std::bit_cast<std::uint64_t>(back.temperature->terms[i].value.estimate),
+                std::bit_cast<std::uint64_t>(fit.temperature_values[i].value));
+      EXPECT_EQ(back.temperature->terms[i].value.sigma, fit.temperature_values[i].sigma);
+    }
+    ASSERT_TRUE(back.correction.temperature);
+    EXPECT_EQ(*back.correction.temperature, *file.correction.temperature);
+    const auto image = bench::encode_image(back);
+    EXPECT_EQ(image, bench::encode_image(file));
+    const wire::coeff::Image decoded = wire::coeff::decode(image, std::string_view(file.probe_serial));
+    EXPECT_EQ(decoded.minor, 1);
+    ASSERT_TRUE(decoded.correction.temperature);
+    EXPECT_EQ(*decoded.correction.temperature, *file.correction.temperature);
+    expect_same_correction(decoded.correction, file.correction);
+    if (seed == 1) {
+      nlohmann::json j = nlohmann::json::parse(text);
+      j["temperature_model"]["terms"][0]["unit"] = "mg_per_degC";
+      try {
+        bench::parse_coefficient_file(with_recomputed_hash(j), "t.json");
+        FAIL() << "expected a refusal";
+      } catch (const bench::InputError& e) {
+        EXPECT_NE(std::string(e.what()).find("t.json: temperature_model.terms[0].unit: is mg_per_degC, expected ug_per_degC"),
+                  std::string::npos) << e.what();
+      }
+    }
+  }
+}
+
 TEST(CoefficientFile, SiValuesAreTheEngineeringValuesConverted) {
   bench::CoefficientFile file = bench::make_coefficient_file(random_sources(5));
   const model::CoefficientSet c = file.coefficient_set();

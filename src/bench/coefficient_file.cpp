@@ -142,6 +142,18 @@ json to_json(const CoefficientFile& f) {
   json equations = json::array();
   int step = 1;
   for (const Equation& e : kEquations) equations.push_back({{"step", step++}, {"symbols", e.symbols}, {"words", e.words}});
+  if (f.temperature) {
+    json terms = json::array();
+    for (const FileTemperatureTerm& t : f.temperature->terms) {
+      json e = uncertain(t.value);
+      e["name"] = t.name;
+      e["unit"] = t.unit;
+      terms.push_back(std::move(e));
+    }
+    j["temperature_model"] = {{"reference_temperature_degc", f.temperature->reference_degc},
+                              {"calibrated_range_degc", {{"min", f.temperature->min_degc}, {"max", f.temperature->max_degc}}},
+                              {"terms", terms}};
+  }
   j["correction"] = {{"inputs", kCorrectionInputs},
                      {"equations", equations},
                      {"accel_bias_counts_per_s", k.accel_bias},
@@ -356,6 +368,38 @@ CoefficientFile from_json(const json& j, const std::string& source) {
   c.gyro_axis_matrix = r.matrix3(k, "correction", "gyro_axis_matrix");
   // The correction must follow from the coefficients (to rounding: another build may invert the
   // matrices in another order).
+  if (j.contains("temperature_model")) {
+    const json& t = r.object(j, "", "temperature_model");
+    FileTemperatureModel m;
+    m.reference_degc = r.number(t, "temperature_model", "reference_temperature_degc");
+    const json& range = r.object(t, "temperature_model", "calibrated_range_degc");
+    m.min_degc = r.number(range, "temperature_model.calibrated_range_degc", "min");
+    m.max_degc = r.number(range, "temperature_model.calibrated_range_degc", "max");
+    if (!(m.min_degc <= m.max_degc)) r.fail("temperature_model.calibrated_range_degc", "min is above max");
+    const json& terms = r.array(t, "temperature_model", "terms", 0);
+    for (std::size_t i = 0; i < terms.size(); ++i) {
+      const std::string p = "temperature_model.terms[" + std::to_string(i) + "]";
+      FileTemperatureTerm term{r.string(terms[i], p, "name"), r.string(terms[i], p, "unit"),
+                               {r.number(terms[i], p, "estimate"), r.number(terms[i], p, "sigma"),
+                                r.number(terms[i], p, "expanded_uncertainty_k2")}};
+      const auto at = term.name.rfind(".tc");
+      const int coefficient = at == std::string::npos ? -1 : model::coefficient_index(term.name.substr(0, at));
+      const std::string power = at == std::string::npos ? "" : term.name.substr(at + 3);
+      if (coefficient < 0 || (power != "1" && power != "2" && power != "3"))
+        r.fail(p + ".name", "'" + term.name + "' is not COEFFICIENT.tc1, .tc2 or .tc3 of a coefficient");
+      const std::string unit = model::temperature_term_unit(coefficient, power[0] - '0');
+      if (term.unit != unit) r.fail(p + ".unit", "is " + term.unit + ", expected " + unit);
+      for (const FileTemperatureTerm& other : m.terms)
+        if (other.name == term.name) r.fail(p + ".name", term.name + " is given twice");
+      m.terms.push_back(std::move(term));
+    }
+    try {
+      c.temperature = temperature_correction_of(f.coefficient_set(), m.model(), m.min_degc, m.max_degc);
+    } catch (const std::invalid_argument& e) {
+      r.fail("temperature_model", e.what());
+    }
+    f.temperature = std::move(m);
+  }
   const wire::coeff::Correction derived = correction_of(f.coefficient_set());
   auto check = [&](const auto& got, const auto& want, const char* field) {
     double scale = 0.0;
@@ -425,6 +469,21 @@ wire::coeff::Correction correction_of(const model::CoefficientSet& c) {
     }
   }
   return k;
+}
+
+model::TemperatureModel FileTemperatureModel::model() const {
+  model::TemperatureModel m;
+  m.reference_temperature = reference_degc;
+  for (const FileTemperatureTerm& t : terms) {
+    const auto at = t.name.rfind(".tc");
+    const int coefficient = model::coefficient_index(t.name.substr(0, at));
+    const auto power = static_cast<std::size_t>(t.name[at + 3] - '0');
+    auto it = std::find_if(m.terms.begin(), m.terms.end(), [&](const auto& x) { return x.coefficient == coefficient; });
+    if (it == m.terms.end()) it = m.terms.insert(m.terms.end(), {coefficient, {}});
+    if (it->slopes.size() < power) it->slopes.resize(power, 0.0);
+    it->slopes[power - 1] = t.value.estimate;
+  }
+  return m;
 }
 
 wire::coeff::TemperatureCorrection temperature_correction_of(const model::CoefficientSet& c,
@@ -564,6 +623,20 @@ CoefficientFile make_coefficient_file(const CoefficientFileSources& src) {
   f.tilt_direction_deg = {st.tilt_direction / kDeg, st.tilt_direction_sigma / kDeg, 2.0 * st.tilt_direction_sigma / kDeg};
   f.north_offset_deg = {st.north_offset / kDeg, st.north_offset_sigma / kDeg, 2.0 * st.north_offset_sigma / kDeg};
   f.correction = correction_of(fit.coefficients);
+  if (fit.temperature_model) {  // the calibrated range: the gyro block's (the channel the points carry) over the run
+    FileTemperatureModel m;
+    m.reference_degc = fit.temperature_model->reference_temperature;
+    m.min_degc = src.temperatures.gyro.min;
+    m.max_degc = src.temperatures.gyro.max;
+    for (const calib::EstimatedValue& v : fit.temperature_values)
+      m.terms.push_back({v.name, v.unit, {v.value, v.sigma, v.expanded}});
+    try {
+      f.correction.temperature = temperature_correction_of(fit.coefficients, *fit.temperature_model, m.min_degc, m.max_degc);
+    } catch (const std::invalid_argument& e) {
+      throw InputError(where + ": " + e.what());
+    }
+    f.temperature = std::move(m);
+  }
   if (!f.correlation.allFinite()) throw InputError(where + ": the solution's covariance is not finite");
   return f;
 }

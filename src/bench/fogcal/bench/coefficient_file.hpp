@@ -56,6 +56,22 @@ struct FlaggedObservation {
   double normalised = 0.0;   // σ
 };
 
+/// The temperature model of a calibration over temperature (docs/coefficient-file.md
+/// §temperature_model): the polynomial terms with their uncertainties, the reference temperature
+/// and the calibrated range.
+struct FileTemperatureTerm {
+  std::string name;  // "accel.x.bias.tc1" (model::temperature_term_name)
+  std::string unit;  // "ug_per_degC"
+  UncertainValue value;
+};
+struct FileTemperatureModel {
+  double reference_degc = 25.0;
+  double min_degc = 0.0, max_degc = 0.0;  // the calibrated range
+  std::vector<FileTemperatureTerm> terms;
+  /// The polynomials (terms not listed are 0).
+  model::TemperatureModel model() const;
+};
+
 struct CoefficientFile {
   int schema_version = kCoefficientFileSchema;
   std::string created_utc;           // ISO 8601 UTC, whole seconds: "2024-05-01T12:00:00Z"
@@ -84,6 +100,9 @@ struct CoefficientFile {
   UncertainValue tilt_arcmin, tilt_direction_deg, north_offset_deg;
   std::vector<FlaggedObservation> flagged;
   bool flagged_accepted = false;
+  /// With a calibration over temperature: the coefficients above are those at its reference
+  /// temperature, and correction.temperature is computed from it.
+  std::optional<FileTemperatureModel> temperature;
   wire::coeff::Correction correction;
   std::string content_sha256;  // lower-case hex; set by coefficient_file_json, checked by parse
 
