@@ -129,7 +129,7 @@ model::TemperatureModel random_temperature_model(std::mt19937_64& rng) {
 
 void World::set_probe_temperature(double degc) {
   if (!std::isfinite(degc)) throw std::invalid_argument("probe temperature must be finite");
-  if (degc == temperature_ && sequence_ > 0) return;
+  if (degc == temperature_ && sequence_ > 0) return;  // unchanged since the first frame: the coefficients stand
   temperature_ = degc;
   coefficients_ = model::coefficients_at(config_.probe.coefficients, config_.probe.temperature_model, degc);
 }
