@@ -232,3 +232,11 @@ fogcal_test(plan_design_test plan_design_test.cpp)
 target_link_libraries(plan_design_test PRIVATE fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(plan_design_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 fogcal_e2e_test(plan_e2e_test)
+fogcal_test(temperature_fit_test temperature_fit_test.cpp)
+target_link_libraries(temperature_fit_test PRIVATE fogcal_in_process_bench fogcal_bench fogcal_probe_firmware)
+target_compile_definitions(temperature_fit_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The fit over temperature over ≥ 100 seeds (docs/benchmarks.md §Fit over temperature); not a test.
+add_executable(temperature_fit_seeds temperature_fit_seeds.cpp)
+target_link_libraries(temperature_fit_seeds PRIVATE fogcal_in_process_bench fogcal_bench)
+target_compile_definitions(temperature_fit_seeds PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -17,6 +17,7 @@
 
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/model/sensor_model.hpp"
+#include "fogcal/model/temperature_model.hpp"
 #include "fogcal/wire/coefficient_image.hpp"
 
 namespace fogcal::bench {
@@ -55,6 +56,22 @@ struct FlaggedObservation {
   double normalised = 0.0;   // σ
 };
 
+/// The temperature model of a calibration over temperature (docs/coefficient-file.md
+/// §temperature_model): the polynomial terms with their uncertainties, the reference temperature
+/// and the calibrated range.
+struct FileTemperatureTerm {
+  std::string name;  // "accel.x.bias.tc1" (model::temperature_term_name)
+  std::string unit;  // "ug_per_degC"
+  UncertainValue value;
+};
+struct FileTemperatureModel {
+  double reference_degc = 25.0;
+  double min_degc = 0.0, max_degc = 0.0;  // the calibrated range
+  std::vector<FileTemperatureTerm> terms;
+  /// The polynomials (terms not listed are 0).
+  model::TemperatureModel model() const;
+};
+
 struct CoefficientFile {
   int schema_version = kCoefficientFileSchema;
   std::string created_utc;           // ISO 8601 UTC, whole seconds: "2024-05-01T12:00:00Z"
@@ -83,6 +100,9 @@ struct CoefficientFile {
   UncertainValue tilt_arcmin, tilt_direction_deg, north_offset_deg;
   std::vector<FlaggedObservation> flagged;
   bool flagged_accepted = false;
+  /// With a calibration over temperature: the coefficients above are those at its reference
+  /// temperature, and correction.temperature is computed from it.
+  std::optional<FileTemperatureModel> temperature;
   wire::coeff::Correction correction;
   std::string content_sha256;  // lower-case hex; set by coefficient_file_json, checked by parse
 
@@ -95,6 +115,16 @@ struct CoefficientFile {
 /// What the probe applies, computed from the coefficients: k0, A = (diag(Ka)·Ua)⁻¹, Kg, d0, Dg,
 /// G = Ug⁻¹ (docs/coefficient-file.md §Correction).
 wire::coeff::Correction correction_of(const model::CoefficientSet& c);
+
+/// The temperature section of the image (wire::coeff::TemperatureCorrection) for coefficients
+/// `at_reference` (those at the model's reference temperature) and `model`, calibrated over
+/// [min_degc, max_degc]: the polynomials of accelerometer bias and scale error and gyro bias and
+/// scale error in the probe's own terms (docs/coefficient-file.md §Temperature section). Throws
+/// std::invalid_argument when the model has a polynomial on another coefficient (the image cannot
+/// carry it) or is not valid.
+wire::coeff::TemperatureCorrection temperature_correction_of(const model::CoefficientSet& at_reference,
+                                                             const model::TemperatureModel& model, double min_degc,
+                                                             double max_degc);
 
 /// Mean, min and max of the gyro- and accelerometer-block temperatures over the frames of every
 /// completed step's summarised attempt (read from a store by bench::calibration_temperatures,
