@@ -23,6 +23,27 @@ namespace {
 using fogcal::fuzz::in;
 using fogcal::units::kDeg;
 
+/// 4. An inline [turntable.map] (docs/turntable-maps.md) has a name, an offset for every axis,
+///    a position, a done bit, a move with a target and a stop, non-zero scales, every address
+///    (moved by every offset) inside 0…65535, and coils written only 0 or 1.
+void check_map(const fogcal::wire::map::RegisterMap& m, int axes) {
+  using namespace fogcal::wire::map;
+  FUZZ_CHECK(!m.name.empty());
+  FUZZ_CHECK(static_cast<int>(m.axis_offsets.size()) >= axes && m.axis_offsets.size() <= 3);
+  FUZZ_CHECK(m.axis.in_position && m.axis.move.present && m.axis.move.target && m.axis.stop.present);
+  for (const int o : m.axis_offsets) {
+    for (const auto* f : {&m.axis.position, &*m.axis.move.target}) {
+      FUZZ_CHECK(f->scale != 0.0 && std::isfinite(f->scale) && std::isfinite(f->offset));
+      FUZZ_CHECK(f->address >= 0 && f->end() + o <= 65536);
+    }
+    FUZZ_CHECK(m.axis.in_position->address >= 0 && m.axis.in_position->address + o <= 65535);
+    for (const Command* c : {&m.axis.move, &m.axis.stop}) {
+      FUZZ_CHECK(writable(c->start.table) && c->start.address + o <= 65535);
+      if (c->start.table == Table::Coil) FUZZ_CHECK(c->start.value == 0.0 || c->start.value == 1.0);
+    }
+  }
+}
+
 void check_bench(const bench::BenchFile& b) {
   FUZZ_CHECK(!b.name.empty());
   FUZZ_CHECK(in(b.site.latitude, -90.0 * kDeg, 90.0 * kDeg));
@@ -47,6 +68,7 @@ void check_bench(const bench::BenchFile& b) {
     FUZZ_CHECK(!std::isnan(t.travel[a].min) && !std::isnan(t.travel[a].max));
     if (a >= t.axes) FUZZ_CHECK(std::isinf(t.travel[a].min) && std::isinf(t.travel[a].max), "travel of a missing axis");
   }
+  if (t.map) check_map(*t.map, t.axes);
 
   const bench::ProbeConfig& p = b.probe;
   FUZZ_CHECK(p.uri.starts_with("tcp://") || p.uri.starts_with("serial://"), p.uri);

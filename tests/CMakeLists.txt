@@ -117,6 +117,12 @@ target_link_libraries(turntable_test PRIVATE fogcal_bench PkgConfig::MODBUS nloh
 target_compile_definitions(turntable_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(turntable_test fogcal-sim)
 
+fogcal_test(turntable_map_test turntable_map_test.cpp)
+target_link_libraries(turntable_map_test PRIVATE fogcal_bench PkgConfig::MODBUS nlohmann_json::nlohmann_json)
+target_compile_definitions(turntable_map_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>"
+                                                      FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(turntable_map_test fogcal-sim)
+
 fogcal_test(probe_link_test probe_link_test.cpp)
 target_link_libraries(probe_link_test PRIVATE fogcal_bench nlohmann_json::nlohmann_json util)
 target_compile_definitions(probe_link_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")

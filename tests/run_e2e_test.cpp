@@ -29,6 +29,24 @@ TEST_F(RunEndToEnd, FullPlanOverModbusTcpMatchesTheTruth) {
   check_solution();
 }
 
+// The stand on a PLC-shaped register map (benches/maps/plc-indexer.toml, docs/turntable-maps.md):
+// integer positions in 0.001°, a pulsed start coil and a done bit, no sequence number, no rate
+// mode, no watchdog, no raw encoder counts. The run says at bring-up what the map cannot
+// guarantee, and solves within the noise.
+TEST_F(RunEndToEnd, FullPlanOnAPlcIndexerMapMatchesTheTruth) {
+  auto sim = start_sim(3, 100.0, {"--map", FOGCAL_SOURCE_DIR "/benches/maps/plc-indexer.toml"});
+  std::vector<std::string> args = run_args(*sim, FOGCAL_SOURCE_DIR "/plans/six-position-24.toml", false);
+  const auto bench = std::find(args.begin(), args.end(), "--bench");
+  ASSERT_NE(bench, args.end());
+  *(bench + 1) = FOGCAL_SOURCE_DIR "/benches/sim-plc.toml";
+  Child run = spawn(args, (dir_ / "run.log").string());
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(300)), 0) << slurp(run.output_path);
+  const std::string log = slurp(run.output_path);
+  EXPECT_NE(log.find("map 'plc-indexer'"), std::string::npos) << log;
+  EXPECT_NE(log.find("no command sequence number"), std::string::npos) << log;
+  check_solution();
+}
+
 TEST_F(RunEndToEnd, SingleAxisTableOverRtuWithHandFlips) {
   auto sim = start_sim(1, 100.0);
   Child run = spawn(run_args(*sim, short_plan(200), true, 1), (dir_ / "run.log").string());

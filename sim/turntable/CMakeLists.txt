@@ -1,4 +1,4 @@
-add_library(fogcal_stand stand_controller.cpp)
+add_library(fogcal_stand stand_controller.cpp mapped_stand.cpp)
 target_include_directories(fogcal_stand PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fogcal_stand PUBLIC fogcal_world fogcal_wire PkgConfig::MODBUS)
 

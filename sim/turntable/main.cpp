@@ -12,6 +12,7 @@
 
 #include "fogcal/bench/build_info.hpp"
 #include "fogcal/bench/bench_file.hpp"
+#include "fogcal/bench/turntable_map.hpp"
 #include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/units.hpp"
 #include "simulator.hpp"
@@ -66,10 +67,13 @@ int main(int argc, char** argv) {
   double time_scale = 1.0;
   int modbus_port = 0, probe_port = 0, control_port = 0, stand_axes = 3, rate = 10, base_rate = 50;
   std::vector<std::string> faults;
-  std::string bench_path;
+  std::string bench_path, map_path;
   app.add_option("--bench", bench_path,
                  "Bench file (docs/bench-file.md): site, stand axes, word order, probe rate and [simulator]; "
                  "options given here override it");
+  app.add_option("--map", map_path,
+                 "Serve the stand on this register map file (docs/turntable-maps.md) instead of map v1; "
+                 "default: the bench file's [turntable] map, if it names one");
   app.add_option("--seed", seed, "Seed of the world");
   app.add_option("--noise", noise, "Noise preset: none, default, table1")
       ->check(CLI::IsMember({"none", "default", "table1"}));
@@ -93,6 +97,7 @@ int main(int argc, char** argv) {
 
   try {
     std::optional<model::Site> site;
+    std::optional<wire::map::RegisterMap> map;
     if (!bench_path.empty()) {
       const bench::BenchFile b = bench::load_bench(bench_path);
       const bench::SimulatorConfig& s = b.simulator;
@@ -106,10 +111,12 @@ int main(int argc, char** argv) {
       if (!given("--probe-rate")) rate = static_cast<int>(std::lround(b.probe.sample_rate_hz));
       if (!given("--base-rate") && s.base_rate_hz) base_rate = *s.base_rate_hz;
       faults.insert(faults.begin(), s.faults.begin(), s.faults.end());
+      map = b.turntable.map;
       if (rate <= 0 || base_rate % rate != 0)
         throw std::invalid_argument(bench_path + ": probe.sample_rate_hz " + std::to_string(rate) +
                                     " must divide the simulator's base rate " + std::to_string(base_rate));
     }
+    if (!map_path.empty()) map = bench::load_turntable_map(map_path);
     const auto order = wire::parse_word_order(word_order);
     if (!order) throw std::invalid_argument("--word-order: '" + word_order + "' is not ABCD, CDAB, BADC or DCBA");
     sim::WorldOptions wo;
@@ -132,6 +139,7 @@ int main(int argc, char** argv) {
     o.probe_port = probe_port;
     o.control_port = control_port;
     o.output_rate_hz = rate;
+    o.map = map;
 
     if (!truth_out.empty()) {
       std::ofstream f(truth_out);

@@ -26,7 +26,7 @@ bool hung_up(int fd) {
 }
 }  // namespace
 
-ModbusServer::ModbusServer(std::mutex& lock, StandController& stand, const std::string& host, int port)
+ModbusServer::ModbusServer(std::mutex& lock, StandDevice& stand, const std::string& host, int port)
     : lock_(lock), stand_(stand) {
   listen_fd_ = listen_tcp(host, port);
   int slave = -1;
@@ -34,7 +34,8 @@ ModbusServer::ModbusServer(std::mutex& lock, StandController& stand, const std::
   ::close(slave);  // without a client the master then reports a hang-up
   tcp_ = modbus_new_tcp("127.0.0.1", 0);
   rtu_ = modbus_new_rtu(rtu_path_.c_str(), 115200, 'N', 8, 1);
-  mapping_ = modbus_mapping_new(0, 0, StandController::kRegisterCount, 0);
+  const std::array<int, 4> sizes = stand_.table_sizes();
+  mapping_ = modbus_mapping_new(sizes[0], sizes[1], sizes[2], sizes[3]);
   if (!tcp_ || !rtu_ || !mapping_) throw std::runtime_error("libmodbus: cannot create a context");
   if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, capture_) != 0) throw std::runtime_error("socketpair failed");
   set_nonblocking(capture_[1]);
@@ -95,7 +96,7 @@ bool ModbusServer::serve(Connection& c) {
   {
     std::lock_guard lock(lock_);
     const int exception = stand_.handle(query + header, pdu_length, now);
-    stand_.fill(mapping_->tab_registers);
+    stand_.fill(mapping_);
     modbus_set_socket(ctx, capture_[0]);
     if (exception != 0) {
       ++exceptions_;

@@ -23,7 +23,7 @@ class ModbusServer {
 
   /// Listens on host:port (0: a free port) and opens the RTU pty. `lock` guards `stand` (and
   /// whatever else the stand's requests touch, the World). Throws std::runtime_error.
-  ModbusServer(std::mutex& lock, StandController& stand, const std::string& host, int port);
+  ModbusServer(std::mutex& lock, StandDevice& stand, const std::string& host, int port);
   ~ModbusServer();
   ModbusServer(const ModbusServer&) = delete;
   ModbusServer& operator=(const ModbusServer&) = delete;
@@ -73,7 +73,7 @@ class ModbusServer {
   void close_clients();
 
   std::mutex& lock_;
-  StandController& stand_;
+  StandDevice& stand_;
   int listen_fd_ = -1, rtu_master_ = -1;
   std::string rtu_path_;
   modbus_t* tcp_ = nullptr;  // codecs only: the sockets are ours

@@ -36,7 +36,9 @@ bool hung_up(int fd) {
 }  // namespace
 
 Simulator::Simulator(const SimOptions& o)
-    : options_(o), time_scale_(o.time_scale), world_(o.world), stand_(world_, o.stand), modbus_(lock_, stand_, o.host, o.modbus_port) {
+    : options_(o), time_scale_(o.time_scale), world_(o.world), stand_(world_, o.stand),
+      mapped_(o.map ? std::make_unique<MappedStand>(stand_, *o.map) : nullptr),
+      modbus_(lock_, mapped_ ? static_cast<StandDevice&>(*mapped_) : stand_, o.host, o.modbus_port) {
   const double base = world_.config().probe.sample_rate;
   const double ratio = base / o.output_rate_hz;
   if (o.output_rate_hz <= 0 || std::abs(ratio - std::round(ratio)) > 1e-9 || ratio < 1.0)

@@ -20,6 +20,7 @@
 #include "fogcal/wire/probe_protocol.hpp"
 #include "modbus_server.hpp"
 #include "probe_attitude.hpp"
+#include "mapped_stand.hpp"
 #include "stand_controller.hpp"
 
 namespace fogcal::sim {
@@ -33,6 +34,8 @@ struct SimOptions {
   int probe_port = 0;
   int control_port = 0;
   int output_rate_hz = 10;  // probe output rate; the World runs at its own (base) rate
+  /// `--map FILE`: the stand serves this described map (MappedStand) instead of map v1.
+  std::optional<wire::map::RegisterMap> map;
 };
 
 class Simulator {
@@ -87,6 +90,7 @@ class Simulator {
   std::mutex lock_;
   World world_;
   StandController stand_;
+  std::unique_ptr<MappedStand> mapped_;  // with --map: the front the Modbus server serves
   std::atomic<int> base_per_output_{1};
 
   ModbusServer modbus_;

@@ -76,6 +76,8 @@ std::uint16_t StandController::status(int axis) const {
   return s;
 }
 
+void StandController::fill(modbus_mapping_t* mapping) const { fill(mapping->tab_registers); }
+
 void StandController::fill(std::uint16_t* r) const {
   std::fill(r, r + kRegisterCount, std::uint16_t{0});
   const auto order = options_.word_order;

@@ -13,7 +13,24 @@
 #include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
 
+typedef struct _modbus_mapping_t modbus_mapping_t;
+
 namespace fogcal::sim {
+
+/// What the Modbus server serves: a stand on map v1 (StandController) or on a described map
+/// (MappedStand). Not thread-safe: the caller holds one mutex around it.
+class StandDevice {
+ public:
+  using Clock = std::chrono::steady_clock;
+  virtual ~StandDevice() = default;
+  /// Handles one Modbus request PDU (function code first). Returns 0 when the request is good
+  /// (writes applied), else the Modbus exception code to answer with.
+  virtual int handle(const std::uint8_t* pdu, int length, Clock::time_point now) = 0;
+  /// Table sizes for the server's mapping: coils, discrete inputs, holding, input registers.
+  virtual std::array<int, 4> table_sizes() const = 0;
+  /// Fills the server's tables for a reply.
+  virtual void fill(modbus_mapping_t* mapping) const = 0;
+};
 
 struct StandAxisLimits {
   double min_deg = -3600.0, max_deg = 3600.0;
@@ -29,18 +46,18 @@ struct StandOptions {
   std::uint64_t seed = 1;
 };
 
-class StandController {
+class StandController final : public StandDevice {
  public:
-  using Clock = std::chrono::steady_clock;
   static constexpr int kRegisterCount = 400;
 
   StandController(World& world, const StandOptions& options);
 
-  /// Handles one Modbus request PDU (function code first). Returns 0 when the request is good
-  /// (writes applied), else the Modbus exception code to answer with.
-  int handle(const std::uint8_t* pdu, int length, Clock::time_point now);
-  /// Fills the register image for a reply.
+  int handle(const std::uint8_t* pdu, int length, Clock::time_point now) override;
+  std::array<int, 4> table_sizes() const override { return {0, 0, kRegisterCount, 0}; }
+  void fill(modbus_mapping_t* mapping) const override;
+  /// Fills the register image (kRegisterCount holding registers).
   void fill(std::uint16_t* registers) const;
+  const StandOptions& options() const { return options_; }
   /// Once per world frame, after the frame.
   void tick(Clock::time_point now);
 

@@ -1,14 +1,14 @@
 # The file formats read and written without hardware or a store: plan, bench, truth, Allan input
 # and points CSV files, link URIs and the atomic writer of every output file. Apart so that the
 # fuzz targets (fuzz/) link only what they test.
-add_library(fogcal_files plan_file.cpp truth_file.cpp allan_input.cpp points_csv.cpp bench_file.cpp link_uri.cpp
+add_library(fogcal_files plan_file.cpp truth_file.cpp allan_input.cpp points_csv.cpp bench_file.cpp turntable_map.cpp link_uri.cpp
             atomic_file.cpp)
 fogcal_include_dirs(fogcal_files)
 target_link_libraries(fogcal_files PUBLIC fogcal_calib fogcal_wire
                       PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json)
 
 configure_file(build_info.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/build_info.cpp @ONLY)
-add_library(fogcal_bench sha256.cpp run_store.cpp modbus_turntable.cpp probe_link.cpp probe_reader.cpp probe_clock.cpp
+add_library(fogcal_bench sha256.cpp run_store.cpp modbus_turntable.cpp modbus_turntable_mapped.cpp probe_link.cpp probe_reader.cpp probe_clock.cpp
             frame_check.cpp run_session.cpp sequencer.cpp operators.cpp json_text.cpp
             coefficient_file.cpp coefficient_transfer.cpp allan_store_record.cpp verification.cpp
             ${CMAKE_CURRENT_BINARY_DIR}/build_info.cpp)

@@ -1,6 +1,7 @@
 #include "fogcal/bench/bench_file.hpp"
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -8,7 +9,9 @@
 
 #include "fogcal/bench/link_uri.hpp"
 #include "fogcal/model/units.hpp"
+#include "fogcal/bench/turntable_map.hpp"
 #include "toml_reader.hpp"
+#include "turntable_map_toml.hpp"
 
 namespace fogcal::bench {
 
@@ -139,12 +142,35 @@ void read_travel(const Reader& r, const toml::table& t, const std::string& where
   if (!(travel.min < travel.max)) r.fail(&t, where, "min_deg must be below max_deg");
 }
 
+/// [turntable] map = "FILE" (relative to the bench file) or "fogcal-v1", or [turntable.map].
+void read_map(const Reader& r, const toml::table& t, TurntableConfig& c) {
+  const toml::node* n = t.get("map");
+  if (!n) return;
+  if (const toml::table* inline_map = n->as_table()) {
+    c.map = detail::read_turntable_map(r, *inline_map, "turntable.map");
+    c.map->source = r.source() + " [turntable.map]";
+  } else if (const auto name = n->value<std::string>()) {
+    if (*name == kBuiltinMapV1) return;
+    namespace fs = std::filesystem;
+    const fs::path path = fs::path(r.source()).parent_path() / *name;
+    if (name->empty() || !fs::is_regular_file(path))
+      r.fail(n, "turntable.map", "no register map file '" + path.string() + "' (a file relative to the bench file, or \"" +
+                                     kBuiltinMapV1 + "\")");
+    c.map = load_turntable_map(path.string());
+  } else {
+    r.fail(n, "turntable.map", "must be a file name, \"" + std::string(kBuiltinMapV1) + "\", or a table [turntable.map]");
+  }
+  if (static_cast<int>(c.map->axis_offsets.size()) < c.axes)
+    r.fail(n, "turntable.map", c.map->source + ": axis_offsets gives " + std::to_string(c.map->axis_offsets.size()) +
+                                   " axis, the turntable has " + std::to_string(c.axes));
+}
+
 void read_turntable(const Reader& r, const toml::table& t, TurntableConfig& c) {
   static const char* axis_names[3] = {"azimuth", "inclination", "toolface"};
   r.only_keys(t, "turntable",
               {"protocol", "uri", "unit_id", "word_order", "axes", "timeout_ms", "retries", "backoff_ms",
                "reconnect_attempts", "watchdog_ms", "poll_ms", "global_base", "axis_base", "units_per_deg", "azimuth",
-               "inclination", "toolface"});
+               "inclination", "toolface", "map"});
   const std::string protocol = r.string(t, "protocol", "turntable").value_or("modbus");
   if (protocol != "modbus") r.fail(t.get("protocol"), "turntable.protocol", "must be \"modbus\", got '" + protocol + "'");
   c.protocol = protocol;
@@ -183,6 +209,7 @@ void read_turntable(const Reader& r, const toml::table& t, TurntableConfig& c) {
              "the turntable has " + std::to_string(c.axes) + " axis; only [turntable.azimuth] applies");
     read_travel(r, *lim, std::string("turntable.") + axis_names[a], c.travel[a]);
   }
+  read_map(r, t, c);
 }
 
 void read_noise(const Reader& r, const toml::table& t, double sample_rate, calib::ProbeNoiseModel& n) {

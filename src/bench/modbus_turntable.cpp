@@ -15,6 +15,7 @@
 #include "fogcal/model/units.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
+#include "modbus_turntable_detail.hpp"
 
 namespace fogcal::bench {
 
@@ -26,38 +27,11 @@ namespace ctl = wire::stand::control;
 using Mode = wire::stand::Mode;
 using units::kDeg;
 using Clock = std::chrono::steady_clock;
+using detail::exception_name;
+using detail::fmt;
+using detail::is_exception;
 
 const char* kAxisNames[3] = {"azimuth", "inclination", "toolface"};
-
-/// A link failure while (re)connecting: the caller tries again.
-struct LinkFailure {
-  int err;
-};
-
-std::string exception_name(int err) {
-  switch (err) {
-    case EMBXILFUN: return "ILLEGAL FUNCTION (exception 01)";
-    case EMBXILADD: return "ILLEGAL DATA ADDRESS (exception 02)";
-    case EMBXILVAL: return "ILLEGAL DATA VALUE (exception 03)";
-    case EMBXSFAIL: return "SERVER DEVICE FAILURE (exception 04)";
-    case EMBXACK: return "ACKNOWLEDGE (exception 05)";
-    case EMBXSBUSY: return "SERVER DEVICE BUSY (exception 06)";
-    case EMBXNACK: return "NEGATIVE ACKNOWLEDGE (exception 07)";
-    case EMBXMEMPAR: return "MEMORY PARITY ERROR (exception 08)";
-    case EMBXGPATH: return "GATEWAY PATH UNAVAILABLE (exception 0A)";
-    case EMBXGTAR: return "GATEWAY TARGET FAILED TO RESPOND (exception 0B)";
-    default: return modbus_strerror(err);
-  }
-}
-
-bool is_exception(int err) { return err >= EMBXILFUN && err <= EMBXGTAR; }
-
-std::string fmt(double v) {
-  std::ostringstream s;
-  s.precision(6);
-  s << v;
-  return s.str();
-}
 
 }  // namespace
 
@@ -66,6 +40,7 @@ ModbusTurntable::ModbusTurntable(TurntableConfig config) : config_(std::move(con
     throw std::invalid_argument("turntable '" + config_.name + "': axes must be 1 or 3");
   link_ = parse_link_uri(config_.uri, LinkRole::Stand);
   if (link_.is_tcp()) link_.host = ipv4_address(link_);  // libmodbus 3.1.6 takes no host name
+  if (config_.map) limitations_ = limitations_of(*config_.map);
   open_context();
 }
 
@@ -88,7 +63,8 @@ void ModbusTurntable::open_context() {
 }
 
 std::string ModbusTurntable::describe() const {
-  return "modbus " + config_.uri + " unit " + std::to_string(config_.unit_id);
+  return "modbus " + config_.uri + " unit " + std::to_string(config_.unit_id) +
+         (config_.map ? " map '" + config_.map->name + "'" : "");
 }
 
 std::string ModbusTurntable::stand() const {
@@ -200,6 +176,9 @@ void ModbusTurntable::establish(bool reconnect) {
           ++counters_.reconnects;
           event(stand() + ": reconnected (connect attempt " + std::to_string(attempt) + ")");
         }
+        if (!ever_connected_)
+          for (const std::string& l : limitations_)
+            event(stand() + ": map '" + config_.map->name + "' (" + config_.map->source + "): " + l);
         ever_connected_ = true;
         return;
       } catch (const LinkFailure& f) {
@@ -233,14 +212,27 @@ void ModbusTurntable::establish(bool reconnect) {
 }
 
 void ModbusTurntable::read_identity_and_axes(bool reconnect) {
+  if (config_.map) return mapped_bring_up(reconnect);
   using Kind = TurntableError::Kind;
   auto raw_read = [&](int addr, int count, std::uint16_t* out, const std::string& what) {
     ++counters_.requests;
     if (modbus_read_registers(ctx_, addr, count, out) == count) return;
     const int err = errno;
-    if (is_exception(err))
-      throw TurntableError(Kind::Protocol, stand() + ": not the configured stand: reading " + what + " at " +
-                                               std::to_string(addr) + ": " + exception_name(err));
+    if (is_exception(err)) {
+      // Say what was read and, for an address refused, which one: the first the stand refuses alone.
+      std::string refused;
+      if (err == EMBXILADD && count > 1)
+        for (int a = addr; a < addr + count; ++a) {
+          std::uint16_t one = 0;
+          ++counters_.requests;
+          if (modbus_read_registers(ctx_, a, 1, &one) == 1) continue;
+          if (errno == EMBXILADD) refused = ", the stand refused address " + std::to_string(a);
+          break;
+        }
+      throw TurntableError(Kind::Protocol, stand() + ": not the configured stand: " + what + " at " +
+                                               std::to_string(addr) + ": read " + std::to_string(count) +
+                                               " registers" + refused + " (" + exception_name(err) + ")");
+    }
     if (classify(err) == Link::Timeout) ++counters_.timeouts;
     throw LinkFailure{err};
   };
@@ -277,7 +269,7 @@ void ModbusTurntable::read_identity_and_axes(bool reconnect) {
   std::vector<int> lost;
   for (int a = 0; a < config_.axes; ++a) {
     std::uint16_t r[reg::kAxisBlockSize];
-    raw_read(config_.axis_base[a], reg::kAxisBlockSize, r, axis_name(a) + "'s block");
+    raw_read(config_.axis_base[a], reg::kAxisBlockSize, r, axis_name(a) + " block");
     auto f32 = [&](int off) { return wire::decode_f32(wire::pair_at(r + off), config_.word_order); };
     AxisLimits lim;
     lim.min = from_reg_angle(f32(reg::kSoftLimitMin));
@@ -310,6 +302,24 @@ void ModbusTurntable::read_identity_and_axes(bool reconnect) {
   }
 }
 
+void ModbusTurntable::check_plausible(int axis, const AxisState& s, double pos, double vel) const {
+  // `pos` and `vel` as read (register units), for the message.
+  const AxisLimits& lim = limits_[axis];
+  // Past a soft limit by more than the stopping distance at full speed is not a position. Before
+  // homing the encoder zero is arbitrary, so only finiteness is checked then.
+  const double margin = lim.max_rate * lim.max_rate / (2.0 * lim.max_accel) + 1.0 * kDeg;
+  const bool beyond = s.homed && (s.position < lim.min - margin || s.position > lim.max + margin);
+  if (!std::isfinite(pos) || beyond)
+    throw TurntableError(TurntableError::Kind::BadValue,
+                         stand() + ": " + axis_name(axis) + ": actual position read " + fmt(pos) +
+                             " is not finite or beyond the soft limits " + fmt(lim.min / kDeg) + "…" +
+                             fmt(lim.max / kDeg) + "°");
+  if (!std::isfinite(vel) || std::abs(s.velocity) > 1.5 * lim.max_rate + 0.1 * kDeg)
+    throw TurntableError(TurntableError::Kind::BadValue,
+                         stand() + ": " + axis_name(axis) + ": actual velocity read " + fmt(vel) +
+                             " is not finite or beyond the axis maximum " + fmt(lim.max_rate / kDeg) + "°/s");
+}
+
 AxisState ModbusTurntable::decode_axis(int axis, const std::uint16_t* r, bool check_values) {
   // r points at +11: ack, status, fault, position (2), velocity (2), encoder (2).
   AxisState s;
@@ -329,22 +339,7 @@ AxisState ModbusTurntable::decode_axis(int axis, const std::uint16_t* r, bool ch
   s.position = from_reg_angle(pos);
   s.velocity = from_reg_angle(vel);
   s.encoder_counts = wire::decode_i32(wire::pair_at(r + 7), config_.word_order);
-  if (check_values) {
-    const AxisLimits& lim = limits_[axis];
-    // Past a soft limit by more than the stopping distance at full speed is not a position. Before
-    // homing the encoder zero is arbitrary, so only finiteness is checked then.
-    const double margin = lim.max_rate * lim.max_rate / (2.0 * lim.max_accel) + 1.0 * kDeg;
-    const bool beyond = s.homed && (s.position < lim.min - margin || s.position > lim.max + margin);
-    if (!std::isfinite(pos) || beyond)
-      throw TurntableError(TurntableError::Kind::BadValue,
-                           stand() + ": " + axis_name(axis) + ": actual position read " + fmt(pos) +
-                               " is not finite or beyond the soft limits " + fmt(lim.min / kDeg) + "…" +
-                               fmt(lim.max / kDeg) + "°");
-    if (!std::isfinite(vel) || std::abs(s.velocity) > 1.5 * lim.max_rate + 0.1 * kDeg)
-      throw TurntableError(TurntableError::Kind::BadValue,
-                           stand() + ": " + axis_name(axis) + ": actual velocity read " + fmt(vel) +
-                               " is not finite or beyond the axis maximum " + fmt(lim.max_rate / kDeg) + "°/s");
-  }
+  if (check_values) check_plausible(axis, s, pos, vel);
   return s;
 }
 
@@ -375,7 +370,17 @@ void ModbusTurntable::throw_exception(int axis, const std::string& what, int err
   using Kind = TurntableError::Kind;
   const std::string where = stand() + ": " + (axis >= 0 ? axis_name(axis) + ": " : "") + what + ": refused: " +
                             exception_name(err);
-  if (err == EMBXSFAIL && axis >= 0) {
+  if (err == EMBXSFAIL && axis >= 0 && config_.map) {
+    try {
+      const AxisState s = mapped_axis(axis, mapped_axis_snapshot(axis, true), false);
+      homed_[axis] = s.homed;
+      if (s.estop) throw TurntableError(Kind::Fault, where + "; the e-stop is latched");
+      if (s.fault) throw TurntableError(Kind::Fault, where + "; a fault is latched (code " + std::to_string(s.fault_code) + ")");
+      if (!s.homed && what.rfind("move", 0) == 0) throw TurntableError(Kind::NotHomed, where + "; the axis is not homed");
+      if (!s.enabled) throw TurntableError(Kind::Refused, where + "; the axis is not enabled");
+    } catch (const LinkFailure&) {
+    }
+  } else if (err == EMBXSFAIL && axis >= 0) {
     // Say why, from the axis' status, so the sequencer can act: reset, re-home or abort.
     std::uint16_t r[3];
     ++counters_.requests;
@@ -468,6 +473,7 @@ void ModbusTurntable::command(int axis, const Setpoints& sp, std::uint16_t contr
 
 TurntableState ModbusTurntable::read_state() {
   if (!connected_) establish(true);
+  if (config_.map) return mapped_read_state();
   TurntableState out;
   out.counts_per_rev = counts_per_rev_;
   std::uint16_t g = 0;
@@ -485,11 +491,22 @@ TurntableState ModbusTurntable::read_state() {
 
 void ModbusTurntable::enable(int axis) {
   check_axis(axis, "enable");
+  if (config_.map) {
+    if (config_.map->axis.enable.present) mapped_command(axis, config_.map->axis.enable, "enable", 0, 0, 0, false);
+    return;  // a map without an enable command: the drive is always enabled
+  }
   command(axis, setpoints_[axis], ctl::kEnable, "enable");
 }
 
 void ModbusTurntable::home(int axis) {
   check_axis(axis, "home");
+  if (config_.map) {
+    if (config_.map->axis.home.present) return mapped_command(axis, config_.map->axis.home, "home", 0, 0, 0, true);
+    if (config_.map->axis.homed)
+      throw TurntableError(TurntableError::Kind::Refused,
+                           stand() + ": " + axis_name(axis) + ": home: the map has no home command; home the axis at the stand");
+    return;  // no homed bit: absolute encoders, always homed
+  }
   Setpoints sp = setpoints_[axis];
   sp.mode = static_cast<std::uint16_t>(Mode::Home);
   command(axis, sp, ctl::kEnable | ctl::kExecute, "home");
@@ -508,6 +525,7 @@ void ModbusTurntable::move_to(int axis, double target, double rate, double accel
     throw TurntableError(TurntableError::Kind::Refused, stand() + ": " + axis_name(axis) + ": " + what +
                                                             ": outside the bench file's travel " +
                                                             fmt(travel.min / kDeg) + "…" + fmt(travel.max / kDeg) + "°");
+  if (config_.map) return mapped_command(axis, config_.map->axis.move, what, target, rate, accel, true);
   Setpoints sp;
   sp.target = to_reg_angle(target);
   sp.velocity = to_reg_angle(rate);
@@ -523,6 +541,12 @@ void ModbusTurntable::run_at(int axis, double rate, double accel) {
   if (!std::isfinite(rate) || !std::isfinite(accel) || accel < 0.0)
     throw TurntableError(TurntableError::Kind::Refused,
                          stand() + ": " + axis_name(axis) + ": " + what + ": not a finite rate and acceleration");
+  if (config_.map) {
+    if (!config_.map->axis.rate.present)
+      throw TurntableError(TurntableError::Kind::Refused, stand() + ": " + axis_name(axis) + ": " + what +
+                                                              ": the map has no rate mode (turns are position moves)");
+    return mapped_command(axis, config_.map->axis.rate, what, 0.0, rate, accel, true);
+  }
   Setpoints sp = setpoints_[axis];
   sp.rate = to_reg_angle(rate);
   sp.accel = to_reg_angle(accel);
@@ -533,6 +557,7 @@ void ModbusTurntable::run_at(int axis, double rate, double accel) {
 
 void ModbusTurntable::stop(int axis) {
   check_axis(axis, "stop");
+  if (config_.map) return mapped_command(axis, config_.map->axis.stop, "stop", 0, 0, 0, false);
   try {
     command(axis, setpoints_[axis], ctl::kEnable | ctl::kStop, "stop");
   } catch (const TurntableError& e) {
@@ -549,6 +574,18 @@ void ModbusTurntable::quick_stop_all() noexcept {
   config_.retries = 0;
   config_.reconnect_attempts = 1;
   for (int a = 0; a < config_.axes; ++a) {
+    if (config_.map) {
+      const auto& x = config_.map->axis;
+      try {
+        mapped_command(a, x.quick_stop.present ? x.quick_stop : x.stop, "quick stop", 0, 0, 0, false);
+        continue;
+      } catch (const TurntableError& e) {
+        if (e.kind() == TurntableError::Kind::Timeout || e.kind() == TurntableError::Kind::ConnectionLost) break;
+        continue;
+      } catch (...) {
+        continue;
+      }
+    }
     try {
       command(a, setpoints_[a], ctl::kEnable | ctl::kQuickStop, "quick stop");
     } catch (const TurntableError& e) {
@@ -566,21 +603,40 @@ void ModbusTurntable::quick_stop_all() noexcept {
 
 void ModbusTurntable::reset_fault(int axis) {
   check_axis(axis, "reset fault");
+  if (config_.map) {
+    if (!config_.map->axis.fault_reset.present)
+      throw TurntableError(TurntableError::Kind::Refused, stand() + ": " + axis_name(axis) +
+                                                              ": fault reset: the map has none; reset the fault at the stand");
+    return mapped_command(axis, config_.map->axis.fault_reset, "fault reset", 0, 0, 0, false);
+  }
   command(axis, setpoints_[axis], ctl::kFaultReset, "fault reset");
 }
 
 void ModbusTurntable::kick_watchdog() {
   static_assert(reg::kWatchdogKick == 6);
+  if (config_.map) {
+    if (config_.map->watchdog_kick) mapped_write({*config_.map->watchdog_kick}, -1, "feeding the watchdog", false);
+    return;
+  }
   write_reg(config_.global_base + reg::kWatchdogKick, static_cast<std::uint16_t>(counters_.requests), -1,
             "feeding the watchdog");
 }
 
 void ModbusTurntable::estop() {
+  if (config_.map) {
+    if (!config_.map->estop_command.present)
+      throw TurntableError(TurntableError::Kind::Refused, stand() + ": e-stop: the map has no e-stop command");
+    return mapped_command(-1, config_.map->estop_command, "e-stop", 0, 0, 0, false);
+  }
   write_reg(config_.global_base + reg::kGlobalCommand, static_cast<std::uint16_t>(wire::stand::GlobalCommand::EStop),
             -1, "e-stop");
 }
 
 void ModbusTurntable::release_estop() {
+  if (config_.map) {
+    if (config_.map->estop_reset.present) mapped_command(-1, config_.map->estop_reset, "e-stop reset", 0, 0, 0, false);
+    return;  // no e-stop reset in the map: it resets by hand
+  }
   write_reg(config_.global_base + reg::kGlobalCommand,
             static_cast<std::uint16_t>(wire::stand::GlobalCommand::EStopReset), -1, "e-stop reset");
 }

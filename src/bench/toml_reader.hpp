@@ -42,6 +42,8 @@ class TomlReader {
         fail(&value, (where.empty() ? "" : where + ".") + std::string(key.str()), "unknown field");
   }
 
+  const std::string& source() const { return source_; }
+
   static std::string fmt(double v) {
     std::ostringstream s;
     s << v;

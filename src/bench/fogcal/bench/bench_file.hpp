@@ -14,6 +14,7 @@
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/model/earth.hpp"
 #include "fogcal/model/noise_model.hpp"
+#include "fogcal/wire/register_map.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
 
@@ -45,6 +46,9 @@ struct TurntableConfig {
                                wire::stand::reg::axis_base(2)};
   double units_per_deg = 1.0;  // register units of angle per degree (the map is in degrees)
   std::array<AxisTravel, 3> travel{};
+  /// The stand's register map when it is not fogcal's map v1 (`map = "FILE"` or [turntable.map],
+  /// docs/turntable-maps.md); empty: map v1, the default (docs/turntable-modbus.md).
+  std::optional<wire::map::RegisterMap> map;
 };
 
 /// [probe]: the probe link and acquisition limits.

@@ -1,11 +1,15 @@
 #pragma once
-// The stand over Modbus TCP or RTU (libmodbus), on the register map of docs/turntable-modbus.md.
+// The stand over Modbus TCP or RTU (libmodbus), on fogcal's register map v1 (docs/turntable-
+// modbus.md) or on a map the bench file describes (TurntableConfig::map, docs/turntable-maps.md;
+// modbus_turntable_mapped.cpp), over the same link handling.
 // Robust the way field hardware needs (docs/turntable-driver.md): a response timeout on every
 // request; after a timeout a flush (RTU) or reconnect (TCP) before the next request; after a
 // lost link modbus_close + modbus_connect with bounded, doubling backoff; after any reconnect
 // the identity, homed state, position and faults are read again before anything moves; every
 // command is one FC16 write with a new sequence number, confirmed by the stand's echo, and a
-// retry repeats the same number so it can never start a move twice.
+// retry repeats the same number so it can never start a move twice. A described map without a
+// sequence number has its starts confirmed by reading back, never repeated; what such a map
+// cannot guarantee goes to the event sink at the first connect (limitations()).
 //
 // Not thread-safe: one ModbusTurntable (one libmodbus context) per thread.
 
@@ -13,6 +17,9 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <map>
+#include <optional>
+#include <vector>
 #include <string>
 
 #include "fogcal/bench/bench_file.hpp"
@@ -78,12 +85,21 @@ class ModbusTurntable final : public Turntable {
   void set_event_sink(EventSink sink) { events_ = std::move(sink); }
   const TurntableConfig& config() const { return config_; }
 
+  /// What the configured map cannot guarantee (no sequence numbers, no rate mode, no watchdog,
+  /// no raw encoder counts …), one line each; empty for map v1. Sent to the event sink at the
+  /// first connect.
+  const std::vector<std::string>& limitations() const { return limitations_; }
+
  private:
   struct Setpoints {
     float target = 0.0f, velocity = 0.0f, accel = 0.0f, rate = 0.0f;  // register units
     std::uint16_t mode = 0;
   };
   enum class Link { Ok, Timeout, Lost, Exception };
+  /// A link failure while (re)connecting: the caller tries again.
+  struct LinkFailure {
+    int err;
+  };
 
   void open_context();
   void check_axis(int axis, const char* what) const;
@@ -104,8 +120,25 @@ class ModbusTurntable final : public Turntable {
   void write_reg(int addr, std::uint16_t value, int axis, const std::string& what);
   void command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what);
   AxisState decode_axis(int axis, const std::uint16_t* r, bool check_values);
+  void check_plausible(int axis, const AxisState& s, double pos_units, double vel_units) const;
   float to_reg_angle(double rad) const;
   double from_reg_angle(float units) const;
+
+  // Described maps (modbus_turntable_mapped.cpp).
+  using Snapshot = std::map<std::pair<wire::map::Table, int>, std::uint16_t>;
+  void mapped_bring_up(bool reconnect);
+  void mapped_read(const std::vector<std::pair<wire::map::Table, std::pair<int, int>>>& spans, Snapshot& out,
+                   int axis, const std::string& what, bool raw);
+  Snapshot mapped_axis_snapshot(int axis, bool raw);
+  AxisState mapped_axis(int axis, const Snapshot& snap, bool check_values);
+  TurntableState mapped_read_state();
+  void mapped_write(const std::vector<wire::map::Write>& writes, int axis, const std::string& what, bool once);
+  void mapped_command(int axis, const wire::map::Command& c, const std::string& what, double target, double rate,
+                      double accel, bool starts_motion);
+  void mapped_sequence_write(int axis, const std::vector<wire::map::Write>& writes, const std::string& what);
+  static std::vector<std::string> limitations_of(const wire::map::RegisterMap& map);
+  std::vector<std::string> limitations_;
+  std::array<std::optional<std::uint16_t>, 3> mapped_ack_{};
 
   TurntableConfig config_;
   LinkUri link_;  // config_.uri parsed; a TCP host resolved to its IPv4 address
