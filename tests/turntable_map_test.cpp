@@ -100,6 +100,16 @@ TEST(TurntableMapFile, TheShippedMapsRead) {
   ASSERT_TRUE(b.turntable.map);
   EXPECT_EQ(b.turntable.map->name, "plc-indexer");
   EXPECT_FALSE(bench::load_bench(FOGCAL_SOURCE_DIR "/benches/sim.toml").turntable.map);  // map v1, built in
+  // A run keeps the bench text with the map inline: it reads alone, without the map file.
+  const std::string kept = bench::self_contained_bench_text(FOGCAL_SOURCE_DIR "/benches/sim-plc.toml");
+  const bench::BenchFile again = bench::parse_bench(kept, "runs.db (bench file of run 1)");
+  ASSERT_TRUE(again.turntable.map);
+  EXPECT_EQ(again.turntable.map->name, "plc-indexer");
+  EXPECT_EQ(again.turntable.map->axis.move.pulse_ms, 20);
+  EXPECT_DOUBLE_EQ(again.turntable.map->axis.position.scale, 0.001);
+  EXPECT_EQ(again.name, b.name);
+  const std::string plain = FOGCAL_SOURCE_DIR "/benches/sim.toml";
+  EXPECT_EQ(bench::self_contained_bench_text(plain).substr(0, 30), std::string("# fogcal-sim, the simulated stand").substr(0, 30));
 }
 
 std::string error_of(const std::string& text, const std::string& source = "m.toml") {

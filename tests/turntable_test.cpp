@@ -449,10 +449,11 @@ TEST(Turntable, UriErrors) {
 
 class FakeStand {
  public:
-  /// Registers as a stand of one axis would have them, then `edit` changes some.
-  explicit FakeStand(const std::function<void(std::uint16_t*)>& edit) {
+  /// Registers as a stand of one axis would have them, then `edit` changes some. Addresses from
+  /// `registers` on are refused (ILLEGAL DATA ADDRESS).
+  explicit FakeStand(const std::function<void(std::uint16_t*)>& edit, int registers = 400) {
     ctx_ = modbus_new_tcp("127.0.0.1", 0);
-    map_ = modbus_mapping_new(0, 0, 400, 0);
+    map_ = modbus_mapping_new(0, 0, registers, 0);
     auto f32 = [&](int at, float v) {
       const auto p = wire::encode_f32(v, wire::WordOrder::ABCD);
       map_->tab_registers[at] = p[0];
@@ -557,6 +558,14 @@ TEST(Turntable, ImpossibleValuesAreBadValueNeverTargets) {
     FakeStand limits([&](std::uint16_t* r) { put_f32(r, b + reg::kSoftLimitMax, std::numeric_limits<float>::infinity()); });
     ModbusTurntable t(config_for(limits.uri(), 1));
     message_of([&] { t.connect(); }, Kind::BadValue);
+  }
+  {  // a short axis block: the message says what was read and the first address refused
+    FakeStand short_block([](std::uint16_t*) {}, b + reg::kAxisBlockSize - 1);
+    ModbusTurntable t(config_for(short_block.uri(), 1));
+    EXPECT_NE(message_of([&] { t.connect(); }, Kind::Protocol)
+                  .find("not the configured stand: axis 0 (azimuth) block at 100: read 30 registers, the stand "
+                        "refused address 129 (ILLEGAL DATA ADDRESS (exception 02))"),
+              std::string::npos);
   }
   {
     FakeStand other([](std::uint16_t* r) { r[reg::kMagic] = 0x1234; });

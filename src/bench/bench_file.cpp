@@ -316,4 +316,29 @@ BenchFile load_bench(const std::string& path) {
   return parse_bench(text.str(), path);
 }
 
+std::string self_contained_bench_text(const std::string& path) {
+  const BenchFile bench = load_bench(path);  // every check, the map file's included
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  toml::table root = Reader::parse(text.str(), path);
+  toml::table* turntable = root["turntable"].as_table();
+  const toml::node* map = turntable ? turntable->get("map") : nullptr;
+  if (!map || !map->is_string() || !bench.turntable.map) return text.str();
+  toml::table inline_map = Reader::parse(
+      [&] {
+        std::ifstream m(bench.turntable.map->source, std::ios::binary);
+        std::ostringstream t;
+        t << m.rdbuf();
+        return t.str();
+      }(),
+      bench.turntable.map->source);
+  turntable->insert_or_assign("map", std::move(inline_map));
+  std::ostringstream out;
+  out << "# " << path << " as run, with its register map " << bench.turntable.map->source
+      << " written inline as [turntable.map]\n"
+      << root << "\n";
+  return out.str();
+}
+
 }  // namespace fogcal::bench

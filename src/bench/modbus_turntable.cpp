@@ -371,14 +371,18 @@ void ModbusTurntable::throw_exception(int axis, const std::string& what, int err
   const std::string where = stand() + ": " + (axis >= 0 ? axis_name(axis) + ": " : "") + what + ": refused: " +
                             exception_name(err);
   if (err == EMBXSFAIL && axis >= 0 && config_.map) {
+    std::optional<AxisState> s;
     try {
-      const AxisState s = mapped_axis(axis, mapped_axis_snapshot(axis, true), false);
-      homed_[axis] = s.homed;
-      if (s.estop) throw TurntableError(Kind::Fault, where + "; the e-stop is latched");
-      if (s.fault) throw TurntableError(Kind::Fault, where + "; a fault is latched (code " + std::to_string(s.fault_code) + ")");
-      if (!s.homed && what.rfind("move", 0) == 0) throw TurntableError(Kind::NotHomed, where + "; the axis is not homed");
-      if (!s.enabled) throw TurntableError(Kind::Refused, where + "; the axis is not enabled");
+      s = mapped_axis(axis, mapped_axis_snapshot(axis, true), false);
     } catch (const LinkFailure&) {
+    } catch (const TurntableError&) {  // the state cannot be read: the refusal alone is said
+    }
+    if (s) {
+      homed_[axis] = s->homed;
+      if (s->estop) throw TurntableError(Kind::Fault, where + "; the e-stop is latched");
+      if (s->fault) throw TurntableError(Kind::Fault, where + "; a fault is latched (code " + std::to_string(s->fault_code) + ")");
+      if (!s->homed && what.rfind("move", 0) == 0) throw TurntableError(Kind::NotHomed, where + "; the axis is not homed");
+      if (!s->enabled) throw TurntableError(Kind::Refused, where + "; the axis is not enabled");
     }
   } else if (err == EMBXSFAIL && axis >= 0) {
     // Say why, from the axis' status, so the sequencer can act: reset, re-home or abort.
@@ -615,7 +619,7 @@ void ModbusTurntable::reset_fault(int axis) {
 void ModbusTurntable::kick_watchdog() {
   static_assert(reg::kWatchdogKick == 6);
   if (config_.map) {
-    if (config_.map->watchdog_kick) mapped_write({*config_.map->watchdog_kick}, -1, "feeding the watchdog", false);
+    if (config_.map->watchdog_kick) mapped_write({*config_.map->watchdog_kick}, -1, "feeding the watchdog");
     return;
   }
   write_reg(config_.global_base + reg::kWatchdogKick, static_cast<std::uint16_t>(counters_.requests), -1,

@@ -97,9 +97,12 @@ std::vector<std::string> ModbusTurntable::limitations_of(const RegisterMap& m) {
   if (!m.watchdog_timeout_ms)
     out.push_back("no watchdog: if fogcal stops talking, the stand does not stop by itself");
   if (!x.encoder_counts || (!m.counts_per_rev.field && m.counts_per_rev.constant <= 0.0))
-    out.push_back("no raw encoder counts: a turn's angle is the difference of two positions at the resolution of "
-                  "axis.position (" + fmt(x.position.type == Type::F32 || x.position.type == Type::F64 ? 0.0 : std::abs(x.position.scale) * 3600.0) +
-                  "\", 0 for a float)");
+    out.push_back("no raw encoder counts: a turn's angle is the difference of two positions, at the resolution of "
+                  "axis.position (" +
+                  (x.position.type == Type::F32 || x.position.type == Type::F64
+                       ? std::string("a float's")
+                       : fmt(std::abs(x.position.scale) * 3600.0) + " arcsec") +
+                  ")");
   if (m.identity.empty()) out.push_back("no identity registers: fogcal cannot check that the stand is the one the map describes");
   if (!x.homed) out.push_back("no homed bit: the axes are taken as homed (absolute encoders); a restart that loses the zero is not seen");
   if (!x.moving)
@@ -335,7 +338,7 @@ std::string describe_run(const Run& r) {
 
 }  // namespace
 
-void ModbusTurntable::mapped_write(const std::vector<Write>& writes, int axis, const std::string& what, bool) {
+void ModbusTurntable::mapped_write(const std::vector<Write>& writes, int axis, const std::string& what) {
   for (const Run& r : runs_of(writes, config_.map->word_order))
     transact(axis, what + " (" + describe_run(r) + ")", [&] { return send(ctx_, r); });
 }
@@ -378,7 +381,7 @@ void ModbusTurntable::mapped_command(int axis, const Command& c, const std::stri
     writes.push_back({seq.table, seq.address, seq.type, static_cast<double>(static_cast<std::uint16_t>(before + 1))});
     mapped_sequence_write(axis, writes, what);
   } else {
-    mapped_write(writes, axis, what, false);
+    mapped_write(writes, axis, what);
     if (target_write) {  // the stand keeps what was written, in its own units
       Snapshot back;
       const Field f{target_write->table, target_write->address, target_write->type, 1.0, 0.0};
@@ -415,7 +418,7 @@ void ModbusTurntable::mapped_command(int axis, const Command& c, const std::stri
       std::this_thread::sleep_for(std::chrono::milliseconds(*c.pulse_ms));
       Write release = start;
       release.value = 0.0;
-      mapped_write({release}, axis, what + " (releasing the start)", false);
+      mapped_write({release}, axis, what + " (releasing the start)");
     }
     if (confirm) {
       // Evidence the stand took it: moving now, done cleared, homing, or (a move) at the target.

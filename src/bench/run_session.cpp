@@ -178,7 +178,7 @@ PreparedRun prepare_run(const RunRequest& r, int console_fd) {
   check_option_uri("--probe", r.probe_uri, LinkRole::Probe);
   check_option_uri("--sim-control", r.sim_control, LinkRole::SimControl);
   p.bench = load_bench(r.bench_path);
-  p.bench_text = read_text(r.bench_path, "bench file");
+  p.bench_text = self_contained_bench_text(r.bench_path);  // with a map file it names inline
 
   namespace fs = std::filesystem;
   std::error_code ec;

@@ -93,4 +93,10 @@ struct BenchFile {
 BenchFile load_bench(const std::string& path);
 BenchFile parse_bench(const std::string& text, const std::string& source_name);
 
+/// The bench file's text as a run keeps it (RunHeader::bench_text): verbatim, or, when its
+/// `[turntable] map` names a map file, with that map written inline as [turntable.map] (the
+/// text then re-serialised, without comments), so the stored text reads alone. Throws
+/// InputError as load_bench.
+std::string self_contained_bench_text(const std::string& path);
+
 }  // namespace fogcal::bench

@@ -132,7 +132,7 @@ class ModbusTurntable final : public Turntable {
   Snapshot mapped_axis_snapshot(int axis, bool raw);
   AxisState mapped_axis(int axis, const Snapshot& snap, bool check_values);
   TurntableState mapped_read_state();
-  void mapped_write(const std::vector<wire::map::Write>& writes, int axis, const std::string& what, bool once);
+  void mapped_write(const std::vector<wire::map::Write>& writes, int axis, const std::string& what);
   void mapped_command(int axis, const wire::map::Command& c, const std::string& what, double target, double rate,
                       double accel, bool starts_motion);
   void mapped_sequence_write(int axis, const std::vector<wire::map::Write>& writes, const std::string& what);
