@@ -410,8 +410,50 @@ void ModbusTurntable::write_reg(int addr, std::uint16_t value, int axis, const s
   transact(axis, what, [&] { return modbus_write_register(ctx_, addr, value) == 1 ? 1 : -1; });
 }
 
-void ModbusTurntable::command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what) {
+void ModbusTurntable::sequenced_write(int axis, const std::string& what, std::uint16_t before,
+                                      const std::function<int()>& send, const std::function<std::uint16_t()>& read_ack) {
   using Kind = TurntableError::Kind;
+  const auto seq = static_cast<std::uint16_t>(before + 1);
+  int err = 0;
+  Link last = Link::Timeout;
+  bool accepted = false;
+  for (int attempt = 0; attempt <= config_.retries && !accepted; ++attempt) {
+    if (attempt > 0) ++counters_.retries;
+    if (!connected_) establish(true);  // NotHomed etc. abort the command: the stand changed
+    ++counters_.requests;
+    if (send() >= 0) {
+      accepted = true;
+      break;
+    }
+    err = errno;
+    last = classify(err);
+    if (last == Link::Exception) throw_exception(axis, what, err);
+    recover(last);
+    report_failure(axis, what, last, err, attempt);
+    // Was it accepted before the reply was lost? The echo says; the same number again is a no-op.
+    const std::uint16_t ack = read_ack();
+    if (ack == seq) {
+      accepted = true;
+      break;
+    }
+    if (ack != before)
+      throw TurntableError(Kind::ConnectionLost, stand() + ": " + axis_name(axis) + ": " + what +
+                                                     ": the acknowledge changed from " + std::to_string(before) +
+                                                     " to " + std::to_string(ack) +
+                                                     " while reconnecting (the controller restarted or another "
+                                                     "client commands it); read the state again");
+  }
+  if (!accepted)
+    throw TurntableError(last == Link::Timeout ? Kind::Timeout : Kind::ConnectionLost,
+                         stand() + ": " + axis_name(axis) + ": " + what + ": not acknowledged after " +
+                             std::to_string(config_.retries + 1) + " attempts (" + modbus_strerror(err) + ")");
+  // Confirm by the echo.
+  if (const std::uint16_t ack = read_ack(); ack != seq)
+    throw TurntableError(Kind::Protocol, stand() + ": " + axis_name(axis) + ": " + what + ": the stand replied but " +
+                                             "acknowledges " + std::to_string(ack) + ", not " + std::to_string(seq));
+}
+
+void ModbusTurntable::command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what) {
   if (!connected_) establish(true);
   const int base = config_.axis_base[axis];
   const std::uint16_t before = ack_[axis];
@@ -430,46 +472,14 @@ void ModbusTurntable::command(int axis, const Setpoints& sp, std::uint16_t contr
   w[reg::kControl] = control;
   w[reg::kCommandSeq] = seq;
 
-  int err = 0;
-  Link last = Link::Timeout;
-  bool accepted = false;
-  for (int attempt = 0; attempt <= config_.retries && !accepted; ++attempt) {
-    if (attempt > 0) ++counters_.retries;
-    if (!connected_) establish(true);  // NotHomed etc. abort the command: the stand changed
-    ++counters_.requests;
-    if (modbus_write_registers(ctx_, base, reg::kWritableEnd, w) == reg::kWritableEnd) {
-      accepted = true;
-      break;
-    }
-    err = errno;
-    last = classify(err);
-    if (last == Link::Exception) throw_exception(axis, what, err);
-    recover(last);
-    report_failure(axis, what, last, err, attempt);
-    // Was it accepted before the reply was lost? The echo says; the same number again is a no-op.
-    std::uint16_t ack = 0;
-    read_regs(base + reg::kCommandAck, 1, &ack, axis, what + " (reading the acknowledge)");
-    if (ack == seq) {
-      accepted = true;
-      break;
-    }
-    if (ack != before)
-      throw TurntableError(Kind::ConnectionLost, stand() + ": " + axis_name(axis) + ": " + what +
-                                                     ": the acknowledge changed from " + std::to_string(before) +
-                                                     " to " + std::to_string(ack) +
-                                                     " while reconnecting (the controller restarted or another "
-                                                     "client commands it); read the state again");
-  }
-  if (!accepted)
-    throw TurntableError(last == Link::Timeout ? Kind::Timeout : Kind::ConnectionLost,
-                         stand() + ": " + axis_name(axis) + ": " + what + ": not acknowledged after " +
-                             std::to_string(config_.retries + 1) + " attempts (" + modbus_strerror(err) + ")");
-  // Confirm by the echo.
-  std::uint16_t ack = 0;
-  read_regs(base + reg::kCommandAck, 1, &ack, axis, what + " (reading the acknowledge)");
-  if (ack != seq)
-    throw TurntableError(Kind::Protocol, stand() + ": " + axis_name(axis) + ": " + what + ": the stand replied but " +
-                                             "acknowledges " + std::to_string(ack) + ", not " + std::to_string(seq));
+  sequenced_write(
+      axis, what, before,
+      [&] { return modbus_write_registers(ctx_, base, reg::kWritableEnd, w) == reg::kWritableEnd ? 1 : -1; },
+      [&] {
+        std::uint16_t ack = 0;
+        read_regs(base + reg::kCommandAck, 1, &ack, axis, what + " (reading the acknowledge)");
+        return ack;
+      });
   ack_[axis] = seq;
   setpoints_[axis] = sp;
   ++counters_.commands;

@@ -445,7 +445,6 @@ void ModbusTurntable::mapped_command(int axis, const Command& c, const std::stri
 }
 
 void ModbusTurntable::mapped_sequence_write(int axis, const std::vector<Write>& writes, const std::string& what) {
-  using Kind = TurntableError::Kind;
   const RegisterMap& m = *config_.map;
   const int o = m.axis_offsets[static_cast<std::size_t>(axis)];
   const std::vector<Run> runs = runs_of(writes, m.word_order);
@@ -453,46 +452,17 @@ void ModbusTurntable::mapped_sequence_write(int axis, const std::vector<Write>& 
     transact(axis, what + " (" + describe_run(runs[i]) + ")", [&] { return send(ctx_, runs[i]); });
   const Run& last = runs.back();
   const std::uint16_t before = mapped_ack_[static_cast<std::size_t>(axis)].value_or(0);
-  const auto seq = static_cast<std::uint16_t>(before + 1);
   const Field ack = at_axis(*m.axis.ack, o);
-  auto read_ack = [&] {
-    Snapshot s;
-    std::vector<std::pair<Table, std::pair<int, int>>> items;
-    add(items, ack);
-    mapped_read(items, s, axis, what + " (reading the acknowledge)", false);
-    return s.at({ack.table, ack.address});
-  };
-  int err = 0;
-  Link why = Link::Timeout;
-  bool accepted = false;
-  for (int attempt = 0; attempt <= config_.retries && !accepted; ++attempt) {
-    if (attempt > 0) ++counters_.retries;
-    if (!connected_) establish(true);
-    ++counters_.requests;
-    if (send(ctx_, last) >= 0) {
-      accepted = true;
-      break;
-    }
-    err = errno;
-    why = classify(err);
-    if (why == Link::Exception) throw_exception(axis, what, err);
-    recover(why);
-    report_failure(axis, what, why, err, attempt);
-    const std::uint16_t now = read_ack();  // accepted before the reply was lost? the same number again is a no-op
-    if (now == seq) accepted = true;
-    else if (now != before)
-      throw TurntableError(Kind::ConnectionLost, stand() + ": " + axis_name(axis) + ": " + what +
-                                                     ": the acknowledge changed from " + std::to_string(before) + " to " +
-                                                     std::to_string(now) + " while reconnecting; read the state again");
-  }
-  if (!accepted)
-    throw TurntableError(why == Link::Timeout ? Kind::Timeout : Kind::ConnectionLost,
-                         stand() + ": " + axis_name(axis) + ": " + what + ": not acknowledged after " +
-                             std::to_string(config_.retries + 1) + " attempts (" + modbus_strerror(err) + ")");
-  if (const std::uint16_t now = read_ack(); now != seq)
-    throw TurntableError(Kind::Protocol, stand() + ": " + axis_name(axis) + ": " + what + ": the stand replied but " +
-                                             "acknowledges " + std::to_string(now) + ", not " + std::to_string(seq));
-  mapped_ack_[static_cast<std::size_t>(axis)] = seq;
+  sequenced_write(
+      axis, what, before, [&] { return send(ctx_, last); },
+      [&] {
+        Snapshot s;
+        std::vector<std::pair<Table, std::pair<int, int>>> items;
+        add(items, ack);
+        mapped_read(items, s, axis, what + " (reading the acknowledge)", false);
+        return s.at({ack.table, ack.address});
+      });
+  mapped_ack_[static_cast<std::size_t>(axis)] = static_cast<std::uint16_t>(before + 1);
 }
 
 }  // namespace fogcal::bench

@@ -119,6 +119,10 @@ class ModbusTurntable final : public Turntable {
   void read_regs(int addr, int count, std::uint16_t* out, int axis, const std::string& what);
   void write_reg(int addr, std::uint16_t value, int axis, const std::string& what);
   void command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what);
+  /// A sequence-numbered command (number `before` + 1) sent by `send` (< 0: failed), retried
+  /// with the same number and confirmed by `read_ack`'s echo (map v1, and maps with `sequence`).
+  void sequenced_write(int axis, const std::string& what, std::uint16_t before, const std::function<int()>& send,
+                       const std::function<std::uint16_t()>& read_ack);
   AxisState decode_axis(int axis, const std::uint16_t* r, bool check_values);
   void check_plausible(int axis, const AxisState& s, double pos_units, double vel_units) const;
   float to_reg_angle(double rad) const;
