@@ -30,7 +30,7 @@ TEST_F(RunEndToEnd, FullPlanOverModbusTcpMatchesTheTruth) {
 }
 
 // The stand on a PLC-shaped register map (benches/maps/plc-indexer.toml, docs/turntable-maps.md):
-// integer positions in 0.001°, a pulsed start coil and a done bit, no sequence number, no rate
+// integer positions in 0.0001°, a pulsed start coil and a done bit, no sequence number, no rate
 // mode, no watchdog, no raw encoder counts. The run says at bring-up what the map cannot
 // guarantee, and solves within the noise.
 TEST_F(RunEndToEnd, FullPlanOnAPlcIndexerMapMatchesTheTruth) {

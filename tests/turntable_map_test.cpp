@@ -83,7 +83,7 @@ TEST(TurntableMapFile, TheShippedMapsRead) {
   EXPECT_EQ(plc.axis_offsets, (std::vector<int>{0, 100, 200}));
   EXPECT_EQ(plc.axis.position.table, Table::Input);
   EXPECT_EQ(plc.axis.position.type, Type::I32);
-  EXPECT_DOUBLE_EQ(plc.axis.position.scale, 0.001);
+  EXPECT_DOUBLE_EQ(plc.axis.position.scale, 0.0001);
   EXPECT_FALSE(plc.axis.sequence);
   EXPECT_FALSE(plc.axis.rate.present);
   EXPECT_EQ(plc.axis.move.start.table, Table::Coil);
@@ -106,7 +106,7 @@ TEST(TurntableMapFile, TheShippedMapsRead) {
   ASSERT_TRUE(again.turntable.map);
   EXPECT_EQ(again.turntable.map->name, "plc-indexer");
   EXPECT_EQ(again.turntable.map->axis.move.pulse_ms, 20);
-  EXPECT_DOUBLE_EQ(again.turntable.map->axis.position.scale, 0.001);
+  EXPECT_DOUBLE_EQ(again.turntable.map->axis.position.scale, 0.0001);
   EXPECT_EQ(again.name, b.name);
   const std::string plain = FOGCAL_SOURCE_DIR "/benches/sim.toml";
   EXPECT_EQ(bench::self_contained_bench_text(plain).substr(0, 30), std::string("# fogcal-sim, the simulated stand").substr(0, 30));

@@ -40,10 +40,11 @@ std::string number(double v) {
 }
 
 /// The stand's link a run was started with: RunHeader::turntable is ModbusTurntable::describe(),
-/// "modbus URI unit N" (docs/run-store.md). Empty if the text is not of that form.
+/// "modbus URI unit N", and " map 'NAME'" on a described map (docs/run-store.md). Empty if the
+/// text is not of that form.
 std::string stored_stand_link(const RunHeader& h) {
   const std::string prefix = "modbus ";
-  const std::size_t unit = h.turntable.rfind(" unit ");
+  const std::size_t unit = h.turntable.find(" unit ");  // the first: a map's name may hold one
   if (h.turntable.rfind(prefix, 0) != 0 || unit == std::string::npos || unit < prefix.size()) return {};
   return h.turntable.substr(prefix.size(), unit - prefix.size());
 }
