@@ -298,4 +298,19 @@ void MappedStand::fill(modbus_mapping_t* m) const {
   }
 }
 
+void MappedStand::fill(std::uint16_t* registers) const {
+  std::vector<std::uint8_t> coils(static_cast<std::size_t>(sizes_[0]) + 1), discrete(static_cast<std::size_t>(sizes_[1]) + 1);
+  std::vector<std::uint16_t> input(static_cast<std::size_t>(sizes_[3]) + 1);
+  modbus_mapping_t m{};
+  m.nb_bits = sizes_[0];
+  m.nb_input_bits = sizes_[1];
+  m.nb_registers = sizes_[2];
+  m.nb_input_registers = sizes_[3];
+  m.tab_bits = coils.data();
+  m.tab_input_bits = discrete.data();
+  m.tab_registers = registers;
+  m.tab_input_registers = input.data();
+  fill(&m);
+}
+
 }  // namespace fogcal::sim

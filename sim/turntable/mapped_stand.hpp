@@ -16,7 +16,7 @@
 
 namespace fogcal::sim {
 
-class MappedStand final : public StandDevice {
+class MappedStand final : public ModbusDevice {
  public:
   /// Throws std::invalid_argument when the map cannot be served (a sequence number; two commands
   /// with the same start).
@@ -24,7 +24,10 @@ class MappedStand final : public StandDevice {
 
   int handle(const std::uint8_t* pdu, int length, Clock::time_point now) override;
   std::array<int, 4> table_sizes() const override { return sizes_; }
-  void fill(modbus_mapping_t* mapping) const override;
+  void fill(modbus_mapping_t* mapping) const override;  // every table, as the map places them
+  /// The holding registers alone (the server calls fill(mapping)).
+  void fill(std::uint16_t* registers) const override;
+  int register_count() const override { return sizes_[2]; }
 
  private:
   enum class Action { Enable, Home, Move, Rate, Stop, QuickStop, FaultReset, EStop, EStopReset };
