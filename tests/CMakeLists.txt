@@ -142,6 +142,11 @@ target_link_libraries(turntable_test PRIVATE fogcal_bench PkgConfig::MODBUS nloh
 target_compile_definitions(turntable_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
 add_dependencies(turntable_test fogcal-sim)
 
+fogcal_test(turntable_map_test turntable_map_test.cpp)
+target_link_libraries(turntable_map_test PRIVATE fogcal_bench PkgConfig::MODBUS nlohmann_json::nlohmann_json)
+target_compile_definitions(turntable_map_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>"
+                                                      FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(turntable_map_test fogcal-sim)
 # The thermal chamber: register codec, [chamber] of the bench file, the driver against fogcal-sim.
 fogcal_test(chamber_test chamber_test.cpp)
 target_link_libraries(chamber_test PRIVATE fogcal_bench nlohmann_json::nlohmann_json)

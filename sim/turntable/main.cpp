@@ -13,6 +13,7 @@
 
 #include "fogcal/bench/build_info.hpp"
 #include "fogcal/bench/bench_file.hpp"
+#include "fogcal/bench/turntable_map.hpp"
 #include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/units.hpp"
 #include "simulator.hpp"
@@ -77,11 +78,14 @@ int main(int argc, char** argv) {
   double time_scale = 1.0;
   int modbus_port = 0, probe_port = 0, control_port = 0, chamber_port = 0, stand_axes = 3, rate = 10, base_rate = 50;
   std::vector<std::string> faults;
-  std::string bench_path;
+  std::string bench_path, map_path;
   bool temperature_dependent = false;
   app.add_option("--bench", bench_path,
                  "Bench file (docs/bench-file.md): site, stand axes, word order, probe rate and [simulator]; "
                  "options given here override it");
+  app.add_option("--map", map_path,
+                 "Serve the stand on this register map file (docs/turntable-maps.md) instead of map v1; "
+                 "default: the bench file's [turntable] map, if it names one");
   app.add_option("--seed", seed, "Seed of the world");
   app.add_option("--noise", noise, "Noise preset: none, default, table1")
       ->check(CLI::IsMember({"none", "default", "table1"}));
@@ -115,6 +119,7 @@ int main(int argc, char** argv) {
   try {
     std::optional<model::Site> site;
     std::optional<bench::BenchFile> bench_file;
+    std::optional<wire::map::RegisterMap> map;
     sim::ChamberOptions chamber;
     model::NominalScales probe_type;  // the bench file's [probe.type], else the simulated type
     if (!bench_path.empty()) {
@@ -132,6 +137,7 @@ int main(int argc, char** argv) {
       if (!given("--probe-rate")) rate = static_cast<int>(std::lround(b.probe.sample_rate_hz));
       if (!given("--base-rate") && s.base_rate_hz) base_rate = *s.base_rate_hz;
       faults.insert(faults.begin(), s.faults.begin(), s.faults.end());
+      map = b.turntable.map;
       if (b.chamber) {  // the chamber the bench file describes: its map, its ramp until one is written
         chamber.map = *b.chamber;
         chamber.ramp_degc_per_min = b.chamber->max_ramp_degc_per_min;
@@ -142,6 +148,7 @@ int main(int argc, char** argv) {
         throw std::invalid_argument(bench_path + ": probe.sample_rate_hz " + std::to_string(rate) +
                                     " must divide the simulator's base rate " + std::to_string(base_rate));
     }
+    if (!map_path.empty()) map = bench::load_turntable_map(map_path);
     const auto order = wire::parse_word_order(word_order);
     if (!order) throw std::invalid_argument("--word-order: '" + word_order + "' is not ABCD, CDAB, BADC or DCBA");
     sim::WorldOptions wo;
@@ -177,6 +184,7 @@ int main(int argc, char** argv) {
     o.chamber = chamber;
     o.chamber_port = chamber_port;
     o.output_rate_hz = rate;
+    o.map = map;
 
     if (!truth_out.empty()) {
       std::ofstream f(truth_out);

@@ -33,7 +33,8 @@ ModbusServer::ModbusServer(std::mutex& lock, ModbusDevice& device, const std::st
   ::close(slave);  // without a client the master then reports a hang-up
   tcp_ = modbus_new_tcp("127.0.0.1", 0);
   rtu_ = modbus_new_rtu(rtu_path_.c_str(), 115200, 'N', 8, 1);
-  mapping_ = modbus_mapping_new(0, 0, device_.register_count(), device_.register_count());
+  const std::array<int, 4> sizes = device_.table_sizes();
+  mapping_ = modbus_mapping_new(sizes[0], sizes[1], sizes[2], sizes[3]);
   if (!tcp_ || !rtu_ || !mapping_) throw std::runtime_error("libmodbus: cannot create a context");
   if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, capture_) != 0) throw std::runtime_error("socketpair failed");
   set_nonblocking(capture_[1]);
@@ -94,8 +95,7 @@ bool ModbusServer::serve(Connection& c) {
   {
     std::lock_guard lock(lock_);
     const int exception = device_.handle(query + header, pdu_length, now);
-    device_.fill(mapping_->tab_registers);
-    std::copy_n(mapping_->tab_registers, device_.register_count(), mapping_->tab_input_registers);
+    device_.fill(mapping_);
     modbus_set_socket(ctx, capture_[0]);
     if (exception != 0) {
       ++exceptions_;

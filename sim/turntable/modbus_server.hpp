@@ -6,6 +6,8 @@
 
 #include <modbus/modbus.h>
 
+#include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -16,8 +18,10 @@
 
 namespace fogcal::sim {
 
-/// What a ModbusServer serves: one register image, the same in the holding and the input
-/// registers (a map says which one each value is read from).
+/// What a ModbusServer serves: by default one register image, the same in the holding and the
+/// input registers (a map says which one each value is read from); a device with coils and
+/// discrete inputs too (fogcal-sim's stand on a described map, MappedStand) says its four tables'
+/// sizes and fills them itself.
 class ModbusDevice {
  public:
   using Clock = std::chrono::steady_clock;
@@ -28,6 +32,13 @@ class ModbusDevice {
   /// Fills the register image (register_count() registers) for a reply.
   virtual void fill(std::uint16_t* registers) const = 0;
   virtual int register_count() const = 0;
+  /// The sizes of the coils, discrete inputs, holding and input registers served.
+  virtual std::array<int, 4> table_sizes() const { return {0, 0, register_count(), register_count()}; }
+  /// Fills every table for a reply: the register image, in the holding and the input registers.
+  virtual void fill(modbus_mapping_t* mapping) const {
+    fill(mapping->tab_registers);
+    std::copy_n(mapping->tab_registers, register_count(), mapping->tab_input_registers);
+  }
 };
 
 class ModbusServer {

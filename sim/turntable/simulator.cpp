@@ -36,7 +36,10 @@ bool hung_up(int fd) {
 }  // namespace
 
 Simulator::Simulator(const SimOptions& o)
-    : options_(o), time_scale_(o.time_scale), world_(o.world), stand_(world_, o.stand), modbus_(lock_, stand_, o.host, o.modbus_port, wire::stand::kDefaultUnitId),
+    : options_(o), time_scale_(o.time_scale), world_(o.world), stand_(world_, o.stand),
+      mapped_(o.map ? std::make_unique<MappedStand>(stand_, *o.map) : nullptr),
+      modbus_(lock_, mapped_ ? static_cast<ModbusDevice&>(*mapped_) : stand_, o.host, o.modbus_port,
+              wire::stand::kDefaultUnitId),
       chamber_(o.chamber), chamber_modbus_(lock_, chamber_, o.host, o.chamber_port, o.chamber.map.unit_id) {
   world_.set_probe_temperature(chamber_.block_degc());
   const double base = world_.config().probe.sample_rate;

@@ -42,6 +42,8 @@ class StandController final : public ModbusDevice {
   /// Fills the register image for a reply.
   void fill(std::uint16_t* registers) const override;
   int register_count() const override { return kRegisterCount; }
+  using ModbusDevice::fill;
+  const StandOptions& options() const { return options_; }
   /// Once per world frame, after the frame.
   void tick(Clock::time_point now);
 

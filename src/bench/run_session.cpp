@@ -40,10 +40,11 @@ std::string number(double v) {
 }
 
 /// The stand's link a run was started with: RunHeader::turntable is ModbusTurntable::describe(),
-/// "modbus URI unit N" (docs/run-store.md). Empty if the text is not of that form.
+/// "modbus URI unit N", and " map 'NAME'" on a described map (docs/run-store.md). Empty if the
+/// text is not of that form.
 std::string stored_stand_link(const RunHeader& h) {
   const std::string prefix = "modbus ";
-  const std::size_t unit = h.turntable.rfind(" unit ");
+  const std::size_t unit = h.turntable.find(" unit ");  // the first: a map's name may hold one
   if (h.turntable.rfind(prefix, 0) != 0 || unit == std::string::npos || unit < prefix.size()) return {};
   return h.turntable.substr(prefix.size(), unit - prefix.size());
 }
@@ -182,7 +183,7 @@ PreparedRun prepare_run(const RunRequest& r, int console_fd) {
   check_option_uri("--chamber", r.chamber_uri, LinkRole::Chamber);
   check_option_uri("--sim-control", r.sim_control, LinkRole::SimControl);
   p.bench = load_bench(r.bench_path);
-  p.bench_text = read_text(r.bench_path, "bench file");
+  p.bench_text = self_contained_bench_text(r.bench_path);  // with a map file it names inline
 
   namespace fs = std::filesystem;
   std::error_code ec;

@@ -16,6 +16,7 @@
 #include "fogcal/model/earth.hpp"
 #include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/noise_model.hpp"
+#include "fogcal/wire/register_map.hpp"
 #include "fogcal/wire/register_field.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
@@ -53,6 +54,9 @@ struct TurntableConfig {
   std::array<std::optional<calib::AxisProfile>, 3> motion{};
   std::optional<double> in_position_settle;  // s
   std::optional<double> flip_time;           // s
+  /// The stand's register map when it is not fogcal's map v1 (`map = "FILE"` or [turntable.map],
+  /// docs/turntable-maps.md); empty: map v1, the default (docs/turntable-modbus.md).
+  std::optional<wire::map::RegisterMap> map;
 };
 
 /// [probe]: the probe link and acquisition limits.
@@ -130,5 +134,11 @@ struct BenchFile {
 /// Reads and checks a bench file. Throws InputError ("FILE:LINE: field: what").
 BenchFile load_bench(const std::string& path);
 BenchFile parse_bench(const std::string& text, const std::string& source_name);
+
+/// The bench file's text as a run keeps it (RunHeader::bench_text): verbatim, or, when its
+/// `[turntable] map` names a map file, with that map written inline as [turntable.map] (the
+/// text then re-serialised, without comments), so the stored text reads alone. Throws
+/// InputError as load_bench.
+std::string self_contained_bench_text(const std::string& path);
 
 }  // namespace fogcal::bench
