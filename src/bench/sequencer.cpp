@@ -1072,6 +1072,14 @@ class Sequencer::Impl {
       if (at_rest_from && k >= *at_rest_from && checker.turning(f.frame))
         throw Reacquire{"frame " + std::to_string(f.frame.sequence) + ": the probe still turned after the stand reported the turn done"};
       if (at_rest_from && k + 1 >= window && k + 1 >= *at_rest_from + t.margin_frames) {
+        // The clock's estimate may have moved since the stop was dated (a reader that had fallen
+        // behind, §Probe clock): dated again now, a later stop extends the window.
+        if (const std::optional<double> p = clock_.probe_time_at(*stopped); p && *p + dt_ > *rest_boundary + 0.5 * dt_) {
+          rest_boundary = *p + dt_;
+          // The first frame wholly after it, one frame period apart from this one.
+          at_rest_from = k + 1 + static_cast<std::size_t>(std::ceil(std::max(0.0, *rest_boundary - probe_seconds(f.frame)) / dt_));
+          continue;
+        }
         if (k + 1 > window)
           log("turn window " + std::to_string(k + 1 - window) + " frames longer than planned (the stand came to rest late); "
               "the full fit models it, the closed form assumes equal windows");
@@ -1087,6 +1095,12 @@ class Sequencer::Impl {
     // starts on receipt; a few ms on a serial line, which a full turn's integral does not see).
     const std::optional<double> command_probe = clock_.probe_time_at(*commanded);
     turn.motion_start = std::max(0.0, command_probe ? *command_probe - turn.start_time : static_cast<double>(t.margin_frames) * dt_);
+    // Nothing is kept that the fit must refuse: the planned motion, from its start as the clock
+    // dates it now, within the window.
+    const double motion_end = turn.motion_start + profile_duration(t.angle, t.rate, t.accel);
+    if (motion_end > turn.duration)
+      throw Reacquire{"the turn's motion (" + format(motion_end, 2) + " s from the window's start, on the probe clock's latest "
+                      "estimate) outlasts its window (" + format(turn.duration, 2) + " s)"};
     turn.angle = cache_.axes[0].position - start.azimuth;
     TurntableState at_start = cache_;
     at_start.axes[0].position = start.azimuth;
