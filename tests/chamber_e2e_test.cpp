@@ -4,7 +4,6 @@
 // (no reply, alarm, set point refused, never stabilises) ends held with a clear message, and the
 // run resumes to complete with every step once. Short: ×200, a 30 s air lag and a 120 s block lag.
 #include <functional>
-#include <regex>
 
 #include "e2e_harness.hpp"
 
@@ -122,10 +121,12 @@ TEST_F(ChamberEndToEnd, SoaksAtEachSetPointThenRunsThePositionsThere) {
   EXPECT_NE(log.find("chamber stopped"), std::string::npos) << log;
   // The 35 °C soak: 5 min of ramp at 2 °C/min, then the 120 s lag down to 0.2 °C/min (≈ 4.6 min)
   // and the 2 min stable: ≥ 9 min of probe time, and (with a 30 s air lag) not much more than 15.
-  std::smatch m;
-  ASSERT_TRUE(std::regex_search(log, m, std::regex("soaked at 35.0 degC in ([0-9.]+) min"))) << log;
-  EXPECT_GE(std::stod(m[1]), 9.0);
-  EXPECT_LE(std::stod(m[1]), 16.0);
+  const std::string soaked = "soaked at 35.0 degC in ";
+  const std::size_t at = log.find(soaked);
+  ASSERT_NE(at, std::string::npos) << log;
+  const double minutes = std::stod(log.substr(at + soaked.size()));  // "12.3 min"
+  EXPECT_GE(minutes, 9.0);
+  EXPECT_LE(minutes, 16.0);
   expect_points_at_their_set_points(p);
   EXPECT_FALSE(sim->status()["chamber"]["running"].get<bool>());
 }
