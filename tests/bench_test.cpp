@@ -1,6 +1,7 @@
 // Plan files: the default plan, and one-line errors naming file, line and field. Probe truth files:
 // what they may hold.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -289,7 +290,8 @@ std::string truth_error(const std::string& name, const std::string& value) {
   const std::size_t at = text.find(key);
   if (at == std::string::npos) return "no such coefficient " + name;
   text.replace(at, key.size(), "\"name\":\"" + name + "\",\"truth\":" + value);
-  const std::string path = testing::TempDir() + "fogcal_truth_test.json";
+  // One file per test process: ctest runs the TruthFile tests side by side.
+  const std::string path = testing::TempDir() + "fogcal_truth_test_" + std::to_string(::getpid()) + ".json";
   std::ofstream(path) << text;
   try {
     bench::load_truth_coefficients(path);
@@ -316,7 +318,8 @@ TEST(TruthFile, TwoMisalignmentsMustLeaveAUnitAxis) {
     const bool tilted = v.name == "accel.x.misalign_y" || v.name == "accel.x.misalign_z";
     j["coefficients"].push_back({{"name", v.name}, {"unit", v.unit}, {"truth", tilted ? 180000.0 : 0.0}});
   }
-  const std::string path = testing::TempDir() + "fogcal_truth_test.json";
+  // One file per test process: ctest runs the TruthFile tests side by side.
+  const std::string path = testing::TempDir() + "fogcal_truth_test_" + std::to_string(::getpid()) + ".json";
   std::ofstream(path) << j.dump();
   try {
     bench::load_truth_coefficients(path);

@@ -189,7 +189,7 @@ bench::ChamberConfig sim_chamber(const std::string& uri) {
   bench::ChamberConfig c;
   c.name = "sim";
   c.uri = uri;
-  c.timeout = 200ms;
+  c.timeout = 500ms;  // a pty under ASan on a loaded 2-core machine answered later than 200 ms
   c.retries = 1;
   c.backoff = 20ms;
   c.reconnect_attempts = 3;
@@ -351,7 +351,7 @@ TEST(ModbusChamber, AChamberThatDoesNotAnswerTimesOutAndIsReachedAgainAfterwards
   }
   EXPECT_GE(chamber.counters().timeouts, 1u);
   ASSERT_FALSE(events.empty());
-  EXPECT_NE(events.front().find("no reply within 200 ms"), std::string::npos) << events.front();
+  EXPECT_NE(events.front().find("no reply within 500 ms"), std::string::npos) << events.front();
   ASSERT_EQ(sim.control("chamber-no-reply 0"), "ok");
   EXPECT_NEAR(chamber.read_state().air_degc, 25.0, 0.1);
   EXPECT_GE(chamber.counters().reconnects, 1u);
