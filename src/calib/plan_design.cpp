@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <variant>
 
+#include "fogcal/model/stand.hpp"
+
 namespace fogcal::calib {
 
 Plan to_plan(const PlanDesign& d) {
@@ -221,12 +223,19 @@ class Search {
       DesignEvaluation evaluation;
       std::string what;
     };
-    // The faces in the start's order, or each followed by its opposite (the g-sensitivity and the
-    // bias come from differences of opposite faces: adjacent in time, the slow noise cancels more).
-    std::vector<std::vector<std::size_t>> orders;
+    // How the faces' points are arranged in time (docs/plan-design.md §The search):
+    //  - the faces in the start's order, each with all its headings;
+    //  - each face followed by its opposite (the g-sensitivity and the bias come from differences
+    //    of opposite faces: adjacent in time, the slow noise cancels more);
+    //  - chopped: opposite faces alternating one heading at a time (+X h0, −X h0, +X h1, −X h1, …),
+    //    so that every difference is taken over one visit's separation;
+    //  - a ring: at each heading in turn, the faces of the stand's toolface ring (+X, −Y, −X, +Y on
+    //    a 3-axis stand: 90° toolface moves) and then the remaining faces alternating with their
+    //    opposites, chopped the same way.
+    // A visit is (position of the start, heading index); the turns follow a face's last visit.
+    enum class Arrangement { AsGiven, Paired, Chopped, Ring };
     std::vector<std::size_t> given(start.positions.size()), paired;
     for (std::size_t i = 0; i < given.size(); ++i) given[i] = i;
-    orders.push_back(given);
     std::vector<bool> used(start.positions.size(), false);
     for (std::size_t i = 0; i < start.positions.size(); ++i) {
       if (used[i]) continue;
@@ -240,10 +249,54 @@ class Search {
           break;
         }
     }
-    if (paired != given) orders.push_back(paired);
+    // The toolface ring: the faces a 3-axis stand holds at 90° inclination, by toolface.
+    std::vector<std::size_t> ring, rest;
+    for (std::size_t i : paired) {
+      const model::StandPose pose = model::stand_pose_for(start.positions[i].up);
+      (std::abs(pose.inclination - 0.5 * units::kPi) < 1e-9 ? ring : rest).push_back(i);
+    }
+    std::sort(ring.begin(), ring.end(), [&](std::size_t a, std::size_t b) {
+      return model::stand_pose_for(start.positions[a].up).toolface < model::stand_pose_for(start.positions[b].up).toolface;
+    });
+    std::vector<Arrangement> arrangements{Arrangement::AsGiven};
+    if (paired != given) arrangements.push_back(Arrangement::Paired);
+    arrangements.push_back(Arrangement::Chopped);
+    if (ring.size() >= 3) arrangements.push_back(Arrangement::Ring);
+    auto arrangement_name = [](Arrangement a) {
+      switch (a) {
+        case Arrangement::AsGiven: return "faces as given";
+        case Arrangement::Paired: return "opposite faces adjacent";
+        case Arrangement::Chopped: return "opposite faces alternating at each heading";
+        case Arrangement::Ring: return "toolface ring at each heading";
+      }
+      return "";
+    };
+    // The visits of one pass: (position of the start, heading index or -1 for all its headings).
+    auto visits_of = [&](Arrangement a, std::size_t headings) {
+      std::vector<std::pair<std::size_t, int>> v;
+      if (a == Arrangement::AsGiven || a == Arrangement::Paired) {
+        for (std::size_t i : a == Arrangement::AsGiven ? given : paired) v.emplace_back(i, -1);
+        return v;
+      }
+      auto chop = [&](const std::vector<std::size_t>& faces) {  // consecutive opposite pairs, chopped
+        for (std::size_t k = 0; k < faces.size(); k += 2) {
+          const std::size_t n = std::min<std::size_t>(2, faces.size() - k);
+          for (std::size_t h = 0; h < headings; ++h)
+            for (std::size_t m = 0; m < n; ++m) v.emplace_back(faces[k + m], static_cast<int>(h));
+        }
+      };
+      if (a == Arrangement::Chopped) {
+        chop(paired);
+      } else {
+        for (std::size_t h = 0; h < headings; ++h)
+          for (std::size_t i : ring) v.emplace_back(i, static_cast<int>(h));
+        chop(rest);
+      }
+      return v;
+    };
 
     std::vector<Candidate> candidates;
-    for (const auto& order : orders)
+    for (const Arrangement arrangement : arrangements)
     for (int passes = 1; passes <= 2; ++passes)
       for (const auto& headings : heading_sets)
         for (const auto& turns : turn_sets)
@@ -254,21 +307,30 @@ class Search {
             const std::size_t points = static_cast<std::size_t>(passes) * headings.size() * start.positions.size();
             // The start's total dwell shared among the points.
             const auto dwell = static_cast<std::size_t>(std::ceil(start_dwell * static_cast<double>(start_points) / static_cast<double>(points)));
-            for (int pass = 0; pass < passes; ++pass)
-              for (std::size_t i = 0; i < start.positions.size(); ++i) {
-                PositionDesign p = start.positions[order[i]];
-                p.turns = pass == 0 && turns[order[i]];
+            for (int pass = 0; pass < passes; ++pass) {
+              // A second pass takes the headings halfway between the first's.
+              const double offset = pass == 0 ? 0.0 : 180.0 / static_cast<double>(headings.size());
+              const auto visits = visits_of(arrangement, headings.size());
+              std::vector<std::size_t> last(start.positions.size(), visits.size());  // each face's last visit
+              for (std::size_t k = 0; k < visits.size(); ++k) last[visits[k].first] = k;
+              for (std::size_t k = 0; k < visits.size(); ++k) {
+                const auto [i, h] = visits[k];
+                PositionDesign p = start.positions[i];
+                p.turns = pass == 0 && turns[i] && last[i] == k;
                 p.settle = o_.min_settle;
                 p.dwell_frames = dwell;
-                // A second pass takes the headings halfway between the first's.
-                const double offset = pass == 0 ? 0.0 : 180.0 / static_cast<double>(headings.size());
                 p.headings.clear();
-                for (double h : headings) p.headings.push_back((h + offset) * units::kDeg);
-                // Serpentine: every other position walks its headings backwards (short moves).
-                if ((i + static_cast<std::size_t>(pass)) % 2 == 1) std::reverse(p.headings.begin(), p.headings.end());
+                if (h < 0) {
+                  for (double x : headings) p.headings.push_back((x + offset) * units::kDeg);
+                  // Serpentine: every other position walks its headings backwards (short moves).
+                  if ((k + static_cast<std::size_t>(pass)) % 2 == 1) std::reverse(p.headings.begin(), p.headings.end());
+                } else {
+                  p.headings.push_back((headings[static_cast<std::size_t>(h)] + offset) * units::kDeg);
+                }
                 d.positions.push_back(p);
               }
-            const std::string what = std::string(order == given ? "faces as given" : "opposite faces adjacent") + ", " + std::to_string(passes) + " pass" + (passes > 1 ? "es" : "") + ", " +
+            }
+            const std::string what = std::string(arrangement_name(arrangement)) + ", " + std::to_string(passes) + " pass" + (passes > 1 ? "es" : "") + ", " +
                                      std::to_string(headings.size()) + " headings from " + fixed(headings.front(), 0) + " deg, " +
                                      std::to_string(std::count(turns.begin(), turns.end(), true)) + " faces turning at " +
                                      fixed(profile.rate / units::kDeg, 1) + " deg/s";
