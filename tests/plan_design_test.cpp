@@ -3,6 +3,7 @@
 // tests/plan_e2e_test.cpp.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <variant>
 
@@ -189,6 +190,57 @@ TEST(PlanSearch, FindsFewerPointsOfTheSameTotalDwellAndNeverMissesTheTarget) {
 
   o.target_sigma[0] *= 0.5;  // the start does not meet it
   EXPECT_THROW(calib::optimise_plan(*start, evaluate, o), std::invalid_argument);
+}
+
+// A g-sensitivity-like coefficient from differences of opposite faces, under slow noise: its
+// error grows with the time between a face's points and its opposite's. A model evaluator: σ² =
+// 1/total dwell + (mean separation, in points, of each point from the nearest point on the
+// opposite face)² / 1e6; time 0.1 s a frame + 10 s a point. Keeping each face's points together
+// (the paper's order, or opposite faces adjacent) leaves a separation of 2.5 points at four
+// headings; only alternating the opposite faces one heading at a time brings it to 1, which is
+// what the search must find.
+TEST(PlanSearch, AlternatesOppositeFacesWhenTheSlowNoiseRewardsIt) {
+  const std::optional<calib::PlanDesign> start =
+      calib::design_of(bench::load_plan(FOGCAL_SOURCE_DIR "/plans/six-position-24.toml"));
+  ASSERT_TRUE(start);
+  auto sequence = [](const calib::PlanDesign& d) {
+    std::vector<model::UpAxis> ups;
+    for (const auto& p : d.positions)
+      for (std::size_t h = 0; h < p.headings.size(); ++h) ups.push_back(p.up);
+    return ups;
+  };
+  auto evaluate = [&](const calib::PlanDesign& d) {
+    double dwell = 0.0;
+    for (const auto& p : d.positions) dwell += static_cast<double>(p.dwell_frames * p.headings.size());
+    const std::vector<model::UpAxis> ups = sequence(d);
+    double separation = 0.0;
+    for (std::size_t i = 0; i < ups.size(); ++i) {
+      double nearest = 1e9;
+      for (std::size_t j = 0; j < ups.size(); ++j)
+        if (model::up_vector(ups[j]).dot(model::up_vector(ups[i])) < -0.5)
+          nearest = std::min(nearest, std::abs(static_cast<double>(i) - static_cast<double>(j)));
+      separation += nearest / static_cast<double>(ups.size());
+    }
+    calib::DesignEvaluation e;
+    e.sigma = {std::sqrt(1.0 / dwell + separation * separation / 1e6)};
+    e.stand_time = 0.1 * dwell + 10.0 * static_cast<double>(ups.size());
+    return e;
+  };
+  calib::PlanSearchOptions o;
+  o.target_sigma = evaluate(*start).sigma;
+  o.turn_limit = {20.0 * kDeg, 20.0 * kDeg};
+  const calib::PlanSearchResult r = calib::optimise_plan(*start, evaluate, o);
+  ASSERT_TRUE(r.evaluation.meets(o.target_sigma));
+  // Every point is next to a point on the opposite face.
+  const std::vector<model::UpAxis> ups = sequence(r.design);
+  ASSERT_GE(ups.size(), 12u);
+  for (std::size_t i = 0; i < ups.size(); ++i) {
+    const Eigen::Vector3d up = model::up_vector(ups[i]);
+    const bool before = i > 0 && model::up_vector(ups[i - 1]).dot(up) < -0.5;
+    const bool after = i + 1 < ups.size() && model::up_vector(ups[i + 1]).dot(up) < -0.5;
+    EXPECT_TRUE(before || after) << "point " << i << " (" << model::to_string(ups[i]) << ")";
+  }
+  EXPECT_TRUE(std::any_of(r.trail.begin(), r.trail.end(), [](const std::string& t) { return t.find("alternating") != std::string::npos; }));
 }
 
 sim::PredictionBench sim_bench() {
