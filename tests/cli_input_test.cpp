@@ -72,6 +72,9 @@ TEST_F(CliInput, UnknownOptionsAndSubcommandsAreNamedWithTheNearestValidOne) {
                                      "allan, runs, points, solve, run, export, inspect, upload, verify, report, plan) (fogcal --help)");
   expect_refused("", "fogcal: a subcommand is required: one of simulate, allan, runs, points, solve, run, export, "
                      "inspect, upload, verify, report, plan (fogcal --help)");
+  expect_refused("plan", "fogcal plan: a subcommand is required: one of time, predict, optimize (fogcal plan --help)");
+  expect_refused("plan tmie --bench x", "fogcal plan: unknown subcommand 'tmie'; did you mean 'time'? (subcommands: time, "
+                                        "predict, optimize) (fogcal plan --help)");
   expect_refused("runs", "fogcal runs: --store is required (fogcal runs --help)");                   // CLI11's 106
   expect_refused("runs --store x y", "fogcal runs: unexpected argument 'y' (fogcal runs --help)");    // CLI11's 109
   expect_refused("run --bench b --store s --operator robot", "fogcal run: --operator: robot not in {console,auto} (fogcal run --help)");

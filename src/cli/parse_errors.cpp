@@ -85,9 +85,9 @@ int report_parse_error(const CLI::App& app, const CLI::ParseError& e) {
     if (item.size() > 1 && item[0] == '-') {
       const std::string option = item.substr(0, item.find('='));
       line = "unknown option '" + option + "'" + nearest(option, option_names(*cmd));
-    } else if (cmd == &app) {
-      line = "unknown subcommand '" + item + "'" + nearest(item, subcommand_names(app)) + " (subcommands: " +
-             join(subcommand_names(app)) + ")";
+    } else if (!subcommand_names(*cmd).empty()) {
+      line = "unknown subcommand '" + item + "'" + nearest(item, subcommand_names(*cmd)) + " (subcommands: " +
+             join(subcommand_names(*cmd)) + ")";
     } else {
       line = "unexpected argument '" + item + "'";
     }
@@ -95,8 +95,8 @@ int report_parse_error(const CLI::App& app, const CLI::ParseError& e) {
   }
   if (line.empty()) {
     line = e.what();
-    if (cmd == &app && app.get_subcommands().empty() && e.get_name() == "RequiredError")
-      line = "a subcommand is required: one of " + join(subcommand_names(app));
+    if (cmd->get_subcommands().empty() && !subcommand_names(*cmd).empty() && e.get_name() == "RequiredError")
+      line = "a subcommand is required: one of " + join(subcommand_names(*cmd));
   }
   std::fprintf(stderr, "%s: %s (%s --help)\n", name.c_str(), line.c_str(), name.c_str());
   return 2;
