@@ -54,6 +54,13 @@ void check_plan(const calib::Plan& plan) {
       FUZZ_CHECK(in(t->accel, 0.01 * kDeg, 10000.0 * kDeg), at);
       FUZZ_CHECK(in(t->settle, 0.0, 3600.0), at);
       FUZZ_CHECK(t->margin_frames <= 100'000'000, at);
+    } else if (const auto* st = std::get_if<calib::StationStep>(&plan.steps[k])) {
+      // docs/plan-format.md §Verification stations: inclination 0 … 180°, azimuth and toolface ±720°.
+      FUZZ_CHECK(in(st->inclination, 0.0, 180.0 * kDeg), at);
+      FUZZ_CHECK(in(st->azimuth, -720.0 * kDeg, 720.0 * kDeg), at);
+      FUZZ_CHECK(in(st->toolface, -720.0 * kDeg, 720.0 * kDeg), at);
+      FUZZ_CHECK(in(st->settle, 0.0, 3600.0), at);
+      FUZZ_CHECK(st->dwell_frames >= 1 && st->dwell_frames <= 100'000'000, at);
     } else {
       const auto& r = std::get<calib::RecordStep>(plan.steps[k]);
       FUZZ_CHECK(in(r.heading, -720.0 * kDeg, 720.0 * kDeg), at);
@@ -97,6 +104,11 @@ bool same_step(const calib::PlanStep& a, const calib::PlanStep& b) {
     const auto& o = std::get<calib::TurnStep>(b);
     return t->up == o.up && t->angle == o.angle && t->rate == o.rate && t->accel == o.accel &&
            t->settle == o.settle && t->margin_frames == o.margin_frames;
+  }
+  if (const auto* st = std::get_if<calib::StationStep>(&a)) {
+    const auto& o = std::get<calib::StationStep>(b);
+    return st->inclination == o.inclination && st->azimuth == o.azimuth && st->toolface == o.toolface &&
+           st->settle == o.settle && st->dwell_frames == o.dwell_frames && st->up == o.up;
   }
   const auto& r = std::get<calib::RecordStep>(a);
   const auto& o = std::get<calib::RecordStep>(b);
