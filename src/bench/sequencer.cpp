@@ -408,11 +408,15 @@ class Sequencer::Impl {
   /// `after_s` of probe time: its period starts at least one period after the probe time the
   /// host's moment maps to (docs/sequencer.md §Time; the one period covers the link's least
   /// latency). Frames before it, however many queued, are read into the attempt and not used.
+  /// The deadline counts only frames received after `host_s`: a backlog the reader took in
+  /// before it (the sequencer behind the stream: a slow store commit, a loaded machine, a
+  /// simulator at ×1000 where 6000 frames are 0.6 s) says nothing about the probe's clock.
   ReceivedFrame first_frame_after(double host_s, double after_s) {
     std::optional<double> boundary;
     const std::size_t limit = static_cast<std::size_t>(std::ceil((s_.options_.move_timeout_s + after_s) / dt_));
-    for (std::size_t k = 0;; ++k) {
+    for (std::size_t k = 0;;) {
       const ReceivedFrame r = pump();
+      if (r.received > host_s) ++k;
       if (!boundary && clock_.covers(host_s))
         if (const std::optional<double> p = clock_.probe_time_at(host_s)) boundary = *p + dt_ + after_s;
       // Probe times are whole µs: a µs below the boundary is still after it.
