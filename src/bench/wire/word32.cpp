@@ -2,56 +2,50 @@
 
 #include <bit>
 #include <limits>
-#include <cctype>
-#include <string>
+
+#include "fogcal/wire/enum_names.hpp"
 
 namespace fogcal::wire {
 
 namespace {
 std::uint16_t swap_bytes(std::uint16_t w) { return static_cast<std::uint16_t>((w >> 8) | (w << 8)); }
+bool msw_first(WordOrder o) { return o == WordOrder::ABCD || o == WordOrder::BADC; }
+bool byte_swapped(WordOrder o) { return o == WordOrder::BADC || o == WordOrder::DCBA; }
+
+constexpr EnumName<WordOrder> kWordOrderNames[] = {
+    {WordOrder::ABCD, "ABCD"}, {WordOrder::CDAB, "CDAB"}, {WordOrder::BADC, "BADC"}, {WordOrder::DCBA, "DCBA"}};
+
 }  // namespace
 
-std::optional<WordOrder> parse_word_order(std::string_view text) {
-  std::string up;
-  for (char c : text) up += static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-  if (up == "ABCD") return WordOrder::ABCD;
-  if (up == "CDAB") return WordOrder::CDAB;
-  if (up == "BADC") return WordOrder::BADC;
-  if (up == "DCBA") return WordOrder::DCBA;
-  return std::nullopt;
+std::optional<WordOrder> parse_word_order(std::string_view text) { return value_named(text, kWordOrderNames); }
+const char* to_string(WordOrder order) { return name_of(order, kWordOrderNames); }
+
+void split_words(std::uint64_t bits, int n, WordOrder order, std::uint16_t* regs) {
+  for (int i = 0; i < n; ++i) {
+    const int significance = msw_first(order) ? n - 1 - i : i;  // 0 = least significant register
+    const auto w = static_cast<std::uint16_t>(bits >> (16 * significance));
+    regs[i] = byte_swapped(order) ? swap_bytes(w) : w;
+  }
 }
 
-const char* to_string(WordOrder order) {
-  switch (order) {
-    case WordOrder::ABCD: return "ABCD";
-    case WordOrder::CDAB: return "CDAB";
-    case WordOrder::BADC: return "BADC";
-    case WordOrder::DCBA: return "DCBA";
+std::uint64_t join_words(const std::uint16_t* regs, int n, WordOrder order) {
+  std::uint64_t bits = 0;
+  for (int i = 0; i < n; ++i) {
+    const int significance = msw_first(order) ? n - 1 - i : i;
+    const std::uint16_t w = byte_swapped(order) ? swap_bytes(regs[i]) : regs[i];
+    bits |= static_cast<std::uint64_t>(w) << (16 * significance);
   }
-  return "?";
+  return bits;
 }
 
 RegisterPair encode_u32(std::uint32_t value, WordOrder order) {
-  const auto ab = static_cast<std::uint16_t>(value >> 16);
-  const auto cd = static_cast<std::uint16_t>(value & 0xFFFFu);
-  switch (order) {
-    case WordOrder::ABCD: return {ab, cd};
-    case WordOrder::CDAB: return {cd, ab};
-    case WordOrder::BADC: return {swap_bytes(ab), swap_bytes(cd)};
-    case WordOrder::DCBA: return {swap_bytes(cd), swap_bytes(ab)};
-  }
-  return {ab, cd};
+  RegisterPair r;
+  split_words(value, 2, order, r.data());
+  return r;
 }
 
 std::uint32_t decode_u32(RegisterPair r, WordOrder order) {
-  std::uint16_t ab = r[0], cd = r[1];
-  switch (order) {
-    case WordOrder::ABCD: break;
-    case WordOrder::CDAB: ab = r[1]; cd = r[0]; break;
-    case WordOrder::BADC: ab = swap_bytes(r[0]); cd = swap_bytes(r[1]); break;
-    case WordOrder::DCBA: ab = swap_bytes(r[1]); cd = swap_bytes(r[0]); break;
-  }
-  return (static_cast<std::uint32_t>(ab) << 16) | cd;
+  return static_cast<std::uint32_t>(join_words(r.data(), 2, order));
 }
 
 RegisterPair encode_i32(std::int32_t value, WordOrder order) {

@@ -4,9 +4,8 @@
 // 32-bit values over two registers in a word order) and how the register's number becomes an
 // engineering value (value = raw × scale + offset), and whether it may be read, written or both.
 // Vendors' controllers each have their own layout, so a bench file describes it
-// (docs/bench-file.md §[chamber]); the application's driver and fogcal-sim's device share this
-// codec. Self-contained (the standard library and word32.hpp), so that other described maps
-// (a turntable's) can use it too.
+// (docs/bench-file.md §[chamber]); the application's driver and fogcal-sim's device share it.
+// The values are coded by register_value.hpp, as a stand's described map's are.
 
 #include <cstdint>
 #include <optional>
@@ -14,18 +13,18 @@
 #include <string_view>
 #include <vector>
 
-#include "fogcal/wire/word32.hpp"
+#include "fogcal/wire/register_value.hpp"
 
 namespace fogcal::wire {
 
 enum class RegisterTable : std::uint8_t { Holding, Input };  // FC 03/06/16 or FC 04 (read only)
-enum class RegisterType : std::uint8_t { U16, I16, U32, I32, F32 };
+/// A field's value type: u16, i16, u32, i32 or f32 (a bench file refuses f64 for a field).
+using RegisterType = ValueType;
 enum class RegisterAccess : std::uint8_t { Read, Write, ReadWrite };
 
 std::optional<RegisterType> parse_register_type(std::string_view text);      // "u16", "i16", "u32", "i32", "f32"
 std::optional<RegisterAccess> parse_register_access(std::string_view text);  // "r", "w", "rw"
 std::optional<RegisterTable> parse_register_table(std::string_view text);    // "holding", "input"
-const char* to_string(RegisterType type);
 const char* to_string(RegisterAccess access);
 const char* to_string(RegisterTable table);
 
@@ -39,7 +38,7 @@ struct RegisterField {
   RegisterAccess access = RegisterAccess::ReadWrite;
 
   /// Registers the value occupies: 1 (16-bit types) or 2.
-  int width() const { return type == RegisterType::U16 || type == RegisterType::I16 ? 1 : 2; }
+  int width() const { return words(type); }
   bool readable() const { return access != RegisterAccess::Write; }
   bool writable() const { return access != RegisterAccess::Read && table == RegisterTable::Holding; }
 

@@ -11,17 +11,20 @@
 #include <string>
 #include <vector>
 
-#include "fogcal/wire/word32.hpp"
+#include "fogcal/wire/register_value.hpp"
 
 namespace fogcal::wire::map {
 
 /// The four Modbus tables. Coils and holding registers can be written.
 enum class Table { Coil, Discrete, Holding, Input };
-enum class Type { U16, I16, U32, I32, F32, F64 };
+/// The value types and their codec: register_value.hpp's.
+using Type = ValueType;
+using wire::decode_raw;
+using wire::encode_raw;
+using wire::to_string;
+using wire::words;
 
 const char* to_string(Table t);   // "coil", "discrete", "holding", "input"
-const char* to_string(Type t);    // "u16" ...
-int words(Type t);                // registers a value takes: 1, 2 or 4
 bool writable(Table t);
 bool is_bit_table(Table t);
 
@@ -114,11 +117,7 @@ Write at_axis(Write w, int offset);
 /// Raw registers of `value` (engineering units) as `f` stores it; nullopt when it does not fit
 /// the type (out of range or not finite).
 std::optional<std::vector<std::uint16_t>> encode(const Field& f, double value, WordOrder order);
-/// The raw value a constant write stores; nullopt when it does not fit the type.
-std::optional<std::vector<std::uint16_t>> encode_raw(Type type, double raw, WordOrder order);
 /// The engineering value of the registers `regs` (words(f.type) of them).
 double decode(const Field& f, const std::uint16_t* regs, WordOrder order);
-/// The raw value (before scale and offset).
-double decode_raw(Type type, const std::uint16_t* regs, WordOrder order);
 
 }  // namespace fogcal::wire::map

@@ -1,5 +1,6 @@
 #pragma once
-// 32-bit values over two 16-bit Modbus registers, with the word order a parameter.
+// 32-bit values over two 16-bit Modbus registers, with the word order a parameter (and the word
+// order generalised to n registers, for register_value.hpp's 64-bit values).
 // docs/turntable-modbus.md. Written here rather than taken from libmodbus: Debian's libmodbus
 // 3.1.6 modbus_set_float_* setters produce wrong words on little-endian hosts.
 //
@@ -22,6 +23,12 @@ using RegisterPair = std::array<std::uint16_t, 2>;
 
 std::optional<WordOrder> parse_word_order(std::string_view text);  // "ABCD", "cdab", ...
 const char* to_string(WordOrder order);
+
+/// The word order over `n` registers (1 … 4): ABCD and BADC put the most significant register
+/// first, CDAB and DCBA the least significant; BADC and DCBA swap the bytes of each register.
+/// `bits` (its low 16·n bits) into regs[0 … n−1], and back.
+void split_words(std::uint64_t bits, int n, WordOrder order, std::uint16_t* regs);
+std::uint64_t join_words(const std::uint16_t* regs, int n, WordOrder order);
 
 RegisterPair encode_u32(std::uint32_t value, WordOrder order);
 std::uint32_t decode_u32(RegisterPair regs, WordOrder order);
