@@ -1,37 +1,20 @@
 #include "fogcal/bench/modbus_chamber.hpp"
 
 #include <modbus/modbus.h>
-#include <poll.h>
 
 #include <algorithm>
 #include <cerrno>
-#include <chrono>
 #include <cmath>
 #include <sstream>
-#include <thread>
 
 namespace fogcal::bench {
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
 using Kind = ChamberError::Kind;
 
 /// The temperatures a chamber's air can have (a reading outside is a wrong map or a broken sensor).
 constexpr double kLowestDegc = -150.0, kHighestDegc = 400.0;
-
-bool is_exception(int err) { return err >= EMBXILFUN && err <= EMBXGTAR; }
-
-std::string exception_name(int err) {
-  switch (err) {
-    case EMBXILFUN: return "ILLEGAL FUNCTION (exception 01)";
-    case EMBXILADD: return "ILLEGAL DATA ADDRESS (exception 02)";
-    case EMBXILVAL: return "ILLEGAL DATA VALUE (exception 03)";
-    case EMBXSFAIL: return "SERVER DEVICE FAILURE (exception 04)";
-    case EMBXSBUSY: return "SERVER DEVICE BUSY (exception 06)";
-    default: return modbus_strerror(err);
-  }
-}
 
 std::string fmt(double v) {
   std::ostringstream s;
@@ -40,173 +23,71 @@ std::string fmt(double v) {
   return s.str();
 }
 
+std::string name_of(const ChamberConfig& c) {
+  return "chamber '" + c.name + "' (modbus " + c.uri + " unit " + std::to_string(c.unit_id) + ")";
+}
+
 }  // namespace
 
-ModbusChamber::ModbusChamber(ChamberConfig config) : config_(std::move(config)) {
-  limits_ = {config_.min_set_point_degc, config_.max_set_point_degc, config_.max_ramp_degc_per_min};
-  link_ = parse_link_uri(config_.uri, LinkRole::Chamber);
-  if (link_.is_tcp()) link_.host = ipv4_address(link_);
-  ctx_ = link_.is_tcp() ? modbus_new_tcp(link_.host.c_str(), link_.port)
-                        : modbus_new_rtu(link_.device.c_str(), link_.baud, link_.parity, link_.data_bits, link_.stop_bits);
-  if (!ctx_) throw InputError(config_.uri + ": libmodbus cannot make a context: " + modbus_strerror(errno));
-  modbus_set_slave(ctx_, config_.unit_id);
-  modbus_set_error_recovery(ctx_, MODBUS_ERROR_RECOVERY_NONE);  // never ..._LINK: it retries forever
-  const auto ms = config_.timeout.count();
-  modbus_set_response_timeout(ctx_, static_cast<std::uint32_t>(ms / 1000), static_cast<std::uint32_t>(ms % 1000) * 1000);
-  if (!link_.is_tcp()) modbus_set_byte_timeout(ctx_, 0, 50'000);
-}
-
-ModbusChamber::~ModbusChamber() {
-  modbus_close(ctx_);
-  modbus_free(ctx_);
-}
+ModbusChamber::ModbusChamber(ChamberConfig config)
+    : config_(std::move(config)),
+      limits_{config_.min_set_point_degc, config_.max_set_point_degc, config_.max_ramp_degc_per_min},
+      link_(link_settings(config_, LinkRole::Chamber), name_of(config_), counters_,
+            [](ModbusLink::Failure why, const std::string& message) {
+              throw ChamberError(why == ModbusLink::Failure::Timeout ? Kind::Timeout : Kind::ConnectionLost, message);
+            },
+            [this] { establish(true); }) {}
 
 std::string ModbusChamber::describe() const { return "modbus " + config_.uri + " unit " + std::to_string(config_.unit_id); }
 
-std::string ModbusChamber::chamber() const { return "chamber '" + config_.name + "' (" + describe() + ")"; }
-
-void ModbusChamber::event(const std::string& line) noexcept {
-  if (!events_) return;
-  try {
-    events_(line);
-  } catch (...) {  // reporting must never stop a request or a recovery
-  }
-}
-
-ModbusChamber::Link ModbusChamber::classify(int err) const {
-  if (is_exception(err)) return Link::Exception;
-  switch (err) {
-    case ETIMEDOUT:
-    case EMBBADCRC:
-    case EMBBADDATA:
-    case EMBBADEXC:
-    case EMBUNKEXC:
-    case EMBMDATA:
-    case EMBBADSLAVE:
-      return Link::Timeout;
-    default:
-      return Link::Lost;
-  }
-}
-
-void ModbusChamber::recover(Link why) {
-  if (why == Link::Timeout) ++counters_.timeouts;
-  if (!link_.is_tcp() && why == Link::Timeout && connected_) {
-    // A late reply must not be taken for the next one: discard input until the line is quiet
-    // for one response timeout (at most four).
-    const int fd = modbus_get_socket(ctx_);
-    const auto deadline = Clock::now() + 4 * config_.timeout;
-    for (;;) {
-      modbus_flush(ctx_);
-      pollfd p{fd, POLLIN, 0};
-      if (fd < 0 || ::poll(&p, 1, static_cast<int>(config_.timeout.count())) <= 0 || Clock::now() > deadline) break;
-    }
-    modbus_flush(ctx_);
-    return;
-  }
-  modbus_close(ctx_);  // TCP after a timeout, or any lost link: a fresh connection
-  connected_ = false;
-}
+std::string ModbusChamber::chamber() const { return link_.device(); }
 
 void ModbusChamber::connect() {
-  if (connected_) modbus_close(ctx_);
-  connected_ = false;
-  establish(ever_connected_);
+  link_.close();
+  establish(link_.ever_connected());
   if (config_.ramp) {
     const auto regs = config_.ramp->encode(config_.max_ramp_degc_per_min);  // checked by the bench file
     write_field(*config_.ramp, *regs, "setting the ramp to " + fmt(config_.max_ramp_degc_per_min) + " °C/min");
   }
 }
 
-void ModbusChamber::disconnect() {
-  modbus_close(ctx_);
-  connected_ = false;
+void ModbusChamber::disconnect() { link_.close(); }
+
+int ModbusChamber::request_read(const wire::RegisterField& f, std::uint16_t* regs) {
+  const int rc = f.table == wire::RegisterTable::Input ? modbus_read_input_registers(link_.context(), f.address, f.width(), regs)
+                                                       : modbus_read_registers(link_.context(), f.address, f.width(), regs);
+  return rc == f.width() ? rc : -1;
 }
 
 void ModbusChamber::establish(bool reconnect) {
-  auto backoff = config_.backoff;
-  std::string last;
-  for (int attempt = 1; attempt <= config_.reconnect_attempts; ++attempt) {
-    modbus_close(ctx_);
-    if (modbus_connect(ctx_) == 0) {
-      // A chamber that accepts the connection but does not answer is not connected: read it once.
-      std::uint16_t r[2];
-      const wire::RegisterField& f = config_.air_temperature;
-      ++counters_.requests;
-      const int rc = f.table == wire::RegisterTable::Input ? modbus_read_input_registers(ctx_, f.address, f.width(), r)
-                                                           : modbus_read_registers(ctx_, f.address, f.width(), r);
-      if (rc == f.width()) {
-        connected_ = true;
-        ever_connected_ = true;
-        if (reconnect) {
-          ++counters_.reconnects;
-          event(chamber() + ": reconnected (connect attempt " + std::to_string(attempt) + ")");
-        }
-        return;
-      }
-      const int err = errno;
-      if (is_exception(err))
-        throw ChamberError(Kind::Refused, chamber() + ": reading the air temperature at " + f.describe() +
-                                              ": " + exception_name(err) + " (is the bench file's [chamber] map this chamber's?)");
-      if (classify(err) == Link::Timeout) ++counters_.timeouts;
-      last = std::string("connected, but reading the air temperature failed: ") + modbus_strerror(err);
-    } else {
-      last = modbus_strerror(errno);
-    }
-    modbus_close(ctx_);
-    connected_ = false;
-    event(chamber() + ": " + (reconnect ? "reconnect" : "connect") + " attempt " + std::to_string(attempt) + " of " +
-          std::to_string(config_.reconnect_attempts) + " failed (" + last + ")" +
-          (attempt < config_.reconnect_attempts ? "; next in " + std::to_string(backoff.count()) + " ms" : ""));
-    if (attempt < config_.reconnect_attempts) {
-      std::this_thread::sleep_for(backoff);
-      backoff = std::min(backoff * 2, std::chrono::milliseconds(5000));
-    }
-  }
-  throw ChamberError(Kind::ConnectionLost, chamber() + ": no working connection after " +
-                                               std::to_string(config_.reconnect_attempts) + " attempts; the last: " + last);
+  // A chamber that accepts the connection but does not answer is not connected: read it once.
+  const wire::RegisterField& f = config_.air_temperature;
+  link_.establish(reconnect, "reading the air temperature", [&] {
+    std::uint16_t r[2];
+    link_.bring_up_request([&] { return request_read(f, r); }, [&](int err) {
+      throw ChamberError(Kind::Refused, chamber() + ": reading the air temperature at " + f.describe() + ": " +
+                                            modbus_exception_name(err) + " (is the bench file's [chamber] map this chamber's?)");
+    });
+  });
 }
 
 void ModbusChamber::transact(const std::string& what, const std::function<int()>& request) {
-  int err = 0;
-  Link last = Link::Timeout;
-  for (int attempt = 0; attempt <= config_.retries; ++attempt) {
-    if (attempt > 0) ++counters_.retries;
-    if (!connected_) establish(true);
-    ++counters_.requests;
-    if (request() >= 0) return;
-    err = errno;
-    last = classify(err);
-    if (last == Link::Exception)
-      throw ChamberError(Kind::Refused, chamber() + ": " + what + ": refused: " + exception_name(err));
-    recover(last);
-    event(chamber() + ": " + what + ": " +
-          (last == Link::Timeout ? "no reply within " + std::to_string(config_.timeout.count()) + " ms" : std::string("link lost")) +
-          " (" + modbus_strerror(err) + "), attempt " + std::to_string(attempt + 1) + " of " +
-          std::to_string(config_.retries + 1) + (attempt < config_.retries ? "; retrying" : "; giving up"));
-  }
-  throw ChamberError(last == Link::Timeout ? Kind::Timeout : Kind::ConnectionLost,
-                     chamber() + ": " + what + ": " +
-                         (last == Link::Timeout ? "no reply within " + std::to_string(config_.timeout.count()) + " ms"
-                                                : std::string("link lost")) +
-                         " after " + std::to_string(config_.retries + 1) + " attempts (" + modbus_strerror(err) + ")");
+  link_.transact(what, request, [&](int err) {
+    throw ChamberError(Kind::Refused, chamber() + ": " + what + ": refused: " + modbus_exception_name(err));
+  });
 }
 
 std::vector<std::uint16_t> ModbusChamber::read_field(const wire::RegisterField& f, const std::string& what) {
   std::vector<std::uint16_t> r(static_cast<std::size_t>(f.width()));
-  transact(what + " at " + f.describe(), [&] {
-    const int rc = f.table == wire::RegisterTable::Input ? modbus_read_input_registers(ctx_, f.address, f.width(), r.data())
-                                                         : modbus_read_registers(ctx_, f.address, f.width(), r.data());
-    return rc == f.width() ? rc : -1;
-  });
+  transact(what + " at " + f.describe(), [&] { return request_read(f, r.data()); });
   return r;
 }
 
 void ModbusChamber::write_field(const wire::RegisterField& f, const std::vector<std::uint16_t>& regs, const std::string& what) {
   transact(what + " at " + f.describe(), [&] {
-    if (regs.size() == 1) return modbus_write_register(ctx_, f.address, regs[0]) == 1 ? 1 : -1;
+    if (regs.size() == 1) return modbus_write_register(link_.context(), f.address, regs[0]) == 1 ? 1 : -1;
     const int n = static_cast<int>(regs.size());
-    return modbus_write_registers(ctx_, f.address, n, regs.data()) == n ? n : -1;
+    return modbus_write_registers(link_.context(), f.address, n, regs.data()) == n ? n : -1;
   });
   ++counters_.writes;
 }
@@ -233,7 +114,7 @@ ChamberState ModbusChamber::read_values() {
 }
 
 ChamberState ModbusChamber::read_state() {
-  if (!connected_) establish(true);
+  if (!link_.connected()) establish(true);
   return read_values();
 }
 

@@ -1,15 +1,14 @@
 #include "fogcal/bench/modbus_turntable.hpp"
 
 #include <modbus/modbus.h>
-#include <poll.h>
 
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <sstream>
 #include <stdexcept>
-#include <thread>
 #include <vector>
 
 #include "fogcal/model/units.hpp"
@@ -26,40 +25,28 @@ namespace st = wire::stand::status;
 namespace ctl = wire::stand::control;
 using Mode = wire::stand::Mode;
 using units::kDeg;
-using Clock = std::chrono::steady_clock;
-using detail::exception_name;
 using detail::fmt;
-using detail::is_exception;
 
 const char* kAxisNames[3] = {"azimuth", "inclination", "toolface"};
 
 }  // namespace
 
-ModbusTurntable::ModbusTurntable(TurntableConfig config) : config_(std::move(config)) {
-  if (config_.axes != 1 && config_.axes != 3)
-    throw std::invalid_argument("turntable '" + config_.name + "': axes must be 1 or 3");
-  link_ = parse_link_uri(config_.uri, LinkRole::Stand);
-  if (link_.is_tcp()) link_.host = ipv4_address(link_);  // libmodbus 3.1.6 takes no host name
+TurntableConfig ModbusTurntable::checked(TurntableConfig config) {
+  if (config.axes != 1 && config.axes != 3)
+    throw std::invalid_argument("turntable '" + config.name + "': axes must be 1 or 3");
+  return config;
+}
+
+ModbusTurntable::ModbusTurntable(TurntableConfig config)
+    : config_(checked(std::move(config))),
+      link_(link_settings(config_, LinkRole::Stand), "stand '" + config_.name + "' (" + describe() + ")", counters_,
+            [](ModbusLink::Failure why, const std::string& message) {
+              throw TurntableError(why == ModbusLink::Failure::Timeout ? TurntableError::Kind::Timeout
+                                                                       : TurntableError::Kind::ConnectionLost,
+                                   message);
+            },
+            [this] { establish(true); }) {
   if (config_.map) limitations_ = limitations_of(*config_.map);
-  open_context();
-}
-
-ModbusTurntable::~ModbusTurntable() {
-  if (ctx_) {
-    modbus_close(ctx_);
-    modbus_free(ctx_);
-  }
-}
-
-void ModbusTurntable::open_context() {
-  ctx_ = link_.is_tcp() ? modbus_new_tcp(link_.host.c_str(), link_.port)
-                        : modbus_new_rtu(link_.device.c_str(), link_.baud, link_.parity, link_.data_bits, link_.stop_bits);
-  if (!ctx_) throw std::invalid_argument(config_.uri + ": libmodbus cannot make a context: " + modbus_strerror(errno));
-  modbus_set_slave(ctx_, config_.unit_id);
-  modbus_set_error_recovery(ctx_, MODBUS_ERROR_RECOVERY_NONE);  // never ..._LINK: it retries forever
-  const auto ms = config_.timeout.count();
-  modbus_set_response_timeout(ctx_, static_cast<std::uint32_t>(ms / 1000), static_cast<std::uint32_t>(ms % 1000) * 1000);
-  if (!link_.is_tcp()) modbus_set_byte_timeout(ctx_, 0, 50'000);
 }
 
 std::string ModbusTurntable::describe() const {
@@ -67,8 +54,10 @@ std::string ModbusTurntable::describe() const {
          (config_.map ? " map '" + config_.map->name + "'" : "");
 }
 
-std::string ModbusTurntable::stand() const {
-  return "stand '" + config_.name + "' (" + describe() + ")";
+std::string ModbusTurntable::stand() const { return link_.device(); }
+
+std::string ModbusTurntable::on_axis(int axis, const std::string& what) const {
+  return (axis >= 0 ? axis_name(axis) + ": " : "") + what;
 }
 
 std::string ModbusTurntable::axis_name(int axis) const {
@@ -88,153 +77,75 @@ double ModbusTurntable::from_reg_angle(float value) const {
   return static_cast<double>(value) / config_.units_per_deg * kDeg;
 }
 
-ModbusTurntable::Link ModbusTurntable::classify(int err) const {
-  if (is_exception(err)) return Link::Exception;
-  switch (err) {
-    case ETIMEDOUT:
-    case EMBBADCRC:
-    case EMBBADDATA:
-    case EMBBADEXC:
-    case EMBUNKEXC:
-    case EMBMDATA:
-    case EMBBADSLAVE:
-      return Link::Timeout;  // no reply, or one out of step: flush or reconnect
-    default:
-      return Link::Lost;     // ECONNRESET, EPIPE, ECONNREFUSED, EBADF, EIO, ...
-  }
-}
-
-void ModbusTurntable::event(const std::string& line) noexcept {
-  if (!events_) return;
-  try {
-    events_(line);
-  } catch (...) {  // reporting must never stop a request, a recovery or a quick stop
-  }
-}
-
-void ModbusTurntable::report_failure(int axis, const std::string& what, Link why, int err, int attempt) {
-  std::string line = stand() + ": " + (axis >= 0 ? axis_name(axis) + ": " : "") + what + ": ";
-  line += why == Link::Timeout ? "no reply within " + std::to_string(config_.timeout.count()) + " ms"
-                               : "link lost";
-  line += std::string(" (") + modbus_strerror(err) + "), attempt " + std::to_string(attempt + 1) + " of " +
-          std::to_string(config_.retries + 1);
-  if (attempt < config_.retries)
-    line += !link_.is_tcp() && why == Link::Timeout ? "; line flushed, retrying" : "; reconnecting, retrying";
-  else
-    line += "; giving up";
-  event(line);
-}
-
-void ModbusTurntable::recover(Link why) {
-  if (why == Link::Timeout) ++counters_.timeouts;
-  if (!link_.is_tcp() && why == Link::Timeout && connected_) {
-    // A late reply must not be taken for the next one: discard input until the line is quiet
-    // for one response timeout (at most four).
-    const int fd = modbus_get_socket(ctx_);
-    const auto deadline = Clock::now() + 4 * config_.timeout;
-    for (;;) {
-      modbus_flush(ctx_);
-      pollfd p{fd, POLLIN, 0};
-      if (fd < 0 || ::poll(&p, 1, static_cast<int>(config_.timeout.count())) <= 0) break;
-      if (p.revents & (POLLHUP | POLLERR | POLLNVAL)) {
-        modbus_close(ctx_);
-        connected_ = false;
-        break;
-      }
-      if (Clock::now() > deadline) break;
-    }
-    modbus_flush(ctx_);
-    return;
-  }
-  // TCP after a timeout, or any lost link: a fresh connection (a late reply goes to the old one).
-  modbus_close(ctx_);
-  connected_ = false;
-}
-
 void ModbusTurntable::connect() {
-  if (connected_) modbus_close(ctx_);
-  connected_ = false;
-  establish(ever_connected_);
+  link_.close();
+  establish(link_.ever_connected());
 }
 
-void ModbusTurntable::disconnect() {
-  if (ctx_) modbus_close(ctx_);
-  connected_ = false;
-}
+void ModbusTurntable::disconnect() { link_.close(); }
 
 void ModbusTurntable::establish(bool reconnect) {
-  auto backoff = config_.backoff;
-  // What the last attempt saw: the connection refused or timed out, or a connection made whose
-  // identity read then failed (a stand that accepts but does not answer is not "cannot connect").
-  std::string last;
-  for (int attempt = 1; attempt <= config_.reconnect_attempts; ++attempt) {
-    modbus_close(ctx_);
-    if (modbus_connect(ctx_) == 0) {
-      try {
-        read_identity_and_axes(reconnect);
-        if (reconnect) {
-          ++counters_.reconnects;
-          event(stand() + ": reconnected (connect attempt " + std::to_string(attempt) + ")");
-        }
-        if (!ever_connected_)
-          for (const std::string& l : limitations_)
-            event(stand() + ": map '" + config_.map->name + "' (" + config_.map->source + "): " + l);
-        ever_connected_ = true;
-        return;
-      } catch (const LinkFailure& f) {
-        last = std::string("connected, but reading its identity failed: ") + modbus_strerror(f.err);
-      } catch (const TurntableError& e) {
-        if (e.kind() != TurntableError::Kind::NotHomed) {
-          modbus_close(ctx_);
-          connected_ = false;
-        } else {
-          if (reconnect) ++counters_.reconnects;
-          ever_connected_ = true;
-        }
-        throw;
-      }
-    } else {
-      last = modbus_strerror(errno);
+  const bool first = !link_.ever_connected();
+  // Found not homed at a reconnect: connected all the same (the caller re-homes), then thrown.
+  std::exception_ptr not_homed;
+  link_.establish(reconnect, "reading its identity", [&] {
+    try {
+      read_identity_and_axes(reconnect);
+    } catch (const TurntableError& e) {
+      if (e.kind() != TurntableError::Kind::NotHomed) throw;
+      not_homed = std::current_exception();
     }
-    modbus_close(ctx_);
-    connected_ = false;
-    event(stand() + ": " + (reconnect ? "reconnect" : "connect") + " attempt " + std::to_string(attempt) + " of " +
-          std::to_string(config_.reconnect_attempts) + " failed (" + last + ")" +
-          (attempt < config_.reconnect_attempts ? "; next in " + std::to_string(backoff.count()) + " ms" : ""));
-    if (attempt < config_.reconnect_attempts) {
-      std::this_thread::sleep_for(backoff);
-      backoff = std::min(backoff * 2, std::chrono::milliseconds(5000));
-    }
-  }
-  throw TurntableError(TurntableError::Kind::ConnectionLost,
-                       stand() + ": no working connection after " + std::to_string(config_.reconnect_attempts) +
-                           " attempts; the last: " + last);
+  });
+  if (first)
+    for (const std::string& l : limitations_)
+      link_.event(stand() + ": map '" + config_.map->name + "' (" + config_.map->source + "): " + l);
+  if (not_homed) std::rethrow_exception(not_homed);
+}
+
+void ModbusTurntable::set_limits(int axis, const AxisLimits& lim, const char* what) {
+  if (!std::isfinite(lim.min) || !std::isfinite(lim.max) || !(lim.min < lim.max) || !std::isfinite(lim.max_rate) ||
+      !(lim.max_rate > 0.0) || !std::isfinite(lim.max_accel) || !(lim.max_accel > 0.0))
+    throw TurntableError(TurntableError::Kind::BadValue,
+                         stand() + ": " + axis_name(axis) + ": " + what + " are not usable (soft limits " +
+                             fmt(lim.min / kDeg) + "…" + fmt(lim.max / kDeg) + "°, max rate " + fmt(lim.max_rate / kDeg) +
+                             "°/s, max accel " + fmt(lim.max_accel / kDeg) + "°/s²)");
+  limits_[static_cast<std::size_t>(axis)] = lim;
+}
+
+void ModbusTurntable::note_homed(int axis, bool homed, bool reconnect, std::vector<int>& lost) {
+  const auto a = static_cast<std::size_t>(axis);
+  if (reconnect && homed_[a] && !homed) lost.push_back(axis);
+  homed_[a] = homed;
+}
+
+void ModbusTurntable::check_homing_kept(const std::vector<int>& lost) const {
+  if (lost.empty()) return;
+  std::string which;
+  for (int a : lost) which += (which.empty() ? "" : ", ") + axis_name(a);
+  throw TurntableError(TurntableError::Kind::NotHomed, stand() + ": after reconnecting, " + which +
+                                                           " is no longer homed (the controller restarted?): home it before moving");
 }
 
 void ModbusTurntable::read_identity_and_axes(bool reconnect) {
   if (config_.map) return mapped_bring_up(reconnect);
   using Kind = TurntableError::Kind;
+  modbus_t* const ctx = link_.context();
   auto raw_read = [&](int addr, int count, std::uint16_t* out, const std::string& what) {
-    ++counters_.requests;
-    if (modbus_read_registers(ctx_, addr, count, out) == count) return;
-    const int err = errno;
-    if (is_exception(err)) {
+    link_.bring_up_request([&] { return modbus_read_registers(ctx, addr, count, out) == count ? count : -1; }, [&](int err) {
       // Say what was read and, for an address refused, which one: the first the stand refuses alone.
       std::string refused;
       if (err == EMBXILADD && count > 1)
         for (int a = addr; a < addr + count; ++a) {
           std::uint16_t one = 0;
           ++counters_.requests;
-          if (modbus_read_registers(ctx_, a, 1, &one) == 1) continue;
+          if (modbus_read_registers(ctx, a, 1, &one) == 1) continue;
           if (errno == EMBXILADD) refused = ", the stand refused address " + std::to_string(a);
           break;
         }
       throw TurntableError(Kind::Protocol, stand() + ": not the configured stand: " + what + " at " +
                                                std::to_string(addr) + ": read " + std::to_string(count) +
-                                               " registers" + refused + " (" + exception_name(err) + ")");
-    }
-    if (classify(err) == Link::Timeout) ++counters_.timeouts;
-    throw LinkFailure{err};
+                                               " registers" + refused + " (" + modbus_exception_name(err) + ")");
+    });
   };
   std::uint16_t g[reg::kGlobalEnd];
   raw_read(config_.global_base, reg::kGlobalEnd, g, "the global block");
@@ -256,16 +167,13 @@ void ModbusTurntable::read_identity_and_axes(bool reconnect) {
                                              ", the bench file says " + wire::to_string(config_.word_order));
   }
   counts_per_rev_ = wire::decode_u32(wire::pair_at(g + reg::kCountsPerRev), config_.word_order);
-  if (config_.watchdog_ms > 0) {
-    ++counters_.requests;
-    if (modbus_write_register(ctx_, config_.global_base + reg::kWatchdogMs, config_.watchdog_ms) != 1) {
-      const int err = errno;
-      if (is_exception(err))
-        throw TurntableError(Kind::Refused, stand() + ": setting the watchdog to " +
-                                                std::to_string(config_.watchdog_ms) + " ms: " + exception_name(err));
-      throw LinkFailure{err};
-    }
-  }
+  if (config_.watchdog_ms > 0)
+    link_.bring_up_request(
+        [&] { return modbus_write_register(ctx, config_.global_base + reg::kWatchdogMs, config_.watchdog_ms) == 1 ? 1 : -1; },
+        [&](int err) {
+          throw TurntableError(Kind::Refused, stand() + ": setting the watchdog to " +
+                                                  std::to_string(config_.watchdog_ms) + " ms: " + modbus_exception_name(err));
+        });
   std::vector<int> lost;
   for (int a = 0; a < config_.axes; ++a) {
     std::uint16_t r[reg::kAxisBlockSize];
@@ -276,30 +184,16 @@ void ModbusTurntable::read_identity_and_axes(bool reconnect) {
     lim.max = from_reg_angle(f32(reg::kSoftLimitMax));
     lim.max_rate = from_reg_angle(f32(reg::kMaxVelocity));
     lim.max_accel = from_reg_angle(f32(reg::kMaxAcceleration));
-    if (!std::isfinite(lim.min) || !std::isfinite(lim.max) || !(lim.min < lim.max) || !std::isfinite(lim.max_rate) ||
-        !(lim.max_rate > 0.0) || !std::isfinite(lim.max_accel) || !(lim.max_accel > 0.0))
-      throw TurntableError(Kind::BadValue, stand() + ": " + axis_name(a) + ": limits read are not usable (soft limits " +
-                                               fmt(lim.min / kDeg) + "…" + fmt(lim.max / kDeg) + "°, max rate " +
-                                               fmt(lim.max_rate / kDeg) + "°/s, max accel " +
-                                               fmt(lim.max_accel / kDeg) + "°/s²)");
-    limits_[a] = lim;
+    set_limits(a, lim, "limits read");
     const AxisState s = decode_axis(a, r + reg::kCommandAck, true);
     ack_[a] = r[reg::kCommandAck];
-    if (reconnect && homed_[a] && !s.homed) lost.push_back(a);
-    homed_[a] = s.homed;
+    note_homed(a, s.homed, reconnect, lost);
     Setpoints sp;
     sp.target = to_reg_angle(std::clamp(s.position, lim.min, lim.max));
     sp.mode = r[reg::kMode] <= static_cast<std::uint16_t>(Mode::Home) ? r[reg::kMode] : 0;
     setpoints_[a] = sp;
   }
-  connected_ = true;
-  needs_reset_ = false;
-  if (!lost.empty()) {
-    std::string which;
-    for (int a : lost) which += (which.empty() ? "" : ", ") + axis_name(a);
-    throw TurntableError(Kind::NotHomed, stand() + ": after reconnecting, " + which +
-                                             " is no longer homed (the controller restarted?): home it before moving");
-  }
+  check_homing_kept(lost);
 }
 
 void ModbusTurntable::check_plausible(int axis, const AxisState& s, double pos, double vel) const {
@@ -344,32 +238,12 @@ AxisState ModbusTurntable::decode_axis(int axis, const std::uint16_t* r, bool ch
 }
 
 int ModbusTurntable::transact(int axis, const std::string& what, const std::function<int()>& request) {
-  int err = 0;
-  Link last = Link::Timeout;
-  for (int attempt = 0; attempt <= config_.retries; ++attempt) {
-    if (attempt > 0) ++counters_.retries;
-    if (!connected_) establish(true);
-    ++counters_.requests;
-    const int rc = request();
-    if (rc >= 0) return rc;
-    err = errno;
-    last = classify(err);
-    if (last == Link::Exception) throw_exception(axis, what, err);
-    recover(last);
-    report_failure(axis, what, last, err, attempt);
-  }
-  const std::string where = axis >= 0 ? axis_name(axis) + ": " : "";
-  throw TurntableError(last == Link::Timeout ? TurntableError::Kind::Timeout : TurntableError::Kind::ConnectionLost,
-                       stand() + ": " + where + what + ": " +
-                           (last == Link::Timeout ? "no reply within " + std::to_string(config_.timeout.count()) + " ms"
-                                                  : std::string("link lost")) +
-                           " after " + std::to_string(config_.retries + 1) + " attempts (" + modbus_strerror(err) + ")");
+  return link_.transact(on_axis(axis, what), request, [&](int err) { throw_exception(axis, what, err); });
 }
 
 void ModbusTurntable::throw_exception(int axis, const std::string& what, int err) {
   using Kind = TurntableError::Kind;
-  const std::string where = stand() + ": " + (axis >= 0 ? axis_name(axis) + ": " : "") + what + ": refused: " +
-                            exception_name(err);
+  const std::string where = stand() + ": " + on_axis(axis, what) + ": refused: " + modbus_exception_name(err);
   if (err == EMBXSFAIL && axis >= 0 && config_.map) {
     std::optional<AxisState> s;
     try {
@@ -388,7 +262,7 @@ void ModbusTurntable::throw_exception(int axis, const std::string& what, int err
     // Say why, from the axis' status, so the sequencer can act: reset, re-home or abort.
     std::uint16_t r[3];
     ++counters_.requests;
-    if (modbus_read_registers(ctx_, config_.axis_base[axis] + reg::kCommandAck, 3, r) == 3) {
+    if (modbus_read_registers(link_.context(), config_.axis_base[axis] + reg::kCommandAck, 3, r) == 3) {
       homed_[axis] = r[1] & st::kHomed;
       if (r[1] & st::kEStop) throw TurntableError(Kind::Fault, where + "; the e-stop is latched");
       if (r[1] & st::kFault)
@@ -403,33 +277,35 @@ void ModbusTurntable::throw_exception(int axis, const std::string& what, int err
 }
 
 void ModbusTurntable::read_regs(int addr, int count, std::uint16_t* out, int axis, const std::string& what) {
-  transact(axis, what, [&] { return modbus_read_registers(ctx_, addr, count, out) == count ? count : -1; });
+  transact(axis, what, [&] { return modbus_read_registers(link_.context(), addr, count, out) == count ? count : -1; });
 }
 
 void ModbusTurntable::write_reg(int addr, std::uint16_t value, int axis, const std::string& what) {
-  transact(axis, what, [&] { return modbus_write_register(ctx_, addr, value) == 1 ? 1 : -1; });
+  transact(axis, what, [&] { return modbus_write_register(link_.context(), addr, value) == 1 ? 1 : -1; });
 }
 
 void ModbusTurntable::sequenced_write(int axis, const std::string& what, std::uint16_t before,
                                       const std::function<int()>& send, const std::function<std::uint16_t()>& read_ack) {
   using Kind = TurntableError::Kind;
   const auto seq = static_cast<std::uint16_t>(before + 1);
+  using Failure = ModbusLink::Failure;
+  const int retries = link_.settings().retries;
   int err = 0;
-  Link last = Link::Timeout;
+  Failure last = Failure::Timeout;
   bool accepted = false;
-  for (int attempt = 0; attempt <= config_.retries && !accepted; ++attempt) {
+  for (int attempt = 0; attempt <= retries && !accepted; ++attempt) {
     if (attempt > 0) ++counters_.retries;
-    if (!connected_) establish(true);  // NotHomed etc. abort the command: the stand changed
+    if (!link_.connected()) establish(true);  // NotHomed etc. abort the command: the stand changed
     ++counters_.requests;
     if (send() >= 0) {
       accepted = true;
       break;
     }
     err = errno;
-    last = classify(err);
-    if (last == Link::Exception) throw_exception(axis, what, err);
-    recover(last);
-    report_failure(axis, what, last, err, attempt);
+    last = link_.classify(err);
+    if (last == Failure::Exception) throw_exception(axis, what, err);
+    link_.recover(last);
+    link_.report_failure(on_axis(axis, what), last, err, attempt);
     // Was it accepted before the reply was lost? The echo says; the same number again is a no-op.
     const std::uint16_t ack = read_ack();
     if (ack == seq) {
@@ -444,9 +320,9 @@ void ModbusTurntable::sequenced_write(int axis, const std::string& what, std::ui
                                                      "client commands it); read the state again");
   }
   if (!accepted)
-    throw TurntableError(last == Link::Timeout ? Kind::Timeout : Kind::ConnectionLost,
+    throw TurntableError(last == Failure::Timeout ? Kind::Timeout : Kind::ConnectionLost,
                          stand() + ": " + axis_name(axis) + ": " + what + ": not acknowledged after " +
-                             std::to_string(config_.retries + 1) + " attempts (" + modbus_strerror(err) + ")");
+                             std::to_string(retries + 1) + " attempts (" + modbus_strerror(err) + ")");
   // Confirm by the echo.
   if (const std::uint16_t ack = read_ack(); ack != seq)
     throw TurntableError(Kind::Protocol, stand() + ": " + axis_name(axis) + ": " + what + ": the stand replied but " +
@@ -454,7 +330,7 @@ void ModbusTurntable::sequenced_write(int axis, const std::string& what, std::ui
 }
 
 void ModbusTurntable::command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what) {
-  if (!connected_) establish(true);
+  if (!link_.connected()) establish(true);
   const int base = config_.axis_base[axis];
   const std::uint16_t before = ack_[axis];
   const std::uint16_t seq = static_cast<std::uint16_t>(before + 1);
@@ -474,7 +350,7 @@ void ModbusTurntable::command(int axis, const Setpoints& sp, std::uint16_t contr
 
   sequenced_write(
       axis, what, before,
-      [&] { return modbus_write_registers(ctx_, base, reg::kWritableEnd, w) == reg::kWritableEnd ? 1 : -1; },
+      [&] { return modbus_write_registers(link_.context(), base, reg::kWritableEnd, w) == reg::kWritableEnd ? 1 : -1; },
       [&] {
         std::uint16_t ack = 0;
         read_regs(base + reg::kCommandAck, 1, &ack, axis, what + " (reading the acknowledge)");
@@ -486,7 +362,7 @@ void ModbusTurntable::command(int axis, const Setpoints& sp, std::uint16_t contr
 }
 
 TurntableState ModbusTurntable::read_state() {
-  if (!connected_) establish(true);
+  if (!link_.connected()) establish(true);
   if (config_.map) return mapped_read_state();
   TurntableState out;
   out.counts_per_rev = counts_per_rev_;
@@ -584,9 +460,10 @@ void ModbusTurntable::stop(int axis) {
 void ModbusTurntable::quick_stop_all() noexcept {
   // On the way to Held: fail fast. One attempt per request and per connect, and give up on the
   // first link failure (the stand's own watchdog is the backstop then).
-  const int retries = config_.retries, attempts = config_.reconnect_attempts;
-  config_.retries = 0;
-  config_.reconnect_attempts = 1;
+  ModbusLinkSettings& link = link_.settings();
+  const int retries = link.retries, attempts = link.reconnect_attempts;
+  link.retries = 0;
+  link.reconnect_attempts = 1;
   for (int a = 0; a < config_.axes; ++a) {
     if (config_.map) {
       const auto& x = config_.map->axis;
@@ -611,8 +488,8 @@ void ModbusTurntable::quick_stop_all() noexcept {
     } catch (...) {
     }
   }
-  config_.retries = retries;
-  config_.reconnect_attempts = attempts;
+  link.retries = retries;
+  link.reconnect_attempts = attempts;
 }
 
 void ModbusTurntable::reset_fault(int axis) {

@@ -24,9 +24,7 @@ namespace fogcal::bench {
 namespace {
 
 using namespace wire::map;
-using detail::exception_name;
 using detail::fmt;
-using detail::is_exception;
 using units::kDeg;
 using Clock = std::chrono::steady_clock;
 using Spans = std::vector<std::pair<Table, std::pair<int, int>>>;
@@ -122,26 +120,21 @@ void ModbusTurntable::mapped_read(const Spans& spans, Snapshot& out, int axis, c
     std::vector<std::uint8_t> bits(static_cast<std::size_t>(count));
     auto request = [&, table = table, address = address, count = count]() -> int {
       int rc = -1;
+      modbus_t* const ctx = link_.context();
       switch (table) {
-        case Table::Holding: rc = modbus_read_registers(ctx_, address, count, words.data()); break;
-        case Table::Input: rc = modbus_read_input_registers(ctx_, address, count, words.data()); break;
-        case Table::Coil: rc = modbus_read_bits(ctx_, address, count, bits.data()); break;
-        case Table::Discrete: rc = modbus_read_input_bits(ctx_, address, count, bits.data()); break;
+        case Table::Holding: rc = modbus_read_registers(ctx, address, count, words.data()); break;
+        case Table::Input: rc = modbus_read_input_registers(ctx, address, count, words.data()); break;
+        case Table::Coil: rc = modbus_read_bits(ctx, address, count, bits.data()); break;
+        case Table::Discrete: rc = modbus_read_input_bits(ctx, address, count, bits.data()); break;
       }
       return rc == count ? count : -1;
     };
     const std::string span = what + ": " + where(table, address, count);
     if (raw) {  // bring-up: a link failure goes back to establish(), a refusal says what was read
-      ++counters_.requests;
-      if (request() != count) {
-        const int err = errno;
-        if (is_exception(err))
-          throw TurntableError(TurntableError::Kind::Protocol,
-                               stand() + ": not the stand the map '" + config_.map->name + "' describes: " + span +
-                                   ": refused: " + exception_name(err));
-        if (classify(err) == Link::Timeout) ++counters_.timeouts;
-        throw LinkFailure{err};
-      }
+      link_.bring_up_request(request, [&](int err) {
+        throw TurntableError(TurntableError::Kind::Protocol, stand() + ": not the stand the map '" + config_.map->name +
+                                                                 "' describes: " + span + ": refused: " + modbus_exception_name(err));
+      });
     } else {
       transact(axis, span, request);
     }
@@ -233,14 +226,14 @@ void ModbusTurntable::mapped_bring_up(bool reconnect) {
   if (config_.watchdog_ms > 0 && m.watchdog_timeout_ms) {
     const Field& f = *m.watchdog_timeout_ms;
     const auto w = encode(f, config_.watchdog_ms, m.word_order);
-    ++counters_.requests;
-    if (!w || modbus_write_registers(ctx_, f.address, static_cast<int>(w->size()), w->data()) != static_cast<int>(w->size())) {
-      const int err = errno;
-      if (!w || is_exception(err))
-        throw TurntableError(Kind::Refused, stand() + ": setting the watchdog to " + std::to_string(config_.watchdog_ms) +
-                                                " ms: " + (w ? exception_name(err) : "does not fit the map's field"));
-      throw LinkFailure{err};
-    }
+    auto refused = [&](const std::string& why) {
+      throw TurntableError(Kind::Refused, stand() + ": setting the watchdog to " + std::to_string(config_.watchdog_ms) +
+                                              " ms: " + why);
+    };
+    if (!w) refused("does not fit the map's field");
+    const int n = static_cast<int>(w->size());
+    link_.bring_up_request([&] { return modbus_write_registers(link_.context(), f.address, n, w->data()) == n ? n : -1; },
+                           [&](int err) { refused(modbus_exception_name(err)); });
   }
   std::vector<int> lost;
   for (int a = 0; a < config_.axes; ++a) {
@@ -253,30 +246,16 @@ void ModbusTurntable::mapped_bring_up(bool reconnect) {
     lim.max = quantity(m.axis.soft_limit_max, "soft limit max") * kDeg;
     lim.max_rate = quantity(m.axis.max_velocity, "maximum velocity") * kDeg;
     lim.max_accel = quantity(m.axis.max_acceleration, "maximum acceleration") * kDeg;
-    if (!std::isfinite(lim.min) || !std::isfinite(lim.max) || !(lim.min < lim.max) || !std::isfinite(lim.max_rate) ||
-        !(lim.max_rate > 0.0) || !std::isfinite(lim.max_accel) || !(lim.max_accel > 0.0))
-      throw TurntableError(Kind::BadValue, stand() + ": " + axis_name(a) + ": limits are not usable (soft limits " +
-                                               fmt(lim.min / kDeg) + "…" + fmt(lim.max / kDeg) + "°, max rate " +
-                                               fmt(lim.max_rate / kDeg) + "°/s, max accel " +
-                                               fmt(lim.max_accel / kDeg) + "°/s²)");
-    limits_[static_cast<std::size_t>(a)] = lim;
+    set_limits(a, lim, "limits");
     const Snapshot snap = mapped_axis_snapshot(a, true);
     const AxisState s = mapped_axis(a, snap, true);
     if (m.axis.ack) {
       const Field f = at_axis(*m.axis.ack, o);
       mapped_ack_[static_cast<std::size_t>(a)] = snap.at({f.table, f.address});
     }
-    if (reconnect && homed_[static_cast<std::size_t>(a)] && !s.homed) lost.push_back(a);
-    homed_[static_cast<std::size_t>(a)] = s.homed;
+    note_homed(a, s.homed, reconnect, lost);
   }
-  connected_ = true;
-  needs_reset_ = false;
-  if (!lost.empty()) {
-    std::string which;
-    for (int a : lost) which += (which.empty() ? "" : ", ") + axis_name(a);
-    throw TurntableError(Kind::NotHomed, stand() + ": after reconnecting, " + which +
-                                             " is no longer homed (the controller restarted?): home it before moving");
-  }
+  check_homing_kept(lost);
 }
 
 TurntableState ModbusTurntable::mapped_read_state() {
@@ -340,7 +319,7 @@ std::string describe_run(const Run& r) {
 
 void ModbusTurntable::mapped_write(const std::vector<Write>& writes, int axis, const std::string& what) {
   for (const Run& r : runs_of(writes, config_.map->word_order))
-    transact(axis, what + " (" + describe_run(r) + ")", [&] { return send(ctx_, r); });
+    transact(axis, what + " (" + describe_run(r) + ")", [&] { return send(link_.context(), r); });
 }
 
 void ModbusTurntable::mapped_command(int axis, const Command& c, const std::string& what, double target, double rate,
@@ -348,8 +327,8 @@ void ModbusTurntable::mapped_command(int axis, const Command& c, const std::stri
   using Kind = TurntableError::Kind;
   const RegisterMap& m = *config_.map;
   const int o = axis >= 0 ? m.axis_offsets[static_cast<std::size_t>(axis)] : 0;
-  const std::string who = stand() + ": " + (axis >= 0 ? axis_name(axis) + ": " : "") + what;
-  if (!connected_) establish(true);
+  const std::string who = stand() + ": " + on_axis(axis, what);
+  if (!link_.connected()) establish(true);
   // The setpoints as writes, in the map's units.
   std::vector<Write> writes;
   std::optional<Write> target_write;
@@ -399,18 +378,18 @@ void ModbusTurntable::mapped_command(int axis, const Command& c, const std::stri
     bool reply_lost = false;
     const Run run = runs_of({start}, m.word_order).front();
     if (!confirm) {
-      transact(axis, what + " (" + describe_run(run) + ")", [&] { return send(ctx_, run); });
+      transact(axis, what + " (" + describe_run(run) + ")", [&] { return send(link_.context(), run); });
     } else {
       // Once: a repeated start could start the motion twice.
-      if (!connected_) establish(true);
+      if (!link_.connected()) establish(true);
       ++counters_.requests;
-      if (send(ctx_, run) < 0) {
+      if (send(link_.context(), run) < 0) {
         const int err = errno;
-        const Link why = classify(err);
-        if (why == Link::Exception) throw_exception(axis, what, err);
-        recover(why);
+        const ModbusLink::Failure why = link_.classify(err);
+        if (why == ModbusLink::Failure::Exception) throw_exception(axis, what, err);
+        link_.recover(why);
         reply_lost = true;
-        event(who + ": the start's reply was lost (" + std::string(modbus_strerror(err)) +
+        link_.event(who + ": the start's reply was lost (" + std::string(modbus_strerror(err)) +
               "); not repeated, confirming it by reading back");
       }
     }
@@ -449,12 +428,12 @@ void ModbusTurntable::mapped_sequence_write(int axis, const std::vector<Write>& 
   const int o = m.axis_offsets[static_cast<std::size_t>(axis)];
   const std::vector<Run> runs = runs_of(writes, m.word_order);
   for (std::size_t i = 0; i + 1 < runs.size(); ++i)  // no new number in them: nothing happens yet
-    transact(axis, what + " (" + describe_run(runs[i]) + ")", [&] { return send(ctx_, runs[i]); });
+    transact(axis, what + " (" + describe_run(runs[i]) + ")", [&] { return send(link_.context(), runs[i]); });
   const Run& last = runs.back();
   const std::uint16_t before = mapped_ack_[static_cast<std::size_t>(axis)].value_or(0);
   const Field ack = at_axis(*m.axis.ack, o);
   sequenced_write(
-      axis, what, before, [&] { return send(ctx_, last); },
+      axis, what, before, [&] { return send(link_.context(), last); },
       [&] {
         Snapshot s;
         std::vector<std::pair<Table, std::pair<int, int>>> items;

@@ -2,8 +2,8 @@
 // The stand over Modbus TCP or RTU (libmodbus), on fogcal's register map v1 (docs/turntable-
 // modbus.md) or on a map the bench file describes (TurntableConfig::map, docs/turntable-maps.md;
 // modbus_turntable_mapped.cpp), over the same link handling.
-// Robust the way field hardware needs (docs/turntable-driver.md): a response timeout on every
-// request; after a timeout a flush (RTU) or reconnect (TCP) before the next request; after a
+// Robust the way field hardware needs (docs/turntable-driver.md), on the Modbus client the
+// chamber's driver uses too (bench::ModbusLink): a response timeout on every request; after a timeout a flush (RTU) or reconnect (TCP) before the next request; after a
 // lost link modbus_close + modbus_connect with bounded, doubling backoff; after any reconnect
 // the identity, homed state, position and faults are read again before anything moves; every
 // command is one FC16 write with a new sequence number, confirmed by the stand's echo, and a
@@ -23,19 +23,13 @@
 #include <string>
 
 #include "fogcal/bench/bench_file.hpp"
-#include "fogcal/bench/link_uri.hpp"
+#include "fogcal/bench/modbus_link.hpp"
 #include "fogcal/bench/turntable.hpp"
-
-typedef struct _modbus modbus_t;
 
 namespace fogcal::bench {
 
 /// Counters since construction, for logs and tests.
-struct ModbusCounters {
-  std::uint64_t requests = 0;     // requests sent (each attempt counts)
-  std::uint64_t timeouts = 0;     // requests that timed out (or got an out-of-step reply)
-  std::uint64_t reconnects = 0;   // successful reconnects after the first connect
-  std::uint64_t retries = 0;      // repeated attempts of a request
+struct ModbusCounters : ModbusLinkCounters {
   std::uint64_t commands = 0;     // commands confirmed by their sequence echo
 };
 
@@ -45,7 +39,7 @@ class ModbusTurntable final : public Turntable {
   /// (bench::parse_link_uri). Throws InputError naming the URI and the field. Does not connect:
   /// call connect().
   explicit ModbusTurntable(TurntableConfig config);
-  ~ModbusTurntable() override;
+  ~ModbusTurntable() override = default;
   ModbusTurntable(const ModbusTurntable&) = delete;
   ModbusTurntable& operator=(const ModbusTurntable&) = delete;
 
@@ -81,8 +75,8 @@ class ModbusTurntable final : public Turntable {
   /// out or lost the link (and whether it is retried), each failed connect attempt, each
   /// reconnect. For the run's log (`fogcal run` sends them to the store's events and STORE.log).
   /// Called on the driver's thread; an exception from it is ignored.
-  using EventSink = std::function<void(const std::string&)>;
-  void set_event_sink(EventSink sink) { events_ = std::move(sink); }
+  using EventSink = ModbusLink::EventSink;
+  void set_event_sink(EventSink sink) { link_.set_event_sink(std::move(sink)); }
   const TurntableConfig& config() const { return config_; }
 
   /// What the configured map cannot guarantee (no sequence numbers, no rate mode, no watchdog,
@@ -95,13 +89,9 @@ class ModbusTurntable final : public Turntable {
     float target = 0.0f, velocity = 0.0f, accel = 0.0f, rate = 0.0f;  // register units
     std::uint16_t mode = 0;
   };
-  enum class Link { Ok, Timeout, Lost, Exception };
-  /// A link failure while (re)connecting: the caller tries again.
-  struct LinkFailure {
-    int err;
-  };
+  using LinkFailure = ModbusLink::BringUpFailure;
 
-  void open_context();
+  static TurntableConfig checked(TurntableConfig config);
   void check_axis(int axis, const char* what) const;
   std::string axis_name(int axis) const;
   std::string stand() const;
@@ -109,13 +99,16 @@ class ModbusTurntable final : public Turntable {
   // Connects until the identity reads back; bounded attempts with backoff. Throws.
   void establish(bool reconnect);
   void read_identity_and_axes(bool reconnect);
-  void recover(Link why);
+  /// Keeps `lim` as axis `axis`' limits; BadValue when they are not usable (`what`: "limits read", …).
+  void set_limits(int axis, const AxisLimits& lim, const char* what);
+  /// At a reconnect: notes axis `axis`' homed state as read, and whether it lost its homing.
+  void note_homed(int axis, bool homed, bool reconnect, std::vector<int>& lost);
+  /// Throws NotHomed naming the axes that lost their homing at a reconnect (if any).
+  void check_homing_kept(const std::vector<int>& lost) const;
+  /// `what` for messages after the stand's name: "axis 1 (inclination): what" (axis < 0: `what`).
+  std::string on_axis(int axis, const std::string& what) const;
   // Runs `request` (returns libmodbus' rc, < 0 on error) with retries and recovery.
   int transact(int axis, const std::string& what, const std::function<int()>& request);
-  Link classify(int err) const;
-  /// Reports a failed attempt at `what` (attempt counts from 0) to the event sink.
-  void report_failure(int axis, const std::string& what, Link why, int err, int attempt);
-  void event(const std::string& line) noexcept;
   void read_regs(int addr, int count, std::uint16_t* out, int axis, const std::string& what);
   void write_reg(int addr, std::uint16_t value, int axis, const std::string& what);
   void command(int axis, const Setpoints& sp, std::uint16_t control, const std::string& what);
@@ -145,20 +138,14 @@ class ModbusTurntable final : public Turntable {
   std::array<std::optional<std::uint16_t>, 3> mapped_ack_{};
 
   TurntableConfig config_;
-  LinkUri link_;  // config_.uri parsed; a TCP host resolved to its IPv4 address
-
-  modbus_t* ctx_ = nullptr;
-  bool connected_ = false;   // modbus_connect succeeded and the identity matched
-  bool needs_reset_ = false; // a timeout or lost link: flush / reconnect before the next request
-  bool ever_connected_ = false;
+  ModbusCounters counters_;
+  ModbusLink link_;  // connected: modbus_connect succeeded and the identity matched
 
   std::uint32_t counts_per_rev_ = 0;
   std::array<AxisLimits, 3> limits_{};
   std::array<Setpoints, 3> setpoints_{};
   std::array<std::uint16_t, 3> ack_{};      // the last acknowledged sequence number
   std::array<bool, 3> homed_{};             // as last read
-  ModbusCounters counters_;
-  EventSink events_;
 };
 
 }  // namespace fogcal::bench
