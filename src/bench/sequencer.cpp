@@ -107,11 +107,7 @@ class Sequencer::Impl {
     try {
       try {
         bring_up();
-      } catch (const TurntableError& e) {
-        recover(e.what());
-      } catch (const ProbeLinkError& e) {
-        recover(e.what());
-      } catch (const ChamberError& e) {
+      } catch (const DeviceError& e) {  // the stand, the probe's link or the chamber
         recover(e.what());
       }
       while (step < step_count_) {
@@ -566,12 +562,8 @@ class Sequencer::Impl {
         start_reading();
         home_all();
         return;
-      } catch (const TurntableError& e) {
+      } catch (const DeviceError& e) {  // the stand, the probe's link or the chamber
         problem = e.what();  // the operator is asked about the latest reason, not the first
-      } catch (const ProbeLinkError& e) {
-        problem = e.what();
-      } catch (const ChamberError& e) {
-        problem = e.what();
       }
       s_.stand_.quick_stop_all();
       keep_what_was_read();
@@ -613,11 +605,7 @@ class Sequencer::Impl {
         home_again_ = true;
         recover("step " + std::to_string(step + 1) + ", " + w.why +
                 "; fix it, then continue (the step is acquired again; docs/sequencer.md §Wiring)");
-      } catch (const TurntableError& e) {
-        recover(e.what());
-      } catch (const ProbeLinkError& e) {
-        recover(e.what());
-      } catch (const ChamberError& e) {
+      } catch (const DeviceError& e) {  // the stand, the probe's link or the chamber
         recover(e.what());
       }
     }

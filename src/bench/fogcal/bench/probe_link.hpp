@@ -11,16 +11,17 @@
 #include <string>
 #include <vector>
 
+#include "fogcal/bench/device_error.hpp"
 #include "fogcal/bench/input_error.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
 
 namespace fogcal::bench {
 
-class ProbeLinkError : public std::runtime_error {
+class ProbeLinkError : public DeviceError {
  public:
   enum class Kind { Timeout, ConnectionLost, Refused, Protocol };
   ProbeLinkError(Kind kind, const std::string& what, std::optional<wire::probe::Result> result = {})
-      : std::runtime_error(what), kind_(kind), result_(result) {}
+      : DeviceError(what), kind_(kind), result_(result) {}
   Kind kind() const { return kind_; }
   /// Refused: the probe's Ack result.
   std::optional<wire::probe::Result> result() const { return result_; }

@@ -9,10 +9,12 @@
 #include <stdexcept>
 #include <string>
 
+#include "fogcal/bench/device_error.hpp"
+
 namespace fogcal::bench {
 
 /// Why a chamber call failed; `kind` lets the sequencer decide: retry, reconnect or hold.
-class ChamberError : public std::runtime_error {
+class ChamberError : public DeviceError {
  public:
   enum class Kind {
     Timeout,         // no reply within the response timeout (after the driver's retries)
@@ -24,7 +26,7 @@ class ChamberError : public std::runtime_error {
     NotStable,       // the probe's block did not stabilise at a set point within the plan's timeout
                      // (raised by the sequencer's soak, not by a driver)
   };
-  ChamberError(Kind kind, const std::string& what) : std::runtime_error(what), kind_(kind) {}
+  ChamberError(Kind kind, const std::string& what) : DeviceError(what), kind_(kind) {}
   Kind kind() const { return kind_; }
 
  private:

@@ -9,10 +9,12 @@
 #include <string>
 #include <vector>
 
+#include "fogcal/bench/device_error.hpp"
+
 namespace fogcal::bench {
 
 /// Why a stand call failed. `kind` lets the sequencer decide: retry, reconnect, hold or abort.
-class TurntableError : public std::runtime_error {
+class TurntableError : public DeviceError {
  public:
   enum class Kind {
     Timeout,         // no reply within the response timeout (the link was flushed afterwards)
@@ -24,7 +26,7 @@ class TurntableError : public std::runtime_error {
     NotHomed,        // the axis is not homed (e.g. found so after a reconnect: the controller
                      // restarted and lost its encoder zero); home it before moving
   };
-  TurntableError(Kind kind, const std::string& what) : std::runtime_error(what), kind_(kind) {}
+  TurntableError(Kind kind, const std::string& what) : DeviceError(what), kind_(kind) {}
   Kind kind() const { return kind_; }
 
  private:
