@@ -462,6 +462,7 @@ Cell to_cell(const V& v) {
   else if constexpr (std::is_integral_v<V>) return static_cast<std::int64_t>(v);
   else if constexpr (std::is_same_v<V, std::string>) return v;
   else if constexpr (std::is_same_v<V, std::optional<double>>) return v ? Cell(*v) : Cell();
+  else if constexpr (std::is_same_v<V, std::optional<std::int64_t>>) return v ? Cell(*v) : Cell();
   else if constexpr (std::is_same_v<V, model::UpAxis>) return model::to_string(v);
   else if constexpr (std::is_same_v<V, RunStatus>) return std::string(to_string(v));
   else static_assert(sizeof(V) == 0, "no SQLite mapping for this field type");
@@ -489,6 +490,9 @@ void from_cell(V& v, const Cell& c) {
     v = text_of(c);
   } else if constexpr (std::is_same_v<V, std::optional<double>>) {
     v = std::holds_alternative<std::monostate>(c) ? std::nullopt : std::optional<double>(real_of(c));
+  } else if constexpr (std::is_same_v<V, std::optional<std::int64_t>>) {
+    const auto* i = std::get_if<std::int64_t>(&c);
+    v = i ? std::optional<std::int64_t>(*i) : std::nullopt;
   } else if constexpr (std::is_same_v<V, model::UpAxis>) {
     const auto up = model::parse_up_axis(text_of(c));
     if (!up) throw BadCell("a step with an unknown position '" + text_of(c) + "'");
@@ -623,6 +627,84 @@ const std::vector<Column<RunHeader>>& run_columns() {
   return c;
 }
 
+/// A verdict column: "pass" or "fail".
+template <class Record, class Field>
+Column<Record> verdict_column(const char* name, Field) {
+  return {name, [](const Record& r) -> Cell { return std::string(*Field{}(r) ? "pass" : "fail"); },
+          [](Record& r, const Cell& c) { *Field{}(r) = text_of(c) == "pass"; }};
+}
+
+/// `solutions` after its key `id`. weighting … flagged are for queries (docs/run-store.md); a
+/// solution reads back from its JSON.
+const std::vector<Column<SavedSolution>>& solution_columns() {
+  static const std::vector<Column<SavedSolution>> c = {
+      column<SavedSolution>("run", [](auto& s) { return &s.run; }),
+      column<SavedSolution>("solved_at", [](auto& s) { return &s.solved_at; }),
+      column<SavedSolution>("software_version", [](auto& s) { return &s.software_version; }),
+      column<SavedSolution>("git_commit", [](auto& s) { return &s.git_commit; }),
+      column<SavedSolution>("method", [](auto& s) { return &s.method; }),
+      {"weighting", [](const SavedSolution& s) -> Cell { return s.weighting(); }, [](SavedSolution&, const Cell&) {}},
+      column<SavedSolution>("noise_source", [](auto& s) { return &s.noise_source; }),
+      column<SavedSolution>("chi2", [](auto& s) { return &s.fit.chi2; }),
+      column<SavedSolution>("dof", [](auto& s) { return &s.fit.dof; }),
+      column<SavedSolution>("chi2_per_dof", [](auto& s) { return &s.fit.chi2_per_dof; }),
+      column<SavedSolution>("covariance_scale", [](auto& s) { return &s.fit.covariance_scale; }),
+      {"flagged",
+       [](const SavedSolution& s) -> Cell {
+         std::int64_t flagged = 0;
+         for (const auto& d : s.fit.diagnostics) flagged += d.reacquire ? 1 : 0;
+         return flagged;
+       },
+       [](SavedSolution&, const Cell&) {}},
+      {"solution", [](const SavedSolution& s) -> Cell { return json_text::canonical(solution_json(s.fit)); },
+       [](SavedSolution& s, const Cell& text) {
+         try {
+           s.fit = solution_from_json(nlohmann::json::parse(text_of(text)));
+         } catch (const std::exception& e) {
+           throw BadCell("solution " + std::to_string(s.id) + " does not read: " + e.what());
+         }
+       }},
+  };
+  return c;
+}
+
+/// `uploads` after its key `id`.
+const std::vector<Column<UploadRecord>>& upload_columns() {
+  static const std::vector<Column<UploadRecord>> c = {
+      column<UploadRecord>("run", [](auto& u) { return &u.run; }),
+      column<UploadRecord>("at", [](auto& u) { return &u.at; }),
+      column<UploadRecord>("file", [](auto& u) { return &u.file; }),
+      column<UploadRecord>("source_sha256", [](auto& u) { return &u.source_sha256; }),
+      column<UploadRecord>("image_sha256", [](auto& u) { return &u.image_sha256; }),
+      column<UploadRecord>("image_crc32", [](auto& u) { return &u.image_crc32; }),
+      column<UploadRecord>("image_bytes", [](auto& u) { return &u.image_bytes; }),
+      column<UploadRecord>("probe_uri", [](auto& u) { return &u.probe_uri; }),
+      column<UploadRecord>("probe_serial", [](auto& u) { return &u.probe_serial; }),
+      column<UploadRecord>("result", [](auto& u) { return &u.result; }),
+      column<UploadRecord>("detail", [](auto& u) { return &u.detail; }),
+  };
+  return c;
+}
+
+/// `verifications` after its key `id`.
+const std::vector<Column<VerificationRecord>>& verification_columns() {
+  static const std::vector<Column<VerificationRecord>> c = {
+      column<VerificationRecord>("run", [](auto& v) { return &v.run; }),
+      column<VerificationRecord>("calibration_run", [](auto& v) { return &v.calibration_run; }),
+      column<VerificationRecord>("verified_at", [](auto& v) { return &v.verified_at; }),
+      column<VerificationRecord>("software_version", [](auto& v) { return &v.software_version; }),
+      column<VerificationRecord>("git_commit", [](auto& v) { return &v.git_commit; }),
+      column<VerificationRecord>("coefficient_file", [](auto& v) { return &v.coefficient_file; }),
+      column<VerificationRecord>("coefficients_sha256", [](auto& v) { return &v.coefficients_sha256; }),
+      column<VerificationRecord>("coefficients_json", [](auto& v) { return &v.coefficients_json; }),
+      column<VerificationRecord>("stations", [](auto& v) { return &v.stations; }),
+      verdict_column<VerificationRecord>("specification", [](auto& v) { return &v.specification; }),
+      verdict_column<VerificationRecord>("target", [](auto& v) { return &v.target; }),
+      column<VerificationRecord>("result", [](auto& v) { return &v.result; }),
+  };
+  return c;
+}
+
 /// "key, a, b, …" for a SELECT.
 template <class Record>
 std::string column_list(const char* key, const std::vector<Column<Record>>& columns) {
@@ -695,13 +777,7 @@ class SqliteRunStore final : public RunStore {
       throw StoreError(path_ + ": a run's stand has 1 or 3 axes, not " + std::to_string(h.stand_axes));
     if (h.started_at.empty()) h.started_at = now_iso8601();
     Transaction tx(*this);
-    Statement s(db_, path_, insert_sql("runs", nullptr, run_columns()).c_str());
-    int i = 0;
-    for (const auto& c : run_columns()) s.bind(++i, c.get(h));
-    s.run();
-    const std::int64_t id = sqlite3_last_insert_rowid(db_);
-    tx.commit();
-    return id;
+    return insert_row("runs", run_columns(), h, tx);
   }
 
   std::vector<RunHeader> runs() const override {
@@ -918,24 +994,11 @@ class SqliteRunStore final : public RunStore {
   std::int64_t save_solution(const SavedSolution& sol) override {
     if (sol.method != "full")
       throw StoreError(path_ + ": only full-fit solutions are kept, not '" + sol.method + "'");
-    const calib::FullFitResult& f = sol.fit;
-    std::int64_t flagged = 0;
-    for (const auto& d : f.diagnostics) flagged += d.reacquire ? 1 : 0;
-    const std::string text = json_text::canonical(solution_json(f));
+    SavedSolution row = sol;
+    if (row.solved_at.empty()) row.solved_at = now_iso8601();
     Transaction tx(*this);
     run(sol.run);
-    Statement s(db_, path_,
-                "INSERT INTO solutions (run, solved_at, software_version, git_commit, method, weighting, "
-                "noise_source, chi2, dof, chi2_per_dof, covariance_scale, flagged, solution) "
-                "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)");
-    s.bind(1, sol.run).bind(2, sol.solved_at.empty() ? now_iso8601() : sol.solved_at).bind(3, sol.software_version);
-    s.bind(4, sol.git_commit).bind(5, sol.method).bind(6, sol.weighting()).bind(7, sol.noise_source);
-    s.bind(8, f.chi2).bind(9, std::int64_t{f.dof}).bind(10, f.chi2_per_dof).bind(11, f.covariance_scale);
-    s.bind(12, flagged).bind(13, text);
-    s.run();
-    const std::int64_t id = sqlite3_last_insert_rowid(db_);
-    tx.commit();
-    return id;
+    return insert_row("solutions", solution_columns(), row, tx);
   }
 
   std::optional<SavedSolution> latest_solution(std::int64_t run_id) const override {
@@ -946,73 +1009,26 @@ class SqliteRunStore final : public RunStore {
   std::optional<SavedSolution> solution(std::int64_t id) const override { return read_solution("WHERE id = ?1", id); }
 
   std::optional<SavedSolution> read_solution(const std::string& where, std::int64_t key) const {
-    Statement s(db_, path_,
-                ("SELECT id, run, solved_at, software_version, git_commit, method, noise_source, solution FROM solutions " + where).c_str());
+    Statement s(db_, path_, ("SELECT " + column_list("id", solution_columns()) + " FROM solutions " + where).c_str());
     s.bind(1, key);
     if (!s.step()) return std::nullopt;
-    SavedSolution sol;
-    sol.id = s.integer(0);
-    sol.run = s.integer(1);
-    sol.solved_at = s.text(2);
-    sol.software_version = s.text(3);
-    sol.git_commit = s.text(4);
-    sol.method = s.text(5);
-    sol.noise_source = s.text(6);
-    try {
-      sol.fit = solution_from_json(nlohmann::json::parse(s.text(7)));
-    } catch (const std::exception& e) {
-      corrupt("solution " + std::to_string(sol.id) + " does not read: " + e.what());
-    }
-    return sol;
+    return read_row<SavedSolution>(s, solution_columns());
   }
 
   std::int64_t record_upload(const UploadRecord& u) override {
     if (u.result != "ok" && u.result != "refused" && u.result != "failed")
       throw StoreError(path_ + ": unknown upload result '" + u.result + "'");
     Transaction tx(*this);
-    bool known_run = false;  // the file's run may be in another store
-    if (u.run) {
-      Statement r(db_, path_, "SELECT 1 FROM runs WHERE id = ?1");
-      r.bind(1, *u.run);
-      known_run = r.step();
-    }
-    Statement s(db_, path_,
-                "INSERT INTO uploads (run, at, file, source_sha256, image_sha256, image_crc32, image_bytes, "
-                "probe_uri, probe_serial, result, detail) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)");
-    if (known_run)
-      s.bind(1, *u.run);
-    else
-      s.bind_null(1);
-    s.bind(2, u.at.empty() ? now_iso8601() : u.at).bind(3, u.file).bind(4, u.source_sha256).bind(5, u.image_sha256);
-    s.bind(6, std::int64_t{u.image_crc32}).bind(7, static_cast<std::int64_t>(u.image_bytes)).bind(8, u.probe_uri);
-    s.bind(9, u.probe_serial).bind(10, u.result).bind(11, u.detail);
-    s.run();
-    const std::int64_t id = sqlite3_last_insert_rowid(db_);
-    tx.commit();
-    return id;
+    UploadRecord row = u;
+    if (!holds_run(row.run)) row.run.reset();  // the file's run may be in another store
+    if (row.at.empty()) row.at = now_iso8601();
+    return insert_row("uploads", upload_columns(), row, tx);
   }
 
   std::vector<UploadRecord> uploads() const override {
-    Statement s(db_, path_,
-                "SELECT id, run, at, file, source_sha256, image_sha256, image_crc32, image_bytes, probe_uri, "
-                "probe_serial, result, detail FROM uploads ORDER BY id");
+    Statement s(db_, path_, ("SELECT " + column_list("id", upload_columns()) + " FROM uploads ORDER BY id").c_str());
     std::vector<UploadRecord> out;
-    while (s.step()) {
-      UploadRecord u;
-      u.id = s.integer(0);
-      if (!s.is_null(1)) u.run = s.integer(1);
-      u.at = s.text(2);
-      u.file = s.text(3);
-      u.source_sha256 = s.text(4);
-      u.image_sha256 = s.text(5);
-      u.image_crc32 = static_cast<std::uint32_t>(s.integer(6));
-      u.image_bytes = static_cast<std::uint64_t>(s.integer(7));
-      u.probe_uri = s.text(8);
-      u.probe_serial = s.text(9);
-      u.result = s.text(10);
-      u.detail = s.text(11);
-      out.push_back(std::move(u));
-    }
+    while (s.step()) out.push_back(read_row<UploadRecord>(s, upload_columns()));
     return out;
   }
 
@@ -1056,53 +1072,17 @@ class SqliteRunStore final : public RunStore {
   std::int64_t save_verification(const VerificationRecord& v) override {
     Transaction tx(*this);
     run(v.run);
-    bool known_run = false;  // the file's run may be in another store
-    if (v.calibration_run) {
-      Statement r(db_, path_, "SELECT 1 FROM runs WHERE id = ?1");
-      r.bind(1, *v.calibration_run);
-      known_run = r.step();
-    }
-    Statement s(db_, path_,
-                "INSERT INTO verifications (run, calibration_run, verified_at, software_version, git_commit, coefficient_file, "
-                "coefficients_sha256, coefficients_json, stations, specification, target, result) "
-                "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)");
-    s.bind(1, v.run);
-    if (known_run)
-      s.bind(2, *v.calibration_run);
-    else
-      s.bind_null(2);
-    s.bind(3, v.verified_at.empty() ? now_iso8601() : v.verified_at).bind(4, v.software_version).bind(5, v.git_commit);
-    s.bind(6, v.coefficient_file).bind(7, v.coefficients_sha256).bind(8, v.coefficients_json);
-    s.bind(9, static_cast<std::int64_t>(v.stations)).bind(10, std::string(v.specification ? "pass" : "fail"));
-    s.bind(11, std::string(v.target ? "pass" : "fail")).bind(12, v.result);
-    s.run();
-    const std::int64_t id = sqlite3_last_insert_rowid(db_);
-    tx.commit();
-    return id;
+    VerificationRecord row = v;
+    if (!holds_run(row.calibration_run)) row.calibration_run.reset();  // the file's run may be in another store
+    if (row.verified_at.empty()) row.verified_at = now_iso8601();
+    return insert_row("verifications", verification_columns(), row, tx);
   }
 
   std::vector<VerificationRecord> verifications() const override {
     Statement s(db_, path_,
-                "SELECT id, run, calibration_run, verified_at, software_version, git_commit, coefficient_file, "
-                "coefficients_sha256, coefficients_json, stations, specification, target, result FROM verifications ORDER BY id");
+                ("SELECT " + column_list("id", verification_columns()) + " FROM verifications ORDER BY id").c_str());
     std::vector<VerificationRecord> out;
-    while (s.step()) {
-      VerificationRecord v;
-      v.id = s.integer(0);
-      v.run = s.integer(1);
-      if (!s.is_null(2)) v.calibration_run = s.integer(2);
-      v.verified_at = s.text(3);
-      v.software_version = s.text(4);
-      v.git_commit = s.text(5);
-      v.coefficient_file = s.text(6);
-      v.coefficients_sha256 = s.text(7);
-      v.coefficients_json = s.text(8);
-      v.stations = static_cast<std::size_t>(s.integer(9));
-      v.specification = s.text(10) == "pass";
-      v.target = s.text(11) == "pass";
-      v.result = s.text(12);
-      out.push_back(std::move(v));
-    }
+    while (s.step()) out.push_back(read_row<VerificationRecord>(s, verification_columns()));
     return out;
   }
 
@@ -1209,12 +1189,36 @@ class SqliteRunStore final : public RunStore {
     }
   }
 
-  RunHeader read_run(const Statement& s) const {
-    RunHeader h;
-    h.id = s.integer(0);
+  /// Whether `id` names a run of this store.
+  bool holds_run(std::optional<std::int64_t> id) const {
+    if (!id) return false;
+    Statement r(db_, path_, "SELECT 1 FROM runs WHERE id = ?1");
+    r.bind(1, *id);
+    return r.step();
+  }
+
+  RunHeader read_run(const Statement& s) const { return read_row<RunHeader>(s, run_columns()); }
+
+  /// Inserts `r` as a new row of `table` (its key assigned by SQLite), commits, returns the key.
+  template <class Record>
+  std::int64_t insert_row(const char* table, const std::vector<Column<Record>>& columns, const Record& r, Transaction& tx) {
+    Statement s(db_, path_, insert_sql(table, nullptr, columns).c_str());
     int i = 0;
-    for (const auto& c : run_columns()) read_cell(c, h, s, ++i);
-    return h;
+    for (const auto& c : columns) s.bind(++i, c.get(r));
+    s.run();
+    const std::int64_t id = sqlite3_last_insert_rowid(db_);
+    tx.commit();
+    return id;
+  }
+
+  /// The record of the row `s` stands at, selected as column_list("id", columns).
+  template <class Record>
+  Record read_row(const Statement& s, const std::vector<Column<Record>>& columns) const {
+    Record r;
+    r.id = s.integer(0);
+    int i = 0;
+    for (const auto& c : columns) read_cell(c, r, s, ++i);
+    return r;
   }
 
   template <class Record>
