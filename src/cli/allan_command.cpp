@@ -1,6 +1,7 @@
 // fogcal allan: Allan and modified Allan deviation, confidence intervals, the noise type per τ and
 // Q, N, B, K, R of a static record (docs/allan.md, docs/allan-input.md).
 #include "allan_command.hpp"
+#include "command.hpp"
 
 #include <algorithm>
 #include <charconv>
@@ -473,8 +474,7 @@ int run(const AllanArguments& a) {
 }  // namespace
 
 void add_allan_command(CLI::App& app) {
-  auto a = std::make_shared<AllanArguments>();
-  CLI::App* c = app.add_subcommand("allan", "Allan deviation, noise types and Q, N, B, K, R of a static record (docs/allan.md)");
+  auto [c, a] = add_command<AllanArguments>(app, "allan", "Allan deviation, noise types and Q, N, B, K, R of a static record (docs/allan.md)", run);
   c->add_option("INPUT", a->input,
                 "Text/CSV file: one column, or one line, of rates or counts; or a run store with a record step "
                 "(docs/allan-input.md)")
@@ -497,7 +497,6 @@ void add_allan_command(CLI::App& app) {
   c->add_flag("--no-mdev", a->no_mdev, "Skip the modified Allan deviation");
   c->add_option("--csv", a->csv, "Write the deviations as CSV to FILE")->type_name("FILE");
   c->add_option("--svg", a->svg, "Write a log-log plot to FILE")->type_name("FILE");
-  c->callback([a] { throw CLI::RuntimeError(run(*a)); });
 }
 
 }  // namespace fogcal::cli

@@ -1,6 +1,7 @@
 // fogcal export: the coefficient file (JSON master, and optionally the firmware image) of a
 // complete run's saved full-fit solution (docs/coefficient-file.md).
 #include "export_command.hpp"
+#include "command.hpp"
 
 #include <cstdio>
 #include <filesystem>
@@ -77,16 +78,14 @@ int run(const ExportOptions& o) {
 }  // namespace
 
 void add_export_command(CLI::App& app) {
-  auto o = std::make_shared<ExportOptions>();
-  CLI::App* c = app.add_subcommand(
-      "export", "Write the coefficient file (JSON, and the firmware image) of a run's saved full fit");
-  c->add_option("--store", o->store_path, "Run store (SQLite, docs/run-store.md)")->required();
-  c->add_option("--run", o->run, "Run id (default: the latest run)");
+  auto [c, o] = add_command<ExportOptions>(
+      app, "export", "Write the coefficient file (JSON, and the firmware image) of a run's saved full fit", run);
+  add_store_option(c, o->store_path)->required();
+  add_run_option(c, o->run);
   c->add_option("--out", o->out_path, "The JSON coefficient file to write (docs/coefficient-file.md)")->required();
   c->add_option("--image", o->image_path, "Also write the firmware image generated from it");
   c->add_flag("--accept-flagged", o->accept_flagged,
               "Export although the fit flagged observations beyond 4 sigma (they are listed in the file)");
-  c->callback([o] { throw CLI::RuntimeError(run(*o)); });
 }
 
 }  // namespace fogcal::cli

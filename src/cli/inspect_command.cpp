@@ -1,6 +1,7 @@
 // fogcal inspect: verify and print a coefficient file, JSON master or firmware image
 // (docs/coefficient-file.md). A bad file: one line, exit 2.
 #include "inspect_command.hpp"
+#include "command.hpp"
 
 #include <cstdio>
 #include <iostream>
@@ -135,12 +136,10 @@ int run(const InspectOptions& o) {
 }  // namespace
 
 void add_inspect_command(CLI::App& app) {
-  auto o = std::make_shared<InspectOptions>();
-  CLI::App* c = app.add_subcommand("inspect", "Verify and print a coefficient file (JSON or firmware image)");
+  auto [c, o] = add_command<InspectOptions>(app, "inspect", "Verify and print a coefficient file (JSON or firmware image)", run);
   c->add_option("file", o->path, "FILE.json or FILE.bin (docs/coefficient-file.md)")->required();
   c->add_option("--serial", o->serial, "Also check that the file is made for this probe serial");
   c->add_flag("--json", o->json, "Print one JSON object (the file's identity and its image's fields)");
-  c->callback([o] { throw CLI::RuntimeError(run(*o)); });
 }
 
 }  // namespace fogcal::cli

@@ -1,6 +1,7 @@
 // fogcal plan: a plan's stand time and predicted σ before the stand is booked, and the search for
 // the plan of least stand time that meets a target σ (docs/plan-design.md).
 #include "plan_command.hpp"
+#include "command.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -288,16 +289,16 @@ void add_plan_command(CLI::App& app) {
   CLI::App* t = plan->add_subcommand("time", "Predicted stand time of a plan on a bench (with --store: of a run, and the time it took)");
   t->add_option("--bench", o->bench_path, "Bench file (TOML)");
   t->add_option("--plan", o->plan_path, "Plan file (TOML)");
-  t->add_option("--store", o->store_path, "Run store: the run's bench and plan, and its measured stand time");
-  t->add_option("--run", o->run, "With --store: the run (default: the latest)");
+  add_store_option(t, o->store_path, "Run store: the run's bench and plan, and its measured stand time");
+  add_run_option(t, o->run, "With --store: the run (default: the latest)");
   t->add_flag("--json", o->json, "Print one JSON object");
-  t->callback([o] { throw CLI::RuntimeError(time_command(*o)); });
+  set_action(t, o, time_command);
 
   CLI::App* p = plan->add_subcommand("predict", "Predicted 1 sigma of every coefficient, the tilt and the north offset, and the stand time");
   p->add_option("--bench", o->bench_path, "Bench file (TOML) with [probe.noise]")->required();
   p->add_option("--plan", o->plan_path, "Plan file (TOML)")->required();
   p->add_flag("--json", o->json, "Print one JSON object");
-  p->callback([o] { throw CLI::RuntimeError(predict_command(*o)); });
+  set_action(p, o, predict_command);
 
   CLI::App* z = plan->add_subcommand("optimize", "Search for the plan of least stand time whose predicted sigma meets a target");
   z->add_option("--bench", o->bench_path, "Bench file (TOML) with [probe.noise]")->required();
@@ -307,7 +308,7 @@ void add_plan_command(CLI::App& app) {
   z->add_option("--out", o->out_path, "Plan file to write (TOML)")->required();
   z->add_option("--min-settle-s", o->min_settle, "No settle of the plan below this, s (default 1)")->check(CLI::Range(0.0, 3600.0));
   z->add_flag("--json", o->json, "Print one JSON object");
-  z->callback([o] { throw CLI::RuntimeError(optimize_command(*o)); });
+  set_action(z, o, optimize_command);
 }
 
 }  // namespace fogcal::cli

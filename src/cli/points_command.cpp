@@ -1,5 +1,6 @@
 // fogcal points: export a run's static points and turns as a points CSV (docs/points-csv.md).
 #include "points_command.hpp"
+#include "command.hpp"
 
 #include <cstdio>
 #include <memory>
@@ -35,15 +36,13 @@ int run(const PointsOptions& o) {
 }  // namespace
 
 void add_points_command(CLI::App& app) {
-  auto o = std::make_shared<PointsOptions>();
-  CLI::App* c = app.add_subcommand("points", "Export a run's static points and turns as CSV");
-  c->add_option("--store", o->store_path, "Run store (SQLite, docs/run-store.md)")->required();
-  c->add_option("--run", o->run, "Run id (default: the latest run)");
+  auto [c, o] = add_command<PointsOptions>(app, "points", "Export a run's static points and turns as CSV", run);
+  add_store_option(c, o->store_path)->required();
+  add_run_option(c, o->run);
   c->add_option("--csv", o->csv_path, "Write the points CSV to FILE (- or no value: stdout)")
       ->expected(0, 1)
       ->default_str("-")
       ->required();
-  c->callback([o] { throw CLI::RuntimeError(run(*o)); });
 }
 
 }  // namespace fogcal::cli

@@ -3,6 +3,7 @@
 // normalised residuals, the verification with its plots, the noise record's Allan deviation,
 // the coefficient file's hashes and its uploads. Inline SVG, no script, no network; A4 print CSS.
 #include "report_command.hpp"
+#include "command.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -466,15 +467,11 @@ int run(const ReportOptions& o) {
 }  // namespace
 
 void add_report_command(CLI::App& app) {
-  auto o = std::make_shared<ReportOptions>();
-  CLI::App* cmd = app.add_subcommand("report", "Write the calibration certificate: one self-contained HTML file (docs/verification.md)");
-  cmd->add_option("--store", o->store_path, "Run store (SQLite) holding the verification")->required();
-  cmd->add_option("--run", o->run, "A verification run, or the calibration run it verified (default: the latest verification)");
+  auto [cmd, o] = add_command<ReportOptions>(
+      app, "report", "Write the calibration certificate: one self-contained HTML file (docs/verification.md)", run);
+  add_store_option(cmd, o->store_path, "Run store (SQLite) holding the verification")->required();
+  add_run_option(cmd, o->run, "A verification run, or the calibration run it verified (default: the latest verification)");
   cmd->add_option("--out", o->out_path, "The HTML file to write (atomically)")->required();
-  cmd->callback([o] {
-    const int rc = run(*o);
-    if (rc != 0) throw CLI::RuntimeError(rc);
-  });
 }
 
 }  // namespace fogcal::cli

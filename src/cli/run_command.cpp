@@ -1,5 +1,6 @@
 // fogcal run: execute a plan on a stand and a probe, into a run store (docs/sequencer.md).
 #include "run_command.hpp"
+#include "command.hpp"
 
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -199,13 +200,9 @@ void add_run_options(CLI::App* cmd, bench::RunRequest& r) {
 }
 
 void add_run_command(CLI::App& app) {
-  auto o = std::make_shared<bench::RunRequest>();
-  CLI::App* cmd = app.add_subcommand("run", "Run a plan on a stand and a probe into a run store");
+  auto [cmd, o] = add_command<bench::RunRequest>(app, "run", "Run a plan on a stand and a probe into a run store",
+                                                 [](const bench::RunRequest& r) { return execute_run(r).exit_code; });
   add_run_options(cmd, *o);
-  cmd->callback([o] {
-    const int rc = execute_run(*o).exit_code;
-    if (rc != 0) throw CLI::RuntimeError(rc);
-  });
 }
 
 }  // namespace fogcal::cli

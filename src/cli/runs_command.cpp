@@ -1,5 +1,6 @@
 // fogcal runs: the runs in a store.
 #include "runs_command.hpp"
+#include "command.hpp"
 
 #include <cstdio>
 #include <iostream>
@@ -50,11 +51,9 @@ int run(const RunsOptions& o) {
 }  // namespace
 
 void add_runs_command(CLI::App& app) {
-  auto o = std::make_shared<RunsOptions>();
-  CLI::App* c = app.add_subcommand("runs", "List the runs in a run store");
-  c->add_option("--store", o->store_path, "Run store (SQLite, docs/run-store.md)")->required();
+  auto [c, o] = add_command<RunsOptions>(app, "runs", "List the runs in a run store", run);
+  add_store_option(c, o->store_path)->required();
   c->add_flag("--json", o->json, "Print one JSON object");
-  c->callback([o] { throw CLI::RuntimeError(run(*o)); });
 }
 
 }  // namespace fogcal::cli

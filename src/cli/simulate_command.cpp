@@ -1,5 +1,6 @@
 // fogcal simulate: run a plan on the in-process world, solve, compare with the truth.
 #include "simulate_command.hpp"
+#include "command.hpp"
 
 #include <array>
 #include <cmath>
@@ -249,8 +250,7 @@ int run(SimulateOptions& o) {
 }  // namespace
 
 void add_simulate_command(CLI::App& app) {
-  auto o = std::make_shared<SimulateOptions>();
-  CLI::App* c = app.add_subcommand("simulate", "Run a plan on the in-process simulated bench, solve, compare with truth");
+  auto [c, o] = add_command<SimulateOptions>(app, "simulate", "Run a plan on the in-process simulated bench, solve, compare with truth", run);
   c->add_option("--plan", o->plan_path, "Plan file (TOML)")->required();
   c->add_option("--noise", o->noise, "Noise preset: none, default, table1")
       ->check(CLI::IsMember({"none", "default", "table1"}));
@@ -269,7 +269,6 @@ void add_simulate_command(CLI::App& app) {
   c->add_option("--method", o->method, "Solver: full (default) or closed-form")
       ->check(CLI::IsMember({"full", "closed-form"}));
   c->add_option("--threads", o->threads, "Worker threads for --runs (default: all cores)")->check(CLI::NonNegativeNumber);
-  c->callback([o] { throw CLI::RuntimeError(run(*o)); });
 }
 
 }  // namespace fogcal::cli

@@ -1,5 +1,6 @@
 // fogcal solve: the coefficients from a stored run or a points CSV.
 #include "solve_command.hpp"
+#include "command.hpp"
 
 #include <cstdio>
 #include <iostream>
@@ -179,10 +180,10 @@ int run(const SolveOptions& o) {
 void add_solve_command(CLI::App& app) {
   auto o = std::make_shared<SolveOptions>();
   CLI::App* c = app.add_subcommand("solve", "Solve for the coefficients from a stored run or a points CSV");
-  auto* store = c->add_option("--store", o->store_path, "Run store (SQLite, docs/run-store.md)");
+  auto* store = add_store_option(c, o->store_path);
   auto* points = c->add_option("--points", o->points_path, "Points CSV (docs/points-csv.md)");
   store->excludes(points);
-  c->add_option("--run", o->run, "Run id in the store (default: the latest run)")->needs(store);
+  add_run_option(c, o->run, "Run id in the store (default: the latest run)")->needs(store);
   c->add_option("--method", o->method, "Solver: full (default, docs/model.md §Full fit) or closed-form")
       ->check(CLI::IsMember({"closed-form", "full"}));
   c->add_option("--bench", o->bench_path,
@@ -190,9 +191,9 @@ void add_solve_command(CLI::App& app) {
                 "one, the sample spreads)");
   c->add_option("--truth", o->truth_path, "Probe truth (JSON, docs/truth-file.md): adds truth and error");
   c->add_flag("--json", o->json, "Print one JSON object");
-  c->callback([o, store, points] {
+  set_action(c, o, [store, points](const SolveOptions& options) {
     if (store->count() == 0 && points->count() == 0) throw CLI::RequiredError("--store or --points");
-    throw CLI::RuntimeError(run(*o));
+    return run(options);
   });
 }
 

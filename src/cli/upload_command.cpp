@@ -1,6 +1,7 @@
 // fogcal upload: write a coefficient file into the probe, commit it, read it back, compare
 // (docs/coefficient-file.md §Upload, docs/probe-protocol.md §The coefficient file).
 #include "upload_command.hpp"
+#include "command.hpp"
 
 #include <chrono>
 #include <cstdio>
@@ -134,13 +135,11 @@ int run(const UploadOptions& o) {
 }  // namespace
 
 void add_upload_command(CLI::App& app) {
-  auto o = std::make_shared<UploadOptions>();
-  CLI::App* c = app.add_subcommand("upload", "Write a coefficient file into the probe, commit it, read it back");
+  auto [c, o] = add_command<UploadOptions>(app, "upload", "Write a coefficient file into the probe, commit it, read it back", run);
   c->add_option("--probe", o->probe_uri, "The probe: tcp://HOST:PORT or serial:///dev/DEVICE?baud=115200")->required();
   c->add_option("file", o->path, "FILE.json (the image is generated from it) or FILE.bin")->required();
-  c->add_option("--store", o->store_path, "Run store to record the upload in (docs/run-store.md)");
+  add_store_option(c, o->store_path, "Run store to record the upload in (docs/run-store.md)");
   c->add_option("--timeout-ms", o->timeout_ms, "Reply timeout of each command, ms")->check(CLI::Range(10, 60000));
-  c->callback([o] { throw CLI::RuntimeError(run(*o)); });
 }
 
 }  // namespace fogcal::cli

@@ -1,6 +1,7 @@
 // fogcal verify: run a plan of verification stations through the sequencer, then verify a
 // coefficient file at them (docs/verification.md).
 #include "verify_command.hpp"
+#include "command.hpp"
 
 #include <cmath>
 #include <cstdio>
@@ -195,15 +196,11 @@ int run(VerifyOptions& o) {
 }  // namespace
 
 void add_verify_command(CLI::App& app) {
-  auto o = std::make_shared<VerifyOptions>();
-  CLI::App* cmd = app.add_subcommand("verify", "Verify a coefficient file at the stations of a plan (docs/verification.md)");
+  auto [cmd, o] = add_command<VerifyOptions>(app, "verify", "Verify a coefficient file at the stations of a plan (docs/verification.md)", run);
   add_run_options(cmd, o->run);
   cmd->add_option("--coefficients", o->coefficients_path, "The coefficient file (JSON) the probe runs")->required();
   cmd->add_flag("--json", o->json, "Print the result as JSON (docs/verification.md §Result)");
-  cmd->callback([o] {
-    const int rc = run(*o);
-    if (rc != 0) throw CLI::RuntimeError(rc);
-  });
+
 }
 
 }  // namespace fogcal::cli
