@@ -15,6 +15,7 @@
 #include "fogcal/bench/modbus_chamber.hpp"
 #include "fogcal/wire/register_field.hpp"
 #include "sim_process.hpp"
+#include "wait_for.hpp"
 
 namespace fogcal {
 namespace {
@@ -175,14 +176,7 @@ TEST(ChamberBenchFile, EveryBadValueIsOneLineNamingTheFileLineAndKey) {
 
 // ---------------------------------------------------------------- the driver against fogcal-sim
 
-bool wait_for(const std::function<bool()>& done, std::chrono::milliseconds timeout = 10000ms) {
-  const auto deadline = Clock::now() + timeout;
-  while (Clock::now() < deadline) {
-    if (done()) return true;
-    std::this_thread::sleep_for(10ms);
-  }
-  return false;
-}
+bool wait_for(const std::function<bool()>& done) { return test::wait_for(done, 10000ms, 10ms); }
 
 /// fogcal-sim's default chamber map (docs/chamber-modbus.md) at `uri`.
 bench::ChamberConfig sim_chamber(const std::string& uri) {

@@ -26,6 +26,7 @@
 #include "fogcal_cli.hpp"
 #include "sim_process.hpp"
 #include "store_fixture.hpp"
+#include "temp_dir.hpp"
 
 namespace fs = std::filesystem;
 using namespace fogcal;
@@ -80,8 +81,7 @@ std::vector<std::string> temporaries(const fs::path& dir) {
 class Delivery : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new fs::path(fs::temp_directory_path() / ("fogcal-delivery-" + std::to_string(getpid())));
-    fs::create_directories(*dir_);
+    dir_ = new test::TempDir("fogcal-delivery");
     const std::string plan_path = FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
     const std::string plan_text = read_text(plan_path);
     const std::string bench_text = read_text(FOGCAL_SOURCE_DIR "/benches/sim.toml");
@@ -128,21 +128,19 @@ class Delivery : public ::testing::Test {
                                       " --image " + file("probe.bin")));
   }
   static void TearDownTestSuite() {
-    std::error_code ec;
-    fs::remove_all(*dir_, ec);
     delete dir_;
     delete world_;
     delete solve_;
     delete exported_;
   }
-  static std::string file(const std::string& name) { return (*dir_ / name).string(); }
+  static std::string file(const std::string& name) { return dir_->file(name); }
 
-  static fs::path* dir_;
+  static test::TempDir* dir_;
   static sim::World* world_;
   static Result* solve_;
   static Result* exported_;
 };
-fs::path* Delivery::dir_ = nullptr;
+test::TempDir* Delivery::dir_ = nullptr;
 sim::World* Delivery::world_ = nullptr;
 Result* Delivery::solve_ = nullptr;
 Result* Delivery::exported_ = nullptr;
@@ -212,7 +210,7 @@ TEST_F(Delivery, SolveKeepsItsSolutionAndExportWritesFromIt) {
   const bench::LoadedCoefficientFile from_json = bench::load_coefficient_file(file("probe.json"));
   EXPECT_EQ(read_bytes(file("probe.bin")), from_json.image_bytes);
   EXPECT_EQ(bench::to_hex(from_json.image.source_sha256), j["content_sha256"]);
-  EXPECT_TRUE(temporaries(*dir_).empty());
+  EXPECT_TRUE(temporaries(dir_->dir()).empty());
 }
 
 // ------------------------------------------------------------------ the file's equations
@@ -316,8 +314,8 @@ TEST_F(Delivery, ExportRefusesWhatItCannotStandBehind) {
   ASSERT_EQ(::mkfifo(file("fifo.json").c_str(), 0600), 0);
   expect_one_line_error(fogcal_cli("export --store " + db + " --run 1 --out " + file("fifo.json") + " 2>&1"),
                         file("fifo.json") + ": is a FIFO, not a regular file; refusing to replace it");
-  expect_one_line_error(fogcal_cli("export --store " + db + " --run 1 --out " + dir_->string() + " 2>&1"),
-                        dir_->string() + ": is a directory, not a regular file; refusing to replace it");
+  expect_one_line_error(fogcal_cli("export --store " + db + " --run 1 --out " + dir_->dir().string() + " 2>&1"),
+                        dir_->dir().string() + ": is a directory, not a regular file; refusing to replace it");
   expect_one_line_error(fogcal_cli("export --store " + db + " --run 1 --out " + file("y.json") + " --image " +
                                    file("y.json") + " 2>&1"),
                         file("y.json") + ": --out and --image name the same file");
@@ -325,7 +323,7 @@ TEST_F(Delivery, ExportRefusesWhatItCannotStandBehind) {
                                    file("fifo.json") + " 2>&1"),
                         file("fifo.json") + ": is a FIFO, not a regular file; refusing to replace it");
   EXPECT_FALSE(fs::exists(file("y.json")));  // the JSON is not written when the image cannot be
-  EXPECT_TRUE(temporaries(*dir_).empty());
+  EXPECT_TRUE(temporaries(dir_->dir()).empty());
   fs::remove(file("link.json"));
   fs::remove(file("fifo.json"));
 

@@ -21,9 +21,7 @@ using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 
 std::vector<std::string> fast_args(std::vector<std::string> extra = {}) {
-  std::vector<std::string> a = {"--time-scale", "50", "--noise", "none", "--seed", "9"};
-  a.insert(a.end(), extra.begin(), extra.end());
-  return a;
+  return test::fast_sim_args(50, 9, std::move(extra));
 }
 
 std::string tcp_uri(test::SimProcess& sim) { return "tcp://" + sim.endpoints["probe_tcp"].get<std::string>(); }

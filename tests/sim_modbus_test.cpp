@@ -14,6 +14,7 @@
 #include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
 #include "sim_process.hpp"
+#include "wait_for.hpp"
 
 namespace fogcal {
 namespace {
@@ -85,14 +86,7 @@ class Stand {
   }
   std::uint16_t seq(int axis) const { return seq_[axis]; }
   std::uint16_t status(int axis) { return read(reg::axis_base(axis) + reg::kStatus); }
-  bool wait_for(const std::function<bool()>& done, double timeout_s = 5.0) {
-    const auto deadline = Clock::now() + std::chrono::duration<double>(timeout_s);
-    while (Clock::now() < deadline) {
-      if (done()) return true;
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    return false;
-  }
+  bool wait_for(const std::function<bool()>& done) { return test::wait_for(done); }
   void home(int axis) {
     ASSERT_EQ(command(axis, Mode::Home, ctl::kEnable | ctl::kExecute), 0);
     ASSERT_TRUE(wait_for([&] { return (status(axis) & st::kHomed) != 0; }));
@@ -105,9 +99,7 @@ class Stand {
 };
 
 std::vector<std::string> fast_args(std::vector<std::string> extra = {}) {
-  std::vector<std::string> a = {"--time-scale", "100", "--noise", "none", "--seed", "5"};
-  a.insert(a.end(), extra.begin(), extra.end());
-  return a;
+  return test::fast_sim_args(100, 5, std::move(extra));
 }
 
 

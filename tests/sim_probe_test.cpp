@@ -25,9 +25,7 @@ using Clock = std::chrono::steady_clock;
 using test::Link;
 
 std::vector<std::string> fast_args(std::vector<std::string> extra = {}) {
-  std::vector<std::string> a = {"--time-scale", "50", "--noise", "none", "--seed", "9"};
-  a.insert(a.end(), extra.begin(), extra.end());
-  return a;
+  return test::fast_sim_args(50, 9, std::move(extra));
 }
 
 TEST(SimProbe, TcpStreamIdentifyAndRate) {

@@ -98,6 +98,14 @@ class Link {
   bool eof_ = false;
 };
 
+/// fogcal-sim's arguments for a fast, noiseless test: its time `time_scale` times faster, seed
+/// `seed`, then `extra`.
+inline std::vector<std::string> fast_sim_args(int time_scale, int seed, std::vector<std::string> extra = {}) {
+  std::vector<std::string> a = {"--time-scale", std::to_string(time_scale), "--noise", "none", "--seed", std::to_string(seed)};
+  a.insert(a.end(), extra.begin(), extra.end());
+  return a;
+}
+
 class SimProcess {
  public:
   explicit SimProcess(std::vector<std::string> args) {

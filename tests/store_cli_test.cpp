@@ -22,6 +22,7 @@
 #include "store_fixture.hpp"
 
 #include "fogcal_cli.hpp"
+#include "temp_dir.hpp"
 
 namespace fs = std::filesystem;
 using namespace fogcal;
@@ -44,8 +45,7 @@ std::string read_text(const std::string& path) {
 class StoreCommands : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new fs::path(fs::temp_directory_path() / ("fogcal-store-cli-" + std::to_string(getpid())));
-    fs::create_directories(*dir_);
+    dir_ = new test::TempDir("fogcal-store-cli");
     const std::string plan_path = FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
     const std::string text = read_text(plan_path);
     calib::Plan plan = bench::parse_plan(text, plan_path);
@@ -75,20 +75,18 @@ class StoreCommands : public ::testing::Test {
     bench::save_points_csv(file("points.csv"), *observations_);
   }
   static void TearDownTestSuite() {
-    std::error_code ec;
-    fs::remove_all(*dir_, ec);
     delete dir_;
     delete observations_;
     delete truth_;
   }
-  static std::string file(const std::string& name) { return (*dir_ / name).string(); }
+  static std::string file(const std::string& name) { return dir_->file(name); }
 
-  static fs::path* dir_;
+  static test::TempDir* dir_;
   static calib::Observations* observations_;
   static std::vector<model::EngineeringValue>* truth_;
   static std::size_t step_count_;
 };
-fs::path* StoreCommands::dir_ = nullptr;
+test::TempDir* StoreCommands::dir_ = nullptr;
 calib::Observations* StoreCommands::observations_ = nullptr;
 std::vector<model::EngineeringValue>* StoreCommands::truth_ = nullptr;
 std::size_t StoreCommands::step_count_ = 0;

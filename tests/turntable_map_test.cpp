@@ -17,6 +17,7 @@
 #include "fogcal/wire/register_map.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 #include "sim_process.hpp"
+#include "wait_for.hpp"
 
 namespace fogcal {
 namespace {
@@ -196,14 +197,7 @@ TEST(TurntableMapFile, TheBenchFileNamesTheMapOrHoldsItInline) {
   EXPECT_EQ(error("[turntable.map]\n" + bad), "b.toml:14: turntable.map.axis.position.scole: unknown field");
 }
 
-bool wait_for(const std::function<bool()>& done, std::chrono::milliseconds timeout = 5000ms) {
-  const auto deadline = Clock::now() + timeout;
-  while (Clock::now() < deadline) {
-    if (done()) return true;
-    std::this_thread::sleep_for(5ms);
-  }
-  return false;
-}
+using test::wait_for;
 
 bench::TurntableConfig config_for(test::SimProcess& sim, const std::string& map) {
   bench::TurntableConfig c;

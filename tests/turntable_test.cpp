@@ -20,6 +20,7 @@
 #include "fogcal/model/units.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 #include "fogcal/wire/word32.hpp"
+#include "wait_for.hpp"
 #include "sim_process.hpp"
 
 namespace fogcal {
@@ -36,9 +37,7 @@ using units::kDeg;
 namespace reg = wire::stand::reg;
 
 std::vector<std::string> fast_args(std::vector<std::string> extra = {}) {
-  std::vector<std::string> a = {"--time-scale", "100", "--noise", "none", "--seed", "3"};
-  a.insert(a.end(), extra.begin(), extra.end());
-  return a;
+  return test::fast_sim_args(100, 3, std::move(extra));
 }
 
 TurntableConfig config_for(const std::string& uri, int axes = 3) {
@@ -56,14 +55,7 @@ TurntableConfig tcp_config(test::SimProcess& sim, int axes = 3) {
   return config_for("tcp://" + sim.endpoints["modbus_tcp"].get<std::string>(), axes);
 }
 
-bool wait_for(const std::function<bool()>& done, std::chrono::milliseconds timeout = 5000ms) {
-  const auto deadline = Clock::now() + timeout;
-  while (Clock::now() < deadline) {
-    if (done()) return true;
-    std::this_thread::sleep_for(5ms);
-  }
-  return false;
-}
+using test::wait_for;
 
 void home(ModbusTurntable& t, int axis) {
   t.home(axis);
