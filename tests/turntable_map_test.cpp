@@ -8,12 +8,14 @@
 #include <chrono>
 #include <cmath>
 #include <functional>
+#include <random>
 #include <thread>
 
 #include "fogcal/bench/bench_file.hpp"
 #include "fogcal/bench/modbus_turntable.hpp"
 #include "fogcal/bench/turntable_map.hpp"
 #include "fogcal/model/units.hpp"
+#include "fogcal/wire/register_field.hpp"
 #include "fogcal/wire/register_map.hpp"
 #include "fogcal/wire/stand_registers.hpp"
 #include "sim_process.hpp"
@@ -62,6 +64,42 @@ TEST(RegisterMapCodec, AgreesWithTheMapV1CodecAndNamesTheBytes) {
   EXPECT_EQ(*encode_raw(Type::F64, 1.0, WordOrder::CDAB), (std::vector<std::uint16_t>{0, 0, 0, 0x3FF0}));
   EXPECT_EQ(*encode_raw(Type::F64, 1.0, WordOrder::BADC), (std::vector<std::uint16_t>{0xF03F, 0, 0, 0}));
   EXPECT_EQ(*encode_raw(Type::F64, 1.0, WordOrder::DCBA), (std::vector<std::uint16_t>{0, 0, 0, 0xF03F}));
+}
+
+// The chamber's fields and a stand's described map are one codec (wire/register_value.hpp): the
+// same value, type, scale, offset and word order give the same registers, up to the edge of each
+// type's range (a float's largest value too, which a separate map codec once refused).
+TEST(RegisterMapCodec, TheChambersFieldsCodeAsTheMapsFields) {
+  std::mt19937_64 rng(13);
+  for (WordOrder o : {WordOrder::ABCD, WordOrder::CDAB, WordOrder::BADC, WordOrder::DCBA})
+    for (Type type : {Type::U16, Type::I16, Type::U32, Type::I32, Type::F32}) {
+      wire::RegisterField chamber;
+      chamber.type = type;
+      chamber.word_order = o;
+      chamber.scale = 0.1;
+      chamber.offset = -40.0;
+      const Field map{Table::Holding, 0, type, 0.1, -40.0};
+      std::uniform_real_distribution<double> raw(type == Type::U16 || type == Type::U32 ? 0.0 : -30000.0, 30000.0);
+      // A raw 3.401e38: below a float's largest (3.40282e38), so an f32 takes it.
+      std::vector<double> values{3.401e38 * 0.1 - 40.0, -1e300, 1e300};
+      for (int i = 0; i < 50; ++i) values.push_back(raw(rng) * 0.1 - 40.0);
+      for (double v : values) {
+        const auto a = chamber.encode(v);
+        const auto b = encode(map, v, o);
+        ASSERT_EQ(a.has_value(), b.has_value()) << to_string(type) << " " << v;
+        if (!a) continue;
+        EXPECT_EQ(*a, *b) << to_string(type) << " " << wire::to_string(o) << " " << v;
+        EXPECT_EQ(chamber.decode(a->data()), decode(map, b->data(), o));
+      }
+    }
+  // The names are read in any case; a chamber's field is never f64.
+  EXPECT_EQ(wire::parse_value_type("F64"), Type::F64);
+  EXPECT_EQ(wire::parse_register_type("I32"), Type::I32);
+  EXPECT_FALSE(wire::parse_register_type("f64"));
+  EXPECT_EQ(wire::parse_word_order("cdab"), WordOrder::CDAB);
+  EXPECT_EQ(wire::parse_register_access("RW"), wire::RegisterAccess::ReadWrite);
+  EXPECT_STREQ(wire::to_string(Type::F64), "f64");
+  EXPECT_STREQ(to_string(Table::Discrete), "discrete");
 }
 
 TEST(RegisterMapCodec, ScaleOffsetAndWhatDoesNotFit) {
