@@ -245,7 +245,7 @@ TEST_F(CliPoints, PointsOutputNeverReplacesWhatIsNotARegularFile) {
                  "fogcal: /dev/full: is a character device, not a regular file; refusing to replace it");
   EXPECT_EQ(slurp(target), "precious\n");
   EXPECT_EQ(run_fogcal("points --store " + store_ + " --csv " + target).exit_code, 0);
-  EXPECT_EQ(slurp(target).rfind("# fogcal-points,1\n", 0), 0u);
+  EXPECT_EQ(slurp(target).rfind("# fogcal-points,2\n", 0), 0u);
   for (const auto& name : listing()) EXPECT_EQ(name.find(".tmp."), std::string::npos) << name;
 }
 

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <bit>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -69,6 +70,10 @@ calib::Observations random_observations(std::mt19937_64& rng, bool surveyed) {
     t.accel_counts = random_vector(rng, 19);
     t.samples = 1 + rng() % 1000000;
     t.start_time = random_double(rng, 33, true);
+    // From a generator of its own, so that the other columns' draws are those they always were;
+    // every third turn NaN: not recorded (written empty).
+    std::mt19937_64 temperature_rng(std::bit_cast<std::uint64_t>(t.start_time));
+    if (k % 3 != 0) t.temperature = random_double(temperature_rng, 5);
     o.turns.push_back(t);
   }
   return o;
@@ -90,7 +95,7 @@ std::vector<std::uint64_t> all_bits(const calib::Observations& o) {
   for (const auto& t : o.turns) {
     b.insert(b.end(), {static_cast<std::uint64_t>(t.up), bits(t.angle), bits(t.duration), bits(t.encoder.azimuth),
                        bits(t.encoder.inclination), bits(t.encoder.toolface), bits(t.motion_start),
-                       bits(t.peak_rate), bits(t.accel), t.samples, bits(t.start_time)});
+                       bits(t.peak_rate), bits(t.accel), t.samples, bits(t.start_time), bits(t.temperature)});
     v(t.gyro_counts), v(t.accel_counts);
   }
   return b;
@@ -188,7 +193,7 @@ TEST(PointsCsv, LayoutForSpreadsheets) {
   std::vector<std::string> lines;
   while (std::getline(in, line)) lines.push_back(line);
   ASSERT_EQ(lines.size(), 9u);
-  EXPECT_EQ(lines[0], "# fogcal-points,1");
+  EXPECT_EQ(lines[0], "# fogcal-points,2");
   ASSERT_TRUE(lines[1].starts_with("# latitude_deg,"));
   EXPECT_NEAR(std::stod(lines[1].substr(15)), 30.0, 1e-12);  // degrees, shortest exact text
   EXPECT_LE(lines[1].size(), 15u + 21u);
@@ -234,7 +239,7 @@ TEST(PointsCsv, ErrorsNameFileLineAndColumn) {
             "pts.csv:9: up: '+Q' is not a position (+X, -X, +Y, -Y, +Z, -Z)");
   EXPECT_EQ(error_of(replace_line(10, "spin" + line_of(10).substr(4))), "pts.csv:10: kind: 'spin' is neither static nor turn");
   EXPECT_EQ(error_of(replace_line(10, "turn,+X,1")), "pts.csv:10: row: 3 fields, the header has 32");
-  EXPECT_EQ(error_of(replace_line(1, "# fogcal-points,2")), "pts.csv:1: format: unsupported format '2', this fogcal reads 1");
+  EXPECT_EQ(error_of(replace_line(1, "# fogcal-points,3")), "pts.csv:1: format: unsupported format '3', this fogcal reads 1 and 2");
   EXPECT_EQ(error_of("a,b\n1,2\n"), "pts.csv:1: format: not a fogcal points CSV (expected '# fogcal-points,1' first)");
   EXPECT_EQ(error_of(replace_line(2, "# latitude,30")), "pts.csv:2: latitude: unknown key");
   std::string header = line_of(7);
@@ -247,6 +252,38 @@ TEST(PointsCsv, ErrorsNameFileLineAndColumn) {
   EXPECT_EQ(error_of(""), "pts.csv:1: format: not a fogcal points CSV (empty file)");
   for (const std::string& e : {error_of(replace_line(8, bad_number)), error_of("")})
     EXPECT_EQ(e.find('\n'), std::string::npos);
+}
+
+// Format 2 keeps a turn's mean temperature (the fit over temperature evaluates its polynomials at
+// it); empty is "not recorded" (NaN). A format-1 file (no turn temperature) still reads, and in it
+// a turn's temperature must be empty, as format 1 said.
+TEST(PointsCsv, TurnTemperatureIsKeptAndFormat1StillReads) {
+  calib::Observations o;
+  o.points = {plausible_point(0)};
+  calib::RateTurn hot = plausible_turn(0), unknown = plausible_turn(1);
+  hot.temperature = 64.987654321012345;
+  o.turns = {hot, unknown};
+  const std::string csv = csv_of(o);
+  const auto back = parse(csv);
+  ASSERT_EQ(back.turns.size(), 2u);
+  EXPECT_EQ(bits(back.turns[0].temperature), bits(hot.temperature));
+  EXPECT_TRUE(std::isnan(back.turns[1].temperature));
+  // The same file as format 1: the turn without a temperature reads, the one with it is refused.
+  std::string v1 = csv;
+  v1.replace(0, std::string("# fogcal-points,2").size(), "# fogcal-points,1");
+  std::istringstream in(v1);
+  std::string line, without_hot;
+  for (int n = 1; std::getline(in, line); ++n)
+    if (n != 9) without_hot += line + "\n";
+  const auto old = parse(without_hot);
+  ASSERT_EQ(old.turns.size(), 1u);
+  EXPECT_TRUE(std::isnan(old.turns[0].temperature));
+  EXPECT_EQ(error_of(v1), "pts.csv:9: temperature_degC: must be empty in a turn row");
+  // A turn's temperature has the static point's range.
+  calib::Observations bad = o;
+  bad.turns[0].temperature = 300.0;
+  EXPECT_NE(error_of(csv_of(bad)).find("pts.csv:9: temperature_degC: 300 is outside -60 to 250"), std::string::npos)
+      << error_of(csv_of(bad));
 }
 
 // What is not a measurement is refused by a range (docs/points-csv.md §Ranges) before it reaches a

@@ -97,6 +97,7 @@ calib::RateTurn random_turn(std::mt19937_64& rng) {
   t.accel_counts = random_vector(rng);
   t.samples = rng() % 100000;
   t.start_time = random_double(rng);
+  if (rng() % 4) t.temperature = random_double(rng);  // else NaN: not recorded (NULL)
   return t;
 }
 
@@ -135,6 +136,7 @@ void expect_same(const calib::RateTurn& a, const calib::RateTurn& b) {
   EXPECT_TRUE(same_bits(a.accel_counts, b.accel_counts));
   EXPECT_EQ(a.samples, b.samples);
   EXPECT_TRUE(same_bits(a.start_time, b.start_time));
+  EXPECT_TRUE(same_bits(a.temperature, b.temperature)) << a.temperature << " " << b.temperature;
 }
 
 std::vector<wire::probe::DataFrame> random_frames(std::mt19937_64& rng, std::uint32_t first, std::size_t n) {

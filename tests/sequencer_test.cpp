@@ -100,6 +100,22 @@ TEST(Sequencer, ThreeAxisPlanMatchesTruth) {
   EXPECT_TRUE(std::any_of(b.store.events.begin(), b.store.events.end(), [](const std::string& e) { return e.find("-> Complete") != std::string::npos; }));
 }
 
+// Every observation keeps the probe's own mean block temperature over its window, a turn's as a
+// static point's (the fit over temperature evaluates its polynomials there, docs/model.md
+// §Temperature model). Noise-free channel: the mean is the block's, to the channel's 0.01 °C.
+TEST(Sequencer, EveryPointAndTurnKeepsItsMeanTemperature) {
+  const calib::Plan plan = default_plan();
+  sim::WorldOptions o = noise_free(3);
+  Bench b(o);
+  b.world.set_probe_temperature(47.3);
+  const std::int64_t id = b.begin(plan);
+  ASSERT_EQ(b.run(plan, id), bench::RunState::Complete);
+  const calib::Observations obs = b.store.observations(id);
+  ASSERT_EQ(obs.turns.size(), 6u);
+  for (const calib::StaticPoint& p : obs.points) EXPECT_NEAR(p.temperature, 47.3, 0.006);
+  for (const calib::RateTurn& t : obs.turns) EXPECT_NEAR(t.temperature, 47.3, 0.006) << model::to_string(t.up);
+}
+
 TEST(Sequencer, SingleAxisWrongFlipsAreCaughtAndNoPointIsInTheWrongPosition) {
   const calib::Plan plan = default_plan();
   Bench b(noise_free(1));

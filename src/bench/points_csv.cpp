@@ -28,7 +28,9 @@ namespace {
 static_assert(std::numeric_limits<long double>::digits >= 64, "points CSV needs an extended long double");
 constexpr long double kDegL = std::numbers::pi_v<long double> / 180.0L;
 
-enum class Applies { Static, Turn, Both };
+/// Both: every row has a value. BothTurnOptional: a static row has one; a turn row may leave it
+/// empty (read as NaN, "not recorded": files written before turns kept it), and a NaN is written empty.
+enum class Applies { Static, Turn, Both, BothTurnOptional };
 enum class Scale { None, Deg };
 /// Which physical range a column's values must lie in (docs/points-csv.md §Ranges): values far
 /// outside are not measurements, and would reach the solver as overflows.
@@ -90,7 +92,8 @@ const std::vector<Column>& real_columns() {
       {"duration_s", Applies::Both, Scale::None, +[](P& p) { return &p.duration; }, +[](T& t) { return &t.duration; }, Bound::Duration},
       {"start_time_s", Applies::Both, Scale::None, +[](P& p) { return &p.start_time; },
        +[](T& t) { return &t.start_time; }, Bound::StartTime},
-      {"temperature_degC", Applies::Static, Scale::None, +[](P& p) { return &p.temperature; }, kNoTurn, Bound::Temperature},
+      {"temperature_degC", Applies::BothTurnOptional, Scale::None, +[](P& p) { return &p.temperature; },
+       +[](T& t) { return &t.temperature; }, Bound::Temperature},
       {"turn_angle_deg", Applies::Turn, Scale::Deg, kNoPoint, +[](T& t) { return &t.angle; }, Bound::TurnAngle},
       {"gyro_x_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[0]; }, Bound::GyroCounts},
       {"gyro_y_counts", Applies::Turn, Scale::None, kNoPoint, +[](T& t) { return &t.gyro_counts[1]; }, Bound::GyroCounts},
@@ -294,7 +297,8 @@ void write_points_csv(std::ostream& out, const calib::Observations& obs) {
     for (std::size_t i = 0; i < cols.size(); ++i) {
       if (i == kSamplesAfter) out << "," << samples;
       out << ",";
-      if (const double* v = value_of(cols[i])) out << format_real(*v, cols[i].scale);
+      const double* v = value_of(cols[i]);
+      if (v && !(std::isnan(*v) && cols[i].applies == Applies::BothTurnOptional)) out << format_real(*v, cols[i].scale);
     }
     out << "\n";
   };
@@ -327,6 +331,7 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
   std::string line;
   std::size_t n = 0;
   bool format_seen = false;
+  int format = kPointsCsvFormat;  // 1: a turn's temperature_degC is empty (format 2 added it)
   const auto& cols = real_columns();
   while (std::getline(in, line)) {
     ++n;
@@ -340,9 +345,10 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
       if (f.empty() || f[0].empty()) continue;
       if (!format_seen) {
         if (f[0] != "fogcal-points") r.fail(n, "format", "not a fogcal points CSV (expected '# fogcal-points,1')");
-        if (f.size() != 2 || f[1] != std::to_string(kPointsCsvFormat))
-          r.fail(n, "format", "unsupported format '" + (f.size() > 1 ? f[1] : "") + "', this fogcal reads " +
+        if (f.size() != 2 || (f[1] != "1" && f[1] != std::to_string(kPointsCsvFormat)))
+          r.fail(n, "format", "unsupported format '" + (f.size() > 1 ? f[1] : "") + "', this fogcal reads 1 and " +
                                   std::to_string(kPointsCsvFormat));
+        format = f[1] == "1" ? 1 : kPointsCsvFormat;
         format_seen = true;
         continue;
       }
@@ -431,11 +437,15 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
         if (p.samples < 1 || p.samples > kMaxSamples) r.fail(n, "samples", v + " is outside 1 to 1e9 (frames of a step)");
       } else {
         const Column& c = cols[static_cast<std::size_t>(k)];
-        const bool applies = c.applies == Applies::Both || (c.applies == Applies::Static) == is_static;
+        const bool applies = c.applies == Applies::Both ? true
+                             : c.applies == Applies::BothTurnOptional ? is_static || format >= 2
+                             : c.applies == Applies::Static ? is_static
+                                                            : !is_static;
         if (!applies) {
           if (!v.empty()) r.fail(n, c.name, "must be empty in a " + kind + " row");
           continue;
         }
+        if (!is_static && v.empty() && c.applies == Applies::BothTurnOptional) continue;  // not recorded: NaN
         *(is_static ? c.point(p) : c.turn(t)) = r.real(v, c.scale, n, c.name);
       }
     }
@@ -448,6 +458,7 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
       const double* value = is_static ? (c.point ? c.point(p) : nullptr) : (c.turn ? c.turn(t) : nullptr);
       if (!value) continue;
       key.push_back(std::bit_cast<std::uint64_t>(*value));
+      if (std::isnan(*value)) continue;  // a turn's temperature not recorded (read as empty)
       const double in_units = c.scale == Scale::Deg ? static_cast<double>(static_cast<long double>(*value) / kDegL) : *value;
       const Range range = range_of(c.bound, obs, is_static ? p.duration : t.duration);
       if (!within(in_units, range)) r.fail(n, c.name, fields[i] + " " + range_text(range));

@@ -573,7 +573,7 @@ const std::vector<Column<StepRecord>>& step_columns() {
       column<StepRecord>("gyro_spread_x_counts_per_s", of<StaticPoint>([](auto& p) { return &p.gyro_spread[0]; })),
       column<StepRecord>("gyro_spread_y_counts_per_s", of<StaticPoint>([](auto& p) { return &p.gyro_spread[1]; })),
       column<StepRecord>("gyro_spread_z_counts_per_s", of<StaticPoint>([](auto& p) { return &p.gyro_spread[2]; })),
-      column<StepRecord>("temperature_degc", of<StaticPoint>([](auto& p) { return &p.temperature; })),
+      column<StepRecord>("temperature_degc", of_either([](auto& s) { return &s.temperature; })),  // a turn's too (NULL: not recorded, NaN)
       column<StepRecord>("angle_rad", of<RateTurn>([](auto& t) { return &t.angle; })),
       column<StepRecord>("motion_start_s", of<RateTurn>([](auto& t) { return &t.motion_start; })),
       column<StepRecord>("peak_rate_rad_per_s", of<RateTurn>([](auto& t) { return &t.peak_rate; })),

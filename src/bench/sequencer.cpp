@@ -1040,6 +1040,7 @@ class Sequencer::Impl {
     turn.start_time = probe_seconds(f.frame) - dt_;
     FrameChecker checker(limits_);
     std::array<std::int64_t, 3> gyro{}, accel{};
+    double temperature_sum = 0.0;  // °C, the gyro block's channel (as a static point's)
     std::optional<double> commanded;  // host time the move was sent
     std::optional<double> stopped;    // host time of the reply that saw the table at rest at the target
     std::optional<std::size_t> at_rest_from;  // first frame made wholly after `stopped`
@@ -1053,6 +1054,7 @@ class Sequencer::Impl {
         gyro[i] += f.frame.gyro[i];
         accel[i] += f.frame.accel[i];
       }
+      temperature_sum += 0.01 * f.frame.gyro_temperature_cdeg;
       step_frames_ = k + 1;
       if (!commanded && checker.turning(f.frame))
         throw Reacquire{"frame " + std::to_string(f.frame.sequence) + ": the probe turned before the turn was commanded"};
@@ -1091,6 +1093,7 @@ class Sequencer::Impl {
     check_health(r, before);
     turn.samples = k + 1;
     turn.duration = static_cast<double>(turn.samples) * dt_;
+    turn.temperature = temperature_sum / static_cast<double>(turn.samples);
     // When the motion began, on the probe's clock: the command's host time mapped (the stand
     // starts on receipt; a few ms on a serial line, which a full turn's integral does not see).
     const std::optional<double> command_probe = clock_.probe_time_at(*commanded);

@@ -9,7 +9,8 @@
 
 namespace fogcal::bench {
 
-inline constexpr int kPointsCsvFormat = 1;
+/// Written; format 1 (no turn temperature) is read too.
+inline constexpr int kPointsCsvFormat = 2;
 
 void write_points_csv(std::ostream& out, const calib::Observations& observations);
 /// Writes `path` whole or not at all (write_file_atomically: a directory, symbolic link, FIFO or
