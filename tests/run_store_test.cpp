@@ -18,6 +18,7 @@
 #include "fogcal/bench/sha256.hpp"
 #include "store_fixture.hpp"
 #include "temp_dir.hpp"
+#include "temperature_runs.hpp"
 
 namespace fs = std::filesystem;
 using namespace fogcal;
@@ -824,6 +825,80 @@ TEST(RunStore, SolutionsRoundTripBitForBit) {
   saved.method = "full";
   saved.run = 99;
   EXPECT_EQ(error_of([&] { s->save_solution(saved); }), d.file("runs.db") + ": no run 99");
+}
+
+// A fit over temperature is kept whole: the joint fit's polynomials and their terms with σ, the
+// degrees chosen and the per-temperature fits, every number bit for bit (fogcal export makes the
+// file's temperature model of it, fogcal report its plot).
+TEST(RunStore, AFitOverTemperatureRoundTripsBitForBit) {
+  TempDir d;
+  auto s = RunStore::open(d.file("runs.db"));
+  const std::int64_t run = s->begin_run(sample_header(2));
+  const test::ThermalRun thermal = test::thermal_run(5, sim::NoisePreset::Default, test::short_plan(100));
+  calib::TemperatureFitOptions to;
+  to.fit.noise = test::default_noise_model();
+  const calib::TemperatureFitResult r = calib::fit_over_temperature(thermal.obs, to);
+  ASSERT_EQ(r.set_points.size(), 4u);
+  ASSERT_TRUE(r.joint.temperature_model);
+  bench::SavedSolution saved;
+  saved.run = run;
+  saved.fit = r.joint;
+  saved.over_temperature = bench::SavedTemperatureFit{r.min_temperature, r.max_temperature, r.degrees, r.set_points, r.fits};
+  const std::int64_t id = s->save_solution(saved);
+  const auto back = RunStore::open_existing(d.file("runs.db"))->solution(id);
+  ASSERT_TRUE(back);
+  auto bits = [](double x) { return std::bit_cast<std::uint64_t>(x); };
+  const calib::FullFitResult& b = back->fit;
+  ASSERT_TRUE(b.temperature_model);
+  EXPECT_EQ(bits(b.temperature_model->reference_temperature), bits(r.joint.temperature_model->reference_temperature));
+  ASSERT_EQ(b.temperature_model->terms.size(), r.joint.temperature_model->terms.size());
+  for (std::size_t k = 0; k < b.temperature_model->terms.size(); ++k) {
+    const model::TemperatureTerm &x = b.temperature_model->terms[k], &y = r.joint.temperature_model->terms[k];
+    EXPECT_EQ(x.coefficient, y.coefficient);
+    ASSERT_EQ(x.slopes.size(), y.slopes.size());
+    for (std::size_t i = 0; i < x.slopes.size(); ++i) EXPECT_EQ(bits(x.slopes[i]), bits(y.slopes[i]));
+  }
+  ASSERT_EQ(b.temperature_values.size(), r.joint.temperature_values.size());
+  ASSERT_FALSE(b.temperature_values.empty());
+  for (std::size_t k = 0; k < b.temperature_values.size(); ++k) {
+    EXPECT_EQ(b.temperature_values[k].name, r.joint.temperature_values[k].name);
+    EXPECT_EQ(b.temperature_values[k].unit, r.joint.temperature_values[k].unit);
+    EXPECT_EQ(bits(b.temperature_values[k].value), bits(r.joint.temperature_values[k].value));
+    EXPECT_EQ(bits(b.temperature_values[k].sigma), bits(r.joint.temperature_values[k].sigma));
+  }
+  EXPECT_EQ(b.parameter_names, r.joint.parameter_names);  // the terms' names after the stand's
+  ASSERT_TRUE(back->over_temperature);
+  const bench::SavedTemperatureFit& t = *back->over_temperature;
+  EXPECT_EQ(bits(t.min_temperature), bits(r.min_temperature));
+  EXPECT_EQ(bits(t.max_temperature), bits(r.max_temperature));
+  EXPECT_EQ(t.fits, r.fits);
+  ASSERT_EQ(t.degrees.size(), r.degrees.size());
+  for (std::size_t k = 0; k < t.degrees.size(); ++k) {
+    EXPECT_EQ(t.degrees[k].coefficient, r.degrees[k].coefficient);
+    EXPECT_EQ(t.degrees[k].degree, r.degrees[k].degree);
+    EXPECT_EQ(t.degrees[k].statistics, r.degrees[k].statistics);
+  }
+  ASSERT_EQ(t.set_points.size(), r.set_points.size());
+  for (std::size_t k = 0; k < t.set_points.size(); ++k) {
+    const calib::SetPointFit &x = t.set_points[k], &y = r.set_points[k];
+    EXPECT_EQ(bits(x.temperature), bits(y.temperature));
+    EXPECT_EQ(bits(x.min_temperature), bits(y.min_temperature));
+    EXPECT_EQ(x.points, y.points);
+    EXPECT_EQ(x.turns, y.turns);
+    ASSERT_EQ(x.fit.has_value(), y.fit.has_value()) << y.error;
+    ASSERT_TRUE(x.fit);
+    EXPECT_FALSE(x.fit->temperature_model);
+    for (std::size_t i = 0; i < y.fit->values.size(); ++i) {
+      EXPECT_EQ(bits(x.fit->values[i].value), bits(y.fit->values[i].value));
+      EXPECT_EQ(bits(x.fit->values[i].sigma), bits(y.fit->values[i].sigma));
+    }
+  }
+  // An ordinary solution has neither.
+  saved.fit = r.set_points[0].fit.value();
+  saved.over_temperature.reset();
+  const auto plain = s->solution(s->save_solution(saved));
+  EXPECT_FALSE(plain->fit.temperature_model);
+  EXPECT_FALSE(plain->over_temperature);
 }
 
 TEST(RunStore, UploadsAreRecorded) {

@@ -236,6 +236,96 @@ TEST_F(StoreCommands, SolveOfAReversedAzimuthSaysImplausible) {
   EXPECT_TRUE(nlohmann::json::parse(good.out)["implausible"].empty());
 }
 
+// A run over four set points, stored as the sequencer stores it, noise-free: `fogcal solve --store`
+// fits it jointly over temperature (degrees chosen from the data, the per-temperature fits beside
+// it) and keeps it; `fogcal export` writes its temperature model into the JSON and the image
+// (format 1.1). Noise-free: every polynomial term equals the truth's to solver rounding (bound
+// 1e-3 of the default-noise σ the fit reports), and the degree chosen is the truth's.
+TEST(StoreCommandsOverTemperature, SolveFitsJointlyKeepsItAndExportWritesTheModel) {
+  const fs::path dir = fs::temp_directory_path() / ("fogcal-store-cli-temperature-" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const std::string db = (dir / "runs.db").string(), json = (dir / "probe.json").string(), image = (dir / "probe.bin").string();
+  const std::string plan_path = FOGCAL_SOURCE_DIR "/plans/six-position-24.toml";
+  calib::Plan plan = bench::load_plan(plan_path);
+  for (auto& st : plan.steps)
+    if (auto* p = std::get_if<calib::StaticStep>(&st)) p->dwell_frames = 100;
+  sim::WorldOptions o;
+  o.seed = 23;
+  o.noise = sim::NoisePreset::None;
+  o.temperature_dependent = true;
+  sim::World world(sim::random_world(o));
+  const model::TemperatureModel truth = world.config().probe.temperature_model;
+  ASSERT_FALSE(truth.empty());
+  calib::Observations obs;
+  {
+    auto store = bench::RunStore::open(db);
+    obs = test_fixture::fill_store(*store, world, plan, read_text(plan_path), {}, read_text(FOGCAL_SOURCE_DIR "/benches/sim.toml"),
+                                   {}, {{25.0, 1.0}, {45.0, -1.0}, {65.0, 1.0}, {85.0, -1.0}})
+              .observations;
+  }
+  const Result r = run("solve --store " + db + " --json");  // the run's bench file (benches/sim.toml) has the noise model
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_TRUE(j.contains("over_temperature")) << r.out.substr(0, 2000);
+  const auto& t = j["over_temperature"];
+  EXPECT_EQ(t["reference_temperature_degc"], 25.0);
+  ASSERT_EQ(t["set_points"].size(), 4u);
+  for (const auto& sp : t["set_points"]) {
+    EXPECT_EQ(sp["static_points"], 24);
+    EXPECT_EQ(sp["turns"], 6);
+    EXPECT_EQ(sp["coefficients"].size(), 33u) << sp.dump();
+  }
+  for (const auto& d : t["degrees"]) {
+    int degree = 0;
+    for (const model::TemperatureTerm& term : truth.terms)
+      if (model::coefficient_name(term.coefficient) == d["coefficient"]) degree = term.degree();
+    EXPECT_EQ(d["degree"], degree) << d.dump();
+  }
+  ASSERT_FALSE(t["terms"].empty());
+  for (const auto& term : t["terms"]) {
+    const std::string name = term["name"];
+    double expected = 0.0;
+    for (const model::TemperatureTerm& x : truth.terms)
+      for (int k = 1; k <= x.degree(); ++k)
+        if (model::temperature_term_name(x.coefficient, k) == name) expected = x.slopes[static_cast<std::size_t>(k - 1)];
+    EXPECT_LE(std::abs(term["estimate"].get<double>() - expected), 1e-3 * term["sigma"].get<double>()) << name;
+  }
+  const std::int64_t solution = j["solution_id"];
+
+  // Kept whole, and exported.
+  {
+    const auto store = bench::RunStore::open_existing(db);
+    const auto saved = store->solution(solution);
+    ASSERT_TRUE(saved && saved->fit.temperature_model && saved->over_temperature);
+    EXPECT_EQ(saved->over_temperature->set_points.size(), 4u);
+  }
+  const Result e = run("export --store " + db + " --out " + json + " --image " + image + " 2>&1");
+  ASSERT_EQ(e.exit_code, 0) << e.out;
+  EXPECT_NE(e.out.find("format 1.1"), std::string::npos) << e.out;
+  const auto file = nlohmann::json::parse(read_text(json));
+  ASSERT_TRUE(file.contains("temperature_model")) << read_text(json).substr(0, 2000);
+  const auto& m = file["temperature_model"];
+  EXPECT_EQ(m["terms"].size(), t["terms"].size());
+  for (std::size_t k = 0; k < m["terms"].size(); ++k) {
+    EXPECT_EQ(m["terms"][k]["name"], t["terms"][k]["name"]);
+    EXPECT_EQ(m["terms"][k]["estimate"], t["terms"][k]["estimate"]);
+  }
+  // The calibrated range: the observations' (the in-process points drift ±1 °C/h within each).
+  double lo = 1e9, hi = -1e9;
+  for (const calib::StaticPoint& p : obs.points) lo = std::min(lo, p.temperature), hi = std::max(hi, p.temperature);
+  for (const calib::RateTurn& x : obs.turns) lo = std::min(lo, x.temperature), hi = std::max(hi, x.temperature);
+  EXPECT_EQ(m["calibrated_range_degc"]["min"].get<double>(), lo);
+  EXPECT_EQ(m["calibrated_range_degc"]["max"].get<double>(), hi);
+  EXPECT_EQ(m["calibrated_range_degc"]["min"].get<double>(), t["calibrated_range_degc"]["min"].get<double>());
+
+  // --temperature off: one ordinary fit of them all (it cannot model the drift: a large chi2).
+  const Result off = run("solve --store " + db + " --temperature off --json");
+  ASSERT_EQ(off.exit_code == 0 || off.exit_code == 4, true) << off.out;
+  EXPECT_FALSE(nlohmann::json::parse(off.out).contains("over_temperature"));
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+}
+
 void expect_one_line_error(const Result& r, const std::string& line) {
   EXPECT_EQ(r.exit_code, 2) << r.out;
   EXPECT_EQ(r.out, "fogcal: " + line + "\n");

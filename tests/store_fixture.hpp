@@ -50,17 +50,24 @@ struct FilledRun {
 /// Runs `plan` on `world` and records it in `store`. Steps from `complete_steps` on (all when
 /// empty) get their frames but no summary, as a run interrupted there would. `bench_text` is the
 /// run header's bench file; `edit`, if given, may change each step's record before it is stored.
-inline FilledRun fill_store(bench::RunStore& store, sim::World& world, const calib::Plan& plan,
+/// `set_points`: the plan's steps run once at each (sim::run_plan_at_temperatures), the run's
+/// steps all of them in order; empty: once at the world's temperature (sim::run_plan).
+inline FilledRun fill_store(bench::RunStore& store, sim::World& world, const calib::Plan& once,
                             const std::string& plan_text, std::optional<std::size_t> complete_steps = {},
                             const std::string& bench_text = "[bench]\nsimulated = true\n",
-                            const std::function<void(bench::StepRecord&)>& edit = {}) {
+                            const std::function<void(bench::StepRecord&)>& edit = {},
+                            const std::vector<sim::TemperatureSetPoint>& set_points = {}) {
   FilledRun filled;
+  calib::Plan plan = once;
+  for (std::size_t k = 1; k < set_points.size(); ++k) plan.steps.insert(plan.steps.end(), once.steps.begin(), once.steps.end());
   filled.frames.resize(plan.steps.size());
   FrameQuantizer quantize;
-  filled.observations = sim::run_plan(world, plan, [&](std::size_t step, const sim::Frame& f, bool summarised) {
+  const auto keep = [&](std::size_t step, const sim::Frame& f, bool summarised) {
     const wire::probe::DataFrame frame = quantize(f);
     if (summarised) filled.frames[step].push_back(frame);
-  });
+  };
+  filled.observations =
+      set_points.empty() ? sim::run_plan(world, plan, keep) : sim::run_plan_at_temperatures(world, once, set_points, keep);
 
   bench::RunHeader h;
   h.software_version = "test";

@@ -601,11 +601,14 @@ CoefficientFile make_coefficient_file(const CoefficientFileSources& src) {
   f.tilt_direction_deg = {st.tilt_direction / kDeg, st.tilt_direction_sigma / kDeg, 2.0 * st.tilt_direction_sigma / kDeg};
   f.north_offset_deg = {st.north_offset / kDeg, st.north_offset_sigma / kDeg, 2.0 * st.north_offset_sigma / kDeg};
   f.correction = correction_of(fit.coefficients);
-  if (fit.temperature_model) {  // the calibrated range: the gyro block's (the channel the points carry) over the run
+  if (fit.temperature_model) {
+    // The calibrated range: that of the observations the joint fit was given (their mean
+    // temperatures, the gyro block's channel); a solution without it, the gyro block's over the
+    // run's frames (which include the soaks' ramps, where nothing was calibrated).
     FileTemperatureModel m;
     m.reference_degc = fit.temperature_model->reference_temperature;
-    m.min_degc = src.temperatures.gyro.min;
-    m.max_degc = src.temperatures.gyro.max;
+    m.min_degc = sol.over_temperature ? sol.over_temperature->min_temperature : src.temperatures.gyro.min;
+    m.max_degc = sol.over_temperature ? sol.over_temperature->max_temperature : src.temperatures.gyro.max;
     for (const calib::EstimatedValue& v : fit.temperature_values)
       m.terms.push_back({v.name, v.unit, {v.value, v.sigma, v.expanded}});
     try {

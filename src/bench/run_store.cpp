@@ -259,6 +259,17 @@ nlohmann::json solution_json(const calib::FullFitResult& f) {
   j["covariance_scale"] = f.covariance_scale;
   j["iterations"] = f.iterations;
   j["solver_report"] = f.solver_report;
+  if (f.temperature_model) {
+    const model::TemperatureModel& m = *f.temperature_model;
+    nlohmann::json terms = nlohmann::json::array();
+    for (const model::TemperatureTerm& t : m.terms)
+      terms.push_back({{"coefficient", model::coefficient_name(t.coefficient)}, {"slopes", t.slopes}});
+    j["temperature_model"] = {{"reference_temperature_degc", m.reference_temperature}, {"terms", terms}};
+    j["temperature_values"] = nlohmann::json::array();
+    for (const calib::EstimatedValue& v : f.temperature_values)
+      j["temperature_values"].push_back({{"name", v.name}, {"unit", v.unit}, {"estimate", v.value}, {"sigma", v.sigma},
+                                         {"expanded_uncertainty_k2", v.expanded}});
+  }
   j["diagnostics"] = nlohmann::json::array();
   for (const calib::ObservationDiagnostic& d : f.diagnostics)
     j["diagnostics"].push_back({{"kind", d.kind == calib::ObservationDiagnostic::Kind::StaticPoint ? "static" : "turn"},
@@ -340,7 +351,74 @@ calib::FullFitResult solution_from_json(const nlohmann::json& j) {
     d.gyro_residual = vec3(e.at("gyro_residual"));
     f.diagnostics.push_back(d);
   }
+  if (j.contains("temperature_model")) {
+    const auto& t = j.at("temperature_model");
+    model::TemperatureModel m;
+    m.reference_temperature = number_of(t.at("reference_temperature_degc"));
+    for (const auto& term : t.at("terms")) {
+      const std::string name = term.at("coefficient").get<std::string>();
+      const int index = model::coefficient_index(name);
+      if (index < 0) throw std::runtime_error("a temperature polynomial of an unknown coefficient '" + name + "'");
+      std::vector<double> slopes;
+      for (const auto& a : term.at("slopes")) slopes.push_back(number_of(a));
+      m.terms.push_back({index, std::move(slopes)});
+    }
+    model::validate(m);
+    f.temperature_model = std::move(m);
+    for (const auto& v : j.at("temperature_values"))
+      f.temperature_values.push_back({v.at("name").get<std::string>(), v.at("unit").get<std::string>(),
+                                      number_of(v.at("estimate")), number_of(v.at("sigma")),
+                                      number_of(v.at("expanded_uncertainty_k2"))});
+  }
   return f;
+}
+
+// A fit over temperature's diagnostics (docs/run-store.md §solutions, `over_temperature`).
+nlohmann::json temperature_fit_json(const SavedTemperatureFit& t) {
+  nlohmann::json degrees = nlohmann::json::array(), set_points = nlohmann::json::array();
+  for (const calib::DegreeChoice& d : t.degrees)
+    degrees.push_back({{"coefficient", d.name}, {"degree", d.degree}, {"statistics", d.statistics}});
+  for (const calib::SetPointFit& s : t.set_points)
+    set_points.push_back({{"temperature_degc", s.temperature},
+                          {"min_temperature_degc", s.min_temperature},
+                          {"max_temperature_degc", s.max_temperature},
+                          {"points", s.points},
+                          {"turns", s.turns},
+                          {"fit", s.fit ? solution_json(*s.fit) : nlohmann::json()},
+                          {"error", s.error}});
+  return {{"min_temperature_degc", t.min_temperature},
+          {"max_temperature_degc", t.max_temperature},
+          {"fits", t.fits},
+          {"degrees", degrees},
+          {"set_points", set_points}};
+}
+
+SavedTemperatureFit temperature_fit_from_json(const nlohmann::json& j) {
+  SavedTemperatureFit t;
+  t.min_temperature = number_of(j.at("min_temperature_degc"));
+  t.max_temperature = number_of(j.at("max_temperature_degc"));
+  t.fits = j.at("fits").get<int>();
+  for (const auto& d : j.at("degrees")) {
+    calib::DegreeChoice c;
+    c.name = d.at("coefficient").get<std::string>();
+    c.coefficient = model::coefficient_index(c.name);
+    if (c.coefficient < 0) throw std::runtime_error("a degree of an unknown coefficient '" + c.name + "'");
+    c.degree = d.at("degree").get<int>();
+    for (const auto& s : d.at("statistics")) c.statistics.push_back(number_of(s));
+    t.degrees.push_back(std::move(c));
+  }
+  for (const auto& s : j.at("set_points")) {
+    calib::SetPointFit p;
+    p.temperature = number_of(s.at("temperature_degc"));
+    p.min_temperature = number_of(s.at("min_temperature_degc"));
+    p.max_temperature = number_of(s.at("max_temperature_degc"));
+    p.points = s.at("points").get<std::size_t>();
+    p.turns = s.at("turns").get<std::size_t>();
+    if (!s.at("fit").is_null()) p.fit = solution_from_json(s.at("fit"));
+    p.error = s.at("error").get<std::string>();
+    t.set_points.push_back(std::move(p));
+  }
+  return t;
 }
 
 /// One SQLite value: NULL, INTEGER, REAL or TEXT.
@@ -921,7 +999,12 @@ class SqliteRunStore final : public RunStore {
     const calib::FullFitResult& f = sol.fit;
     std::int64_t flagged = 0;
     for (const auto& d : f.diagnostics) flagged += d.reacquire ? 1 : 0;
-    const std::string text = json_text::canonical(solution_json(f));
+    nlohmann::json solution = solution_json(f);
+    if (sol.over_temperature) {
+      if (!f.temperature_model) throw StoreError(path_ + ": a fit over temperature's joint fit has no temperature model");
+      solution["over_temperature"] = temperature_fit_json(*sol.over_temperature);
+    }
+    const std::string text = json_text::canonical(solution);
     Transaction tx(*this);
     run(sol.run);
     Statement s(db_, path_,
@@ -959,7 +1042,9 @@ class SqliteRunStore final : public RunStore {
     sol.method = s.text(5);
     sol.noise_source = s.text(6);
     try {
-      sol.fit = solution_from_json(nlohmann::json::parse(s.text(7)));
+      const nlohmann::json j = nlohmann::json::parse(s.text(7));
+      sol.fit = solution_from_json(j);
+      if (j.contains("over_temperature")) sol.over_temperature = temperature_fit_from_json(j.at("over_temperature"));
     } catch (const std::exception& e) {
       corrupt("solution " + std::to_string(sol.id) + " does not read: " + e.what());
     }

@@ -116,6 +116,30 @@ calib::CalibrationKnowledge knowledge_of(const CoefficientFile& f, const std::st
   return k;
 }
 
+calib::CalibrationKnowledge knowledge_at(const CoefficientFile& f, const std::string& source, double temperature_degc) {
+  calib::CalibrationKnowledge k = knowledge_of(f, source);
+  if (!f.temperature || f.temperature->terms.empty()) return k;
+  constexpr int kP = calib::CalibrationKnowledge::kParameters;
+  const FileTemperatureModel& m = *f.temperature;
+  const double dt = temperature_degc - m.reference_degc;
+  // v(T) = L · p: the identity on the 36, and (T − T0)^K on each term a_K of its coefficient.
+  const auto n = static_cast<Eigen::Index>(f.parameter_names.size());
+  Eigen::MatrixXd l = Eigen::MatrixXd::Zero(kP, n);
+  l.leftCols(kP).setIdentity();
+  for (const FileTemperatureTerm& t : m.terms) {
+    const auto at = t.name.rfind(".tc");
+    const int coefficient = at == std::string::npos ? -1 : model::coefficient_index(t.name.substr(0, at));
+    const auto it = std::find(f.parameter_names.begin(), f.parameter_names.end(), t.name);
+    if (coefficient < 0 || it == f.parameter_names.end())
+      throw InputError(source + ": temperature_model: the term '" + t.name + "' is not among correlation.parameters");
+    const double power = std::pow(dt, t.name[at + 3] - '0');
+    l(coefficient, it - f.parameter_names.begin()) = power;
+    k.values[coefficient] += t.value.estimate * power;
+  }
+  k.covariance = l * f.covariance() * l.transpose();
+  return k;
+}
+
 VerificationResult verify_stations(const VerificationInputs& in) {
   const RunStore& store = *in.store;
   const CoefficientFile& file = *in.file;
@@ -123,7 +147,7 @@ VerificationResult verify_stations(const VerificationInputs& in) {
   if (run.probe_serial != file.probe_serial)
     throw InputError(in.file_path + " is made for probe '" + file.probe_serial + "', run " + std::to_string(in.run) + " of " +
                      store.path() + " is of probe '" + run.probe_serial + "'");
-  const calib::CalibrationKnowledge k = knowledge_of(file, in.file_path);
+  (void)knowledge_of(file, in.file_path);  // refuses a file without the fit's parameters
   const double period = 1.0 / run.sample_rate;
 
   VerificationResult out;
@@ -146,6 +170,11 @@ VerificationResult verify_stations(const VerificationInputs& in) {
     st.set = *r.station;
     st.point = std::get<calib::StaticPoint>(r.summary);
     st.encoder_resolution = in.encoder_resolution;
+    // The coefficients at the dwell's own mean block temperature (the file's temperature model).
+    const calib::CalibrationKnowledge k = knowledge_at(file, in.file_path, st.point.temperature);
+    st.temperature_model = file.temperature && !file.temperature->terms.empty();
+    st.extrapolated = st.temperature_model && !(st.point.temperature >= file.temperature->min_degc &&
+                                                st.point.temperature <= file.temperature->max_degc);
     calib::StationInput input;
     input.set = st.set;
     input.encoder = st.point.encoder;
@@ -161,6 +190,7 @@ VerificationResult verify_stations(const VerificationInputs& in) {
     if (a) {
       Eigen::Vector3d accel = Eigen::Vector3d::Zero(), gyro = Eigen::Vector3d::Zero();
       std::size_t n = 0;
+      double temperature_sum = 0.0;  // °C, the gyro block's channel, as the probe's correction takes it
       const std::uint32_t first = a->first_sequence();
       double window_start = 0.0;
       store.for_each_frame(in.run, r.index, -1, [&](const wire::probe::DataFrame& f) {
@@ -170,22 +200,25 @@ VerificationResult verify_stations(const VerificationInputs& in) {
           accel[static_cast<Eigen::Index>(i)] += f.accel[i];
           gyro[static_cast<Eigen::Index>(i)] += f.gyro[i];
         }
+        temperature_sum += 0.01 * f.gyro_temperature_cdeg;
         ++n;
       });
       if (n != a->frames) {
         st.probe_note = "the store holds " + std::to_string(n) + " of the " + std::to_string(a->frames) + " frames of the probe's window";
       } else {
         const double duration = static_cast<double>(n) * period;
+        const calib::CalibrationKnowledge kw =
+            knowledge_at(file, in.file_path, temperature_sum / static_cast<double>(n));  // at the window's temperature
         ProbeAttitudeCheck p;
         p.frame = *a;
         calib::StationInput pin = input;
         pin.accel_rate = accel / duration;
         pin.gyro_rate = gyro / duration;
-        pin.rate_covariance = rate_covariance(in, k, st.point, window_start, duration, n, span);
-        p.fogcal = calib::measured_attitude(k.coefficients(), pin.accel_rate, pin.gyro_rate);
+        pin.rate_covariance = rate_covariance(in, kw, st.point, window_start, duration, n, span);
+        p.fogcal = calib::measured_attitude(kw.coefficients(), pin.accel_rate, pin.gyro_rate);
         pin.measured = calib::ToolAngles{wire::probe::udeg_to_rad(a->inclination_udeg), wire::probe::udeg_to_rad(a->azimuth_udeg),
                                          wire::probe::udeg_to_rad(a->toolface_udeg), wire::probe::udeg_to_rad(a->gyro_toolface_udeg)};
-        p.check = calib::check_station(k, pin);
+        p.check = calib::check_station(kw, pin);
         for (Angle which : calib::kAngles) {
           const double d = calib::angle_of(*pin.measured, which) - calib::angle_of(p.fogcal, which);
           p.largest_difference = std::max(p.largest_difference, std::abs(which == Angle::Inclination ? d : model::wrap_pi(d)));
@@ -313,6 +346,9 @@ std::string verification_json(const VerificationResult& r) {
     st["duration_s"] = s.point.duration;
     st["start_time_s"] = s.point.start_time;
     st["temperature_degc"] = s.point.temperature;
+    // With the file's temperature model the coefficients were taken at it (docs/verification.md).
+    st["coefficients_at_temperature"] = s.temperature_model;
+    st["outside_calibrated_range"] = s.extrapolated;
     st["fogcal"] = check_json(s.check);
     if (s.probe) {
       nlohmann::json p = check_json(s.probe->check);

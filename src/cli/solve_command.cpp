@@ -1,6 +1,7 @@
 // fogcal solve: the coefficients from a stored run or a points CSV.
 #include "solve_command.hpp"
 
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -17,6 +18,7 @@
 #include "fogcal/bench/build_info.hpp"
 #include "fogcal/calib/closed_form.hpp"
 #include "fogcal/calib/full_fit.hpp"
+#include "fogcal/calib/temperature_fit.hpp"
 #include "fogcal/model/units.hpp"
 #include "run_selection.hpp"
 
@@ -31,8 +33,73 @@ struct SolveOptions {
   std::string method = "full";
   std::string truth_path;
   std::string bench_path;  // a bench file whose [probe.noise] weights the full fit
+  std::string temperature = "auto";  // auto: the fit over temperature when the points span set points; off
+  int max_degree = model::kMaxTemperatureDegree;  // of each polynomial, chosen from the data up to it
   bool json = false;
 };
+
+/// How many set points the static points span (calib::split_by_temperature's 3 °C gap): more than
+/// one makes `fogcal solve` fit over temperature (docs/model.md §Temperature model).
+std::size_t set_points_of(const calib::Observations& obs) {
+  calib::Observations points = obs;
+  points.turns.clear();
+  if (points.points.empty()) return 0;
+  for (const calib::StaticPoint& p : points.points)
+    if (!std::isfinite(p.temperature)) return 1;
+  return calib::split_by_temperature(points, calib::TemperatureFitOptions{}.set_point_gap).size();
+}
+
+nlohmann::json estimated_json(const calib::EstimatedValue& v) {
+  return {{"name", v.name}, {"unit", v.unit}, {"estimate", v.value}, {"sigma", v.sigma}, {"expanded_uncertainty_k2", v.expanded}};
+}
+
+/// `over_temperature` of `fogcal solve --json` (docs/model.md §fogcal solve over temperature).
+nlohmann::json over_temperature_json(const calib::TemperatureFitResult& r) {
+  nlohmann::json terms = nlohmann::json::array(), degrees = nlohmann::json::array(), set_points = nlohmann::json::array();
+  for (const calib::EstimatedValue& v : r.joint.temperature_values) terms.push_back(estimated_json(v));
+  for (const calib::DegreeChoice& d : r.degrees)
+    degrees.push_back({{"coefficient", d.name}, {"degree", d.degree}, {"statistics", d.statistics}});
+  for (const calib::SetPointFit& sp : r.set_points) {
+    nlohmann::json e{{"temperature_degc", sp.temperature},
+                     {"min_temperature_degc", sp.min_temperature},
+                     {"max_temperature_degc", sp.max_temperature},
+                     {"static_points", sp.points},
+                     {"turns", sp.turns}};
+    if (sp.fit) {
+      e["chi2_per_dof"] = sp.fit->chi2_per_dof;
+      e["coefficients"] = nlohmann::json::array();
+      for (const calib::EstimatedValue& v : sp.fit->values) e["coefficients"].push_back(estimated_json(v));
+    } else {
+      e["error"] = sp.error;
+    }
+    set_points.push_back(std::move(e));
+  }
+  return {{"reference_temperature_degc", r.joint.temperature_model->reference_temperature},
+          {"calibrated_range_degc", {{"min", r.min_temperature}, {"max", r.max_temperature}}},
+          {"joint_fits", r.fits},
+          {"terms", terms},
+          {"degrees", degrees},
+          {"set_points", set_points}};
+}
+
+void print_over_temperature(const calib::TemperatureFitResult& r) {
+  std::printf("fit over temperature: %zu set points, %.2f to %.2f degC; coefficients above at the reference %.1f degC\n",
+              r.set_points.size(), r.min_temperature, r.max_temperature, r.joint.temperature_model->reference_temperature);
+  std::printf("%-28s %-20s %14s %12s %12s\n", "temperature term", "unit", "estimate", "pred_sigma", "U(k=2)");
+  for (const calib::EstimatedValue& v : r.joint.temperature_values)
+    std::printf("%-28s %-20s %14.6g %12.4g %12.4g\n", v.name.c_str(), v.unit.c_str(), v.value, v.sigma, v.expanded);
+  std::printf("degrees chosen (Wald test of the highest term at 1 %%, %d joint fits):", r.fits);
+  for (const calib::DegreeChoice& d : r.degrees) std::printf(" %s %d", d.name.c_str(), d.degree);
+  std::printf("\n");
+  for (const calib::SetPointFit& sp : r.set_points) {
+    std::printf("set point %.2f degC (%.2f to %.2f): %zu static points, %zu turns, ", sp.temperature, sp.min_temperature,
+                sp.max_temperature, sp.points, sp.turns);
+    if (sp.fit)
+      std::printf("its own full fit chi2/dof %.3f\n", sp.fit->chi2_per_dof);
+    else
+      std::printf("no full fit of its own: %s\n", sp.error.c_str());
+  }
+}
 
 /// `fogcal solve`'s exit code for a result no probe could have (docs/errors.md).
 constexpr int kImplausibleExit = 4;
@@ -81,8 +148,20 @@ int run(const SolveOptions& o) {
   const std::string input = o.store_path.empty() ? o.points_path : o.store_path;
   model::CoefficientSet estimate;
   std::optional<calib::FullFitResult> fit;
+  std::optional<calib::TemperatureFitResult> over_temperature;
+  const bool several_temperatures = o.temperature == "auto" && set_points_of(obs) > 1;
+  if (several_temperatures && o.method != "full")
+    throw bench::InputError(input + ": the points span several temperatures: the closed form has no temperature model; "
+                            "solve with --method full, or --temperature off for one ordinary fit of them all");
   try {
-    if (o.method == "full") {
+    if (o.method == "full" && several_temperatures) {
+      calib::TemperatureFitOptions to;
+      to.fit.noise = noise;
+      to.max_degree = o.max_degree;
+      over_temperature = calib::fit_over_temperature(obs, to);
+      fit = over_temperature->joint;
+      estimate = fit->coefficients;
+    } else if (o.method == "full") {
       calib::FullFitOptions fo;
       fo.noise = noise;
       fit = calib::fit_full(obs, fo);
@@ -93,7 +172,11 @@ int run(const SolveOptions& o) {
   } catch (const calib::UnobservableError& e) {
     throw bench::InputError(input + ": cannot solve: " + e.what());
   } catch (const std::invalid_argument& e) {
-    throw bench::InputError(input + ": cannot solve: " + e.what());
+    const std::string hint = std::string(e.what()).find("has no temperature") != std::string::npos
+                                 ? " (stored before turns kept their temperature: solve with --temperature off for one "
+                                   "ordinary fit of them all)"
+                                 : "";
+    throw bench::InputError(input + ": cannot solve: " + e.what() + hint);
   }
   const auto values = model::engineering_values(estimate);
   std::optional<std::vector<model::EngineeringValue>> truth;
@@ -120,6 +203,10 @@ int run(const SolveOptions& o) {
     saved.git_commit = bench::git_commit();
     saved.noise_source = noise_source;
     saved.fit = *fit;
+    if (over_temperature)
+      saved.over_temperature = bench::SavedTemperatureFit{over_temperature->min_temperature, over_temperature->max_temperature,
+                                                          over_temperature->degrees, over_temperature->set_points,
+                                                          over_temperature->fits};
     solution_id = store->save_solution(saved);
   }
 
@@ -135,17 +222,20 @@ int run(const SolveOptions& o) {
         j["coefficients"][i]["expanded_uncertainty_k2"] = fit->values[i].expanded;
       }
       j.update(full_fit_json(*fit, obs));
+      if (over_temperature) j["over_temperature"] = over_temperature_json(*over_temperature);
       if (solution_id) j["solution_id"] = *solution_id;
       j["implausible"] = implausible;
     }
     std::cout << j.dump(2) << "\n";
     return implausible.empty() ? 0 : kImplausibleExit;
   }
-  std::printf("fogcal solve: %s, %zu static points, %zu turns, %s\n", source.c_str(), obs.points.size(), obs.turns.size(),
+  std::printf("fogcal solve: %s, %zu static points, %zu turns, %s%s\n", source.c_str(), obs.points.size(), obs.turns.size(),
               fit ? (fit->noise_model_weights ? "full fit, weighted by the noise model" : "full fit, weighted by the sample spreads")
-                  : "closed form");
+                  : "closed form",
+              over_temperature ? ", jointly over temperature" : "");
   if (fit) {
     print_full_fit_table(*fit, truth ? &*truth : nullptr, !implausible.empty());
+    if (over_temperature) print_over_temperature(*over_temperature);
     if (solution_id) std::printf("solution %lld saved in %s\n", static_cast<long long>(*solution_id), o.store_path.c_str());
     if (!implausible.empty()) {
       std::printf("IMPLAUSIBLE: no probe has these values; this is not a calibration:\n");
@@ -188,6 +278,14 @@ void add_solve_command(CLI::App& app) {
   c->add_option("--bench", o->bench_path,
                 "Bench file whose [probe.noise] weights the full fit (default: the run's own bench file; without "
                 "one, the sample spreads)");
+  c->add_option("--temperature", o->temperature,
+                "auto (default): points at several temperatures are fitted jointly over temperature "
+                "(docs/model.md §Temperature model); off: one ordinary full fit of them all")
+      ->check(CLI::IsMember({"auto", "off"}));
+  c->add_option("--max-degree", o->max_degree,
+                "Over temperature: the highest degree of each polynomial, 1 to 3 (default 3); the degree is chosen "
+                "from the data up to it")
+      ->check(CLI::Range(1, model::kMaxTemperatureDegree));
   c->add_option("--truth", o->truth_path, "Probe truth (JSON, docs/truth-file.md): adds truth and error");
   c->add_flag("--json", o->json, "Print one JSON object");
   c->callback([o, store, points] {

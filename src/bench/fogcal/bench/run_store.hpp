@@ -16,6 +16,7 @@
 
 #include "fogcal/calib/full_fit.hpp"
 #include "fogcal/calib/observations.hpp"
+#include "fogcal/calib/temperature_fit.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
 
 namespace fogcal::bench {
@@ -75,6 +76,16 @@ struct StepRecord {
 /// A full-fit solution of a run, kept so that export and report read what solve computed
 /// (docs/run-store.md §solutions). A run may have several (each `fogcal solve` adds one); the
 /// latest is the one that counts.
+/// What a fit over temperature (calib::fit_over_temperature) found beside its joint fit: the
+/// calibrated range, the degree chosen for each dependent coefficient and the per-temperature
+/// full fits (the diagnostic, docs/model.md §Temperature model).
+struct SavedTemperatureFit {
+  double min_temperature = 0.0, max_temperature = 0.0;  // °C, over every observation
+  std::vector<calib::DegreeChoice> degrees;
+  std::vector<calib::SetPointFit> set_points;
+  int fits = 0;  // joint fits run to choose the degrees
+};
+
 struct SavedSolution {
   std::int64_t id = 0;              // assigned by save_solution
   std::int64_t run = 0;
@@ -84,6 +95,9 @@ struct SavedSolution {
   std::string method = "full";      // the only method kept (the closed form has no uncertainties)
   std::string noise_source;         // where the weighting noise model came from; empty: sample spreads
   calib::FullFitResult fit;         // weighting: fit.noise_model_weights
+  /// A fit over temperature: `fit` is its joint fit (fit.temperature_model holds the polynomials),
+  /// this the rest of calib::TemperatureFitResult.
+  std::optional<SavedTemperatureFit> over_temperature;
   /// "noise model" or "sample spread", as `fogcal solve --json` says.
   std::string weighting() const { return fit.noise_model_weights ? "noise model" : "sample spread"; }
 };

@@ -23,6 +23,12 @@ namespace fogcal::bench {
 /// (`correlation`). Throws InputError naming `source` when the file's parameters are not the
 /// fit's first 36 in its units.
 calib::CalibrationKnowledge knowledge_of(const CoefficientFile& file, const std::string& source);
+/// The same at the probe's block temperature `temperature_degc` (°C): with the file's temperature
+/// model, each coefficient v(T) = v(T0) + Σ a_k (T − T0)^k and the covariance of the 36 propagated
+/// through that linear map from the covariance of every parameter (the terms' included); a file
+/// without one: knowledge_of. Throws InputError when a term of the model is not among the file's
+/// parameters.
+calib::CalibrationKnowledge knowledge_at(const CoefficientFile& file, const std::string& source, double temperature_degc);
 
 /// The probe's own attitude at a station: its attitude frame whose window lies in the dwell (the
 /// longest), judged like fogcal's with the uncertainty of its window, and fogcal's computation
@@ -43,6 +49,10 @@ struct StationResult {
   std::size_t step = 0;              // plan step index
   calib::StandAngles set;            // the plan's stand angles
   calib::StaticPoint point;          // the dwell's summary (means, spreads, encoders)
+  /// With a file's temperature model: the coefficients were taken at the dwell's mean block
+  /// temperature (point.temperature); `extrapolated` when it is outside the calibrated range.
+  bool temperature_model = false;
+  bool extrapolated = false;
   double encoder_resolution = 0.0;   // rad
   calib::StationCheck check;         // fogcal, over the whole dwell
   std::optional<ProbeAttitudeCheck> probe;
