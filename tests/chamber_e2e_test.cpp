@@ -6,6 +6,7 @@
 #include <functional>
 
 #include "e2e_harness.hpp"
+#include "fogcal_cli.hpp"
 
 namespace fogcal {
 namespace {
@@ -156,6 +157,76 @@ TEST_F(ChamberEndToEnd, ABlockThatNeverStabilisesHoldsTheRunWhichResumes) {
   auto sim = start({"chamber-unstable 5 300"});
   held_then_resumed_on(*sim, "the probe's block did not stabilise at set point 25.0 degC within 6.0 min", "chamber-unstable 0", {},
                        6.0);
+}
+
+// Calibration over temperature and verification at another temperature, end to end and short:
+// a temperature-dependent probe calibrated at 25 and 45 °C (the 24-point plan, 30 s a point),
+// solved jointly over temperature (degree at most 1 with two set points), exported with its
+// temperature model, uploaded, and verified at 35 °C (four stations, 150 s each). fogcal takes the
+// coefficients at each station's own temperature, as the probe's firmware does per frame: the
+// two attitudes agree to the wire's rounding (they would not if fogcal took the 25 °C
+// coefficients: the truth's accelerometer bias changes by hundreds of µg over 10 °C, 0.01° of
+// tilt, far above 0.5 µdeg). The certificate shows each dependent coefficient against temperature.
+// The long figure run is scripts/bench-temperature (docs/benchmarks.md).
+TEST_F(ChamberEndToEnd, CalibratesAtTwoTemperaturesAndVerifiesAtAThirdWithTheModel) {
+  auto sim = start_sim(3, 200.0, {"--chamber-air-lag", "30", "--probe-block-lag", "120", "--temperature-dependent"});
+  const std::string chamber = "tcp://" + sim->endpoints["chamber_tcp"].get<std::string>();
+  const std::string soak = "\n[soak]\nrate_degc_per_min = 0.2\nstable_min = 2\ntimeout_min = 60\n";
+  const std::string calibration = short_plan(300);
+  std::ofstream(calibration, std::ios::app) << soak << "[[temperature]]\nset_point_degc = 25\n[[temperature]]\nset_point_degc = 45\n";
+  std::vector<std::string> a = args(*sim, FOGCAL_SOURCE_DIR "/benches/sim.toml", calibration);
+  a.insert(a.end(), {"--chamber", chamber});
+  Child run = spawn(a, (dir_ / "run.log").string());
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(300)), 0) << slurp(run.output_path);
+
+  const test::CliResult solve = test::run_fogcal("solve --store " + store_ + " --max-degree 1 --json");
+  ASSERT_EQ(solve.exit_code, 0) << solve.out;
+  const nlohmann::json solved = nlohmann::json::parse(solve.out);
+  ASSERT_TRUE(solved.contains("over_temperature"));
+  ASSERT_EQ(solved["over_temperature"]["set_points"].size(), 2u);
+  EXPECT_NEAR(solved["over_temperature"]["set_points"][0]["temperature_degc"].get<double>(), 25.0, 0.5);
+  EXPECT_NEAR(solved["over_temperature"]["set_points"][1]["temperature_degc"].get<double>(), 45.0, 0.5);
+  const std::string json = (dir_ / "probe.json").string();
+  const test::CliResult exported = test::run_fogcal("export --store " + store_ + " --out " + json + " 2>&1");
+  ASSERT_EQ(exported.exit_code, 0) << exported.out;
+  ASSERT_TRUE(nlohmann::json::parse(slurp(json)).contains("temperature_model"));
+  const std::string probe = "tcp://" + sim->endpoints["probe_tcp"].get<std::string>();
+  const test::CliResult upload = test::run_fogcal("upload --probe " + probe + " " + json + " --store " + store_ + " 2>&1");
+  ASSERT_EQ(upload.exit_code, 0) << upload.out;
+
+  const std::string stations = (dir_ / "stations.toml").string();
+  std::ofstream(stations) << "[plan]\nname = \"stations-35\"\nsample_rate_hz = 10.0\nsettle_s = 5.0\ndwell_frames = 1500\n"
+                             "[stations]\ninclinations_deg = [10, 60]\nazimuths_deg = [0, 180]\ntoolfaces_deg = [45]\n"
+                          << soak << "[[temperature]]\nset_point_degc = 35\n";
+  ASSERT_EQ(sim->control("time-scale 300"), "ok");
+  const test::CliResult verify = test::run_fogcal(
+      "verify --bench " FOGCAL_SOURCE_DIR "/benches/sim.toml --plan " + stations + " --coefficients " + json + " --store " + store_ +
+      " --turntable tcp://" + sim->endpoints["modbus_tcp"].get<std::string>() + " --probe " + probe + " --chamber " + chamber +
+      " --operator auto --sim-control " + sim->endpoints["control"].get<std::string>() + " --json 2>" + (dir_ / "verify.log").string());
+  ASSERT_TRUE(verify.exit_code == 0 || verify.exit_code == 4) << verify.exit_code << " " << slurp((dir_ / "verify.log").string());
+  const nlohmann::json r = nlohmann::json::parse(verify.out);
+  ASSERT_EQ(r["stations"].size(), 4u);
+  for (const nlohmann::json& st : r["stations"]) {
+    EXPECT_NEAR(st["temperature_degc"].get<double>(), 35.0, 0.5);
+    EXPECT_TRUE(st["coefficients_at_temperature"].get<bool>());
+    EXPECT_FALSE(st["outside_calibrated_range"].get<bool>());
+    EXPECT_TRUE(st["fogcal"]["inclination"]["specification"].get<bool>()) << st["fogcal"]["inclination"].dump();
+    ASSERT_FALSE(st["probe"].is_null()) << st["probe_note"];
+  }
+  EXPECT_EQ(r["probe"]["stations_compared"], 4);
+  EXPECT_TRUE(r["probe"]["agree_to_rounding"].get<bool>()) << r["probe"].dump(1);
+
+  const std::string html = (dir_ / "certificate.html").string();
+  Child report = spawn({FOGCAL_BINARY, "report", "--store", store_, "--out", html}, (dir_ / "report.log").string());
+  ASSERT_EQ(wait_for(report, std::chrono::seconds(60)), 0) << slurp(report.output_path);
+  const std::string text = slurp(html);
+  EXPECT_NE(text.find("<h3>Temperature model</h3>"), std::string::npos);
+  std::size_t charts = 0;
+  for (std::size_t at = text.find("<figure class=\"temperature\">"); at != std::string::npos;
+       at = text.find("<figure class=\"temperature\">", at + 1))
+    ++charts;
+  EXPECT_EQ(charts, 12u);  // the default dependent coefficients
+  EXPECT_NE(text.find("accel.x.bias against temperature"), std::string::npos);
 }
 
 }  // namespace

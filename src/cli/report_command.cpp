@@ -257,6 +257,73 @@ std::optional<std::string> allan_plot(const bench::RunStore& store, std::int64_t
   return std::nullopt;
 }
 
+/// A fit over temperature: one chart per temperature-dependent coefficient against the probe's
+/// block temperature: the joint polynomial over the calibrated range with its U (k = 2) band
+/// (from the joint covariance of the coefficient and its terms), and each set point's own full
+/// fit with its U (docs/verification.md §Certificate).
+std::string temperature_chart(const calib::FullFitResult& joint, const bench::SavedTemperatureFit& t, const calib::DegreeChoice& d) {
+  const model::TemperatureModel& m = *joint.temperature_model;
+  const int c = d.coefficient;
+  std::vector<double> slopes;
+  for (const model::TemperatureTerm& term : m.terms)
+    if (term.coefficient == c) slopes = term.slopes;
+  // The coefficient and its terms among the joint fit's parameters.
+  std::vector<Eigen::Index> index = {c};
+  for (int k = 1; k <= static_cast<int>(slopes.size()); ++k) {
+    const auto at = std::find(joint.parameter_names.begin(), joint.parameter_names.end(), model::temperature_term_name(c, k));
+    if (at == joint.parameter_names.end()) return {};
+    index.push_back(at - joint.parameter_names.begin());
+  }
+  const calib::EstimatedValue& v = joint.values.at(static_cast<std::size_t>(c));
+  svg::Series poly, upper, lower, points;
+  poly.label = "joint fit";
+  poly.line = true;
+  poly.markers = false;
+  upper.label = "its U (k=2)";
+  upper.colour = lower.colour = "#8fb3d9";
+  upper.line = lower.line = true;
+  upper.markers = lower.markers = false;
+  points.label = "each set point's own fit, U (k=2)";
+  points.colour = "#b35900";
+  points.marker = "square";
+  const int n = 41;
+  for (int i = 0; i < n; ++i) {
+    const double temperature = t.min_temperature + (t.max_temperature - t.min_temperature) * i / (n - 1);
+    const double dt = temperature - m.reference_temperature;
+    Eigen::VectorXd g(static_cast<Eigen::Index>(index.size()));
+    double value = v.value, power = 1.0;
+    g[0] = 1.0;
+    for (std::size_t k = 0; k < slopes.size(); ++k) {
+      power *= dt;
+      value += slopes[k] * power;
+      g[static_cast<Eigen::Index>(k + 1)] = power;
+    }
+    double variance = 0.0;
+    for (std::size_t a = 0; a < index.size(); ++a)
+      for (std::size_t b = 0; b < index.size(); ++b)
+        variance += g[static_cast<Eigen::Index>(a)] * joint.parameter_covariance(index[a], index[b]) * g[static_cast<Eigen::Index>(b)];
+    const double u = 2.0 * std::sqrt(std::max(variance, 0.0));
+    for (svg::Series* se : {&poly, &upper, &lower}) se->x.push_back(temperature);
+    poly.y.push_back(value);
+    upper.y.push_back(value + u);
+    lower.y.push_back(value - u);
+  }
+  for (const calib::SetPointFit& sp : t.set_points) {
+    if (!sp.fit) continue;
+    points.x.push_back(sp.temperature);
+    points.y.push_back(sp.fit->values.at(static_cast<std::size_t>(c)).value);
+    points.error.push_back(sp.fit->values.at(static_cast<std::size_t>(c)).expanded);
+  }
+  lower.label.clear();
+  svg::Chart chart;
+  chart.title = d.name + " against temperature (" + (d.degree == 0 ? std::string("no dependence found") : "degree " + std::to_string(d.degree)) + ")";
+  chart.x_label = "probe block temperature (degC)";
+  chart.y_label = d.name + " (" + v.unit + ")";
+  chart.height = 220;
+  chart.series = {upper, lower, poly, points};
+  return chart.render();
+}
+
 std::string uncertain(const bench::UncertainValue& v, int digits) {
   return fmt(v.estimate, digits) + " &plusmn; " + fmt(v.expanded, digits);
 }
@@ -359,6 +426,26 @@ int run(const ReportOptions& o) {
   h << kv("Tilt of the azimuth axis", uncertain(file.tilt_arcmin, 4) + "&prime; towards azimuth " + uncertain(file.tilt_direction_deg, 2) + "&deg;");
   h << kv("North offset (heading of azimuth zero)", uncertain(file.north_offset_deg, 4) + "&deg;");
   h << "</table>\n";
+  if (file.temperature) {  // a calibration over temperature: the model, and each coefficient against temperature
+    const bench::FileTemperatureModel& m = *file.temperature;
+    h << "<h3>Temperature model</h3>\n<p class=\"note\">The coefficients above are those at the reference temperature "
+      << fmt(m.reference_degc, 1) << " &deg;C; each temperature-dependent one is a polynomial in the probe's block temperature, "
+      << "v(T) = v(T<sub>0</sub>) + &Sigma; a<sub>k</sub> (T &minus; T<sub>0</sub>)<sup>k</sup>, which the probe applies from its own "
+      << "temperature channel. Calibrated range " << fmt(m.min_degc, 2) << " to " << fmt(m.max_degc, 2)
+      << " &deg;C; outside it the probe flags its attitude (docs/model.md &sect;Temperature model).</p>\n"
+      << "<table class=\"small\"><tr><th>term</th><th>unit</th><th class=\"n\">estimate</th><th class=\"n\">U (k=2)</th></tr>\n";
+    for (const bench::FileTemperatureTerm& t : m.terms)
+      h << row({escape(t.name), escape(t.unit), sci(t.value.estimate, 6), sci(t.value.expanded, 3)}, {false, false, true, true});
+    h << "</table>\n";
+    if (solution->over_temperature && solution->fit.temperature_model) {
+      const bench::SavedTemperatureFit& t = *solution->over_temperature;
+      for (const calib::DegreeChoice& d : t.degrees)
+        if (const std::string chart = temperature_chart(solution->fit, t, d); !chart.empty())
+          h << "<figure class=\"temperature\">" << chart << "<figcaption>" << escape(d.name) << ": the joint fit over every temperature "
+            << "(degree chosen by the Wald test of its highest term at 1 %) with its U (k = 2), against the full fit of each set point "
+            << "alone (" << t.set_points.size() << " set points) with its U.</figcaption></figure>\n";
+    }
+  }
 
   // 3. The fit's residuals.
   h << "<h2>3 Calibration residuals</h2>\n";
