@@ -148,6 +148,11 @@ VerificationResult verify_stations(const VerificationInputs& in) {
     throw InputError(in.file_path + " is made for probe '" + file.probe_serial + "', run " + std::to_string(in.run) + " of " +
                      store.path() + " is of probe '" + run.probe_serial + "'");
   (void)knowledge_of(file, in.file_path);  // refuses a file without the fit's parameters
+  // With a temperature model, the probe's firmware corrects each frame at its own temperature:
+  // fogcal does the same over the probe's window (below) to compare like with like.
+  const bool per_frame = file.temperature && !file.temperature->terms.empty();
+  const model::CoefficientSet at_reference = file.coefficient_set();
+  const model::TemperatureModel temperature_model = per_frame ? file.temperature->model() : model::TemperatureModel{};
   const double period = 1.0 / run.sample_rate;
 
   VerificationResult out;
@@ -189,6 +194,7 @@ VerificationResult verify_stations(const VerificationInputs& in) {
     const std::optional<wire::probe::AttitudeFrame> a = probe_frame(store.attitude_frames(in.run, r.index, -1), r, st.probe_note);
     if (a) {
       Eigen::Vector3d accel = Eigen::Vector3d::Zero(), gyro = Eigen::Vector3d::Zero();
+      model::BodyMotion motion_sum;  // per_frame: each frame's motion at its own temperature, summed
       std::size_t n = 0;
       double temperature_sum = 0.0;  // °C, the gyro block's channel, as the probe's correction takes it
       const std::uint32_t first = a->first_sequence();
@@ -201,6 +207,17 @@ VerificationResult verify_stations(const VerificationInputs& in) {
           gyro[static_cast<Eigen::Index>(i)] += f.gyro[i];
         }
         temperature_sum += 0.01 * f.gyro_temperature_cdeg;
+        if (per_frame) {
+          model::CountRates rates;
+          for (std::size_t i = 0; i < 3; ++i) {
+            rates.accel[static_cast<Eigen::Index>(i)] = f.accel[i] / period;
+            rates.gyro[static_cast<Eigen::Index>(i)] = f.gyro[i] / period;
+          }
+          const model::BodyMotion m =
+              model::coefficients_at(at_reference, temperature_model, 0.01 * f.gyro_temperature_cdeg).motion(rates);
+          motion_sum.specific_force += m.specific_force;
+          motion_sum.rate += m.rate;
+        }
         ++n;
       });
       if (n != a->frames) {
@@ -214,6 +231,16 @@ VerificationResult verify_stations(const VerificationInputs& in) {
         calib::StationInput pin = input;
         pin.accel_rate = accel / duration;
         pin.gyro_rate = gyro / duration;
+        if (per_frame) {
+          // The window's mean motion as the count rates the coefficients at its mean temperature
+          // give (exact: the sensor model and its inverse), for measured_attitude and U alike.
+          model::BodyMotion mean;
+          mean.specific_force = motion_sum.specific_force / static_cast<double>(n);
+          mean.rate = motion_sum.rate / static_cast<double>(n);
+          const model::CountRates equivalent = kw.coefficients().count_rates(mean);
+          pin.accel_rate = equivalent.accel;
+          pin.gyro_rate = equivalent.gyro;
+        }
         pin.rate_covariance = rate_covariance(in, kw, st.point, window_start, duration, n, span);
         p.fogcal = calib::measured_attitude(kw.coefficients(), pin.accel_rate, pin.gyro_rate);
         pin.measured = calib::ToolAngles{wire::probe::udeg_to_rad(a->inclination_udeg), wire::probe::udeg_to_rad(a->azimuth_udeg),
