@@ -52,8 +52,8 @@ bool finite(const calib::StandAngles& e) {
 void check_values(const calib::Observations& o) {
   FUZZ_CHECK(std::isfinite(o.site.latitude) && std::isfinite(o.site.height));
   if (o.site.surveyed_gravity) FUZZ_CHECK(std::isfinite(*o.site.surveyed_gravity) && *o.site.surveyed_gravity > 0.0);
-  FUZZ_CHECK(std::isfinite(o.nominal.accel) && o.nominal.accel > 0.0);
-  FUZZ_CHECK(std::isfinite(o.nominal.gyro) && o.nominal.gyro > 0.0);
+  FUZZ_CHECK(o.nominal.accel.allFinite() && o.nominal.accel.minCoeff() > 0.0);
+  FUZZ_CHECK(o.nominal.gyro.allFinite() && o.nominal.gyro.minCoeff() > 0.0);
   FUZZ_CHECK(o.stand_axes == 1 || o.stand_axes == 3);
   for (const calib::StaticPoint& p : o.points)
     FUZZ_CHECK(std::isfinite(p.heading) && finite(p.encoder) && finite(p.accel_rate) && finite(p.gyro_rate) &&
@@ -93,7 +93,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   FUZZ_CHECK(same(first.site.latitude, second.site.latitude) && same(first.site.height, second.site.height));
   FUZZ_CHECK(first.site.surveyed_gravity.has_value() == second.site.surveyed_gravity.has_value());
   if (first.site.surveyed_gravity) FUZZ_CHECK(same(*first.site.surveyed_gravity, *second.site.surveyed_gravity));
-  FUZZ_CHECK(same(first.nominal.accel, second.nominal.accel) && same(first.nominal.gyro, second.nominal.gyro));
+  for (Eigen::Index a = 0; a < 3; ++a)
+    FUZZ_CHECK(same(first.nominal.accel[a], second.nominal.accel[a]) && same(first.nominal.gyro[a], second.nominal.gyro[a]));
   FUZZ_CHECK(first.stand_axes == second.stand_axes);
   FUZZ_CHECK(first.points.size() == second.points.size() && first.turns.size() == second.turns.size());
   for (std::size_t k = 0; k < first.points.size(); ++k)

@@ -245,3 +245,6 @@ target_compile_definitions(temperature_fit_test PRIVATE FOGCAL_SOURCE_DIR="${PRO
 add_executable(temperature_fit_seeds temperature_fit_seeds.cpp)
 target_link_libraries(temperature_fit_seeds PRIVATE fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(temperature_fit_seeds PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+fogcal_test(probe_type_test probe_type_test.cpp)
+target_link_libraries(probe_type_test PRIVATE fogcal_bench)

@@ -502,7 +502,7 @@ record = { frames = 32768, settle_s = 5, label = "noise-z" }
   } stream(counts);
   bench::AllanInputOptions io;
   io.kind = bench::AllanInputKind::counts;
-  io.scale = 1.0 / world.config().probe.coefficients.nominal.gyro;  // rad per count
+  io.scale = 1.0 / world.config().probe.coefficients.nominal.gyro[0];  // rad per count
   io.memory_values = 4096;  // through the spill file
   const bench::AllanInput in = bench::allan_input_from_counts(stream, io);
   EXPECT_TRUE(in.phase->spilled());

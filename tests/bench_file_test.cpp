@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "fogcal/bench/bench_file.hpp"
+#include "fogcal/model/probe_type.hpp"
 #include "fogcal/model/units.hpp"
 
 namespace fogcal {
@@ -77,8 +78,8 @@ TEST(BenchFile, MinimalFileHasTheDefaults) {
   EXPECT_FALSE(b.probe.noise);
   EXPECT_EQ(b.probe.frame_timeout, 2000ms);
   // The simulated probe type, and the plausibility bounds of docs/model.md §Plausibility.
-  EXPECT_EQ(b.probe.nominal.gyro, model::NominalScales{}.gyro);
-  EXPECT_EQ(b.probe.nominal.accel, model::NominalScales{}.accel);
+  EXPECT_EQ(b.probe.type.nominal(), model::NominalScales{});
+  EXPECT_TRUE(b.probe.type.is_canonical_form());
   EXPECT_EQ(b.probe.type_name, "");
   EXPECT_EQ(b.probe.scale_error_limit_ppm, 50000.0);
   EXPECT_EQ(b.probe.misalignment_limit_deg, 1.0);
@@ -91,10 +92,35 @@ TEST(BenchFile, ProbeTypeAndPlausibilityBounds) {
                                         "accel_counts_per_m_per_s2_s = 20000\n",
                                     "type.toml");
   EXPECT_EQ(b.probe.type_name, "FOG-HALF");
-  EXPECT_EQ(b.probe.nominal.gyro, 1e6);
-  EXPECT_EQ(b.probe.nominal.accel, 20000.0);
+  EXPECT_EQ(b.probe.type.temperature_degc_per_count, 0.01);
+  EXPECT_EQ(b.probe.type.nominal().gyro, Eigen::Vector3d::Constant(1e6));
+  EXPECT_EQ(b.probe.type.nominal().accel, Eigen::Vector3d::Constant(20000.0));
+  EXPECT_TRUE(b.probe.type.gyro.is_identity() && b.probe.type.accel.is_identity());
   EXPECT_EQ(b.probe.scale_error_limit_ppm, 20000.0);
   EXPECT_EQ(b.probe.misalignment_limit_deg, 0.5);
+}
+
+// The complete example of docs/bench-file.md §[probe.type]: per-channel scales, channels mapped
+// and signed, a temperature scale of its own; the nominal scales land on the probe axes.
+TEST(BenchFile, ProbeTypeWithMappedChannelsAndATemperatureScale) {
+  const auto b = bench::parse_bench(std::string(kGood) +
+                                        "[probe.type]\nname = \"FOG-ROT\"\ngyro_counts_per_rad = 1.0e6\n"
+                                        "gyro_channels = [\"+z\", \"-y\", \"+x\"]\n"
+                                        "accel_counts_per_m_per_s2_s = [20000.0, 20000.0, 10000.0]\n"
+                                        "accel_channels = [\"Y\", \"+x\", \"-z\"]\n"
+                                        "temperature_degc_per_count = 0.00390625\ntemperature_offset_degc = -40.0\n",
+                                    "rot.toml");
+  const model::ProbeType& t = b.probe.type;
+  EXPECT_EQ(b.probe.type_name, "FOG-ROT");
+  EXPECT_EQ(t.gyro.axis[0], (model::ChannelAxis{2, +1}));
+  EXPECT_EQ(t.gyro.axis[1], (model::ChannelAxis{1, -1}));
+  EXPECT_EQ(t.gyro.axis[2], (model::ChannelAxis{0, +1}));
+  EXPECT_EQ(t.accel.axis[0], (model::ChannelAxis{1, +1}));
+  EXPECT_EQ(t.accel.axis[2], (model::ChannelAxis{2, -1}));
+  EXPECT_EQ(t.nominal().accel, Eigen::Vector3d(20000.0, 20000.0, 10000.0));  // z is channel 2's
+  EXPECT_EQ(t.nominal().gyro, Eigen::Vector3d::Constant(1.0e6));
+  EXPECT_EQ(t.temperature_degc(1024.0), -36.0);
+  EXPECT_FALSE(t.is_canonical_form());
 }
 
 std::string error_of(const std::string& text) {
@@ -123,6 +149,18 @@ TEST(BenchFile, BadFilesGiveOneLineNamingFileLineAndField) {
   EXPECT_EQ(error_of(good + "[probe.type]\ngyro_counts_per_rad = 0\n"),
             "bad.toml:11: probe.type.gyro_counts_per_rad: must be between 1 and 1e+12, got 0");
   EXPECT_EQ(error_of(good + "[probe.type]\nsign = [1, 1, 1]\n"), "bad.toml:11: probe.type.sign: unknown field");
+  EXPECT_EQ(error_of(good + "[probe.type]\ngyro_counts_per_rad = [1e6, 1e6]\n"),
+            "bad.toml:11: probe.type.gyro_counts_per_rad: must be a number or an array of 3 numbers (channels 0, 1, 2)");
+  EXPECT_EQ(error_of(good + "[probe.type]\naccel_counts_per_m_per_s2_s = [2e4, 0, 2e4]\n"),
+            "bad.toml:11: probe.type.accel_counts_per_m_per_s2_s: must be between 0.001 and 1e+12, got 0");
+  EXPECT_EQ(error_of(good + "[probe.type]\ngyro_channels = [\"+z\", \"-y\", \"z\"]\n"),
+            "bad.toml:11: probe.type.gyro_channels: channels 0 and 2 both measure probe axis z (each axis exactly once)");
+  EXPECT_EQ(error_of(good + "[probe.type]\naccel_channels = [\"+x\", \"+w\", \"+z\"]\n"),
+            "bad.toml:11: probe.type.accel_channels: channel 1: must be +x, -x, +y, -y, +z or -z");
+  EXPECT_EQ(error_of(good + "[probe.type]\naccel_channels = [\"+x\", \"+y\"]\n"),
+            "bad.toml:11: probe.type.accel_channels: must be an array of 3 probe axes, e.g. [\"+x\", \"+y\", \"+z\"] (channels 0, 1, 2)");
+  EXPECT_EQ(error_of(good + "[probe.type]\ntemperature_degc_per_count = 0\n"),
+            "bad.toml:11: probe.type.temperature_degc_per_count: must be at least 1e-06 in size, got 0");
   EXPECT_EQ(error_of(good + "scale_error_limit_ppm = 0\n"),
             "bad.toml:10: probe.scale_error_limit_ppm: must be between 1 and 1e+06, got 0");
   EXPECT_EQ(error_of(good + "[simulator]\nnoise = \"loud\"\n"),

@@ -248,7 +248,7 @@ TEST(CoefficientFile, SiValuesAreTheEngineeringValuesConverted) {
     } else if (k.name == "gyro.z.scale_error") {
       EXPECT_EQ(k.si_unit, "counts_per_rad");
       EXPECT_NEAR(k.si.estimate, c.gyro.scale[2], 1e-9);
-      EXPECT_NEAR(k.si.sigma, k.engineering.sigma * 1e-6 * file.nominal.gyro, 1e-12);
+      EXPECT_NEAR(k.si.sigma, k.engineering.sigma * 1e-6 * file.nominal.gyro[2], 1e-12);
     } else if (k.name == "gyro.x.g_sens_y") {
       EXPECT_EQ(k.si_unit, "rad_per_s_per_m_per_s2");
       EXPECT_NEAR(k.si.estimate, c.gyro.g_sensitivity(0, 1), 1e-20);

@@ -290,9 +290,9 @@ CoefficientSet random_set(std::mt19937_64& rng) {
     return u;
   };
   for (int j = 0; j < 3; ++j) {
-    c.accel.scale[j] = c.nominal.accel * (1.0 + 100.0 * units::kPpm * gauss(rng));
+    c.accel.scale[j] = c.nominal.accel[j] * (1.0 + 100.0 * units::kPpm * gauss(rng));
     c.accel.bias[j] = 1000.0 * units::kMicroG * uni(rng) * c.accel.scale[j];
-    c.gyro.scale[j] = c.nominal.gyro * (1.0 + 100.0 * units::kPpm * gauss(rng));
+    c.gyro.scale[j] = c.nominal.gyro[j] * (1.0 + 100.0 * units::kPpm * gauss(rng));
     c.gyro.bias[j] = 0.1 * units::kDegPerHour * (1.0 + 0.5 * uni(rng)) * (uni(rng) < 0 ? -1 : 1);
     for (int k = 0; k < 3; ++k)
       c.gyro.g_sensitivity(j, k) = 0.05 * gauss(rng) * units::kDegPerHour / units::kStandardGravity;
@@ -315,7 +315,7 @@ TEST(SensorModel, ForwardInverseRoundTrip) {
     const CountRates r = c.count_rates(m);
     // (That the forward model is the documented one: SensorModel.TemplatedModelEqualsTheFormerForwardModel.)
     // It is not the identity map.
-    EXPECT_GT((r.accel - c.nominal.accel * m.specific_force).norm(), 1e-6 * r.accel.norm());
+    EXPECT_GT((r.accel - c.nominal.accel.cwiseProduct(m.specific_force)).norm(), 1e-6 * r.accel.norm());
     const BodyMotion back = c.motion(r);
     // Both systems are near-identity (condition number ~1 + 1e-3), so the round trip loses only
     // a few ulp relative to the count magnitudes.
@@ -378,11 +378,11 @@ TEST(SensorModel, EngineeringValuesHandBuilt) {
   CoefficientSet c = CoefficientSet::ideal();
   // 1 mg accelerometer bias on x: k0 is in counts/s, i.e. 1e-3 g × scale.
   c.accel.bias.x() = 1e-3 * units::kStandardGravity * c.accel.scale.x();
-  c.accel.scale.y() = c.nominal.accel * (1.0 + 100e-6);                      // +100 ppm
+  c.accel.scale.y() = c.nominal.accel.y() * (1.0 + 100e-6);                      // +100 ppm
   const double m100 = 100.0 / 3600.0 * kPi / 180.0;                           // 100″ in rad
   c.accel.axes.row(2) = Eigen::Vector3d(std::sin(m100), 0.0, std::cos(m100)).transpose();  // z leans to x
   c.gyro.bias.y() = 0.1 * kPi / 180.0 / 3600.0;                              // 0.1 °/h
-  c.gyro.scale.z() = c.nominal.gyro * (1.0 - 250e-6);                        // −250 ppm
+  c.gyro.scale.z() = c.nominal.gyro.z() * (1.0 - 250e-6);                        // −250 ppm
   c.gyro.axes.row(0) = Eigen::Vector3d(std::cos(m100), -std::sin(m100), 0.0).transpose();  // x leans to −y
   c.gyro.g_sensitivity(1, 2) = 0.05 * kPi / 180.0 / 3600.0 / 9.80665;        // 0.05 °/h/g
   const std::vector<EngineeringValue> v = engineering_values(c);

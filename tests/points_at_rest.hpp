@@ -15,7 +15,7 @@
 namespace fogcal::test {
 
 inline void expect_points_at_rest(const bench::RunStore& store, std::int64_t id, double frame_period_s) {
-  const double limit = 0.5 * units::kDeg * model::NominalScales{}.gyro * frame_period_s;  // counts per frame
+  const double limit = 0.5 * units::kDeg * model::NominalScales::kSimulatedGyro * frame_period_s;  // counts per frame
   for (const bench::StepRecord& r : store.steps(id)) {
     if (!std::holds_alternative<calib::StaticPoint>(r.summary)) continue;
     std::size_t in_point = 0, turning = 0;

@@ -39,8 +39,16 @@ calib::Observations random_observations(std::mt19937_64& rng, bool surveyed) {
   o.site.latitude = random_double(rng, 0);   // |L| < 1 rad
   o.site.height = random_double(rng, 9);     // |h| < 512 m
   if (surveyed) o.site.surveyed_gravity = 9.7 + random_double(rng, -4, true);
-  o.nominal.accel *= 1.0 + random_double(rng, -2);
-  o.nominal.gyro *= 1.0 + random_double(rng, -2);
+  // Per probe axis, and sometimes all three alike (written as one value).
+  const bool alike = rng() % 2 == 0;
+  for (int a = 0; a < 3; ++a) {
+    o.nominal.accel[a] *= 1.0 + random_double(rng, -2);
+    o.nominal.gyro[a] *= 1.0 + random_double(rng, -2);
+  }
+  if (alike) {
+    o.nominal.accel.setConstant(o.nominal.accel[0]);
+    o.nominal.gyro.setConstant(o.nominal.gyro[0]);
+  }
   for (int k = 0; k < 30; ++k) {
     calib::StaticPoint p;
     p.up = static_cast<model::UpAxis>(rng() % 6);
@@ -77,10 +85,12 @@ calib::Observations random_observations(std::mt19937_64& rng, bool surveyed) {
 std::vector<std::uint64_t> all_bits(const calib::Observations& o) {
   std::vector<std::uint64_t> b = {bits(o.site.latitude), bits(o.site.height),
                                   o.site.surveyed_gravity ? bits(*o.site.surveyed_gravity) : 0xFFFFFFFFFFFFFFFFull,
-                                  bits(o.nominal.accel), bits(o.nominal.gyro)};
+                                  };
   const auto v = [&](const Eigen::Vector3d& x) {
     for (int k = 0; k < 3; ++k) b.push_back(bits(x[k]));
   };
+  v(o.nominal.accel);
+  v(o.nominal.gyro);
   for (const auto& p : o.points) {
     b.insert(b.end(), {static_cast<std::uint64_t>(p.up), bits(p.heading), bits(p.encoder.azimuth),
                        bits(p.encoder.inclination), bits(p.encoder.toolface), p.samples, bits(p.duration),

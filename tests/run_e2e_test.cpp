@@ -82,27 +82,110 @@ TEST_F(RunEndToEnd, AProbeTypeOfItsOwnRunsAndSolvesWithinTheNoise) {
   ASSERT_EQ(wait_for(run, std::chrono::seconds(240)), 0) << slurp(run.output_path);
   const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
   const bench::RunHeader h = store->run(*store->latest_run());
-  EXPECT_EQ(h.nominal.gyro, 1.0e6);
-  EXPECT_EQ(h.nominal.accel, 20000.0);
+  EXPECT_EQ(h.probe_type.nominal().gyro, Eigen::Vector3d::Constant(1.0e6));
+  EXPECT_EQ(h.probe_type.nominal().accel, Eigen::Vector3d::Constant(20000.0));
   check_solution();
 }
 
-// The stand on a PLC-shaped register map (benches/maps/plc-indexer.toml, docs/turntable-maps.md):
-// integer positions in 0.0001°, a pulsed start coil and a done bit, no sequence number, no rate
-// mode, no watchdog, no raw encoder counts. The run says at bring-up what the map cannot
-// guarantee, and solves within the noise.
-TEST_F(RunEndToEnd, FullPlanOnAPlcIndexerMapMatchesTheTruth) {
-  auto sim = start_sim(3, 100.0, {"--map", FOGCAL_SOURCE_DIR "/benches/maps/plc-indexer.toml"});
+// A probe type with its channels mapped and signed (docs/bench-file.md §[probe.type]: gyros
+// carried as (+z, −y, +x), accelerometers as (+y, +x, −z) with a channel of half the scale,
+// temperatures in 1/256 °C from −40 °C), as a bench file both fogcal-sim and fogcal read.
+const char* const kRotatedType =
+    "[probe.type]\nname = \"FOG-ROT\"\ngyro_counts_per_rad = 1.0e6\ngyro_channels = [\"+z\", \"-y\", \"+x\"]\n"
+    "accel_counts_per_m_per_s2_s = [20000.0, 20000.0, 10000.0]\naccel_channels = [\"+y\", \"+x\", \"-z\"]\n"
+    "temperature_degc_per_count = 0.00390625\ntemperature_offset_degc = -40.0\n\n";
+
+/// `base` (a shipped bench file) with `type` before its [probe.noise] and its map named by an
+/// absolute path (the copy is not beside benches/maps/).
+std::string with_probe_type(const std::string& base, const std::string& type, const fs::path& out) {
+  std::string text = slurp(base);
+  text.insert(text.find("[probe.noise]"), type);
+  const std::string map = "map = \"maps/plc-indexer.toml\"";
+  if (const auto at = text.find(map); at != std::string::npos)
+    text.replace(at, map.size(), "map = \"" FOGCAL_SOURCE_DIR "/benches/maps/plc-indexer.toml\"");
+  std::ofstream(out) << text;
+  return out.string();
+}
+
+// The done-when of issue 13: the full plan on fogcal-sim serving the PLC-shaped register map
+// (benches/maps/plc-indexer.toml, docs/turntable-maps.md: integer positions in 0.0001°, a pulsed
+// start coil and a done bit, no sequence number, no rate mode, no watchdog, no raw encoder counts)
+// with a probe of a type of its own, channels mapped and signed. The run says at bring-up what the
+// map cannot guarantee and that the probe's reported type agrees, stores the frames in the probe
+// frame, and solves within the noise of the simulator's truth (which is in the probe frame).
+TEST_F(RunEndToEnd, FullPlanOnAPlcIndexerMapWithAMappedProbeTypeMatchesTheTruth) {
+  const std::string bench = with_probe_type(FOGCAL_SOURCE_DIR "/benches/sim-plc.toml", kRotatedType, dir_ / "bench.toml");
+  auto sim = std::make_unique<SimProcess>(std::vector<std::string>{"--bench", bench, "--seed", "11", "--noise", "default",
+                                                                   "--time-scale", "100", "--truth-out", truth_});
   std::vector<std::string> args = run_args(*sim, FOGCAL_SOURCE_DIR "/plans/six-position-24.toml", false);
-  const auto bench = std::find(args.begin(), args.end(), "--bench");
-  ASSERT_NE(bench, args.end());
-  *(bench + 1) = FOGCAL_SOURCE_DIR "/benches/sim-plc.toml";
+  ASSERT_EQ(args[2], "--bench");
+  args[3] = bench;
   Child run = spawn(args, (dir_ / "run.log").string());
   ASSERT_EQ(wait_for(run, std::chrono::seconds(300)), 0) << slurp(run.output_path);
   const std::string log = slurp(run.output_path);
   EXPECT_NE(log.find("map 'plc-indexer'"), std::string::npos) << log;
   EXPECT_NE(log.find("no command sequence number"), std::string::npos) << log;
+  EXPECT_NE(log.find("reports its type (protocol 1.2): its channels' scales, mapping and temperature scale agree"),
+            std::string::npos)
+      << log;
+  const std::unique_ptr<bench::RunStore> store = bench::RunStore::open(store_);
+  const std::int64_t id = *store->latest_run();
+  const bench::RunHeader h = store->run(id);
+  EXPECT_EQ(h.probe_type.nominal().accel, Eigen::Vector3d(20000.0, 20000.0, 10000.0));
+  EXPECT_EQ(h.probe_type.gyro.axis[1], (model::ChannelAxis{1, -1}));
+  // The stored frames are in the probe frame: at the first point (+X up, docs/conventions.md
+  // §Positions) the accelerometer along x sees +g at x's nominal scale, whichever channel
+  // carried it; the temperature is the World's (25 °C ambient), not the raw 1/256 °C counts.
+  const bench::StepRecord first = store->steps(id).front();
+  ASSERT_EQ(std::get<calib::StaticPoint>(first.summary).up, model::UpAxis::PlusX);
+  std::vector<wire::probe::DataFrame> frames;
+  store->for_each_frame(id, 0, -1, [&](const wire::probe::DataFrame& f) { frames.push_back(f); });
+  ASSERT_FALSE(frames.empty());
+  const double g_counts = 9.79 * 20000.0 * 0.1;  // per frame, within the 6′ tilt and the biases
+  EXPECT_NEAR(frames.back().accel[0], g_counts, 0.01 * g_counts);
+  EXPECT_NEAR(frames.back().accel[2], 0.0, 0.01 * g_counts);
+  EXPECT_NEAR(0.01 * frames.back().gyro_temperature_cdeg, 25.0, 5.0);
   check_solution();
+}
+
+// A probe of protocol 1.2 whose reported type is not the declared one is refused at bring-up,
+// in one line naming the channel, before anything is written (exit 2). The same probe answering
+// as a 1.1 probe reports nothing: the run starts, says the type is unchecked, and the declared
+// sign of the gyro carrying x (up in the first turn) holds it at that turn, naming the channel.
+TEST_F(RunEndToEnd, AProbeReportingAnotherTypeIsRefusedAndA1_1ProbeIsHeldAtTheFirstTurn) {
+  const std::string simulated = with_probe_type(FOGCAL_SOURCE_DIR "/benches/sim.toml", kRotatedType, dir_ / "sim.toml");
+  std::string declared_type = kRotatedType;
+  declared_type.replace(declared_type.find("\"+x\"]"), 5, "\"-x\"]");  // gyro channel 2 declared −x
+  const std::string declared = with_probe_type(FOGCAL_SOURCE_DIR "/benches/sim.toml", declared_type, dir_ / "declared.toml");
+  {
+    auto sim = std::make_unique<SimProcess>(std::vector<std::string>{"--bench", simulated, "--seed", "11", "--noise", "default",
+                                                                     "--time-scale", "100", "--truth-out", truth_});
+    std::vector<std::string> args = run_args(*sim, short_plan(200), false);
+    args[3] = declared;
+    Child run = spawn(args, (dir_ / "refused.log").string());
+    ASSERT_EQ(wait_for(run, std::chrono::seconds(60)), 2) << slurp(run.output_path);
+    const std::string out = slurp(run.output_path);
+    EXPECT_NE(out.find(declared + ": probe SIM-11 on tcp://"), std::string::npos) << out;
+    EXPECT_NE(out.find(" is not of the type [probe.type] declares: gyro channel 2: the probe reports it measures +x, "
+                       "[probe.type] declares -x"),
+              std::string::npos)
+        << out;
+    EXPECT_FALSE(fs::exists(store_));  // nothing written
+  }
+  auto sim = std::make_unique<SimProcess>(std::vector<std::string>{"--bench", simulated, "--seed", "11", "--noise", "default",
+                                                                   "--time-scale", "100", "--truth-out", truth_,
+                                                                   "--fault", "probe-identify-minor 1"});
+  std::vector<std::string> args = run_args(*sim, short_plan(200), false);
+  args[3] = declared;
+  Child run = spawn(args, (dir_ / "run.log").string());
+  ASSERT_EQ(wait_for(run, std::chrono::seconds(240)), 3) << slurp(run.output_path);
+  const std::string log = slurp(store_ + ".log");
+  EXPECT_NE(log.find("reports no type (protocol 1.1): [probe.type]'s scales, channel mapping and temperature scale are "
+                     "taken as declared, unchecked"),
+            std::string::npos)
+      << log;
+  EXPECT_NE(log.find("-> Held: step 5, the turn with +X up: "), std::string::npos) << log;
+  EXPECT_NE(log.find("gyro x (the frame's gyro channel 2, declared -x)"), std::string::npos) << log;
 }
 
 TEST_F(RunEndToEnd, SingleAxisTableOverRtuWithHandFlips) {

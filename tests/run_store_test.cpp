@@ -50,8 +50,13 @@ bench::RunHeader sample_header(std::size_t steps) {
   h.site.latitude = 0.5352924;
   h.site.height = 512.25;
   h.site.surveyed_gravity = 9.7912345678901234;
-  h.nominal.accel = 10197.162129779282;
-  h.nominal.gyro = 2062648.0624709637;
+  // A type of its own: per-channel scales, mapped and signed channels, another temperature scale.
+  h.probe_type.accel.counts_per_unit = {10197.162129779282, 10197.5, 20394.324259558564};
+  h.probe_type.accel.axis = {{{1, -1}, {0, +1}, {2, +1}}};
+  h.probe_type.gyro.counts_per_unit = {2062648.0624709637, 1031324.0312354819, 2062648.0624709637};
+  h.probe_type.gyro.axis = {{{2, +1}, {1, -1}, {0, -1}}};
+  h.probe_type.temperature_degc_per_count = 1.0 / 256.0;
+  h.probe_type.temperature_offset_degc = -40.0;
   h.sample_rate = 10.0;
   h.step_count = steps;
   return h;
@@ -227,8 +232,11 @@ TEST(RunStore, HeaderRoundTrip) {
   EXPECT_TRUE(same_bits(r.site.height, h.site.height));
   ASSERT_TRUE(r.site.surveyed_gravity);
   EXPECT_TRUE(same_bits(*r.site.surveyed_gravity, *h.site.surveyed_gravity));
-  EXPECT_TRUE(same_bits(r.nominal.accel, h.nominal.accel));
-  EXPECT_TRUE(same_bits(r.nominal.gyro, h.nominal.gyro));
+  EXPECT_TRUE(r.probe_type.same_as(h.probe_type));  // exactly: doubles compared bit for bit
+  for (std::size_t c = 0; c < 3; ++c) {
+    EXPECT_TRUE(same_bits(r.probe_type.accel.counts_per_unit[c], h.probe_type.accel.counts_per_unit[c]));
+    EXPECT_TRUE(same_bits(r.probe_type.gyro.counts_per_unit[c], h.probe_type.gyro.counts_per_unit[c]));
+  }
   EXPECT_EQ(r.sample_rate, 10.0);
   EXPECT_EQ(r.step_count, 36u);
   EXPECT_FALSE(s->run(id2).site.surveyed_gravity);
@@ -550,24 +558,34 @@ TEST(RunStore, SchemaIsVersionedWalAndIdentified) {
     return v;
   };
   EXPECT_EQ(pragma("PRAGMA application_id"), std::to_string(0x46474331));
-  EXPECT_EQ(pragma("PRAGMA user_version"), "3");
+  EXPECT_EQ(pragma("PRAGMA user_version"), "4");
   EXPECT_EQ(pragma("PRAGMA journal_mode"), "wal");
   EXPECT_EQ(pragma("SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE type = 'table' "
                    "ORDER BY name)"),
             "attitude_frames,events,frame_chunks,runs,solutions,steps,uploads,verifications");
   // A newer schema is refused, naming the file.
-  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 4", nullptr, nullptr, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 5", nullptr, nullptr, nullptr), SQLITE_OK);
   sqlite3_close(db);
   EXPECT_EQ(error_of([&] { RunStore::open(path); }),
-            path + ": run store schema version 4 is newer than this fogcal reads (3)");
+            path + ": run store schema version 5 is newer than this fogcal reads (4)");
 }
 
-// Makes a store what an older fogcal wrote: version 2 (fogcal 0.1 with solutions and uploads:
-// `steps` without stations, no attitude frames, no verifications) or version 1 (neither
-// solutions nor uploads). The `steps` table as those versions created it.
+// Makes a store what an older fogcal wrote: version 3 (no runs.probe_type), version 2 (fogcal 0.1
+// with solutions and uploads: `steps` without stations, no attitude frames, no verifications) or
+// version 1 (neither solutions nor uploads). The `steps` table as those versions created it.
 void make_older(const std::string& path, int version) {
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  if (version == 3) {
+    char* err = nullptr;
+    EXPECT_EQ(sqlite3_exec(db, "BEGIN; ALTER TABLE runs DROP COLUMN probe_type; PRAGMA user_version = 3; COMMIT;", nullptr,
+                           nullptr, &err),
+              SQLITE_OK)
+        << (err ? err : "");
+    sqlite3_free(err);
+    sqlite3_close(db);
+    return;
+  }
   const std::string v2_columns =
       "run, step, attempt, kind, up, heading_rad, azimuth_rad, inclination_rad, toolface_rad, samples, duration_s, "
       "start_time_s, accel_x_counts_per_s, accel_y_counts_per_s, accel_z_counts_per_s, gyro_x_counts_per_s, "
@@ -578,6 +596,7 @@ void make_older(const std::string& path, int version) {
       "accel_z_counts, first_sequence, last_sequence, crc_errors, frames_missing, completed_at";
   std::string sql = R"sql(
 BEGIN;
+ALTER TABLE runs DROP COLUMN probe_type;
 DROP TABLE verifications;
 DROP TABLE attitude_frames;
 CREATE TABLE steps_old (
@@ -664,7 +683,36 @@ TEST(RunStore, Version2StoreIsMigrated) {
     EXPECT_TRUE(s->verifications().empty());
     EXPECT_TRUE(s->attitude_frames(id, 0, 0).empty());
   }
-  EXPECT_EQ(user_version(path), 3);
+  EXPECT_EQ(user_version(path), 4);
+}
+
+// A version-3 store gains runs.probe_type: its runs read as the simulated type's mapping and
+// temperature scale with their two nominal columns for all three channels (what a version-3
+// fogcal meant by them), and a new run keeps its whole type.
+TEST(RunStore, Version3StoreIsMigrated) {
+  TempDir d;
+  const std::string path = d.file("v3.db");
+  std::int64_t id = 0;
+  {
+    auto s = RunStore::open(path);
+    bench::RunHeader h = sample_header(3);
+    h.probe_type.accel.counts_per_unit.fill(20000.0);
+    h.probe_type.gyro.counts_per_unit.fill(1.0e6);
+    id = s->begin_run(h);
+  }
+  make_older(path, 3);
+  ASSERT_EQ(user_version(path), 3);
+  auto s = RunStore::open_existing(path);
+  EXPECT_EQ(user_version(path), 4);
+  const bench::RunHeader old = s->run(id);
+  EXPECT_EQ(old.probe_type.nominal().accel, Eigen::Vector3d::Constant(20000.0));
+  EXPECT_EQ(old.probe_type.nominal().gyro, Eigen::Vector3d::Constant(1.0e6));
+  EXPECT_TRUE(old.probe_type.gyro.is_identity() && old.probe_type.accel.is_identity());
+  EXPECT_EQ(old.probe_type.temperature_degc_per_count, 0.01);
+  bench::RunHeader h = sample_header(3);  // mapped, signed, per-channel scales
+  const std::int64_t next = s->begin_run(h);
+  EXPECT_TRUE(s->run(next).probe_type.same_as(h.probe_type));
+  EXPECT_FALSE(s->run(next).probe_type.gyro.is_identity());
 }
 
 // Verification stations, the probe's attitude frames and verifications are kept: a station is a

@@ -118,7 +118,7 @@ TEST(Sequencer, SingleAxisWrongFlipsAreCaughtAndNoPointIsInTheWrongPosition) {
                           [](const std::string& e) { return e.rfind("wrong flip", 0) == 0; }),
             2);
   const calib::Observations obs = b.store.observations(id);
-  const double g_counts = b.world.config().site.gravity() * model::NominalScales{}.accel;
+  const double g_counts = b.world.config().site.gravity() * model::NominalScales::kSimulatedAccel;
   for (const calib::StaticPoint& p : obs.points) {
     const int k = model::axis_index(p.up);
     EXPECT_NEAR(p.accel_rate[k] / g_counts, model::axis_sign(p.up), 0.01) << model::to_string(p.up);
@@ -480,7 +480,7 @@ Position gyro_reversed(Position p, int axis) {
 }
 
 std::string check(const Position& p) {
-  return bench::check_turn_wiring(p.turn, model::NominalScales{}, p.points, 0.1).value_or("");
+  return bench::check_turn_wiring(p.turn, model::ProbeType{}, p.points, 0.1).value_or("");
 }
 
 TEST(Wiring, ACorrectBenchPassesOverSeeds) {

@@ -72,7 +72,10 @@ inline FilledRun fill_store(bench::RunStore& store, sim::World& world, const cal
   h.turntable = "in-process world";
   h.probe_link = "in-process world";
   h.site = filled.observations.site;
-  h.nominal = filled.observations.nominal;
+  for (std::size_t a = 0; a < 3; ++a) {  // the simulated type: channel a is probe axis a
+    h.probe_type.accel.counts_per_unit[a] = filled.observations.nominal.accel[static_cast<Eigen::Index>(a)];
+    h.probe_type.gyro.counts_per_unit[a] = filled.observations.nominal.gyro[static_cast<Eigen::Index>(a)];
+  }
   h.sample_rate = world.config().probe.sample_rate;
   h.step_count = plan.steps.size();
   filled.run = store.begin_run(h);

@@ -1,6 +1,8 @@
 // Wire codecs: 32-bit register values in every word order, probe packets, the streaming decoder.
 #include <gtest/gtest.h>
 
+#include <cstring>
+
 #include <cmath>
 #include <limits>
 #include <random>
@@ -209,19 +211,97 @@ TEST(ProbeFrame, IdentityOfProtocol1_1AndCompatibility) {
   EXPECT_EQ(back->protocol_minor, 0);
   EXPECT_FALSE(back->coefficient_file);
   EXPECT_EQ(back->serial_number, "SIM-9");
-  // A later minor appends more: the fields known here still read, the rest is ignored.
+  // A later minor appends more: the fields known here still read, the rest is ignored (minor 3
+  // after 1.2's probe type, "not known": 71 zero bytes).
   probe::Packet later = probe::Packet{static_cast<std::uint8_t>(probe::Type::Identity), {}};
   later.payload.assign(bytes.begin() + 4, bytes.end() - 2);
-  later.payload[at] = 2;
+  later.payload[at] = 3;
+  later.payload.insert(later.payload.end(), probe::kReportedProbeTypeSize, 0);
   later.payload.insert(later.payload.end(), {0xAB, 0xCD, 0xEF});
   const auto newer = probe::decode_identity(later);
   ASSERT_TRUE(newer);
-  EXPECT_EQ(newer->protocol_minor, 2);
+  EXPECT_EQ(newer->protocol_minor, 3);
   EXPECT_EQ(newer->coefficient_file, f);
+  ASSERT_TRUE(newer->probe_type);
+  EXPECT_FALSE(newer->probe_type->known);
   EXPECT_EQ(newer->firmware, "fogcal-sim 0.1.0");
   // Cut inside the appended fields: malformed.
   later.payload.resize(at + 10);
   EXPECT_FALSE(probe::decode_identity(later));
+}
+
+// Protocol 1.2 appends the probe's type: per channel its scale and its signed probe axis, and the
+// temperature scale, at the offsets docs/probe-protocol.md gives; a 1.1 reply still decodes
+// (without a type), and what is not a type is malformed.
+TEST(ProbeFrame, IdentityOfProtocol1_2CarriesTheProbeType) {
+  probe::Identity id = identity(50, 10, "SIM-9", "fogcal-sim 0.1.0");
+  id.protocol_minor = 2;
+  id.coefficient_file = probe::StoredCoefficientFile{};
+  probe::ReportedProbeType t;
+  t.known = true;
+  t.gyro_counts_per_rad = {1.0e6, 2062648.0624709637, 1.0e6};
+  t.accel_counts_per_m_per_s2_s = {20000.0, 20000.0, 10000.0};
+  t.gyro_axes = {0x02, 0x81, 0x00};   // +z, -y, +x
+  t.accel_axes = {0x01, 0x00, 0x82};  // +y, +x, -z
+  t.temperature_degc_per_count = 1.0 / 256.0;
+  t.temperature_offset_degc = -40.0;
+  id.probe_type = t;
+  const auto bytes = probe::encode_identity(id);
+  StreamDecoder d;
+  d.feed(bytes);
+  auto p = d.next();
+  ASSERT_TRUE(p);
+  const std::size_t b = 5 + 1 + 5 + 1 + 16 + 1 + probe::kStoredCoefficientFileSize;
+  ASSERT_EQ(p->payload.size(), b + probe::kReportedProbeTypeSize);
+  EXPECT_EQ(probe::decode_identity(*p), id);
+  EXPECT_EQ(p->payload[b], 1);
+  const auto f64 = [&](std::size_t at) {
+    double v = 0.0;
+    const std::uint64_t bits = probe::get_u64(&p->payload[at]);
+    std::memcpy(&v, &bits, sizeof v);
+    return v;
+  };
+  EXPECT_EQ(f64(b + 1), 1.0e6);
+  EXPECT_EQ(f64(b + 9), 2062648.0624709637);
+  EXPECT_EQ(f64(b + 41), 10000.0);
+  EXPECT_EQ(p->payload[b + 49], 0x02);
+  EXPECT_EQ(p->payload[b + 50], 0x81);
+  EXPECT_EQ(p->payload[b + 54], 0x82);
+  EXPECT_EQ(f64(b + 55), 1.0 / 256.0);
+  EXPECT_EQ(f64(b + 63), -40.0);
+  // The longest identity (64-byte strings) still fits a packet.
+  probe::Identity longest = id;
+  longest.serial_number.assign(64, 'S');
+  longest.firmware.assign(64, 'F');
+  EXPECT_EQ(probe::encode_identity(longest).size(), probe::kHeaderSize + 252 + probe::kTrailerSize);
+  // Malformed: an axis byte with another bit, axis 3, a scale of 0 or NaN, a temperature scale of
+  // 0, a flag of 2, a non-zero byte in an unknown type, a reply cut inside the type.
+  const probe::Packet good{static_cast<std::uint8_t>(probe::Type::Identity),
+                           std::vector<std::uint8_t>(bytes.begin() + 4, bytes.end() - 2)};
+  const auto broken = [&](auto change) {
+    probe::Packet q = good;
+    change(q.payload);
+    return !probe::decode_identity(q);
+  };
+  EXPECT_TRUE(broken([&](auto& v) { v[b + 49] = 0x42; }));
+  EXPECT_TRUE(broken([&](auto& v) { v[b + 52] = 0x03; }));
+  EXPECT_TRUE(broken([&](auto& v) { std::fill_n(v.begin() + static_cast<std::ptrdiff_t>(b + 1), 8, 0); }));
+  EXPECT_TRUE(broken([&](auto& v) { v[b + 39] = 0xF8; v[b + 40] = 0x7F; }));  // the 2nd accel scale: a NaN
+  EXPECT_TRUE(broken([&](auto& v) { std::fill_n(v.begin() + static_cast<std::ptrdiff_t>(b + 55), 8, 0); }));
+  EXPECT_TRUE(broken([&](auto& v) { v[b] = 2; }));
+  EXPECT_TRUE(broken([&](auto& v) { v[b] = 0; }));  // "not known" with fields
+  EXPECT_TRUE(broken([&](auto& v) { v.resize(b + 70); }));
+  EXPECT_FALSE(broken([&](auto& v) { v.push_back(0x55); }));  // a later minor's bytes: ignored
+  // A 1.1 reply decodes with no type.
+  probe::Identity v11 = id;
+  v11.protocol_minor = 1;
+  const auto back = probe::decode_identity(probe::Packet{static_cast<std::uint8_t>(probe::Type::Identity), [&] {
+    const auto e = probe::encode_identity(v11);
+    return std::vector<std::uint8_t>(e.begin() + 4, e.end() - 2);
+  }()});
+  ASSERT_TRUE(back);
+  EXPECT_FALSE(back->probe_type);
+  EXPECT_EQ(back->protocol_minor, 1);
 }
 
 TEST(StreamDecoder, ByteAtATimeAndGarbage) {

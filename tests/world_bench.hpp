@@ -269,7 +269,7 @@ class MemoryStore : public bench::RunStore {
   calib::Observations observations(std::int64_t id) const override {
     calib::Observations obs;
     obs.site = run(id).site;
-    obs.nominal = run(id).nominal;
+    obs.nominal = run(id).probe_type.nominal();
     for (const auto& r : steps(id)) {
       if (r.noise_record) continue;
       if (const auto* p = std::get_if<calib::StaticPoint>(&r.summary)) obs.points.push_back(*p);

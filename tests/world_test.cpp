@@ -256,7 +256,7 @@ void check_full_turn(int axis, UpAxis up, double delta,
   for (int s = 0; s + 1 < 6; ++s) earth += integrate(earth_b, knots[s], knots[s + 1], 400);
   const Eigen::Vector3d angle_b = axis_body[axis] * delta + earth;
   const Eigen::Vector3d expected = cs.gyro.scale.asDiagonal() * (cs.gyro.axes * angle_b);
-  const double scale = cs.nominal.gyro * kTwoPi;  // ≈1.3e7 counts
+  const double scale = cs.nominal.gyro.maxCoeff() * kTwoPi;  // ≈1.3e7 counts
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(sum[i], expected[i], 1e-9 * scale) << i;
   // The earth-rate part (hundreds to thousands of counts, vs the 1.3e-2 count tolerance) is really
   // in there: without it the check fails.

@@ -121,14 +121,14 @@ int main(int argc, char** argv) {
     std::optional<bench::BenchFile> bench_file;
     std::optional<wire::map::RegisterMap> map;
     sim::ChamberOptions chamber;
-    model::NominalScales probe_type;  // the bench file's [probe.type], else the simulated type
+    model::ProbeType probe_type;  // the bench file's [probe.type], else the simulated type
     if (!bench_path.empty()) {
       bench_file = bench::load_bench(bench_path);
       const bench::BenchFile& b = *bench_file;
       const bench::SimulatorConfig& s = b.simulator;
       auto given = [&](const char* option) { return app.count(option) > 0; };
       site = b.site;
-      probe_type = b.probe.nominal;
+      probe_type = b.probe.type;
       if (!given("--seed") && s.seed) seed = *s.seed;
       if (!given("--noise") && s.noise) noise = *s.noise;
       if (!given("--time-scale") && s.time_scale) time_scale = *s.time_scale;
@@ -155,7 +155,7 @@ int main(int argc, char** argv) {
     wo.seed = seed;
     wo.noise = sim::parse_noise_preset(noise);
     wo.stand_axes = stand_axes;
-    wo.nominal = probe_type;
+    wo.nominal = probe_type.nominal();
     wo.temperature_dependent = temperature_dependent;
     if (site) {
       wo.latitude = site->latitude;
@@ -185,6 +185,7 @@ int main(int argc, char** argv) {
     o.chamber_port = chamber_port;
     o.output_rate_hz = rate;
     o.map = map;
+    o.probe_type = probe_type;
 
     if (!truth_out.empty()) {
       std::ofstream f(truth_out);

@@ -1,3 +1,4 @@
+#include "fogcal/bench/probe_frame.hpp"
 #include "simulator.hpp"
 
 #include <netinet/in.h>
@@ -163,7 +164,8 @@ void Simulator::emit_frame(const Frame& f) {
     sums_[i] = 0.0;
     (i < 3 ? out.gyro[i] : out.accel[i - 3]) = static_cast<std::int32_t>(whole);
   }
-  const auto cdeg = static_cast<std::int16_t>(std::lround(temperature_sum_ / accumulated_ * 100.0));
+  const double block_degc = temperature_sum_ / accumulated_;
+  const auto cdeg = static_cast<std::int16_t>(std::lround(block_degc * 100.0));
   out.gyro_temperature_cdeg = out.accel_temperature_cdeg = cdeg;
   out.status = coeff_image_ ? 0 : probe::data_status::kCoefficientsInvalid;
   temperature_sum_ = 0.0;
@@ -175,7 +177,11 @@ void Simulator::emit_frame(const Frame& f) {
     ++frames_stalled_;
     return;
   }
-  auto bytes = probe::encode_data(out);
+  // What goes on the wire: the type's channels (the probe's firmware maps them back before it
+  // applies its coefficients, as the attitude above did on the probe-frame counts).
+  const probe::DataFrame sent =
+      options_.probe_type.is_canonical_form() ? out : bench::to_channel_frame(out, block_degc, block_degc, options_.probe_type);
+  auto bytes = probe::encode_data(sent);
   if (corrupt_rate_ > 0.0 && std::uniform_real_distribution<double>(0.0, 1.0)(fault_rng_) < corrupt_rate_) {
     const std::size_t at = 2 + fault_rng_() % (bytes.size() - 2);
     bytes[at] = static_cast<std::uint8_t>(bytes[at] ^ (1 + fault_rng_() % 255));
@@ -221,7 +227,7 @@ void Simulator::probe_command(Output& from, const probe::Packet& p) {
       id.sample_rate_hz = static_cast<std::uint16_t>(id.base_rate_hz / base_per_output_);
       id.serial_number = serial();
       id.firmware = std::string("fogcal-sim ") + FOGCAL_VERSION;
-      id.protocol_minor = probe::kProtocolMinor;  // 1.1: which coefficient file it runs
+      id.protocol_minor = identify_minor_;  // 1.1: which coefficient file it runs; 1.2: its type
       probe::StoredCoefficientFile f;
       if (coeff_image_) {
         f.valid = true;
@@ -232,6 +238,7 @@ void Simulator::probe_command(Output& from, const probe::Packet& p) {
         f.source_sha256 = coeff_image_->source_sha256;
       }
       id.coefficient_file = f;
+      if (id.protocol_minor >= 2) id.probe_type = bench::reported_type(options_.probe_type);
       reply(probe::encode_identity(id));
       return;
     }
@@ -632,6 +639,15 @@ const std::vector<Simulator::ControlCommand>& Simulator::control_commands() {
          const int n = argument<int>(in, 1, 0, kMaxCount, "expected a count");
          std::lock_guard lock(s.probe_mutex_);
          s.coeff_corrupt_writes_ = n;
+         return std::string("ok");
+       }},
+      {"probe-identify-minor", "N",
+       "the probe answers Identify as a probe of protocol 1.N (0, 1 or 2, the default): 1.0 without the coefficient "
+       "file, 1.1 without its type",
+       [](Simulator& s, In& in) {
+         const int n = argument<int>(in, std::nullopt, 0, wire::probe::kProtocolMinor, "expected a minor version 0..2");
+         std::lock_guard lock(s.probe_mutex_);
+         s.identify_minor_ = static_cast<std::uint8_t>(n);
          return std::string("ok");
        }},
       {"probe-stall", "MS", "the probe sends nothing for MS ms (its sequence goes on: a gap)",

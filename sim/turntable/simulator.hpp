@@ -2,6 +2,7 @@
 // fogcal-sim: one World, the stand controller on Modbus (TCP and RTU on a pty), the probe on a
 // pty and TCP, and a line-based control interface for fault injection.
 
+#include "fogcal/model/probe_type.hpp"
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -39,6 +40,10 @@ struct SimOptions {
   int output_rate_hz = 10;  // probe output rate; the World runs at its own (base) rate
   /// `--map FILE`: the stand serves this described map (MappedStand) instead of map v1.
   std::optional<wire::map::RegisterMap> map;
+  /// The simulated probe's type (`--bench FILE`'s [probe.type]): its channels carry the World's
+  /// probe-frame counts mapped, signed and its temperatures scaled as this type declares; its
+  /// Identify (protocol 1.2) reports the type.
+  model::ProbeType probe_type;
 };
 
 class Simulator {
@@ -120,6 +125,7 @@ class Simulator {
   std::uint64_t coeff_refused_ = 0;                // commits refused for an invalid image
   std::string coeff_last_refusal_;                 // why the last one was refused
   int coeff_corrupt_writes_ = 0;                   // fault: damage the next N CoeffWrite chunks
+  std::uint8_t identify_minor_ = wire::probe::kProtocolMinor;  // `probe-identify-minor`: an older probe's Identity
   ProbeAttitude attitude_;                         // the probe's own attitude from the stored file
   std::uint64_t attitude_sent_ = 0;
   int output_rate_hz() const;

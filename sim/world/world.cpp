@@ -74,7 +74,7 @@ model::CoefficientSet random_coefficients(std::mt19937_64& rng, const model::Nom
     return u;
   };
   model::CoefficientSet c = model::CoefficientSet::ideal(nominal);
-  for (int j = 0; j < 3; ++j) c.accel.scale[j] = nominal.accel * (1.0 + 100.0 * kPpm * gauss(rng));
+  for (int j = 0; j < 3; ++j) c.accel.scale[j] = nominal.accel[j] * (1.0 + 100.0 * kPpm * gauss(rng));
   for (int j = 0; j < 3; ++j)
     c.accel.bias[j] = (2.0 * uniform(rng) - 1.0) * 1000.0 * kMicroG * c.accel.scale[j];  // ≤ 1 mg
   c.accel.axes = axes(100.0 * kArcsec);
@@ -82,7 +82,7 @@ model::CoefficientSet random_coefficients(std::mt19937_64& rng, const model::Nom
   for (int i = 0; i < 3; ++i)
     for (int k = 0; k < 3; ++k)
       c.gyro.g_sensitivity(i, k) = 0.05 * gauss(rng) * kDegPerHour / kStandardGravity;
-  for (int i = 0; i < 3; ++i) c.gyro.scale[i] = nominal.gyro * (1.0 + 100.0 * kPpm * gauss(rng));
+  for (int i = 0; i < 3; ++i) c.gyro.scale[i] = nominal.gyro[i] * (1.0 + 100.0 * kPpm * gauss(rng));
   c.gyro.axes = axes(100.0 * kArcsec);
   return c;
 }

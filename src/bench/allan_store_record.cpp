@@ -57,7 +57,9 @@ StoreRecord load_store_record(const std::string& path, const StoreRecordChoice& 
   AllanInputOptions io;
   io.kind = AllanInputKind::counts;
   io.sample_period = 1.0 / h.sample_rate;
-  io.scale = 1.0 / h.nominal.gyro;  // rad per count, the probe type's nominal scale
+  // rad per count, the probe type's nominal scale of the gyro along that probe axis (the stored
+  // frames are in the probe frame: gx is probe axis x, whichever channel carried it)
+  io.scale = 1.0 / h.probe_type.nominal().gyro[static_cast<Eigen::Index>(channel)];
   io.memory_values = memory_values;
   io.threads = threads;
   StoreRecordStream stream(store->read_frames(id, chosen->index, chosen->attempt), channel,

@@ -247,6 +247,60 @@ void read_noise(const Reader& r, const toml::table& t, double sample_rate, calib
   set("accel_bias_instability_ug", 1e6, kMicroG, [&](int i) -> double& { return n.accel[i].bias_instability; });
 }
 
+/// A channel set's scales (a number for the three channels or an array of 3, per channel) and
+/// its mapping (`KEY_channels`: three of "+x" … "-z", a signed permutation).
+void read_channels(const Reader& r, const toml::table& t, const std::string& scale_key, const std::string& map_key,
+                   double min, double max, model::ChannelSet& set) {
+  if (const toml::node* n = t.get(scale_key)) {
+    const std::string field = "probe.type." + scale_key;
+    auto check = [&](const toml::node& v) {
+      if (!(v.is_floating_point() || v.is_integer())) r.fail(&v, field, "must be a number or an array of 3 numbers (channels 0, 1, 2)");
+      const double x = *v.value<double>();
+      if (!std::isfinite(x) || x < min || x > max)
+        r.fail(&v, field, "must be between " + detail::TomlReader::fmt(min) + " and " + detail::TomlReader::fmt(max) + ", got " +
+                              detail::TomlReader::fmt(x));
+      return x;
+    };
+    if (const toml::array* a = n->as_array()) {
+      if (a->size() != 3) r.fail(n, field, "must be a number or an array of 3 numbers (channels 0, 1, 2)");
+      for (std::size_t c = 0; c < 3; ++c) set.counts_per_unit[c] = check(*a->get(c));
+    } else {
+      set.counts_per_unit.fill(check(*n));
+    }
+  }
+  if (const toml::node* n = t.get(map_key)) {
+    const std::string field = "probe.type." + map_key;
+    const toml::array* a = n->as_array();
+    if (!a || a->size() != 3) r.fail(n, field, "must be an array of 3 probe axes, e.g. [\"+x\", \"+y\", \"+z\"] (channels 0, 1, 2)");
+    for (std::size_t c = 0; c < 3; ++c) {
+      const toml::node* v = a->get(c);
+      const auto text = v->value<std::string>();
+      const auto axis = text ? model::parse_channel_axis(*text) : std::nullopt;
+      if (!axis) r.fail(v, field, "channel " + std::to_string(c) + ": must be +x, -x, +y, -y, +z or -z");
+      set.axis[c] = *axis;
+    }
+    for (std::size_t c = 1; c < 3; ++c)
+      for (std::size_t d = 0; d < c; ++d)
+        if (set.axis[c].axis == set.axis[d].axis)
+          r.fail(a->get(c), field,
+                 "channels " + std::to_string(d) + " and " + std::to_string(c) + " both measure probe axis " + "xyz"[set.axis[c].axis] +
+                     " (each axis exactly once)");
+  }
+}
+
+void read_probe_type(const Reader& r, const toml::table& t, model::ProbeType& type) {
+  r.only_keys(t, "probe.type",
+              {"name", "gyro_counts_per_rad", "accel_counts_per_m_per_s2_s", "gyro_channels", "accel_channels",
+               "temperature_degc_per_count", "temperature_offset_degc"});
+  read_channels(r, t, "gyro_counts_per_rad", "gyro_channels", 1.0, 1e12, type.gyro);
+  read_channels(r, t, "accel_counts_per_m_per_s2_s", "accel_channels", 1e-3, 1e12, type.accel);
+  type.temperature_degc_per_count = r.number(t, "temperature_degc_per_count", "probe.type", type.temperature_degc_per_count, -100.0, 100.0);
+  if (std::abs(type.temperature_degc_per_count) < 1e-6)
+    r.fail(t.get("temperature_degc_per_count"), "probe.type.temperature_degc_per_count",
+           "must be at least 1e-06 in size, got " + detail::TomlReader::fmt(type.temperature_degc_per_count));
+  type.temperature_offset_degc = r.number(t, "temperature_offset_degc", "probe.type", type.temperature_offset_degc, -1000.0, 1000.0);
+}
+
 void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
   r.only_keys(t, "probe",
               {"uri", "sample_rate_hz", "command_timeout_ms", "frame_timeout_ms", "max_crc_errors_per_point", "gyro_limit_deg_per_s",
@@ -269,10 +323,8 @@ void read_probe(const Reader& r, const toml::table& t, ProbeConfig& p) {
   if (p.rest_rate_deg_per_s >= p.gyro_limit_deg_per_s)
     r.fail(t.get("rest_rate_deg_per_s"), "probe.rest_rate_deg_per_s", "must be below gyro_limit_deg_per_s");
   if (const toml::table* type = r.table(t, "type", "probe", false)) {
-    r.only_keys(*type, "probe.type", {"name", "gyro_counts_per_rad", "accel_counts_per_m_per_s2_s"});
+    read_probe_type(r, *type, p.type);
     p.type_name = r.string(*type, "name", "probe.type").value_or("");
-    p.nominal.gyro = r.number(*type, "gyro_counts_per_rad", "probe.type", p.nominal.gyro, 1.0, 1e12);
-    p.nominal.accel = r.number(*type, "accel_counts_per_m_per_s2_s", "probe.type", p.nominal.accel, 1e-3, 1e12);
   }
   if (const toml::table* noise = r.table(t, "noise", "probe", false)) {
     p.noise.emplace();

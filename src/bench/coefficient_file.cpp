@@ -18,6 +18,7 @@
 #include "fogcal/bench/sha256.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/bench/json_text.hpp"
+#include "probe_type_json.hpp"
 
 namespace fogcal::bench {
 
@@ -37,12 +38,17 @@ struct SiConversion {
 
 SiConversion si_conversion(const std::string& name, const std::string& unit, const model::NominalScales& nominal) {
   const bool accel = name.rfind("accel.", 0) == 0;
+  // "accel.y.scale_error", "gyro.z.scale_error": the axis after the sensor's name
+  const std::size_t dot = name.find('.');
+  const Eigen::Index axis = dot != std::string::npos && dot + 1 < name.size() && name[dot + 1] >= 'x' && name[dot + 1] <= 'z'
+                                ? name[dot + 1] - 'x'
+                                : 0;
   if (unit == "ug") return {"m_per_s2", kMicroG, 0.0};
   if (unit == "arcsec") return {"rad", kArcsec, 0.0};
   if (unit == "deg_per_h") return {"rad_per_s", kDegPerHour, 0.0};
   if (unit == "deg_per_h_per_g") return {"rad_per_s_per_m_per_s2", kDegPerHour / kStandardGravity, 0.0};
-  if (unit == "ppm" && accel) return {"counts_per_s_per_m_per_s2", nominal.accel * kPpm, nominal.accel};
-  if (unit == "ppm") return {"counts_per_rad", nominal.gyro * kPpm, nominal.gyro};
+  if (unit == "ppm" && accel) return {"counts_per_s_per_m_per_s2", nominal.accel[axis] * kPpm, nominal.accel[axis]};
+  if (unit == "ppm") return {"counts_per_rad", nominal.gyro[axis] * kPpm, nominal.gyro[axis]};
   throw std::logic_error("coefficient file: no SI unit for " + name + " [" + unit + "]");
 }
 
@@ -114,7 +120,8 @@ json to_json(const CoefficientFile& f) {
                    {"dof", f.dof},
                    {"chi2_per_dof", f.chi2_per_dof},
                    {"covariance_scale", f.covariance_scale}};
-  j["nominal_scales"] = {{"accel_counts_per_s_per_m_per_s2", f.nominal.accel}, {"gyro_counts_per_rad", f.nominal.gyro}};
+  j["nominal_scales"] = {{"accel_counts_per_s_per_m_per_s2", per_axis_json(f.nominal.accel)},
+                         {"gyro_counts_per_rad", per_axis_json(f.nominal.gyro)}};
   j["uncertainty"] = kUncertaintyNote;
   j["coefficients"] = json::array();
   for (const FileCoefficient& c : f.coefficients) {
@@ -301,8 +308,22 @@ CoefficientFile from_json(const json& j, const std::string& source) {
   f.chi2_per_dof = r.number(sol, "solution", "chi2_per_dof");
   f.covariance_scale = r.number(sol, "solution", "covariance_scale");
   const json& nominal = r.object(j, "", "nominal_scales");
-  f.nominal.accel = r.number(nominal, "nominal_scales", "accel_counts_per_s_per_m_per_s2");
-  f.nominal.gyro = r.number(nominal, "nominal_scales", "gyro_counts_per_rad");
+  // One number (the three probe axes alike) or [x, y, z]; each positive.
+  const auto per_axis = [&](const char* key) {
+    const json& v = r.at(nominal, "nominal_scales", key);
+    const std::string field = std::string("nominal_scales.") + key;
+    Eigen::Vector3d out;
+    if (v.is_array()) {
+      if (v.size() != 3) r.fail(field, "must be a number or an array of 3 numbers (x, y, z)");
+      for (std::size_t a = 0; a < 3; ++a) out[static_cast<Eigen::Index>(a)] = r.number_value(v[a], field);
+    } else {
+      out.setConstant(r.number_value(v, field));
+    }
+    if (!(out.minCoeff() > 0.0)) r.fail(field, "must be positive");
+    return out;
+  };
+  f.nominal.accel = per_axis("accel_counts_per_s_per_m_per_s2");
+  f.nominal.gyro = per_axis("gyro_counts_per_rad");
 
   const auto expected = model::engineering_values(model::CoefficientSet::ideal(f.nominal));
   const json& coefficients = r.array(j, "", "coefficients", expected.size());
@@ -513,13 +534,13 @@ wire::coeff::TemperatureCorrection temperature_correction_of(const model::Coeffi
       unit = kMicroG * c.accel.scale[j];
     } else if (block == &b::kAccelScaleError) {  // Ka = nominal·(1 + e·1 ppm): relative to Ka(T0)
       out = &t.accel_scale;
-      unit = kPpm * c.nominal.accel / c.accel.scale[j];
+      unit = kPpm * c.nominal.accel[j] / c.accel.scale[j];
     } else if (block == &b::kGyroBias) {
       out = &t.gyro_bias;
       unit = kDegPerHour;
     } else {
       out = &t.gyro_scale;
-      unit = kPpm * c.nominal.gyro / c.gyro.scale[j];
+      unit = kPpm * c.nominal.gyro[j] / c.gyro.scale[j];
     }
     for (int k = 0; k < term.degree(); ++k) (*out)[3 * ju + static_cast<std::size_t>(k)] = term.slopes[static_cast<std::size_t>(k)] * unit;
   }

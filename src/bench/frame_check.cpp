@@ -20,13 +20,16 @@ std::string frame_name(const wire::probe::DataFrame& f) { return "frame " + std:
 
 }  // namespace
 
-FrameLimits frame_limits(double period_s, double accel_counts_per_s_per_m_s2, double gyro_counts_per_rad,
-                         double gyro_limit_rad_per_s, double accel_limit_m_per_s2, double rest_rate_rad_per_s) {
+FrameLimits frame_limits(double period_s, const model::NominalScales& nominal, double gyro_limit_rad_per_s,
+                         double accel_limit_m_per_s2, double rest_rate_rad_per_s) {
   FrameLimits l;
   l.period_s = period_s;
-  l.gyro_counts_max = gyro_limit_rad_per_s * gyro_counts_per_rad * period_s;
-  l.accel_counts_max = accel_limit_m_per_s2 * accel_counts_per_s_per_m_s2 * period_s;
-  l.rest_gyro_counts_max = rest_rate_rad_per_s * gyro_counts_per_rad * period_s;
+  for (std::size_t i = 0; i < 3; ++i) {
+    const auto a = static_cast<Eigen::Index>(i);
+    l.gyro_counts_max[i] = gyro_limit_rad_per_s * nominal.gyro[a] * period_s;
+    l.accel_counts_max[i] = accel_limit_m_per_s2 * nominal.accel[a] * period_s;
+    l.rest_gyro_counts_max[i] = rest_rate_rad_per_s * nominal.gyro[a] * period_s;
+  }
   return l;
 }
 
@@ -43,13 +46,13 @@ std::optional<std::string> FrameChecker::check(const wire::probe::DataFrame& f) 
            " (reserved, must be 0)";
   static const char* const axis = "xyz";
   for (std::size_t i = 0; i < 3; ++i) {
-    if (std::abs(static_cast<double>(f.gyro[i])) > limits_.gyro_counts_max)
+    if (std::abs(static_cast<double>(f.gyro[i])) > limits_.gyro_counts_max[i])
       return frame_name(f) + ": gyro " + axis[i] + " counts " + std::to_string(f.gyro[i]) +
-             " beyond what the probe type can measure (±" + std::to_string(std::llround(limits_.gyro_counts_max)) +
+             " beyond what the probe type can measure (±" + std::to_string(std::llround(limits_.gyro_counts_max[i])) +
              " per frame)";
-    if (std::abs(static_cast<double>(f.accel[i])) > limits_.accel_counts_max)
+    if (std::abs(static_cast<double>(f.accel[i])) > limits_.accel_counts_max[i])
       return frame_name(f) + ": accelerometer " + axis[i] + " counts " + std::to_string(f.accel[i]) +
-             " beyond what the probe type can measure (±" + std::to_string(std::llround(limits_.accel_counts_max)) +
+             " beyond what the probe type can measure (±" + std::to_string(std::llround(limits_.accel_counts_max[i])) +
              " per frame)";
   }
   if (f.time_us == 0) return frame_name(f) + ": probe time 0 (the time at the end of a period is after power-up)";
@@ -86,7 +89,7 @@ std::optional<std::string> FrameChecker::check(const wire::probe::DataFrame& f) 
 
 bool FrameChecker::turning(const wire::probe::DataFrame& f) const {
   for (std::size_t i = 0; i < 3; ++i)
-    if (std::abs(static_cast<double>(f.gyro[i])) > limits_.rest_gyro_counts_max) return true;
+    if (std::abs(static_cast<double>(f.gyro[i])) > limits_.rest_gyro_counts_max[i]) return true;
   return false;
 }
 

@@ -149,7 +149,7 @@ struct Range {
 };
 
 Range range_of(Bound b, const calib::Observations& obs, double duration) {
-  const double accel = 10.0 * obs.site.gravity() * obs.nominal.accel, gyro = 20.0 * obs.nominal.gyro;
+  const double accel = 10.0 * obs.site.gravity() * obs.nominal.accel.maxCoeff(), gyro = 20.0 * obs.nominal.gyro.maxCoeff();
   switch (b) {
     case Bound::Heading: return {-720.0, 720.0, false, false, "a plan's headings"};
     case Bound::Encoder: return {-7200.0, 7200.0, false, false, "20 turns"};
@@ -282,8 +282,13 @@ void write_points_csv(std::ostream& out, const calib::Observations& obs) {
   out << "# height_m," << format_site_real(obs.site.height) << "\n";
   out << "# gravity_m_per_s2," << (obs.site.surveyed_gravity ? format_site_real(*obs.site.surveyed_gravity) : "normal")
       << "\n";
-  out << "# nominal_accel_counts_per_s_per_m_per_s2," << format_site_real(obs.nominal.accel) << "\n";
-  out << "# nominal_gyro_counts_per_rad," << format_site_real(obs.nominal.gyro) << "\n";
+  // One value when the three probe axes' nominal scales agree, else x, y, z.
+  const auto per_axis = [](const Eigen::Vector3d& v) {
+    if (v[0] == v[1] && v[1] == v[2]) return format_site_real(v[0]);
+    return format_site_real(v[0]) + "," + format_site_real(v[1]) + "," + format_site_real(v[2]);
+  };
+  out << "# nominal_accel_counts_per_s_per_m_per_s2," << per_axis(obs.nominal.accel) << "\n";
+  out << "# nominal_gyro_counts_per_rad," << per_axis(obs.nominal.gyro) << "\n";
   if (obs.stand_axes != 3) out << "# stand_axes," << obs.stand_axes << "\n";  // absent: 3
   const auto names = header_names();
   for (std::size_t i = 0; i < names.size(); ++i) out << (i ? "," : "") << names[i];
@@ -346,9 +351,11 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
         format_seen = true;
         continue;
       }
-      if (f.size() != 2) r.fail(n, f[0], "expected '# key,value'");
+      const bool per_axis = f[0] == "nominal_accel_counts_per_s_per_m_per_s2" || f[0] == "nominal_gyro_counts_per_rad";
+      if (f.size() != 2 && !(per_axis && f.size() == 4))
+        r.fail(n, f[0], per_axis ? "expected '# key,value' or '# key,x,y,z'" : "expected '# key,value'");
       if (meta.count(f[0])) r.fail(n, f[0], "given twice");
-      meta[f[0]] = f[1];
+      meta[f[0]] = f.size() == 4 ? f[1] + "," + f[2] + "," + f[3] : f[1];
       meta_line[f[0]] = n;
       continue;
     }
@@ -390,22 +397,31 @@ calib::Observations parse_points_csv(std::istream& in, const std::string& source
       if (g != "normal")
         obs.site.surveyed_gravity =
             r.bounded(g, Scale::None, meta_line["gravity_m_per_s2"], "gravity_m_per_s2", 9.7, 9.9, " (or 'normal')");
-      obs.nominal.accel = r.real(need("nominal_accel_counts_per_s_per_m_per_s2"), Scale::None,
-                                 meta_line["nominal_accel_counts_per_s_per_m_per_s2"],
-                                 "nominal_accel_counts_per_s_per_m_per_s2");
-      obs.nominal.gyro = r.real(need("nominal_gyro_counts_per_rad"), Scale::None,
-                                meta_line["nominal_gyro_counts_per_rad"], "nominal_gyro_counts_per_rad");
+      // A nominal scale: one value for the three probe axes, or x, y, z.
+      const auto nominal = [&](const char* key) {
+        const std::string& text = need(key);
+        std::vector<std::string> parts;
+        for (std::size_t at = 0;;) {
+          const std::size_t comma = text.find(',', at);
+          parts.push_back(text.substr(at, comma == std::string::npos ? std::string::npos : comma - at));
+          if (comma == std::string::npos) break;
+          at = comma + 1;
+        }
+        Eigen::Vector3d v;
+        for (Eigen::Index a = 0; a < 3; ++a) {
+          v[a] = r.real(parts[parts.size() == 3 ? static_cast<std::size_t>(a) : 0], Scale::None, meta_line[key], key);
+          if (!(v[a] > 0.0 && v[a] <= kMaxNominal)) r.fail(meta_line[key], key, "must be positive, at most 1e12");
+        }
+        return v;
+      };
+      obs.nominal.accel = nominal("nominal_accel_counts_per_s_per_m_per_s2");
+      obs.nominal.gyro = nominal("nominal_gyro_counts_per_rad");
       // Optional (default 3): a single-axis table's fixture poses differ from a 3-axis stand's.
       if (const auto it = meta.find("stand_axes"); it != meta.end()) {
         if (it->second == "1") obs.stand_axes = 1;
         else if (it->second == "3") obs.stand_axes = 3;
         else r.fail(meta_line["stand_axes"], "stand_axes", "must be 1 or 3, not '" + it->second + "'");
       }
-      if (!(obs.nominal.accel > 0.0 && obs.nominal.accel <= kMaxNominal))
-        r.fail(meta_line["nominal_accel_counts_per_s_per_m_per_s2"], "nominal_accel_counts_per_s_per_m_per_s2",
-               "must be positive, at most 1e12");
-      if (!(obs.nominal.gyro > 0.0 && obs.nominal.gyro <= kMaxNominal))
-        r.fail(meta_line["nominal_gyro_counts_per_rad"], "nominal_gyro_counts_per_rad", "must be positive, at most 1e12");
       continue;
     }
     while (fields.size() > header.size() && fields.back().empty()) fields.pop_back();

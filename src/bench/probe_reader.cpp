@@ -1,5 +1,7 @@
 #include "fogcal/bench/probe_reader.hpp"
 
+#include "fogcal/bench/probe_frame.hpp"
+
 #include <string>
 #include <utility>
 
@@ -19,8 +21,9 @@ HostClock steady_host_clock() {
   return [] { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); };
 }
 
-ProbeReader::ProbeReader(ProbeLink& link, HostClock clock, std::chrono::milliseconds stall_timeout, bool threaded)
-    : link_(link), clock_(std::move(clock)), stall_timeout_(stall_timeout), threaded_(threaded) {}
+ProbeReader::ProbeReader(ProbeLink& link, HostClock clock, std::chrono::milliseconds stall_timeout, bool threaded,
+                         model::ProbeType type)
+    : link_(link), clock_(std::move(clock)), stall_timeout_(stall_timeout), threaded_(threaded), type_(std::move(type)) {}
 
 ProbeReader::~ProbeReader() { stop(); }
 
@@ -67,7 +70,7 @@ void ProbeReader::loop() {
       std::lock_guard lock(mutex_);
       attitude_.insert(attitude_.end(), attitude.begin(), attitude.end());
       if (f) {
-        ReceivedFrame r{*f, clock_(), link_.stats(), std::exchange(attitude_, {})};
+        ReceivedFrame r{to_probe_frame(*f, type_), clock_(), link_.stats(), std::exchange(attitude_, {})};
         last_frame = Clock::now();
         queue_.push_back(std::move(r));
         arrived_.notify_one();
@@ -89,7 +92,7 @@ std::optional<ReceivedFrame> ProbeReader::next(std::chrono::milliseconds wait) {
     if (!running_) throw ProbeLinkError(ProbeLinkError::Kind::ConnectionLost, "probe " + link_.describe() + ": not being read");
     std::optional<wire::probe::DataFrame> f = link_.next_frame(stall_timeout_);
     if (!f) throw stalled(link_, stall_timeout_);
-    return ReceivedFrame{*f, clock_(), link_.stats(), link_.take_attitude_frames()};
+    return ReceivedFrame{to_probe_frame(*f, type_), clock_(), link_.stats(), link_.take_attitude_frames()};
   }
   std::unique_lock lock(mutex_);
   arrived_.wait_for(lock, wait, [&] { return !queue_.empty() || error_ || !running_; });

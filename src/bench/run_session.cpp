@@ -17,6 +17,7 @@
 
 #include "fogcal/bench/link_uri.hpp"
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/probe_frame.hpp"
 #include "fogcal/bench/sha256.hpp"
 
 namespace fogcal::bench {
@@ -111,9 +112,9 @@ void check_resumable(const PreparedRun& p, const std::string& store_path) {
       h.site.gravity() != p.bench.site.gravity())
     throw InputError(run + " was at another site than " + p.request.bench_path +
                      " describes (latitude, height or gravity differ)");
-  if (h.nominal.gyro != p.bench.probe.nominal.gyro || h.nominal.accel != p.bench.probe.nominal.accel)
+  if (!h.probe_type.same_as(p.bench.probe.type))
     throw InputError(run + " was of another probe type than " + p.request.bench_path +
-                     " describes ([probe.type]: the nominal scales differ)");
+                     " describes ([probe.type]: the nominal scales, the channels' mapping or the temperature scale differ)");
 }
 
 }  // namespace
@@ -310,6 +311,20 @@ void RunSession::connect_and_begin(Turntable& stand, ProbeLink& probe) {
   } catch (const ProbeLinkError& e) {
     unreachable("probe", probe_uri, e.what());
   }
+  // The probe's own word on its type (Identify, protocol 1.2) against the bench file's
+  // (docs/probe-protocol.md §Identity): a disagreement is refused before anything is acquired.
+  if (identity.probe_type && identity.probe_type->known) {
+    if (const auto why = type_disagreement(p_.bench.probe.type, *identity.probe_type))
+      throw InputError(p_.request.bench_path + ": probe " + identity.serial_number + " on " + probe.describe() +
+                       " is not of the type [probe.type] declares: " + *why);
+    record("probe " + identity.serial_number + " reports its type (protocol 1." + std::to_string(identity.protocol_minor) +
+           "): its channels' scales, mapping and temperature scale agree with [probe.type]");
+  } else {
+    record("probe " + identity.serial_number + " reports no type (protocol 1." + std::to_string(identity.protocol_minor) +
+           (identity.probe_type ? ", type not known" : "") +
+           "): [probe.type]'s scales, channel mapping and temperature scale are taken as declared, unchecked; a wrong "
+           "sign or axis, or a gyro scale off by more than the turn tolerance, holds the run at its first turn");
+  }
   if (p_.request.check) p_.request.check(p_.bench, p_.plan, identity, stand);
   if (p_.resumed) {
     const RunHeader h = store_->run(run_);
@@ -330,7 +345,7 @@ void RunSession::connect_and_begin(Turntable& stand, ProbeLink& probe) {
     h.turntable = stand.describe();
     h.probe_link = probe.describe();
     h.site = p_.bench.site;
-    h.nominal = p_.bench.probe.nominal;  // [probe.type]: what the solvers and the Allan input convert with
+    h.probe_type = p_.bench.probe.type;  // [probe.type]: what the stored frames are mapped with, the solvers and the Allan input convert with
     h.sample_rate = p_.plan.sample_rate;
     h.step_count = p_.plan.steps.size();
     h.stand_axes = stand.axis_count();

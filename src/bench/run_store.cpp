@@ -17,13 +17,14 @@
 
 #include "fogcal/bench/sha256.hpp"
 #include "fogcal/bench/json_text.hpp"
+#include "probe_type_json.hpp"
 
 namespace fogcal::bench {
 
 namespace {
 
 constexpr std::int32_t kApplicationId = 0x46474331;  // "FGC1"
-constexpr int kSchemaVersion = 3;  // 2: solutions and uploads; 3: stations, attitude frames, verifications (older stores are migrated)
+constexpr int kSchemaVersion = 4;  // 2: solutions and uploads; 3: stations, attitude frames, verifications; 4: runs.probe_type (older stores are migrated)
 constexpr std::size_t kMaxFramesPerChunk = 4096;     // bounds the memory a streaming read needs
 
 const char* const kSchema = R"sql(
@@ -234,8 +235,8 @@ Eigen::MatrixXd matrix_of(const nlohmann::json& j, std::size_t n) {
 
 nlohmann::json solution_json(const calib::FullFitResult& f) {
   nlohmann::json j;
-  j["nominal"] = {{"accel_counts_per_s_per_m_per_s2", f.coefficients.nominal.accel},
-                  {"gyro_counts_per_rad", f.coefficients.nominal.gyro}};
+  j["nominal"] = {{"accel_counts_per_s_per_m_per_s2", per_axis_json(f.coefficients.nominal.accel)},
+                  {"gyro_counts_per_rad", per_axis_json(f.coefficients.nominal.gyro)}};
   j["values"] = nlohmann::json::array();
   for (const calib::EstimatedValue& v : f.values)
     j["values"].push_back({{"name", v.name}, {"unit", v.unit}, {"estimate", v.value}, {"sigma", v.sigma},
@@ -277,8 +278,8 @@ nlohmann::json solution_json(const calib::FullFitResult& f) {
 calib::FullFitResult solution_from_json(const nlohmann::json& j) {
   calib::FullFitResult f;
   model::NominalScales nominal;
-  nominal.accel = j.at("nominal").at("accel_counts_per_s_per_m_per_s2").get<double>();
-  nominal.gyro = j.at("nominal").at("gyro_counts_per_rad").get<double>();
+  nominal.accel = per_axis_from_json(j.at("nominal").at("accel_counts_per_s_per_m_per_s2"));
+  nominal.gyro = per_axis_from_json(j.at("nominal").at("gyro_counts_per_rad"));
   std::vector<model::EngineeringValue> ev;
   for (const auto& v : j.at("values")) {
     calib::EstimatedValue e{v.at("name").get<std::string>(), v.at("unit").get<std::string>(),
@@ -433,6 +434,10 @@ class Statement {
   const std::string& path_;
   sqlite3_stmt* stmt_ = nullptr;
 };
+
+// Added by schema version 4: the run's probe type ([probe.type]: per-channel scales, mapping,
+// temperature scale), as JSON (bench::probe_type_json).
+const char* const kSchemaV4 = "ALTER TABLE runs ADD COLUMN probe_type TEXT;";
 
 // ---- the columns of `runs` and `steps`, each listed once ----------------------------------
 // A column is its name (as in kSchema) and how its value is taken from and put into the record.
@@ -614,11 +619,27 @@ const std::vector<Column<RunHeader>>& run_columns() {
       column<RunHeader>("latitude_rad", [](auto& h) { return &h.site.latitude; }),
       column<RunHeader>("height_m", [](auto& h) { return &h.site.height; }),
       column<RunHeader>("surveyed_gravity_m_per_s2", [](auto& h) { return &h.site.surveyed_gravity; }),
-      column<RunHeader>("nominal_accel_counts_per_s_per_m_per_s2", [](auto& h) { return &h.nominal.accel; }),
-      column<RunHeader>("nominal_gyro_counts_per_rad", [](auto& h) { return &h.nominal.gyro; }),
+      // Probe axis x's nominal scales (before schema 4 the three axes'); runs.probe_type has them all.
+      Column<RunHeader>{"nominal_accel_counts_per_s_per_m_per_s2",
+                        [](const RunHeader& h) -> Cell { return h.probe_type.nominal().accel[0]; },
+                        [](RunHeader& h, const Cell& cell) { h.probe_type.accel.counts_per_unit.fill(real_of(cell)); }},
+      Column<RunHeader>{"nominal_gyro_counts_per_rad",
+                        [](const RunHeader& h) -> Cell { return h.probe_type.nominal().gyro[0]; },
+                        [](RunHeader& h, const Cell& cell) { h.probe_type.gyro.counts_per_unit.fill(real_of(cell)); }},
       column<RunHeader>("sample_rate_hz", [](auto& h) { return &h.sample_rate; }),
       column<RunHeader>("step_count", [](auto& h) { return &h.step_count; }),
       column<RunHeader>("stand_axes", [](auto& h) { return &h.stand_axes; }),
+      // Schema 4: the whole probe type (JSON); NULL in a run of an older store, whose type is the
+      // two columns above for all three channels, mapped as the conventions, in 0.01 °C.
+      Column<RunHeader>{"probe_type", [](const RunHeader& h) -> Cell { return probe_type_json(h.probe_type).dump(); },
+                        [](RunHeader& h, const Cell& cell) {
+                          if (std::holds_alternative<std::monostate>(cell)) return;
+                          try {
+                            h.probe_type = probe_type_from_json(nlohmann::json::parse(text_of(cell)));
+                          } catch (const std::exception& e) {
+                            throw BadCell(std::string("a run whose probe type cannot be read (") + e.what() + ")");
+                          }
+                        }},
   };
   return c;
 }
@@ -1110,7 +1131,7 @@ class SqliteRunStore final : public RunStore {
     const RunHeader h = run(run_id);
     calib::Observations obs;
     obs.site = h.site;
-    obs.nominal = h.nominal;
+    obs.nominal = h.probe_type.nominal();
     obs.stand_axes = h.stand_axes;
     for (const StepRecord& r : steps(run_id)) {
       if (r.noise_record || r.station) continue;  // for the noise analysis (fogcal allan) or verification, not the solvers
@@ -1180,6 +1201,7 @@ class SqliteRunStore final : public RunStore {
       exec(kSchema);
       exec(kSchemaV2);
       exec(kSchemaV3);
+      exec(kSchemaV4);
       exec(("PRAGMA application_id = " + std::to_string(kApplicationId)).c_str());
       exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
       tx.commit();
@@ -1204,6 +1226,7 @@ class SqliteRunStore final : public RunStore {
       }  // (finalised: a pending statement would lock the table the migration drops)
       if (now <= 1) exec(kSchemaV2);  // version 2 only adds tables
       if (now <= 2) exec(kSchemaV3);  // version 3 rebuilds `steps` and adds tables
+      if (now <= 3) exec(kSchemaV4);  // version 4 adds a column to `runs`
       exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
       tx.commit();
     }

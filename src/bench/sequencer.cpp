@@ -89,9 +89,9 @@ class Sequencer::Impl {
  public:
   Impl(Sequencer& s, const calib::Plan& plan, std::int64_t run, const model::Site& site)
       : s_(s), plan_(plan), run_(run), site_(site), dt_(1.0 / plan.sample_rate), start_(Clock::now()),
-        limits_(frame_limits(dt_, s.options_.nominal.accel, s.options_.nominal.gyro, s.options_.gyro_limit,
-                             s.options_.accel_limit, s.options_.rest_rate)),
-        reader_(s.probe_, s.options_.clock, s.options_.probe_timeout, s.options_.reader_thread) {
+        limits_(frame_limits(dt_, s.options_.probe_type.nominal(), s.options_.gyro_limit, s.options_.accel_limit,
+                             s.options_.rest_rate)),
+        reader_(s.probe_, s.options_.clock, s.options_.probe_timeout, s.options_.reader_thread, s.options_.probe_type) {
     // Positions in the order the plan first takes them, for "position 2 of 6".
     for (const calib::PlanStep& step : plan_.steps)
       if (std::find(positions_.begin(), positions_.end(), up_of(step)) == positions_.end()) positions_.push_back(up_of(step));
@@ -801,7 +801,7 @@ class Sequencer::Impl {
       if (k > limit) throw Reacquire{"the probe did not come to rest for the orientation check"};
       r = pump();
     }
-    return sum / (static_cast<double>(n) * dt_ * s_.options_.nominal.accel * site_.gravity());
+    return sum.cwiseQuotient(s_.options_.probe_type.nominal().accel) / (static_cast<double>(n) * dt_ * site_.gravity());
   }
 
   /// Empty if the accelerometers agree `up` is up; otherwise what they see ("−Y up", "no axis up").
@@ -1131,7 +1131,7 @@ class Sequencer::Impl {
     for (const StepRecord& done : s_.store_.steps(run_))
       if (const auto* p = std::get_if<calib::StaticPoint>(&done.summary); p && p->up == turn.up && !done.station)
         same_position.push_back(*p);
-    if (const auto why = check_turn_wiring(turn, s_.options_.nominal, same_position, s_.options_.turn_scale_tolerance))
+    if (const auto why = check_turn_wiring(turn, s_.options_.probe_type, same_position, s_.options_.turn_scale_tolerance))
       throw WiringFault{*why};
   }
 

@@ -24,8 +24,6 @@ std::string deg(double rad, int precision = 1) {
 /// An angle wrapped to [−π, π].
 double wrapped(double a) { return std::remainder(a, 2.0 * kPi); }
 
-const char* channel(Eigen::Index axis) { return axis == 0 ? "x" : axis == 1 ? "y" : "z"; }
-
 /// The difference of the gyros at two opposite headings: twice the horizontal earth rate in body
 /// axes at the first (counts/s), with the 1σ of one of its components.
 struct OppositePair {
@@ -75,12 +73,21 @@ std::optional<int> earth_rate_sense(const std::vector<calib::StaticPoint>& point
   return sense;
 }
 
-std::optional<std::string> check_turn_wiring(const calib::RateTurn& turn, const model::NominalScales& nominal,
+std::optional<std::string> check_turn_wiring(const calib::RateTurn& turn, const model::ProbeType& type,
                                              const std::vector<calib::StaticPoint>& same_position,
                                              double scale_tolerance) {
+  const model::NominalScales nominal = type.nominal();
+  // A probe axis's gyro, and the data frame's channel that carries it when the type maps them.
+  const auto channel = [&](Eigen::Index axis) -> std::string {
+    const std::string name = axis == 0 ? "x" : axis == 1 ? "y" : "z";
+    if (type.gyro.is_identity()) return name;
+    const int c = type.gyro.channel_of(static_cast<int>(axis));
+    return name + " (the frame's gyro channel " + std::to_string(c) + ", declared " +
+           model::to_string(type.gyro.axis[static_cast<std::size_t>(c)]) + ")";
+  };
   const Eigen::Vector3d u = model::up_vector(turn.up);
   const Eigen::Index up_axis = model::axis_index(turn.up);
-  const Eigen::Vector3d g = turn.gyro_counts / nominal.gyro;  // rad about each body axis
+  const Eigen::Vector3d g = turn.gyro_counts.cwiseQuotient(nominal.gyro);  // rad about each body axis
   // A positive azimuth turn rotates the body by −angle about its up axis (docs/conventions.md).
   const double seen = -u.dot(g);
   const std::string where = "the turn with " + model::to_string(turn.up) + " up: ";
@@ -117,7 +124,7 @@ std::optional<std::string> check_turn_wiring(const calib::RateTurn& turn, const 
     std::ostringstream s;
     s << where << gyro << " saw " << deg(seen) << " deg for the stand's " << deg(turn.angle)
       << " deg turn (ratio " << ratio << ", beyond " << scale_tolerance * 100.0 << " %): the probe's gyro scale is not "
-      << "the probe type's nominal " << nominal.gyro << " counts per rad ([probe.type]), or the stand's azimuth "
+      << "the probe type's nominal " << nominal.gyro[up_axis] << " counts per rad ([probe.type]), or the stand's azimuth "
       << "position is not in degrees of the table";
     return s.str();
   }

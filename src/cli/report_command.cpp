@@ -230,7 +230,7 @@ std::optional<std::string> allan_plot(const bench::RunStore& store, std::int64_t
       bench::AllanInputOptions io;
       io.kind = bench::AllanInputKind::counts;
       io.sample_period = 1.0 / h.sample_rate;
-      io.scale = 1.0 / h.nominal.gyro;
+      io.scale = 1.0 / h.probe_type.nominal().gyro[static_cast<Eigen::Index>(axis)];  // the stored frames are in the probe frame
       const bench::AllanInput in = bench::allan_input_from_counts(counts, io);
       const auto m = calib::averaging_factors(in.samples, calib::TauSpacing::octave);
       if (m.empty()) return std::nullopt;

@@ -146,7 +146,7 @@ RunOutcome execute_run(const bench::RunRequest& request) {
   so.gyro_limit = bench_file.probe.gyro_limit_deg_per_s * units::kDeg;
   so.accel_limit = bench_file.probe.accel_limit_g * units::kStandardGravity;
   so.rest_rate = bench_file.probe.rest_rate_deg_per_s * units::kDeg;
-  so.nominal = bench_file.probe.nominal;  // [probe.type]; a resumed run's agree (bench::prepare_run)
+  so.probe_type = bench_file.probe.type;  // [probe.type]; a resumed run's agree (bench::prepare_run)
   so.stop_request = &g_stop;
   if (bench_file.chamber) so.chamber_poll_period = bench_file.chamber->poll;
   struct sigaction sa{};

@@ -33,9 +33,9 @@ std::array<double, kCoefficientCount> coefficient_values(const CoefficientSet& c
   std::array<double, kCoefficientCount> v{};
   for (int j = 0; j < 3; ++j) {
     v[b::kAccelBias.offset + j] = c.accel.bias[j] / c.accel.scale[j] / kMicroG;
-    v[b::kAccelScaleError.offset + j] = (c.accel.scale[j] / c.nominal.accel - 1.0) / kPpm;
+    v[b::kAccelScaleError.offset + j] = (c.accel.scale[j] / c.nominal.accel[j] - 1.0) / kPpm;
     v[b::kGyroBias.offset + j] = c.gyro.bias[j] / kDegPerHour;
-    v[b::kGyroScaleError.offset + j] = (c.gyro.scale[j] / c.nominal.gyro - 1.0) / kPpm;
+    v[b::kGyroScaleError.offset + j] = (c.gyro.scale[j] / c.nominal.gyro[j] - 1.0) / kPpm;
   }
   misalignments_of(c.accel.axes, v.data() + b::kAccelMisalignment.offset);
   misalignments_of(c.gyro.axes, v.data() + b::kGyroMisalignment.offset);

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <numbers>
 #include <stdexcept>
 
@@ -40,6 +41,11 @@ void put_u32(std::vector<std::uint8_t>& out, std::uint32_t v) {
 void put_u64(std::vector<std::uint8_t>& out, std::uint64_t v) {
   for (int i = 0; i < 8; ++i) out.push_back(static_cast<std::uint8_t>((v >> (8 * i)) & 0xFF));
 }
+void put_f64(std::vector<std::uint8_t>& out, double v) {  // IEEE 754 binary64, little-endian
+  std::uint64_t bits = 0;
+  std::memcpy(&bits, &v, sizeof bits);
+  put_u64(out, bits);
+}
 std::uint16_t get_u16(const std::uint8_t* p) { return static_cast<std::uint16_t>(p[0] | (p[1] << 8)); }
 std::uint32_t get_u32(const std::uint8_t* p) {
   std::uint32_t v = 0;
@@ -49,6 +55,13 @@ std::uint32_t get_u32(const std::uint8_t* p) {
 std::uint64_t get_u64(const std::uint8_t* p) {
   std::uint64_t v = 0;
   for (int i = 7; i >= 0; --i) v = (v << 8) | p[i];
+  return v;
+}
+
+double get_f64(const std::uint8_t* p) {
+  const std::uint64_t bits = get_u64(p);
+  double v = 0.0;
+  std::memcpy(&v, &bits, sizeof v);
   return v;
 }
 
@@ -204,6 +217,17 @@ std::vector<std::uint8_t> encode_identity(const Identity& id) {
     put_u16(p, f.image_minor);
     p.insert(p.end(), f.source_sha256.begin(), f.source_sha256.end());
   }
+  if (id.protocol_minor >= 2) {  // protocol 1.2: the probe type
+    const ReportedProbeType t = id.probe_type.value_or(ReportedProbeType{});
+    p.push_back(t.known ? 1 : 0);
+    for (double v : t.gyro_counts_per_rad) put_f64(p, t.known ? v : 0.0);
+    for (double v : t.accel_counts_per_m_per_s2_s) put_f64(p, t.known ? v : 0.0);
+    for (std::uint8_t a : t.gyro_axes) p.push_back(t.known ? a : 0);
+    for (std::uint8_t a : t.accel_axes) p.push_back(t.known ? a : 0);
+    put_f64(p, t.known ? t.temperature_degc_per_count : 0.0);
+    put_f64(p, t.known ? t.temperature_offset_degc : 0.0);
+  }
+  if (p.size() > kMaxPayload) throw std::length_error("probe identity longer than a packet's 255 bytes");
   return encode_packet(Type::Identity, p);
 }
 
@@ -239,6 +263,35 @@ std::optional<Identity> decode_identity(const Packet& packet) {
   f.image_minor = get_u16(&p[at + 11]);
   std::copy_n(p.begin() + static_cast<std::ptrdiff_t>(at + 13), f.source_sha256.size(), f.source_sha256.begin());
   id.coefficient_file = f;
+  at += kStoredCoefficientFileSize;
+  if (id.protocol_minor < 2) return id;  // bytes after these: fields of a later minor, ignored
+  if (at + kReportedProbeTypeSize > p.size()) return std::nullopt;
+  ReportedProbeType t;
+  if (p[at] > 1) return std::nullopt;
+  t.known = p[at] == 1;
+  const std::uint8_t* q = &p[at + 1];
+  for (std::size_t c = 0; c < 3; ++c) t.gyro_counts_per_rad[c] = get_f64(q + 8 * c);
+  for (std::size_t c = 0; c < 3; ++c) t.accel_counts_per_m_per_s2_s[c] = get_f64(q + 24 + 8 * c);
+  for (std::size_t c = 0; c < 3; ++c) t.gyro_axes[c] = q[48 + c];
+  for (std::size_t c = 0; c < 3; ++c) t.accel_axes[c] = q[51 + c];
+  t.temperature_degc_per_count = get_f64(q + 54);
+  t.temperature_offset_degc = get_f64(q + 62);
+  if (t.known) {  // what a type can be: positive finite scales, axes 0–2 and the sign bit only
+    for (double v : t.gyro_counts_per_rad)
+      if (!(std::isfinite(v) && v > 0.0)) return std::nullopt;
+    for (double v : t.accel_counts_per_m_per_s2_s)
+      if (!(std::isfinite(v) && v > 0.0)) return std::nullopt;
+    for (const auto* axes : {&t.gyro_axes, &t.accel_axes})
+      for (std::uint8_t a : *axes)
+        if ((a & ~(kChannelAxisMask | kChannelNegative)) != 0 || (a & kChannelAxisMask) > 2) return std::nullopt;
+    if (!std::isfinite(t.temperature_degc_per_count) || t.temperature_degc_per_count == 0.0 ||
+        !std::isfinite(t.temperature_offset_degc))
+      return std::nullopt;
+  } else {  // not known: sent as zeros
+    for (std::size_t k = 1; k < kReportedProbeTypeSize; ++k)
+      if (p[at + k] != 0) return std::nullopt;
+  }
+  id.probe_type = t;
   return id;  // bytes after these: fields of a later minor, ignored
 }
 

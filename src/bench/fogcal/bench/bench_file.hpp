@@ -13,6 +13,7 @@
 #include "fogcal/bench/input_error.hpp"
 #include "fogcal/calib/error_prediction.hpp"
 #include "fogcal/calib/stand_time.hpp"
+#include "fogcal/model/probe_type.hpp"
 #include "fogcal/model/earth.hpp"
 #include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/noise_model.hpp"
@@ -77,10 +78,11 @@ struct ProbeConfig {
   /// result implausible and points at the bench's wiring (docs/model.md §Plausibility).
   double scale_error_limit_ppm = 50000.0;
   double misalignment_limit_deg = 1.0;
-  /// [probe.type]: the probe type's nominal scales (docs/bench-file.md §[probe.type]); the
-  /// sequencer's checks, the run's header and so the solvers and the Allan input use them.
-  std::string type_name;         // empty: not named
-  model::NominalScales nominal;  // the simulated type's unless [probe.type] says otherwise
+  /// [probe.type]: the probe type (docs/bench-file.md §[probe.type]): its channels' nominal
+  /// scales, their mapping to the probe frame and the temperature scale; the sequencer maps every
+  /// frame with it and its checks, the run's header and so the solvers and the Allan input use it.
+  std::string type_name;  // [probe.type] name, for people; empty: not named
+  model::ProbeType type;  // the simulated type unless [probe.type] says otherwise
   /// [probe.noise], if given: the probe's random errors (SI), for solvers' noise models.
   std::optional<calib::ProbeNoiseModel> noise;
 };

@@ -4,10 +4,12 @@
 // produce, and a probe time and sequence that follow the frame before. A CRC only says the bytes
 // came through as sent; a probe (or a relay, or a converter) can send nonsense with a good CRC.
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string>
 
+#include "fogcal/model/sensor_model.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
 
 namespace fogcal::bench {
@@ -15,15 +17,16 @@ namespace fogcal::bench {
 /// What the probe type can produce, in counts per frame; and what "at rest" means.
 struct FrameLimits {
   double period_s = 0.1;            // the output sample period
-  double gyro_counts_max = 0.0;     // |counts| per frame above this are impossible (the type's limit)
-  double accel_counts_max = 0.0;
-  double rest_gyro_counts_max = 0.0;  // |counts| per frame above this on any gyro: the probe is turning
+  // Per probe axis x, y, z (the frame is in the probe frame, bench::to_probe_frame).
+  std::array<double, 3> gyro_counts_max{};     // |counts| per frame above this are impossible (the type's limit)
+  std::array<double, 3> accel_counts_max{};
+  std::array<double, 3> rest_gyro_counts_max{};  // |counts| per frame above this on any gyro: the probe is turning
 };
 
-/// Limits from the probe type's nominal scales (counts/s per m/s², counts per rad) and the
-/// physical limits of its sensors.
-FrameLimits frame_limits(double period_s, double accel_counts_per_s_per_m_s2, double gyro_counts_per_rad,
-                         double gyro_limit_rad_per_s, double accel_limit_m_per_s2, double rest_rate_rad_per_s);
+/// Limits from the probe type's nominal scales along the probe axes (counts/s per m/s², counts
+/// per rad) and the physical limits of its sensors.
+FrameLimits frame_limits(double period_s, const model::NominalScales& nominal, double gyro_limit_rad_per_s,
+                         double accel_limit_m_per_s2, double rest_rate_rad_per_s);
 
 /// Frame by frame, in order of arrival, within one acquisition window.
 class FrameChecker {

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "fogcal/bench/probe_link.hpp"
+#include "fogcal/model/probe_type.hpp"
 
 namespace fogcal::bench {
 
@@ -27,7 +28,7 @@ using HostClock = std::function<double()>;
 HostClock steady_host_clock();
 
 struct ReceivedFrame {
-  wire::probe::DataFrame frame;
+  wire::probe::DataFrame frame;      // in the probe frame (bench::to_probe_frame)
   double received = 0.0;             // host time it was read off the link, s
   wire::probe::DecoderStats stats;   // the link's counters right after it (CRC errors before it…)
   /// The probe's attitude frames read since the data frame before this one (so they came before
@@ -38,7 +39,9 @@ struct ReceivedFrame {
 class ProbeReader {
  public:
   /// `stall_timeout`: no frame for this long is a stall (a ProbeLinkError::Timeout, in order).
-  ProbeReader(ProbeLink& link, HostClock clock, std::chrono::milliseconds stall_timeout, bool threaded);
+  /// Every frame is handed on in the probe frame of `type` (bench::to_probe_frame).
+  ProbeReader(ProbeLink& link, HostClock clock, std::chrono::milliseconds stall_timeout, bool threaded,
+              model::ProbeType type = {});
   ~ProbeReader();
   ProbeReader(const ProbeReader&) = delete;
   ProbeReader& operator=(const ProbeReader&) = delete;
@@ -69,6 +72,7 @@ class ProbeReader {
   HostClock clock_;
   std::chrono::milliseconds stall_timeout_;
   bool threaded_;
+  model::ProbeType type_;
   mutable std::mutex mutex_;
   std::condition_variable arrived_;
   std::deque<ReceivedFrame> queue_;

@@ -16,6 +16,7 @@
 
 #include "fogcal/calib/full_fit.hpp"
 #include "fogcal/calib/observations.hpp"
+#include "fogcal/model/probe_type.hpp"
 #include "fogcal/wire/probe_protocol.hpp"
 
 namespace fogcal::bench {
@@ -48,7 +49,7 @@ struct RunHeader {
   std::string turntable;             // Turntable::describe()
   std::string probe_link;            // ProbeLink::describe()
   model::Site site;
-  model::NominalScales nominal;
+  model::ProbeType probe_type;       // [probe.type]: the frames are stored in its probe frame
   double sample_rate = 0.0;          // Hz, the probe's output rate during the run
   std::size_t step_count = 0;        // steps in the plan
   int stand_axes = 3;                // 3: full stand; 1: table, the fixture flipped by hand

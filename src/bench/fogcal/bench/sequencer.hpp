@@ -17,6 +17,7 @@
 #include "fogcal/bench/thermal_chamber.hpp"
 #include "fogcal/bench/turntable.hpp"
 #include "fogcal/calib/plan.hpp"
+#include "fogcal/model/probe_type.hpp"
 #include "fogcal/model/positions.hpp"
 #include "fogcal/model/sensor_model.hpp"
 #include "fogcal/model/units.hpp"
@@ -81,9 +82,10 @@ struct SequencerOptions {
   double accel_limit = 50.0 * units::kStandardGravity;      // m/s²
   /// Gyro rate (nominal scale, any axis) above which a frame is not at rest.
   double rest_rate = 0.5 * units::kDeg;                     // rad/s
-  /// The probe type's nominal scales: the frame limits, the orientation check and the wiring
-  /// checks convert counts with them.
-  model::NominalScales nominal;
+  /// The probe type: every frame is mapped to the probe frame with it (bench::to_probe_frame),
+  /// and the frame limits, the orientation check and the wiring checks convert counts with its
+  /// nominal scales along the probe axes.
+  model::ProbeType probe_type;
   /// A turn whose up-axis gyro (nominal scale) sees the stand's angle off by more than this
   /// fraction holds the run (docs/sequencer.md §Wiring); a reversed sign always does.
   double turn_scale_tolerance = 0.1;

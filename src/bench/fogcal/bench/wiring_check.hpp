@@ -10,7 +10,7 @@
 
 #include "fogcal/calib/observations.hpp"
 #include "fogcal/model/positions.hpp"
-#include "fogcal/model/sensor_model.hpp"
+#include "fogcal/model/probe_type.hpp"
 
 namespace fogcal::bench {
 
@@ -27,7 +27,9 @@ std::optional<int> earth_rate_sense(const std::vector<calib::StaticPoint>& point
 /// `scale_tolerance` (a fraction of the angle); else what is wrong and its likely cause, naming
 /// the axis and the gyro channel. `same_position` are the static points already acquired in the
 /// turn's position (for earth_rate_sense, which tells a reversed stand from a reversed gyro).
-std::optional<std::string> check_turn_wiring(const calib::RateTurn& turn, const model::NominalScales& nominal,
+/// The turn is in the probe frame; `type` gives the nominal gyro scales and names the frame's
+/// channel behind a probe axis.
+std::optional<std::string> check_turn_wiring(const calib::RateTurn& turn, const model::ProbeType& type,
                                              const std::vector<calib::StaticPoint>& same_position,
                                              double scale_tolerance);
 

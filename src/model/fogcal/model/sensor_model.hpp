@@ -75,10 +75,15 @@ struct BodyMotionT {
   Eigen::Vector3<Scalar> rate = Eigen::Vector3<Scalar>::Zero();            // rad/s
 };
 
-/// The nominal scale factors of the probe type, against which scale errors are quoted in ppm.
+/// The nominal scale factors of the probe type, one per probe axis x, y, z (of the sensor along
+/// that axis, whichever channel of the data frame carries it: model::ProbeType), against which
+/// scale errors are quoted in ppm. Positive: a channel's sign is in its mapping.
 struct NominalScales {
-  double accel = 1.0e5 / units::kStandardGravity;  // counts/s per m/s² (1e5 counts/s per g)
-  double gyro = 10.0 / units::kArcsec;             // counts per rad (10 counts per arcsec)
+  static constexpr double kSimulatedAccel = 1.0e5 / units::kStandardGravity;  // counts/s per m/s² (1e5 counts/s per g)
+  static constexpr double kSimulatedGyro = 10.0 / units::kArcsec;             // counts per rad (10 counts per arcsec)
+  Eigen::Vector3d accel = Eigen::Vector3d::Constant(kSimulatedAccel);  // counts/s per m/s², per axis
+  Eigen::Vector3d gyro = Eigen::Vector3d::Constant(kSimulatedGyro);    // counts per rad, per axis
+  bool operator==(const NominalScales& o) const { return accel == o.accel && gyro == o.gyro; }
 };
 
 /// Everything the probe needs to turn counts into physics.
@@ -108,8 +113,8 @@ struct CoefficientSetT {
   static CoefficientSetT ideal(const NominalScales& nominal = {}) {
     CoefficientSetT c;
     c.nominal = nominal;
-    c.accel.scale = Eigen::Vector3<Scalar>::Constant(Scalar(nominal.accel));
-    c.gyro.scale = Eigen::Vector3<Scalar>::Constant(Scalar(nominal.gyro));
+    c.accel.scale = nominal.accel.cast<Scalar>();
+    c.gyro.scale = nominal.gyro.cast<Scalar>();
     return c;
   }
 };
@@ -156,10 +161,10 @@ CoefficientSetT<T> coefficients_from_values(const T* values, const NominalScales
   CoefficientSetT<T> c;
   c.nominal = nominal;
   for (int j = 0; j < 3; ++j) {
-    c.accel.scale[j] = nominal.accel * (T(1.0) + values[b::kAccelScaleError.offset + j] * kPpm);
+    c.accel.scale[j] = nominal.accel[j] * (T(1.0) + values[b::kAccelScaleError.offset + j] * kPpm);
     c.accel.bias[j] = values[b::kAccelBias.offset + j] * kMicroG * c.accel.scale[j];
     c.gyro.bias[j] = values[b::kGyroBias.offset + j] * kDegPerHour;
-    c.gyro.scale[j] = nominal.gyro * (T(1.0) + values[b::kGyroScaleError.offset + j] * kPpm);
+    c.gyro.scale[j] = nominal.gyro[j] * (T(1.0) + values[b::kGyroScaleError.offset + j] * kPpm);
   }
   c.accel.axes = axes_from_misalignments(values + b::kAccelMisalignment.offset);
   c.gyro.axes = axes_from_misalignments(values + b::kGyroMisalignment.offset);

@@ -136,8 +136,9 @@ std::optional<AttitudeFrame> decode_attitude(const Packet& packet);
 /// A wire angle (µdeg) in rad.
 double udeg_to_rad(std::int32_t udeg);
 
-/// The protocol's minor version: 1 appends the stored coefficient file to the Identity reply.
-inline constexpr std::uint8_t kProtocolMinor = 1;
+/// The protocol's minor version: 1 appends the stored coefficient file to the Identity reply,
+/// 2 the probe's type (its channels' nominal scales and mapping, its temperature scale).
+inline constexpr std::uint8_t kProtocolMinor = 2;
 
 /// Which coefficient file the probe runs (Identity, protocol 1.1 and later).
 struct StoredCoefficientFile {
@@ -151,6 +152,26 @@ struct StoredCoefficientFile {
 };
 inline constexpr std::size_t kStoredCoefficientFileSize = 45;  // its bytes in the Identity payload
 
+/// A channel's probe axis as Identity 1.2 carries it: bits 0–1 the axis (0 x, 1 y, 2 z), bit 7
+/// set: the channel counts positive along the negative axis; bits 2–6 are 0.
+inline constexpr std::uint8_t kChannelAxisMask = 0x03;
+inline constexpr std::uint8_t kChannelNegative = 0x80;
+
+/// The probe's type as it reports it (Identity, protocol 1.2 and later; docs/probe-protocol.md):
+/// per data-frame channel 0, 1, 2 its nominal scale and its probe axis, and the temperature
+/// fields' scale. `known` false: the probe does not know its type (the fields are sent as 0).
+struct ReportedProbeType {
+  bool known = false;
+  std::array<double, 3> gyro_counts_per_rad{};
+  std::array<double, 3> accel_counts_per_m_per_s2_s{};
+  std::array<std::uint8_t, 3> gyro_axes{};   // kChannelAxisMask / kChannelNegative
+  std::array<std::uint8_t, 3> accel_axes{};
+  double temperature_degc_per_count = 0.0;
+  double temperature_offset_degc = 0.0;
+  bool operator==(const ReportedProbeType&) const = default;
+};
+inline constexpr std::size_t kReportedProbeTypeSize = 71;  // its bytes in the Identity payload
+
 struct Identity {
   std::uint8_t protocol_version = kProtocolVersion;
   std::uint16_t base_rate_hz = 0;     // internal sample rate; output rates divide it
@@ -160,9 +181,11 @@ struct Identity {
   /// Appended fields (protocol 1.1 on; a 1.0 probe sends none and decodes as minor 0, no file).
   std::uint8_t protocol_minor = 0;
   std::optional<StoredCoefficientFile> coefficient_file;  // present from minor 1 on
+  std::optional<ReportedProbeType> probe_type;            // present from minor 2 on
   bool operator==(const Identity&) const = default;
 };
-/// From minor 1 on, appends the minor and the stored file (an absent one is sent as "none").
+/// From minor 1 on, appends the minor and the stored file (an absent one is sent as "none");
+/// from minor 2 on, the probe type (an absent one is sent as "not known").
 /// Throws std::length_error for a string over kIdentityTextMax bytes.
 std::vector<std::uint8_t> encode_identity(const Identity& identity);
 /// Reads the 1.0 fields, and the appended ones when present; bytes after the fields it knows are
@@ -202,6 +225,8 @@ void put_u64(std::vector<std::uint8_t>& out, std::uint64_t v);
 std::uint16_t get_u16(const std::uint8_t* p);
 std::uint32_t get_u32(const std::uint8_t* p);
 std::uint64_t get_u64(const std::uint8_t* p);
+void put_f64(std::vector<std::uint8_t>& out, double v);  // IEEE 754 binary64, little-endian
+double get_f64(const std::uint8_t* p);
 
 struct DecoderStats {
   std::uint64_t packets = 0;          // packets with a good CRC
