@@ -802,7 +802,7 @@ TEST(RunStore, Version1StoreIsMigrated) {
     EXPECT_TRUE(s->uploads().empty());
     EXPECT_TRUE(s->verifications().empty());
   }
-  EXPECT_EQ(user_version(path), 3);  // through version 2, in one transaction
+  EXPECT_EQ(user_version(path), 4);  // through versions 2 and 3, in one transaction
 }
 
 // A full fit kept in the store reads back bit for bit: estimates, σ, the covariance of every
