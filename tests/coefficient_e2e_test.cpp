@@ -18,6 +18,7 @@
 #include "fogcal/bench/coefficient_file.hpp"
 #include "fogcal/bench/coefficient_transfer.hpp"
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/bench/probe_frame.hpp"
 #include "fogcal/bench/probe_link.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/bench/sha256.hpp"
@@ -413,8 +414,11 @@ TEST_F(Delivery, UploadStoresReadsBackAndTheProbeSaysWhichFileItRuns) {
   ASSERT_TRUE(before);
   EXPECT_TRUE(before->status & wire::probe::data_status::kCoefficientsInvalid);  // no file yet
   auto id = link->identify(1000ms);
-  EXPECT_EQ(id.protocol_minor, 1);
+  EXPECT_EQ(id.protocol_minor, 2);  // 1.2: the stored file and the probe's type
   ASSERT_TRUE(id.coefficient_file);
+  ASSERT_TRUE(id.probe_type);
+  EXPECT_TRUE(id.probe_type->known);
+  EXPECT_FALSE(bench::type_disagreement(model::ProbeType{}, *id.probe_type));  // the simulated type
   EXPECT_FALSE(id.coefficient_file->valid);
 
   const Result up = fogcal_cli("upload --probe " + tcp_uri(sim) + " " + file("probe.json") + " --store " + file("runs.db"));
