@@ -8,7 +8,9 @@
 //  2. Whatever a decoder accepts, its encoder turns back into the same packet, byte for byte
 //     (encode(decode(x)) == x), without throwing; for an Identity of a later protocol minor, the
 //     fields this decoder knows, byte for byte.
+#include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <vector>
 
 #include "fogcal/wire/probe_protocol.hpp"
@@ -35,7 +37,30 @@ std::size_t identity_known_bytes(const std::vector<std::uint8_t>& p) {
   if (end_1_0 == p.size()) return end_1_0;
   const std::size_t end_1_1 = end_1_0 + 1 + probe::kStoredCoefficientFileSize;
   if (p[end_1_0] == 0 || end_1_1 > p.size() || p[end_1_0 + 1] > 1) return 0;
-  return end_1_1;
+  if (p[end_1_0] < 2) return end_1_1;
+  // Minor 2 on: the probe type, 71 bytes (docs/probe-protocol.md §Commands, Identity 1.2).
+  const std::size_t end_1_2 = end_1_1 + probe::kReportedProbeTypeSize;
+  if (end_1_2 > p.size()) return 0;
+  const std::uint8_t* t = &p[end_1_1];
+  if (t[0] > 1) return 0;
+  if (t[0] == 0) {  // not known: every byte after the flag 0
+    for (std::size_t k = 1; k < probe::kReportedProbeTypeSize; ++k)
+      if (t[k] != 0) return 0;
+    return end_1_2;
+  }
+  const auto f64 = [&](std::size_t at) {
+    std::uint64_t bits = 0;
+    for (int i = 7; i >= 0; --i) bits = (bits << 8) | t[at + static_cast<std::size_t>(i)];
+    double v = 0.0;
+    std::memcpy(&v, &bits, sizeof v);
+    return v;
+  };
+  for (std::size_t c = 0; c < 6; ++c)
+    if (!(std::isfinite(f64(1 + 8 * c)) && f64(1 + 8 * c) > 0.0)) return 0;
+  for (std::size_t c = 0; c < 6; ++c)
+    if ((t[49 + c] & 0x7C) != 0 || (t[49 + c] & 0x03) > 2) return 0;
+  if (!std::isfinite(f64(55)) || f64(55) == 0.0 || !std::isfinite(f64(63))) return 0;
+  return end_1_2;
 }
 
 }  // namespace
