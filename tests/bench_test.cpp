@@ -8,6 +8,7 @@
 
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/truth_file.hpp"
+#include "fogcal/model/temperature_model.hpp"
 #include "fogcal/model/units.hpp"
 
 namespace {
@@ -118,6 +119,49 @@ TEST(PlanFile, TemperatureSetPointsRunThePositionPlanAtEach) {
   EXPECT_EQ(bench::parse_plan("[plan]\nname = \"t\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n", "t")
                 .temperature_of(0),
             -1);
+}
+
+// `[temperature_model] dependent` names coefficients or whole blocks; the plan keeps their layout
+// indices in layout order whatever the order named; no table: empty (the fit's default).
+TEST(PlanFile, TemperatureModelNamesTheDependentCoefficients) {
+  const std::string head = "[plan]\nname = \"t\"\ndwell_frames = 5\n[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n"
+                           "[[temperature]]\nset_point_degc = 25\n[[temperature]]\nset_point_degc = 85\n"
+                           "[[position]]\nup = \"+X\"\nheadings_deg = [0]\n";
+  EXPECT_TRUE(bench::parse_plan(head, "t.toml").temperature_dependent.empty());
+  const calib::Plan p =
+      bench::parse_plan(head + "[temperature_model]\ndependent = [\"gyro.z.bias\", \"accel.scale_error\", \"accel.x.bias\"]\n", "t.toml");
+  std::vector<std::string> names;
+  for (int c : p.temperature_dependent) names.push_back(model::coefficient_name(c));
+  EXPECT_EQ(names, (std::vector<std::string>{"accel.x.bias", "accel.x.scale_error", "accel.y.scale_error",
+                                             "accel.z.scale_error", "gyro.z.bias"}));
+  std::vector<int> defaults;
+  for (const char* block : {"accel.bias", "accel.scale_error", "gyro.bias", "gyro.scale_error"})
+    for (int c : bench::parse_plan(head + "[temperature_model]\ndependent = [\"" + block + "\"]\n", "t.toml").temperature_dependent)
+      defaults.push_back(c);
+  EXPECT_EQ(defaults, model::default_temperature_dependent());  // the four blocks are the default
+
+  const auto error_of = [&](const std::string& text) {
+    try {
+      bench::parse_plan(text, "bad.toml");
+    } catch (const bench::InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(error_of(head + "[temperature_model]\ndependent = [\"gyro.bias\", \"gyro.y.bias\"]\n"),
+            "bad.toml:15: temperature_model.dependent[1]: 'gyro.y.bias' names gyro.y.bias again");
+  EXPECT_EQ(error_of(head + "[temperature_model]\ndependent = [\"gyro.w.bias\"]\n"),
+            "bad.toml:15: temperature_model.dependent[0]: 'gyro.w.bias' is not a coefficient (e.g. \"gyro.z.bias\") or a block of "
+            "them (e.g. \"accel.scale_error\")");
+  EXPECT_EQ(error_of(head + "[temperature_model]\ndependent = [\"accel.misalign\"]\n"),
+            "bad.toml:15: temperature_model.dependent[0]: 'accel.misalign' cannot depend on temperature in the probe's file: only "
+            "accelerometer and gyro bias and scale error can (docs/coefficient-file.md §Temperature section)");
+  EXPECT_EQ(error_of(head + "[temperature_model]\ndependent = [25]\n"), "bad.toml:15: temperature_model.dependent[0]: must be a string");
+  EXPECT_EQ(error_of(head + "[temperature_model]\ndependent = []\n").rfind("bad.toml:15: temperature_model.dependent: must be a non-empty array", 0), 0u);
+  EXPECT_EQ(error_of(head + "[temperature_model]\ndegree = 2\n"), "bad.toml:15: temperature_model.degree: unknown field");
+  EXPECT_EQ(error_of("[plan]\nname = \"t\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nheadings_deg = [0]\n"
+                     "[temperature_model]\ndependent = [\"gyro.bias\"]\n"),
+            "bad.toml:7: temperature_model: is given but the plan has no [[temperature]] set points");
 }
 
 TEST(PlanFile, TemperatureErrorsNameFileLineAndField) {

@@ -320,6 +320,41 @@ TEST(StoreCommandsOverTemperature, SolveFitsJointlyKeepsItAndExportWritesTheMode
   const Result off = run("solve --store " + db + " --temperature off --json");
   ASSERT_EQ(off.exit_code == 0 || off.exit_code == 4, true) << off.out;
   EXPECT_FALSE(nlohmann::json::parse(off.out).contains("over_temperature"));
+
+  // A run whose plan names its dependent coefficients ([temperature_model], docs/plan-format.md):
+  // the joint fit models those and no others. The same world with only its bias polynomials, so
+  // that what the plan names is the truth's model (noise-free: each term equals the truth's).
+  const std::string named_db = (dir / "named.db").string();
+  sim::WorldConfig biases_only = sim::random_world(o);
+  std::erase_if(biases_only.probe.temperature_model.terms, [](const model::TemperatureTerm& term) {
+    const std::string name = model::coefficient_name(term.coefficient);
+    return name.find(".bias") == std::string::npos;
+  });
+  ASSERT_EQ(biases_only.probe.temperature_model.terms.size(), 6u);
+  {
+    auto store = bench::RunStore::open(named_db);
+    sim::World again(biases_only);
+    test_fixture::fill_store(*store, again, plan,
+                             read_text(FOGCAL_SOURCE_DIR "/plans/six-position-24-four-temperatures.toml") +
+                                 "[temperature_model]\ndependent = [\"gyro.bias\", \"accel.bias\"]\n",
+                             {}, read_text(FOGCAL_SOURCE_DIR "/benches/sim.toml"), {},
+                             {{25.0, 1.0}, {45.0, -1.0}, {65.0, 1.0}, {85.0, -1.0}});
+  }
+  const Result named = run("solve --store " + named_db + " --json");
+  ASSERT_EQ(named.exit_code, 0) << named.out;
+  const auto named_fit = nlohmann::json::parse(named.out)["over_temperature"];
+  std::vector<std::string> modelled;
+  for (const auto& d : named_fit["degrees"]) modelled.push_back(d["coefficient"]);
+  EXPECT_EQ(modelled, (std::vector<std::string>{"accel.x.bias", "accel.y.bias", "accel.z.bias", "gyro.x.bias", "gyro.y.bias",
+                                                "gyro.z.bias"}));
+  ASSERT_FALSE(named_fit["terms"].empty());
+  for (const auto& term : named_fit["terms"]) {
+    double expected = 0.0;
+    for (const model::TemperatureTerm& x : biases_only.probe.temperature_model.terms)
+      for (int k = 1; k <= x.degree(); ++k)
+        if (model::temperature_term_name(x.coefficient, k) == term["name"]) expected = x.slopes[static_cast<std::size_t>(k - 1)];
+    EXPECT_LE(std::abs(term["estimate"].get<double>() - expected), 1e-3 * term["sigma"].get<double>()) << term["name"];
+  }
   std::error_code ec;
   fs::remove_all(dir, ec);
 }

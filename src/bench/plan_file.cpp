@@ -7,6 +7,8 @@
 #include <sstream>
 #include <toml++/toml.h>
 
+#include "fogcal/model/coefficient_layout.hpp"
+#include "fogcal/model/temperature_model.hpp"
 #include "fogcal/model/units.hpp"
 #include "toml_reader.hpp"
 
@@ -189,12 +191,57 @@ void read_temperatures(const Reader& r, const toml::table& root, calib::Plan& pl
   }
 }
 
+/// The coefficients the joint fit over the set points models (docs/plan-format.md
+/// §Temperatures): `[temperature_model] dependent`, each entry a coefficient ("gyro.z.bias") or
+/// a block of them ("accel.scale_error": its three axes), of the four kinds the probe's file can
+/// make temperature-dependent (the default's). Read after the set points.
+void read_temperature_model(const Reader& r, const toml::table& root, calib::Plan& plan) {
+  const toml::node* node = root.get("temperature_model");
+  if (!node) return;
+  if (plan.temperatures.empty())
+    r.fail(node, "temperature_model", "is given but the plan has no [[temperature]] set points");
+  const toml::table* t = node->as_table();
+  if (!t) r.fail(node, "temperature_model", "must be a table ([temperature_model])");
+  r.only_keys(*t, "temperature_model", {"dependent"});
+  const toml::node* list_node = t->get("dependent");
+  if (!list_node) r.fail(t, "temperature_model.dependent", "missing");
+  const toml::array* list = list_node->as_array();
+  if (!list || list->empty())
+    r.fail(list_node, "temperature_model.dependent",
+           "must be a non-empty array of coefficient names (for no temperature model, solve with --temperature off)");
+  std::vector<bool> named(static_cast<std::size_t>(model::kCoefficientCount), false);
+  for (std::size_t k = 0; k < list->size(); ++k) {
+    const toml::node* entry = list->get(k);
+    const std::string where = "temperature_model.dependent[" + std::to_string(k) + "]";
+    const std::optional<std::string> name = entry->value<std::string>();
+    if (!name || !entry->is_string()) r.fail(entry, where, "must be a string");
+    std::vector<int> indices;
+    if (const int one = model::coefficient_index(*name); one >= 0) indices.push_back(one);
+    for (const model::ParameterBlock& b : model::coefficient_blocks::kAll)
+      if (*name == std::string(b.prefix) + "." + std::string(b.quantity))
+        for (int e = 0; e < b.size(); ++e) indices.push_back(b.offset + e);
+    if (indices.empty())
+      r.fail(entry, where, "'" + *name + "' is not a coefficient (e.g. \"gyro.z.bias\") or a block of them (e.g. \"accel.scale_error\")");
+    const std::vector<int> allowed = model::default_temperature_dependent();
+    for (int i : indices) {
+      if (std::find(allowed.begin(), allowed.end(), i) == allowed.end())
+        r.fail(entry, where, "'" + *name + "' cannot depend on temperature in the probe's file: only accelerometer and gyro "
+                             "bias and scale error can (docs/coefficient-file.md §Temperature section)");
+      if (named[static_cast<std::size_t>(i)])
+        r.fail(entry, where, "'" + *name + "' names " + model::coefficient_name(i) + " again");
+      named[static_cast<std::size_t>(i)] = true;
+    }
+  }
+  for (int i = 0; i < model::kCoefficientCount; ++i)
+    if (named[static_cast<std::size_t>(i)]) plan.temperature_dependent.push_back(i);
+}
+
 }  // namespace
 
 calib::Plan parse_plan(const std::string& text, const std::string& source) {
   const toml::table root = Reader::parse(text, source);
   Reader r(source);
-  r.only_keys(root, "", {"plan", "turns", "position", "stations", "station", "soak", "temperature"});
+  r.only_keys(root, "", {"plan", "turns", "position", "stations", "station", "soak", "temperature", "temperature_model"});
   calib::Plan plan;
   plan.source = source;
 
@@ -323,6 +370,7 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
     r.fail(&root, "stations", "the plan's steps acquire " + Reader::fmt(plan_frames) + " frames with its stations; at most " +
                                   Reader::fmt(kMaxFrames) + " in all");
   read_temperatures(r, root, plan);
+  read_temperature_model(r, root, plan);
   if (!plan.temperatures.empty() && plan_frames * static_cast<double>(plan.temperatures.size()) > kMaxFrames)
     r.fail(root.get("temperature"), "temperature",
            "the plan's steps acquire " + Reader::fmt(plan_frames * static_cast<double>(plan.temperatures.size())) +

@@ -80,6 +80,14 @@ TemperatureFitResult fit_over_temperature(const Observations& obs, const Tempera
   if (!(options.significance > 0.0 && options.significance < 1.0))
     throw std::invalid_argument("fit over temperature: significance must be in (0, 1)");
   if (!(options.set_point_gap > 0.0)) throw std::invalid_argument("fit over temperature: set_point_gap must be > 0");
+  std::vector<bool> named(static_cast<std::size_t>(model::kCoefficientCount), false);
+  for (int c : options.dependent) {
+    if (c < 0 || c >= model::kCoefficientCount)
+      throw std::invalid_argument("fit over temperature: dependent coefficient " + std::to_string(c) + " is outside the layout");
+    if (named[static_cast<std::size_t>(c)])
+      throw std::invalid_argument("fit over temperature: " + model::coefficient_name(c) + " is named twice as dependent");
+    named[static_cast<std::size_t>(c)] = true;
+  }
   const std::vector<Tagged> sorted = by_temperature(obs);
   if (sorted.empty()) throw std::invalid_argument("fit over temperature: no static points and no rate turns");
 

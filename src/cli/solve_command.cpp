@@ -114,6 +114,7 @@ int run(const SolveOptions& o) {
   nlohmann::json where;
   std::unique_ptr<bench::RunStore> store;
   std::int64_t id = 0;
+  std::vector<int> dependent;                   // the run's plan's [temperature_model], if it names any
   if (!o.store_path.empty()) {
     store = bench::RunStore::open_existing(o.store_path);
     id = select_run(*store, o.run);
@@ -128,6 +129,8 @@ int run(const SolveOptions& o) {
       noise = probe->noise;
       if (noise) noise_source = "the run's bench file [probe.noise]";
     }
+    if (!h.plan_text.empty())
+      dependent = bench::parse_plan(h.plan_text, o.store_path + " (plan of run " + std::to_string(id) + ")").temperature_dependent;
     source = o.store_path + " run " + std::to_string(id) + " (plan " + h.plan_name + ", probe " + h.probe_serial + ")";
     where = {{"store", o.store_path}, {"run", id}, {"plan", h.plan_name}, {"probe_serial", h.probe_serial}};
   } else {
@@ -159,6 +162,7 @@ int run(const SolveOptions& o) {
       calib::TemperatureFitOptions to;
       to.fit.noise = noise;
       to.max_degree = o.max_degree;
+      if (!dependent.empty()) to.dependent = dependent;
       over_temperature = calib::fit_over_temperature(obs, to);
       fit = over_temperature->joint;
       estimate = fit->coefficients;

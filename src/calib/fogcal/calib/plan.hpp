@@ -77,6 +77,10 @@ struct Plan {
   std::vector<PlanStep> steps;
   /// Empty: no chamber. Otherwise in order, the first at step 0, each step in one stage.
   std::vector<TemperatureStage> temperatures;
+  /// The coefficients the joint fit over the set points models as polynomials in temperature
+  /// (coefficient layout indices, in layout order; `[temperature_model] dependent`). Empty: the
+  /// plan names none, and the fit takes model::default_temperature_dependent().
+  std::vector<int> temperature_dependent;
 
   /// The stage step `step` runs at (its index in `temperatures`), or -1 if the plan has none.
   int temperature_of(std::size_t step) const {
