@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 
 #include "fogcal/bench/plan_file.hpp"
@@ -101,7 +102,7 @@ TEST(PlanFile, TemperatureSetPointsRunThePositionPlanAtEach) {
       "[plan]\nname = \"t\"\ndwell_frames = 5\n[turns]\nrate_deg_per_s = 10\naccel_deg_per_s2 = 10\n"
       "[soak]\nrate_degc_per_min = 0.05\nstable_min = 10\n"
       "[[temperature]]\nset_point_degc = 25\n[[temperature]]\nset_point_degc = 85\nstable_min = 20\ntimeout_min = 600\n"
-      "[[position]]\nup = \"+X\"\nheadings_deg = [0, 90]\nturns = true\n",
+      "within_degc = 0.5\n[[position]]\nup = \"+X\"\nheadings_deg = [0, 90]\nturns = true\n",
       "t.toml");
   ASSERT_EQ(p.temperatures.size(), 2u);
   ASSERT_EQ(p.steps.size(), 8u);  // (2 points + 2 turns) at each set point
@@ -113,6 +114,8 @@ TEST(PlanFile, TemperatureSetPointsRunThePositionPlanAtEach) {
   EXPECT_EQ(p.temperatures[1].first_step, 4u);
   EXPECT_DOUBLE_EQ(p.temperatures[1].stable_for, 1200.0);
   EXPECT_DOUBLE_EQ(p.temperatures[1].timeout, 36000.0);
+  EXPECT_EQ(p.temperatures[0].within, std::numeric_limits<double>::infinity());  // no distance criterion unless given
+  EXPECT_EQ(p.temperatures[1].within, 0.5);
   for (std::size_t i = 0; i < 8; ++i) EXPECT_EQ(p.temperature_of(i), i < 4 ? 0 : 1);
   EXPECT_TRUE(std::holds_alternative<calib::TurnStep>(p.steps[7]));
   EXPECT_EQ(std::get<calib::StaticStep>(p.steps[5]).heading, std::get<calib::StaticStep>(p.steps[1]).heading);
@@ -181,6 +184,8 @@ TEST(PlanFile, TemperatureErrorsNameFileLineAndField) {
        "bad.toml:12: temperature[0].timeout_min: must be longer than stable_min (10 min)"},
       {head + "[soak]\nrate_degc_per_min = 0\nstable_min = 10\n[[temperature]]\nset_point_degc = 25\n",
        "bad.toml:8: soak.rate_degc_per_min: must be between 0.0001 and 10, got 0"},
+      {head + "[soak]\nrate_degc_per_min = 0.1\nwithin_degc = 0\nstable_min = 10\n[[temperature]]\nset_point_degc = 25\n",
+       "bad.toml:9: soak.within_degc: must be between 0.001 and 100, got 0"},
       {"temperature = 25\n" + head + "[soak]\nrate_degc_per_min = 1\nstable_min = 10\n",
        "bad.toml:1: temperature: must be a non-empty array of tables ([[temperature]])"},
       {"[plan]\nname = \"p\"\ndwell_frames = 5\n[[position]]\nup = \"+X\"\nrecord = { frames = 100 }\n"

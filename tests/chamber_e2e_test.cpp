@@ -39,11 +39,12 @@ class ChamberEndToEnd : public test::EndToEnd {
     return path;
   }
 
-  /// Two positions of two headings at 25 and 35 °C; a soak: below 0.2 °C/min for 2 min.
+  /// Two positions of two headings at 25 and 35 °C; a soak: below 0.2 °C/min and within 0.3 °C of
+  /// the set point for 2 min.
   std::string plan(double timeout_min = 60.0) {
     const std::string path = (dir_ / "plan.toml").string();
     std::ofstream(path) << "[plan]\nname = \"two-temperatures\"\nsample_rate_hz = 10\nsettle_s = 0.5\ndwell_frames = 30\n"
-                           "[soak]\nrate_degc_per_min = 0.2\nstable_min = 2\ntimeout_min = "
+                           "[soak]\nrate_degc_per_min = 0.2\nwithin_degc = 0.3\nstable_min = 2\ntimeout_min = "
                         << timeout_min
                         << "\n[[temperature]]\nset_point_degc = 25\n[[temperature]]\nset_point_degc = 35\n"
                            "[[position]]\nup = \"+Z\"\nheadings_deg = [0, 90]\n[[position]]\nup = \"-Z\"\nheadings_deg = [90, 0]\n";
@@ -67,7 +68,9 @@ class ChamberEndToEnd : public test::EndToEnd {
     for (const bench::StepRecord& s : steps) {
       const auto& point = std::get<calib::StaticPoint>(s.summary);
       const double set_point = p.temperatures[static_cast<std::size_t>(p.temperature_of(s.index))].set_point_degc;
-      // Stable to 0.2 °C/min for 2 min with a 120 s lag: within 0.5 °C of the set point.
+      // Soaked to within 0.3 °C of the set point (the rate alone, 0.2 °C/min with the block's 120 s
+      // lag, can pass 0.4 °C short, and after a hold the air's lag adds to it): the point's mean,
+      // with the block still closing in, within 0.5 °C.
       EXPECT_NEAR(point.temperature, set_point, 0.5) << "step " << s.index;
     }
   }

@@ -18,6 +18,8 @@
 #include "fogcal/bench/coefficient_file.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/sha256.hpp"
+#include "fogcal/bench/verification.hpp"
+#include "fogcal/model/temperature_model.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/sim/world.hpp"
 #include "fogcal/bench/json_text.hpp"
@@ -234,6 +236,75 @@ TEST(CoefficientFile, TemperatureModelRoundTripsThroughJsonAndImage) {
         EXPECT_NE(std::string(e.what()).find("t.json: temperature_model.terms[0].unit: is mg_per_degC, expected ug_per_degC"),
                   std::string::npos) << e.what();
       }
+    }
+  }
+}
+
+// The knowledge a verification takes from a file with a temperature model at a station's
+// temperature T (bench::knowledge_at): each dependent coefficient v(T) = v0 + Σ a_k dt^k, and
+// its covariance with every parameter p the sums of the file's covariances, written out here
+// element by element (dt = T − T0): var v(T) = Σ_jk dt^j dt^k cov(a_j, a_k) with a_0 = v0, and
+// cov(v(T), p) = Σ_k dt^k cov(a_k, p). A random SPD covariance over the 36 parameters and the
+// terms; the file read back from its JSON (the correlation and σ, as fogcal verify reads it).
+TEST(CoefficientFile, KnowledgeAtATemperatureCarriesThePolynomialsCovariance) {
+  std::mt19937_64 rng(11);
+  bench::CoefficientFileSources src = random_sources(5);
+  calib::FullFitResult& fit = src.solution.fit;
+  fit.temperature_model = sim::random_temperature_model(rng);
+  std::vector<std::pair<int, int>> terms;  // (coefficient, power) of each term, in parameter order
+  for (const model::TemperatureTerm& t : fit.temperature_model->terms)
+    for (int k = 1; k <= t.degree(); ++k) {
+      fit.parameter_names.push_back(model::temperature_term_name(t.coefficient, k));
+      fit.parameter_units.push_back(model::temperature_term_unit(t.coefficient, k));
+      terms.push_back({t.coefficient, k});
+    }
+  const auto np = static_cast<Eigen::Index>(fit.parameter_names.size());
+  ASSERT_GT(np, 36);
+  std::normal_distribution<double> n01;
+  Eigen::MatrixXd a(np, np);
+  for (Eigen::Index i = 0; i < a.size(); ++i) a.data()[i] = n01(rng);
+  fit.parameter_covariance = a * a.transpose() / static_cast<double>(np) + Eigen::MatrixXd::Identity(np, np) * 0.1;
+  for (std::size_t i = 0; i < terms.size(); ++i) {
+    const auto [c, k] = terms[i];
+    const double sd = std::sqrt(fit.parameter_covariance(36 + static_cast<Eigen::Index>(i), 36 + static_cast<Eigen::Index>(i)));
+    double v = 0.0;
+    for (const model::TemperatureTerm& t : fit.temperature_model->terms)
+      if (t.coefficient == c) v = t.slopes[static_cast<std::size_t>(k - 1)];
+    fit.temperature_values.push_back({fit.parameter_names[36 + i], fit.parameter_units[36 + i], v, sd, 2.0 * sd});
+  }
+  bench::CoefficientFile made = bench::make_coefficient_file(src);
+  const bench::CoefficientFile file = bench::parse_coefficient_file(bench::coefficient_file_json(made), "t.json");
+  const Eigen::MatrixXd cov = file.covariance();
+  const calib::CalibrationKnowledge at_reference = bench::knowledge_of(file, "t.json");
+
+  const double reference = file.temperature->reference_degc;
+  for (const double temperature : {reference, 55.0, 85.0, 10.0}) {
+    const double dt = temperature - file.temperature->reference_degc;
+    const calib::CalibrationKnowledge k = bench::knowledge_at(file, "t.json", temperature);
+    // The rows of each coefficient in the file's parameters: a_0 = the coefficient itself, then
+    // its terms with their powers.
+    const auto rows_of = [&](int c) {
+      std::vector<std::pair<Eigen::Index, int>> rows{{c, 0}};
+      for (std::size_t i = 0; i < terms.size(); ++i)
+        if (terms[i].first == c) rows.push_back({36 + static_cast<Eigen::Index>(i), terms[i].second});
+      return rows;
+    };
+    for (int i = 0; i < calib::CalibrationKnowledge::kParameters; ++i) {
+      double value = at_reference.values[i];
+      for (std::size_t t = 0; t < terms.size(); ++t)
+        if (terms[t].first == i) value += file.temperature->terms[t].value.estimate * std::pow(dt, terms[t].second);
+      EXPECT_NEAR(k.values[i], value, 1e-12 * (1.0 + std::abs(value))) << i << " at " << temperature;
+      for (int j = 0; j < calib::CalibrationKnowledge::kParameters; ++j) {
+        double expected = 0.0;
+        for (const auto& [ri, pi] : i < model::kCoefficientCount ? rows_of(i) : std::vector<std::pair<Eigen::Index, int>>{{i, 0}})
+          for (const auto& [rj, pj] : j < model::kCoefficientCount ? rows_of(j) : std::vector<std::pair<Eigen::Index, int>>{{j, 0}})
+            expected += std::pow(dt, pi) * std::pow(dt, pj) * cov(ri, rj);
+        EXPECT_NEAR(k.covariance(i, j), expected, 1e-9 * std::sqrt(std::abs(k.covariance(i, i) * k.covariance(j, j))))
+            << i << "," << j << " at " << temperature;
+      }
+    }
+    if (temperature == reference) {
+      EXPECT_EQ(k.covariance, at_reference.covariance);  // dt = 0: the file's own
     }
   }
 }

@@ -58,6 +58,22 @@ TEST(TemperatureModel, NamesAndUnitsOfTheTerms) {
   EXPECT_EQ(model::default_temperature_dependent().size(), 12u);
 }
 
+// A term's name read back (coefficient files, verification): every coefficient at every power
+// round-trips; anything else is no term (a power 0 or 4, nothing or more after ".tc", an unknown
+// coefficient, a bare coefficient name).
+TEST(TemperatureModel, TermNamesReadBackExactlyAndNothingElseReads) {
+  for (int c = 0; c < model::kCoefficientCount; ++c)
+    for (int k = 1; k <= model::kMaxTemperatureDegree; ++k) {
+      const auto named = model::parse_temperature_term_name(model::temperature_term_name(c, k));
+      ASSERT_TRUE(named) << model::temperature_term_name(c, k);
+      EXPECT_EQ(named->coefficient, c);
+      EXPECT_EQ(named->power, k);
+    }
+  for (const char* bad : {"accel.x.bias.tc0", "accel.x.bias.tc4", "accel.x.bias.tc", "accel.x.bias.tc12", "accel.x.bias.tc1 ",
+                          "accel.w.bias.tc1", "accel.x.bias", ".tc1", "", "gyro.z.scale_error.tc-1"})
+    EXPECT_FALSE(model::parse_temperature_term_name(bad)) << bad;
+}
+
 TEST(TemperatureModel, ValidateNamesWhatIsWrong) {
   auto message = [](const model::TemperatureModel& m) {
     try {

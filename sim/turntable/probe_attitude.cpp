@@ -30,7 +30,7 @@ std::optional<probe::AttitudeFrame> ProbeAttitude::add(const probe::DataFrame& f
       ng[i] = f.gyro[i] / period;
     }
     // At the frame's temperature: the gyro block's channel, the one the calibration's points carry.
-    const double temperature = 0.01 * f.gyro_temperature_cdeg;
+    const double temperature = f.gyro_temperature_degc();
     const wire::coeff::CorrectedSample c = wire::coeff::apply(wire::coeff::at_temperature(*correction_, temperature), na, ng);
     const bool outside = !wire::coeff::within_calibrated_range(*correction_, temperature);
     const double rate = std::sqrt(c.rate[0] * c.rate[0] + c.rate[1] * c.rate[1] + c.rate[2] * c.rate[2]);

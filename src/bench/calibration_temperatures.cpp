@@ -13,7 +13,7 @@ CalibrationTemperatures calibration_temperatures(const RunStore& store, std::int
   t.gyro.max = t.accel.max = -std::numeric_limits<double>::infinity();
   for (const StepRecord& s : store.steps(run))
     store.for_each_frame(run, s.index, -1, [&](const wire::probe::DataFrame& f) {
-      const double g = f.gyro_temperature_cdeg / 100.0, a = f.accel_temperature_cdeg / 100.0;
+      const double g = f.gyro_temperature_degc(), a = f.accel_temperature_degc();
       gyro_sum += g;
       accel_sum += a;
       t.gyro.min = std::min(t.gyro.min, g);

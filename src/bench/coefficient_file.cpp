@@ -403,12 +403,9 @@ CoefficientFile from_json(const json& j, const std::string& source) {
       FileTemperatureTerm term{r.string(terms[i], p, "name"), r.string(terms[i], p, "unit"),
                                {r.number(terms[i], p, "estimate"), r.number(terms[i], p, "sigma"),
                                 r.number(terms[i], p, "expanded_uncertainty_k2")}};
-      const auto at = term.name.rfind(".tc");
-      const int coefficient = at == std::string::npos ? -1 : model::coefficient_index(term.name.substr(0, at));
-      const std::string power = at == std::string::npos ? "" : term.name.substr(at + 3);
-      if (coefficient < 0 || (power != "1" && power != "2" && power != "3"))
-        r.fail(p + ".name", "'" + term.name + "' is not COEFFICIENT.tc1, .tc2 or .tc3 of a coefficient");
-      const std::string unit = model::temperature_term_unit(coefficient, power[0] - '0');
+      const std::optional<model::TemperatureTermName> named = model::parse_temperature_term_name(term.name);
+      if (!named) r.fail(p + ".name", "'" + term.name + "' is not COEFFICIENT.tc1, .tc2 or .tc3 of a coefficient");
+      const std::string unit = model::temperature_term_unit(named->coefficient, named->power);
       if (term.unit != unit) r.fail(p + ".unit", "is " + term.unit + ", expected " + unit);
       for (const FileTemperatureTerm& other : m.terms)
         if (other.name == term.name) r.fail(p + ".name", term.name + " is given twice");
@@ -496,11 +493,11 @@ model::TemperatureModel FileTemperatureModel::model() const {
   model::TemperatureModel m;
   m.reference_temperature = reference_degc;
   for (const FileTemperatureTerm& t : terms) {
-    const auto at = t.name.rfind(".tc");
-    const int coefficient = model::coefficient_index(t.name.substr(0, at));
-    const auto power = static_cast<std::size_t>(t.name[at + 3] - '0');
-    auto it = std::find_if(m.terms.begin(), m.terms.end(), [&](const auto& x) { return x.coefficient == coefficient; });
-    if (it == m.terms.end()) it = m.terms.insert(m.terms.end(), {coefficient, {}});
+    const std::optional<model::TemperatureTermName> named = model::parse_temperature_term_name(t.name);
+    if (!named) throw std::invalid_argument("temperature model: '" + t.name + "' is not COEFFICIENT.tc1, .tc2 or .tc3 of a coefficient");
+    const auto power = static_cast<std::size_t>(named->power);
+    auto it = std::find_if(m.terms.begin(), m.terms.end(), [&](const auto& x) { return x.coefficient == named->coefficient; });
+    if (it == m.terms.end()) it = m.terms.insert(m.terms.end(), {named->coefficient, {}});
     if (it->slopes.size() < power) it->slopes.resize(power, 0.0);
     it->slopes[power - 1] = t.value.estimate;
   }

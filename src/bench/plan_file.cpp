@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <set>
 #include <sstream>
 #include <toml++/toml.h>
@@ -157,11 +158,12 @@ void read_temperatures(const Reader& r, const toml::table& root, calib::Plan& pl
   if (!soak_node) r.fail(list_node, "soak", "missing: a plan with [[temperature]] set points needs a [soak] table");
   const toml::table* soak = soak_node->as_table();
   if (!soak) r.fail(soak_node, "soak", "must be a table ([soak])");
-  const std::set<std::string> soak_keys = {"rate_degc_per_min", "stable_min", "timeout_min"};
+  const std::set<std::string> soak_keys = {"rate_degc_per_min", "within_degc", "stable_min", "timeout_min"};
   r.only_keys(*soak, "soak", soak_keys);
   const double rate = r.number(*soak, "rate_degc_per_min", "soak", std::nullopt, 0.0001, 10.0);
   const double stable = r.number(*soak, "stable_min", "soak", std::nullopt, 0.1, 1440.0);
   const double timeout = r.number(*soak, "timeout_min", "soak", std::max(240.0, 4.0 * stable), 0.1, 10080.0);
+  const double within = r.number(*soak, "within_degc", "soak", std::numeric_limits<double>::infinity(), 0.001, 100.0);
   for (const calib::PlanStep& step : plan.steps)
     if (std::holds_alternative<calib::RecordStep>(step))
       r.fail(list_node, "temperature", "a plan with temperature set points has no noise records (their labels are one per plan): "
@@ -177,6 +179,7 @@ void read_temperatures(const Reader& r, const toml::table& root, calib::Plan& pl
     calib::TemperatureStage stage;
     stage.set_point_degc = r.number(t, "set_point_degc", where, std::nullopt, -100.0, 300.0);
     stage.stable_rate = r.number(t, "rate_degc_per_min", where, rate, 0.0001, 10.0) / 60.0;
+    stage.within = r.number(t, "within_degc", where, within, 0.001, 100.0);
     stage.stable_for = r.number(t, "stable_min", where, stable, 0.1, 1440.0) * 60.0;
     stage.timeout = r.number(t, "timeout_min", where, timeout, 0.1, 10080.0) * 60.0;
     if (stage.timeout <= stage.stable_for)

@@ -294,7 +294,7 @@ class Sequencer::Impl {
     stats_before_ = stats_;
     stats_ = r.stats;
     ++frames_seen_;
-    block_degc_ = 0.005 * (static_cast<double>(r.frame.gyro_temperature_cdeg) + static_cast<double>(r.frame.accel_temperature_cdeg));
+    block_degc_ = r.frame.block_temperature_degc();
     last_probe_s_ = probe_seconds(r.frame);
   }
 
@@ -865,7 +865,9 @@ class Sequencer::Impl {
   /// stage's timeout: ChamberError NotStable (the run is held).
   void soak(std::size_t k) {
     const calib::TemperatureStage& st = plan_.temperatures[k];
-    const std::string criterion = "the block's rate below " + format(st.stable_rate * 60.0, 3) + " degC/min for " +
+    const bool near = std::isfinite(st.within);  // a distance criterion too
+    const std::string criterion = "the block's rate below " + format(st.stable_rate * 60.0, 3) + " degC/min" +
+                                  (near ? " and within " + format(st.within, 3) + " degC of the set point" : std::string()) + " for " +
                                   format(st.stable_for / 60.0, 1) + " min";
     enter(RunState::Soaking, "set point " + format(st.set_point_degc, 1) + " degC (" + std::to_string(k + 1) + " of " +
                                  std::to_string(plan_.temperatures.size()) + "); " + criterion);
@@ -887,7 +889,7 @@ class Sequencer::Impl {
       while (!recent.empty() && recent.front().first < t - window) recent.pop_front();
       if (recent.size() >= 3 && t - recent.front().first >= 0.9 * window) {
         block_rate_ = slope(recent);
-        if (std::abs(block_rate_) < st.stable_rate) {
+        if (std::abs(block_rate_) < st.stable_rate && std::abs(block_degc_ - st.set_point_degc) <= st.within) {
           if (!stable_since) stable_since = t;
         } else {
           stable_since.reset();
@@ -984,7 +986,7 @@ class Sequencer::Impl {
       if (checker.turning(f.frame))
         throw Reacquire{"frame " + std::to_string(f.frame.sequence) + ": the gyros show the probe turning during the dwell"};
       acc.add(dt_, Eigen::Vector3d(f.frame.gyro[0], f.frame.gyro[1], f.frame.gyro[2]),
-              Eigen::Vector3d(f.frame.accel[0], f.frame.accel[1], f.frame.accel[2]), 0.01 * f.frame.gyro_temperature_cdeg);
+              Eigen::Vector3d(f.frame.accel[0], f.frame.accel[1], f.frame.accel[2]), f.frame.gyro_temperature_degc());
       step_frames_ = k + 1;
     }
     poll_stand();
@@ -1046,7 +1048,7 @@ class Sequencer::Impl {
         gyro[i] += f.frame.gyro[i];
         accel[i] += f.frame.accel[i];
       }
-      temperature_sum += 0.01 * f.frame.gyro_temperature_cdeg;
+      temperature_sum += f.frame.gyro_temperature_degc();
       step_frames_ = k + 1;
       if (!commanded && checker.turning(f.frame))
         throw Reacquire{"frame " + std::to_string(f.frame.sequence) + ": the probe turned before the turn was commanded"};

@@ -9,6 +9,7 @@
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/calib/full_fit.hpp"
 #include "fogcal/model/rotation.hpp"
+#include "fogcal/model/temperature_model.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/bench/json_text.hpp"
 
@@ -127,14 +128,15 @@ calib::CalibrationKnowledge knowledge_at(const CoefficientFile& f, const std::st
   Eigen::MatrixXd l = Eigen::MatrixXd::Zero(kP, n);
   l.leftCols(kP).setIdentity();
   for (const FileTemperatureTerm& t : m.terms) {
-    const auto at = t.name.rfind(".tc");
-    const int coefficient = at == std::string::npos ? -1 : model::coefficient_index(t.name.substr(0, at));
+    const std::optional<model::TemperatureTermName> named = model::parse_temperature_term_name(t.name);
+    if (!named)
+      throw InputError(source + ": temperature_model: '" + t.name + "' is not COEFFICIENT.tc1, .tc2 or .tc3 of a coefficient");
     const auto it = std::find(f.parameter_names.begin(), f.parameter_names.end(), t.name);
-    if (coefficient < 0 || it == f.parameter_names.end())
+    if (it == f.parameter_names.end())
       throw InputError(source + ": temperature_model: the term '" + t.name + "' is not among correlation.parameters");
-    const double power = std::pow(dt, t.name[at + 3] - '0');
-    l(coefficient, it - f.parameter_names.begin()) = power;
-    k.values[coefficient] += t.value.estimate * power;
+    const double power = std::pow(dt, named->power);
+    l(named->coefficient, it - f.parameter_names.begin()) = power;
+    k.values[named->coefficient] += t.value.estimate * power;
   }
   k.covariance = l * f.covariance() * l.transpose();
   return k;
@@ -206,7 +208,7 @@ VerificationResult verify_stations(const VerificationInputs& in) {
           accel[static_cast<Eigen::Index>(i)] += f.accel[i];
           gyro[static_cast<Eigen::Index>(i)] += f.gyro[i];
         }
-        temperature_sum += 0.01 * f.gyro_temperature_cdeg;
+        temperature_sum += f.gyro_temperature_degc();
         if (per_frame) {
           model::CountRates rates;
           for (std::size_t i = 0; i < 3; ++i) {
@@ -214,7 +216,7 @@ VerificationResult verify_stations(const VerificationInputs& in) {
             rates.gyro[static_cast<Eigen::Index>(i)] = f.gyro[i] / period;
           }
           const model::BodyMotion m =
-              model::coefficients_at(at_reference, temperature_model, 0.01 * f.gyro_temperature_cdeg).motion(rates);
+              model::coefficients_at(at_reference, temperature_model, f.gyro_temperature_degc()).motion(rates);
           motion_sum.specific_force += m.specific_force;
           motion_sum.rate += m.rate;
         }

@@ -69,6 +69,15 @@ std::string temperature_term_unit(int coefficient, int power) {
   return std::string(block_of(coefficient).unit) + "_per_degC" + (power > 1 ? std::to_string(power) : "");
 }
 
+std::optional<TemperatureTermName> parse_temperature_term_name(const std::string& name) {
+  const auto at = name.rfind(".tc");
+  if (at == std::string::npos || at + 4 != name.size() || name[at + 3] < '1' || name[at + 3] > '0' + kMaxTemperatureDegree)
+    return std::nullopt;
+  const int coefficient = coefficient_index(name.substr(0, at));
+  if (coefficient < 0) return std::nullopt;
+  return TemperatureTermName{coefficient, name[at + 3] - '0'};
+}
+
 std::vector<int> default_temperature_dependent() {
   namespace b = coefficient_blocks;
   std::vector<int> out;

@@ -2,6 +2,7 @@
 // A calibration plan: the ordered steps a bench executes. Read from TOML by bench/plan_file.
 
 #include <cstddef>
+#include <limits>
 #include <string>
 #include <variant>
 #include <vector>
@@ -60,11 +61,13 @@ using PlanStep = std::variant<StaticStep, TurnStep, RecordStep, StationStep>;
 
 /// A chamber temperature some of the plan's steps run at (docs/plan-format.md §Temperatures):
 /// the chamber is commanded to `set_point_degc`, the probe's own block temperature is soaked
-/// until its rate stays below `stable_rate` for `stable_for` of probe time (and the run held if
-/// that takes longer than `timeout`), then steps [first_step, the next stage's first_step) run.
+/// until its rate stays below `stable_rate` (and, if `within` is finite, the block within `within`
+/// of the set point) for `stable_for` of probe time (and the run held if that takes longer than
+/// `timeout`), then steps [first_step, the next stage's first_step) run.
 struct TemperatureStage {
   double set_point_degc = 25.0;  // °C
   double stable_rate = 0.0;      // °C/s: the block's rate must stay below this …
+  double within = std::numeric_limits<double>::infinity();  // °C: … and its distance from the set point at most this (∞: no such criterion) …
   double stable_for = 0.0;       // s of probe time: … for this long
   double timeout = 0.0;          // s of probe time from the command to stable
   std::size_t first_step = 0;

@@ -10,6 +10,7 @@
 // simulator's truth, the joint fit, the coefficient file and the probe's correction use it.
 
 #include <array>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -63,6 +64,14 @@ void validate(const TemperatureModel& model);
 /// "ug_per_degC", "gyro.z.scale_error.tc2" in "ppm_per_degC2".
 std::string temperature_term_name(int coefficient, int power);
 std::string temperature_term_unit(int coefficient, int power);
+/// The inverse of temperature_term_name: the coefficient and power "gyro.z.bias.tc2" names, or
+/// nullopt for any string temperature_term_name does not give (an unknown coefficient, a power
+/// other than 1, 2, 3, anything after it).
+struct TemperatureTermName {
+  int coefficient = 0;
+  int power = 1;
+};
+std::optional<TemperatureTermName> parse_temperature_term_name(const std::string& name);
 /// Name of coefficient `coefficient` of the layout ("accel.x.bias"), and its index from the name
 /// (−1 if no coefficient has it).
 std::string coefficient_name(int coefficient);

@@ -70,6 +70,12 @@ struct DataFrame {
   std::int16_t accel_temperature_cdeg = 0;  // 0.01 °C
   std::uint16_t status = 0;           // DataStatus bits
   bool operator==(const DataFrame&) const = default;
+
+  /// The temperature channels in °C. The gyro block's is the one a point, a turn and the probe's
+  /// own correction take (docs/probe-protocol.md); the block's, their mean, is what a soak follows.
+  double gyro_temperature_degc() const { return 0.01 * gyro_temperature_cdeg; }
+  double accel_temperature_degc() const { return 0.01 * accel_temperature_cdeg; }
+  double block_temperature_degc() const { return 0.5 * (gyro_temperature_degc() + accel_temperature_degc()); }
 };
 inline constexpr std::size_t kDataPayloadSize = 42;
 
