@@ -1,34 +1,27 @@
 #include "fogcal/calib/observations.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "fogcal/calib/plan.hpp"
 
 namespace fogcal::calib {
 
-std::size_t Plan::static_count() const {
-  std::size_t n = 0;
-  for (const auto& s : steps) n += std::holds_alternative<StaticStep>(s);
-  return n;
+namespace {
+
+/// How many of the plan's steps are of kind `Step`.
+template <class Step>
+std::size_t count_of(const std::vector<PlanStep>& steps) {
+  return static_cast<std::size_t>(
+      std::count_if(steps.begin(), steps.end(), [](const PlanStep& s) { return std::holds_alternative<Step>(s); }));
 }
 
-std::size_t Plan::turn_count() const {
-  std::size_t n = 0;
-  for (const auto& s : steps) n += std::holds_alternative<TurnStep>(s);
-  return n;
-}
+}  // namespace
 
-std::size_t Plan::record_count() const {
-  std::size_t n = 0;
-  for (const auto& s : steps) n += std::holds_alternative<RecordStep>(s);
-  return n;
-}
-
-std::size_t Plan::station_count() const {
-  std::size_t n = 0;
-  for (const auto& s : steps) n += std::holds_alternative<StationStep>(s);
-  return n;
-}
+std::size_t Plan::static_count() const { return count_of<StaticStep>(steps); }
+std::size_t Plan::turn_count() const { return count_of<TurnStep>(steps); }
+std::size_t Plan::record_count() const { return count_of<RecordStep>(steps); }
+std::size_t Plan::station_count() const { return count_of<StationStep>(steps); }
 
 model::UpAxis nearest_up(double inclination, double toolface) {
   // Up in the body, C_n^b (0, 0, −1) for C_b^n = Rz(a) Ry(i) Rz(t): the direction of the specific
