@@ -3,7 +3,7 @@
 # so that the fuzz targets (fuzz/) link, and build, only what they test.
 configure_file(build_info.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/build_info.cpp @ONLY)
 add_library(fogcal_files plan_file.cpp plan_writer.cpp truth_file.cpp allan_input.cpp points_csv.cpp bench_file.cpp turntable_map.cpp link_uri.cpp
-            atomic_file.cpp coefficient_file.cpp probe_type_json.cpp sha256.cpp json_text.cpp ${CMAKE_CURRENT_BINARY_DIR}/build_info.cpp)
+            atomic_file.cpp text_file.cpp coefficient_file.cpp probe_type_json.cpp sha256.cpp json_text.cpp ${CMAKE_CURRENT_BINARY_DIR}/build_info.cpp)
 fogcal_include_dirs(fogcal_files)
 target_link_libraries(fogcal_files PUBLIC fogcal_calib_types fogcal_wire
                       PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json OpenSSL::Crypto)

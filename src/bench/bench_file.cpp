@@ -2,12 +2,12 @@
 
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <set>
 #include <sstream>
 #include <toml++/toml.h>
 
 #include "fogcal/bench/link_uri.hpp"
+#include "fogcal/bench/text_file.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/bench/turntable_map.hpp"
 #include "toml_reader.hpp"
@@ -490,30 +490,18 @@ BenchFile parse_bench(const std::string& text, const std::string& source) {
 }
 
 BenchFile load_bench(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path + ": cannot open bench file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  return parse_bench(text.str(), path);
+  return parse_bench(read_text_file(path, "bench file"), path);
 }
 
 std::string self_contained_bench_text(const std::string& path) {
   const BenchFile bench = load_bench(path);  // every check, the map file's included
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  text << in.rdbuf();
-  toml::table root = Reader::parse(text.str(), path);
+  const std::string text = read_text_file(path, "bench file");
+  toml::table root = Reader::parse(text, path);
   toml::table* turntable = root["turntable"].as_table();
   const toml::node* map = turntable ? turntable->get("map") : nullptr;
-  if (!map || !map->is_string() || !bench.turntable.map) return text.str();
-  toml::table inline_map = Reader::parse(
-      [&] {
-        std::ifstream m(bench.turntable.map->source, std::ios::binary);
-        std::ostringstream t;
-        t << m.rdbuf();
-        return t.str();
-      }(),
-      bench.turntable.map->source);
+  if (!map || !map->is_string() || !bench.turntable.map) return text;
+  const std::string& map_path = bench.turntable.map->source;
+  toml::table inline_map = Reader::parse(read_text_file(map_path, "register map file"), map_path);
   turntable->insert_or_assign("map", std::move(inline_map));
   std::ostringstream out;
   out << "# " << path << " as run, with its register map " << bench.turntable.map->source

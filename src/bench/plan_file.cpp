@@ -2,11 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <set>
-#include <sstream>
 #include <toml++/toml.h>
 
+#include "fogcal/bench/text_file.hpp"
 #include "fogcal/model/units.hpp"
 #include "toml_reader.hpp"
 
@@ -331,11 +330,7 @@ calib::Plan parse_plan(const std::string& text, const std::string& source) {
 }
 
 calib::Plan load_plan(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path + ": cannot open plan file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  return parse_plan(text.str(), path);
+  return parse_plan(read_text_file(path, "plan file"), path);
 }
 
 }  // namespace fogcal::bench

@@ -11,7 +11,6 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 #include <vector>
 
@@ -19,18 +18,11 @@
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/probe_frame.hpp"
 #include "fogcal/bench/sha256.hpp"
+#include "fogcal/bench/text_file.hpp"
 
 namespace fogcal::bench {
 
 namespace {
-
-std::string read_text(const std::string& path, const char* what) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path + ": cannot open " + what);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 std::string run_name(std::int64_t id) { return "run " + std::to_string(id); }
 
@@ -102,7 +94,7 @@ RunHeader run_to_resume(const RunStore& store, std::optional<std::int64_t> reque
 void check_resumable(const PreparedRun& p, const std::string& store_path) {
   const RunHeader& h = *p.resumed;
   const std::string run = store_path + ": " + run_name(h.id);
-  if (!p.request.plan_path.empty() && sha256_hex(read_text(p.request.plan_path, "plan file")) != h.plan_hash)
+  if (!p.request.plan_path.empty() && sha256_hex(read_text_file(p.request.plan_path, "plan file")) != h.plan_hash)
     throw InputError(p.request.plan_path + ": differs from the plan " + run_name(h.id) + " was started with (" +
                      h.plan_name + "); resume without --plan or with the same file");
   if (h.stand_axes != p.bench.turntable.axes)
@@ -207,7 +199,7 @@ PreparedRun prepare_run(const RunRequest& r, int console_fd) {
   }
   if (!r.resume) {
     if (r.plan_path.empty()) throw InputError("fogcal run: --plan FILE is required (or --resume)");
-    p.plan_text = read_text(r.plan_path, "plan file");
+    p.plan_text = read_text_file(r.plan_path, "plan file");
     p.plan = parse_plan(p.plan_text, r.plan_path);
   }
   if (std::abs(p.plan.sample_rate - p.bench.probe.sample_rate_hz) > 1e-9)

@@ -2,10 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
-#include <sstream>
 #include <utility>
 
+#include "fogcal/bench/text_file.hpp"
 #include "turntable_map_toml.hpp"
 
 namespace fogcal::bench {
@@ -341,11 +340,7 @@ RegisterMap parse_turntable_map(const std::string& text, const std::string& sour
 }
 
 RegisterMap load_turntable_map(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path + ": cannot open register map file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  return parse_turntable_map(text.str(), path);
+  return parse_turntable_map(read_text_file(path, "register map file"), path);
 }
 
 }  // namespace fogcal::bench

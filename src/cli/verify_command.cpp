@@ -5,16 +5,15 @@
 
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <iostream>
 #include <memory>
-#include <sstream>
 
 #include "fogcal/bench/build_info.hpp"
 #include "fogcal/bench/coefficient_file.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/bench/sha256.hpp"
+#include "fogcal/bench/text_file.hpp"
 #include "fogcal/bench/verification.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/wire/coefficient_image.hpp"
@@ -31,14 +30,6 @@ struct VerifyOptions {
   std::string coefficients_path;
   bool json = false;
 };
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw bench::InputError(path + ": cannot read");
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 double deg(double rad) { return rad / units::kDeg; }
 
@@ -110,7 +101,7 @@ int run(VerifyOptions& o) {
     throw bench::InputError(o.coefficients_path + ": verify needs the JSON coefficient file (its covariance gives the "
                             "uncertainties), not the firmware image");
   const bench::CoefficientFile& file = *loaded.json;
-  const std::string file_text = read_text(o.coefficients_path);
+  const std::string file_text = bench::read_text_file(o.coefficients_path, "coefficient file");
   (void)bench::knowledge_of(file, o.coefficients_path);  // refuses a file without the fit's parameters, before anything runs
   const bench::BenchFile bench_file = bench::load_bench(o.run.bench_path);
   bool probe_runs_file = false;
