@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <initializer_list>
+#include <set>
 #include <utility>
 
 #include "fogcal/bench/text_file.hpp"
@@ -69,6 +71,16 @@ class MapReader {
     return *n->as_table();
   }
 
+  /// An inline table with these keys, any of them optional, and no others; the keys, in this
+  /// order, are the shape the message names ("must be a table { table, address, bit, invert }").
+  const toml::table& entry(const toml::node* n, const std::string& field, std::initializer_list<const char*> keys) const {
+    std::string shape;
+    for (const char* k : keys) shape += (shape.empty() ? "{ " : ", ") + std::string(k);
+    const toml::table& t = inline_table(n, field, (shape + " }").c_str());
+    r_.only_keys(t, name(field), std::set<std::string>(keys.begin(), keys.end()));
+    return t;
+  }
+
   int address(const toml::table& t, const std::string& field, int words) const {
     const toml::node* n = t.get("address");
     if (!n) r_.fail(&t, name(field + ".address"), "missing");
@@ -81,8 +93,7 @@ class MapReader {
 
   /// { table = "holding", address = N, type = "i32", scale = 0.001, offset = 0 }
   Field field(const toml::node* n, const std::string& f) const {
-    const toml::table& t = inline_table(n, f, "{ table, address, type, scale, offset }");
-    r_.only_keys(t, name(f), {"table", "address", "type", "scale", "offset"});
+    const toml::table& t = entry(n, f, {"table", "address", "type", "scale", "offset"});
     Field x;
     x.table = table_of(t, f, Table::Holding);
     if (is_bit_table(x.table))
@@ -98,8 +109,7 @@ class MapReader {
 
   /// { table = "discrete", address = N } or { table = "holding", address = N, bit = B }, invert.
   Bit bit(const toml::node* n, const std::string& f) const {
-    const toml::table& t = inline_table(n, f, "{ table, address, bit, invert }");
-    r_.only_keys(t, name(f), {"table", "address", "bit", "invert"});
+    const toml::table& t = entry(n, f, {"table", "address", "bit", "invert"});
     Bit b;
     b.table = table_of(t, f, Table::Discrete);
     b.address = address(t, f, 1);
@@ -120,8 +130,7 @@ class MapReader {
 
   /// { table = "holding", address = N, type = "u16", value = V } or { table = "coil", address = N, value = 1 }
   Write write(const toml::node* n, const std::string& f) const {
-    const toml::table& t = inline_table(n, f, "{ table, address, type, value }");
-    r_.only_keys(t, name(f), {"table", "address", "type", "value"});
+    const toml::table& t = entry(n, f, {"table", "address", "type", "value"});
     Write w;
     w.table = table_of(t, f, Table::Holding);
     if (!writable(w.table))
