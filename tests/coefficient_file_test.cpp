@@ -112,12 +112,8 @@ void expect_same_bits(const std::array<double, N>& a, const std::array<double, N
 }
 
 void expect_same_correction(const wire::coeff::Correction& a, const wire::coeff::Correction& b) {
-  expect_same_bits(a.accel_bias, b.accel_bias, "accel_bias");
-  expect_same_bits(a.accel_matrix, b.accel_matrix, "accel_matrix");
-  expect_same_bits(a.gyro_scale, b.gyro_scale, "gyro_scale");
-  expect_same_bits(a.gyro_bias, b.gyro_bias, "gyro_bias");
-  expect_same_bits(a.gyro_g_sensitivity, b.gyro_g_sensitivity, "gyro_g_sensitivity");
-  expect_same_bits(a.gyro_axis_matrix, b.gyro_axis_matrix, "gyro_axis_matrix");
+  bench::for_each_correction_array(
+      [](const char* key, const char*, const auto& x, const auto& y) { expect_same_bits(x, y, key); }, a, b);
 }
 
 // Rewrites the hash after a deliberate change, as a forger (or a careless editor) would.

@@ -12,6 +12,8 @@
 #include <iterator>
 #include <limits>
 #include <sstream>
+#include <tuple>
+#include <type_traits>
 
 #include "fogcal/bench/bench_file.hpp"
 #include "fogcal/bench/build_info.hpp"
@@ -161,14 +163,13 @@ json to_json(const CoefficientFile& f) {
                               {"calibrated_range_degc", {{"min", f.temperature->min_degc}, {"max", f.temperature->max_degc}}},
                               {"terms", terms}};
   }
-  j["correction"] = {{"inputs", kCorrectionInputs},
-                     {"equations", equations},
-                     {"accel_bias_counts_per_s", k.accel_bias},
-                     {"accel_matrix_m_per_s2_per_count_per_s", rows(k.accel_matrix)},
-                     {"gyro_scale_counts_per_rad", k.gyro_scale},
-                     {"gyro_bias_rad_per_s", k.gyro_bias},
-                     {"gyro_g_sensitivity_rad_per_s_per_m_per_s2", rows(k.gyro_g_sensitivity)},
-                     {"gyro_axis_matrix", rows(k.gyro_axis_matrix)}};
+  json& correction = j["correction"] = {{"inputs", kCorrectionInputs}, {"equations", equations}};
+  for_each_correction_array(
+      [&](const char* key, const char*, const auto& a) {
+        if constexpr (std::tuple_size_v<std::remove_cvref_t<decltype(a)>> == 9) correction[key] = rows(a);  // a matrix, row by row
+        else correction[key] = a;
+      },
+      k);
   return j;
 }
 
@@ -381,12 +382,12 @@ CoefficientFile from_json(const json& j, const std::string& source) {
     r.fail("flagged_accepted", "is false, but the file lists flagged observations");
   const json& k = r.object(j, "", "correction");
   wire::coeff::Correction& c = f.correction;
-  c.accel_bias = r.numbers<3>(k, "correction", "accel_bias_counts_per_s");
-  c.accel_matrix = r.matrix3(k, "correction", "accel_matrix_m_per_s2_per_count_per_s");
-  c.gyro_scale = r.numbers<3>(k, "correction", "gyro_scale_counts_per_rad");
-  c.gyro_bias = r.numbers<3>(k, "correction", "gyro_bias_rad_per_s");
-  c.gyro_g_sensitivity = r.matrix3(k, "correction", "gyro_g_sensitivity_rad_per_s_per_m_per_s2");
-  c.gyro_axis_matrix = r.matrix3(k, "correction", "gyro_axis_matrix");
+  for_each_correction_array(
+      [&](const char* key, const char*, auto& a) {
+        if constexpr (std::tuple_size_v<std::remove_cvref_t<decltype(a)>> == 9) a = r.matrix3(k, "correction", key);
+        else a = r.numbers<3>(k, "correction", key);
+      },
+      c);
   // The correction must follow from the coefficients (to rounding: another build may invert the
   // matrices in another order).
   if (j.contains("temperature_model")) {
@@ -422,20 +423,16 @@ CoefficientFile from_json(const json& j, const std::string& source) {
     f.temperature = std::move(m);
   }
   const wire::coeff::Correction derived = correction_of(f.coefficient_set());
-  auto check = [&](const auto& got, const auto& want, const char* field) {
-    double scale = 0.0;
-    for (double w : want) scale = std::max(scale, std::abs(w));
-    for (std::size_t i = 0; i < got.size(); ++i)
-      if (std::abs(got[i] - want[i]) > 1e-12 * scale)
-        r.fail(std::string("correction.") + field,
-               "does not follow from the coefficients (element " + std::to_string(i) + ")");
-  };
-  check(c.accel_bias, derived.accel_bias, "accel_bias_counts_per_s");
-  check(c.accel_matrix, derived.accel_matrix, "accel_matrix_m_per_s2_per_count_per_s");
-  check(c.gyro_scale, derived.gyro_scale, "gyro_scale_counts_per_rad");
-  check(c.gyro_bias, derived.gyro_bias, "gyro_bias_rad_per_s");
-  check(c.gyro_g_sensitivity, derived.gyro_g_sensitivity, "gyro_g_sensitivity_rad_per_s_per_m_per_s2");
-  check(c.gyro_axis_matrix, derived.gyro_axis_matrix, "gyro_axis_matrix");
+  for_each_correction_array(
+      [&](const char* key, const char*, const auto& got, const auto& want) {
+        double scale = 0.0;
+        for (double w : want) scale = std::max(scale, std::abs(w));
+        for (std::size_t i = 0; i < got.size(); ++i)
+          if (std::abs(got[i] - want[i]) > 1e-12 * scale)
+            r.fail(std::string("correction.") + key,
+                   "does not follow from the coefficients (element " + std::to_string(i) + ")");
+      },
+      c, derived);
   return f;
 }
 

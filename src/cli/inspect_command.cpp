@@ -27,7 +27,9 @@ std::string hex(const std::array<std::uint8_t, 32>& d) { return bench::to_hex(d)
 
 nlohmann::json image_json(const bench::LoadedCoefficientFile& f) {
   const wire::coeff::Image& img = f.image;
-  const wire::coeff::Correction& c = img.correction;
+  nlohmann::json correction = nlohmann::json::object();
+  bench::for_each_correction_array([&](const char* key, const char*, const auto& a) { correction[key] = a; },
+                                   img.correction);
   return {{"format", std::to_string(img.major) + "." + std::to_string(img.minor)},
           {"bytes", f.image_bytes.size()},
           {"crc32", wire::coeff::file_crc32(f.image_bytes)},
@@ -37,22 +39,14 @@ nlohmann::json image_json(const bench::LoadedCoefficientFile& f) {
           {"source_sha256", hex(img.source_sha256)},
           {"run_id", img.run_id},
           {"created_utc", bench::format_utc_seconds(img.created_unix_s)},
-          {"correction",
-           {{"accel_bias_counts_per_s", c.accel_bias},
-            {"accel_matrix_m_per_s2_per_count_per_s", c.accel_matrix},
-            {"gyro_scale_counts_per_rad", c.gyro_scale},
-            {"gyro_bias_rad_per_s", c.gyro_bias},
-            {"gyro_g_sensitivity_rad_per_s_per_m_per_s2", c.gyro_g_sensitivity},
-            {"gyro_axis_matrix", c.gyro_axis_matrix}}}};
+          {"correction", correction}};
 }
 
-void print_matrix(const char* name, const std::array<double, 9>& m) {
-  for (int r = 0; r < 3; ++r)
-    std::printf("  %-44s [%22.15e %22.15e %22.15e]\n", r == 0 ? name : "", m[3 * r], m[3 * r + 1], m[3 * r + 2]);
-}
-
-void print_vector(const char* name, const std::array<double, 3>& v) {
-  std::printf("  %-44s [%22.15e %22.15e %22.15e]\n", name, v[0], v[1], v[2]);
+/// A vector on one line, a matrix on three (one a row), the label on the first.
+template <std::size_t N>
+void print_array(const char* label, const std::array<double, N>& a) {
+  for (std::size_t r = 0; r < N / 3; ++r)
+    std::printf("  %-44s [%22.15e %22.15e %22.15e]\n", r == 0 ? label : "", a[3 * r], a[3 * r + 1], a[3 * r + 2]);
 }
 
 void print_image(const bench::LoadedCoefficientFile& f) {
@@ -67,12 +61,7 @@ void print_image(const bench::LoadedCoefficientFile& f) {
               (img.flags & wire::coeff::flags::kFlaggedAccepted) ? "; flagged observations accepted" : "");
   const wire::coeff::Correction& c = img.correction;
   std::printf("correction (f = A (n_a - k0); w = n_g / Kg - d0 - Dg f; omega = G w):\n");
-  print_vector("k0 accel bias [counts/s]", c.accel_bias);
-  print_matrix("A accel matrix [m/s^2 per count/s]", c.accel_matrix);
-  print_vector("Kg gyro scale [counts/rad]", c.gyro_scale);
-  print_vector("d0 gyro bias [rad/s]", c.gyro_bias);
-  print_matrix("Dg gyro g-sensitivity [rad/s per m/s^2]", c.gyro_g_sensitivity);
-  print_matrix("G gyro axis matrix [1]", c.gyro_axis_matrix);
+  bench::for_each_correction_array([](const char*, const char* label, const auto& a) { print_array(label, a); }, c);
 }
 
 void print_json_file(const bench::CoefficientFile& f) {

@@ -116,6 +116,19 @@ struct CoefficientFile {
 /// G = Ug⁻¹ (docs/coefficient-file.md §Correction).
 wire::coeff::Correction correction_of(const model::CoefficientSet& c);
 
+/// The correction's six arrays in the file's order, each with its key in the file's `correction`
+/// object and its label as `fogcal inspect` prints it (docs/coefficient-file.md §Correction):
+/// calls `f(key, label, c.array...)` for each, over one or more corrections side by side.
+template <class F, class... C>
+void for_each_correction_array(F&& f, C&... c) {
+  f("accel_bias_counts_per_s", "k0 accel bias [counts/s]", c.accel_bias...);
+  f("accel_matrix_m_per_s2_per_count_per_s", "A accel matrix [m/s^2 per count/s]", c.accel_matrix...);
+  f("gyro_scale_counts_per_rad", "Kg gyro scale [counts/rad]", c.gyro_scale...);
+  f("gyro_bias_rad_per_s", "d0 gyro bias [rad/s]", c.gyro_bias...);
+  f("gyro_g_sensitivity_rad_per_s_per_m_per_s2", "Dg gyro g-sensitivity [rad/s per m/s^2]", c.gyro_g_sensitivity...);
+  f("gyro_axis_matrix", "G gyro axis matrix [1]", c.gyro_axis_matrix...);
+}
+
 /// The temperature section of the image (wire::coeff::TemperatureCorrection) for coefficients
 /// `at_reference` (those at the model's reference temperature) and `model`, calibrated over
 /// [min_degc, max_degc]: the polynomials of accelerometer bias and scale error and gyro bias and
