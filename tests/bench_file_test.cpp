@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "fogcal/bench/bench_file.hpp"
+#include "input_error_of.hpp"
 #include "fogcal/model/probe_type.hpp"
 #include "fogcal/model/units.hpp"
 
@@ -124,15 +125,7 @@ TEST(BenchFile, ProbeTypeWithMappedChannelsAndATemperatureScale) {
 }
 
 std::string error_of(const std::string& text) {
-  try {
-    bench::parse_bench(text, "bad.toml");
-  } catch (const InputError& e) {
-    const std::string m = e.what();
-    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
-    return m;
-  }
-  ADD_FAILURE() << "accepted:\n" << text;
-  return {};
+  return test::input_error_of([&] { bench::parse_bench(text, "bad.toml"); }, text);
 }
 
 TEST(BenchFile, BadFilesGiveOneLineNamingFileLineAndField) {

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "fogcal/bench/plan_file.hpp"
+#include "input_error_of.hpp"
 #include "fogcal/bench/truth_file.hpp"
 #include "fogcal/model/units.hpp"
 
@@ -57,12 +58,7 @@ TEST(PlanFile, PerPositionOverridesAndOrder) {
 }
 
 std::string error_of(const std::string& text) {
-  try {
-    bench::parse_plan(text, "bad.toml");
-  } catch (const bench::InputError& e) {
-    return e.what();
-  }
-  return "";
+  return test::input_error_of([&] { bench::parse_plan(text, "bad.toml"); }, text);
 }
 
 TEST(PlanFile, ErrorsNameFileLineAndField) {

@@ -16,6 +16,7 @@
 
 #include "fogcal/bench/atomic_file.hpp"
 #include "fogcal/bench/coefficient_file.hpp"
+#include "input_error_of.hpp"
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/sha256.hpp"
 #include "fogcal/model/units.hpp"
@@ -39,15 +40,7 @@ std::string read_text(const std::string& path) {
   return s.str();
 }
 
-template <class F>
-std::string input_error_of(F&& f) {
-  try {
-    f();
-  } catch (const bench::InputError& e) {
-    return e.what();
-  }
-  return "(no InputError)";
-}
+using test::input_error_of;
 
 // A solution as `fogcal solve` would save it, for random true coefficients and a random SPD
 // covariance of 36 parameters: enough to build a file whose every number is exercised.

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "fogcal/bench/link_uri.hpp"
+#include "input_error_of.hpp"
 
 namespace fogcal {
 namespace {
@@ -18,15 +19,7 @@ using bench::LinkUri;
 using bench::parse_link_uri;
 
 std::string error_of(const std::string& uri, LinkRole role) {
-  try {
-    parse_link_uri(uri, role);
-  } catch (const InputError& e) {
-    const std::string m = e.what();
-    EXPECT_EQ(m.find('\n'), std::string::npos) << m;
-    return m;
-  }
-  ADD_FAILURE() << "accepted: " << uri;
-  return {};
+  return test::input_error_of([&] { parse_link_uri(uri, role); }, uri);
 }
 
 /// The message names the URI and the field: "'URI': FIELD: …".

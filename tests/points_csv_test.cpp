@@ -14,6 +14,7 @@
 
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/points_csv.hpp"
+#include "input_error_of.hpp"
 
 using namespace fogcal;
 
@@ -147,12 +148,7 @@ calib::Observations parse(const std::string& text) {
 }
 
 std::string error_of(const std::string& text) {
-  try {
-    parse(text);
-  } catch (const bench::InputError& e) {
-    return e.what();
-  }
-  return "(no InputError)";
+  return test::input_error_of([&] { parse(text); }, text);
 }
 
 TEST(PointsCsv, RandomObservationsRoundTripBitForBit) {

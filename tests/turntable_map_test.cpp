@@ -14,6 +14,7 @@
 #include "fogcal/bench/bench_file.hpp"
 #include "fogcal/bench/modbus_turntable.hpp"
 #include "fogcal/bench/turntable_map.hpp"
+#include "input_error_of.hpp"
 #include "fogcal/model/units.hpp"
 #include "fogcal/wire/register_field.hpp"
 #include "fogcal/wire/register_map.hpp"
@@ -152,12 +153,7 @@ TEST(TurntableMapFile, TheShippedMapsRead) {
 }
 
 std::string error_of(const std::string& text, const std::string& source = "m.toml") {
-  try {
-    bench::parse_turntable_map(text, source);
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no error)";
+  return test::input_error_of([&] { bench::parse_turntable_map(text, source); }, text);
 }
 
 const char* kMinimal = R"(name = "t"
@@ -212,12 +208,7 @@ TEST(TurntableMapFile, TheBenchFileNamesTheMapOrHoldsItInline) {
   const std::string head = "[bench]\nname = \"b\"\n[site]\nlatitude_deg = 30\nheight_m = 0\n"
                            "[probe]\nuri = \"tcp://127.0.0.1:4001\"\n[turntable]\nuri = \"tcp://127.0.0.1:1502\"\naxes = 1\n";
   auto error = [&](const std::string& tail) {
-    try {
-      bench::parse_bench(head + tail, "b.toml");
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string("(no error)");
+    return test::input_error_of([&] { bench::parse_bench(head + tail, "b.toml"); }, tail);
   };
   EXPECT_FALSE(bench::parse_bench(head + "map = \"fogcal-v1\"\n", "b.toml").turntable.map);
   EXPECT_EQ(error("map = \"nowhere.toml\"\n"),
