@@ -5,6 +5,7 @@
 
 #include "fogcal/bench/bench_file.hpp"
 #include "input_error_of.hpp"
+#include "minimal_bench.hpp"
 #include "fogcal/model/probe_type.hpp"
 #include "fogcal/model/units.hpp"
 
@@ -58,16 +59,7 @@ TEST(BenchFile, ShippedSingleAxisExample) {
   EXPECT_FALSE(b.simulator.seed);
 }
 
-const char* kGood = R"([bench]
-name = "t"
-[site]
-latitude_deg = 45
-height_m = 10
-[turntable]
-uri = "tcp://127.0.0.1:1502"
-[probe]
-uri = "tcp://127.0.0.1:4001"
-)";
+const char* const kGood = test::kMinimalBench;
 
 TEST(BenchFile, MinimalFileHasTheDefaults) {
   const auto b = bench::parse_bench(kGood, "min.toml");

@@ -14,6 +14,7 @@
 #include "fogcal/bench/bench_file.hpp"
 #include "fogcal/bench/modbus_chamber.hpp"
 #include "fogcal/wire/register_field.hpp"
+#include "minimal_bench.hpp"
 #include "sim_process.hpp"
 #include "wait_for.hpp"
 
@@ -80,16 +81,7 @@ TEST(RegisterField, ValuesThatDoNotFitAreNeverEncoded) {
 
 // ---------------------------------------------------------------- the bench file
 
-const char* kBench = R"([bench]
-name = "lab"
-[site]
-latitude_deg = 45.0
-height_m = 100.0
-[turntable]
-uri = "tcp://127.0.0.1:1502"
-[probe]
-uri = "tcp://127.0.0.1:4001"
-[chamber]
+const std::string kBench = std::string(test::kMinimalBench) + R"([chamber]
 uri = "tcp://127.0.0.1:1503"
 unit_id = 2
 timeout_ms = 300
@@ -107,7 +99,7 @@ TEST(ChamberBenchFile, ACompleteSectionIsRead) {
   const bench::BenchFile b = bench::parse_bench(kBench, "lab.toml");
   ASSERT_TRUE(b.chamber);
   const bench::ChamberConfig& c = *b.chamber;
-  EXPECT_EQ(c.name, "lab");
+  EXPECT_EQ(c.name, "t");  // the bench's
   EXPECT_EQ(c.unit_id, 2);
   EXPECT_EQ(c.timeout, 300ms);
   EXPECT_EQ(c.min_set_point_degc, -40.0);
@@ -126,7 +118,7 @@ TEST(ChamberBenchFile, ACompleteSectionIsRead) {
   EXPECT_EQ(c.alarm_mask, 0xFFu);
   ASSERT_TRUE(c.ramp);
   EXPECT_EQ(c.ramp->access, wire::RegisterAccess::Write);
-  EXPECT_FALSE(bench::parse_bench(std::string(kBench).substr(0, std::string(kBench).find("[chamber]")), "x.toml").chamber);
+  EXPECT_FALSE(bench::parse_bench(test::kMinimalBench, "x.toml").chamber);
 }
 
 /// The error of kBench with `from` replaced by `to`.
