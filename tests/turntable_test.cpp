@@ -79,6 +79,14 @@ void move_and_settle(ModbusTurntable& t, int axis, double target) {
   EXPECT_NEAR(t.read_state().axes[axis].position, target, 30.0 * kArcsec);
 }
 
+/// fogcal-sim and a driver connected to it over TCP.
+class ConnectedTurntable : public ::testing::Test {
+ protected:
+  void SetUp() override { t.connect(); }
+  test::SimProcess sim{fast_args()};
+  ModbusTurntable t{tcp_config(sim)};
+};
+
 std::string message_of(const std::function<void()>& f, Kind expected) {
   try {
     f();
@@ -125,10 +133,7 @@ TEST(Turntable, WrongAxisCountOrWordOrderIsProtocol) {
   EXPECT_NEAR(cdab.limits(1).max, 190.0 * kDeg, 1e-9);  // decoded in the stand's word order
 }
 
-TEST(Turntable, HomeMoveInPositionTcp) {
-  test::SimProcess sim(fast_args());
-  ModbusTurntable t(tcp_config(sim));
-  t.connect();
+TEST_F(ConnectedTurntable, HomeMoveInPositionTcp) {
   const int ax = 1;
   EXPECT_NE(message_of([&] { t.move_to(ax, 45.0 * kDeg); }, Kind::NotHomed).find("not homed"), std::string::npos);
   home(t, ax);
@@ -142,10 +147,7 @@ TEST(Turntable, HomeMoveInPositionTcp) {
   EXPECT_EQ(ack_of(sim, ax), 2);  // home, move: one sequence number each
 }
 
-TEST(Turntable, RateModeAndStop) {
-  test::SimProcess sim(fast_args());
-  ModbusTurntable t(tcp_config(sim));
-  t.connect();
+TEST_F(ConnectedTurntable, RateModeAndStop) {
   home(t, 0);
   t.run_at(0, -10.0 * kDeg, 20.0 * kDeg);
   ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].rate_stable; }));
@@ -191,10 +193,7 @@ TEST(Turntable, RtuOnThePty) {
   message_of([&] { t.move_to(0, 1e9 * kDeg); }, Kind::Refused);
 }
 
-TEST(Turntable, LateReplyTcpNeitherDesynchronisesNorRepeatsTheCommand) {
-  test::SimProcess sim(fast_args());
-  ModbusTurntable t(tcp_config(sim));
-  t.connect();
+TEST_F(ConnectedTurntable, LateReplyTcpNeitherDesynchronisesNorRepeatsTheCommand) {
   home(t, 0);
   const auto exceptions = sim.status()["modbus_exceptions"].get<int>();
   // The move's reply comes 500 ms late (the timeout is 200 ms): applied at once, reply lost.
@@ -212,10 +211,7 @@ TEST(Turntable, LateReplyTcpNeitherDesynchronisesNorRepeatsTheCommand) {
   EXPECT_EQ(ack_of(sim, 0), 3);
 }
 
-TEST(Turntable, DroppedCommandIsRetriedWithTheSameSequenceNumber) {
-  test::SimProcess sim(fast_args());
-  ModbusTurntable t(tcp_config(sim));
-  t.connect();
+TEST_F(ConnectedTurntable, DroppedCommandIsRetriedWithTheSameSequenceNumber) {
   home(t, 2);
   ASSERT_EQ(sim.control("modbus-drop 1"), "ok");  // the request is lost: not applied, no reply
   t.move_to(2, 20.0 * kDeg);
@@ -243,10 +239,7 @@ TEST(Turntable, LateReplyRtuIsFlushed) {
   EXPECT_EQ(ack_of(sim, 0), 3);
 }
 
-TEST(Turntable, DisconnectIsReconnectedTransparently) {
-  test::SimProcess sim(fast_args());
-  ModbusTurntable t(tcp_config(sim));
-  t.connect();
+TEST_F(ConnectedTurntable, DisconnectIsReconnectedTransparently) {
   home(t, 0);
   ASSERT_EQ(sim.control("modbus-disconnect"), "ok");
   std::this_thread::sleep_for(50ms);
@@ -257,10 +250,7 @@ TEST(Turntable, DisconnectIsReconnectedTransparently) {
   ASSERT_TRUE(wait_for([&] { return t.read_state().axes[0].in_position; }));
 }
 
-TEST(Turntable, RestartThatLosesHomingIsReported) {
-  test::SimProcess sim(fast_args());
-  ModbusTurntable t(tcp_config(sim));
-  t.connect();
+TEST_F(ConnectedTurntable, RestartThatLosesHomingIsReported) {
   home(t, 2);
   ASSERT_EQ(sim.control("modbus-restart 200"), "ok");
   std::this_thread::sleep_for(30ms);
@@ -346,10 +336,7 @@ TEST(Turntable, LinkTroubleIsReportedToTheEventSink) {
   EXPECT_EQ(count("reconnect attempt 2 of 2 failed"), 1) << ::testing::PrintToString(events);
 }
 
-TEST(Turntable, EStopIsReportedAndRefusesMotion) {
-  test::SimProcess sim(fast_args());
-  ModbusTurntable t(tcp_config(sim));
-  t.connect();
+TEST_F(ConnectedTurntable, EStopIsReportedAndRefusesMotion) {
   home(t, 0);
   t.run_at(0, 15.0 * kDeg);
   ASSERT_EQ(sim.control("estop"), "ok");
@@ -369,10 +356,7 @@ TEST(Turntable, EStopIsReportedAndRefusesMotion) {
   t.quick_stop_all();  // never throws
 }
 
-TEST(Turntable, LatchedFaultUntilReset) {
-  test::SimProcess sim(fast_args());
-  ModbusTurntable t(tcp_config(sim));
-  t.connect();
+TEST_F(ConnectedTurntable, LatchedFaultUntilReset) {
   home(t, 0);
   ASSERT_EQ(sim.control("fault 0 17"), "ok");
   const auto s = t.read_state().axes[0];
