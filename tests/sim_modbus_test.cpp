@@ -102,11 +102,16 @@ std::vector<std::string> fast_args(std::vector<std::string> extra = {}) {
   return test::fast_sim_args(100, 5, std::move(extra));
 }
 
+/// fogcal-sim and a Modbus TCP client connected to it (a 1 s response timeout).
+class ConnectedSimStand : public ::testing::Test {
+ protected:
+  void SetUp() override { ASSERT_TRUE(stand.connected()); }
+  test::SimProcess sim{fast_args()};
+  Stand stand{sim.endpoints["modbus_tcp"]};
+};
 
-TEST(SimModbus, MagicVersionAxesAndCleanExitOnSigterm) {
-  test::SimProcess sim(fast_args());
-  Stand stand(sim.endpoints["modbus_tcp"]);
-  ASSERT_TRUE(stand.connected());
+
+TEST_F(ConnectedSimStand, MagicVersionAxesAndCleanExitOnSigterm) {
   std::uint16_t g[4];
   ASSERT_EQ(modbus_read_registers(stand.ctx(), 0, 4, g), 4);
   EXPECT_EQ(g[0], 0xF0CA);
@@ -155,10 +160,7 @@ TEST(SimControl, HelpListsTheCommandTableWhichTheDocsShow) {
   EXPECT_EQ(sim.control("fault 7 3").rfind("error fault: expected an axis", 0), 0u);
 }
 
-TEST(SimModbus, HomeMoveInPositionAndAckLatency) {
-  test::SimProcess sim(fast_args());
-  Stand stand(sim.endpoints["modbus_tcp"]);
-  ASSERT_TRUE(stand.connected());
+TEST_F(ConnectedSimStand, HomeMoveInPositionAndAckLatency) {
   const int ax = 1;
   const int base = reg::axis_base(ax);
   // Not homed: a position command is refused and not acknowledged.
@@ -187,10 +189,7 @@ TEST(SimModbus, HomeMoveInPositionAndAckLatency) {
   EXPECT_NEAR(wire::decode_i32({e[0], e[1]}, kOrder) / cpr * 360.0, pos, 1e-3);
 }
 
-TEST(SimModbus, BadTargetsAreIllegalDataValue) {
-  test::SimProcess sim(fast_args());
-  Stand stand(sim.endpoints["modbus_tcp"]);
-  ASSERT_TRUE(stand.connected());
+TEST_F(ConnectedSimStand, BadTargetsAreIllegalDataValue) {
   stand.home(1);
   const std::uint16_t ack = stand.read(reg::axis_base(1) + reg::kCommandAck);
   EXPECT_EQ(stand.command(1, Mode::Position, ctl::kEnable | ctl::kExecute, 500.0f), EMBXILVAL);
@@ -208,10 +207,7 @@ TEST(SimModbus, BadTargetsAreIllegalDataValue) {
   EXPECT_EQ(errno, EMBXILADD);
 }
 
-TEST(SimModbus, RateModeTurnsAtTheDemandedRate) {
-  test::SimProcess sim(fast_args());
-  Stand stand(sim.endpoints["modbus_tcp"]);
-  ASSERT_TRUE(stand.connected());
+TEST_F(ConnectedSimStand, RateModeTurnsAtTheDemandedRate) {
   stand.home(0);
   ASSERT_EQ(stand.command(0, Mode::Rate, ctl::kEnable | ctl::kExecute, 0.0f, -10.0f), 0);
   ASSERT_TRUE(stand.wait_for([&] { return (stand.status(0) & st::kRateStable) != 0; }));
@@ -296,10 +292,7 @@ TEST(SimModbus, ServerRestartLosesHoming) {
   EXPECT_EQ(stand.command(2, Mode::Position, ctl::kEnable | ctl::kExecute, 10.0f), EMBXSFAIL);
 }
 
-TEST(SimModbus, LatchedFaultUntilReset) {
-  test::SimProcess sim(fast_args());
-  Stand stand(sim.endpoints["modbus_tcp"]);
-  ASSERT_TRUE(stand.connected());
+TEST_F(ConnectedSimStand, LatchedFaultUntilReset) {
   stand.home(0);
   ASSERT_EQ(sim.control("fault 0 17"), "ok");
   EXPECT_TRUE(stand.status(0) & st::kFault);
@@ -313,10 +306,7 @@ TEST(SimModbus, LatchedFaultUntilReset) {
   EXPECT_EQ(stand.command(0, Mode::Position, ctl::kEnable | ctl::kExecute, 10.0f), 0);
 }
 
-TEST(SimModbus, EStopLatchedUntilCleared) {
-  test::SimProcess sim(fast_args());
-  Stand stand(sim.endpoints["modbus_tcp"]);
-  ASSERT_TRUE(stand.connected());
+TEST_F(ConnectedSimStand, EStopLatchedUntilCleared) {
   stand.home(0);
   ASSERT_EQ(stand.command(0, Mode::Rate, ctl::kEnable | ctl::kExecute, 0.0f, 15.0f), 0);
   ASSERT_EQ(sim.control("estop"), "ok");
@@ -333,10 +323,7 @@ TEST(SimModbus, EStopLatchedUntilCleared) {
   EXPECT_EQ(stand.read(reg::axis_base(0) + reg::kFaultCode), 4);
 }
 
-TEST(SimModbus, MoveThatNeverSettlesFaults) {
-  test::SimProcess sim(fast_args());
-  Stand stand(sim.endpoints["modbus_tcp"]);
-  ASSERT_TRUE(stand.connected());
+TEST_F(ConnectedSimStand, MoveThatNeverSettlesFaults) {
   stand.home(1);
   ASSERT_EQ(sim.control("no-settle 1"), "ok");
   ASSERT_EQ(stand.command(1, Mode::Position, ctl::kEnable | ctl::kExecute, 20.0f), 0);
@@ -346,10 +333,7 @@ TEST(SimModbus, MoveThatNeverSettlesFaults) {
   EXPECT_GT(std::abs(stand.read_f32(reg::axis_base(1) + reg::kActualPosition) - 20.0f), 30.0 / 3600.0);
 }
 
-TEST(SimModbus, WatchdogQuickStops) {
-  test::SimProcess sim(fast_args());
-  Stand stand(sim.endpoints["modbus_tcp"]);
-  ASSERT_TRUE(stand.connected());
+TEST_F(ConnectedSimStand, WatchdogQuickStops) {
   stand.home(0);
   ASSERT_EQ(modbus_write_register(stand.ctx(), reg::kWatchdogMs, 150), 1);
   ASSERT_EQ(stand.command(0, Mode::Rate, ctl::kEnable | ctl::kExecute, 0.0f, 10.0f), 0);
