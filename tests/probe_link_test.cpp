@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <memory>
 #include <thread>
 
 #include "fogcal/bench/probe_link.hpp"
@@ -131,11 +132,18 @@ TEST(ProbeLink, CorruptedFramesAreCountedNeverDecoded) {
   EXPECT_GT(link->stats().frames_missing, 0u);
 }
 
-TEST(ProbeLink, StallIsNulloptThenAGap) {
-  test::SimProcess sim(fast_args());
-  auto link = bench::make_probe_link(tcp_uri(sim));
-  link->open();
-  ASSERT_TRUE(link->next_frame(2000ms));
+/// fogcal-sim and a link to its probe over TCP, open and streaming (a first frame received).
+class StreamingProbeLink : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    link->open();
+    ASSERT_TRUE(link->next_frame(2000ms));
+  }
+  test::SimProcess sim{fast_args()};
+  std::unique_ptr<bench::ProbeLink> link = bench::make_probe_link(tcp_uri(sim));
+};
+
+TEST_F(StreamingProbeLink, StallIsNulloptThenAGap) {
   ASSERT_EQ(sim.control("probe-stall 500"), "ok");
   bool stalled = false;
   const auto t0 = Clock::now();
@@ -146,11 +154,7 @@ TEST(ProbeLink, StallIsNulloptThenAGap) {
   EXPECT_GT(link->stats().frames_missing, 100u);  // ~500 ms at x50 and 10 Hz: ~250 periods
 }
 
-TEST(ProbeLink, DisconnectIsConnectionLostThenReopen) {
-  test::SimProcess sim(fast_args());
-  auto link = bench::make_probe_link(tcp_uri(sim));
-  link->open();
-  ASSERT_TRUE(link->next_frame(2000ms));
+TEST_F(StreamingProbeLink, DisconnectIsConnectionLostThenReopen) {
   ASSERT_EQ(sim.control("probe-disconnect"), "ok");
   try {
     while (link->next_frame(2000ms)) {
