@@ -28,6 +28,18 @@ std::vector<std::string> fast_args(std::vector<std::string> extra = {}) {
   return test::fast_sim_args(50, 9, std::move(extra));
 }
 
+/// The simulator's pty (or the stable link to it) opened in raw mode, as a serial port is; -1 if
+/// it cannot be opened.
+int open_raw_tty(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  if (fd < 0) return fd;
+  termios tio{};
+  ::tcgetattr(fd, &tio);
+  ::cfmakeraw(&tio);
+  ::tcsetattr(fd, TCSANOW, &tio);
+  return fd;
+}
+
 TEST(SimProbe, TcpStreamIdentifyAndRate) {
   test::SimProcess sim(fast_args());
   Link link(test::connect_tcp(sim.endpoints["probe_tcp"]));
@@ -71,12 +83,8 @@ TEST(SimProbe, TcpStreamIdentifyAndRate) {
 TEST(SimProbe, PtyStream) {
   test::SimProcess sim(fast_args());
   const std::string path = sim.endpoints["probe_tty"];
-  const int fd = ::open(path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  const int fd = open_raw_tty(path);
   ASSERT_GE(fd, 0) << path;
-  termios tio{};
-  ::tcgetattr(fd, &tio);
-  ::cfmakeraw(&tio);
-  ::tcsetattr(fd, TCSANOW, &tio);
   ::tcflush(fd, TCIFLUSH);
   Link link(fd);
   auto a = link.next_frame();
@@ -200,12 +208,8 @@ TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
   test::SimProcess sim(fast_args());
   const std::string link_path = sim.endpoints["probe_tty_link"];
   const std::string old_path = sim.endpoints["probe_tty"];
-  const int fd = ::open(link_path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  const int fd = open_raw_tty(link_path);
   ASSERT_GE(fd, 0) << link_path;
-  termios tio{};
-  ::tcgetattr(fd, &tio);
-  ::cfmakeraw(&tio);
-  ::tcsetattr(fd, TCSANOW, &tio);
   Link pty(fd);
   Link tcp(test::connect_tcp(sim.endpoints["probe_tcp"]));
   ASSERT_TRUE(tcp.ok());
@@ -252,11 +256,8 @@ TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
   char target[256] = {};
   ASSERT_GT(::readlink(link_path.c_str(), target, sizeof target - 1), 0);
   EXPECT_EQ(std::string(target), new_path);
-  const int fd2 = ::open(link_path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  const int fd2 = open_raw_tty(link_path);
   ASSERT_GE(fd2, 0);
-  ::tcgetattr(fd2, &tio);
-  ::cfmakeraw(&tio);
-  ::tcsetattr(fd2, TCSANOW, &tio);
   Link again(fd2);
   const auto after = again.next_frame();
   ASSERT_TRUE(after);
@@ -360,12 +361,8 @@ TEST(SimProbe, CoefficientFileRoundTripAndBadCrc) {
   ASSERT_EQ(link.command(probe::encode_packet(probe::Type::StartStream))->result, probe::Result::Ok);
   EXPECT_EQ(read_file(link, 251), file);
   {
-    const int fd = ::open(sim.endpoints["probe_tty"].get<std::string>().c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+    const int fd = open_raw_tty(sim.endpoints["probe_tty"]);
     ASSERT_GE(fd, 0);
-    termios tio{};
-    ::tcgetattr(fd, &tio);
-    ::cfmakeraw(&tio);
-    ::tcsetattr(fd, TCSANOW, &tio);
     Link pty(fd);
     EXPECT_EQ(read_file(pty, 250), file);
   }
