@@ -40,22 +40,37 @@ int open_raw_tty(const std::string& path) {
   return fd;
 }
 
+/// The next `n` data frames, each checked to follow the one before in sequence (none lost); fewer
+/// (and a failure) if one does not come.
+std::vector<probe::DataFrame> consecutive_frames(Link& link, int n) {
+  std::vector<probe::DataFrame> frames;
+  for (int k = 0; k < n; ++k) {
+    const auto f = link.next_frame();
+    if (!f) {
+      ADD_FAILURE() << "frame " << k << " of " << n << " did not come";
+      break;
+    }
+    if (!frames.empty()) {
+      EXPECT_EQ(f->sequence, frames.back().sequence + 1u) << "frame " << k;
+    }
+    frames.push_back(*f);
+  }
+  return frames;
+}
+
 TEST(SimProbe, TcpStreamIdentifyAndRate) {
   test::SimProcess sim(fast_args());
   Link link(test::connect_tcp(sim.endpoints["probe_tcp"]));
   ASSERT_TRUE(link.ok());
-  auto first = link.next_frame();
-  ASSERT_TRUE(first);
-  for (int k = 0; k < 30; ++k) {
-    auto f = link.next_frame();
-    ASSERT_TRUE(f);
-    EXPECT_EQ(f->sequence, first->sequence + 1u + static_cast<std::uint32_t>(k));
-    EXPECT_EQ(f->time_us, 100000ull * (f->sequence + 1ull));  // 10 Hz, stamped by the probe
+  const std::vector<probe::DataFrame> frames = consecutive_frames(link, 31);
+  ASSERT_EQ(frames.size(), 31u);
+  for (const probe::DataFrame& f : frames) {
+    EXPECT_EQ(f.time_us, 100000ull * (f.sequence + 1ull));  // 10 Hz, stamped by the probe
     // At rest with no noise: about 1 g on the accelerometers (1e5 counts/s per g, 0.1 s).
-    const double g = std::sqrt(double(f->accel[0]) * f->accel[0] + double(f->accel[1]) * f->accel[1] +
-                               double(f->accel[2]) * f->accel[2]);
+    const double g = std::sqrt(double(f.accel[0]) * f.accel[0] + double(f.accel[1]) * f.accel[1] +
+                               double(f.accel[2]) * f.accel[2]);
     EXPECT_NEAR(g, 1.0e4, 20.0);
-    EXPECT_EQ(f->gyro_temperature_cdeg, 2500);
+    EXPECT_EQ(f.gyro_temperature_cdeg, 2500);
   }
   ASSERT_TRUE(link.send(probe::encode_packet(probe::Type::Identify)));
   std::optional<probe::Identity> id;
@@ -87,13 +102,7 @@ TEST(SimProbe, PtyStream) {
   ASSERT_GE(fd, 0) << path;
   ::tcflush(fd, TCIFLUSH);
   Link link(fd);
-  auto a = link.next_frame();
-  ASSERT_TRUE(a);
-  for (int k = 0; k < 20; ++k) {
-    auto f = link.next_frame();
-    ASSERT_TRUE(f);
-    EXPECT_EQ(f->sequence, a->sequence + 1u + static_cast<std::uint32_t>(k));
-  }
+  ASSERT_EQ(consecutive_frames(link, 21).size(), 21u);
   auto ack = link.command(probe::encode_packet(probe::Type::StopStream));
   ASSERT_TRUE(ack);
   EXPECT_EQ(ack->result, probe::Result::Ok);
