@@ -161,6 +161,15 @@ TEST(PlanDesign, PlansWithRecordsOrStationsAreNoDesign) {
   EXPECT_FALSE(calib::design_of(lone_turn));
 }
 
+/// A search from `start` that must do at least as well as it: the start's σ as the target, turns
+/// at the three-axis stand's 20°/s and 20°/s².
+calib::PlanSearchOptions as_good_as(const calib::PlanDesign& start, const calib::DesignEvaluator& evaluate) {
+  calib::PlanSearchOptions o;
+  o.target_sigma = evaluate(start).sigma;
+  o.turn_limit = {20.0 * kDeg, 20.0 * kDeg};
+  return o;
+}
+
 // A synthetic evaluator whose optimum is known: one parameter whose σ is 1/√(total dwell), and a
 // stand time of the dwell plus 10 s per point. Fewer points at the same total dwell are better.
 TEST(PlanSearch, FindsFewerPointsOfTheSameTotalDwellAndNeverMissesTheTarget) {
@@ -178,9 +187,7 @@ TEST(PlanSearch, FindsFewerPointsOfTheSameTotalDwellAndNeverMissesTheTarget) {
     e.stand_time = 0.1 * dwell + 10.0 * points;
     return e;
   };
-  calib::PlanSearchOptions o;
-  o.target_sigma = evaluate(*start).sigma;
-  o.turn_limit = {20.0 * kDeg, 20.0 * kDeg};
+  calib::PlanSearchOptions o = as_good_as(*start, evaluate);
   const calib::PlanSearchResult r = calib::optimise_plan(*start, evaluate, o);
   EXPECT_TRUE(r.evaluation.meets(o.target_sigma));
   std::size_t points = 0;
@@ -226,9 +233,7 @@ TEST(PlanSearch, AlternatesOppositeFacesWhenTheSlowNoiseRewardsIt) {
     e.stand_time = 0.1 * dwell + 10.0 * static_cast<double>(ups.size());
     return e;
   };
-  calib::PlanSearchOptions o;
-  o.target_sigma = evaluate(*start).sigma;
-  o.turn_limit = {20.0 * kDeg, 20.0 * kDeg};
+  calib::PlanSearchOptions o = as_good_as(*start, evaluate);
   const calib::PlanSearchResult r = calib::optimise_plan(*start, evaluate, o);
   ASSERT_TRUE(r.evaluation.meets(o.target_sigma));
   // Every point is next to a point on the opposite face.
