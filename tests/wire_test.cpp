@@ -4,9 +4,12 @@
 #include <cstring>
 
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <random>
 #include <string_view>
+#include <utility>
+#include <vector>
 
 #include "fogcal/wire/probe_protocol.hpp"
 #include "fogcal/wire/stand_registers.hpp"
@@ -505,36 +508,33 @@ TEST(AttitudeFrame, RefusedWhenMalformedOrOutOfRange) {
     EXPECT_FALSE(probe::decode_attitude(as_data));
     EXPECT_FALSE(probe::decode_data(*p));  // nor is an attitude frame a data frame
   }
-  auto a = good;
-  a.inclination_udeg = 180'000'001;
-  EXPECT_TRUE(refused(a));
-  a = good;
-  a.inclination_udeg = -1;
-  EXPECT_TRUE(refused(a));
-  a = good;
-  a.azimuth_udeg = 360'000'000;
-  EXPECT_TRUE(refused(a));
-  a = good;
-  a.toolface_udeg = -5;
-  EXPECT_TRUE(refused(a));
-  a = good;
-  a.gyro_toolface_udeg = 400'000'000;
-  EXPECT_TRUE(refused(a));
-  a = good;
-  a.status = 0x0020;  // reserved (bit 5)
-  EXPECT_TRUE(refused(a));
-  a = good;
-  a.frames = 0;  // an estimate over no frames
-  EXPECT_TRUE(refused(a));
-  a = good;
-  a.status = probe::attitude_status::kNoCoefficients;  // no file, yet numbers
-  a.frames = 0;
-  EXPECT_TRUE(refused(a));
-  a = good;
-  a.status = probe::attitude_status::kMoving;  // no estimate, yet a frame count
-  a.inclination_udeg = a.azimuth_udeg = a.toolface_udeg = a.gyro_toolface_udeg = 0;
-  a.specific_force_ug = a.rate_1e4_deg_per_h = {0, 0, 0};
-  EXPECT_TRUE(refused(a));
+  // The good frame with one thing wrong.
+  using Spoil = std::function<void(probe::AttitudeFrame&)>;
+  const std::vector<std::pair<const char*, Spoil>> spoilt = {
+      {"inclination above 180°", [](probe::AttitudeFrame& a) { a.inclination_udeg = 180'000'001; }},
+      {"negative inclination", [](probe::AttitudeFrame& a) { a.inclination_udeg = -1; }},
+      {"azimuth of a whole turn", [](probe::AttitudeFrame& a) { a.azimuth_udeg = 360'000'000; }},
+      {"negative toolface", [](probe::AttitudeFrame& a) { a.toolface_udeg = -5; }},
+      {"gyro toolface beyond a turn", [](probe::AttitudeFrame& a) { a.gyro_toolface_udeg = 400'000'000; }},
+      {"reserved status bit 5", [](probe::AttitudeFrame& a) { a.status = 0x0020; }},
+      {"an estimate over no frames", [](probe::AttitudeFrame& a) { a.frames = 0; }},
+      {"no coefficient file, yet numbers",
+       [](probe::AttitudeFrame& a) {
+         a.status = probe::attitude_status::kNoCoefficients;
+         a.frames = 0;
+       }},
+      {"moving: no estimate, yet a frame count",
+       [](probe::AttitudeFrame& a) {
+         a.status = probe::attitude_status::kMoving;
+         a.inclination_udeg = a.azimuth_udeg = a.toolface_udeg = a.gyro_toolface_udeg = 0;
+         a.specific_force_ug = a.rate_1e4_deg_per_h = {0, 0, 0};
+       }},
+  };
+  for (const auto& [what, spoil] : spoilt) {
+    auto a = good;
+    spoil(a);
+    EXPECT_TRUE(refused(a)) << what;
+  }
   // A wrong length with a good CRC.
   StreamDecoder d;
   const std::uint8_t payload[55] = {};
