@@ -14,6 +14,7 @@
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_session.hpp"
 #include "points_at_rest.hpp"
+#include "wait_for.hpp"
 
 namespace {
 
@@ -203,20 +204,17 @@ TEST_F(RunEndToEnd, KilledMidPointAndResumedHoldsEveryStepOnce) {
   Child run = spawn(run_args(*sim, plan, false), (dir_ / "run.log").string());
   // Kill it while a step is under way after the first eight: once the store holds frames of an
   // attempt at a step that is not complete (reading the store while the run writes it: WAL).
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  bool killed = false;
-  while (!killed && std::chrono::steady_clock::now() < deadline) {
-    if (slurp(store_ + ".log").find("step 8 complete") != std::string::npos) {
-      const std::unique_ptr<bench::RunStore> store = bench::RunStore::open_existing(store_);
-      const std::int64_t id = *store->latest_run();
-      const std::size_t next = store->first_incomplete_step(id);
-      if (next >= 8 && store->attempts(id, next) >= 1) {
+  const bool killed = test::wait_for(
+      [&] {
+        if (slurp(store_ + ".log").find("step 8 complete") == std::string::npos) return false;
+        const std::unique_ptr<bench::RunStore> store = bench::RunStore::open_existing(store_);
+        const std::int64_t id = *store->latest_run();
+        const std::size_t next = store->first_incomplete_step(id);
+        if (next < 8 || store->attempts(id, next) < 1) return false;
         ::kill(run.pid, SIGKILL);
-        killed = true;
-      }
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
+        return true;
+      },
+      std::chrono::seconds(120));
   ASSERT_TRUE(killed) << slurp(run.output_path);
   EXPECT_EQ(wait_for(run, std::chrono::seconds(10)), 128 + SIGKILL);
   std::size_t done_before = 0;
@@ -317,9 +315,9 @@ TEST_F(RunEndToEnd, TheResumeCommandPrintedAfterAHoldWorksAsPasted) {
   auto sim = start_sim(3, 100.0);
   const std::string plan = short_plan(200);
   Child run = spawn(run_args(*sim, plan, false), (dir_ / "run.log").string());
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  while (slurp(store_ + ".log").find("step 4 complete") == std::string::npos && std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_TRUE(test::wait_for([&] { return slurp(store_ + ".log").find("step 4 complete") != std::string::npos; },
+                              std::chrono::seconds(120), std::chrono::milliseconds(10)))
+      << slurp(run.output_path);
   ::kill(run.pid, SIGINT);
   ASSERT_EQ(wait_for(run, std::chrono::seconds(30)), 3) << slurp(run.output_path);
   const std::string out = slurp(run.output_path);
