@@ -78,13 +78,27 @@ std::vector<std::uint8_t> encode_packet(std::uint8_t type, std::span<const std::
   return out;
 }
 
-std::vector<std::uint8_t> encode_data(const DataFrame& f) {
+namespace {
+
+/// A signed field as its two's-complement bits.
+void put_i32(std::vector<std::uint8_t>& out, std::int32_t v) { put_u32(out, std::bit_cast<std::uint32_t>(v)); }
+
+/// The start of a streamed frame's payload, a data or an attitude frame's: its sequence number,
+/// then the probe's time (docs/probe-protocol.md), with room for the `size` bytes of the whole.
+std::vector<std::uint8_t> stream_payload(std::size_t size, std::uint32_t sequence, std::uint64_t time_us) {
   std::vector<std::uint8_t> p;
-  p.reserve(kDataPayloadSize);
-  put_u32(p, f.sequence);
-  put_u64(p, f.time_us);
-  for (std::int32_t v : f.gyro) put_u32(p, std::bit_cast<std::uint32_t>(v));
-  for (std::int32_t v : f.accel) put_u32(p, std::bit_cast<std::uint32_t>(v));
+  p.reserve(size);
+  put_u32(p, sequence);
+  put_u64(p, time_us);
+  return p;
+}
+
+}  // namespace
+
+std::vector<std::uint8_t> encode_data(const DataFrame& f) {
+  std::vector<std::uint8_t> p = stream_payload(kDataPayloadSize, f.sequence, f.time_us);
+  for (std::int32_t v : f.gyro) put_i32(p, v);
+  for (std::int32_t v : f.accel) put_i32(p, v);
   put_u16(p, std::bit_cast<std::uint16_t>(f.gyro_temperature_cdeg));
   put_u16(p, std::bit_cast<std::uint16_t>(f.accel_temperature_cdeg));
   put_u16(p, f.status);
@@ -154,16 +168,12 @@ AttitudeFrame make_attitude_frame(std::uint32_t sequence, std::uint64_t time_us,
 }
 
 std::vector<std::uint8_t> encode_attitude(const AttitudeFrame& a) {
-  std::vector<std::uint8_t> p;
-  p.reserve(kAttitudePayloadSize);
-  put_u32(p, a.sequence);
-  put_u64(p, a.time_us);
+  std::vector<std::uint8_t> p = stream_payload(kAttitudePayloadSize, a.sequence, a.time_us);
   put_u16(p, a.frames);
   put_u16(p, a.status);
-  for (std::int32_t v : {a.inclination_udeg, a.azimuth_udeg, a.toolface_udeg, a.gyro_toolface_udeg})
-    put_u32(p, std::bit_cast<std::uint32_t>(v));
-  for (std::int32_t v : a.specific_force_ug) put_u32(p, std::bit_cast<std::uint32_t>(v));
-  for (std::int32_t v : a.rate_1e4_deg_per_h) put_u32(p, std::bit_cast<std::uint32_t>(v));
+  for (std::int32_t v : {a.inclination_udeg, a.azimuth_udeg, a.toolface_udeg, a.gyro_toolface_udeg}) put_i32(p, v);
+  for (std::int32_t v : a.specific_force_ug) put_i32(p, v);
+  for (std::int32_t v : a.rate_1e4_deg_per_h) put_i32(p, v);
   return encode_packet(Type::Attitude, p);
 }
 
