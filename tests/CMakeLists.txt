@@ -20,9 +20,27 @@ if(FOGCAL_TEST_PCH)
     <map> <memory> <optional> <random> <set> <sstream> <string> <thread> <variant> <vector>)
 endif()
 
+# fogcal_test(NAME SOURCE... [SOURCE_DIR] [RUNS PROGRAM...] [LIBS LIBRARY...]): a GoogleTest
+# program and its tests in ctest. SOURCE_DIR: it reads the repository's files (plans/, benches/),
+# found through FOGCAL_SOURCE_DIR. RUNS: the programs it starts as child processes, fogcal
+# (FOGCAL_BINARY) and fogcal-sim (FOGCAL_SIM_PATH), built before it. LIBS: what it links.
 function(fogcal_test name)
-  add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock)
+  cmake_parse_arguments(PARSE_ARGV 1 arg "SOURCE_DIR" "" "RUNS;LIBS")
+  add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
+  target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock ${arg_LIBS})
+  if(arg_SOURCE_DIR)
+    target_compile_definitions(${name} PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  endif()
+  foreach(program IN LISTS arg_RUNS)
+    if(program STREQUAL "fogcal")
+      target_compile_definitions(${name} PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
+    elseif(program STREQUAL "fogcal-sim")
+      target_compile_definitions(${name} PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
+    else()
+      message(FATAL_ERROR "fogcal_test(${name}): RUNS ${program}: a test runs fogcal or fogcal-sim")
+    endif()
+    add_dependencies(${name} ${program})
+  endforeach()
   if(TARGET fogcal_test_pch)
     target_link_libraries(${name} PRIVATE nlohmann_json::nlohmann_json Eigen3::Eigen)
     target_precompile_headers(${name} REUSE_FROM fogcal_test_pch)
@@ -34,54 +52,34 @@ endfunction()
 
 # An end-to-end suite: fogcal and fogcal-sim as child processes over loopback (tests/e2e_harness.hpp).
 function(fogcal_e2e_test name)
-  fogcal_test(${name} ${name}.cpp)
-  target_link_libraries(${name} PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
-  target_compile_definitions(${name} PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
-                                             FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-  add_dependencies(${name} fogcal fogcal-sim)
+  fogcal_test(${name} ${name}.cpp SOURCE_DIR RUNS fogcal fogcal-sim
+              LIBS fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 endfunction()
 
-fogcal_test(calib_test calib_test.cpp)
-target_link_libraries(calib_test PRIVATE fogcal_in_process_bench fogcal_bench)
-target_compile_definitions(calib_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(calib_test calib_test.cpp SOURCE_DIR LIBS fogcal_in_process_bench fogcal_bench)
 
-fogcal_test(bench_test bench_test.cpp)
-target_link_libraries(bench_test PRIVATE fogcal_bench nlohmann_json::nlohmann_json)
-target_compile_definitions(bench_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(bench_test bench_test.cpp SOURCE_DIR LIBS fogcal_bench nlohmann_json::nlohmann_json)
 
-fogcal_test(cli_test cli_test.cpp)
-target_link_libraries(cli_test PRIVATE nlohmann_json::nlohmann_json)
-target_compile_definitions(cli_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                            FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
-add_dependencies(cli_test fogcal)
+fogcal_test(cli_test cli_test.cpp SOURCE_DIR RUNS fogcal LIBS nlohmann_json::nlohmann_json)
 
-fogcal_test(model_test model_test.cpp)
-target_link_libraries(model_test PRIVATE fogcal_model)
+fogcal_test(model_test model_test.cpp LIBS fogcal_model)
 
-fogcal_test(world_test world_test.cpp)
-target_link_libraries(world_test PRIVATE fogcal_world)
+fogcal_test(world_test world_test.cpp LIBS fogcal_world)
 
-fogcal_test(gaussian_test gaussian_test.cpp)
-target_link_libraries(gaussian_test PRIVATE fogcal_world)
+fogcal_test(gaussian_test gaussian_test.cpp LIBS fogcal_world)
 
 fogcal_test(allan_test allan_test.cpp)
 target_link_libraries(allan_test PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(allan_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(wire_test wire_test.cpp coefficient_image_test.cpp)
-target_link_libraries(wire_test PRIVATE fogcal_wire)
+fogcal_test(wire_test wire_test.cpp coefficient_image_test.cpp LIBS fogcal_wire)
 
-fogcal_test(sim_modbus_test sim_modbus_test.cpp)
-target_link_libraries(sim_modbus_test PRIVATE fogcal_wire PkgConfig::MODBUS nlohmann_json::nlohmann_json)
-target_compile_definitions(sim_modbus_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>"
-                                                  FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(sim_modbus_test fogcal-sim)
+fogcal_test(sim_modbus_test sim_modbus_test.cpp SOURCE_DIR RUNS fogcal-sim
+            LIBS fogcal_wire PkgConfig::MODBUS nlohmann_json::nlohmann_json)
 
 find_package(ZLIB REQUIRED)  # an independent CRC-32 for the coefficient-file test
-fogcal_test(sim_probe_test sim_probe_test.cpp)
-target_link_libraries(sim_probe_test PRIVATE fogcal_wire nlohmann_json::nlohmann_json ZLIB::ZLIB)
-target_compile_definitions(sim_probe_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-add_dependencies(sim_probe_test fogcal-sim)
+fogcal_test(sim_probe_test sim_probe_test.cpp RUNS fogcal-sim
+            LIBS fogcal_wire nlohmann_json::nlohmann_json ZLIB::ZLIB)
 
 # The independent Modbus peer: pymodbus in the repo's .venv (scripts/setup installs it).
 set(FOGCAL_VENV_PYTHON ${PROJECT_SOURCE_DIR}/.venv/bin/python)
@@ -95,83 +93,50 @@ endif()
 
 # The coefficient file: canonical form, JSON <-> image, the atomic writer; Python's hashlib as an
 # independent reader of the canonical form when the .venv is there.
-fogcal_test(coefficient_file_test coefficient_file_test.cpp)
-target_link_libraries(coefficient_file_test PRIVATE fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
-target_compile_definitions(coefficient_file_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(coefficient_file_test coefficient_file_test.cpp SOURCE_DIR
+            LIBS fogcal_bench fogcal_world nlohmann_json::nlohmann_json)
 if(EXISTS ${FOGCAL_VENV_PYTHON})
   target_compile_definitions(coefficient_file_test PRIVATE FOGCAL_VENV_PYTHON="${FOGCAL_VENV_PYTHON}")
 endif()
 
 # solve -> export -> inspect -> upload to fogcal-sim over loopback.
-fogcal_test(coefficient_e2e_test coefficient_e2e_test.cpp)
-target_link_libraries(coefficient_e2e_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
-target_compile_definitions(coefficient_e2e_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                        FOGCAL_BINARY="$<TARGET_FILE:fogcal>"
-                                                        FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-add_dependencies(coefficient_e2e_test fogcal fogcal-sim)
+fogcal_test(coefficient_e2e_test coefficient_e2e_test.cpp SOURCE_DIR RUNS fogcal fogcal-sim
+            LIBS fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 
-fogcal_test(world_motion_test world_motion_test.cpp)
-target_link_libraries(world_motion_test PRIVATE fogcal_world)
+fogcal_test(world_motion_test world_motion_test.cpp LIBS fogcal_world)
 
 fogcal_test(run_store_test run_store_test.cpp)
 target_link_libraries(run_store_test PRIVATE fogcal_bench fogcal_in_process_bench PkgConfig::SQLITE3)
 target_compile_definitions(run_store_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(points_csv_test points_csv_test.cpp)
-target_link_libraries(points_csv_test PRIVATE fogcal_bench)
+fogcal_test(points_csv_test points_csv_test.cpp LIBS fogcal_bench)
 
-fogcal_test(store_cli_test store_cli_test.cpp)
-target_link_libraries(store_cli_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
-target_compile_definitions(store_cli_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                  FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
-add_dependencies(store_cli_test fogcal)
+fogcal_test(store_cli_test store_cli_test.cpp SOURCE_DIR RUNS fogcal
+            LIBS fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 
-fogcal_test(cli_input_test cli_input_test.cpp)
-target_link_libraries(cli_input_test PRIVATE fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
-target_compile_definitions(cli_input_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                  FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
-add_dependencies(cli_input_test fogcal)
+fogcal_test(cli_input_test cli_input_test.cpp SOURCE_DIR RUNS fogcal
+            LIBS fogcal_bench fogcal_in_process_bench nlohmann_json::nlohmann_json)
 
-fogcal_test(full_fit_test full_fit_test.cpp)
-target_link_libraries(full_fit_test PRIVATE fogcal_calib fogcal_in_process_bench fogcal_bench)
-target_compile_definitions(full_fit_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(full_fit_test full_fit_test.cpp SOURCE_DIR LIBS fogcal_calib fogcal_in_process_bench fogcal_bench)
 
 # The application's stand driver and probe link against fogcal-sim over loopback.
-fogcal_test(turntable_test turntable_test.cpp)
-target_link_libraries(turntable_test PRIVATE fogcal_bench PkgConfig::MODBUS nlohmann_json::nlohmann_json)
-target_compile_definitions(turntable_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-add_dependencies(turntable_test fogcal-sim)
+fogcal_test(turntable_test turntable_test.cpp RUNS fogcal-sim
+            LIBS fogcal_bench PkgConfig::MODBUS nlohmann_json::nlohmann_json)
 
-fogcal_test(turntable_map_test turntable_map_test.cpp)
-target_link_libraries(turntable_map_test PRIVATE fogcal_bench PkgConfig::MODBUS nlohmann_json::nlohmann_json)
-target_compile_definitions(turntable_map_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>"
-                                                      FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(turntable_map_test fogcal-sim)
+fogcal_test(turntable_map_test turntable_map_test.cpp SOURCE_DIR RUNS fogcal-sim
+            LIBS fogcal_bench PkgConfig::MODBUS nlohmann_json::nlohmann_json)
 # The thermal chamber: register codec, [chamber] of the bench file, the driver against fogcal-sim.
-fogcal_test(chamber_test chamber_test.cpp)
-target_link_libraries(chamber_test PRIVATE fogcal_bench nlohmann_json::nlohmann_json)
-target_compile_definitions(chamber_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-add_dependencies(chamber_test fogcal-sim)
+fogcal_test(chamber_test chamber_test.cpp RUNS fogcal-sim LIBS fogcal_bench nlohmann_json::nlohmann_json)
 
-fogcal_test(probe_link_test probe_link_test.cpp)
-target_link_libraries(probe_link_test PRIVATE fogcal_bench nlohmann_json::nlohmann_json util)
-target_compile_definitions(probe_link_test PRIVATE FOGCAL_SIM_PATH="$<TARGET_FILE:fogcal-sim>")
-add_dependencies(probe_link_test fogcal-sim)
+fogcal_test(probe_link_test probe_link_test.cpp RUNS fogcal-sim LIBS fogcal_bench nlohmann_json::nlohmann_json util)
 
-fogcal_test(bench_file_test bench_file_test.cpp)
-target_link_libraries(bench_file_test PRIVATE fogcal_bench)
-target_compile_definitions(bench_file_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(bench_file_test bench_file_test.cpp SOURCE_DIR LIBS fogcal_bench)
 
-fogcal_test(link_uri_test link_uri_test.cpp)
-target_link_libraries(link_uri_test PRIVATE fogcal_bench)
+fogcal_test(link_uri_test link_uri_test.cpp LIBS fogcal_bench)
 
-fogcal_test(run_session_test run_session_test.cpp)
-target_link_libraries(run_session_test PRIVATE fogcal_bench fogcal_world PkgConfig::SQLITE3)
-target_compile_definitions(run_session_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(run_session_test run_session_test.cpp SOURCE_DIR LIBS fogcal_bench fogcal_world PkgConfig::SQLITE3)
 
-fogcal_test(sequencer_test sequencer_test.cpp)
-target_link_libraries(sequencer_test PRIVATE fogcal_bench fogcal_in_process_bench)
-target_compile_definitions(sequencer_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(sequencer_test sequencer_test.cpp SOURCE_DIR LIBS fogcal_bench fogcal_in_process_bench)
 
 fogcal_e2e_test(run_e2e_test)
 fogcal_e2e_test(chamber_e2e_test)
@@ -181,8 +146,7 @@ target_link_libraries(allan_store_test PRIVATE fogcal_bench fogcal_in_process_be
 target_compile_definitions(allan_store_test PRIVATE FOGCAL_BINARY="$<TARGET_FILE:fogcal>")
 add_dependencies(allan_store_test fogcal)
 
-fogcal_test(probe_clock_test probe_clock_test.cpp)
-target_link_libraries(probe_clock_test PRIVATE fogcal_bench)
+fogcal_test(probe_clock_test probe_clock_test.cpp LIBS fogcal_bench)
 
 fogcal_e2e_test(fault_matrix_test)
 
@@ -233,18 +197,14 @@ add_executable(verification_monte_carlo verification_monte_carlo.cpp)
 target_link_libraries(verification_monte_carlo PRIVATE fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(verification_monte_carlo PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(plan_design_test plan_design_test.cpp)
-target_link_libraries(plan_design_test PRIVATE fogcal_in_process_bench fogcal_bench)
-target_compile_definitions(plan_design_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(plan_design_test plan_design_test.cpp SOURCE_DIR LIBS fogcal_in_process_bench fogcal_bench)
 fogcal_e2e_test(plan_e2e_test)
-fogcal_test(temperature_fit_test temperature_fit_test.cpp)
-target_link_libraries(temperature_fit_test PRIVATE fogcal_in_process_bench fogcal_bench fogcal_probe_firmware)
-target_compile_definitions(temperature_fit_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+fogcal_test(temperature_fit_test temperature_fit_test.cpp SOURCE_DIR
+            LIBS fogcal_in_process_bench fogcal_bench fogcal_probe_firmware)
 
 # The fit over temperature over ≥ 100 seeds (docs/benchmarks.md §Fit over temperature); not a test.
 add_executable(temperature_fit_seeds temperature_fit_seeds.cpp)
 target_link_libraries(temperature_fit_seeds PRIVATE fogcal_in_process_bench fogcal_bench)
 target_compile_definitions(temperature_fit_seeds PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-fogcal_test(probe_type_test probe_type_test.cpp)
-target_link_libraries(probe_type_test PRIVATE fogcal_bench)
+fogcal_test(probe_type_test probe_type_test.cpp LIBS fogcal_bench)
