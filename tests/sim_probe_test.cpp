@@ -28,22 +28,49 @@ std::vector<std::string> fast_args(std::vector<std::string> extra = {}) {
   return test::fast_sim_args(50, 9, std::move(extra));
 }
 
+/// The simulator's pty (or the stable link to it) opened in raw mode, as a serial port is; -1 if
+/// it cannot be opened.
+int open_raw_tty(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  if (fd < 0) return fd;
+  termios tio{};
+  ::tcgetattr(fd, &tio);
+  ::cfmakeraw(&tio);
+  ::tcsetattr(fd, TCSANOW, &tio);
+  return fd;
+}
+
+/// The next `n` data frames, each checked to follow the one before in sequence (none lost); fewer
+/// (and a failure) if one does not come.
+std::vector<probe::DataFrame> consecutive_frames(Link& link, int n) {
+  std::vector<probe::DataFrame> frames;
+  for (int k = 0; k < n; ++k) {
+    const auto f = link.next_frame();
+    if (!f) {
+      ADD_FAILURE() << "frame " << k << " of " << n << " did not come";
+      break;
+    }
+    if (!frames.empty()) {
+      EXPECT_EQ(f->sequence, frames.back().sequence + 1u) << "frame " << k;
+    }
+    frames.push_back(*f);
+  }
+  return frames;
+}
+
 TEST(SimProbe, TcpStreamIdentifyAndRate) {
   test::SimProcess sim(fast_args());
   Link link(test::connect_tcp(sim.endpoints["probe_tcp"]));
   ASSERT_TRUE(link.ok());
-  auto first = link.next_frame();
-  ASSERT_TRUE(first);
-  for (int k = 0; k < 30; ++k) {
-    auto f = link.next_frame();
-    ASSERT_TRUE(f);
-    EXPECT_EQ(f->sequence, first->sequence + 1u + static_cast<std::uint32_t>(k));
-    EXPECT_EQ(f->time_us, 100000ull * (f->sequence + 1ull));  // 10 Hz, stamped by the probe
+  const std::vector<probe::DataFrame> frames = consecutive_frames(link, 31);
+  ASSERT_EQ(frames.size(), 31u);
+  for (const probe::DataFrame& f : frames) {
+    EXPECT_EQ(f.time_us, 100000ull * (f.sequence + 1ull));  // 10 Hz, stamped by the probe
     // At rest with no noise: about 1 g on the accelerometers (1e5 counts/s per g, 0.1 s).
-    const double g = std::sqrt(double(f->accel[0]) * f->accel[0] + double(f->accel[1]) * f->accel[1] +
-                               double(f->accel[2]) * f->accel[2]);
+    const double g = std::sqrt(double(f.accel[0]) * f.accel[0] + double(f.accel[1]) * f.accel[1] +
+                               double(f.accel[2]) * f.accel[2]);
     EXPECT_NEAR(g, 1.0e4, 20.0);
-    EXPECT_EQ(f->gyro_temperature_cdeg, 2500);
+    EXPECT_EQ(f.gyro_temperature_cdeg, 2500);
   }
   ASSERT_TRUE(link.send(probe::encode_packet(probe::Type::Identify)));
   std::optional<probe::Identity> id;
@@ -71,21 +98,11 @@ TEST(SimProbe, TcpStreamIdentifyAndRate) {
 TEST(SimProbe, PtyStream) {
   test::SimProcess sim(fast_args());
   const std::string path = sim.endpoints["probe_tty"];
-  const int fd = ::open(path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  const int fd = open_raw_tty(path);
   ASSERT_GE(fd, 0) << path;
-  termios tio{};
-  ::tcgetattr(fd, &tio);
-  ::cfmakeraw(&tio);
-  ::tcsetattr(fd, TCSANOW, &tio);
   ::tcflush(fd, TCIFLUSH);
   Link link(fd);
-  auto a = link.next_frame();
-  ASSERT_TRUE(a);
-  for (int k = 0; k < 20; ++k) {
-    auto f = link.next_frame();
-    ASSERT_TRUE(f);
-    EXPECT_EQ(f->sequence, a->sequence + 1u + static_cast<std::uint32_t>(k));
-  }
+  ASSERT_EQ(consecutive_frames(link, 21).size(), 21u);
   auto ack = link.command(probe::encode_packet(probe::Type::StopStream));
   ASSERT_TRUE(ack);
   EXPECT_EQ(ack->result, probe::Result::Ok);
@@ -200,12 +217,8 @@ TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
   test::SimProcess sim(fast_args());
   const std::string link_path = sim.endpoints["probe_tty_link"];
   const std::string old_path = sim.endpoints["probe_tty"];
-  const int fd = ::open(link_path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  const int fd = open_raw_tty(link_path);
   ASSERT_GE(fd, 0) << link_path;
-  termios tio{};
-  ::tcgetattr(fd, &tio);
-  ::cfmakeraw(&tio);
-  ::tcsetattr(fd, TCSANOW, &tio);
   Link pty(fd);
   Link tcp(test::connect_tcp(sim.endpoints["probe_tcp"]));
   ASSERT_TRUE(tcp.ok());
@@ -252,11 +265,8 @@ TEST(SimProbe, PtyHangupIsSeenAndTheLinkComesBackOnANewPty) {
   char target[256] = {};
   ASSERT_GT(::readlink(link_path.c_str(), target, sizeof target - 1), 0);
   EXPECT_EQ(std::string(target), new_path);
-  const int fd2 = ::open(link_path.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+  const int fd2 = open_raw_tty(link_path);
   ASSERT_GE(fd2, 0);
-  ::tcgetattr(fd2, &tio);
-  ::cfmakeraw(&tio);
-  ::tcsetattr(fd2, TCSANOW, &tio);
   Link again(fd2);
   const auto after = again.next_frame();
   ASSERT_TRUE(after);
@@ -360,12 +370,8 @@ TEST(SimProbe, CoefficientFileRoundTripAndBadCrc) {
   ASSERT_EQ(link.command(probe::encode_packet(probe::Type::StartStream))->result, probe::Result::Ok);
   EXPECT_EQ(read_file(link, 251), file);
   {
-    const int fd = ::open(sim.endpoints["probe_tty"].get<std::string>().c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC);
+    const int fd = open_raw_tty(sim.endpoints["probe_tty"]);
     ASSERT_GE(fd, 0);
-    termios tio{};
-    ::tcgetattr(fd, &tio);
-    ::cfmakeraw(&tio);
-    ::tcsetattr(fd, TCSANOW, &tio);
     Link pty(fd);
     EXPECT_EQ(read_file(pty, 250), file);
   }

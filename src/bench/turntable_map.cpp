@@ -2,10 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
-#include <sstream>
+#include <initializer_list>
+#include <set>
 #include <utility>
 
+#include "fogcal/bench/text_file.hpp"
 #include "turntable_map_toml.hpp"
 
 namespace fogcal::bench {
@@ -70,6 +71,16 @@ class MapReader {
     return *n->as_table();
   }
 
+  /// An inline table with these keys, any of them optional, and no others; the keys, in this
+  /// order, are the shape the message names ("must be a table { table, address, bit, invert }").
+  const toml::table& entry(const toml::node* n, const std::string& field, std::initializer_list<const char*> keys) const {
+    std::string shape;
+    for (const char* k : keys) shape += (shape.empty() ? "{ " : ", ") + std::string(k);
+    const toml::table& t = inline_table(n, field, (shape + " }").c_str());
+    r_.only_keys(t, name(field), std::set<std::string>(keys.begin(), keys.end()));
+    return t;
+  }
+
   int address(const toml::table& t, const std::string& field, int words) const {
     const toml::node* n = t.get("address");
     if (!n) r_.fail(&t, name(field + ".address"), "missing");
@@ -82,8 +93,7 @@ class MapReader {
 
   /// { table = "holding", address = N, type = "i32", scale = 0.001, offset = 0 }
   Field field(const toml::node* n, const std::string& f) const {
-    const toml::table& t = inline_table(n, f, "{ table, address, type, scale, offset }");
-    r_.only_keys(t, name(f), {"table", "address", "type", "scale", "offset"});
+    const toml::table& t = entry(n, f, {"table", "address", "type", "scale", "offset"});
     Field x;
     x.table = table_of(t, f, Table::Holding);
     if (is_bit_table(x.table))
@@ -99,8 +109,7 @@ class MapReader {
 
   /// { table = "discrete", address = N } or { table = "holding", address = N, bit = B }, invert.
   Bit bit(const toml::node* n, const std::string& f) const {
-    const toml::table& t = inline_table(n, f, "{ table, address, bit, invert }");
-    r_.only_keys(t, name(f), {"table", "address", "bit", "invert"});
+    const toml::table& t = entry(n, f, {"table", "address", "bit", "invert"});
     Bit b;
     b.table = table_of(t, f, Table::Discrete);
     b.address = address(t, f, 1);
@@ -121,8 +130,7 @@ class MapReader {
 
   /// { table = "holding", address = N, type = "u16", value = V } or { table = "coil", address = N, value = 1 }
   Write write(const toml::node* n, const std::string& f) const {
-    const toml::table& t = inline_table(n, f, "{ table, address, type, value }");
-    r_.only_keys(t, name(f), {"table", "address", "type", "value"});
+    const toml::table& t = entry(n, f, {"table", "address", "type", "value"});
     Write w;
     w.table = table_of(t, f, Table::Holding);
     if (!writable(w.table))
@@ -341,11 +349,7 @@ RegisterMap parse_turntable_map(const std::string& text, const std::string& sour
 }
 
 RegisterMap load_turntable_map(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path + ": cannot open register map file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  return parse_turntable_map(text.str(), path);
+  return parse_turntable_map(read_text_file(path, "register map file"), path);
 }
 
 }  // namespace fogcal::bench
