@@ -1,8 +1,11 @@
-// make_record_store STORE.db N [SEED]: a run store holding one completed run whose only step is a
+// make_record_store STORE.db N [SEED [COUNTS]]: a run store holding one completed run whose only step is a
 // record step of N frames at 10 Hz (docs/allan-input.md §Run store), for timing `fogcal allan
 // STORE.db --channel gz` (scripts/bench-allantools, docs/benchmarks.md). The gyro counts are
 // 100 + round(5·g) per frame, g standard normal (the simulator's generator), i.e. white angle
-// noise on a constant rate: the same kind of record as allan_benchmark's streamed counts.
+// noise on a constant rate: the same kind of record as allan_benchmark's streamed counts. With
+// COUNTS, the gz counts are also written there as little-endian int32, one per frame, for a peer
+// (allantools, scripts/bench-store-record) to read the same samples.
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -16,7 +19,7 @@
 int main(int argc, char** argv) {
   using namespace fogcal;
   if (argc < 3) {
-    std::fprintf(stderr, "usage: make_record_store STORE.db N [SEED]\n");
+    std::fprintf(stderr, "usage: make_record_store STORE.db N [SEED [COUNTS]]\n");
     return 2;
   }
   const std::string path = argv[1];
@@ -24,6 +27,11 @@ int main(int argc, char** argv) {
   const std::uint64_t seed = argc > 3 ? std::strtoull(argv[3], nullptr, 10) : 3;
   if (n < 8 || n > 100'000'000) {
     std::fprintf(stderr, "make_record_store: N must be 8 … 1e8\n");
+    return 2;
+  }
+  std::FILE* counts = argc > 4 ? std::fopen(argv[4], "wb") : nullptr;
+  if (argc > 4 && !counts) {
+    std::fprintf(stderr, "make_record_store: cannot write %s\n", argv[4]);
     return 2;
   }
   std::filesystem::remove(path);
@@ -57,6 +65,17 @@ int main(int argc, char** argv) {
       chunk.push_back(f);
     }
     store->append_frames(run, step, 0, chunk);
+    if (counts)
+      for (const auto& f : chunk) {
+        const std::uint32_t v = static_cast<std::uint32_t>(f.gyro[2]);
+        const unsigned char b[4] = {static_cast<unsigned char>(v), static_cast<unsigned char>(v >> 8),
+                                    static_cast<unsigned char>(v >> 16), static_cast<unsigned char>(v >> 24)};
+        std::fwrite(b, 1, 4, counts);
+      }
+  }
+  if (counts && std::fclose(counts) != 0) {
+    std::fprintf(stderr, "make_record_store: cannot write %s\n", argv[4]);
+    return 2;
   }
   bench::StepRecord r;
   r.index = step;

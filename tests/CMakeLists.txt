@@ -114,7 +114,7 @@ fogcal_test(world_motion_test world_motion_test.cpp)
 target_link_libraries(world_motion_test PRIVATE fogcal_world)
 
 fogcal_test(run_store_test run_store_test.cpp)
-target_link_libraries(run_store_test PRIVATE fogcal_bench fogcal_in_process_bench PkgConfig::SQLITE3)
+target_link_libraries(run_store_test PRIVATE fogcal_bench fogcal_in_process_bench PkgConfig::SQLITE3 ZLIB::ZLIB)  # zlib: version-3 chunks
 target_compile_definitions(run_store_test PRIVATE FOGCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 fogcal_test(points_csv_test points_csv_test.cpp)

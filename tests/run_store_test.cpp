@@ -5,17 +5,21 @@
 #include <sqlite3.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include <bit>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <set>
+#include <span>
 #include <sstream>
 
 #include "fogcal/bench/plan_file.hpp"
 #include "fogcal/bench/run_store.hpp"
 #include "fogcal/bench/sha256.hpp"
+#include "fogcal/wire/probe_protocol.hpp"
 #include "store_fixture.hpp"
 #include "temp_dir.hpp"
 
@@ -550,22 +554,315 @@ TEST(RunStore, SchemaIsVersionedWalAndIdentified) {
     return v;
   };
   EXPECT_EQ(pragma("PRAGMA application_id"), std::to_string(0x46474331));
-  EXPECT_EQ(pragma("PRAGMA user_version"), "3");
+  EXPECT_EQ(pragma("PRAGMA user_version"), "4");
   EXPECT_EQ(pragma("PRAGMA journal_mode"), "wal");
   EXPECT_EQ(pragma("SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE type = 'table' "
                    "ORDER BY name)"),
             "attitude_frames,events,frame_chunks,runs,solutions,steps,uploads,verifications");
   // A newer schema is refused, naming the file.
-  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 4", nullptr, nullptr, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 5", nullptr, nullptr, nullptr), SQLITE_OK);
   sqlite3_close(db);
   EXPECT_EQ(error_of([&] { RunStore::open(path); }),
-            path + ": run store schema version 4 is newer than this fogcal reads (3)");
+            path + ": run store schema version 5 is newer than this fogcal reads (4)");
+}
+
+int user_version(const std::string& path);
+
+// ---- Frame chunks of schema version 3 (docs/run-store.md §Frame chunks), written here from the
+// page's description, not by the store's code: `zlib` (compress2 of the 42-byte payloads,
+// concatenated) or `raw`.
+
+std::vector<std::uint8_t> v3_payloads(std::span<const wire::probe::DataFrame> frames) {
+  std::vector<std::uint8_t> raw;
+  for (const auto& f : frames) {
+    const std::vector<std::uint8_t> packet = wire::probe::encode_data(f);
+    raw.insert(raw.end(), packet.begin() + static_cast<std::ptrdiff_t>(wire::probe::kHeaderSize),
+               packet.end() - static_cast<std::ptrdiff_t>(wire::probe::kTrailerSize));
+  }
+  return raw;
+}
+
+std::vector<std::uint8_t> v3_zlib(const std::vector<std::uint8_t>& raw) {
+  uLongf n = compressBound(static_cast<uLong>(raw.size()));
+  std::vector<std::uint8_t> out(n);
+  EXPECT_EQ(compress2(out.data(), &n, raw.data(), static_cast<uLong>(raw.size()), 6), Z_OK);
+  out.resize(n);
+  return out;
+}
+
+sqlite3* open_db(const std::string& path) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  return db;
+}
+
+void exec_sql(sqlite3* db, const std::string& sql) {
+  char* err = nullptr;
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &err), SQLITE_OK) << (err ? err : "") << " in " << sql;
+  sqlite3_free(err);
+}
+
+// Makes a store's frames what schema version 3 wrote: every attempt's frames (as the store reads
+// them) in chunks of at most 4096, `zlib`, or `raw` for the attempts of `raw_steps`; the table with
+// version 3's CHECK; user_version 3.
+void make_version3(const std::string& path, const std::set<std::int64_t>& raw_steps = {}) {
+  struct Attempt {
+    std::int64_t run, step;
+    int attempt;
+    std::vector<wire::probe::DataFrame> frames;
+  };
+  std::vector<Attempt> all;
+  {
+    sqlite3* db = open_db(path);
+    sqlite3_stmt* st = nullptr;
+    EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT DISTINCT run, step, attempt FROM frame_chunks ORDER BY run, step, attempt", -1,
+                                 &st, nullptr),
+              SQLITE_OK);
+    while (sqlite3_step(st) == SQLITE_ROW)
+      all.push_back({sqlite3_column_int64(st, 0), sqlite3_column_int64(st, 1), sqlite3_column_int(st, 2), {}});
+    sqlite3_finalize(st);
+    sqlite3_close(db);
+  }
+  {
+    auto s = RunStore::open_existing(path);
+    for (Attempt& a : all) a.frames = read_frames(*s, a.run, static_cast<std::size_t>(a.step), a.attempt);
+  }
+  sqlite3* db = open_db(path);
+  exec_sql(db, R"sql(
+BEGIN;
+DROP INDEX frame_chunks_by_attempt;
+DROP TABLE frame_chunks;
+CREATE TABLE frame_chunks (
+  id INTEGER PRIMARY KEY,
+  run INTEGER NOT NULL REFERENCES runs(id),
+  step INTEGER NOT NULL CHECK (step >= 0),
+  attempt INTEGER NOT NULL CHECK (attempt >= 0),
+  frame_count INTEGER NOT NULL CHECK (frame_count > 0),
+  first_sequence INTEGER NOT NULL,
+  last_sequence INTEGER NOT NULL,
+  encoding TEXT NOT NULL CHECK (encoding IN ('raw', 'zlib')),
+  raw_bytes INTEGER NOT NULL,
+  data BLOB NOT NULL,
+  written_at TEXT NOT NULL
+) STRICT;
+CREATE INDEX frame_chunks_by_attempt ON frame_chunks (run, step, attempt, id);
+)sql");
+  sqlite3_stmt* ins = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db,
+                               "INSERT INTO frame_chunks (run, step, attempt, frame_count, first_sequence, last_sequence, "
+                               "encoding, raw_bytes, data, written_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, "
+                               "'2026-12-01T00:00:00Z')",
+                               -1, &ins, nullptr),
+            SQLITE_OK);
+  for (const Attempt& a : all)
+    for (std::size_t b = 0; b < a.frames.size(); b += 4096) {
+      const auto chunk = std::span(a.frames).subspan(b, std::min<std::size_t>(4096, a.frames.size() - b));
+      const std::vector<std::uint8_t> raw = v3_payloads(chunk);
+      const bool zipped = !raw_steps.contains(a.step);
+      const std::vector<std::uint8_t> data = zipped ? v3_zlib(raw) : raw;
+      sqlite3_reset(ins);
+      sqlite3_bind_int64(ins, 1, a.run);
+      sqlite3_bind_int64(ins, 2, a.step);
+      sqlite3_bind_int(ins, 3, a.attempt);
+      sqlite3_bind_int64(ins, 4, static_cast<std::int64_t>(chunk.size()));
+      sqlite3_bind_int64(ins, 5, chunk.front().sequence);
+      sqlite3_bind_int64(ins, 6, chunk.back().sequence);
+      sqlite3_bind_text(ins, 7, zipped ? "zlib" : "raw", -1, SQLITE_STATIC);
+      sqlite3_bind_int64(ins, 8, static_cast<std::int64_t>(raw.size()));
+      sqlite3_bind_blob(ins, 9, data.data(), static_cast<int>(data.size()), SQLITE_TRANSIENT);
+      EXPECT_EQ(sqlite3_step(ins), SQLITE_DONE);
+    }
+  sqlite3_finalize(ins);
+  exec_sql(db, "PRAGMA user_version = 3; COMMIT;");
+  sqlite3_close(db);
+}
+
+std::string one_text(const std::string& path, const std::string& sql) {
+  sqlite3* db = open_db(path);
+  sqlite3_stmt* st = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr), SQLITE_OK);
+  std::string v;
+  if (sqlite3_step(st) == SQLITE_ROW && sqlite3_column_text(st, 0))
+    v = reinterpret_cast<const char*>(sqlite3_column_text(st, 0));
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  return v;
+}
+
+// One gyro axis of an attempt pulled with read_gyro, a few frames at a time.
+std::pair<std::vector<std::uint32_t>, std::vector<std::int32_t>> read_axis(const RunStore& s, std::int64_t run, std::size_t step,
+                                                                          int attempt, std::size_t axis, std::size_t pull) {
+  auto reader = s.read_frames(run, step, attempt);
+  std::vector<std::uint32_t> seq(pull), all_seq;
+  std::vector<std::int32_t> counts(pull), all_counts;
+  while (const std::size_t n = reader->read_gyro(axis, seq, counts)) {
+    all_seq.insert(all_seq.end(), seq.begin(), seq.begin() + static_cast<std::ptrdiff_t>(n));
+    all_counts.insert(all_counts.end(), counts.begin(), counts.begin() + static_cast<std::ptrdiff_t>(n));
+  }
+  return {all_seq, all_counts};
+}
+
+// Frames at the edges of every field: extremes, sign changes, the sequence and the clock wrapping.
+std::vector<wire::probe::DataFrame> edge_frames(std::mt19937_64& rng, std::size_t n) {
+  std::vector<wire::probe::DataFrame> out = random_frames(rng, 0xffffff00u, n);
+  constexpr std::int32_t lo = std::numeric_limits<std::int32_t>::min(), hi = std::numeric_limits<std::int32_t>::max();
+  for (std::size_t k = 0; k < n; ++k) {
+    auto& f = out[k];
+    switch (k % 5) {
+      case 0: f.gyro = {lo, hi, 0}; f.accel = {hi, lo, -1}; f.time_us = 0; f.status = 0xffff; break;
+      case 1: f.gyro = {hi, lo, -1}; f.accel = {lo, hi, 1}; f.time_us = ~std::uint64_t{0}; break;
+      case 2: f.gyro_temperature_cdeg = std::numeric_limits<std::int16_t>::min(); f.accel_temperature_cdeg = std::numeric_limits<std::int16_t>::max(); break;
+      case 3: f.gyro_temperature_cdeg = std::numeric_limits<std::int16_t>::max(); f.accel_temperature_cdeg = std::numeric_limits<std::int16_t>::min(); break;
+      default: break;  // random
+    }
+  }
+  return out;
+}
+
+// Every frame comes back bit for bit from `columns` chunks, whole and one gyro axis at a time,
+// whatever the fields hold and however the calls split them into chunks; the rows are `columns`.
+TEST(RunStore, ColumnChunksRoundTripBitForBit) {
+  TempDir d;
+  const std::string path = d.file("runs.db");
+  std::mt19937_64 rng(11);
+  auto s = RunStore::open(path);
+  const auto id = s->begin_run(sample_header(2));
+  std::vector<wire::probe::DataFrame> want;
+  for (std::size_t n : {1u, 4095u, 4096u, 4097u, 9000u, 2u}) {
+    const std::vector<wire::probe::DataFrame> f = edge_frames(rng, n);
+    s->append_frames(id, 0, 0, f);
+    want.insert(want.end(), f.begin(), f.end());
+  }
+  s->append_frames(id, 1, 0, random_frames(rng, 7, 100));  // another step, not mixed in
+  EXPECT_EQ(read_frames(*s, id, 0, 0), want);
+  for (std::size_t axis = 0; axis < 3; ++axis)
+    for (std::size_t pull : {1u, 1000u, 5000u}) {
+      const auto [seq, counts] = read_axis(*s, id, 0, 0, axis, pull);
+      ASSERT_EQ(seq.size(), want.size());
+      for (std::size_t k = 0; k < want.size(); ++k) {
+        ASSERT_EQ(seq[k], want[k].sequence) << k;
+        ASSERT_EQ(counts[k], want[k].gyro[axis]) << k;
+      }
+    }
+  EXPECT_EQ(one_text(path, "SELECT group_concat(DISTINCT encoding) FROM frame_chunks"), "columns");
+  EXPECT_EQ(one_text(path, "SELECT sum(frame_count) FROM frame_chunks WHERE step = 0"), std::to_string(want.size()));
+  EXPECT_EQ(one_text(path, "SELECT sum(raw_bytes) FROM frame_chunks WHERE step = 0"), std::to_string(42 * want.size()));
+}
+
+// A record step's frames (a constant rate, white noise of 5 counts, the clock and sequence in
+// step) take far less room as columns than as version 3's zlib of the payloads: the deltas of
+// the counts are a few bits, those of the sequence and clock constant.
+TEST(RunStore, ColumnChunksOfARecordAreSmall) {
+  TempDir d;
+  const std::string path = d.file("runs.db");
+  std::mt19937_64 rng(12);
+  std::normal_distribution<double> g(0.0, 5.0);
+  std::vector<wire::probe::DataFrame> frames(40000);
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    auto& f = frames[k];
+    f.sequence = static_cast<std::uint32_t>(k);
+    f.time_us = (k + 1) * 10'000;
+    f.gyro = {static_cast<std::int32_t>(std::lround(g(rng))), static_cast<std::int32_t>(std::lround(g(rng))),
+              100 + static_cast<std::int32_t>(std::lround(g(rng)))};
+    f.accel = {static_cast<std::int32_t>(std::lround(g(rng))), static_cast<std::int32_t>(std::lround(g(rng))),
+               1'000'000 + static_cast<std::int32_t>(std::lround(g(rng)))};
+    f.gyro_temperature_cdeg = 2500;
+    f.accel_temperature_cdeg = 2510;
+  }
+  {
+    auto s = RunStore::open(path);
+    s->append_frames(s->begin_run(sample_header(1)), 0, 0, frames);
+  }
+  std::size_t zlib = 0;
+  for (std::size_t b = 0; b < frames.size(); b += 4096)
+    zlib += v3_zlib(v3_payloads(std::span(frames).subspan(b, std::min<std::size_t>(4096, frames.size() - b)))).size();
+  const std::size_t columns = std::stoul(one_text(path, "SELECT sum(length(data)) FROM frame_chunks"));
+  // Six channels of white noise σ = 5: its delta has σ = 7.1, ≈ 4.9 bits of entropy a value,
+  // 3.7 bytes a frame at best; zlib of the 42-byte payloads keeps the random low bytes of every
+  // field and its framing (≈ 2× that at least).
+  EXPECT_LT(columns, zlib / 2) << columns << " vs " << zlib;
+  EXPECT_GT(columns, frames.size() * 3);  // no better than the entropy allows: the test measures what it says
+}
+
+// A store of schema version 3 stays readable: its `zlib` and `raw` chunks read back bit for bit
+// (whole and one gyro axis at a time), it is migrated in place to version 4 when opened (the
+// CHECK of frame_chunks.encoding widened, no row copied), and new frames go in as `columns`
+// beside the old ones.
+TEST(RunStore, Version3FrameChunksStayReadable) {
+  TempDir d;
+  const std::string path = d.file("v3.db");
+  std::mt19937_64 rng(13);
+  std::int64_t id = 0;
+  std::vector<wire::probe::DataFrame> zipped, raw;
+  {
+    auto s = RunStore::open(path);
+    id = s->begin_run(sample_header(3));
+    zipped = edge_frames(rng, 9000);
+    raw = random_frames(rng, 5, 5000);
+    s->append_frames(id, 0, 0, zipped);
+    s->append_frames(id, 1, 2, raw);
+  }
+  make_version3(path, {1});
+  ASSERT_EQ(user_version(path), 3);
+  ASSERT_EQ(one_text(path, "SELECT group_concat(encoding) FROM (SELECT encoding FROM frame_chunks GROUP BY encoding ORDER BY min(id))"), "zlib,raw");
+  {
+    auto s = RunStore::open_existing(path);
+    EXPECT_EQ(user_version(path), 4);
+    EXPECT_EQ(read_frames(*s, id, 0, 0), zipped);
+    EXPECT_EQ(read_frames(*s, id, 1, 2), raw);
+    const auto [seq, counts] = read_axis(*s, id, 0, 0, 2, 777);
+    ASSERT_EQ(seq.size(), zipped.size());
+    for (std::size_t k = 0; k < zipped.size(); ++k) {
+      ASSERT_EQ(seq[k], zipped[k].sequence);
+      ASSERT_EQ(counts[k], zipped[k].gyro[2]);
+    }
+    const std::vector<wire::probe::DataFrame> more = random_frames(rng, 14000, 300);
+    s->append_frames(id, 0, 0, more);  // the same attempt goes on in the new format
+    std::vector<wire::probe::DataFrame> all = zipped;
+    all.insert(all.end(), more.begin(), more.end());
+    EXPECT_EQ(read_frames(*s, id, 0, 0), all);
+  }
+  EXPECT_NE(one_text(path, "SELECT sql FROM sqlite_schema WHERE name = 'frame_chunks'").find("'raw', 'zlib', 'columns'"),
+            std::string::npos);
+  EXPECT_EQ(one_text(path, "PRAGMA integrity_check"), "ok");
+  EXPECT_EQ(one_text(path, "SELECT group_concat(encoding) FROM (SELECT encoding FROM frame_chunks GROUP BY encoding ORDER BY min(id))"),
+            "zlib,raw,columns");
+}
+
+// A `columns` chunk that does not decode (cut short, or a section longer than the blob) is
+// refused as a corrupt store, never read as other frames.
+TEST(RunStore, DamagedColumnChunkIsRefused) {
+  TempDir d;
+  const std::string path = d.file("runs.db");
+  std::mt19937_64 rng(14);
+  std::int64_t id = 0;
+  {
+    auto s = RunStore::open(path);
+    id = s->begin_run(sample_header(1));
+    s->append_frames(id, 0, 0, random_frames(rng, 0, 100));
+  }
+  for (const char* damage : {"UPDATE frame_chunks SET data = substr(data, 1, length(data) - 1)",
+                             "UPDATE frame_chunks SET data = CAST(x'ffffffff' || substr(data, 5) AS BLOB)",
+                             "UPDATE frame_chunks SET frame_count = 99, raw_bytes = 99 * 42"}) {
+    TempDir copy_dir;
+    const std::string copy = copy_dir.file("copy.db");
+    fs::copy_file(path, copy);
+    sqlite3* db = open_db(copy);
+    exec_sql(db, damage);
+    sqlite3_close(db);
+    auto s = RunStore::open_existing(copy);
+    EXPECT_NE(error_of([&] { read_frames(*s, id, 0, 0); }).find(copy + ": corrupt run store: a frame chunk whose columns do not decode"),
+              std::string::npos)
+        << damage;
+    EXPECT_NE(error_of([&] { read_axis(*s, id, 0, 0, 1, 10); }).find("corrupt run store"), std::string::npos) << damage;
+  }
 }
 
 // Makes a store what an older fogcal wrote: version 2 (fogcal 0.1 with solutions and uploads:
 // `steps` without stations, no attitude frames, no verifications) or version 1 (neither
 // solutions nor uploads). The `steps` table as those versions created it.
 void make_older(const std::string& path, int version) {
+  make_version3(path);
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
   const std::string v2_columns =
@@ -664,7 +961,7 @@ TEST(RunStore, Version2StoreIsMigrated) {
     EXPECT_TRUE(s->verifications().empty());
     EXPECT_TRUE(s->attitude_frames(id, 0, 0).empty());
   }
-  EXPECT_EQ(user_version(path), 3);
+  EXPECT_EQ(user_version(path), 4);
 }
 
 // Verification stations, the probe's attitude frames and verifications are kept: a station is a
@@ -754,7 +1051,7 @@ TEST(RunStore, Version1StoreIsMigrated) {
     EXPECT_TRUE(s->uploads().empty());
     EXPECT_TRUE(s->verifications().empty());
   }
-  EXPECT_EQ(user_version(path), 3);  // through version 2, in one transaction
+  EXPECT_EQ(user_version(path), 4);  // through versions 2 and 3, in one transaction
 }
 
 // A full fit kept in the store reads back bit for bit: estimates, σ, the covariance of every

@@ -8,7 +8,7 @@ fogcal_include_dirs(fogcal_files)
 target_link_libraries(fogcal_files PUBLIC fogcal_calib_types fogcal_wire
                       PRIVATE PkgConfig::TOMLPP nlohmann_json::nlohmann_json OpenSSL::Crypto)
 
-add_library(fogcal_bench run_store.cpp modbus_turntable.cpp modbus_turntable_mapped.cpp modbus_chamber.cpp probe_link.cpp probe_reader.cpp probe_clock.cpp
+add_library(fogcal_bench run_store.cpp frame_columns.cpp modbus_turntable.cpp modbus_turntable_mapped.cpp modbus_chamber.cpp probe_link.cpp probe_reader.cpp probe_clock.cpp
             frame_check.cpp wiring_check.cpp run_session.cpp sequencer.cpp operators.cpp stand_time_model.cpp
             coefficient_transfer.cpp calibration_temperatures.cpp allan_store_record.cpp verification.cpp)
 fogcal_include_dirs(fogcal_bench)

@@ -62,7 +62,8 @@ StoreRecord load_store_record(const std::string& path, const StoreRecordChoice& 
   io.threads = threads;
   StoreRecordStream stream(store->read_frames(id, chosen->index, chosen->attempt), channel,
                            static_cast<std::uint32_t>(chosen->first_sequence),
-                           std::get<calib::StaticPoint>(chosen->summary).samples, where + " record '" + label + "' " + c.channel);
+                           std::get<calib::StaticPoint>(chosen->summary).samples, where + " record '" + label + "' " + c.channel,
+                           threads);
   StoreRecord out{allan_input_from_counts(stream, io), h.sample_rate};
   out.input.column = "record '" + label + "' " + c.channel;
   return out;

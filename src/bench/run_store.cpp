@@ -11,19 +11,23 @@
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
+#include <future>
 #include <limits>
 #include <type_traits>
 #include <variant>
 
 #include "fogcal/bench/sha256.hpp"
 #include "fogcal/bench/json_text.hpp"
+#include "frame_columns.hpp"
 
 namespace fogcal::bench {
 
 namespace {
 
 constexpr std::int32_t kApplicationId = 0x46474331;  // "FGC1"
-constexpr int kSchemaVersion = 3;  // 2: solutions and uploads; 3: stations, attitude frames, verifications (older stores are migrated)
+// 2: solutions and uploads; 3: stations, attitude frames, verifications; 4: `columns` frame chunks
+// (older stores are migrated)
+constexpr int kSchemaVersion = 4;
 constexpr std::size_t kMaxFramesPerChunk = 4096;     // bounds the memory a streaming read needs
 
 const char* const kSchema = R"sql(
@@ -195,6 +199,14 @@ const char* const kSchemaV3 =
     ") STRICT;"
     "CREATE INDEX verifications_by_run ON verifications (run, id);";
 #undef FOGCAL_STEP_COLUMNS_V2
+
+// Schema version 4: frame chunks may be `columns` (docs/run-store.md §Frame chunks). Only the
+// CHECK of `frame_chunks.encoding` changes, and every row it held satisfies the new one, so the
+// table's definition is edited in place (SQLite's documented procedure for such a change,
+// sqlite.org/lang_altertable.html §"Making Other Kinds Of Table Schema Changes"): no frame is
+// copied, whatever the store holds.
+const char* const kFrameEncodingsV3 = "CHECK (encoding IN ('raw', 'zlib'))";
+const char* const kFrameEncodingsV4 = "CHECK (encoding IN ('raw', 'zlib', 'columns'))";
 
 std::string now_iso8601() {
   const auto now = std::chrono::system_clock::now();
@@ -645,13 +657,6 @@ std::string insert_sql(const char* table, const char* key, const std::vector<Col
   return std::string("INSERT INTO ") + table + " (" + names + ") VALUES (" + values + ")";
 }
 
-// 42-byte payloads, concatenated.
-void append_payload(std::vector<std::uint8_t>& out, const wire::probe::DataFrame& f) {
-  const std::vector<std::uint8_t> packet = wire::probe::encode_data(f);
-  out.insert(out.end(), packet.begin() + static_cast<std::ptrdiff_t>(wire::probe::kHeaderSize),
-             packet.end() - static_cast<std::ptrdiff_t>(wire::probe::kTrailerSize));
-}
-
 class SqliteRunStore final : public RunStore {
  public:
   SqliteRunStore(const std::string& path, bool create) : path_(path) {
@@ -746,30 +751,23 @@ class SqliteRunStore final : public RunStore {
     Statement s(db_, path_,
                 "INSERT INTO frame_chunks (run, step, attempt, frame_count, first_sequence, last_sequence, "
                 "encoding, raw_bytes, data, written_at) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)");
-    std::vector<std::uint8_t> raw, packed;
     for (std::size_t begin = 0; begin < frames.size(); begin += kMaxFramesPerChunk) {
       const auto chunk = frames.subspan(begin, std::min(kMaxFramesPerChunk, frames.size() - begin));
-      raw.clear();
-      raw.reserve(chunk.size() * wire::probe::kDataPayloadSize);
-      for (const auto& f : chunk) append_payload(raw, f);
-      uLongf packed_size = compressBound(static_cast<uLong>(raw.size()));
-      packed.resize(packed_size);
-      const bool zipped = compress2(packed.data(), &packed_size, raw.data(), static_cast<uLong>(raw.size()), 6) == Z_OK &&
-                          packed_size < raw.size();
-      packed.resize(zipped ? packed_size : 0);
+      const std::vector<std::uint8_t> packed = frame_columns::encode(chunk);
       s.reset();
       s.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{attempt});
       s.bind(4, static_cast<std::int64_t>(chunk.size())).bind(5, std::int64_t{chunk.front().sequence});
-      s.bind(6, std::int64_t{chunk.back().sequence}).bind(7, std::string(zipped ? "zlib" : "raw"));
-      s.bind(8, static_cast<std::int64_t>(raw.size()));
-      s.bind(9, zipped ? std::span<const std::uint8_t>(packed) : std::span<const std::uint8_t>(raw));
+      s.bind(6, std::int64_t{chunk.back().sequence}).bind(7, std::string("columns"));
+      s.bind(8, static_cast<std::int64_t>(chunk.size() * wire::probe::kDataPayloadSize));
+      s.bind(9, std::span<const std::uint8_t>(packed));
       s.bind(10, at);
       s.run();
     }
     tx.commit();
   }
 
-  /// Pull-based reading of one attempt's frames, a chunk (one row) at a time.
+  /// Pull-based reading of one attempt's frames, a chunk (one row) at a time; one gyro axis a
+  /// batch of rows at a time, inflated by up to two threads.
   class Reader final : public FrameReader {
    public:
     Reader(const SqliteRunStore& store, std::int64_t run_id, std::size_t step, int attempt)
@@ -778,58 +776,157 @@ class SqliteRunStore final : public RunStore {
              "SELECT frame_count, encoding, raw_bytes, data FROM frame_chunks "
              "WHERE run = ?1 AND step = ?2 AND attempt = ?3 ORDER BY id") {
       s_.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{attempt});
-      packet_.type = static_cast<std::uint8_t>(wire::probe::Type::Data);
     }
     std::size_t read(std::span<wire::probe::DataFrame> out) override {
       std::size_t n = 0;
       while (n < out.size()) {
         if (at_ == chunk_.size()) {
-          if (done_ || !next_chunk()) break;
+          chunk_.clear();
+          at_ = 0;
+          if (!fetch(1)) break;
+          decode_frames(rows_[0], chunk_);
           continue;
         }
-        out[n++] = chunk_[at_++];
+        const std::size_t k = std::min(out.size() - n, chunk_.size() - at_);
+        std::copy_n(chunk_.begin() + static_cast<std::ptrdiff_t>(at_), k, out.begin() + static_cast<std::ptrdiff_t>(n));
+        n += k;
+        at_ += k;
       }
       return n;
     }
+    std::size_t read_gyro(std::size_t axis, std::span<std::uint32_t> sequence, std::span<std::int32_t> counts) override {
+      if (axis > 2) throw std::out_of_range("read_gyro: axis " + std::to_string(axis) + " is not 0, 1 or 2");
+      const std::size_t want = std::min(sequence.size(), counts.size());
+      std::size_t n = 0;
+      while (n < want) {
+        if (at_ == sequence_.size()) {
+          if (!next_batch(axis)) break;
+          continue;
+        }
+        const std::size_t k = std::min(want - n, sequence_.size() - at_);
+        std::copy_n(sequence_.begin() + static_cast<std::ptrdiff_t>(at_), k, sequence.begin() + static_cast<std::ptrdiff_t>(n));
+        std::copy_n(gyro_.begin() + static_cast<std::ptrdiff_t>(at_), k, counts.begin() + static_cast<std::ptrdiff_t>(n));
+        n += k;
+        at_ += k;
+      }
+      return n;
+    }
+    void set_threads(int threads) override { threads_ = std::max(1, threads); }
 
    private:
-    bool next_chunk() {
-      chunk_.clear();
-      at_ = 0;
-      if (!s_.step()) {
-        done_ = true;
-        return false;
+    struct Row {
+      std::size_t count = 0;
+      std::string encoding;
+      std::vector<std::uint8_t> data;
+    };
+    static constexpr std::size_t kBatch = 32;  // rows a gyro batch inflates (≤ 131 072 frames, 1 MB decoded)
+
+    // Up to `rows` more rows into rows_ (their number in fetched_); false at the end.
+    bool fetch(std::size_t rows) {
+      if (rows_.size() < rows) rows_.resize(rows);
+      fetched_ = 0;
+      while (fetched_ < rows && !done_) {
+        if (!s_.step()) {
+          done_ = true;  // (a finished statement is not stepped again: it would start over)
+          break;
+        }
+        Row& r = rows_[fetched_++];
+        r.count = static_cast<std::size_t>(s_.integer(0));
+        r.encoding = s_.text(1);
+        const auto raw_bytes = static_cast<std::size_t>(s_.integer(2));
+        if (r.count == 0 || raw_bytes != r.count * wire::probe::kDataPayloadSize) store_.corrupt("a frame chunk of the wrong size");
+        const auto data = s_.blob(3);
+        r.data.assign(data.begin(), data.end());
       }
-      const auto count = static_cast<std::size_t>(s_.integer(0));
-      const std::string encoding = s_.text(1);
-      const auto raw_bytes = static_cast<std::size_t>(s_.integer(2));
-      const auto data = s_.blob(3);
-      if (raw_bytes != count * wire::probe::kDataPayloadSize) store_.corrupt("a frame chunk of the wrong size");
-      if (encoding == "zlib") {
-        raw_.resize(raw_bytes);
+      return fetched_ > 0;
+    }
+
+    // Every frame of a row, appended to out.
+    void decode_frames(const Row& r, std::vector<wire::probe::DataFrame>& out) const {
+      const std::size_t raw_bytes = r.count * wire::probe::kDataPayloadSize;
+      if (r.encoding == "columns") {
+        if (!frame_columns::decode(r.data, r.count, out)) store_.corrupt("a frame chunk whose columns do not decode");
+        return;
+      }
+      std::vector<std::uint8_t> inflated;
+      std::span<const std::uint8_t> raw(r.data);
+      if (r.encoding == "zlib") {
+        inflated.resize(raw_bytes);
         uLongf size = static_cast<uLongf>(raw_bytes);
-        if (uncompress(raw_.data(), &size, data.data(), static_cast<uLong>(data.size())) != Z_OK || size != raw_bytes)
+        if (uncompress(inflated.data(), &size, r.data.data(), static_cast<uLong>(r.data.size())) != Z_OK || size != raw_bytes)
           store_.corrupt("a frame chunk that does not decompress");
-      } else {
-        if (data.size() != raw_bytes) store_.corrupt("a frame chunk of the wrong size");
-        raw_.assign(data.begin(), data.end());
+        raw = inflated;
+      } else if (r.encoding != "raw" || r.data.size() != raw_bytes) {
+        store_.corrupt("a frame chunk of the wrong size");
       }
-      chunk_.reserve(count);
-      for (std::size_t k = 0; k < count; ++k) {
-        const auto* p = raw_.data() + k * wire::probe::kDataPayloadSize;
-        packet_.payload.assign(p, p + wire::probe::kDataPayloadSize);
-        const auto frame = wire::probe::decode_data(packet_);
+      wire::probe::Packet packet;
+      packet.type = static_cast<std::uint8_t>(wire::probe::Type::Data);
+      out.reserve(out.size() + r.count);
+      for (std::size_t k = 0; k < r.count; ++k) {
+        const auto* p = raw.data() + k * wire::probe::kDataPayloadSize;
+        packet.payload.assign(p, p + wire::probe::kDataPayloadSize);
+        const auto frame = wire::probe::decode_data(packet);
         if (!frame) store_.corrupt("an undecodable frame");
-        chunk_.push_back(*frame);
+        out.push_back(*frame);
+      }
+    }
+
+    // One row's sequences and gyro axis into the spans (its count long).
+    void decode_axis(const Row& r, std::size_t axis, std::span<std::uint32_t> sequence, std::span<std::int32_t> gyro) const {
+      if (r.encoding == "columns") {
+        if (!frame_columns::decode_gyro(r.data, axis, sequence, gyro))
+          store_.corrupt("a frame chunk whose columns do not decode");
+        return;
+      }
+      std::vector<wire::probe::DataFrame> frames;
+      decode_frames(r, frames);
+      for (std::size_t k = 0; k < frames.size(); ++k) {
+        sequence[k] = frames[k].sequence;
+        gyro[k] = frames[k].gyro[axis];
+      }
+    }
+
+    // The next batch of rows' sequences and gyro axis into sequence_, gyro_: the rows split
+    // between this thread and another when there are threads for it (the result is the same).
+    bool next_batch(std::size_t axis) {
+      sequence_.clear();
+      gyro_.clear();
+      at_ = 0;
+      if (!fetch(threads_ > 1 ? kBatch : 1)) return false;
+      std::vector<std::size_t> first(fetched_ + 1, 0);
+      for (std::size_t k = 0; k < fetched_; ++k) first[k + 1] = first[k] + rows_[k].count;
+      sequence_.resize(first[fetched_]);
+      gyro_.resize(first[fetched_]);
+      auto rows = [&](std::size_t b, std::size_t e) {
+        for (std::size_t k = b; k < e; ++k)
+          decode_axis(rows_[k], axis, std::span(sequence_).subspan(first[k], rows_[k].count),
+                      std::span(gyro_).subspan(first[k], rows_[k].count));
+      };
+      if (fetched_ > 1 && threads_ > 1) {
+        const std::size_t half = fetched_ / 2;
+        auto other = std::async(std::launch::async, rows, half, fetched_);
+        try {
+          rows(0, half);
+        } catch (...) {
+          other.wait();
+          throw;
+        }
+        other.get();
+      } else {
+        rows(0, fetched_);
       }
       return true;
     }
+
     const SqliteRunStore& store_;
     Statement s_;
-    wire::probe::Packet packet_;
-    std::vector<std::uint8_t> raw_;
+    std::vector<Row> rows_;
+    std::size_t fetched_ = 0;
     std::vector<wire::probe::DataFrame> chunk_;
+    std::vector<std::uint32_t> sequence_;
+    std::vector<std::int32_t> gyro_;
     std::size_t at_ = 0;
+    int threads_ = 1;
     bool done_ = false;
   };
 
@@ -1180,6 +1277,7 @@ class SqliteRunStore final : public RunStore {
       exec(kSchema);
       exec(kSchemaV2);
       exec(kSchemaV3);
+      migrate_to_v4();
       exec(("PRAGMA application_id = " + std::to_string(kApplicationId)).c_str());
       exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
       tx.commit();
@@ -1204,9 +1302,34 @@ class SqliteRunStore final : public RunStore {
       }  // (finalised: a pending statement would lock the table the migration drops)
       if (now <= 1) exec(kSchemaV2);  // version 2 only adds tables
       if (now <= 2) exec(kSchemaV3);  // version 3 rebuilds `steps` and adds tables
+      if (now <= 3) migrate_to_v4();   // version 4 lets frame chunks be `columns`
       exec(("PRAGMA user_version = " + std::to_string(kSchemaVersion)).c_str());
       tx.commit();
     }
+  }
+
+  // Version 4 (inside the caller's transaction): `frame_chunks` takes `columns` chunks.
+  void migrate_to_v4() {
+    std::int64_t schema = 0;
+    {
+      Statement s(db_, path_, "PRAGMA schema_version");
+      s.step();
+      schema = s.integer(0);
+    }
+    exec("PRAGMA writable_schema = ON");
+    {
+      Statement s(db_, path_,
+                  "UPDATE sqlite_schema SET sql = replace(sql, ?1, ?2) WHERE type = 'table' AND name = 'frame_chunks' "
+                  "AND instr(sql, ?1) > 0");
+      s.bind(1, std::string(kFrameEncodingsV3)).bind(2, std::string(kFrameEncodingsV4));
+      s.run();
+      if (sqlite3_changes(db_) != 1) {
+        exec("PRAGMA writable_schema = OFF");
+        corrupt("frame_chunks is not the table schema version 3 made");
+      }
+    }
+    exec(("PRAGMA schema_version = " + std::to_string(schema + 1)).c_str());
+    exec("PRAGMA writable_schema = OFF");
   }
 
   RunHeader read_run(const Statement& s) const {
@@ -1273,6 +1396,17 @@ std::optional<RunStatus> parse_run_status(std::string_view text) {
   for (RunStatus s : {RunStatus::Running, RunStatus::Held, RunStatus::Aborted, RunStatus::Complete})
     if (text == to_string(s)) return s;
   return std::nullopt;
+}
+
+std::size_t FrameReader::read_gyro(std::size_t axis, std::span<std::uint32_t> sequence, std::span<std::int32_t> counts) {
+  std::array<wire::probe::DataFrame, 256> buffer;
+  const std::size_t want = std::min({sequence.size(), counts.size(), buffer.size()});
+  const std::size_t n = read(std::span(buffer).first(want));
+  for (std::size_t k = 0; k < n; ++k) {
+    sequence[k] = buffer[k].sequence;
+    counts[k] = buffer[k].gyro.at(axis);
+  }
+  return n;
 }
 
 std::unique_ptr<RunStore> RunStore::open(const std::string& path) {

@@ -127,6 +127,12 @@ class FrameReader {
   virtual ~FrameReader() = default;
   /// Up to out.size() frames into `out`; 0 at the end.
   virtual std::size_t read(std::span<wire::probe::DataFrame> out) = 0;
+  /// The same frames' sequences and one gyro axis's counts (0 x, 1 y, 2 z) alone, up to the
+  /// smaller span's size; 0 at the end. A reader of `columns` chunks (docs/run-store.md) inflates
+  /// those two columns only. A reader is read with read() or with read_gyro(), not both.
+  virtual std::size_t read_gyro(std::size_t axis, std::span<std::uint32_t> sequence, std::span<std::int32_t> counts);
+  /// Threads read_gyro may use to inflate chunks (1 unless set; the counts are the same).
+  virtual void set_threads(int threads) { (void)threads; }
 };
 
 class RunStore {
