@@ -2,6 +2,8 @@
 // simulator's noise model, EDF/χ² sanity.
 #include <gtest/gtest.h>
 
+#include <bit>
+
 #include <Eigen/Dense>
 
 #include <cmath>
@@ -653,6 +655,40 @@ TEST(AllanInput, OneLineRecordIsOneSeries) {
   EXPECT_EQ(input_error(empty, o), empty + ":1: value 3: empty");
   const std::string word = temp_file("fogcal_row4.txt", "1 2 x3 4\n");
   EXPECT_EQ(input_error(word, o), word + ":1: value 3: expected a number, got 'x3'");
+}
+
+// The one-value-per-line reader's fast decimal path (exact when the digits and the power of ten
+// are exact doubles) reads every number as std::from_chars does, bit for bit: the same values one
+// per line and on one line (read by from_chars alone; fewer than 65 536 values and 1 MB, so one
+// block each and the same arithmetic) give the same phase. Formats at and past the fast path's
+// edges: 15–21 digits, 2^53 ± 1, exponents ±22 and beyond, subnormals, -0, '+', 'E', "1.".
+TEST(AllanInput, FastDecimalsReadAsFromChars) {
+  std::mt19937_64 rng(21);
+  std::uniform_int_distribution<int> exponent(-40, 40);
+  std::vector<std::string> v = {"9007199254740992", "9007199254740993", "-9007199254740993e-3", "1e22", "1e23", "1e-22",
+                                "1.5e-23", "123456789012345678", "1234567890123456789", "12345678901234567890",
+                                "-0.0", "+2.5", "1E5", "1e+05", "00012.5", "4.9e-324", "2.2250738585072014e-308",
+                                "1.5e300", "0.1", "0.30000000000000004", "1.", "7e0", "-1.25E-02"};
+  char b[64];
+  for (int i = 0; i < 12000; ++i) {
+    const double x = std::ldexp(static_cast<double>(rng() >> 11), exponent(rng) - 53) * (rng() % 2 ? 1.0 : -1.0);
+    const char* formats[] = {"%.9e", "%.17g", "%.3f", "%g", "%.15e", "%.20e", "%.6E"};
+    std::snprintf(b, sizeof b, formats[i % 7], x);
+    v.push_back(b);
+  }
+  std::string column, row;
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    column += v[i] + "\n";
+    row += (i ? " " : "") + v[i];
+  }
+  ASSERT_LT(column.size(), std::size_t{1} << 20);
+  bench::AllanInputOptions o;
+  o.sample_period = 1.0;
+  const auto per_line = phase_of(bench::load_allan_input(temp_file("fogcal_fast_col.txt", column), o));
+  const auto one_line = phase_of(bench::load_allan_input(temp_file("fogcal_fast_row.txt", row + "\n"), o));
+  ASSERT_EQ(per_line.size(), v.size() + 1);
+  for (std::size_t i = 0; i < per_line.size(); ++i)
+    ASSERT_EQ(std::bit_cast<std::uint64_t>(per_line[i]), std::bit_cast<std::uint64_t>(one_line[i])) << i << ": " << v[i - (i > 0)];
 }
 
 // inf and nan are numbers, not column names: a first line `inf` is an error, not a header.

@@ -20,6 +20,7 @@
 #include <thread>
 #include <stdexcept>
 #include <string_view>
+#include <type_traits>
 #include <utility>
 
 #include "fogcal/bench/plan_file.hpp"
@@ -356,6 +357,45 @@ struct LineError {
   std::string what;
 };
 
+// The common decimal [-]D…D[.D…D][(e|E)[±]D…D] with at most 19 digits, whose digits make an
+// integer M ≤ 2^53 and whose value is M·10^k with |k| ≤ 22: then M and 10^|k| are exact doubles and
+// one IEEE multiplication or division rounds the exact value correctly, as std::from_chars does
+// (Clinger's fast path; it covers printf's %.9e, %.17g and the like): the same double, bit for
+// bit. Anything else, or anything unusual, returns nullptr and is left to std::from_chars.
+const char* exact_decimal(const char* p, const char* e, double& v) {
+  static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                                        1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+  const char* s = p;
+  const bool negative = s < e && *s == '-';
+  if (negative) ++s;
+  std::uint64_t m = 0;
+  int digits = 0, k = 0;
+  auto digit = [&](const char* c) { return c < e && static_cast<unsigned>(*c - '0') < 10u; };
+  if (!digit(s)) return nullptr;  // ".5", "inf", "nan": from_chars
+  for (; digit(s); ++s, ++digits) m = 10 * m + static_cast<unsigned>(*s - '0');
+  if (s < e && *s == '.') {
+    ++s;
+    if (!digit(s)) return nullptr;  // "1.": from_chars
+    for (; digit(s); ++s, ++digits, --k) m = 10 * m + static_cast<unsigned>(*s - '0');
+  }
+  if (digits > 19) return nullptr;  // m may have wrapped
+  if (s < e && (*s == 'e' || *s == 'E')) {
+    const char* t = s + 1;
+    const bool minus = t < e && *t == '-';
+    if (t < e && (*t == '-' || *t == '+')) ++t;
+    if (!digit(t)) return nullptr;  // "1e", "1e+": from_chars
+    int x = 0;
+    for (; digit(t); ++t)
+      if ((x = 10 * x + (*t - '0')) > 999) return nullptr;
+    k += minus ? -x : x;
+    s = t;
+  }
+  if (m > (std::uint64_t{1} << 53) || k < -22 || k > 22) return nullptr;
+  const double r = k < 0 ? static_cast<double>(m) / kPow10[-k] : static_cast<double>(m) * kPow10[k];
+  v = negative ? -r : r;
+  return s;
+}
+
 // Parses a number at p (after an optional '+'); returns the end of it, or nullptr.
 template <class Value>
 const char* number(const char* p, const char* e, Value& v) {
@@ -363,6 +403,8 @@ const char* number(const char* p, const char* e, Value& v) {
     ++p;
     if (*p == '-' || *p == '+') return nullptr;
   }
+  if constexpr (std::is_same_v<Value, double>)
+    if (const char* q = exact_decimal(p, e, v)) return q;
   const auto [q, ec] = std::from_chars(p, e, v);
   return ec == std::errc() ? q : nullptr;
 }
