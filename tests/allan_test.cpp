@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <bit>
+#include <charconv>
 
 #include <Eigen/Dense>
 
@@ -657,18 +658,18 @@ TEST(AllanInput, OneLineRecordIsOneSeries) {
   EXPECT_EQ(input_error(word, o), word + ":1: value 3: expected a number, got 'x3'");
 }
 
-// The one-value-per-line reader's fast decimal path (exact when the digits and the power of ten
-// are exact doubles) reads every number as std::from_chars does, bit for bit: the same values one
-// per line and on one line (read by from_chars alone; fewer than 65 536 values and 1 MB, so one
-// block each and the same arithmetic) give the same phase. Formats at and past the fast path's
-// edges: 15–21 digits, 2^53 ± 1, exponents ±22 and beyond, subnormals, -0, '+', 'E', "1.".
-TEST(AllanInput, FastDecimalsReadAsFromChars) {
+// The record reader's numbers (bench::read_decimal, with its fast path for common decimals) are
+// std::from_chars's, bit for bit and to the same end: formats at and past the fast path's edges
+// (15–21 digits, 2^53 ± 1, exponents ±22 and beyond, subnormals, -0, 'E', "1.", "1e", ".5") and
+// 12 000 random values in seven printf formats.
+TEST(AllanInput, DecimalsReadAsFromChars) {
   std::mt19937_64 rng(21);
   std::uniform_int_distribution<int> exponent(-40, 40);
   std::vector<std::string> v = {"9007199254740992", "9007199254740993", "-9007199254740993e-3", "1e22", "1e23", "1e-22",
                                 "1.5e-23", "123456789012345678", "1234567890123456789", "12345678901234567890",
-                                "-0.0", "+2.5", "1E5", "1e+05", "00012.5", "4.9e-324", "2.2250738585072014e-308",
-                                "1.5e300", "0.1", "0.30000000000000004", "1.", "7e0", "-1.25E-02"};
+                                "-0.0", "2.5", "1E5", "1e+05", "00012.5", "4.9e-324", "2.2250738585072014e-308",
+                                "1.7976931348623157e308", "0.1", "0.30000000000000004", "1.", "7e0", "-1.25E-02",
+                                "1e", "1e+", "2.5e-x", ".5", "-.5", "8e-1000", "3.0000000000000000001"};
   char b[64];
   for (int i = 0; i < 12000; ++i) {
     const double x = std::ldexp(static_cast<double>(rng() >> 11), exponent(rng) - 53) * (rng() % 2 ? 1.0 : -1.0);
@@ -676,19 +677,18 @@ TEST(AllanInput, FastDecimalsReadAsFromChars) {
     std::snprintf(b, sizeof b, formats[i % 7], x);
     v.push_back(b);
   }
-  std::string column, row;
-  for (std::size_t i = 0; i < v.size(); ++i) {
-    column += v[i] + "\n";
-    row += (i ? " " : "") + v[i];
+  int differ = 0;
+  for (const std::string& t : v) {
+    const char* e = t.data() + t.size();
+    double want = 0.0, got = 0.0;
+    const auto [end, ec] = std::from_chars(t.data(), e, want);
+    const char* q = bench::read_decimal(t.data(), e, got);
+    ASSERT_EQ(q, ec == std::errc() ? end : nullptr) << t;
+    if (!q) continue;
+    differ += std::bit_cast<std::uint64_t>(got) != std::bit_cast<std::uint64_t>(want);
+    EXPECT_EQ(std::bit_cast<std::uint64_t>(got), std::bit_cast<std::uint64_t>(want)) << t;
   }
-  ASSERT_LT(column.size(), std::size_t{1} << 20);
-  bench::AllanInputOptions o;
-  o.sample_period = 1.0;
-  const auto per_line = phase_of(bench::load_allan_input(temp_file("fogcal_fast_col.txt", column), o));
-  const auto one_line = phase_of(bench::load_allan_input(temp_file("fogcal_fast_row.txt", row + "\n"), o));
-  ASSERT_EQ(per_line.size(), v.size() + 1);
-  for (std::size_t i = 0; i < per_line.size(); ++i)
-    ASSERT_EQ(std::bit_cast<std::uint64_t>(per_line[i]), std::bit_cast<std::uint64_t>(one_line[i])) << i << ": " << v[i - (i > 0)];
+  EXPECT_EQ(differ, 0);
 }
 
 // inf and nan are numbers, not column names: a first line `inf` is an error, not a header.

@@ -362,6 +362,18 @@ struct LineError {
 // one IEEE multiplication or division rounds the exact value correctly, as std::from_chars does
 // (Clinger's fast path; it covers printf's %.9e, %.17g and the like): the same double, bit for
 // bit. Anything else, or anything unusual, returns nullptr and is left to std::from_chars.
+const char* exact_decimal(const char* p, const char* e, double& v);
+
+}  // namespace
+
+const char* read_decimal(const char* p, const char* e, double& v) {
+  if (const char* q = exact_decimal(p, e, v)) return q;
+  const auto [q, ec] = std::from_chars(p, e, v);
+  return ec == std::errc() ? q : nullptr;
+}
+
+namespace {
+
 const char* exact_decimal(const char* p, const char* e, double& v) {
   static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
                                         1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
@@ -403,10 +415,12 @@ const char* number(const char* p, const char* e, Value& v) {
     ++p;
     if (*p == '-' || *p == '+') return nullptr;
   }
-  if constexpr (std::is_same_v<Value, double>)
-    if (const char* q = exact_decimal(p, e, v)) return q;
-  const auto [q, ec] = std::from_chars(p, e, v);
-  return ec == std::errc() ? q : nullptr;
+  if constexpr (std::is_same_v<Value, double>) {
+    return read_decimal(p, e, v);
+  } else {
+    const auto [q, ec] = std::from_chars(p, e, v);
+    return ec == std::errc() ? q : nullptr;
+  }
 }
 
 // A field's text for a message: up to the next separator.

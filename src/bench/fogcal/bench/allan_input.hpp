@@ -71,6 +71,11 @@ struct AllanInput {
   std::string column;                 // the column's name, "1" (one column) or "line 1" (one line)
 };
 
+/// A number at [p, e) as a record's lines are read: what std::from_chars reads, the same double
+/// bit for bit, with an exact fast path for common decimals (≤ 19 digits making an integer
+/// ≤ 2^53, times 10^k with |k| ≤ 22). Returns the end of the number, or nullptr if there is none.
+const char* read_decimal(const char* p, const char* e, double& v);
+
 /// Reads and checks a record. Throws InputError ("FILE:LINE: what is wrong").
 AllanInput load_allan_input(const std::string& path, const AllanInputOptions& options);
 
