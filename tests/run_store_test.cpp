@@ -567,6 +567,7 @@ TEST(RunStore, SchemaIsVersionedWalAndIdentified) {
 }
 
 int user_version(const std::string& path);
+std::string one_text(const std::string& path, const std::string& sql);
 
 // ---- Frame chunks of schema version 3 (docs/run-store.md §Frame chunks), written here from the
 // page's description, not by the store's code: `zlib` (compress2 of the 42-byte payloads,
@@ -627,26 +628,15 @@ void make_version3(const std::string& path, const std::set<std::int64_t>& raw_st
     auto s = RunStore::open_existing(path);
     for (Attempt& a : all) a.frames = read_frames(*s, a.run, static_cast<std::size_t>(a.step), a.attempt);
   }
+  // The table as version 3 made it: version 4 widened the CHECK of `encoding`, nothing else.
+  std::string table = one_text(path, "SELECT sql FROM sqlite_schema WHERE name = 'frame_chunks'");
+  const std::string v4 = "CHECK (encoding IN ('raw', 'zlib', 'columns'))";
+  const std::size_t at = table.find(v4);
+  ASSERT_NE(at, std::string::npos) << table;
+  table.replace(at, v4.size(), "CHECK (encoding IN ('raw', 'zlib'))");
   sqlite3* db = open_db(path);
-  exec_sql(db, R"sql(
-BEGIN;
-DROP INDEX frame_chunks_by_attempt;
-DROP TABLE frame_chunks;
-CREATE TABLE frame_chunks (
-  id INTEGER PRIMARY KEY,
-  run INTEGER NOT NULL REFERENCES runs(id),
-  step INTEGER NOT NULL CHECK (step >= 0),
-  attempt INTEGER NOT NULL CHECK (attempt >= 0),
-  frame_count INTEGER NOT NULL CHECK (frame_count > 0),
-  first_sequence INTEGER NOT NULL,
-  last_sequence INTEGER NOT NULL,
-  encoding TEXT NOT NULL CHECK (encoding IN ('raw', 'zlib')),
-  raw_bytes INTEGER NOT NULL,
-  data BLOB NOT NULL,
-  written_at TEXT NOT NULL
-) STRICT;
-CREATE INDEX frame_chunks_by_attempt ON frame_chunks (run, step, attempt, id);
-)sql");
+  exec_sql(db, "BEGIN; DROP INDEX frame_chunks_by_attempt; DROP TABLE frame_chunks; " + table +
+                   "; CREATE INDEX frame_chunks_by_attempt ON frame_chunks (run, step, attempt, id);");
   sqlite3_stmt* ins = nullptr;
   EXPECT_EQ(sqlite3_prepare_v2(db,
                                "INSERT INTO frame_chunks (run, step, attempt, frame_count, first_sequence, last_sequence, "
