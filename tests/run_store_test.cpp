@@ -55,8 +55,13 @@ bench::RunHeader sample_header(std::size_t steps) {
   h.site.latitude = 0.5352924;
   h.site.height = 512.25;
   h.site.surveyed_gravity = 9.7912345678901234;
-  h.nominal.accel = 10197.162129779282;
-  h.nominal.gyro = 2062648.0624709637;
+  // A type of its own: per-channel scales, mapped and signed channels, another temperature scale.
+  h.probe_type.accel.counts_per_unit = {10197.162129779282, 10197.5, 20394.324259558564};
+  h.probe_type.accel.axis = {{{1, -1}, {0, +1}, {2, +1}}};
+  h.probe_type.gyro.counts_per_unit = {2062648.0624709637, 1031324.0312354819, 2062648.0624709637};
+  h.probe_type.gyro.axis = {{{2, +1}, {1, -1}, {0, -1}}};
+  h.probe_type.temperature_degc_per_count = 1.0 / 256.0;
+  h.probe_type.temperature_offset_degc = -40.0;
   h.sample_rate = 10.0;
   h.step_count = steps;
   return h;
@@ -234,8 +239,11 @@ TEST(RunStore, HeaderRoundTrip) {
   EXPECT_TRUE(same_bits(r.site.height, h.site.height));
   ASSERT_TRUE(r.site.surveyed_gravity);
   EXPECT_TRUE(same_bits(*r.site.surveyed_gravity, *h.site.surveyed_gravity));
-  EXPECT_TRUE(same_bits(r.nominal.accel, h.nominal.accel));
-  EXPECT_TRUE(same_bits(r.nominal.gyro, h.nominal.gyro));
+  EXPECT_TRUE(r.probe_type.same_as(h.probe_type));  // exactly: doubles compared bit for bit
+  for (std::size_t c = 0; c < 3; ++c) {
+    EXPECT_TRUE(same_bits(r.probe_type.accel.counts_per_unit[c], h.probe_type.accel.counts_per_unit[c]));
+    EXPECT_TRUE(same_bits(r.probe_type.gyro.counts_per_unit[c], h.probe_type.gyro.counts_per_unit[c]));
+  }
   EXPECT_EQ(r.sample_rate, 10.0);
   EXPECT_EQ(r.step_count, 36u);
   EXPECT_FALSE(s->run(id2).site.surveyed_gravity);
@@ -557,22 +565,22 @@ TEST(RunStore, SchemaIsVersionedWalAndIdentified) {
     return v;
   };
   EXPECT_EQ(pragma("PRAGMA application_id"), std::to_string(0x46474331));
-  EXPECT_EQ(pragma("PRAGMA user_version"), "4");
+  EXPECT_EQ(pragma("PRAGMA user_version"), "5");
   EXPECT_EQ(pragma("PRAGMA journal_mode"), "wal");
   EXPECT_EQ(pragma("SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE type = 'table' "
                    "ORDER BY name)"),
             "attitude_frames,events,frame_chunks,runs,solutions,steps,uploads,verifications");
   // A newer schema is refused, naming the file.
-  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 5", nullptr, nullptr, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 6", nullptr, nullptr, nullptr), SQLITE_OK);
   sqlite3_close(db);
   EXPECT_EQ(error_of([&] { RunStore::open(path); }),
-            path + ": run store schema version 5 is newer than this fogcal reads (4)");
+            path + ": run store schema version 6 is newer than this fogcal reads (5)");
 }
 
 int user_version(const std::string& path);
 std::string one_text(const std::string& path, const std::string& sql);
 
-// ---- Frame chunks of schema version 3 (docs/run-store.md §Frame chunks), written here from the
+// ---- Frame chunks of schema versions 1 to 4 (docs/run-store.md §Frame chunks), written here from the
 // page's description, not by the store's code: `zlib` (compress2 of the 42-byte payloads,
 // concatenated) or `raw`.
 
@@ -606,10 +614,10 @@ void exec_sql(sqlite3* db, const std::string& sql) {
   sqlite3_free(err);
 }
 
-// Makes a store's frames what schema version 3 wrote: every attempt's frames (as the store reads
-// them) in chunks of at most 4096, `zlib`, or `raw` for the attempts of `raw_steps`; the table with
-// version 3's CHECK; user_version 3.
-void make_version3(const std::string& path, const std::set<std::int64_t>& raw_steps = {}) {
+// Makes a store what schema version 4 wrote: every attempt's frames (as the store reads them) in
+// chunks of at most 4096, `zlib`, or `raw` for the attempts of `raw_steps`; the table with
+// version 4's CHECK (that of versions 1 to 4); user_version 4.
+void make_version4(const std::string& path, const std::set<std::int64_t>& raw_steps = {}) {
   struct Attempt {
     std::int64_t run, step;
     int attempt;
@@ -631,12 +639,12 @@ void make_version3(const std::string& path, const std::set<std::int64_t>& raw_st
     auto s = RunStore::open_existing(path);
     for (Attempt& a : all) a.frames = read_frames(*s, a.run, static_cast<std::size_t>(a.step), a.attempt);
   }
-  // The table as version 3 made it: version 4 widened the CHECK of `encoding`, nothing else.
+  // The table as versions 1 to 4 made it: version 5 widened the CHECK of `encoding`, nothing else.
   std::string table = one_text(path, "SELECT sql FROM sqlite_schema WHERE name = 'frame_chunks'");
-  const std::string v4 = "CHECK (encoding IN ('raw', 'zlib', 'columns'))";
-  const std::size_t at = table.find(v4);
+  const std::string v5 = "CHECK (encoding IN ('raw', 'zlib', 'columns'))";
+  const std::size_t at = table.find(v5);
   ASSERT_NE(at, std::string::npos) << table;
-  table.replace(at, v4.size(), "CHECK (encoding IN ('raw', 'zlib'))");
+  table.replace(at, v5.size(), "CHECK (encoding IN ('raw', 'zlib'))");
   sqlite3* db = open_db(path);
   exec_sql(db, "BEGIN; DROP INDEX frame_chunks_by_attempt; DROP TABLE frame_chunks; " + table +
                    "; CREATE INDEX frame_chunks_by_attempt ON frame_chunks (run, step, attempt, id);");
@@ -666,7 +674,7 @@ void make_version3(const std::string& path, const std::set<std::int64_t>& raw_st
       EXPECT_EQ(sqlite3_step(ins), SQLITE_DONE);
     }
   sqlite3_finalize(ins);
-  exec_sql(db, "PRAGMA user_version = 3; COMMIT;");
+  exec_sql(db, "PRAGMA user_version = 4; COMMIT;");
   sqlite3_close(db);
 }
 
@@ -743,7 +751,7 @@ TEST(RunStore, ColumnChunksRoundTripBitForBit) {
 }
 
 // A record step's frames (a constant rate, white noise of 5 counts, the clock and sequence in
-// step) take far less room as columns than as version 3's zlib of the payloads: the deltas of
+// step) take far less room as columns than as version 4's zlib of the payloads: the deltas of
 // the counts are a few bits, those of the sequence and clock constant.
 TEST(RunStore, ColumnChunksOfARecordAreSmall) {
   TempDir d;
@@ -777,13 +785,13 @@ TEST(RunStore, ColumnChunksOfARecordAreSmall) {
   EXPECT_GT(columns, frames.size() * 3);  // no better than the entropy allows: the test measures what it says
 }
 
-// A store of schema version 3 stays readable: its `zlib` and `raw` chunks read back bit for bit
-// (whole and one gyro axis at a time), it is migrated in place to version 4 when opened (the
+// A store of schema version 4 stays readable: its `zlib` and `raw` chunks read back bit for bit
+// (whole and one gyro axis at a time), it is migrated in place to version 5 when opened (the
 // CHECK of frame_chunks.encoding widened, no row copied), and new frames go in as `columns`
 // beside the old ones.
-TEST(RunStore, Version3FrameChunksStayReadable) {
+TEST(RunStore, Version4FrameChunksStayReadable) {
   TempDir d;
-  const std::string path = d.file("v3.db");
+  const std::string path = d.file("v4.db");
   std::mt19937_64 rng(13);
   std::int64_t id = 0;
   std::vector<wire::probe::DataFrame> zipped, raw;
@@ -795,12 +803,12 @@ TEST(RunStore, Version3FrameChunksStayReadable) {
     s->append_frames(id, 0, 0, zipped);
     s->append_frames(id, 1, 2, raw);
   }
-  make_version3(path, {1});
-  ASSERT_EQ(user_version(path), 3);
+  make_version4(path, {1});
+  ASSERT_EQ(user_version(path), 4);
   ASSERT_EQ(one_text(path, "SELECT group_concat(encoding) FROM (SELECT encoding FROM frame_chunks GROUP BY encoding ORDER BY min(id))"), "zlib,raw");
   {
     auto s = RunStore::open_existing(path);
-    EXPECT_EQ(user_version(path), 4);
+    EXPECT_EQ(user_version(path), 5);
     EXPECT_EQ(read_frames(*s, id, 0, 0), zipped);
     EXPECT_EQ(read_frames(*s, id, 1, 2), raw);
     const auto [seq, counts] = read_axis(*s, id, 0, 0, 2, 777);
@@ -851,13 +859,25 @@ TEST(RunStore, DamagedColumnChunkIsRefused) {
   }
 }
 
-// Makes a store what an older fogcal wrote: version 2 (fogcal 0.1 with solutions and uploads:
-// `steps` without stations, no attitude frames, no verifications) or version 1 (neither
-// solutions nor uploads). The `steps` table as those versions created it.
-void make_older(const std::string& path, int version) {
-  make_version3(path);
+// Makes a store what an older fogcal wrote: version 4 (`zlib` frame chunks, no `columns`), version 3
+// (also no runs.probe_type), version 2 (fogcal 0.1 with solutions and uploads: `steps` without
+// stations, no attitude frames, no verifications) or version 1 (neither solutions nor uploads).
+// The `steps` table as those versions created it; the attempts of `raw_steps` in `raw` chunks.
+void make_older(const std::string& path, int version, const std::set<std::int64_t>& raw_steps = {}) {
+  make_version4(path, raw_steps);
+  if (version == 4) return;
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  if (version == 3) {
+    char* err = nullptr;
+    EXPECT_EQ(sqlite3_exec(db, "BEGIN; ALTER TABLE runs DROP COLUMN probe_type; PRAGMA user_version = 3; COMMIT;", nullptr,
+                           nullptr, &err),
+              SQLITE_OK)
+        << (err ? err : "");
+    sqlite3_free(err);
+    sqlite3_close(db);
+    return;
+  }
   const std::string v2_columns =
       "run, step, attempt, kind, up, heading_rad, azimuth_rad, inclination_rad, toolface_rad, samples, duration_s, "
       "start_time_s, accel_x_counts_per_s, accel_y_counts_per_s, accel_z_counts_per_s, gyro_x_counts_per_s, "
@@ -868,6 +888,7 @@ void make_older(const std::string& path, int version) {
       "accel_z_counts, first_sequence, last_sequence, crc_errors, frames_missing, completed_at";
   std::string sql = R"sql(
 BEGIN;
+ALTER TABLE runs DROP COLUMN probe_type;
 DROP TABLE verifications;
 DROP TABLE attitude_frames;
 CREATE TABLE steps_old (
@@ -918,7 +939,7 @@ int user_version(const std::string& path) {
 
 // A version-2 store is migrated in place when opened: `steps` is rebuilt to take stations with
 // every row as it was (bit for bit), attitude frames and verifications can be kept, user_version
-// becomes 3.
+// becomes 5 (through 3 and 4).
 TEST(RunStore, Version2StoreIsMigrated) {
   TempDir d;
   const std::string path = d.file("v2.db");
@@ -954,7 +975,36 @@ TEST(RunStore, Version2StoreIsMigrated) {
     EXPECT_TRUE(s->verifications().empty());
     EXPECT_TRUE(s->attitude_frames(id, 0, 0).empty());
   }
-  EXPECT_EQ(user_version(path), 4);
+  EXPECT_EQ(user_version(path), 5);
+}
+
+// A version-3 store gains runs.probe_type: its runs read as the simulated type's mapping and
+// temperature scale with their two nominal columns for all three channels (what a version-3
+// fogcal meant by them), and a new run keeps its whole type.
+TEST(RunStore, Version3StoreIsMigrated) {
+  TempDir d;
+  const std::string path = d.file("v3.db");
+  std::int64_t id = 0;
+  {
+    auto s = RunStore::open(path);
+    bench::RunHeader h = sample_header(3);
+    h.probe_type.accel.counts_per_unit.fill(20000.0);
+    h.probe_type.gyro.counts_per_unit.fill(1.0e6);
+    id = s->begin_run(h);
+  }
+  make_older(path, 3);
+  ASSERT_EQ(user_version(path), 3);
+  auto s = RunStore::open_existing(path);
+  EXPECT_EQ(user_version(path), 5);
+  const bench::RunHeader old = s->run(id);
+  EXPECT_EQ(old.probe_type.nominal().accel, Eigen::Vector3d::Constant(20000.0));
+  EXPECT_EQ(old.probe_type.nominal().gyro, Eigen::Vector3d::Constant(1.0e6));
+  EXPECT_TRUE(old.probe_type.gyro.is_identity() && old.probe_type.accel.is_identity());
+  EXPECT_EQ(old.probe_type.temperature_degc_per_count, 0.01);
+  bench::RunHeader h = sample_header(3);  // mapped, signed, per-channel scales
+  const std::int64_t next = s->begin_run(h);
+  EXPECT_TRUE(s->run(next).probe_type.same_as(h.probe_type));
+  EXPECT_FALSE(s->run(next).probe_type.gyro.is_identity());
 }
 
 // Verification stations, the probe's attitude frames and verifications are kept: a station is a
@@ -1025,7 +1075,7 @@ TEST(RunStore, StationsAttitudeFramesAndVerificationsAreKept) {
 }
 
 // A version-1 store (no solutions, no uploads) is migrated in place when opened: its runs, steps
-// and frames stay as they were, the new tables appear, user_version becomes 3.
+// and frames stay as they were, the new tables appear, user_version becomes 5.
 TEST(RunStore, Version1StoreIsMigrated) {
   TempDir d;
   const std::string path = d.file("v1.db");
@@ -1044,7 +1094,55 @@ TEST(RunStore, Version1StoreIsMigrated) {
     EXPECT_TRUE(s->uploads().empty());
     EXPECT_TRUE(s->verifications().empty());
   }
-  EXPECT_EQ(user_version(path), 4);  // through versions 2 and 3, in one transaction
+  EXPECT_EQ(user_version(path), 5);  // through versions 2, 3 and 4, in one transaction
+}
+
+// A store of each older version (1 to 4, its frames as `zlib` and `raw` chunks) opens and is
+// migrated to version 5 in one step: its frames read back bit for bit, whole and one gyro axis at
+// a time, the CHECK of frame_chunks.encoding takes `columns`, and new frames of the same attempt
+// go in as `columns` after the old ones.
+TEST(RunStore, EveryOlderVersionMigratesWithItsFrames) {
+  for (int version = 1; version <= 4; ++version) {
+    SCOPED_TRACE("version " + std::to_string(version));
+    TempDir d;
+    const std::string path = d.file("old.db");
+    std::mt19937_64 rng(20 + static_cast<std::uint64_t>(version));
+    std::int64_t id = 0;
+    std::vector<wire::probe::DataFrame> zipped, raw;
+    {
+      auto s = RunStore::open(path);
+      id = s->begin_run(sample_header(3));
+      zipped = edge_frames(rng, 5000);
+      raw = random_frames(rng, 9, 300);
+      s->append_frames(id, 0, 0, zipped);
+      s->append_frames(id, 1, 1, raw);
+    }
+    make_older(path, version, {1});
+    ASSERT_EQ(user_version(path), version);
+    ASSERT_EQ(one_text(path, "SELECT group_concat(encoding) FROM (SELECT encoding FROM frame_chunks GROUP BY encoding ORDER BY min(id))"), "zlib,raw");
+    {
+      auto s = RunStore::open_existing(path);
+      EXPECT_EQ(user_version(path), 5);
+      EXPECT_EQ(read_frames(*s, id, 0, 0), zipped);
+      EXPECT_EQ(read_frames(*s, id, 1, 1), raw);
+      const auto [seq, counts] = read_axis(*s, id, 0, 0, 0, 999);
+      ASSERT_EQ(seq.size(), zipped.size());
+      for (std::size_t k = 0; k < zipped.size(); ++k) {
+        ASSERT_EQ(seq[k], zipped[k].sequence);
+        ASSERT_EQ(counts[k], zipped[k].gyro[0]);
+      }
+      const std::vector<wire::probe::DataFrame> more = random_frames(rng, 6000, 100);
+      s->append_frames(id, 0, 0, more);
+      std::vector<wire::probe::DataFrame> all = zipped;
+      all.insert(all.end(), more.begin(), more.end());
+      EXPECT_EQ(read_frames(*s, id, 0, 0), all);
+      EXPECT_EQ(s->run(id).probe_serial, "FOG-0042");
+    }
+    EXPECT_EQ(one_text(path, "SELECT group_concat(encoding) FROM (SELECT encoding FROM frame_chunks WHERE step = 0 "
+                             "GROUP BY encoding ORDER BY min(id))"),
+              "zlib,columns");
+    EXPECT_EQ(one_text(path, "PRAGMA integrity_check"), "ok");
+  }
 }
 
 // A full fit kept in the store reads back bit for bit: estimates, σ, the covariance of every

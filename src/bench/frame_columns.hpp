@@ -1,5 +1,5 @@
 #pragma once
-// The run store's `columns` frame chunk (schema version 4, docs/run-store.md §Frame chunks): a
+// The run store's `columns` frame chunk (schema version 5, docs/run-store.md §Frame chunks): a
 // chunk's data frames as one column per payload field, each delta-coded, zigzag-mapped, written as
 // LEB128 varints and zlib-compressed on its own, so that a reader can inflate one channel alone.
 // Internal to fogcal_bench (the run store and its tests).
