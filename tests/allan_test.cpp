@@ -589,6 +589,32 @@ TEST(Allan, KernelMatchesDirectSums) {
       }
 }
 
+// The running-sum MDEV over a whole long block (8192 steps: its eight segments shortened to
+// 952 steps so that they fall into different cache sets, 576 steps left to the scalar chain)
+// gives the textbook sums too. N = 40001, block 8192: m = 8192 and 8200 are far factors.
+TEST(Allan, LongBlockRunningSumMatchesDirectSums) {
+  std::mt19937_64 rng(6);
+  std::normal_distribution<double> g;
+  std::vector<double> x(40001);
+  double walk = -77.25;
+  for (double& v : x) v = (walk += g(rng)) + 0.3 * g(rng);
+  const std::vector<std::int64_t> m = {1, 2, 8192, 8200};
+  calib::SpanPhaseSource span(x);
+  for (int threads : {1, 2}) {
+    calib::DeviationOptions o;
+    o.block = 8192;
+    o.threads = threads;
+    const auto r = calib::allan_deviation(span, m, o);
+    ASSERT_EQ(r.points.size(), m.size());
+    for (std::size_t i = 0; i < m.size(); ++i) {
+      double a, mv;
+      direct_sums(x, m[i], a, mv);
+      EXPECT_NEAR(r.points[i].avar, a, 1e-11 * a) << "m " << m[i] << " threads " << threads;
+      EXPECT_NEAR(r.points[i].mvar, mv, 1e-10 * mv) << "m " << m[i] << " threads " << threads;
+    }
+  }
+}
+
 // ---- Text records ----
 
 namespace {

@@ -188,7 +188,13 @@ FOGCAL_INLINE double third_difference_at(const double* x0, const double* x1, con
 
 FOGCAL_CLONES double sum_sq_running(const double* x0, const double* x1, const double* x2, const double* x3,
                                     std::int64_t n, double& w) {
-  const std::int64_t seg = n / 32 * 4;  // a multiple of 4
+  // A multiple of 4, and ≡ 440 (mod 512) when the block is long: the eight segments are then
+  // 3520 bytes (mod 4 KiB) apart, so the 32 streams (8 segments × x0 … x3, whose lags m, 2m, 3m
+  // are multiples of 4 KiB) fall into 8 different sets of the L1 cache, 4 lines each, instead of
+  // all 32 into one 8-way set (and likewise in L2): the MDEV of 10^7 samples in memory took
+  // ≈ 330 ms of CPU then, ≈ 160 ms since (docs/benchmarks.md §Allan deviation).
+  std::int64_t seg = n / 32 * 4;
+  if (seg >= 1024) seg -= ((seg - 440) % 512 + 512) % 512;
   Lanes4 E[2] = {}, S1[2] = {}, S2[2] = {};
   const Lanes4 three = {3.0, 3.0, 3.0, 3.0};
   for (std::int64_t t = 0; t < seg; t += 4)
