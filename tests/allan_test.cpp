@@ -2,6 +2,9 @@
 // simulator's noise model, EDF/χ² sanity.
 #include <gtest/gtest.h>
 
+#include <bit>
+#include <charconv>
+
 #include <Eigen/Dense>
 
 #include <cmath>
@@ -586,6 +589,32 @@ TEST(Allan, KernelMatchesDirectSums) {
       }
 }
 
+// The running-sum MDEV over a whole long block (8192 steps: its eight segments shortened to
+// 952 steps so that they fall into different cache sets, 576 steps left to the scalar chain)
+// gives the textbook sums too. N = 40001, block 8192: m = 8192 and 8200 are far factors.
+TEST(Allan, LongBlockRunningSumMatchesDirectSums) {
+  std::mt19937_64 rng(6);
+  std::normal_distribution<double> g;
+  std::vector<double> x(40001);
+  double walk = -77.25;
+  for (double& v : x) v = (walk += g(rng)) + 0.3 * g(rng);
+  const std::vector<std::int64_t> m = {1, 2, 8192, 8200};
+  calib::SpanPhaseSource span(x);
+  for (int threads : {1, 2}) {
+    calib::DeviationOptions o;
+    o.block = 8192;
+    o.threads = threads;
+    const auto r = calib::allan_deviation(span, m, o);
+    ASSERT_EQ(r.points.size(), m.size());
+    for (std::size_t i = 0; i < m.size(); ++i) {
+      double a, mv;
+      direct_sums(x, m[i], a, mv);
+      EXPECT_NEAR(r.points[i].avar, a, 1e-11 * a) << "m " << m[i] << " threads " << threads;
+      EXPECT_NEAR(r.points[i].mvar, mv, 1e-10 * mv) << "m " << m[i] << " threads " << threads;
+    }
+  }
+}
+
 // ---- Text records ----
 
 namespace {
@@ -653,6 +682,39 @@ TEST(AllanInput, OneLineRecordIsOneSeries) {
   EXPECT_EQ(input_error(empty, o), empty + ":1: value 3: empty");
   const std::string word = temp_file("fogcal_row4.txt", "1 2 x3 4\n");
   EXPECT_EQ(input_error(word, o), word + ":1: value 3: expected a number, got 'x3'");
+}
+
+// The record reader's numbers (bench::read_decimal, with its fast path for common decimals) are
+// std::from_chars's, bit for bit and to the same end: formats at and past the fast path's edges
+// (15–21 digits, 2^53 ± 1, exponents ±22 and beyond, subnormals, -0, 'E', "1.", "1e", ".5") and
+// 12 000 random values in seven printf formats.
+TEST(AllanInput, DecimalsReadAsFromChars) {
+  std::mt19937_64 rng(21);
+  std::uniform_int_distribution<int> exponent(-40, 40);
+  std::vector<std::string> v = {"9007199254740992", "9007199254740993", "-9007199254740993e-3", "1e22", "1e23", "1e-22",
+                                "1.5e-23", "123456789012345678", "1234567890123456789", "12345678901234567890",
+                                "-0.0", "2.5", "1E5", "1e+05", "00012.5", "4.9e-324", "2.2250738585072014e-308",
+                                "1.7976931348623157e308", "0.1", "0.30000000000000004", "1.", "7e0", "-1.25E-02",
+                                "1e", "1e+", "2.5e-x", ".5", "-.5", "8e-1000", "3.0000000000000000001"};
+  char b[64];
+  for (int i = 0; i < 12000; ++i) {
+    const double x = std::ldexp(static_cast<double>(rng() >> 11), exponent(rng) - 53) * (rng() % 2 ? 1.0 : -1.0);
+    const char* formats[] = {"%.9e", "%.17g", "%.3f", "%g", "%.15e", "%.20e", "%.6E"};
+    std::snprintf(b, sizeof b, formats[i % 7], x);
+    v.push_back(b);
+  }
+  int differ = 0;
+  for (const std::string& t : v) {
+    const char* e = t.data() + t.size();
+    double want = 0.0, got = 0.0;
+    const auto [end, ec] = std::from_chars(t.data(), e, want);
+    const char* q = bench::read_decimal(t.data(), e, got);
+    ASSERT_EQ(q, ec == std::errc() ? end : nullptr) << t;
+    if (!q) continue;
+    differ += std::bit_cast<std::uint64_t>(got) != std::bit_cast<std::uint64_t>(want);
+    EXPECT_EQ(std::bit_cast<std::uint64_t>(got), std::bit_cast<std::uint64_t>(want)) << t;
+  }
+  EXPECT_EQ(differ, 0);
 }
 
 // inf and nan are numbers, not column names: a first line `inf` is an error, not a header.
