@@ -455,6 +455,65 @@ TEST(Verification, UncertaintyIsHonestAgainstTheTruthOverWorlds) {
   EXPECT_LT(pooled, 387.0) << "inclination, azimuth and toolface at 8 h: U too small";
 }
 
+// The drift floor (calib::drift_floor_covariance, docs/verification.md §Dwell). With white noise
+// alone nothing in the record predicts a station's noise: the best is the record's mean, so each
+// station's error variance is σ²/d + σ²/T and two stations share σ²/T (the common constant).
+TEST(DriftFloor, WhiteNoiseAloneLeavesTheWindowAndTheRecordsMean) {
+  calib::ProbeNoiseModel noise;
+  for (auto& g : noise.gyro) g.angle_random_walk = 0.006 * units::kDeg / 60.0;  // 0.006 °/√h
+  for (auto& a : noise.accel) a.white = 20e-6 * 9.81;
+  const model::CoefficientSet c = model::CoefficientSet::ideal();
+  const double record = 7200.0, d = 600.0;
+  const std::vector<calib::TimeSpan> stations{{9000.0, 9000.0 + d}, {20000.0, 20000.0 + d}};
+  const Eigen::MatrixXd floor = calib::drift_floor_covariance(noise, c, record, 50, stations);
+  const Eigen::Matrix<double, 6, 6> window = calib::window_rate_covariance(noise, c, d);
+  const Eigen::Matrix<double, 6, 6> mean = calib::window_rate_covariance(noise, c, record);
+  ASSERT_EQ(floor.rows(), 12);
+  for (int ch = 0; ch < 6; ++ch) {
+    for (int j = 0; j < 2; ++j) EXPECT_NEAR(floor(6 * j + ch, 6 * j + ch), window(ch, ch) + mean(ch, ch), 1e-9 * window(ch, ch)) << ch;
+    EXPECT_NEAR(floor(ch, 6 + ch), mean(ch, ch), 1e-9 * window(ch, ch)) << ch;
+    if (ch < 5) {
+      EXPECT_EQ(floor(ch, ch + 1), 0.0);  // the channels are independent
+    }
+  }
+}
+
+// With the default noise: the floor is at least the station's white noise, at most what the
+// calibration's estimator (the mean over its span, as calib::station_rate_covariance assumes)
+// leaves, and it grows with the time since the record (the rate random walk, the slow stages).
+TEST(DriftFloor, BetweenTheWhiteNoiseAndTheSpansMeanAndGrowingWithTime) {
+  sim::WorldOptions o;
+  const sim::WorldConfig w = sim::random_world(o);
+  const calib::ProbeNoiseModel noise = sim::noise_model_of(w);
+  calib::ProbeNoiseModel white = noise;
+  for (auto& g : white.gyro) g.bias_instability = g.rate_random_walk = 0.0;
+  for (auto& a : white.accel) a.bias_instability = 0.0;
+  const model::CoefficientSet& c = w.probe.coefficients;
+  const double record = 6.0 * 3600.0, d = 600.0;
+  const std::vector<calib::TimeSpan> stations{{record + 60.0, record + 60.0 + d}, {record + 3 * 3600.0, record + 3 * 3600.0 + d},
+                                              {record + 9 * 3600.0, record + 9 * 3600.0 + d}};
+  const Eigen::MatrixXd floor = calib::drift_floor_covariance(noise, c, record, 150, stations);
+  const Eigen::Matrix<double, 6, 6> window_white = calib::window_rate_covariance(white, c, d);
+  calib::Observations span;
+  span.points.resize(1);
+  span.points[0].duration = record;
+  const Eigen::MatrixXd span_mean = calib::observation_errors(span, noise, c).covariance;
+  for (std::size_t j = 0; j < stations.size(); ++j) {
+    const Eigen::Matrix<double, 6, 6> by_mean =
+        calib::station_rate_covariance(noise, c, stations[j].begin, d, calib::TimeSpan{0.0, record}) + span_mean;
+    for (int ch = 0; ch < 6; ++ch) {
+      const double f = floor(6 * static_cast<Eigen::Index>(j) + ch, 6 * static_cast<Eigen::Index>(j) + ch);
+      EXPECT_GT(f, window_white(ch, ch)) << "station " << j << " channel " << ch;
+      EXPECT_LE(f, by_mean(ch, ch) * (1.0 + 1e-9)) << "station " << j << " channel " << ch;
+      if (j > 0 && ch >= 3) EXPECT_GT(f, floor(6 * static_cast<Eigen::Index>(j - 1) + ch, 6 * static_cast<Eigen::Index>(j - 1) + ch));
+    }
+  }
+  // Just after the record the slow bias is nearly known: the gyro floor is far below the span
+  // mean's (the mean over 6 h misses the drift within them); 9 h later it is most of it.
+  const Eigen::Matrix<double, 6, 6> first = calib::station_rate_covariance(noise, c, stations[0].begin, d, calib::TimeSpan{0.0, record}) + span_mean;
+  EXPECT_LT(floor(3, 3), 0.8 * first(3, 3));
+}
+
 // The consistency rule of the target: the binomial allowance at 1 % and the 4σ limit.
 TEST(Verification, NormalisedConsistencyAllowsWhatChanceGives) {
   const auto none = fogcal::calib::normalised_consistency({});

@@ -4,6 +4,7 @@
 // (no reply, alarm, set point refused, never stabilises) ends held with a clear message, and the
 // run resumes to complete with every step once. Short: ×200, a 30 s air lag and a 120 s block lag.
 #include <functional>
+#include <map>
 
 #include "e2e_harness.hpp"
 #include "fogcal_cli.hpp"
@@ -169,7 +170,8 @@ TEST_F(ChamberEndToEnd, ABlockThatNeverStabilisesHoldsTheRunWhichResumes) {
 // tilt, far above 0.5 µdeg). The certificate shows each dependent coefficient against temperature.
 // The long figure run is scripts/bench-temperature (docs/benchmarks.md).
 TEST_F(ChamberEndToEnd, CalibratesAtTwoTemperaturesAndVerifiesAtAThirdWithTheModel) {
-  auto sim = start_sim(3, 200.0, {"--chamber-air-lag", "30", "--probe-block-lag", "120", "--temperature-dependent"});
+  const std::string truth = (dir_ / "truth.json").string();
+  auto sim = start_sim(3, 200.0, {"--chamber-air-lag", "30", "--probe-block-lag", "120", "--temperature-dependent", "--truth-out", truth});
   const std::string chamber = "tcp://" + sim->endpoints["chamber_tcp"].get<std::string>();
   const std::string soak = "\n[soak]\nrate_degc_per_min = 0.2\nstable_min = 2\ntimeout_min = 60\n";
   const std::string calibration = short_plan(300);
@@ -186,6 +188,24 @@ TEST_F(ChamberEndToEnd, CalibratesAtTwoTemperaturesAndVerifiesAtAThirdWithTheMod
   ASSERT_EQ(solved["over_temperature"]["set_points"].size(), 2u);
   EXPECT_NEAR(solved["over_temperature"]["set_points"][0]["temperature_degc"].get<double>(), 25.0, 0.5);
   EXPECT_NEAR(solved["over_temperature"]["set_points"][1]["temperature_degc"].get<double>(), 45.0, 0.5);
+  // With --truth every estimated term sits beside the truth's (0 where it has none), and the
+  // truth's terms the fit did not estimate (here the quadratics: degree at most 1) are listed.
+  const test::CliResult against = test::run_fogcal("solve --store " + store_ + " --max-degree 1 --json --truth " + truth);
+  ASSERT_EQ(against.exit_code, 0) << against.out;
+  const nlohmann::json compared = nlohmann::json::parse(against.out)["over_temperature"];
+  std::map<std::string, double> truth_terms;
+  for (const auto& t : nlohmann::json::parse(slurp(truth))["temperature_model"]["terms"]) truth_terms[t["name"]] = t["truth"];
+  ASSERT_FALSE(compared["terms"].empty());
+  for (const auto& t : compared["terms"]) {
+    const std::string name = t["name"];
+    const double expected = truth_terms.count(name) ? truth_terms[name] : 0.0;
+    EXPECT_EQ(t["truth"].get<double>(), expected) << name;
+    EXPECT_DOUBLE_EQ(t["error"].get<double>(), t["estimate"].get<double>() - expected) << name;
+    EXPECT_DOUBLE_EQ(t["normalised_error"].get<double>(), t["error"].get<double>() / t["expanded_uncertainty_k2"].get<double>()) << name;
+    truth_terms.erase(name);
+  }
+  ASSERT_EQ(compared["truth_terms_not_estimated"].size(), truth_terms.size());
+  for (const auto& t : compared["truth_terms_not_estimated"]) EXPECT_EQ(t["truth"].get<double>(), truth_terms.at(t["name"])) << t["name"];
   const std::string json = (dir_ / "probe.json").string();
   const test::CliResult exported = test::run_fogcal("export --store " + store_ + " --out " + json + " 2>&1");
   ASSERT_EQ(exported.exit_code, 0) << exported.out;

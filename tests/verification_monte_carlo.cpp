@@ -33,6 +33,8 @@
 #include "fogcal/model/temperature_model.hpp"
 
 #include <algorithm>
+#include <random>
+#include <Eigen/Cholesky>
 #include <sstream>
 #include <vector>
 
@@ -94,6 +96,64 @@ calib::CalibrationKnowledge only(calib::CalibrationKnowledge k, int begin, int e
       if (outside ? !out : !in) k.covariance(i, j) = 0.0;
     }
   return k;
+}
+
+/// The azimuth floor of any calibration (FLOOR=1; docs/verification.md §Dwell): each station's
+/// mean rate errors predicted at best from the probe's whole record before the first station
+/// (`windows` contiguous window means over [0, record_end], the bias an unknown constant:
+/// ordinary kriging, per channel), their joint covariance over the stations, through each
+/// station's azimuth derivatives; prints each judged station's floor U (k = 2) and the
+/// probability, over `draws` Gaussian draws of that joint covariance, that every judged azimuth
+/// is within the target's ±0.3°.
+void azimuth_floor(int seed, const calib::ProbeNoiseModel& noise, const calib::CalibrationKnowledge& k,
+                   const std::vector<calib::StationInput>& in, const std::vector<double>& t0, const std::vector<double>& durations,
+                   const std::vector<bool>& judged, double record_end, int windows, int draws) {
+  std::vector<std::size_t> stations;
+  std::vector<calib::TimeSpan> spans;
+  for (std::size_t j = 0; j < in.size(); ++j)
+    if (judged[j]) {
+      stations.push_back(j);
+      spans.push_back({t0[j], t0[j] + durations[j]});
+    }
+  const model::CoefficientSet c = k.coefficients();
+  const Eigen::MatrixXd floor = calib::drift_floor_covariance(noise, c, record_end, windows, spans);
+  const auto ns = static_cast<Eigen::Index>(stations.size());
+  // Each station's azimuth derivative by its six mean rates (central differences of a window σ).
+  Eigen::MatrixXd jac(ns, 6);
+  for (Eigen::Index j = 0; j < ns; ++j) {
+    const calib::StationInput& x = in[stations[static_cast<std::size_t>(j)]];
+    const Eigen::Matrix<double, 6, 6> w = calib::window_rate_covariance(noise, c, durations[stations[static_cast<std::size_t>(j)]]);
+    for (int ch = 0; ch < 6; ++ch) {
+      const double h = std::sqrt(w(ch, ch));
+      Eigen::Vector3d ap = x.accel_rate, am = x.accel_rate, gp = x.gyro_rate, gm = x.gyro_rate;
+      if (ch < 3) { ap[ch] += h; am[ch] -= h; } else { gp[ch - 3] += h; gm[ch - 3] -= h; }
+      const double d = std::remainder(calib::measured_attitude(c, ap, gp).azimuth - calib::measured_attitude(c, am, gm).azimuth, 2 * M_PI);
+      jac(j, ch) = d / (2 * h);
+    }
+  }
+  Eigen::MatrixXd jn = Eigen::MatrixXd::Zero(ns, 6 * ns);
+  for (Eigen::Index j = 0; j < ns; ++j) jn.block(j, 6 * j, 1, 6) = jac.row(j);
+  const Eigen::MatrixXd azimuth = jn * floor * jn.transpose();
+  const Eigen::LLT<Eigen::MatrixXd> llt(azimuth);
+  std::mt19937_64 rng(static_cast<std::uint64_t>(seed));
+  std::normal_distribution<double> z;
+  int pass = 0;
+  const double tolerance = calib::Tolerances::defaults().target_azimuth;
+  for (int d = 0; d < draws; ++d) {
+    Eigen::VectorXd u(ns);
+    for (Eigen::Index j = 0; j < ns; ++j) u[j] = z(rng);
+    pass += (llt.matrixL() * u).cwiseAbs().maxCoeff() <= tolerance;
+  }
+  double largest = 0.0;
+  for (Eigen::Index j = 0; j < ns; ++j) {
+    const std::size_t st = stations[static_cast<std::size_t>(j)];
+    largest = std::max(largest, 2 * std::sqrt(azimuth(j, j)));
+    std::printf("floor,%d,%zu,%.0f,%.0f,%.0f,%.0f,%.4f\n", seed, st, in[st].set.inclination / units::kDeg,
+                in[st].set.azimuth / units::kDeg, in[st].set.toolface / units::kDeg, t0[st] - record_end,
+                2 * std::sqrt(azimuth(j, j)) / units::kDeg);
+  }
+  std::printf("floor-pass,%d,%zu stations,largest floor U %.4f deg,P(every azimuth within %.2f deg) %.4f of %d draws\n", seed,
+              stations.size(), largest / units::kDeg, tolerance / units::kDeg, static_cast<double>(pass) / draws, draws);
 }
 
 int main(int argc, char** argv) {
@@ -258,6 +318,17 @@ int main(int argc, char** argv) {
                     c_tilt[a].calibration_part / units::kDeg, c_rest[a].calibration_part / units::kDeg,
                     c_win[a].expanded_uncertainty / units::kDeg, c_station[a].expanded_uncertainty / units::kDeg);
       }
+    }
+    if (envd("FLOOR", 0) != 0) {
+      std::vector<bool> judged;
+      std::vector<double> durations;
+      for (std::size_t i = 0; i < checks.size(); ++i) {
+        judged.push_back(checks[i][Angle::Azimuth].target.has_value());
+        durations.push_back(static_cast<double>(frames[i]) * w.sample_period());
+      }
+      azimuth_floor(s, noise, k, in, t0, durations, judged, *std::min_element(t0.begin(), t0.end()),
+                    static_cast<int>(envd("FLOOR_WINDOWS", 150)), static_cast<int>(envd("FLOOR_DRAWS", 100000)));
+      continue;
     }
     if (summary) {
       const calib::Verdicts v = calib::verdicts(checks);

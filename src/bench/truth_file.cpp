@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "fogcal/bench/input_error.hpp"
+#include "fogcal/model/temperature_model.hpp"
 #include "fogcal/model/units.hpp"
 
 namespace fogcal::bench {
@@ -83,6 +84,45 @@ model::CoefficientSet load_truth_coefficients(const std::string& path, const mod
       !c.gyro.scale.allFinite() || !c.gyro.g_sensitivity.allFinite())
     throw InputError(path + ": a coefficient is too large: it overflows a double once in SI units");
   return c;
+}
+
+std::optional<TruthTemperatureModel> load_truth_temperature_model(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open truth file");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw InputError(path + ": not valid JSON at byte " + std::to_string(e.byte));
+  } catch (const nlohmann::json::out_of_range&) {
+    throw InputError(path + ": a number is beyond the range of a double (about ±1.8e308)");
+  }
+  if (!j.is_object() || !j.contains("temperature_model")) return std::nullopt;
+  const nlohmann::json& m = j["temperature_model"];
+  if (!m.is_object() || !m.contains("reference_temperature_degC") || !m["reference_temperature_degC"].is_number() ||
+      !std::isfinite(m["reference_temperature_degC"].get<double>()) || !m.contains("terms") || !m["terms"].is_array())
+    throw InputError(path + ": temperature_model needs \"reference_temperature_degC\" (a finite number) and a \"terms\" array");
+  TruthTemperatureModel out;
+  out.reference_degc = m["reference_temperature_degC"].get<double>();
+  for (std::size_t k = 0; k < m["terms"].size(); ++k) {
+    const auto& t = m["terms"][k];
+    const std::string where = path + ": temperature_model.terms[" + std::to_string(k) + "]";
+    if (!t.is_object() || !t.contains("name") || !t["name"].is_string() || !t.contains("unit") || !t["unit"].is_string() ||
+        !t.contains("truth") || !t["truth"].is_number())
+      throw InputError(where + ": needs \"name\", \"unit\" (strings) and \"truth\" (a number)");
+    const std::string name = t["name"];
+    const auto at = name.rfind(".tc");
+    const int coefficient = at == std::string::npos ? -1 : model::coefficient_index(name.substr(0, at));
+    const std::string power_text = at == std::string::npos ? "" : name.substr(at + 3);
+    if (coefficient < 0 || power_text.size() != 1 || power_text[0] < '1' || power_text[0] > '3')
+      throw InputError(where + ": '" + name + "' is not a term NAME.tcK of a coefficient with K = 1, 2 or 3");
+    const std::string unit = model::temperature_term_unit(coefficient, power_text[0] - '0');
+    if (t["unit"].get<std::string>() != unit)
+      throw InputError(where + ": " + name + " is in " + t["unit"].get<std::string>() + ", expected " + unit);
+    if (!std::isfinite(t["truth"].get<double>())) throw InputError(where + ": " + name + " is not finite");
+    if (!out.terms.emplace(name, t["truth"].get<double>()).second) throw InputError(where + ": " + name + " given twice");
+  }
+  return out;
 }
 
 }  // namespace fogcal::bench

@@ -1,7 +1,9 @@
 #include "fogcal/calib/error_prediction.hpp"
 
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace fogcal::calib {
 
@@ -165,6 +167,50 @@ Eigen::Matrix<double, 6, 6> station_rate_covariance(const ProbeNoiseModel& noise
   if (calibration) {
     const Eigen::Matrix<double, 6, 6> cross = e.covariance.block<6, 6>(0, 6);
     out -= cross + cross.transpose();
+  }
+  return out;
+}
+
+Eigen::MatrixXd drift_floor_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& c, double record_end,
+                                       int windows, const std::vector<TimeSpan>& stations) {
+  if (windows < 1 || !(record_end > 0.0)) throw std::invalid_argument("drift_floor_covariance: needs a record and windows >= 1");
+  Observations all;
+  for (int i = 0; i < windows; ++i) {
+    StaticPoint p;
+    p.start_time = record_end * i / windows;
+    p.duration = record_end / windows;
+    all.points.push_back(p);
+  }
+  for (const TimeSpan& s : stations) {
+    StaticPoint p;
+    p.start_time = s.begin;
+    p.duration = s.end - s.begin;
+    all.points.push_back(p);
+  }
+  const ObservationErrors e = observation_errors(all, noise, c);
+  const Eigen::Index nr = windows, ns = static_cast<Eigen::Index>(stations.size());
+  Eigen::MatrixXd out = Eigen::MatrixXd::Zero(kPerPoint * ns, kPerPoint * ns);
+  for (Eigen::Index ch = 0; ch < kPerPoint; ++ch) {
+    auto at = [&](Eigen::Index point) { return kPerPoint * point + ch; };
+    Eigen::MatrixXd crr(nr, nr), crs(nr, ns), css(ns, ns);
+    for (Eigen::Index a = 0; a < nr; ++a) {
+      for (Eigen::Index b = 0; b < nr; ++b) crr(a, b) = e.covariance(at(a), at(b));
+      for (Eigen::Index b = 0; b < ns; ++b) crs(a, b) = e.covariance(at(a), at(nr + b));
+    }
+    for (Eigen::Index a = 0; a < ns; ++a)
+      for (Eigen::Index b = 0; b < ns; ++b) css(a, b) = e.covariance(at(nr + a), at(nr + b));
+    // Ordinary kriging: the weights W minimise each station's error variance with Σ w = 1 (the
+    // unknown constant bias cancels): [Crr 1; 1ᵀ 0] [W; λ] = [Crs; 1ᵀ].
+    Eigen::MatrixXd lhs = Eigen::MatrixXd::Zero(nr + 1, nr + 1), rhs(nr + 1, ns);
+    lhs.topLeftCorner(nr, nr) = crr;
+    lhs.col(nr).head(nr).setOnes();
+    lhs.row(nr).head(nr).setOnes();
+    rhs.topRows(nr) = crs;
+    rhs.row(nr).setOnes();
+    const Eigen::MatrixXd w = lhs.fullPivLu().solve(rhs).topRows(nr);
+    const Eigen::MatrixXd err = css - w.transpose() * crs - crs.transpose() * w + w.transpose() * crr * w;
+    for (Eigen::Index a = 0; a < ns; ++a)
+      for (Eigen::Index b = 0; b < ns; ++b) out(kPerPoint * a + ch, kPerPoint * b + ch) = err(a, b);
   }
   return out;
 }

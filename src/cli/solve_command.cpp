@@ -2,6 +2,7 @@
 #include "solve_command.hpp"
 #include "command.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -55,9 +56,35 @@ nlohmann::json estimated_json(const calib::EstimatedValue& v) {
 }
 
 /// `over_temperature` of `fogcal solve --json` (docs/model.md §fogcal solve over temperature).
-nlohmann::json over_temperature_json(const calib::TemperatureFitResult& r) {
+/// A term's truth (0 where the truth lists none) when solving with --truth.
+double term_truth(const bench::TruthTemperatureModel& truth, const std::string& name) {
+  const auto it = truth.terms.find(name);
+  return it == truth.terms.end() ? 0.0 : it->second;
+}
+
+/// The truth's terms the fit did not estimate (its degree chosen lower), with their values.
+std::vector<std::pair<std::string, double>> terms_not_estimated(const calib::TemperatureFitResult& r,
+                                                                const bench::TruthTemperatureModel& truth) {
+  std::vector<std::pair<std::string, double>> out;
+  for (const auto& [name, value] : truth.terms)
+    if (std::none_of(r.joint.temperature_values.begin(), r.joint.temperature_values.end(),
+                     [&](const calib::EstimatedValue& v) { return v.name == name; }))
+      out.emplace_back(name, value);
+  return out;
+}
+
+nlohmann::json over_temperature_json(const calib::TemperatureFitResult& r, const bench::TruthTemperatureModel* truth) {
   nlohmann::json terms = nlohmann::json::array(), degrees = nlohmann::json::array(), set_points = nlohmann::json::array();
-  for (const calib::EstimatedValue& v : r.joint.temperature_values) terms.push_back(estimated_json(v));
+  for (const calib::EstimatedValue& v : r.joint.temperature_values) {
+    nlohmann::json t = estimated_json(v);
+    if (truth) {
+      const double error = v.value - term_truth(*truth, v.name);
+      t["truth"] = term_truth(*truth, v.name);
+      t["error"] = error;
+      t["normalised_error"] = error / v.expanded;
+    }
+    terms.push_back(std::move(t));
+  }
   for (const calib::DegreeChoice& d : r.degrees)
     degrees.push_back({{"coefficient", d.name}, {"degree", d.degree}, {"statistics", d.statistics}});
   for (const calib::SetPointFit& sp : r.set_points) {
@@ -75,20 +102,37 @@ nlohmann::json over_temperature_json(const calib::TemperatureFitResult& r) {
     }
     set_points.push_back(std::move(e));
   }
-  return {{"reference_temperature_degc", r.joint.temperature_model->reference_temperature},
-          {"calibrated_range_degc", {{"min", r.min_temperature}, {"max", r.max_temperature}}},
-          {"joint_fits", r.fits},
-          {"terms", terms},
-          {"degrees", degrees},
-          {"set_points", set_points}};
+  nlohmann::json out{{"reference_temperature_degc", r.joint.temperature_model->reference_temperature},
+                     {"calibrated_range_degc", {{"min", r.min_temperature}, {"max", r.max_temperature}}},
+                     {"joint_fits", r.fits},
+                     {"terms", terms},
+                     {"degrees", degrees},
+                     {"set_points", set_points}};
+  if (truth) {
+    out["truth_terms_not_estimated"] = nlohmann::json::array();
+    for (const auto& [name, value] : terms_not_estimated(r, *truth))
+      out["truth_terms_not_estimated"].push_back({{"name", name}, {"truth", value}});
+  }
+  return out;
 }
 
-void print_over_temperature(const calib::TemperatureFitResult& r) {
+void print_over_temperature(const calib::TemperatureFitResult& r, const bench::TruthTemperatureModel* truth) {
   std::printf("fit over temperature: %zu set points, %.2f to %.2f degC; coefficients above at the reference %.1f degC\n",
               r.set_points.size(), r.min_temperature, r.max_temperature, r.joint.temperature_model->reference_temperature);
-  std::printf("%-28s %-20s %14s %12s %12s\n", "temperature term", "unit", "estimate", "pred_sigma", "U(k=2)");
-  for (const calib::EstimatedValue& v : r.joint.temperature_values)
-    std::printf("%-28s %-20s %14.6g %12.4g %12.4g\n", v.name.c_str(), v.unit.c_str(), v.value, v.sigma, v.expanded);
+  std::printf("%-28s %-20s %14s %12s %12s", "temperature term", "unit", "estimate", "pred_sigma", "U(k=2)");
+  if (truth) std::printf(" %14s %12s %8s", "truth", "error", "E_n");
+  std::printf("\n");
+  for (const calib::EstimatedValue& v : r.joint.temperature_values) {
+    std::printf("%-28s %-20s %14.6g %12.4g %12.4g", v.name.c_str(), v.unit.c_str(), v.value, v.sigma, v.expanded);
+    if (truth) {
+      const double t = term_truth(*truth, v.name);
+      std::printf(" %14.6g %12.4g %8.3f", t, v.value - t, (v.value - t) / v.expanded);
+    }
+    std::printf("\n");
+  }
+  if (truth)
+    for (const auto& [name, value] : terms_not_estimated(r, *truth))
+      std::printf("%-28s not estimated (its degree was chosen lower); truth %.6g\n", name.c_str(), value);
   std::printf("degrees chosen (Wald test of the highest term at 1 %%, %d joint fits):", r.fits);
   for (const calib::DegreeChoice& d : r.degrees) std::printf(" %s %d", d.name.c_str(), d.degree);
   std::printf("\n");
@@ -181,8 +225,21 @@ int run(const SolveOptions& o) {
   }
   const auto values = model::engineering_values(estimate);
   std::optional<std::vector<model::EngineeringValue>> truth;
-  if (!o.truth_path.empty())
+  std::optional<bench::TruthTemperatureModel> truth_temperature;
+  if (!o.truth_path.empty()) {
     truth = model::engineering_values(bench::load_truth_coefficients(o.truth_path, obs.nominal));
+    // Over temperature: the truth's polynomials against the fit's terms (0 where it has none), at the same reference.
+    if (over_temperature) {
+      truth_temperature = bench::load_truth_temperature_model(o.truth_path);
+      if (!truth_temperature) truth_temperature = bench::TruthTemperatureModel{over_temperature->joint.temperature_model->reference_temperature, {}};
+      if (truth_temperature->reference_degc != over_temperature->joint.temperature_model->reference_temperature)
+        throw bench::InputError(o.truth_path + ": temperature_model.reference_temperature_degC is " +
+                                std::to_string(truth_temperature->reference_degc) + ", the fit's is " +
+                                std::to_string(over_temperature->joint.temperature_model->reference_temperature) +
+                                ": the terms cannot be compared");
+    }
+  }
+  const bench::TruthTemperatureModel* truth_terms = truth_temperature ? &*truth_temperature : nullptr;
 
   // A result no probe could have (docs/model.md §Plausibility) is printed, said so, and not kept:
   // fogcal export must not make a coefficient file of it.
@@ -223,7 +280,7 @@ int run(const SolveOptions& o) {
         j["coefficients"][i]["expanded_uncertainty_k2"] = fit->values[i].expanded;
       }
       j.update(full_fit_json(*fit, obs));
-      if (over_temperature) j["over_temperature"] = over_temperature_json(*over_temperature);
+      if (over_temperature) j["over_temperature"] = over_temperature_json(*over_temperature, truth_terms);
       if (solution_id) j["solution_id"] = *solution_id;
       j["implausible"] = implausible;
     }
@@ -236,7 +293,7 @@ int run(const SolveOptions& o) {
               over_temperature ? ", jointly over temperature" : "");
   if (fit) {
     print_full_fit_table(*fit, truth ? &*truth : nullptr, !implausible.empty());
-    if (over_temperature) print_over_temperature(*over_temperature);
+    if (over_temperature) print_over_temperature(*over_temperature, truth_terms);
     if (solution_id) std::printf("solution %lld saved in %s\n", static_cast<long long>(*solution_id), o.store_path.c_str());
     if (!implausible.empty()) {
       std::printf("IMPLAUSIBLE: no probe has these values; this is not a calibration:\n");

@@ -67,6 +67,17 @@ struct TimeSpan {
 Eigen::Matrix<double, 6, 6> station_rate_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& coefficients,
                                                      double start, double duration, const std::optional<TimeSpan>& calibration);
 
+/// The least covariance any calibration can leave in stations' mean count-rate errors (the drift
+/// floor, docs/verification.md §Dwell): each station window's mean noise predicted at best from
+/// the probe's whole record over [0, record_end] — `windows` contiguous window means, the bias an
+/// unknown constant (ordinary kriging, per channel, the channels independent) — and the
+/// prediction errors' joint covariance over the stations: 6 rows per station (accelerometer x, y,
+/// z, gyro x, y, z; (counts/s)²), in `stations` order. A calibration is a function of that record,
+/// with less than all of it and its own white noise, so its Σ_p's bias share plus Σ_n is at least
+/// this. Needs windows ≥ 1.
+Eigen::MatrixXd drift_floor_covariance(const ProbeNoiseModel& noise, const model::CoefficientSet& coefficients,
+                                       double record_end, int windows, const std::vector<TimeSpan>& stations);
+
 using Solver = std::function<model::CoefficientSet(const Observations&)>;
 
 /// Predicted RMS error of every engineering value (model::engineering_values order) of `solver`:
