@@ -374,4 +374,43 @@ TEST(TruthFile, TwoMisalignmentsMustLeaveAUnitAxis) {
   }
 }
 
+// The truth's temperature model (`fogcal solve --truth` over temperature): each malformed term is
+// refused in one line naming the file and the term; a file without one has none.
+std::string truth_temperature_error(const nlohmann::json& terms, double reference = 25.0) {
+  nlohmann::json j;
+  for (const model::EngineeringValue& v : model::engineering_values(model::CoefficientSet::ideal()))
+    j["coefficients"].push_back({{"name", v.name}, {"unit", v.unit}, {"truth", 0.0}});
+  j["temperature_model"] = {{"reference_temperature_degC", reference}, {"terms", terms}};
+  const std::string path = testing::TempDir() + "fogcal_truth_temperature_" + std::to_string(::getpid()) + ".json";
+  std::ofstream(path) << j.dump();
+  try {
+    const auto m = bench::load_truth_temperature_model(path);
+    return m ? "read " + std::to_string(m->terms.size()) : "none";
+  } catch (const bench::InputError& e) {
+    const std::string m = e.what();
+    return m.rfind(path + ": ", 0) == 0 ? m.substr(path.size() + 2) : "not naming the file: " + m;
+  }
+}
+
+TEST(TruthFile, TemperatureModelTermsAreCheckedOneLineEach) {
+  auto term = [](const std::string& name, const std::string& unit, double v) {
+    return nlohmann::json{{"name", name}, {"unit", unit}, {"truth", v}};
+  };
+  EXPECT_EQ(truth_temperature_error({term("accel.x.bias.tc1", "ug_per_degC", -23.4), term("gyro.z.bias.tc1", "deg_per_h_per_degC", 3e-3)}),
+            "read 2");
+  EXPECT_EQ(truth_temperature_error({term("accel.x.bias.tc4", "ug_per_degC4", 1.0)}),
+            "temperature_model.terms[0]: 'accel.x.bias.tc4' is not a term NAME.tcK of a coefficient with K = 1, 2 or 3");
+  EXPECT_EQ(truth_temperature_error({term("accel.w.bias.tc1", "ug_per_degC", 1.0)}),
+            "temperature_model.terms[0]: 'accel.w.bias.tc1' is not a term NAME.tcK of a coefficient with K = 1, 2 or 3");
+  EXPECT_EQ(truth_temperature_error({term("accel.x.bias.tc2", "ug_per_degC", 1.0)}),
+            "temperature_model.terms[0]: accel.x.bias.tc2 is in ug_per_degC, expected ug_per_degC2");
+  EXPECT_EQ(truth_temperature_error({term("accel.x.bias.tc1", "ug_per_degC", 1.0), term("accel.x.bias.tc1", "ug_per_degC", 2.0)}),
+            "temperature_model.terms[1]: accel.x.bias.tc1 given twice");
+  EXPECT_EQ(truth_temperature_error({nlohmann::json{{"name", "accel.x.bias.tc1"}}}),
+            "temperature_model.terms[0]: needs \"name\", \"unit\" (strings) and \"truth\" (a number)");
+  const std::string path = testing::TempDir() + "fogcal_truth_no_temperature_" + std::to_string(::getpid()) + ".json";
+  std::ofstream(path) << R"({"coefficients": []})";
+  EXPECT_FALSE(bench::load_truth_temperature_model(path).has_value());
+}
+
 }  // namespace
