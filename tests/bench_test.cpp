@@ -398,15 +398,15 @@ TEST(TruthFile, TemperatureModelTermsAreCheckedOneLineEach) {
   };
   EXPECT_EQ(truth_temperature_error({term("accel.x.bias.tc1", "ug_per_degC", -23.4), term("gyro.z.bias.tc1", "deg_per_h_per_degC", 3e-3)}),
             "read 2");
-  EXPECT_EQ(truth_temperature_error({term("accel.x.bias.tc4", "ug_per_degC4", 1.0)}),
+  EXPECT_EQ(truth_temperature_error(nlohmann::json::array({term("accel.x.bias.tc4", "ug_per_degC4", 1.0)})),
             "temperature_model.terms[0]: 'accel.x.bias.tc4' is not a term NAME.tcK of a coefficient with K = 1, 2 or 3");
-  EXPECT_EQ(truth_temperature_error({term("accel.w.bias.tc1", "ug_per_degC", 1.0)}),
+  EXPECT_EQ(truth_temperature_error(nlohmann::json::array({term("accel.w.bias.tc1", "ug_per_degC", 1.0)})),
             "temperature_model.terms[0]: 'accel.w.bias.tc1' is not a term NAME.tcK of a coefficient with K = 1, 2 or 3");
-  EXPECT_EQ(truth_temperature_error({term("accel.x.bias.tc2", "ug_per_degC", 1.0)}),
+  EXPECT_EQ(truth_temperature_error(nlohmann::json::array({term("accel.x.bias.tc2", "ug_per_degC", 1.0)})),
             "temperature_model.terms[0]: accel.x.bias.tc2 is in ug_per_degC, expected ug_per_degC2");
   EXPECT_EQ(truth_temperature_error({term("accel.x.bias.tc1", "ug_per_degC", 1.0), term("accel.x.bias.tc1", "ug_per_degC", 2.0)}),
             "temperature_model.terms[1]: accel.x.bias.tc1 given twice");
-  EXPECT_EQ(truth_temperature_error({nlohmann::json{{"name", "accel.x.bias.tc1"}}}),
+  EXPECT_EQ(truth_temperature_error(nlohmann::json::array({nlohmann::json{{"name", "accel.x.bias.tc1"}}})),
             "temperature_model.terms[0]: needs \"name\", \"unit\" (strings) and \"truth\" (a number)");
   const std::string path = testing::TempDir() + "fogcal_truth_no_temperature_" + std::to_string(::getpid()) + ".json";
   std::ofstream(path) << R"({"coefficients": []})";
