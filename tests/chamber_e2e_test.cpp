@@ -170,8 +170,8 @@ TEST_F(ChamberEndToEnd, ABlockThatNeverStabilisesHoldsTheRunWhichResumes) {
 // tilt, far above 0.5 µdeg). The certificate shows each dependent coefficient against temperature.
 // The long figure run is scripts/bench-temperature (docs/benchmarks.md).
 TEST_F(ChamberEndToEnd, CalibratesAtTwoTemperaturesAndVerifiesAtAThirdWithTheModel) {
-  const std::string truth = (dir_ / "truth.json").string();
-  auto sim = start_sim(3, 200.0, {"--chamber-air-lag", "30", "--probe-block-lag", "120", "--temperature-dependent", "--truth-out", truth});
+  auto sim = start_sim(3, 200.0, {"--chamber-air-lag", "30", "--probe-block-lag", "120", "--temperature-dependent"});
+  const std::string truth = truth_;  // the harness's --truth-out
   const std::string chamber = "tcp://" + sim->endpoints["chamber_tcp"].get<std::string>();
   const std::string soak = "\n[soak]\nrate_degc_per_min = 0.2\nstable_min = 2\ntimeout_min = 60\n";
   const std::string calibration = short_plan(300);
@@ -194,7 +194,9 @@ TEST_F(ChamberEndToEnd, CalibratesAtTwoTemperaturesAndVerifiesAtAThirdWithTheMod
   ASSERT_EQ(against.exit_code, 0) << against.out;
   const nlohmann::json compared = nlohmann::json::parse(against.out)["over_temperature"];
   std::map<std::string, double> truth_terms;
-  for (const auto& t : nlohmann::json::parse(slurp(truth))["temperature_model"]["terms"]) truth_terms[t["name"]] = t["truth"];
+  const nlohmann::json truth_json = nlohmann::json::parse(slurp(truth));  // kept: a range over a temporary's member dangles
+  for (const auto& t : truth_json["temperature_model"]["terms"]) truth_terms[t["name"].get<std::string>()] = t["truth"].get<double>();
+  ASSERT_FALSE(truth_terms.empty());
   ASSERT_FALSE(compared["terms"].empty());
   for (const auto& t : compared["terms"]) {
     const std::string name = t["name"];
