@@ -505,7 +505,9 @@ TEST(DriftFloor, BetweenTheWhiteNoiseAndTheSpansMeanAndGrowingWithTime) {
       const double f = floor(6 * static_cast<Eigen::Index>(j) + ch, 6 * static_cast<Eigen::Index>(j) + ch);
       EXPECT_GT(f, window_white(ch, ch)) << "station " << j << " channel " << ch;
       EXPECT_LE(f, by_mean(ch, ch) * (1.0 + 1e-9)) << "station " << j << " channel " << ch;
-      if (j > 0 && ch >= 3) EXPECT_GT(f, floor(6 * static_cast<Eigen::Index>(j - 1) + ch, 6 * static_cast<Eigen::Index>(j - 1) + ch));
+      if (j > 0 && ch >= 3) {
+        EXPECT_GT(f, floor(6 * static_cast<Eigen::Index>(j - 1) + ch, 6 * static_cast<Eigen::Index>(j - 1) + ch));
+      }
     }
   }
   // Just after the record the slow bias is nearly known: the gyro floor is far below the span

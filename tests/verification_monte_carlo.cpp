@@ -78,9 +78,9 @@ calib::CalibrationKnowledge knowledge_at(const calib::FullFitResult& fit, double
   l.leftCols(kP).setIdentity();
   for (Eigen::Index j = 0; j < n; ++j) {
     const std::string& name = fit.parameter_names[static_cast<std::size_t>(j)];
-    const auto at = name.rfind(".tc");
-    if (at == std::string::npos) continue;
-    l(model::coefficient_index(name.substr(0, at)), j) = std::pow(temperature - reference, name[at + 3] - '0');
+    const std::optional<model::TemperatureTermName> term = model::parse_temperature_term_name(name);
+    if (!term) continue;  // one of the 36 (coefficients, stand)
+    l(term->coefficient, j) = std::pow(temperature - reference, term->power);
   }
   k.values = l * fit.parameter_values;
   k.covariance = l * fit.parameter_covariance * l.transpose();

@@ -111,12 +111,9 @@ std::optional<TruthTemperatureModel> load_truth_temperature_model(const std::str
         !t.contains("truth") || !t["truth"].is_number())
       throw InputError(where + ": needs \"name\", \"unit\" (strings) and \"truth\" (a number)");
     const std::string name = t["name"];
-    const auto at = name.rfind(".tc");
-    const int coefficient = at == std::string::npos ? -1 : model::coefficient_index(name.substr(0, at));
-    const std::string power_text = at == std::string::npos ? "" : name.substr(at + 3);
-    if (coefficient < 0 || power_text.size() != 1 || power_text[0] < '1' || power_text[0] > '3')
-      throw InputError(where + ": '" + name + "' is not a term NAME.tcK of a coefficient with K = 1, 2 or 3");
-    const std::string unit = model::temperature_term_unit(coefficient, power_text[0] - '0');
+    const std::optional<model::TemperatureTermName> named = model::parse_temperature_term_name(name);
+    if (!named) throw InputError(where + ": '" + name + "' is not a term NAME.tcK of a coefficient with K = 1, 2 or 3");
+    const std::string unit = model::temperature_term_unit(named->coefficient, named->power);
     if (t["unit"].get<std::string>() != unit)
       throw InputError(where + ": " + name + " is in " + t["unit"].get<std::string>() + ", expected " + unit);
     if (!std::isfinite(t["truth"].get<double>())) throw InputError(where + ": " + name + " is not finite");
