@@ -785,51 +785,6 @@ TEST(RunStore, ColumnChunksOfARecordAreSmall) {
   EXPECT_GT(columns, frames.size() * 3);  // no better than the entropy allows: the test measures what it says
 }
 
-// A store of schema version 4 stays readable: its `zlib` and `raw` chunks read back bit for bit
-// (whole and one gyro axis at a time), it is migrated in place to version 5 when opened (the
-// CHECK of frame_chunks.encoding widened, no row copied), and new frames go in as `columns`
-// beside the old ones.
-TEST(RunStore, Version4FrameChunksStayReadable) {
-  TempDir d;
-  const std::string path = d.file("v4.db");
-  std::mt19937_64 rng(13);
-  std::int64_t id = 0;
-  std::vector<wire::probe::DataFrame> zipped, raw;
-  {
-    auto s = RunStore::open(path);
-    id = s->begin_run(sample_header(3));
-    zipped = edge_frames(rng, 9000);
-    raw = random_frames(rng, 5, 5000);
-    s->append_frames(id, 0, 0, zipped);
-    s->append_frames(id, 1, 2, raw);
-  }
-  make_version4(path, {1});
-  ASSERT_EQ(user_version(path), 4);
-  ASSERT_EQ(one_text(path, "SELECT group_concat(encoding) FROM (SELECT encoding FROM frame_chunks GROUP BY encoding ORDER BY min(id))"), "zlib,raw");
-  {
-    auto s = RunStore::open_existing(path);
-    EXPECT_EQ(user_version(path), 5);
-    EXPECT_EQ(read_frames(*s, id, 0, 0), zipped);
-    EXPECT_EQ(read_frames(*s, id, 1, 2), raw);
-    const auto [seq, counts] = read_axis(*s, id, 0, 0, 2, 777);
-    ASSERT_EQ(seq.size(), zipped.size());
-    for (std::size_t k = 0; k < zipped.size(); ++k) {
-      ASSERT_EQ(seq[k], zipped[k].sequence);
-      ASSERT_EQ(counts[k], zipped[k].gyro[2]);
-    }
-    const std::vector<wire::probe::DataFrame> more = random_frames(rng, 14000, 300);
-    s->append_frames(id, 0, 0, more);  // the same attempt goes on in the new format
-    std::vector<wire::probe::DataFrame> all = zipped;
-    all.insert(all.end(), more.begin(), more.end());
-    EXPECT_EQ(read_frames(*s, id, 0, 0), all);
-  }
-  EXPECT_NE(one_text(path, "SELECT sql FROM sqlite_schema WHERE name = 'frame_chunks'").find("'raw', 'zlib', 'columns'"),
-            std::string::npos);
-  EXPECT_EQ(one_text(path, "PRAGMA integrity_check"), "ok");
-  EXPECT_EQ(one_text(path, "SELECT group_concat(encoding) FROM (SELECT encoding FROM frame_chunks GROUP BY encoding ORDER BY min(id))"),
-            "zlib,raw,columns");
-}
-
 // A `columns` chunk that does not decode (cut short, or a section longer than the blob) is
 // refused as a corrupt store, never read as other frames.
 TEST(RunStore, DamagedColumnChunkIsRefused) {
@@ -1141,6 +1096,8 @@ TEST(RunStore, EveryOlderVersionMigratesWithItsFrames) {
     EXPECT_EQ(one_text(path, "SELECT group_concat(encoding) FROM (SELECT encoding FROM frame_chunks WHERE step = 0 "
                              "GROUP BY encoding ORDER BY min(id))"),
               "zlib,columns");
+    EXPECT_NE(one_text(path, "SELECT sql FROM sqlite_schema WHERE name = 'frame_chunks'").find("'raw', 'zlib', 'columns'"),
+              std::string::npos);  // the CHECK widened in place (no row copied)
     EXPECT_EQ(one_text(path, "PRAGMA integrity_check"), "ok");
   }
 }

@@ -42,19 +42,23 @@ void check_describes_a_probe(const std::string& path, const std::vector<model::E
                        "sines is " + number_text(sum) + ", must be at most 1)");
 }
 
-}  // namespace
-
-model::CoefficientSet load_truth_coefficients(const std::string& path, const model::NominalScales& nominal) {
+/// The truth file's JSON, or an InputError naming the file and what is wrong with it.
+nlohmann::json read_truth_json(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw InputError(path + ": cannot open truth file");
-  nlohmann::json j;
   try {
-    j = nlohmann::json::parse(in);
+    return nlohmann::json::parse(in);
   } catch (const nlohmann::json::parse_error& e) {
     throw InputError(path + ": not valid JSON at byte " + std::to_string(e.byte));
   } catch (const nlohmann::json::out_of_range&) {  // a number beyond a double's range, e.g. 1e400
     throw InputError(path + ": a number is beyond the range of a double (about ±1.8e308)");
   }
+}
+
+}  // namespace
+
+model::CoefficientSet load_truth_coefficients(const std::string& path, const model::NominalScales& nominal) {
+  const nlohmann::json j = read_truth_json(path);
   if (!j.is_object() || !j.contains("coefficients") || !j["coefficients"].is_array())
     throw InputError(path + ": expected an object with a \"coefficients\" array");
   std::map<std::string, std::pair<std::string, double>> given;
@@ -87,16 +91,7 @@ model::CoefficientSet load_truth_coefficients(const std::string& path, const mod
 }
 
 std::optional<TruthTemperatureModel> load_truth_temperature_model(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path + ": cannot open truth file");
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(in);
-  } catch (const nlohmann::json::parse_error& e) {
-    throw InputError(path + ": not valid JSON at byte " + std::to_string(e.byte));
-  } catch (const nlohmann::json::out_of_range&) {
-    throw InputError(path + ": a number is beyond the range of a double (about ±1.8e308)");
-  }
+  const nlohmann::json j = read_truth_json(path);
   if (!j.is_object() || !j.contains("temperature_model")) return std::nullopt;
   const nlohmann::json& m = j["temperature_model"];
   if (!m.is_object() || !m.contains("reference_temperature_degC") || !m["reference_temperature_degC"].is_number() ||
