@@ -33,7 +33,9 @@ class Deflater {
     z_.next_out = out.data() + at;
     z_.avail_out = static_cast<uInt>(out.size() - at);
     if (deflate(&z_, Z_FINISH) != Z_STREAM_END) throw std::runtime_error("zlib: deflate did not finish");
-    out.resize(out.size() - z_.avail_out);
+    // Drop the unused tail (erase, not resize: GCC 12 at -O1 cannot see that this resize only
+    // shrinks and warns of a huge memset, which -Werror makes an error).
+    out.erase(out.end() - static_cast<std::ptrdiff_t>(z_.avail_out), out.end());
   }
 
  private:
