@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -684,10 +685,12 @@ TEST(AllanInput, OneLineRecordIsOneSeries) {
   EXPECT_EQ(input_error(word, o), word + ":1: value 3: expected a number, got 'x3'");
 }
 
-// The record reader's numbers (bench::read_decimal, with its fast path for common decimals) are
-// std::from_chars's, bit for bit and to the same end: formats at and past the fast path's edges
-// (15–21 digits, 2^53 ± 1, exponents ±22 and beyond, subnormals, -0, 'E', "1.", "1e", ".5") and
-// 12 000 random values in seven printf formats.
+// The record reader's numbers (bench::read_decimal, with its fast path for common decimals, and
+// bench::read_decimal_in_line, the line parse's, which reads eight digits at a time and checks the
+// end only where it loads eight bytes) are std::from_chars's, bit for bit and to the same end:
+// formats at and past the fast path's edges (8, 15–21 digits, 2^53 ± 1, exponents ±22 and beyond,
+// subnormals, -0, 'E', "1.", "1e", ".5") and 12 000 random values in seven printf formats; in a
+// line, each followed by every way a field may end ('\n', "\r\n", tab, blank, ',', ';').
 TEST(AllanInput, DecimalsReadAsFromChars) {
   std::mt19937_64 rng(21);
   std::uniform_int_distribution<int> exponent(-40, 40);
@@ -695,7 +698,11 @@ TEST(AllanInput, DecimalsReadAsFromChars) {
                                 "1.5e-23", "123456789012345678", "1234567890123456789", "12345678901234567890",
                                 "-0.0", "2.5", "1E5", "1e+05", "00012.5", "4.9e-324", "2.2250738585072014e-308",
                                 "1.7976931348623157e308", "0.1", "0.30000000000000004", "1.", "7e0", "-1.25E-02",
-                                "1e", "1e+", "2.5e-x", ".5", "-.5", "8e-1000", "3.0000000000000000001"};
+                                "1e", "1e+", "2.5e-x", ".5", "-.5", "8e-1000", "3.0000000000000000001",
+                                "-0", "0", "-0e5", "12345678", "87654321.5", "0.12345678", "1234567.8", "123456789.123456789",
+                                "1234567890.123456789", "9999999999999999999", "18446744073709551616", "0.000000000000000000001",
+                                "00000000000000000001", "1.234567890e-05", "-9.876543210e+22", "9.876543210e-23", "1e0000000022",
+                                "1e-0022", "5e-324", "1e-400", "1e400", "+1", "--1", "-", "e5", "1.2.3", "12345678e", "1234567812345678e-22"};
   char b[64];
   for (int i = 0; i < 12000; ++i) {
     const double x = std::ldexp(static_cast<double>(rng() >> 11), exponent(rng) - 53) * (rng() % 2 ? 1.0 : -1.0);
@@ -703,18 +710,138 @@ TEST(AllanInput, DecimalsReadAsFromChars) {
     std::snprintf(b, sizeof b, formats[i % 7], x);
     v.push_back(b);
   }
-  int differ = 0;
+  int differ = 0, read_in_line = 0;
   for (const std::string& t : v) {
     const char* e = t.data() + t.size();
     double want = 0.0, got = 0.0;
     const auto [end, ec] = std::from_chars(t.data(), e, want);
     const char* q = bench::read_decimal(t.data(), e, got);
     ASSERT_EQ(q, ec == std::errc() ? end : nullptr) << t;
-    if (!q) continue;
-    differ += std::bit_cast<std::uint64_t>(got) != std::bit_cast<std::uint64_t>(want);
-    EXPECT_EQ(std::bit_cast<std::uint64_t>(got), std::bit_cast<std::uint64_t>(want)) << t;
+    if (q) {
+      differ += std::bit_cast<std::uint64_t>(got) != std::bit_cast<std::uint64_t>(want);
+      EXPECT_EQ(std::bit_cast<std::uint64_t>(got), std::bit_cast<std::uint64_t>(want)) << t;
+    }
+    for (const std::string after : {"\n", "\r\n", "\t\n", " \n", ",\n", ";1\n", "\n1234567812345678\n"}) {
+      const std::string line = t + after;  // as the line parse sees it: the field, then its line's end
+      const char* le = line.data() + line.size();
+      double in_line = 0.0;
+      const auto [lend, lec] = std::from_chars(line.data(), le, want);
+      const char* r = bench::read_decimal_in_line(line.data(), le, in_line);
+      ASSERT_EQ(r, lec == std::errc() ? lend : nullptr) << t << " then " << after.size() << " bytes";
+      if (!r) continue;
+      ++read_in_line;
+      differ += std::bit_cast<std::uint64_t>(in_line) != std::bit_cast<std::uint64_t>(want);
+      EXPECT_EQ(std::bit_cast<std::uint64_t>(in_line), std::bit_cast<std::uint64_t>(want)) << t;
+    }
   }
   EXPECT_EQ(differ, 0);
+  EXPECT_GT(read_in_line, 7 * 12000);  // the random values, in every way a line goes on
+}
+
+// The line parse reads each line's value as std::from_chars does, whatever surrounds it: a file of
+// values written plainly and the same values with a leading '+', blanks and tabs around them, CRLF
+// line ends, comment and empty lines between them and a last line without '\n' give the same phase,
+// bit for bit (both files are one block, so the phase depends on the values alone); and the values
+// are the ones from_chars reads: the phase's first differences are τ0·(y − ȳ0) to rounding.
+TEST(AllanInput, DecoratedLinesReadTheSameValues) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> g;
+  std::string plain, decorated;
+  std::vector<double> y;
+  char b[64];
+  for (int i = 0; i < 20000; ++i) {
+    const double x = i % 97 == 0 ? -0.0 : i % 89 == 0 ? 1e-30 * g(rng) : 2e-5 + 1e-4 * g(rng);
+    const char* formats[] = {"%.9e", "%.17g", "%.3e", "%.20e", "%.12f"};
+    std::snprintf(b, sizeof b, formats[i % 5], x);
+    double parsed = 0.0;
+    std::from_chars(b, b + std::strlen(b), parsed);
+    y.push_back(parsed);
+    plain.append(b).push_back('\n');
+    if (i % 4 == 0) decorated += " \t";
+    if (b[0] != '-' && i % 3 == 0) decorated += '+';
+    decorated += b;
+    if (i % 5 == 0) decorated += "\t ";
+    decorated += i % 2 ? "\r\n" : "\n";
+    if (i % 1000 == 7) decorated += i % 2000 == 7 ? "# comment 1.5\n" : "  \r\n";
+  }
+  decorated.pop_back();  // the last line without its '\n'
+  if (decorated.back() == '\r') decorated.pop_back();
+  ASSERT_LT(decorated.size(), std::size_t{1} << 20);
+  bench::AllanInputOptions o;
+  o.sample_period = 0.01;
+  const auto want = phase_of(bench::load_allan_input(temp_file("fogcal_plain.txt", plain), o));
+  const auto got = phase_of(bench::load_allan_input(temp_file("fogcal_decorated.txt", decorated), o));
+  ASSERT_EQ(want.size(), y.size() + 1);
+  EXPECT_EQ(got, want);
+  double mean = 0.0;
+  for (double v : y) mean += v;
+  mean /= static_cast<double>(y.size());
+  double worst = 0.0;
+  for (std::size_t i = 0; i < y.size(); ++i)
+    worst = std::max(worst, std::abs((want[i + 1] - want[i]) / o.sample_period - (y[i] - mean)));
+  EXPECT_LT(worst, 1e-15);  // the phase's rounding (≈ 1e-17); a misread last digit of %.9e moves y by ≥ 1e-14
+}
+
+// The rate phase keeps the precision docs/allan.md §Precision promises, against a binary128
+// reference, on two records of 600 000 samples (ten blocks, two threads): one whose mean (0.7 rad/s)
+// is 7·10^5 times its noise (1e-6 rad/s), and one of the benchmark's white noise (2e-5 + 1e-4·g
+// rad/s: exponents spread over decades, so y − μ and every partial sum round). Second differences x_{i+2m} − 2x_{i+m} + x_i, m = 1, 64, 4096,
+// are compared with τ0·(Σ y_{i+m..i+2m−1} − Σ y_{i..i+m−1}), which no mean or trend enters.
+// * The phase does not grow with the mean: max |x| < 16·M, M the largest |x| of the exact phase of
+//   y less its mean (what is left is the trend (ȳ − ȳ0)·τ0·i, ȳ0 the first block's mean, whose
+//   error σ/√65536 gives ≈ 3·M here; a phase summed without the mean taken out reaches 4200 rad).
+// * Over the record, within 10 ulp of max |x|: each x is x0 + s·(L_i + c·(i+1)), five roundings of
+//   at most ½ ulp of max |x| once placed, and four x make a second difference.
+// * In the first block (the samples whose lines begin in the file's first MB), where x is τ0·L_i alone (x0 = 0, c = 0), within
+//   6 ulp of the largest of the three |x| used: L_i rounded once (½ ulp of it, ≤ 1 ulp of τ0·L_i)
+//   and the product once, 1.5 ulp of each x. No rounding is carried from value to value: a prefix
+//   sum carried in double would add a random walk of roundings, ≈ ½·√m ulp.
+TEST(AllanInput, RatePhaseIsPreciseAgainstAQuadReference) {
+  for (const auto& [offset, sigma] : {std::pair{0.7, 1e-6}, std::pair{2e-5, 1e-4}}) {
+  SCOPED_TRACE(offset);
+  using quad = __float128;
+  std::mt19937_64 rng(17);
+  std::normal_distribution<double> g;
+  const int n = 600000;
+  std::string text;
+  std::vector<double> y(n);
+  char b[64];
+  for (int i = 0; i < n; ++i) {
+    std::snprintf(b, sizeof b, "%.17g\n", offset + sigma * g(rng));
+    text += b;
+    std::from_chars(b, b + std::strlen(b), y[static_cast<std::size_t>(i)]);
+  }
+  std::size_t first_block = 0;  // the samples whose lines begin in the first MB
+  for (std::size_t at = 0; at < std::size_t{1} << 20; at = text.find('\n', at) + 1) ++first_block;
+  bench::AllanInputOptions o;
+  o.sample_period = 0.01;
+  o.threads = 2;
+  const auto x = phase_of(bench::load_allan_input(temp_file("fogcal_precise.txt", text), o));
+  ASSERT_EQ(x.size(), y.size() + 1);
+  std::vector<quad> p(y.size() + 1, 0);  // the prefix sums of y, to 2^-113 relative
+  for (std::size_t i = 0; i < y.size(); ++i) p[i + 1] = p[i] + y[i];
+  const quad mean = p.back() / n;
+  double exact = 0.0, largest = 0.0;  // M, max |x|
+  for (std::size_t i = 0; i <= y.size(); ++i) {
+    exact = std::max(exact, std::abs(static_cast<double>((p[i] - mean * static_cast<quad>(i)) * o.sample_period)));
+    largest = std::max(largest, std::abs(x[i]));
+  }
+  EXPECT_LT(largest, 16 * exact) << largest << " against M = " << exact;
+  auto ulp = [](double v) { return std::nextafter(v, 2 * v + 1) - v; };
+  for (std::size_t m : {1, 64, 4096}) {
+    double worst = 0.0, worst_first = 0.0;  // in ulp of max |x|; in the first block, of the local |x|
+    for (std::size_t i = 0; i + 2 * m < x.size(); ++i) {
+      const quad got = static_cast<quad>(x[i + 2 * m]) - 2 * static_cast<quad>(x[i + m]) + static_cast<quad>(x[i]);
+      const quad want = (p[i + 2 * m] - 2 * p[i + m] + p[i]) * static_cast<quad>(o.sample_period);
+      const double error = std::abs(static_cast<double>(got - want));
+      worst = std::max(worst, error / ulp(largest));
+      if (i + 2 * m <= first_block)
+        worst_first = std::max(worst_first, error / ulp(std::max({std::abs(x[i]), std::abs(x[i + m]), std::abs(x[i + 2 * m])})));
+    }
+    EXPECT_LT(worst, 10.0) << "m = " << m << ": " << worst << " ulp of " << largest;
+    EXPECT_LT(worst_first, 6.0) << "m = " << m << " in the first block";
+  }
+  }
 }
 
 // inf and nan are numbers, not column names: a first line `inf` is an error, not a header.

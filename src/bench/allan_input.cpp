@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -362,39 +363,81 @@ struct LineError {
 // one IEEE multiplication or division rounds the exact value correctly, as std::from_chars does
 // (Clinger's fast path; it covers printf's %.9e, %.17g and the like): the same double, bit for
 // bit. Anything else, or anything unusual, returns nullptr and is left to std::from_chars.
-const char* exact_decimal(const char* p, const char* e, double& v);
+//
+// `Bounded`: every byte read is checked against e. Unbounded: [p, e) must end in a byte that is not
+// part of a number (a line's '\n'), which stops every scan; only the 8-byte loads check e.
+template <bool Bounded>
+[[gnu::always_inline]] inline const char* exact_decimal(const char* p, const char* e, double& v);
+
+// Eight ASCII digits at once (SWAR, as in Lemire's fast_float): the test and the value of eight
+// bytes loaded little-endian.
+inline std::uint64_t load8(const char* p) {
+  std::uint64_t x;
+  std::memcpy(&x, p, sizeof x);
+  if constexpr (std::endian::native == std::endian::big) x = __builtin_bswap64(x);
+  return x;
+}
+inline bool eight_digits(std::uint64_t x) {
+  return ((x & 0xF0F0F0F0F0F0F0F0u) | (((x + 0x0606060606060606u) & 0xF0F0F0F0F0F0F0F0u) >> 4)) == 0x3333333333333333u;
+}
+inline std::uint64_t eight_digits_value(std::uint64_t x) {
+  x -= 0x3030303030303030u;
+  x = x * 10 + (x >> 8);  // pairs of digits in every other byte
+  return (((x & 0x000000FF000000FFu) * 0x000F424000000064u) + (((x >> 16) & 0x000000FF000000FFu) * 0x0000271000000001u)) >> 32;
+}
 
 }  // namespace
 
 const char* read_decimal(const char* p, const char* e, double& v) {
-  if (const char* q = exact_decimal(p, e, v)) return q;
+  if (const char* q = exact_decimal<true>(p, e, v)) return q;
+  const auto [q, ec] = std::from_chars(p, e, v);
+  return ec == std::errc() ? q : nullptr;
+}
+
+const char* read_decimal_in_line(const char* p, const char* e, double& v) {
+  if (const char* q = exact_decimal<false>(p, e, v)) return q;
   const auto [q, ec] = std::from_chars(p, e, v);
   return ec == std::errc() ? q : nullptr;
 }
 
 namespace {
 
-const char* exact_decimal(const char* p, const char* e, double& v) {
+template <bool Bounded>
+[[gnu::always_inline]] inline const char* exact_decimal(const char* p, const char* e, double& v) {
   static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
                                         1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+  auto at = [&](const char* c, char ch) { return (!Bounded || c < e) && *c == ch; };
+  auto digit = [&](const char* c) { return (!Bounded || c < e) && static_cast<unsigned>(*c - '0') < 10u; };
+  // Digits from s on into m (wrapping is harmless: more than 19 digits are refused below).
+  auto digits_from = [&](const char*& s, std::uint64_t& m) {
+    const char* const start = s;
+    while (e - s >= 8) {
+      const std::uint64_t x = load8(s);
+      if (!eight_digits(x)) break;
+      m = m * 100000000u + eight_digits_value(x);
+      s += 8;
+    }
+    for (; digit(s); ++s) m = 10 * m + static_cast<unsigned>(*s - '0');
+    return static_cast<int>(s - start);
+  };
   const char* s = p;
-  const bool negative = s < e && *s == '-';
+  const bool negative = at(s, '-');
   if (negative) ++s;
-  std::uint64_t m = 0;
-  int digits = 0, k = 0;
-  auto digit = [&](const char* c) { return c < e && static_cast<unsigned>(*c - '0') < 10u; };
   if (!digit(s)) return nullptr;  // ".5", "inf", "nan": from_chars
-  for (; digit(s); ++s, ++digits) m = 10 * m + static_cast<unsigned>(*s - '0');
-  if (s < e && *s == '.') {
+  std::uint64_t m = 0;
+  int digits = digits_from(s, m), k = 0;
+  if (at(s, '.')) {
     ++s;
     if (!digit(s)) return nullptr;  // "1.": from_chars
-    for (; digit(s); ++s, ++digits, --k) m = 10 * m + static_cast<unsigned>(*s - '0');
+    const int fraction = digits_from(s, m);
+    digits += fraction;
+    k = -fraction;
   }
   if (digits > 19) return nullptr;  // m may have wrapped
-  if (s < e && (*s == 'e' || *s == 'E')) {
+  if (at(s, 'e') || at(s, 'E')) {
     const char* t = s + 1;
-    const bool minus = t < e && *t == '-';
-    if (t < e && (*t == '-' || *t == '+')) ++t;
+    const bool minus = at(t, '-');
+    if (minus || at(t, '+')) ++t;
     if (!digit(t)) return nullptr;  // "1e", "1e+": from_chars
     int x = 0;
     for (; digit(t); ++t)
@@ -408,7 +451,8 @@ const char* exact_decimal(const char* p, const char* e, double& v) {
   return s;
 }
 
-// Parses a number at p (after an optional '+'); returns the end of it, or nullptr.
+// Parses a number at p (after an optional '+') of a line that ends before e; returns the end of
+// it, or nullptr.
 template <class Value>
 const char* number(const char* p, const char* e, Value& v) {
   if (*p == '+') {
@@ -416,7 +460,9 @@ const char* number(const char* p, const char* e, Value& v) {
     if (*p == '-' || *p == '+') return nullptr;
   }
   if constexpr (std::is_same_v<Value, double>) {
-    return read_decimal(p, e, v);
+    if (const char* q = exact_decimal<false>(p, e, v)) return q;  // inlined: the line loop's fast path
+    const auto [q, ec] = std::from_chars(p, e, v);
+    return ec == std::errc() ? q : nullptr;
   } else {
     const auto [q, ec] = std::from_chars(p, e, v);
     return ec == std::errc() ? q : nullptr;
@@ -615,10 +661,13 @@ class CountBlocks : public PhaseJoiner {
   std::int64_t trend_ = 0, base_ = 0;
 };
 
-// Rates: the block's mean μ and its prefix sums L_i of y − μ in 80-bit long double; joined,
-// x = X + τ0·s·(L_i + (μ − ȳ0)·(i+1)), ȳ0 the mean of the first block: the phase of y − ȳ0. What
-// is left of the record's mean is a linear trend of the phase, which no difference of it sees
-// (docs/allan.md §Precision).
+// Rates: the block's mean μ and its prefix sums L_i of y − μ, carried as a double-double (an
+// unevaluated sum hi + lo, ≈ 106 bits: every y − μ and every addition split exactly into its
+// rounded value and its error, the errors summed apart), each L_i rounded to double once; joined,
+// x = X + τ0·s·(L_i + (μ − ȳ0)·(i+1)), ȳ0 the first block's μ: the phase of y − ȳ0. μ only keeps
+// L small (any value near the block's mean would do, since the join adds back exactly what it took
+// out); what is left of the record's mean is a linear trend of the phase, which no difference of it
+// sees (docs/allan.md §Precision).
 class RateBlocks : public PhaseJoiner {
  public:
   struct Block {
@@ -628,13 +677,32 @@ class RateBlocks : public PhaseJoiner {
   RateBlocks(std::int64_t memory_values, bool background_writes, long double step)
       : PhaseJoiner(memory_values, background_writes), step_(step) {}
   static bool prepare(std::span<const double> values, Block& out) {
-    out.local.resize(values.size());
-    long double sum = 0.0L;
-    for (double y : values) sum += y;
-    out.mean = values.empty() ? 0.0L : sum / static_cast<long double>(values.size());
-    long double acc = 0.0L;
-    for (std::size_t i = 0; i < values.size(); ++i) out.local[i] = static_cast<double>(acc += values[i] - out.mean);
-    out.total = acc;
+    const std::size_t n = values.size();
+    out.local.resize(n);
+    const double* __restrict y = values.data();
+    double* __restrict l = out.local.data();
+    double lane[4] = {0.0, 0.0, 0.0, 0.0};  // four sums: independent additions, vectorised
+    std::size_t i = 0;
+    for (; i + 4 <= n; i += 4)
+      for (std::size_t j = 0; j < 4; ++j) lane[j] += y[i + j];
+    for (; i < n; ++i) lane[0] += y[i];
+    const double mean = n == 0 ? 0.0 : ((lane[0] + lane[1]) + (lane[2] + lane[3])) / static_cast<double>(n);
+    // Knuth's TwoSum: a + b = s + err exactly.
+    auto two_sum = [](double a, double b, double& err) {
+      const double s = a + b, bb = s - a;
+      err = (a - (s - bb)) + (b - bb);
+      return s;
+    };
+    double hi = 0.0, lo = 0.0;
+    for (i = 0; i < n; ++i) {
+      double d_err, s_err;
+      const double d = two_sum(y[i], -mean, d_err);
+      hi = two_sum(hi, d, s_err);
+      lo += s_err + d_err;
+      l[i] = hi + lo;
+    }
+    out.mean = mean;
+    out.total = static_cast<long double>(hi) + static_cast<long double>(lo);
     return true;
   }
   bool join(const Block& b) {
@@ -692,7 +760,8 @@ void parse_lines_in_blocks(const std::string& path, const MappedFile& file, cons
   bool stop = false;
   std::string error;
   auto worker = [&] {
-    std::vector<Value> values;
+    std::unique_ptr<Value[]> values;
+    std::size_t capacity = 0;
     typename Blocks::Block block;
     std::string tail;
     for (;;) {
@@ -702,8 +771,14 @@ void parse_lines_in_blocks(const std::string& path, const MappedFile& file, cons
       // Whole lines up to the last '\n'; a last line without one is parsed from a copy that has it.
       std::size_t whole = e;
       while (whole > s && begin[whole - 1] != '\n') --whole;
-      values.clear();
-      auto keep = [&](Value v) { values.push_back(v); };
+      // Every value takes at least two bytes ("1\n"): room for all of the block's, and the tail's.
+      const std::size_t room = (e - s) / 2 + 2;
+      if (room > capacity) {
+        values.reset(new Value[room]);  // not initialised: only what is parsed is written (and touched)
+        capacity = room;
+      }
+      std::size_t n = 0;
+      auto keep = [out = values.get(), &n](Value v) { out[n++] = v; };
       std::int64_t block_lines = 0;
       LineError err;
       bool ok = parse_lines<Value>(layout, begin + s, begin + whole, block_lines, keep, err);
@@ -713,7 +788,7 @@ void parse_lines_in_blocks(const std::string& path, const MappedFile& file, cons
         ok = parse_lines<Value>(layout, tail.data(), tail.data() + tail.size(), block_lines, keep, err);
       }
       file.release(s, e);
-      const bool prepared = ok && Blocks::prepare(values, block);
+      const bool prepared = ok && Blocks::prepare(std::span<const Value>(values.get(), n), block);
       std::unique_lock<std::mutex> lock(turn_mutex);
       turn_changed.wait(lock, [&] { return stop || turn == k; });
       if (stop) return;

@@ -76,6 +76,11 @@ struct AllanInput {
 /// ≤ 2^53, times 10^k with |k| ≤ 22). Returns the end of the number, or nullptr if there is none.
 const char* read_decimal(const char* p, const char* e, double& v);
 
+/// The same as read_decimal for a number inside a line that ends before e: [p, e) must end in a
+/// byte that cannot continue a number (the line's '\n'). Its fast path reads up to that byte without
+/// checking e, and eight digits at a time where eight bytes remain before e (the record's line parse).
+const char* read_decimal_in_line(const char* p, const char* e, double& v);
+
 /// Reads and checks a record. Throws InputError ("FILE:LINE: what is wrong").
 AllanInput load_allan_input(const std::string& path, const AllanInputOptions& options);
 
