@@ -363,11 +363,10 @@ struct LineError {
 // one IEEE multiplication or division rounds the exact value correctly, as std::from_chars does
 // (Clinger's fast path; it covers printf's %.9e, %.17g and the like): the same double, bit for
 // bit. Anything else, or anything unusual, returns nullptr and is left to std::from_chars.
-//
-// `Bounded`: every byte read is checked against e. Unbounded: [p, e) must end in a byte that is not
-// part of a number (a line's '\n'), which stops every scan; only the 8-byte loads check e.
-template <bool Bounded>
-[[gnu::always_inline]] inline const char* exact_decimal(const char* p, const char* e, double& v);
+// Every byte read is checked against e.
+const char* exact_decimal(const char* p, const char* e, double& v);
+// The same, for a number in a line: [p, e) ends in a byte that cannot continue a number.
+[[gnu::always_inline]] inline const char* line_decimal(const char* p, const char* e, double& v);
 
 // Eight ASCII digits at once (SWAR, as in Lemire's fast_float): the test and the value of eight
 // bytes loaded little-endian.
@@ -389,25 +388,24 @@ inline std::uint64_t eight_digits_value(std::uint64_t x) {
 }  // namespace
 
 const char* read_decimal(const char* p, const char* e, double& v) {
-  if (const char* q = exact_decimal<true>(p, e, v)) return q;
+  if (const char* q = exact_decimal(p, e, v)) return q;
   const auto [q, ec] = std::from_chars(p, e, v);
   return ec == std::errc() ? q : nullptr;
 }
 
 const char* read_decimal_in_line(const char* p, const char* e, double& v) {
-  if (const char* q = exact_decimal<false>(p, e, v)) return q;
+  if (const char* q = line_decimal(p, e, v)) return q;
   const auto [q, ec] = std::from_chars(p, e, v);
   return ec == std::errc() ? q : nullptr;
 }
 
 namespace {
 
-template <bool Bounded>
-[[gnu::always_inline]] inline const char* exact_decimal(const char* p, const char* e, double& v) {
+const char* exact_decimal(const char* p, const char* e, double& v) {
   static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
                                         1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
-  auto at = [&](const char* c, char ch) { return (!Bounded || c < e) && *c == ch; };
-  auto digit = [&](const char* c) { return (!Bounded || c < e) && static_cast<unsigned>(*c - '0') < 10u; };
+  auto at = [&](const char* c, char ch) { return c < e && *c == ch; };
+  auto digit = [&](const char* c) { return c < e && static_cast<unsigned>(*c - '0') < 10u; };
   // Digits from s on into m (wrapping is harmless: more than 19 digits are refused below).
   auto digits_from = [&](const char*& s, std::uint64_t& m) {
     const char* const start = s;
@@ -451,6 +449,70 @@ template <bool Bounded>
   return s;
 }
 
+// exact_decimal's numbers for the line parse, shaped for its common cases: a one-digit
+// integer part (%e) and a two-digit exponent without a loop, the rest eight digits at a time, and
+// the digits' integer m built with as short a chain of dependent operations as possible (the
+// parse of a line overlaps the next one's only as far as that chain lets it). [p, e) ends in a
+// byte that cannot continue a number; each eight-byte load checks e.
+[[gnu::always_inline]] inline const char* line_decimal(const char* p, const char* e, double& v) {
+  static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                                        1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+  auto is_digit = [](char c) { return static_cast<unsigned>(c - '0') < 10u; };
+  auto digits_from = [&](const char*& s, std::uint64_t& m) {  // wrapping is harmless: > 19 digits are refused
+    const char* const start = s;
+    std::uint64_t x;
+    while (e - s >= 8 && eight_digits(x = load8(s))) {
+      m = m * 100000000u + eight_digits_value(x);
+      s += 8;
+    }
+    for (; is_digit(*s); ++s) m = 10 * m + static_cast<unsigned>(*s - '0');
+    return static_cast<int>(s - start);
+  };
+  const char* s = p;
+  const bool negative = *s == '-';
+  s += negative;
+  if (!is_digit(*s)) return nullptr;  // ".5", "inf", "nan": from_chars
+  std::uint64_t m = 0;
+  int digits;
+  if (!is_digit(s[1])) {
+    m = static_cast<unsigned>(*s++ - '0');
+    digits = 1;
+  } else {
+    digits = digits_from(s, m);
+  }
+  int k = 0;
+  if (*s == '.') {
+    ++s;
+    const int fraction = digits_from(s, m);
+    if (fraction == 0) return nullptr;  // "1.": from_chars
+    digits += fraction;
+    k = -fraction;
+  }
+  if (digits > 19) return nullptr;  // m may have wrapped
+  if (*s == 'e' || *s == 'E') {
+    const char* t = s + 1;
+    const bool minus = *t == '-';
+    t += minus || *t == '+';
+    int x;
+    if (is_digit(t[0]) && is_digit(t[1]) && !is_digit(t[2])) {
+      x = 10 * (t[0] - '0') + (t[1] - '0');
+      t += 2;
+    } else {
+      if (!is_digit(*t)) return nullptr;  // "1e", "1e+": from_chars
+      x = 0;
+      for (; is_digit(*t); ++t)
+        if ((x = 10 * x + (*t - '0')) > 999) return nullptr;
+    }
+    k += minus ? -x : x;
+    s = t;
+  }
+  if (m > (std::uint64_t{1} << 53) || k < -22 || k > 22) return nullptr;
+  const double d = static_cast<double>(static_cast<std::int64_t>(m));  // m ≤ 2^53: exact, and a signed conversion
+  const double r = k < 0 ? d / kPow10[-k] : d * kPow10[k];
+  v = negative ? -r : r;
+  return s;
+}
+
 // Parses a number at p (after an optional '+') of a line that ends before e; returns the end of
 // it, or nullptr.
 template <class Value>
@@ -460,7 +522,7 @@ const char* number(const char* p, const char* e, Value& v) {
     if (*p == '-' || *p == '+') return nullptr;
   }
   if constexpr (std::is_same_v<Value, double>) {
-    if (const char* q = exact_decimal<false>(p, e, v)) return q;  // inlined: the line loop's fast path
+    if (const char* q = line_decimal(p, e, v)) return q;  // inlined: the line loop's fast path
     const auto [q, ec] = std::from_chars(p, e, v);
     return ec == std::errc() ? q : nullptr;
   } else {
