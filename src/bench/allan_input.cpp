@@ -522,9 +522,7 @@ const char* number(const char* p, const char* e, Value& v) {
     if (*p == '-' || *p == '+') return nullptr;
   }
   if constexpr (std::is_same_v<Value, double>) {
-    if (const char* q = line_decimal(p, e, v)) return q;  // inlined: the line loop's fast path
-    const auto [q, ec] = std::from_chars(p, e, v);
-    return ec == std::errc() ? q : nullptr;
+    return read_decimal_in_line(p, e, v);
   } else {
     const auto [q, ec] = std::from_chars(p, e, v);
     return ec == std::errc() ? q : nullptr;
@@ -581,9 +579,17 @@ bool parse_lines(const Layout& layout, const char* p, const char* e, std::int64_
     while (blank(*p)) ++p;
     if ((d != ' ' && *p == d) || *p == '\n') return fail("missing column '" + layout.name + "'");
     Value v;
-    const char* q = number<Value>(p, e, v);
-    if (!q || !(*q == '\n' || *q == d || blank(*q))) return fail(expected<Value>(p, d));
-    if (const char* bad = value_error(v)) return fail(*bad ? bad : expected<Value>(p, d));
+    // The fast path's decimals are finite by construction (|M·10^k| < 2^53·10^22): no check on the
+    // value, whose division is then on no branch's way.
+    const char* q = nullptr;
+    if constexpr (std::is_same_v<Value, double>) q = line_decimal(p, e, v);
+    if (!q) {
+      q = number<Value>(p, e, v);
+      if (!q || !(*q == '\n' || *q == d || blank(*q))) return fail(expected<Value>(p, d));
+      if (const char* bad = value_error(v)) return fail(*bad ? bad : expected<Value>(p, d));
+    } else if (!(*q == '\n' || *q == d || blank(*q))) {
+      return fail(expected<Value>(p, d));
+    }
     while (blank(*q)) ++q;
     if (*q != '\n') {
       if (!layout.header) return fail("more than one value on the line (a file without a header has one column)");
