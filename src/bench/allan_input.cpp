@@ -458,7 +458,8 @@ const char* exact_decimal(const char* p, const char* e, double& v) {
   static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
                                         1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
   auto is_digit = [](char c) { return static_cast<unsigned>(c - '0') < 10u; };
-  auto digits_from = [&](const char*& s, std::uint64_t& m) {  // wrapping is harmless: > 19 digits are refused
+  // Wrapping is harmless: more than 19 digits are refused.
+  auto digits_from = [&](const char*& s, std::uint64_t& m) __attribute__((always_inline)) {
     const char* const start = s;
     std::uint64_t x;
     while (e - s >= 8 && eight_digits(x = load8(s))) {
