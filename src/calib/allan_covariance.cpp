@@ -47,25 +47,31 @@ struct SecondDifference {
 };
 
 // Integer lags at which the lag sum is evaluated, with trapezoid weights for the sum over every
-// integer: all lags within 64 of a kink of r, then geometrically spaced (ratio 1.15).
+// integer: all lags within 64 of a kink of r, then geometrically spaced (ratio 1.15). Each kink's
+// lags are the same sorted offsets shifted: the runs are merged, not sorted.
 void lag_nodes(std::int64_t lo, std::int64_t hi, const std::int64_t* kinks, int kink_count,
                std::vector<std::int64_t>& k, std::vector<double>& w) {
+  const std::int64_t span = hi - lo;
+  std::vector<std::int64_t> far;  // 74, 86, …: up to the first at or beyond the span
+  for (double x = 64.0; x < static_cast<double>(span);) {
+    x = std::ceil(x * 1.15);
+    far.push_back(static_cast<std::int64_t>(x));
+  }
+  std::vector<std::int64_t> offsets;  // ascending
+  offsets.reserve(2 * far.size() + 129);
+  for (auto it = far.rbegin(); it != far.rend(); ++it) offsets.push_back(-*it);
+  for (std::int64_t j = -64; j <= 64; ++j) offsets.push_back(j);
+  offsets.insert(offsets.end(), far.begin(), far.end());
   k.clear();
   w.clear();
   k.push_back(lo);
   k.push_back(hi);
-  const std::int64_t span = hi - lo;
   for (int q = 0; q < kink_count; ++q) {
-    const std::int64_t b = kinks[q];
-    for (std::int64_t j = -64; j <= 64; ++j) k.push_back(b + j);
-    for (double x = 64.0; x < static_cast<double>(span);) {
-      x = std::ceil(x * 1.15);
-      k.push_back(b + static_cast<std::int64_t>(x));
-      k.push_back(b - static_cast<std::int64_t>(x));
-    }
+    const auto middle = static_cast<std::ptrdiff_t>(k.size());
+    for (std::int64_t o : offsets)
+      if (const std::int64_t v = kinks[q] + o; v >= lo && v <= hi) k.push_back(v);
+    std::inplace_merge(k.begin(), k.begin() + middle, k.end());
   }
-  std::erase_if(k, [&](std::int64_t v) { return v < lo || v > hi; });
-  std::sort(k.begin(), k.end());
   k.erase(std::unique(k.begin(), k.end()), k.end());
   w.resize(k.size());
   for (std::size_t p = 0; p < k.size(); ++p) {
