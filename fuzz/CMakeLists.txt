@@ -33,6 +33,11 @@ fogcal_fuzz_target(allan_input fogcal_files)
 fogcal_fuzz_target(truth_file fogcal_files nlohmann_json::nlohmann_json)
 fogcal_fuzz_target(coefficient_image fogcal_wire)
 fogcal_fuzz_target(coefficient_file fogcal_files nlohmann_json::nlohmann_json)
+# The run store's `columns` chunk codec is internal to fogcal_bench: compiled in alone (zlib and the
+# wire's frame type), not with the whole bench library.
+fogcal_fuzz_target(frame_columns fogcal_wire ZLIB::ZLIB)
+target_sources(frame_columns_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/src/bench/frame_columns.cpp)
+target_include_directories(frame_columns_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/src/bench)
 
 # The list the scripts run (scripts/test, scripts/fuzz-long): one name per line.
 get_property(names GLOBAL PROPERTY FOGCAL_FUZZ_NAMES)

@@ -841,35 +841,16 @@ void make_older(const std::string& path, int version, const std::set<std::int64_
       "gyro_spread_z_counts_per_s, temperature_degc, angle_rad, motion_start_s, peak_rate_rad_per_s, "
       "accel_rad_per_s2, gyro_x_counts, gyro_y_counts, gyro_z_counts, accel_x_counts, accel_y_counts, "
       "accel_z_counts, first_sequence, last_sequence, crc_errors, frames_missing, completed_at";
+  std::string steps(bench::detail::steps_table_v1());  // the `steps` table as versions 1 and 2 wrote it
+  const std::string create = "CREATE TABLE steps (";
+  ASSERT_NE(steps.find(create), std::string::npos);
+  steps.replace(steps.find(create), create.size(), "CREATE TABLE steps_old (");
   std::string sql = R"sql(
 BEGIN;
 ALTER TABLE runs DROP COLUMN probe_type;
 DROP TABLE verifications;
 DROP TABLE attitude_frames;
-CREATE TABLE steps_old (
-  run INTEGER NOT NULL REFERENCES runs(id),
-  step INTEGER NOT NULL CHECK (step >= 0),
-  attempt INTEGER NOT NULL CHECK (attempt >= 0),
-  kind TEXT NOT NULL CHECK (kind IN ('static', 'turn', 'record')),
-  up TEXT NOT NULL,
-  heading_rad REAL,
-  azimuth_rad REAL, inclination_rad REAL, toolface_rad REAL,
-  samples INTEGER NOT NULL,
-  duration_s REAL, start_time_s REAL,
-  accel_x_counts_per_s REAL, accel_y_counts_per_s REAL, accel_z_counts_per_s REAL,
-  gyro_x_counts_per_s REAL, gyro_y_counts_per_s REAL, gyro_z_counts_per_s REAL,
-  accel_spread_x_counts_per_s REAL, accel_spread_y_counts_per_s REAL, accel_spread_z_counts_per_s REAL,
-  gyro_spread_x_counts_per_s REAL, gyro_spread_y_counts_per_s REAL, gyro_spread_z_counts_per_s REAL,
-  temperature_degc REAL,
-  angle_rad REAL, motion_start_s REAL, peak_rate_rad_per_s REAL, accel_rad_per_s2 REAL,
-  gyro_x_counts REAL, gyro_y_counts REAL, gyro_z_counts REAL,
-  accel_x_counts REAL, accel_y_counts REAL, accel_z_counts REAL,
-  first_sequence INTEGER NOT NULL, last_sequence INTEGER NOT NULL,
-  crc_errors INTEGER NOT NULL, frames_missing INTEGER NOT NULL,
-  completed_at TEXT NOT NULL,
-  PRIMARY KEY (run, step)
-) STRICT;
-)sql";
+)sql" + steps;
   sql += "INSERT INTO steps_old (" + v2_columns + ") SELECT " + v2_columns + " FROM steps;\n";
   sql += "DROP TABLE steps; ALTER TABLE steps_old RENAME TO steps;\n";
   if (version == 1) sql += "DROP TABLE uploads; DROP INDEX solutions_by_run; DROP TABLE solutions;\n";

@@ -31,7 +31,8 @@ constexpr std::int32_t kApplicationId = 0x46474331;  // "FGC1"
 constexpr int kSchemaVersion = 5;
 constexpr std::size_t kMaxFramesPerChunk = 4096;     // bounds the memory a streaming read needs
 
-const char* const kSchema = R"sql(
+// Version 1: kSchemaBeforeSteps, kStepsV1, kSchemaAfterSteps.
+const char* const kSchemaBeforeSteps = R"sql(
 CREATE TABLE runs (
   id INTEGER PRIMARY KEY,
   status TEXT NOT NULL CHECK (status IN ('running', 'held', 'aborted', 'complete')),
@@ -54,6 +55,10 @@ CREATE TABLE runs (
   step_count INTEGER NOT NULL CHECK (step_count >= 0),
   stand_axes INTEGER NOT NULL CHECK (stand_axes IN (1, 3))
 ) STRICT;
+)sql";
+
+// The `steps` table as schema versions 1 and 2 created it (version 3 rebuilds it: kSchemaV3).
+const char* const kStepsV1 = R"sql(
 CREATE TABLE steps (
   run INTEGER NOT NULL REFERENCES runs(id),
   step INTEGER NOT NULL CHECK (step >= 0),
@@ -77,6 +82,9 @@ CREATE TABLE steps (
   completed_at TEXT NOT NULL,
   PRIMARY KEY (run, step)
 ) STRICT;
+)sql";
+
+const char* const kSchemaAfterSteps = R"sql(
 CREATE TABLE frame_chunks (
   id INTEGER PRIMARY KEY,
   run INTEGER NOT NULL REFERENCES runs(id),
@@ -530,7 +538,7 @@ class Statement {
 const char* const kSchemaV4 = "ALTER TABLE runs ADD COLUMN probe_type TEXT;";
 
 // ---- the columns of `runs` and `steps`, each listed once ----------------------------------
-// A column is its name (as in kSchema) and how its value is taken from and put into the record.
+// A column is its name (as in the schema) and how its value is taken from and put into the record.
 // The INSERTs' placeholders and the SELECTs' column lists are generated from these tables, so
 // no column's position is ever written by hand. The key column (runs.id, steps.run) is not in
 // the tables: it is assigned by SQLite or given by the caller.
@@ -1362,7 +1370,9 @@ class SqliteRunStore final : public RunStore {
     }
     if (app_id == 0 && version == 0 && objects == 0) {
       Transaction tx(*this);
-      exec(kSchema);
+      exec(kSchemaBeforeSteps);
+      exec(kStepsV1);
+      exec(kSchemaAfterSteps);
       exec(kSchemaV2);
       exec(kSchemaV3);
       exec(kSchemaV4);
@@ -1481,6 +1491,8 @@ class SqliteRunStore final : public RunStore {
 };
 
 }  // namespace
+
+std::string_view detail::steps_table_v1() { return kStepsV1; }
 
 void RunStore::append_attitude_frames(std::int64_t, std::size_t, int, std::span<const wire::probe::AttitudeFrame> frames) {
   if (!frames.empty()) throw StoreError(path() + ": this run store keeps no attitude frames");

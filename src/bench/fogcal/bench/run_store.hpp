@@ -221,4 +221,10 @@ class RunStore {
   virtual std::vector<VerificationRecord> verifications() const;
 };
 
+namespace detail {
+/// The `steps` table's CREATE statement as schema versions 1 and 2 wrote it (version 3 rebuilt
+/// the table): for tests that make an older store to migrate.
+std::string_view steps_table_v1();
+}  // namespace detail
+
 }  // namespace fogcal::bench
