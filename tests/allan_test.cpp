@@ -783,6 +783,169 @@ TEST(SpillStore, BackgroundWritesAndTheMapping) {
   EXPECT_TRUE(same);
 }
 
+// ---- CountPhaseStore (the compact spill of an integer phase) ----
+
+namespace {
+
+// The phase of the given steps from x0, exact in 64 bits.
+std::vector<std::int64_t> phase_of_steps(std::int64_t x0, const std::vector<std::int64_t>& steps) {
+  std::vector<std::int64_t> x{x0};
+  for (std::int64_t d : steps) x.push_back(x.back() + d);
+  return x;
+}
+
+// Every window of the store against the values it was given, bit for bit: windows that begin and
+// end at, just before and just after the block boundaries (the checkpoints), across several
+// blocks, single values, and the whole record.
+void expect_same_windows(const bench::CountPhaseStore& s, const std::vector<std::int64_t>& x) {
+  const auto n = static_cast<std::int64_t>(x.size());
+  ASSERT_EQ(s.size(), n);
+  std::vector<double> all(x.size());
+  s.read(0, all);
+  bool same = true;
+  for (std::size_t i = 0; i < x.size(); ++i) same = same && std::bit_cast<std::uint64_t>(all[i]) == std::bit_cast<std::uint64_t>(static_cast<double>(x[i]));
+  EXPECT_TRUE(same) << "the whole record";
+  const std::int64_t B = bench::CountPhaseStore::kBlock;
+  for (std::int64_t edge = 0; edge <= n; edge += B)
+    for (std::int64_t d : {-9, -8, -7, -1, 0, 1, 3, 8, 9})
+      for (std::int64_t len : {1, 7, 8, 9, 15, 17, 4095, 4097, 2 * 4096 + 5}) {
+        const std::int64_t first = edge + d;
+        if (first < 0 || first + len > n) continue;
+        std::vector<double> w(static_cast<std::size_t>(len));
+        s.read(first, w);
+        for (std::int64_t i = 0; i < len; ++i)
+          if (w[static_cast<std::size_t>(i)] != static_cast<double>(x[static_cast<std::size_t>(first + i)])) {
+            ADD_FAILURE() << "read(" << first << ", " << len << ") value " << i;
+            return;
+          }
+      }
+}
+
+}  // namespace
+
+// One block at each width: steps of ±100 about a slope of 10^6 (1 byte), ±20000 (2 bytes),
+// alternating ±2·10^9 (4 bytes; their sums stay within 32 bits), steps beyond 32 bits (the values themselves, 8 bytes), residuals of 4 bytes
+// whose prefix sum leaves 32 bits (8 bytes as well), negative phase, and a short last block; in
+// memory and spilled to the file. Every window reads back the very values appended.
+TEST(CountPhaseStore, RoundTripsAtEveryWidthAndAcrossCheckpoints) {
+  const std::int64_t B = bench::CountPhaseStore::kBlock;
+  std::mt19937_64 rng(11);
+  auto uniform = [&](std::int64_t lo, std::int64_t hi) { return std::uniform_int_distribution<std::int64_t>(lo, hi)(rng); };
+  std::vector<std::int64_t> steps;
+  for (std::int64_t k = 0; k < B; ++k) steps.push_back(1'000'000 + uniform(-100, 100));           // block 0: 1 B
+  for (std::int64_t k = 0; k < B; ++k) steps.push_back(uniform(-20'000, 20'000));                 // block 1: 2 B
+  for (std::int64_t k = 0; k < B; ++k) steps.push_back(k % 2 ? 2'000'000'000 : -2'000'000'000);   // block 2: 4 B
+  for (std::int64_t k = 0; k < B; ++k) steps.push_back(uniform(-(std::int64_t{1} << 33), std::int64_t{1} << 33));  // 8 B
+  for (std::int64_t k = 0; k < B; ++k) steps.push_back(k < B / 2 ? 1'000'000'000 : -1'000'000'000);  // 8 B: Σ > 2^31
+  for (std::int64_t k = 0; k < B; ++k) steps.push_back(-3 + uniform(-1, 1));                      // block 5: 1 B
+  for (std::int64_t k = 0; k < 1000; ++k) steps.push_back(uniform(-127, 127));                    // short last block
+  const std::vector<std::int64_t> x = phase_of_steps(-123'456'789, steps);
+  for (std::int64_t memory_values : {std::int64_t{1} << 21, std::int64_t{1}}) {
+    bench::CountPhaseStore s(memory_values);
+    s.append(x);
+    s.finish();
+    EXPECT_EQ(s.spilled(), memory_values == 1);
+    const std::vector<int> widths = {1, 2, 4, 8, 8, 1, 1};
+    for (std::size_t b = 0; b < widths.size(); ++b) EXPECT_EQ(s.width(static_cast<std::int64_t>(b)), widths[b]) << "block " << b;
+    expect_same_windows(s, x);
+  }
+}
+
+// A phase up to just inside ±2^53 is kept exactly (the decoder's ramp ends are checked, not
+// assumed); a value beyond it is refused as today's SpillStore's callers refuse it.
+TEST(CountPhaseStore, KeepsThePhaseExactUpTo2To53AndRefusesBeyond) {
+  constexpr std::int64_t kExact = std::int64_t{1} << 53;
+  for (std::int64_t sign : {1, -1}) {
+    std::vector<std::int64_t> x;
+    for (std::int64_t k = 0; k < 3 * bench::CountPhaseStore::kBlock + 77; ++k) x.push_back(sign * (kExact - 1 - 2 * (3 * 4096 + 77) + 2 * k + k % 3));
+    bench::CountPhaseStore s(1);
+    s.append(x);
+    s.finish();
+    EXPECT_EQ(s.width(0), 1);
+    expect_same_windows(s, x);
+    bench::CountPhaseStore beyond;
+    beyond.append(0);
+    beyond.append(sign * kExact);
+    EXPECT_THROW(beyond.finish(), std::range_error);
+  }
+}
+
+// A count stream whose phase leaves ±2^53 (even less its trend) is refused, naming the stream.
+TEST(CountPhaseStore, StreamWhosePhaseLeaves2To53IsRefused) {
+  std::vector<std::int64_t> counts(70'000, 0);
+  counts.push_back(std::int64_t{1} << 52);
+  counts.push_back(std::int64_t{1} << 52);
+  struct Vector final : bench::CountStream {
+    const std::vector<std::int64_t>& v;
+    std::size_t at = 0;
+    explicit Vector(const std::vector<std::int64_t>& w) : v(w) {}
+    std::size_t next(std::span<std::int64_t> out) override {
+      const std::size_t n = std::min(out.size(), v.size() - at);
+      std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(at), n, out.begin());
+      at += n;
+      return n;
+    }
+    std::string name() const override { return "big.db: record 'noise' gz"; }
+  } stream(counts);
+  try {
+    bench::allan_input_from_counts(stream, bench::AllanInputOptions{});
+    ADD_FAILURE() << "accepted";
+  } catch (const std::exception& e) {
+    EXPECT_EQ(std::string(e.what()), "big.db: record 'noise' gz: cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)");
+  }
+}
+
+// 10^6 counts (100 + round(5·g), the make_record_store record) streamed into the compact spill
+// (memory for 4096 values: the file is used) give the same ADEV and MDEV, bit for bit, at one and
+// two threads, as the same phase held in memory as doubles: the phase itself is the same exact
+// integers, and the deviations read the same values in the same order.
+TEST(CountPhaseStore, DeviationsOfTheCompactSpillEqualThoseInMemoryBitForBit) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> g;
+  std::vector<std::int64_t> counts(1'000'000);
+  for (auto& c : counts) c = 100 + std::llround(5.0 * g(rng));
+  struct Vector final : bench::CountStream {
+    const std::vector<std::int64_t>& v;
+    std::size_t at = 0;
+    explicit Vector(const std::vector<std::int64_t>& w) : v(w) {}
+    std::size_t next(std::span<std::int64_t> out) override {
+      const std::size_t n = std::min(out.size(), v.size() - at);
+      std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(at), n, out.begin());
+      at += n;
+      return n;
+    }
+    std::string name() const override { return "r.db: record 'noise' gz"; }
+  } stream(counts);
+  bench::AllanInputOptions io;
+  io.kind = bench::AllanInputKind::counts;
+  io.memory_values = 4096;
+  const bench::AllanInput in = bench::allan_input_from_counts(stream, io);
+  ASSERT_TRUE(in.phase->spilled());
+  ASSERT_EQ(in.phase->data(), nullptr);  // read through read(): the decoder is what is tested
+  // The phase in memory, made here: the exact sum less the trend of the first 65 536 counts.
+  long double first = 0.0L;
+  for (std::size_t i = 0; i < 65'536; ++i) first += static_cast<long double>(counts[i]);
+  const auto trend = static_cast<std::int64_t>(std::llround(first / 65'536.0L));
+  std::vector<double> x{0.0};
+  std::int64_t acc = 0;
+  for (std::int64_t c : counts) x.push_back(static_cast<double>(acc += c - trend));
+  std::vector<double> read(x.size());
+  in.phase->read(0, read);
+  EXPECT_TRUE(read == x);
+  const calib::SpanPhaseSource memory(x);
+  const auto m = calib::averaging_factors(in.samples, calib::TauSpacing::octave);
+  for (int threads : {1, 2}) {
+    calib::DeviationOptions d;
+    d.threads = threads;
+    const calib::AllanResult a = calib::allan_deviation(*in.phase, m, d), b = calib::allan_deviation(memory, m, d);
+    ASSERT_EQ(a.points.size(), b.points.size());
+    for (std::size_t k = 0; k < a.points.size(); ++k) {
+      EXPECT_EQ(std::bit_cast<std::uint64_t>(a.points[k].adev), std::bit_cast<std::uint64_t>(b.points[k].adev)) << "m " << a.points[k].m;
+      EXPECT_EQ(std::bit_cast<std::uint64_t>(a.points[k].mdev), std::bit_cast<std::uint64_t>(b.points[k].mdev)) << "m " << a.points[k].m;
+    }
+  }
+}
+
 // ---- Noise type per τ ----
 
 // Known power-law noise of the simulator's generator, one type at a time: white PM (white angle

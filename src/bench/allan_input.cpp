@@ -3,6 +3,9 @@
 #include "fogcal/bench/allan_input.hpp"
 
 #include <fcntl.h>
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 #include <sys/stat.h>
 #include <sys/mman.h>
 #include <unistd.h>
@@ -16,6 +19,7 @@
 #include <cstring>
 #include <condition_variable>
 #include <atomic>
+#include <limits>
 #include <mutex>
 #include <thread>
 #include <stdexcept>
@@ -197,6 +201,362 @@ void SpillStore::release(std::int64_t first, std::int64_t count) const {
   if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_DONTNEED);
 }
 
+// ---- CountPhaseStore ----
+
+namespace {
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define FOGCAL_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define FOGCAL_CLONES
+#endif
+#if defined(__GNUC__)
+#define FOGCAL_INLINE inline __attribute__((always_inline))
+#else
+#define FOGCAL_INLINE inline
+#endif
+
+using Int4 = std::int32_t __attribute__((vector_size(16)));
+using Word4 = std::uint32_t __attribute__((vector_size(16)));  // the prefix sums, wrapping
+using Double4 = double __attribute__((vector_size(32)));
+#if defined(__clang__)
+#define FOGCAL_SHUFFLE(x, y, i, j, k, l) __builtin_shufflevector(x, y, i, j, k, l)
+#else
+#define FOGCAL_SHUFFLE(x, y, i, j, k, l) __builtin_shuffle(x, y, Word4{i, j, k, l})
+#endif
+
+constexpr std::int64_t kExactPhase = std::int64_t{1} << 53;
+constexpr std::int64_t kMaxSlope = std::int64_t{1} << 40;  // beyond it a block keeps its values
+constexpr std::size_t kWriteBytes = std::size_t{1} << 20;  // written to the file at a time
+
+// Four residuals of type T from their bytes (memcpy: the store's bytes are not T objects).
+using Byte4 = std::int8_t __attribute__((vector_size(4)));
+using Short4 = std::int16_t __attribute__((vector_size(8)));
+template <class Raw>
+FOGCAL_INLINE Word4 widen4(const std::uint8_t* p) {
+  Raw r;
+  std::memcpy(&r, p, sizeof r);
+  return reinterpret_cast<Word4>(__builtin_convertvector(r, Int4));
+}
+template <class T>
+FOGCAL_INLINE Word4 load_int4(const std::uint8_t* p) {
+  if constexpr (sizeof(T) == 1) return widen4<Byte4>(p);
+  else if constexpr (sizeof(T) == 2) return widen4<Short4>(p);
+  else return widen4<Int4>(p);
+}
+
+template <class T>
+FOGCAL_INLINE std::int32_t residual(const std::uint8_t* e, std::int64_t k) {
+  T v;
+  std::memcpy(&v, e + k * static_cast<std::int64_t>(sizeof(T)), sizeof v);
+  return static_cast<std::int32_t>(v);
+}
+
+// Inclusive prefix sum of the four lanes (modulo 2^32: a partial sum of 32-bit residuals may
+// wrap, the sums that are values never do).
+FOGCAL_INLINE Word4 prefix4(Word4 v) {
+  const Word4 zero = {};
+  v += FOGCAL_SHUFFLE(v, zero, 4, 0, 1, 2);
+  v += FOGCAL_SHUFFLE(v, zero, 4, 4, 0, 1);
+  return v;
+}
+
+// out[k] = (ramp + slope·k) + (carry + e_0 + … + e_k), k < n. Every term is an integer double
+// below 2^53 (the encoder checked the ramp's ends and |carry + Σ e| < 2^31), so each addition is
+// exact. Eight values a step as two independent prefix sums, so that the carry's chain is one add.
+template <class T>
+FOGCAL_INLINE void decode_body(const std::uint8_t* e, std::int64_t n, std::int32_t carry, double ramp, double slope, double* out) {
+  std::int64_t k = 0;
+  if (n >= 8) {
+    const auto c0 = static_cast<std::uint32_t>(carry);
+    Word4 c = {c0, c0, c0, c0};
+    const double r1 = ramp + slope, r2 = r1 + slope, r3 = r2 + slope;
+    Double4 r = {ramp, r1, r2, r3};
+    const double s4 = 4.0 * slope;
+    const Double4 step4 = {s4, s4, s4, s4};
+    for (; k + 8 <= n; k += 8) {
+      constexpr auto w = static_cast<std::int64_t>(sizeof(T));
+      const Word4 a = prefix4(load_int4<T>(e + k * w)), b = prefix4(load_int4<T>(e + (k + 4) * w));
+      const Word4 ta = FOGCAL_SHUFFLE(a, a, 3, 3, 3, 3), tb = FOGCAL_SHUFFLE(b, b, 3, 3, 3, 3);
+      const Word4 xa = a + c, xb = b + (c + ta);
+      c += ta + tb;
+      const Double4 da = __builtin_convertvector(reinterpret_cast<Int4>(xa), Double4) + r;
+      r += step4;
+      const Double4 db = __builtin_convertvector(reinterpret_cast<Int4>(xb), Double4) + r;
+      r += step4;
+      std::memcpy(out + k, &da, sizeof da);
+      std::memcpy(out + k + 4, &db, sizeof db);
+    }
+    carry = static_cast<std::int32_t>(c[0]);
+    ramp = r[0];
+  }
+  for (; k < n; ++k) {
+    carry += residual<T>(e, k);
+    out[k] = ramp + static_cast<double>(carry);
+    ramp += slope;
+  }
+}
+
+// e_0 … e_{k−1} of a block (|Σ| < 2^31, checked when encoded), then its values k0 … k1−1.
+template <class T>
+FOGCAL_INLINE void decode_window_body(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope,
+                                      double* out) {
+  std::int32_t carry = 0;
+  for (std::int64_t k = 0; k < k0; ++k) carry += residual<T>(e, k);
+  decode_body<T>(e + k0 * static_cast<std::int64_t>(sizeof(T)), k1 - k0, carry, ramp, slope, out);
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#define FOGCAL_DECODE_AVX2 1
+// The same with AVX2 (x86-64-v3): eight values a step, the widening load, the in-lane prefix sums
+// and the conversion to double one instruction each (the generic vectors above become scalar
+// inserts there). Chosen at run time (decode_window).
+template <class T>
+__attribute__((target("avx2"))) inline __m256i load_int8x(const std::uint8_t* p) {
+  if constexpr (sizeof(T) == 1) return _mm256_cvtepi8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p)));
+  else if constexpr (sizeof(T) == 2) return _mm256_cvtepi16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+  else return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p));
+}
+
+template <class T>
+__attribute__((target("avx2"))) void decode_window_avx2(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp,
+                                                        double slope, double* out) {
+  std::int32_t carry = 0;
+  for (std::int64_t k = 0; k < k0; ++k) carry += residual<T>(e, k);
+  e += k0 * static_cast<std::int64_t>(sizeof(T));
+  const std::int64_t n = k1 - k0;
+  std::int64_t k = 0;
+  if (n >= 8) {
+    __m256i c = _mm256_set1_epi32(carry);
+    const __m256i last = _mm256_set1_epi32(7);
+    const double r1 = ramp + slope, r2 = r1 + slope, r3 = r2 + slope;  // exact: see decode_body
+    __m256d r = _mm256_setr_pd(ramp, r1, r2, r3);
+    const __m256d step4 = _mm256_set1_pd(4.0 * slope);
+    for (; k + 8 <= n; k += 8) {
+      __m256i v = load_int8x<T>(e + k * static_cast<std::int64_t>(sizeof(T)));
+      v = _mm256_add_epi32(v, _mm256_slli_si256(v, 4));  // prefix sums within each half
+      v = _mm256_add_epi32(v, _mm256_slli_si256(v, 8));
+      const __m256i low = _mm256_shuffle_epi32(v, 0xff);  // the low half's total into the high half
+      v = _mm256_add_epi32(v, _mm256_permute2x128_si256(low, low, 0x08));
+      const __m256i x = _mm256_add_epi32(v, c);
+      c = _mm256_add_epi32(c, _mm256_permutevar8x32_epi32(v, last));
+      const __m256d lo = _mm256_add_pd(_mm256_cvtepi32_pd(_mm256_castsi256_si128(x)), r);
+      r = _mm256_add_pd(r, step4);
+      const __m256d hi = _mm256_add_pd(_mm256_cvtepi32_pd(_mm256_extracti128_si256(x, 1)), r);
+      r = _mm256_add_pd(r, step4);
+      _mm256_storeu_pd(out + k, lo);
+      _mm256_storeu_pd(out + k + 4, hi);
+    }
+    carry = _mm256_cvtsi256_si32(c);
+    ramp = _mm256_cvtsd_f64(r);
+  }
+  for (; k < n; ++k) {
+    carry += residual<T>(e, k);
+    out[k] = ramp + static_cast<double>(carry);
+    ramp += slope;
+  }
+}
+#endif
+
+// Values k0 … k1−1 of a block of residuals of `width` bytes (1, 2 or 4).
+void decode_window(int width, const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out);
+
+FOGCAL_CLONES void decode_window_1(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
+  decode_window_body<std::int8_t>(e, k0, k1, ramp, slope, out);
+}
+FOGCAL_CLONES void decode_window_2(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
+  decode_window_body<std::int16_t>(e, k0, k1, ramp, slope, out);
+}
+FOGCAL_CLONES void decode_window_4(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
+  decode_window_body<std::int32_t>(e, k0, k1, ramp, slope, out);
+}
+
+void decode_window(int width, const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
+#ifdef FOGCAL_DECODE_AVX2
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  if (avx2) {
+    if (width == 1) decode_window_avx2<std::int8_t>(e, k0, k1, ramp, slope, out);
+    else if (width == 2) decode_window_avx2<std::int16_t>(e, k0, k1, ramp, slope, out);
+    else decode_window_avx2<std::int32_t>(e, k0, k1, ramp, slope, out);
+    return;
+  }
+#endif
+  if (width == 1) decode_window_1(e, k0, k1, ramp, slope, out);
+  else if (width == 2) decode_window_2(e, k0, k1, ramp, slope, out);
+  else decode_window_4(e, k0, k1, ramp, slope, out);
+}
+
+// The least and greatest value and step of a block (n ≥ 1), in one pass.
+struct Scan {
+  std::int64_t x_lo, x_hi, d_lo, d_hi;
+};
+FOGCAL_CLONES Scan scan_block(const std::int64_t* x, std::int64_t n) {
+  Scan r{x[0], x[0], std::numeric_limits<std::int64_t>::max(), std::numeric_limits<std::int64_t>::min()};
+  for (std::int64_t k = 1; k < n; ++k) {
+    const std::int64_t d = x[k] - x[k - 1];  // |x| < 2^53 is checked after: no overflow before
+    r.x_lo = x[k] < r.x_lo ? x[k] : r.x_lo;
+    r.x_hi = x[k] > r.x_hi ? x[k] : r.x_hi;
+    r.d_lo = d < r.d_lo ? d : r.d_lo;
+    r.d_hi = d > r.d_hi ? d : r.d_hi;
+  }
+  return r;
+}
+
+// e_0 = 0, e_k = x_k − x_{k−1} − t, as T.
+template <class T>
+FOGCAL_INLINE void narrow_body(const std::int64_t* x, std::int64_t n, std::int64_t slope, std::uint8_t* out) {
+  T e[CountPhaseStore::kBlock];
+  e[0] = 0;
+  for (std::int64_t k = 1; k < n; ++k) e[k] = static_cast<T>(x[k] - x[k - 1] - slope);
+  std::memcpy(out, e, static_cast<std::size_t>(n) * sizeof(T));
+}
+FOGCAL_CLONES void narrow_1(const std::int64_t* x, std::int64_t n, std::int64_t slope, std::uint8_t* out) {
+  narrow_body<std::int8_t>(x, n, slope, out);
+}
+FOGCAL_CLONES void narrow_2(const std::int64_t* x, std::int64_t n, std::int64_t slope, std::uint8_t* out) {
+  narrow_body<std::int16_t>(x, n, slope, out);
+}
+FOGCAL_CLONES void narrow_4(const std::int64_t* x, std::int64_t n, std::int64_t slope, std::uint8_t* out) {
+  narrow_body<std::int32_t>(x, n, slope, out);
+}
+
+}  // namespace
+
+CountPhaseStore::CountPhaseStore(std::int64_t memory_values)
+    : limit_(std::max<std::int64_t>(1, memory_values) * static_cast<std::int64_t>(sizeof(double))),
+      pending_(static_cast<std::size_t>(kBlock)) {}
+
+CountPhaseStore::~CountPhaseStore() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void CountPhaseStore::append(std::span<const std::int64_t> values) {
+  while (!values.empty()) {
+    const auto at = static_cast<std::size_t>(size_ % kBlock);
+    const std::size_t n = std::min(values.size(), static_cast<std::size_t>(kBlock) - at);
+    std::copy_n(values.begin(), n, pending_.begin() + static_cast<std::ptrdiff_t>(at));
+    size_ += static_cast<std::int64_t>(n);
+    values = values.subspan(n);
+    if (size_ % kBlock == 0) encode_block(kBlock);
+  }
+}
+
+void CountPhaseStore::encode_block(std::int64_t n) {
+  const std::int64_t* x = pending_.data();
+  // The steps d_k = x_k − x_{k−1}; the slope t halves their range, the residuals e_k = d_k − t
+  // (e_0 = 0: the checkpoint is x_0) go at the narrowest width that holds them.
+  const Scan range = scan_block(x, n);
+  if (range.x_hi >= kExactPhase || range.x_lo <= -kExactPhase)
+    throw std::range_error("CountPhaseStore: a phase value beyond ±2^53");
+  const std::int64_t lo = n > 1 ? range.d_lo : 0, hi = n > 1 ? range.d_hi : 0;
+  Block b;
+  b.first = x[0];
+  b.slope = n > 1 ? lo + (hi - lo) / 2 : 0;
+  b.at = stored_;
+  const std::int64_t spread = std::max(hi - b.slope, b.slope - lo);
+  b.width = spread <= 127 ? 1 : spread <= 32767 ? 2 : spread <= 2147483647 ? 4 : 8;
+  if (b.width < 8) {
+    // The decoder's doubles stay exact: the ramp x_0 + t·k within ±2^53 at both ends, and the
+    // residuals' prefix sums (x_k less the ramp) within 32 bits (at 1 and 2 bytes they are, in
+    // 4096 values).
+    bool ok = std::abs(b.slope) <= kMaxSlope;  // then t·k cannot overflow
+    if (ok) {
+      const std::int64_t ramp_end = b.first + b.slope * (n - 1);
+      ok = ramp_end < kExactPhase && ramp_end > -kExactPhase;
+    }
+    static_assert(kBlock * 32768 < (std::int64_t{1} << 31));
+    for (std::int64_t k = 0; ok && b.width == 4 && k < n; ++k) {
+      const std::int64_t r = x[k] - (b.first + b.slope * k);
+      ok = r < (std::int64_t{1} << 31) && r > -(std::int64_t{1} << 31);
+    }
+    if (!ok) b.width = 8;
+  }
+  const std::size_t at = bytes_.size();
+  bytes_.resize(at + static_cast<std::size_t>(n * b.width));
+  if (b.width == 8) {
+    std::memcpy(bytes_.data() + at, x, static_cast<std::size_t>(n) * sizeof(std::int64_t));
+  } else {
+    if (b.width == 1) narrow_1(x, n, b.slope, bytes_.data() + at);
+    else if (b.width == 2) narrow_2(x, n, b.slope, bytes_.data() + at);
+    else narrow_4(x, n, b.slope, bytes_.data() + at);
+  }
+  blocks_.push_back(b);
+  stored_ += n * b.width;
+  if (stored_ > limit_) {
+    if (fd_ < 0) fd_ = open_temporary();
+    if (bytes_.size() >= kWriteBytes) flush_bytes();
+  }
+}
+
+void CountPhaseStore::flush_bytes() {
+  const auto* p = reinterpret_cast<const char*>(bytes_.data());
+  std::size_t left = bytes_.size();
+  while (left > 0) {
+    const ssize_t put = ::write(fd_, p, left);
+    if (put < 0 && errno == EINTR) continue;
+    if (put <= 0) throw std::runtime_error(system_error("cannot write the temporary file"));
+    p += put;
+    left -= static_cast<std::size_t>(put);
+  }
+  bytes_.clear();
+}
+
+void CountPhaseStore::finish() {
+  if (size_ % kBlock != 0 && static_cast<std::int64_t>(blocks_.size()) * kBlock < size_) encode_block(size_ % kBlock);
+  if (fd_ >= 0 && !bytes_.empty()) {
+    flush_bytes();
+    std::vector<std::uint8_t>().swap(bytes_);
+  }
+  std::vector<std::int64_t>().swap(pending_);
+}
+
+void CountPhaseStore::read(std::int64_t first, std::span<double> out) const {
+  if (out.empty()) return;
+  const std::int64_t last = first + static_cast<std::int64_t>(out.size());  // one past
+  const auto b0 = static_cast<std::size_t>(first / kBlock), b1 = static_cast<std::size_t>((last - 1) / kBlock);
+  const std::int64_t from = blocks_[b0].at;
+  const std::int64_t to = b1 + 1 < blocks_.size() ? blocks_[b1 + 1].at : stored_;
+  const std::uint8_t* bytes = nullptr;
+  thread_local std::vector<std::uint8_t> scratch;  // read() runs in several threads at once
+  if (fd_ < 0) {
+    bytes = bytes_.data() + from;
+  } else {
+    // pread, not a mapping: the bytes are copied from the page cache and nothing stays resident.
+    scratch.resize(static_cast<std::size_t>(to - from));
+    auto* p = reinterpret_cast<char*>(scratch.data());
+    std::size_t want = scratch.size();
+    auto offset = static_cast<off_t>(from);
+    while (want > 0) {
+      const ssize_t got = ::pread(fd_, p, want, offset);
+      if (got < 0 && errno == EINTR) continue;
+      if (got <= 0) throw std::runtime_error(system_error("cannot read the temporary file"));
+      p += got;
+      want -= static_cast<std::size_t>(got);
+      offset += got;
+    }
+    bytes = scratch.data();
+  }
+  double* o = out.data();
+  for (std::size_t b = b0; b <= b1; ++b) {
+    const Block& blk = blocks_[b];
+    const std::int64_t start = static_cast<std::int64_t>(b) * kBlock;
+    const std::int64_t k0 = std::max(first, start) - start, k1 = std::min(last, start + kBlock) - start;
+    const std::uint8_t* e = bytes + (blk.at - from);
+    if (blk.width == 8) {
+      for (std::int64_t k = k0; k < k1; ++k) {
+        std::int64_t v;
+        std::memcpy(&v, e + 8 * k, sizeof v);
+        *o++ = static_cast<double>(v);
+      }
+      continue;
+    }
+    const auto ramp = static_cast<double>(blk.first + blk.slope * k0);
+    const auto slope = static_cast<double>(blk.slope);
+    decode_window(blk.width, e, k0, k1, ramp, slope, o);
+    o += k1 - k0;
+  }
+}
+
 // ---- Phase builders ----
 
 namespace {
@@ -211,14 +571,33 @@ constexpr std::int64_t kExact = std::int64_t{1} << 53;
 // being exact integers.
 class CountPhase {
  public:
-  CountPhase(std::int64_t memory_values, bool background_writes)
-      : phase_(std::make_unique<SpillStore>(memory_values, background_writes)) {
-    phase_->append(0.0);
+  explicit CountPhase(std::int64_t memory_values) : phase_(std::make_unique<CountPhaseStore>(memory_values)) {
+    phase_->append(std::int64_t{0});
     first_.reserve(kFirstValues);
   }
   bool add(std::span<const std::int64_t> cs) {
-    for (std::int64_t c : cs)
-      if (!add(c)) return false;
+    while (!trend_known_ && !cs.empty()) {
+      if (!add_first(cs.front())) return false;
+      cs = cs.subspan(1);
+    }
+    std::int64_t x[kRun];
+    while (!cs.empty()) {
+      const std::size_t n = std::min(cs.size(), kRun);
+      // Unsigned, so that a sum past ±2^63 wraps rather than overflows: it was out of range
+      // before, and is refused.
+      auto acc = static_cast<std::uint64_t>(acc_);
+      bool out = false;
+      for (std::size_t i = 0; i < n; ++i) {
+        acc += static_cast<std::uint64_t>(cs[i] - trend_);  // |c|, |t| ≤ 2^52
+        const auto v = static_cast<std::int64_t>(acc);
+        out |= v >= kExact || v <= -kExact;
+        x[i] = v;
+      }
+      if (out) return false;
+      acc_ = x[n - 1];
+      phase_->append(std::span<const std::int64_t>(x, n));
+      cs = cs.subspan(n);
+    }
     return true;
   }
   bool add(std::int64_t c) {
@@ -226,7 +605,7 @@ class CountPhase {
       return add_first(c);
     acc_ += c - trend_;
     if (acc_ >= kExact || acc_ <= -kExact) return false;
-    phase_->append(static_cast<double>(acc_));
+    phase_->append(acc_);
     return true;
   }
   std::int64_t samples() const { return phase_->size() - 1 + (trend_known_ ? 0 : static_cast<std::int64_t>(first_.size())); }
@@ -235,9 +614,10 @@ class CountPhase {
     phase_->finish();
     return true;
   }
-  std::unique_ptr<SpillStore> take() { return std::move(phase_); }
+  std::unique_ptr<CountPhaseStore> take() { return std::move(phase_); }
 
  private:
+  static constexpr std::size_t kRun = 4096;  // values made at a time
   [[gnu::noinline]] bool add_first(std::int64_t c) {
     first_.push_back(c);
     return first_.size() < kFirstValues || fix_trend();
@@ -253,7 +633,7 @@ class CountPhase {
       if (!add(c)) return false;
     return true;
   }
-  std::unique_ptr<SpillStore> phase_;
+  std::unique_ptr<CountPhaseStore> phase_;
   std::vector<std::int64_t> first_;
   bool trend_known_ = false;
   std::int64_t trend_ = 0, acc_ = 0;
@@ -551,7 +931,8 @@ bool detect(const std::string& path, const char* begin, const char* e, const std
 // order. The arithmetic depends only on the blocks, never on the threads: any thread count gives
 // the same phase, bit for bit.
 
-// What both joiners below share: the phase, from 0, built block by block in file order.
+// The phase as doubles, from 0, built block by block in file order (rates; counts keep their exact
+// integer phase in a CountPhaseStore, CountBlocks below).
 class PhaseJoiner {
  public:
   std::int64_t samples() const { return phase_->size() - 1; }
@@ -572,13 +953,21 @@ class PhaseJoiner {
 
 // Integer counts: the exact 64-bit prefix sums P_i of the block; joined, x = X + P_i − t·(i+1)
 // with X the phase before the block and t the rounded mean count of the first block (any integer
-// trend leaves every difference of the phase unchanged: this one keeps it small).
-class CountBlocks : public PhaseJoiner {
+// trend leaves every difference of the phase unchanged: this one keeps it small), appended as
+// exact integers to a CountPhaseStore.
+class CountBlocks {
  public:
   struct Block {
     std::vector<std::int64_t> prefix;
   };
-  CountBlocks(std::int64_t memory_values, bool background_writes) : PhaseJoiner(memory_values, background_writes) {}
+  explicit CountBlocks(std::int64_t memory_values) : phase_(std::make_unique<CountPhaseStore>(memory_values)) {
+    phase_->append(std::int64_t{0});
+  }
+  std::int64_t samples() const { return phase_->size() - 1; }
+  std::unique_ptr<CountPhaseStore> finish() {
+    phase_->finish();
+    return std::move(phase_);
+  }
   /// Worker side; false if a prefix leaves ±2^62.
   static bool prepare(std::span<const std::int64_t> values, Block& out) {
     out.prefix.resize(values.size());
@@ -597,21 +986,22 @@ class CountBlocks : public PhaseJoiner {
       trend_ = static_cast<std::int64_t>(std::llround(static_cast<long double>(b.prefix.back()) / static_cast<long double>(n)));
       started_ = true;
     }
-    x_.resize(b.prefix.size());
+    std::int64_t x = base_;
     for (std::int64_t i = 0; i < n; ++i) {
-      std::int64_t t, x;  // base + P_i − trend·(i+1), exact or refused
+      std::int64_t t;  // base + P_i − trend·(i+1), exact or refused
       if (__builtin_mul_overflow(trend_, i + 1, &t) || __builtin_sub_overflow(b.prefix[i], t, &x) ||
           __builtin_add_overflow(x, base_, &x) || x >= kExact || x <= -kExact)
         return false;
-      x_[static_cast<std::size_t>(i)] = static_cast<double>(x);
+      phase_->append(x);
     }
-    phase_->append(x_);
-    base_ = static_cast<std::int64_t>(x_.back());
+    base_ = x;
     return true;
   }
 
  private:
   static constexpr std::int64_t kLimit = std::int64_t{1} << 62;
+  std::unique_ptr<CountPhaseStore> phase_;
+  bool started_ = false;
   std::int64_t trend_ = 0, base_ = 0;
 };
 
@@ -842,7 +1232,7 @@ AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o)
     in.phase = blocks.finish();
   };
   if (o.kind == AllanInputKind::counts) {
-    CountBlocks blocks(o.memory_values, o.threads > 1);
+    CountBlocks blocks(o.memory_values);
     parse(std::int64_t{}, blocks);
     in.phase_scale = o.scale;
   } else {
@@ -853,20 +1243,103 @@ AllanInput load_allan_input(const std::string& path, const AllanInputOptions& o)
   return in;
 }
 
+namespace {
+
+// Calls use(chunk) for each chunk of the stream in order, until the stream ends. With `ahead`, the
+// stream is read by a thread of its own, up to two chunks ahead of use (the source's decoding
+// overlaps the phase being made); an exception of either side ends both and is rethrown here.
+template <class Use>
+void for_each_chunk(CountStream& stream, bool ahead, Use use) {
+  constexpr std::size_t kChunk = std::size_t{1} << 16;
+  if (!ahead) {
+    std::vector<std::int64_t> chunk(kChunk);
+    while (const std::size_t got = stream.next(chunk)) use(std::span<const std::int64_t>(chunk.data(), got));
+    return;
+  }
+  struct Chunk {
+    std::vector<std::int64_t> values = std::vector<std::int64_t>(kChunk);
+    std::size_t got = 0;
+  };
+  std::array<Chunk, 3> chunks;
+  std::mutex mutex;
+  std::condition_variable changed;
+  std::vector<std::size_t> free = {0, 1, 2}, full;  // full: in stream order (front first)
+  bool stop = false;
+  std::exception_ptr error;
+  std::thread reader([&] {
+    try {
+      for (;;) {
+        std::size_t k;
+        {
+          std::unique_lock<std::mutex> lock(mutex);
+          changed.wait(lock, [&] { return stop || !free.empty(); });
+          if (stop) return;
+          k = free.back();
+          free.pop_back();
+        }
+        chunks[k].got = stream.next(chunks[k].values);
+        {
+          std::lock_guard<std::mutex> lock(mutex);
+          full.push_back(k);
+        }
+        changed.notify_all();
+        if (chunks[k].got == 0) return;
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex);
+      error = std::current_exception();
+      changed.notify_all();
+    }
+  });
+  try {
+    for (;;) {
+      std::size_t k;
+      {
+        std::unique_lock<std::mutex> lock(mutex);
+        changed.wait(lock, [&] { return error || !full.empty(); });
+        if (full.empty()) std::rethrow_exception(error);  // the chunks before it were used
+        k = full.front();
+        full.erase(full.begin());
+      }
+      if (chunks[k].got == 0) break;
+      use(std::span<const std::int64_t>(chunks[k].values.data(), chunks[k].got));
+      {
+        std::lock_guard<std::mutex> lock(mutex);
+        free.push_back(k);
+      }
+      changed.notify_all();
+    }
+  } catch (...) {
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      stop = true;
+    }
+    changed.notify_all();
+    reader.join();
+    throw;
+  }
+  reader.join();
+}
+
+}  // namespace
+
 AllanInput allan_input_from_counts(CountStream& stream, const AllanInputOptions& o) {
   const std::string name = stream.name();
   auto fail = [&](const std::string& what) { throw InputError(name + ": " + what); };
-  CountPhase phase(o.memory_values, o.threads > 1);
-  std::vector<std::int64_t> chunk(1 << 16);
+  CountPhase phase(o.memory_values);
   std::int64_t frame = 0;
-  while (const std::size_t got = stream.next(chunk)) {
-    for (std::size_t i = 0; i < got; ++i, ++frame) {
-      const std::int64_t c = chunk[i];
-      if (c > kMaxCount || c < -kMaxCount)
-        fail("count " + std::to_string(c) + " at frame " + std::to_string(frame) + " out of range (|c| > 2^52)");
-      if (!phase.add(c)) fail("cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)");
-    }
-  }
+  for_each_chunk(stream, o.threads > 1, [&](std::span<const std::int64_t> chunk) {
+    const std::size_t got = chunk.size();
+    bool bad = false;
+    for (std::size_t i = 0; i < got; ++i) bad |= chunk[i] > kMaxCount || chunk[i] < -kMaxCount;
+    if (bad)
+      for (std::size_t i = 0; i < got; ++i)
+        if (chunk[i] > kMaxCount || chunk[i] < -kMaxCount)
+          fail("count " + std::to_string(chunk[i]) + " at frame " + std::to_string(frame + static_cast<std::int64_t>(i)) +
+               " out of range (|c| > 2^52)");
+    if (!phase.add(chunk)) fail("cumulative count exceeds 2^53 even less its trend (docs/allan.md §Precision)");
+    frame += static_cast<std::int64_t>(got);
+  });
   AllanInput in;
   in.samples = phase.samples();
   if (in.samples < kMinSamples) fail(too_few(in.samples));
