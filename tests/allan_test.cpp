@@ -824,9 +824,11 @@ void expect_same_windows(const bench::CountPhaseStore& s, const std::vector<std:
 }  // namespace
 
 // One block at each width: steps of ±100 about a slope of 10^6 (1 byte), ±20000 (2 bytes),
-// alternating ±2·10^9 (4 bytes; their sums stay within 32 bits), steps beyond 32 bits (the values themselves, 8 bytes), residuals of 4 bytes
-// whose prefix sum leaves 32 bits (8 bytes as well), negative phase, and a short last block; in
-// memory and spilled to the file. Every window reads back the very values appended.
+// alternating ±2·10^9 (4 bytes; their sums stay within 32 bits), steps beyond 32 bits (the values
+// themselves, 8 bytes), residuals of 4 bytes whose prefix sum leaves 32 bits (8 bytes as well),
+// ±1 about −3 (1 byte), ±20000 about 5·10^6 and ±2·10^9 about 10^12 (2 and 4 bytes with a slope),
+// negative phase, and a short last block; in memory and spilled to the file. Every window reads
+// back the very values appended.
 TEST(CountPhaseStore, RoundTripsAtEveryWidthAndAcrossCheckpoints) {
   const std::int64_t B = bench::CountPhaseStore::kBlock;
   std::mt19937_64 rng(11);
@@ -838,6 +840,8 @@ TEST(CountPhaseStore, RoundTripsAtEveryWidthAndAcrossCheckpoints) {
   for (std::int64_t k = 0; k < B; ++k) steps.push_back(uniform(-(std::int64_t{1} << 33), std::int64_t{1} << 33));  // 8 B
   for (std::int64_t k = 0; k < B; ++k) steps.push_back(k < B / 2 ? 1'000'000'000 : -1'000'000'000);  // 8 B: Σ > 2^31
   for (std::int64_t k = 0; k < B; ++k) steps.push_back(-3 + uniform(-1, 1));                      // block 5: 1 B
+  for (std::int64_t k = 0; k < B; ++k) steps.push_back(5'000'000 + uniform(-20'000, 20'000));     // 2 B, slope
+  for (std::int64_t k = 0; k < B; ++k) steps.push_back(1'000'000'000'000 + (k % 2 ? 1 : -1) * 2'000'000'000);  // 4 B, slope
   for (std::int64_t k = 0; k < 1000; ++k) steps.push_back(uniform(-127, 127));                    // short last block
   const std::vector<std::int64_t> x = phase_of_steps(-123'456'789, steps);
   for (std::int64_t memory_values : {std::int64_t{1} << 21, std::int64_t{1}}) {
@@ -845,7 +849,7 @@ TEST(CountPhaseStore, RoundTripsAtEveryWidthAndAcrossCheckpoints) {
     s.append(x);
     s.finish();
     EXPECT_EQ(s.spilled(), memory_values == 1);
-    const std::vector<int> widths = {1, 2, 4, 8, 8, 1, 1};
+    const std::vector<int> widths = {1, 2, 4, 8, 8, 1, 2, 4, 1};
     for (std::size_t b = 0; b < widths.size(); ++b) EXPECT_EQ(s.width(static_cast<std::int64_t>(b)), widths[b]) << "block " << b;
     expect_same_windows(s, x);
   }

@@ -318,7 +318,17 @@ __attribute__((target("avx2"))) inline __m256i load_int8x(const std::uint8_t* p)
   else return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p));
 }
 
-template <class T>
+// Inclusive prefix sum of eight 32-bit lanes (modulo 2^32, as prefix4).
+__attribute__((target("avx2"), always_inline)) inline __m256i prefix8(__m256i v) {
+  v = _mm256_add_epi32(v, _mm256_slli_si256(v, 4));  // prefix sums within each half
+  v = _mm256_add_epi32(v, _mm256_slli_si256(v, 8));
+  const __m256i low = _mm256_shuffle_epi32(v, 0xff);  // the low half's total into the high half
+  return _mm256_add_epi32(v, _mm256_permute2x128_si256(low, low, 0x08));
+}
+
+// 16 values a step in two independent prefix sums of 8, the ramp in four independent lanes of
+// 4 (each addition's latency would otherwise bound the loop); without a slope, no ramp at all.
+template <class T, bool Ramp>
 __attribute__((target("avx2"))) void decode_window_avx2(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp,
                                                         double slope, double* out) {
   std::int32_t carry = 0;
@@ -326,29 +336,32 @@ __attribute__((target("avx2"))) void decode_window_avx2(const std::uint8_t* e, s
   e += k0 * static_cast<std::int64_t>(sizeof(T));
   const std::int64_t n = k1 - k0;
   std::int64_t k = 0;
-  if (n >= 8) {
+  if (n >= 16) {
+    constexpr auto w = static_cast<std::int64_t>(sizeof(T));
     __m256i c = _mm256_set1_epi32(carry);
     const __m256i last = _mm256_set1_epi32(7);
-    const double r1 = ramp + slope, r2 = r1 + slope, r3 = r2 + slope;  // exact: see decode_body
-    __m256d r = _mm256_setr_pd(ramp, r1, r2, r3);
-    const __m256d step4 = _mm256_set1_pd(4.0 * slope);
-    for (; k + 8 <= n; k += 8) {
-      __m256i v = load_int8x<T>(e + k * static_cast<std::int64_t>(sizeof(T)));
-      v = _mm256_add_epi32(v, _mm256_slli_si256(v, 4));  // prefix sums within each half
-      v = _mm256_add_epi32(v, _mm256_slli_si256(v, 8));
-      const __m256i low = _mm256_shuffle_epi32(v, 0xff);  // the low half's total into the high half
-      v = _mm256_add_epi32(v, _mm256_permute2x128_si256(low, low, 0x08));
-      const __m256i x = _mm256_add_epi32(v, c);
-      c = _mm256_add_epi32(c, _mm256_permutevar8x32_epi32(v, last));
-      const __m256d lo = _mm256_add_pd(_mm256_cvtepi32_pd(_mm256_castsi256_si128(x)), r);
-      r = _mm256_add_pd(r, step4);
-      const __m256d hi = _mm256_add_pd(_mm256_cvtepi32_pd(_mm256_extracti128_si256(x, 1)), r);
-      r = _mm256_add_pd(r, step4);
-      _mm256_storeu_pd(out + k, lo);
-      _mm256_storeu_pd(out + k + 4, hi);
+    __m256d r[4];
+    double lane = ramp;  // ramp + slope·j, j < 16: exact (see decode_body)
+    for (auto& v : r) {
+      const double a = lane, b = a + slope, cc = b + slope, d = cc + slope;
+      v = _mm256_setr_pd(a, b, cc, d);
+      lane = d + slope;
+    }
+    const __m256d step = _mm256_set1_pd(16.0 * slope);
+    for (; k + 16 <= n; k += 16) {
+      const __m256i v0 = prefix8(load_int8x<T>(e + k * w)), v1 = prefix8(load_int8x<T>(e + (k + 8) * w));
+      const __m256i t0 = _mm256_permutevar8x32_epi32(v0, last), t1 = _mm256_permutevar8x32_epi32(v1, last);
+      const __m256i x0 = _mm256_add_epi32(v0, c), x1 = _mm256_add_epi32(v1, _mm256_add_epi32(c, t0));
+      c = _mm256_add_epi32(c, _mm256_add_epi32(t0, t1));
+      _mm256_storeu_pd(out + k, _mm256_add_pd(_mm256_cvtepi32_pd(_mm256_castsi256_si128(x0)), r[0]));
+      _mm256_storeu_pd(out + k + 4, _mm256_add_pd(_mm256_cvtepi32_pd(_mm256_extracti128_si256(x0, 1)), r[1]));
+      _mm256_storeu_pd(out + k + 8, _mm256_add_pd(_mm256_cvtepi32_pd(_mm256_castsi256_si128(x1)), r[2]));
+      _mm256_storeu_pd(out + k + 12, _mm256_add_pd(_mm256_cvtepi32_pd(_mm256_extracti128_si256(x1, 1)), r[3]));
+      if constexpr (Ramp)
+        for (auto& v : r) v = _mm256_add_pd(v, step);
     }
     carry = _mm256_cvtsi256_si32(c);
-    ramp = _mm256_cvtsd_f64(r);
+    ramp = _mm256_cvtsd_f64(r[0]);
   }
   for (; k < n; ++k) {
     carry += residual<T>(e, k);
@@ -375,9 +388,15 @@ void decode_window(int width, const std::uint8_t* e, std::int64_t k0, std::int64
 #ifdef FOGCAL_DECODE_AVX2
   static const bool avx2 = __builtin_cpu_supports("avx2");
   if (avx2) {
-    if (width == 1) decode_window_avx2<std::int8_t>(e, k0, k1, ramp, slope, out);
-    else if (width == 2) decode_window_avx2<std::int16_t>(e, k0, k1, ramp, slope, out);
-    else decode_window_avx2<std::int32_t>(e, k0, k1, ramp, slope, out);
+    if (slope == 0.0) {
+      if (width == 1) decode_window_avx2<std::int8_t, false>(e, k0, k1, ramp, slope, out);
+      else if (width == 2) decode_window_avx2<std::int16_t, false>(e, k0, k1, ramp, slope, out);
+      else decode_window_avx2<std::int32_t, false>(e, k0, k1, ramp, slope, out);
+    } else {
+      if (width == 1) decode_window_avx2<std::int8_t, true>(e, k0, k1, ramp, slope, out);
+      else if (width == 2) decode_window_avx2<std::int16_t, true>(e, k0, k1, ramp, slope, out);
+      else decode_window_avx2<std::int32_t, true>(e, k0, k1, ramp, slope, out);
+    }
     return;
   }
 #endif
@@ -424,7 +443,11 @@ FOGCAL_CLONES void narrow_4(const std::int64_t* x, std::int64_t n, std::int64_t 
 
 CountPhaseStore::CountPhaseStore(std::int64_t memory_values)
     : limit_(std::max<std::int64_t>(1, memory_values) * static_cast<std::int64_t>(sizeof(double))),
-      pending_(static_cast<std::size_t>(kBlock)) {}
+      pending_(static_cast<std::size_t>(kBlock)) {
+  // Reserved, not touched (resident memory grows with what is stored), and never reallocated
+  // while it fills: a reallocation would hold the old and the new part at once.
+  bytes_.reserve(static_cast<std::size_t>(limit_ + 8 * kBlock));
+}
 
 CountPhaseStore::~CountPhaseStore() {
   if (fd_ >= 0) ::close(fd_);
@@ -451,10 +474,13 @@ void CountPhaseStore::encode_block(std::int64_t n) {
   const std::int64_t lo = n > 1 ? range.d_lo : 0, hi = n > 1 ? range.d_hi : 0;
   Block b;
   b.first = x[0];
+  // A slope of 0 where it gives the same width (the common case once the record's trend is out:
+  // the decoder then adds no ramp).
+  auto width_of = [](std::int64_t spread) { return spread <= 127 ? 1 : spread <= 32767 ? 2 : spread <= 2147483647 ? 4 : 8; };
   b.slope = n > 1 ? lo + (hi - lo) / 2 : 0;
+  b.width = width_of(std::max(hi - b.slope, b.slope - lo));
+  if (lo > -(std::int64_t{1} << 62) && hi < (std::int64_t{1} << 62) && width_of(std::max(hi, -lo)) == b.width) b.slope = 0;
   b.at = stored_;
-  const std::int64_t spread = std::max(hi - b.slope, b.slope - lo);
-  b.width = spread <= 127 ? 1 : spread <= 32767 ? 2 : spread <= 2147483647 ? 4 : 8;
   if (b.width < 8) {
     // The decoder's doubles stay exact: the ramp x_0 + t·k within ±2^53 at both ends, and the
     // residuals' prefix sums (x_k less the ramp) within 32 bits (at 1 and 2 bytes they are, in
@@ -483,7 +509,12 @@ void CountPhaseStore::encode_block(std::int64_t n) {
   blocks_.push_back(b);
   stored_ += n * b.width;
   if (stored_ > limit_) {
-    if (fd_ < 0) fd_ = open_temporary();
+    if (fd_ < 0) {  // the memory part is full: to the file with it, and on through a small buffer
+      fd_ = open_temporary();
+      flush_bytes();
+      std::vector<std::uint8_t>().swap(bytes_);
+      bytes_.reserve(kWriteBytes + 8 * kBlock);
+    }
     if (bytes_.size() >= kWriteBytes) flush_bytes();
   }
 }

@@ -278,9 +278,35 @@ void modified_octaves(double* s, std::int64_t valid, int levels, const std::int6
 
 struct Cluster {
   std::int64_t first_offset = 0, last_offset = 0;
-  std::vector<double> buffer;
+  std::vector<double> buffer;    // x_held … x_{held+count−1}, when read through PhaseSource::read
+  std::int64_t held = 0, count = 0;
   const double* base = nullptr;  // x at i0 + first_offset
 };
+
+// The window [begin, begin + len) of a source without data() in c.buffer: a window wider than a
+// block overlaps the next block's, so what it still needs is kept and only the rest is read (the
+// buffer has room for four more blocks before the kept part moves to its front). Far windows
+// (one block wide) are read whole.
+void read_window(const PhaseSource& phase, Cluster& c, std::int64_t begin, std::int64_t len, std::int64_t block) {
+  const std::int64_t width = c.last_offset - c.first_offset + block;  // the widest window
+  const std::int64_t room = width > block ? width + 4 * block : width;
+  if (static_cast<std::int64_t>(c.buffer.size()) < room) c.buffer.resize(static_cast<std::size_t>(room));
+  const std::int64_t end = begin + len, held_end = c.held + c.count;
+  if (c.count > 0 && begin >= c.held && begin < held_end && end >= held_end) {
+    if (end - c.held > room) {  // move the part still needed to the front
+      std::copy(c.buffer.begin() + (begin - c.held), c.buffer.begin() + c.count, c.buffer.begin());
+      c.count = held_end - begin;
+      c.held = begin;
+    }
+    phase.read(held_end, std::span<double>(c.buffer.data() + c.count, static_cast<std::size_t>(end - held_end)));
+    c.count = end - c.held;
+  } else {
+    phase.read(begin, std::span<double>(c.buffer.data(), static_cast<std::size_t>(len)));
+    c.held = begin;
+    c.count = len;
+  }
+  c.base = c.buffer.data() + (begin - c.held);
+}
 
 // What one pass over a range of blocks adds up, per factor.
 struct PartialSums {
@@ -314,7 +340,7 @@ class DeviationPass {
     cluster_of_.resize(offsets_.size());
     for (std::size_t k = 0; k < offsets_.size(); ++k) {
       if (clusters_.empty() || offsets_[k] > clusters_.back().last_offset + L_)
-        clusters_.push_back({offsets_[k], offsets_[k], {}, nullptr});
+        clusters_.push_back({offsets_[k], offsets_[k], {}, 0, 0, nullptr});
       clusters_.back().last_offset = offsets_[k];
       cluster_of_[k] = clusters_.size() - 1;
     }
@@ -388,13 +414,8 @@ class DeviationPass {
           continue;
         }
         const std::int64_t len = std::min(N_, i0 + c.last_offset + L_) - begin;
-        if (whole) {
-          c.base = whole + begin;
-        } else {
-          c.buffer.resize(static_cast<std::size_t>(len));
-          phase_.read(begin, c.buffer);
-          c.base = c.buffer.data();
-        }
+        if (whole) c.base = whole + begin;
+        else read_window(phase_, c, begin, len, L_);
       }
       for (const auto& [f0, g] : chains_) {
         const std::int64_t top = factors_[f0 + g - 1];
