@@ -703,6 +703,21 @@ std::pair<std::vector<std::uint32_t>, std::vector<std::int32_t>> read_axis(const
   return {all_seq, all_counts};
 }
 
+// The same axis, the first `before` frames with read_gyro, the rest with read_gyro_counts (whose
+// chunks' sequence columns are not inflated): the counts of every frame, in order.
+std::vector<std::int32_t> read_counts_after(const RunStore& s, std::int64_t run, std::size_t step, int attempt,
+                                            std::size_t axis, std::size_t before, std::size_t pull) {
+  auto reader = s.read_frames(run, step, attempt);
+  std::vector<std::uint32_t> seq(before);
+  std::vector<std::int32_t> counts(std::max(before, pull));
+  std::vector<std::int32_t> all(counts.begin(), counts.begin() + static_cast<std::ptrdiff_t>(reader->read_gyro(axis, seq, std::span(counts).first(before))));
+  while (const std::size_t n = reader->read_gyro_counts(axis, std::span(counts).first(pull)))
+    all.insert(all.end(), counts.begin(), counts.begin() + static_cast<std::ptrdiff_t>(n));
+  std::vector<std::int32_t> more(1);
+  EXPECT_THROW(reader->read_gyro(axis, seq, more), std::logic_error);
+  return all;
+}
+
 // Frames at the edges of every field: extremes, sign changes, the sequence and the clock wrapping.
 std::vector<wire::probe::DataFrame> edge_frames(std::mt19937_64& rng, std::size_t n) {
   std::vector<wire::probe::DataFrame> out = random_frames(rng, 0xffffff00u, n);
@@ -743,6 +758,11 @@ TEST(RunStore, ColumnChunksRoundTripBitForBit) {
       for (std::size_t k = 0; k < want.size(); ++k) {
         ASSERT_EQ(seq[k], want[k].sequence) << k;
         ASSERT_EQ(counts[k], want[k].gyro[axis]) << k;
+      }
+      for (std::size_t before : {1u, 4096u, 4100u, 20000u}) {  // within the first batch of rows and after it
+        const std::vector<std::int32_t> alone = read_counts_after(*s, id, 0, 0, axis, before, pull);
+        ASSERT_EQ(alone.size(), want.size()) << before;
+        for (std::size_t k = 0; k < want.size(); ++k) ASSERT_EQ(alone[k], want[k].gyro[axis]) << before << " " << k;
       }
     }
   EXPECT_EQ(one_text(path, "SELECT group_concat(DISTINCT encoding) FROM frame_chunks"), "columns");

@@ -222,10 +222,10 @@ bool decode(std::span<const std::uint8_t> blob, std::size_t count, std::vector<D
 bool decode_gyro(std::span<const std::uint8_t> blob, std::size_t axis, std::span<std::uint32_t> sequence,
                  std::span<std::int32_t> gyro) {
   std::array<std::span<const std::uint8_t>, kColumns> s;
-  if (axis > 2 || sequence.size() != gyro.size() || !sections(blob, s)) return false;
+  if (axis > 2 || (!sequence.empty() && sequence.size() != gyro.size()) || !sections(blob, s)) return false;
   thread_local std::vector<std::uint8_t> scratch;
   static_assert(sizeof(std::int32_t) == sizeof(std::uint32_t));
-  return column<std::uint32_t>(s[kSequence], sequence.size(), scratch, sequence.data()) &&
+  return (sequence.empty() || column<std::uint32_t>(s[kSequence], sequence.size(), scratch, sequence.data())) &&
          column<std::uint32_t>(s[kGyro + axis], gyro.size(), scratch, reinterpret_cast<std::uint32_t*>(gyro.data()));
 }
 

@@ -26,7 +26,8 @@ std::vector<std::uint8_t> encode(std::span<const wire::probe::DataFrame> frames)
 bool decode(std::span<const std::uint8_t> blob, std::size_t count, std::vector<wire::probe::DataFrame>& out);
 
 /// Only the sequences and one gyro axis's counts (0 x, 1 y, 2 z) of a chunk of
-/// sequence.size() == gyro.size() frames; false if `blob` is not such a chunk. Thread-safe.
+/// sequence.size() == gyro.size() frames (an empty `sequence`: the counts alone, of gyro.size()
+/// frames); false if `blob` is not such a chunk. Thread-safe.
 bool decode_gyro(std::span<const std::uint8_t> blob, std::size_t axis, std::span<std::uint32_t> sequence,
                  std::span<std::int32_t> gyro);
 

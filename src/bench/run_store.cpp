@@ -978,15 +978,32 @@ class SqliteRunStore final : public RunStore {
     }
     std::size_t read_gyro(std::size_t axis, std::span<std::uint32_t> sequence, std::span<std::int32_t> counts) override {
       if (axis > 2) throw std::out_of_range("read_gyro: axis " + std::to_string(axis) + " is not 0, 1 or 2");
+      if (counts_only_) throw std::logic_error("read_gyro after read_gyro_counts");
       const std::size_t want = std::min(sequence.size(), counts.size());
       std::size_t n = 0;
       while (n < want) {
-        if (at_ == sequence_.size()) {
+        if (at_ == gyro_.size()) {
           if (!next_batch(axis)) break;
           continue;
         }
-        const std::size_t k = std::min(want - n, sequence_.size() - at_);
+        const std::size_t k = std::min(want - n, gyro_.size() - at_);
         std::copy_n(sequence_.begin() + static_cast<std::ptrdiff_t>(at_), k, sequence.begin() + static_cast<std::ptrdiff_t>(n));
+        std::copy_n(gyro_.begin() + static_cast<std::ptrdiff_t>(at_), k, counts.begin() + static_cast<std::ptrdiff_t>(n));
+        n += k;
+        at_ += k;
+      }
+      return n;
+    }
+    std::size_t read_gyro_counts(std::size_t axis, std::span<std::int32_t> counts) override {
+      if (axis > 2) throw std::out_of_range("read_gyro_counts: axis " + std::to_string(axis) + " is not 0, 1 or 2");
+      counts_only_ = true;  // the batches still to come without their sequences
+      std::size_t n = 0;
+      while (n < counts.size()) {
+        if (at_ == gyro_.size()) {
+          if (!next_batch(axis)) break;
+          continue;
+        }
+        const std::size_t k = std::min(counts.size() - n, gyro_.size() - at_);
         std::copy_n(gyro_.begin() + static_cast<std::ptrdiff_t>(at_), k, counts.begin() + static_cast<std::ptrdiff_t>(n));
         n += k;
         at_ += k;
@@ -1053,7 +1070,7 @@ class SqliteRunStore final : public RunStore {
       }
     }
 
-    // One row's sequences and gyro axis into the spans (its count long).
+    // One row's sequences (unless `sequence` is empty) and gyro axis into the spans (its count long).
     void decode_axis(const Row& r, std::size_t axis, std::span<std::uint32_t> sequence, std::span<std::int32_t> gyro) const {
       if (r.encoding == "columns") {
         if (!frame_columns::decode_gyro(r.data, axis, sequence, gyro))
@@ -1063,7 +1080,7 @@ class SqliteRunStore final : public RunStore {
       std::vector<wire::probe::DataFrame> frames;
       decode_frames(r, frames);
       for (std::size_t k = 0; k < frames.size(); ++k) {
-        sequence[k] = frames[k].sequence;
+        if (!sequence.empty()) sequence[k] = frames[k].sequence;
         gyro[k] = frames[k].gyro[axis];
       }
     }
@@ -1077,11 +1094,12 @@ class SqliteRunStore final : public RunStore {
       if (!fetch(threads_ > 1 ? kBatch : 1)) return false;
       std::vector<std::size_t> first(fetched_ + 1, 0);
       for (std::size_t k = 0; k < fetched_; ++k) first[k + 1] = first[k] + rows_[k].count;
-      sequence_.resize(first[fetched_]);
+      sequence_.resize(counts_only_ ? 0 : first[fetched_]);
       gyro_.resize(first[fetched_]);
       auto rows = [&](std::size_t b, std::size_t e) {
         for (std::size_t k = b; k < e; ++k)
-          decode_axis(rows_[k], axis, std::span(sequence_).subspan(first[k], rows_[k].count),
+          decode_axis(rows_[k], axis,
+                      counts_only_ ? std::span<std::uint32_t>() : std::span(sequence_).subspan(first[k], rows_[k].count),
                       std::span(gyro_).subspan(first[k], rows_[k].count));
       };
       if (fetched_ > 1 && threads_ > 1) {
@@ -1110,6 +1128,7 @@ class SqliteRunStore final : public RunStore {
     std::size_t at_ = 0;
     int threads_ = 1;
     bool done_ = false;
+    bool counts_only_ = false;  // read_gyro_counts was called: the sequences are not decoded
   };
 
   int resolve_attempt(std::int64_t run_id, std::size_t step, int attempt) const {
@@ -1521,6 +1540,11 @@ std::size_t FrameReader::read_gyro(std::size_t axis, std::span<std::uint32_t> se
     counts[k] = buffer[k].gyro.at(axis);
   }
   return n;
+}
+
+std::size_t FrameReader::read_gyro_counts(std::size_t axis, std::span<std::int32_t> counts) {
+  std::array<std::uint32_t, 256> sequence;
+  return read_gyro(axis, std::span(sequence).first(std::min(sequence.size(), counts.size())), counts);
 }
 
 std::unique_ptr<RunStore> RunStore::open(const std::string& path) {

@@ -29,7 +29,9 @@ class StoreRecordStream final : public CountStream {
     std::size_t n = 0;
     while (n < out.size() && left_ > 0) {
       if (at_ == have_) {
-        have_ = reader_->read_gyro(channel_, sequence_, counts_);
+        // The sequences only until the record's first frame is found; then the counts alone
+        // (a `columns` chunk's sequence column is not inflated).
+        have_ = started_ ? reader_->read_gyro_counts(channel_, counts_) : reader_->read_gyro(channel_, sequence_, counts_);
         at_ = 0;
         if (have_ == 0) throw InputError(name_ + ": the store holds fewer frames than the record's summary");
       }

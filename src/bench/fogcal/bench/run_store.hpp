@@ -146,6 +146,10 @@ class FrameReader {
   /// smaller span's size; 0 at the end. A reader of `columns` chunks (docs/run-store.md) inflates
   /// those two columns only. A reader is read with read() or with read_gyro(), not both.
   virtual std::size_t read_gyro(std::size_t axis, std::span<std::uint32_t> sequence, std::span<std::int32_t> counts);
+  /// The next frames' counts of the gyro axis alone, from where read_gyro stopped (the same axis),
+  /// up to counts.size(); 0 at the end. A reader of `columns` chunks inflates that one column of
+  /// the chunks still to come. read_gyro is not called after it.
+  virtual std::size_t read_gyro_counts(std::size_t axis, std::span<std::int32_t> counts);
   /// Threads read_gyro may use to inflate chunks (1 unless set; the counts are the same).
   virtual void set_threads(int threads) { (void)threads; }
 };
