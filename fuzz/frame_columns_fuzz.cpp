@@ -9,7 +9,8 @@
 //     it refuses.
 //  3. What decode accepts, encode writes as a chunk that decodes to the same frames.
 //  4. decode_gyro refuses axis 3 and mismatched spans; where decode accepts, decode_gyro accepts
-//     the same blob and returns the same sequences and that axis's gyro counts.
+//     the same blob and returns the same sequences and that axis's gyro counts; so does it with an
+//     empty sequence span (the counts alone).
 #include <array>
 #include <cstdint>
 #include <cstring>
@@ -61,6 +62,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       FUZZ_CHECK(sequence[j] == frames[j].sequence, "decode_gyro's sequence differs from decode's");
       FUZZ_CHECK(gyro[j] == frames[j].gyro[axis], "decode_gyro's gyro counts differ from decode's");
     }
+    std::vector<std::int32_t> alone(count);
+    FUZZ_CHECK(columns::decode_gyro(blob, axis, {}, alone), "decode accepted a chunk whose counts alone decode_gyro refused");
+    FUZZ_CHECK(alone == gyro, "decode_gyro's counts alone differ from its counts with the sequences");
   }
   return 0;
 }
