@@ -412,7 +412,8 @@ struct Scan {
 FOGCAL_CLONES Scan scan_block(const std::int64_t* x, std::int64_t n) {
   Scan r{x[0], x[0], std::numeric_limits<std::int64_t>::max(), std::numeric_limits<std::int64_t>::min()};
   for (std::int64_t k = 1; k < n; ++k) {
-    const std::int64_t d = x[k] - x[k - 1];  // |x| < 2^53 is checked after: no overflow before
+    // Wrapping (unsigned): a block with a value beyond ±2^53 is refused after the scan anyway.
+    const auto d = static_cast<std::int64_t>(static_cast<std::uint64_t>(x[k]) - static_cast<std::uint64_t>(x[k - 1]));
     r.x_lo = x[k] < r.x_lo ? x[k] : r.x_lo;
     r.x_hi = x[k] > r.x_hi ? x[k] : r.x_hi;
     r.d_lo = d < r.d_lo ? d : r.d_lo;
