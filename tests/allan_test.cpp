@@ -124,6 +124,37 @@ TEST(Allan, Chi2QuantilesAndEdf) {
   EXPECT_NEAR(calib::edf_overlapping(calib::PowerLaw::white_fm, 1025, 1), (1536.0 - 2046.0 / 1025.0) * 4.0 / 9.0, 1e-9);
 }
 
+// P(a, x) where a record's shortest τ puts it: a = edf/2 of 10^4 … 10^8, x within ±6σ of a.
+// The series and continued fraction alone needed more terms than their caps there (P(5·10^6,
+// 5·10^6) came out 0.17; the upper bound of ADEV at τ0 of a 10^7-sample record, edf 6.7·10^6, was
+// 1.3·10^-5 too low: half the width above the estimate it should have). References: mpmath at 40 digits (the series Σ x^n/(a+1)…(a+n), summed to 10^-35), not
+// SciPy, whose gammainc errs by up to 2·10^-10 here (1.6·10^-10 at a = 5·10^7, P ≈ 10^-9). The
+// bound: the expansion's next term is below 10^-13 for a ≥ 10^4 (allan.cpp), rounding ~10^-15.
+TEST(Allan, GammaPAndQuantilesForManyDegreesOfFreedom) {
+  struct Case { double a, x, p; };
+  const Case cases[] = {
+      {20000, 19151.472, 5.8372901020549477e-10},   {20000, 19858.579, 0.15865383972100906},
+      {20000, 20000, 0.50094031623374932},          {20000, 20070.711, 0.69208553757890103},
+      {20000, 20141.421, 0.84134614574673688},      {20000, 20848.528, 0.99999999838573464},
+      {100000, 98102.633, 7.834813670706974e-10},   {100000, 99683.772, 0.15865467032091115},
+      {100000, 100000, 0.50042052211036518},        {100000, 100158.114, 0.69174090506135971},
+      {100000, 100316.228, 0.84134532711042452},    {100000, 101897.367, 0.99999999876570072},
+      {7500000, 7483568.323, 9.609983880011058e-10}, {7500000, 7497261.387, 0.15865522977517106},
+      {7500000, 7500000, 0.50004855770806228},      {7500000, 7501369.306, 0.69149454943752941},
+      {7500000, 7502738.613, 0.84134477021289648},  {7500000, 7516431.677, 0.99999999898723049},
+      {50000000, 49957573.593, 9.7660726465967137e-10}, {50000000, 49992928.932, 0.15865524668614235},
+      {50000000, 50000000, 0.50001880631945368},    {50000000, 50003535.534, 0.69147491330969254},
+      {50000000, 50007071.068, 0.84134475331248145}, {50000000, 50042426.407, 0.99999999900334312},
+  };
+  for (const Case& c : cases) EXPECT_NEAR(calib::gamma_p(c.a, c.x), c.p, 1e-13) << "a = " << c.a << ", x = " << c.x;
+  // The quantiles of the ADEV interval at τ0 (ν = 1.5·10^7, 68.3 %) and of a 95 % one (mpmath's
+  // findroot on the same P); relative 10^-12 (a P error of 10^-13 moves them far less).
+  EXPECT_NEAR(calib::chi2_quantile(0.1585, 1.5e7) / 14994519.25996185231, 1.0, 1e-12);
+  EXPECT_NEAR(calib::chi2_quantile(0.8415, 1.5e7) / 15005480.741750244256, 1.0, 1e-12);
+  EXPECT_NEAR(calib::chi2_quantile(0.025, 4e4) / 39447.535201214105145, 1.0, 1e-12);
+  EXPECT_NEAR(calib::chi2_quantile(0.975, 4e4) / 40556.253396926667829, 1.0, 1e-12);
+}
+
 // ---- allantools ----
 
 namespace {

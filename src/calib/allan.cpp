@@ -576,8 +576,51 @@ double edf_overlapping(PowerLaw type, std::int64_t phase_points, std::int64_t m_
   return std::max(edf, 1.0);
 }
 
+namespace {
+// Q(a, x) = 1 − P(a, x) for large a and x near a, by Temme's uniform asymptotic expansion
+// (DLMF 8.12.3–8.12.9): Q = ½ erfc(η √(a/2)) + e^{−aη²/2} / √(2πa) · (c0(η) + c1(η)/a), with
+// λ = x/a, ½η² = λ − 1 − ln λ, η of the sign of λ − 1, and
+//   c0 = 1/(λ−1) − 1/η,   c1 = 1/η³ − 1/(λ−1)³ − 1/(λ−1)² − 1/(12(λ−1)).
+// The next term is c2/a² with |c2| ≲ 0.005 here: below 1e-13 for a ≥ kTemmeA. Near λ = 1 the
+// differences cancel, so c0 and c1 come from their Taylor series in η there (DLMF 8.12.10–8.12.11
+// give the first terms; further ones from the closed forms, checked by the test against SciPy),
+// and ½η² from t − ln(1 + t) summed as a series (t = λ − 1), not as a difference.
+constexpr double kTemmeA = 1e4;
+double gamma_q_temme(double a, double x) {
+  const double t = (x - a) / a;
+  double half_eta2;
+  if (std::abs(t) < 0.1) {  // t²/2 − t³/3 + t⁴/4 − …
+    half_eta2 = 0.0;
+    double power = t * t;
+    for (int k = 2; k < 60; ++k, power *= -t) {
+      const double term = power / k;
+      half_eta2 += term;
+      if (std::abs(term) < 1e-18 * half_eta2) break;
+    }
+  } else {
+    half_eta2 = t - std::log1p(t);
+  }
+  const double eta = std::copysign(std::sqrt(2.0 * half_eta2), t);
+  double c0, c1;
+  if (std::abs(eta) < 2e-3) {
+    c0 = -1.0 / 3.0 + eta * (1.0 / 12.0 + eta * (-2.0 / 135.0 + eta * (1.0 / 864.0)));
+    c1 = -1.0 / 540.0 + eta * (-1.0 / 288.0 + eta * (1.0 / 378.0));
+  } else {
+    const double u = 1.0 / t, v = 1.0 / eta;
+    c0 = u - v;
+    c1 = v * v * v - u * u * u - u * u - u / 12.0;
+  }
+  const double erfc_part = 0.5 * std::erfc(eta * std::sqrt(0.5 * a));
+  return erfc_part + std::exp(-a * half_eta2) / std::sqrt(2.0 * std::numbers::pi * a) * (c0 + c1 / a);
+}
+}  // namespace
+
 double gamma_p(double a, double x) {
   if (x <= 0.0) return 0.0;
+  // The series and the continued fraction below need O(√a) terms near x = a, more than their
+  // caps once a is large (at a = 5·10⁶ the series stopped at P(a, a) = 0.17 instead of 0.50):
+  // there, the uniform expansion. Away from x ≈ a both converge in a few dozen terms.
+  if (a >= kTemmeA && std::abs(x - a) < 0.3 * a) return 1.0 - gamma_q_temme(a, x);
   const double lead = std::exp(a * std::log(x) - x - std::lgamma(a));
   if (x < a + 1.0) {  // series
     double term = 1.0 / a, sum = term;
