@@ -19,6 +19,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <condition_variable>
+#include <deque>
 #include <atomic>
 #include <limits>
 #include <mutex>
@@ -56,15 +57,21 @@ int open_temporary() {
 
 }  // namespace
 
-// A thread that writes one buffer at a time to the file, in the order they are handed over.
+// A thread that writes the buffers handed over to the file, in the order they were handed over.
+// The first is the memory part (written while the parse goes on: writing it where it filled up held
+// that block's join, and with it every other parsing thread, for as long as 16 MB take to write);
+// then buffers of kPending, reused once written.
 struct SpillStore::Writer {
   std::mutex mutex;
   std::condition_variable changed;
-  std::vector<double> job;  // being written while `busy`
-  bool busy = false, done = false;
-  std::exception_ptr error;
+  std::deque<std::vector<double>> jobs;    // handed over, not yet written; the front is being written
+  std::vector<std::vector<double>> spare;  // written buffers of kPending, for the next ones
+  bool done = false;
+  std::exception_ptr error;  // the first failed write (later jobs are dropped)
   std::thread thread;
 };
+
+constexpr std::size_t kMaxQueued = 4;  // buffers waiting for the writer before an append waits
 
 SpillStore::SpillStore(std::int64_t memory_values, bool background_writes)
     : limit_(std::max<std::int64_t>(1, memory_values)) {
@@ -101,51 +108,67 @@ void SpillStore::write_all(const std::vector<double>& values) {
   }
 }
 
+void SpillStore::start_writer() {
+  writer_->thread = std::thread([w = writer_.get(), this] {
+    std::unique_lock<std::mutex> lock(w->mutex);
+    for (;;) {
+      w->changed.wait(lock, [&] { return !w->jobs.empty() || w->done; });
+      if (w->jobs.empty()) return;
+      const std::vector<double>& job = w->jobs.front();  // a deque's push_back keeps references
+      const bool write = !w->error;
+      std::exception_ptr failed;
+      lock.unlock();
+      try {
+        if (write) write_all(job);
+      } catch (...) {
+        failed = std::current_exception();
+      }
+      lock.lock();
+      if (failed) w->error = failed;
+      std::vector<double> written = std::move(w->jobs.front());
+      w->jobs.pop_front();
+      w->changed.notify_all();
+      if (written.capacity() <= kPending) {
+        written.clear();
+        w->spare.push_back(std::move(written));
+      } else {  // the memory part: freed, outside the lock
+        lock.unlock();
+        written = std::vector<double>();
+        lock.lock();
+      }
+    }
+  });
+}
+
 void SpillStore::wait_for_writer() {
   std::unique_lock<std::mutex> lock(writer_->mutex);
-  writer_->changed.wait(lock, [&] { return !writer_->busy; });
+  writer_->changed.wait(lock, [&] { return writer_->jobs.empty(); });
   if (writer_->error) std::rethrow_exception(std::exchange(writer_->error, nullptr));
 }
 
 void SpillStore::make_room() {
-  if (fd_ < 0) {  // the memory part is full: spill it and go on through a smaller buffer
+  const bool first = fd_ < 0;  // the memory part is full: spill it and go on through smaller buffers
+  if (first) {
     fd_ = open_temporary();
-    write_all(buffer_);
-    std::vector<double>().swap(buffer_);
-    buffer_.reserve(kPending);
-    if (writer_)
-      writer_->thread = std::thread([w = writer_.get(), this] {
-        std::unique_lock<std::mutex> lock(w->mutex);
-        for (;;) {
-          w->changed.wait(lock, [&] { return w->busy || w->done; });
-          if (!w->busy) return;
-          lock.unlock();
-          try {
-            write_all(w->job);
-          } catch (...) {
-            lock.lock();
-            w->error = std::current_exception();
-            w->busy = false;
-            w->changed.notify_all();
-            continue;
-          }
-          lock.lock();
-          w->busy = false;
-          w->changed.notify_all();
-        }
-      });
-    return;
+    if (writer_) start_writer();
   }
   if (!writer_) {
     write_all(buffer_);
+    if (first) std::vector<double>().swap(buffer_);
     buffer_.clear();
+    buffer_.reserve(kPending);
     return;
   }
-  wait_for_writer();  // hand the full buffer over, take the written one back
-  {
-    std::lock_guard<std::mutex> lock(writer_->mutex);
-    std::swap(writer_->job, buffer_);
-    writer_->busy = true;
+  {  // hand the full buffer over, take a written one back
+    std::unique_lock<std::mutex> lock(writer_->mutex);
+    writer_->changed.wait(lock, [&] { return writer_->jobs.size() < kMaxQueued || writer_->error; });
+    if (writer_->error) std::rethrow_exception(std::exchange(writer_->error, nullptr));
+    writer_->jobs.push_back(std::move(buffer_));
+    buffer_ = std::vector<double>();
+    if (!writer_->spare.empty()) {
+      buffer_ = std::move(writer_->spare.back());
+      writer_->spare.pop_back();
+    }
   }
   writer_->changed.notify_all();
   buffer_.clear();

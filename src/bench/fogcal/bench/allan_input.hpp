@@ -49,7 +49,8 @@ class SpillStore final : public PhaseStore {
  private:
   void make_room();
   void write_all(const std::vector<double>& values);
-  void wait_for_writer();  // the background write under way finished (rethrows its error)
+  void start_writer();     // the background writer's thread, from the first spill on
+  void wait_for_writer();  // everything handed over is written (rethrows a write's error)
   void stop_writer();      // the background writer's thread ended
   std::int64_t limit_;
   std::int64_t size_ = 0;
