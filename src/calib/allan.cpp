@@ -1,13 +1,12 @@
 // Overlapping and modified Allan variance in one blocked pass; EDF, χ² intervals. docs/allan.md.
 #include "fogcal/calib/allan.hpp"
+#include "parallel_for.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <exception>
 #include <limits>
 #include <numbers>
-#include <thread>
 #include <tuple>
 #include <utility>
 #include <stdexcept>
@@ -355,6 +354,33 @@ class DeviationPass {
   }
 
   std::int64_t blocks() const { return (N_ - 2 + L_ - 1) / L_; }
+
+  /// Where `ranges` ranges of blocks begin (and, last, blocks()), so that each holds about the same
+  /// work: a block late in the record has no terms of the largest factors (i0 ≥ N − 2m), so equal
+  /// numbers of blocks left the first range with the most. The work of a block is counted per
+  /// factor with terms in it, a far MDEV factor as four ADEV ones (its running sum reads four
+  /// streams where a chain of up to four ADEV factors shares its streams; by perf).
+  std::vector<std::int64_t> range_starts(int ranges) const {
+    const std::int64_t B = blocks();
+    std::vector<double> cumulative(static_cast<std::size_t>(B) + 1, 0.0);
+    for (std::int64_t b = 0; b < B; ++b) {
+      const std::int64_t i0 = b * L_;
+      double work = 0.0;
+      for (std::size_t f = 0; f < factors_.size(); ++f) {
+        if (N_ - 2 * factors_[f] - i0 > 0) work += 1.0;
+        if (modified_ && static_cast<int>(f) >= near_ && N_ - 3 * factors_[f] - i0 > 0) work += 4.0;
+      }
+      cumulative[static_cast<std::size_t>(b) + 1] = cumulative[static_cast<std::size_t>(b)] + work;
+    }
+    std::vector<std::int64_t> starts{0};
+    for (int t = 1; t < ranges; ++t) {
+      const double share = cumulative.back() * t / ranges;
+      const auto at = std::lower_bound(cumulative.begin(), cumulative.end(), share) - cumulative.begin();
+      starts.push_back(std::clamp<std::int64_t>(at, starts.back(), B));
+    }
+    starts.push_back(B);
+    return starts;
+  }
   std::int64_t near_blocks() const { return near_ > 0 ? (N_ - 3 + L_near_) / L_near_ : 0; }
   int near() const { return near_; }
 
@@ -371,20 +397,28 @@ class DeviationPass {
 
  private:
   // W_j = Σ_{i=j}^{j+m−1} d_i, read in chunks (bounded memory): where a range's running sum starts.
+  // A source with data() is read in place (a copy through read() cost as much as the sums).
   double window_sum(std::int64_t j, std::int64_t m) const {
+    const double* whole = phase_.data();
     std::vector<double> a, b, c;
     long double s = 0.0L;
     for (std::int64_t i0 = j; i0 < j + m; i0 += L_) {
-      const auto n = static_cast<std::size_t>(std::min(L_, j + m - i0));
-      a.resize(n);
-      b.resize(n);
-      c.resize(n);
-      phase_.read(i0, a);
-      phase_.read(i0 + m, b);
-      phase_.read(i0 + 2 * m, c);
+      const std::int64_t n = std::min(L_, j + m - i0);
+      const double *pa = whole + i0, *pb = whole + i0 + m, *pc = whole + i0 + 2 * m;
+      if (!whole) {
+        for (auto* v : {&a, &b, &c}) v->resize(static_cast<std::size_t>(n));
+        phase_.read(i0, a);
+        phase_.read(i0 + m, b);
+        phase_.read(i0 + 2 * m, c);
+        pa = a.data();
+        pb = b.data();
+        pc = c.data();
+      }
       double chunk = 0.0;  // chunks summed in double, the chunks in long double
-      for (std::size_t i = 0; i < n; ++i) chunk += (c[i] - 2.0 * b[i]) + a[i];
+      for (std::int64_t i = 0; i < n; ++i) chunk += (pc[i] - 2.0 * pb[i]) + pa[i];
       s += chunk;
+      if (whole)
+        for (const std::int64_t lag : {std::int64_t{0}, m, 2 * m}) phase_.release(i0 + lag, n);
     }
     return static_cast<double>(s);
   }
@@ -503,25 +537,12 @@ AllanResult allan_deviation(const PhaseSource& phase, std::span<const std::int64
   // range order, so a thread count gives the same result every time.
   const std::int64_t blocks = pass.blocks(), near_blocks = pass.near_blocks();
   const int threads = static_cast<int>(std::clamp<std::int64_t>(o.threads, 1, std::max<std::int64_t>(1, blocks / 4)));
+  const std::vector<std::int64_t> starts = pass.range_starts(threads);
   std::vector<PartialSums> parts(static_cast<std::size_t>(threads));
-  std::vector<std::exception_ptr> failed(static_cast<std::size_t>(threads));
-  {
-    std::vector<std::jthread> pool;
-    for (int t = 0; t < threads; ++t) {
-      auto job = [&, t] {
-        try {
-          parts[static_cast<std::size_t>(t)] = pass.run(blocks * t / threads, blocks * (t + 1) / threads,
-                                                        near_blocks * t / threads, near_blocks * (t + 1) / threads);
-        } catch (...) {  // a source's read error: rethrown once every thread has finished
-          failed[static_cast<std::size_t>(t)] = std::current_exception();
-        }
-      };
-      if (t + 1 < threads) pool.emplace_back(job);
-      else job();
-    }
-  }
-  for (const std::exception_ptr& e : failed)
-    if (e) std::rethrow_exception(e);
+  detail::parallel_for(parts.size(), threads, [&](std::size_t i) {  // a source's read error is rethrown
+    const auto t = static_cast<std::int64_t>(i);
+    parts[i] = pass.run(starts[i], starts[i + 1], near_blocks * t / threads, near_blocks * (t + 1) / threads);
+  });
   const double tau0 = o.sample_period, s2 = o.phase_scale * o.phase_scale;
   for (std::size_t f = 0; f < factors.size(); ++f) {
     const std::int64_t m = factors[f];
@@ -693,15 +714,16 @@ std::pair<double, double> chi2_interval(double var, double edf, double confidenc
 }
 }  // namespace
 
-void attach_confidence(AllanResult& r, const model::GyroNoise& model) {
+void attach_confidence(AllanResult& r, const model::GyroNoise& model, const AvarCovariance* covariance) {
   const bool have_model = model.quantization > 0.0 || model.angle_random_walk > 0.0 || model.bias_instability > 0.0 ||
                           model.rate_random_walk > 0.0 || model.rate_ramp > 0.0;
   // AVAR: with a model, edf = 2σ⁴/var(σ̂²) from the exact Gaussian variance of the mixture
   // (AvarCovariance's diagonal, which includes the correlation between the terms' parts); without
   // one, SP 1065's white FM.
-  std::vector<double> var;
-  if (have_model) var = AvarCovariance(r, true).variances(model);
   const std::size_t n = r.points.size();
+  std::vector<double> var;
+  if (have_model)
+    var = covariance && covariance->size() == n ? covariance->variances(model) : AvarCovariance(r, true).variances(model);
   for (std::size_t i = 0; i < n; ++i) {
     AllanPoint& p = r.points[i];
     const double level = model::allan_variance(model, p.tau);

@@ -15,6 +15,7 @@
 #include <utility>
 
 #include "fogcal/calib/allan.hpp"
+#include "parallel_for.hpp"
 
 namespace fogcal::calib {
 
@@ -89,7 +90,7 @@ std::size_t AvarCovariance::pair(std::size_t i, std::size_t j) const {
   return i * n_ - i * (i - 1) / 2 + (j - i);  // row-major upper triangle
 }
 
-AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only)
+AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only, int threads)
     : n_(r.points.size()), diagonal_only_(diagonal_only) {
   const double tau0 = r.sample_period;
   const double type_scale[kTypes] = {1.0, tau0, tau0 * tau0, tau0 * tau0 * tau0};
@@ -97,9 +98,11 @@ AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only)
   G_.assign(pairs * kTypes * kTypes, 0.0);
   g_.assign(pairs * kTypes, 0.0);
   for (const AllanPoint& p : r.points) tau_.push_back(p.tau);
-  std::vector<std::int64_t> nodes;
-  std::vector<double> weights;
-  for (std::size_t i = 0; i < n_; ++i)
+  // One job per row i (pairs (i, j ≥ i)); each pair is written to its own place, so the result
+  // does not depend on the threads.
+  detail::parallel_for(n_, threads, [&](std::size_t i) {
+    std::vector<std::int64_t> nodes;
+    std::vector<double> weights;
     for (std::size_t j = i; j < (diagonal_only ? i + 1 : n_); ++j) {
       // a: the smaller factor (its second difference is taken first), b: the larger.
       const AllanPoint& A = r.points[r.points[i].m <= r.points[j].m ? i : j];
@@ -142,6 +145,7 @@ AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only)
         for (int b = 0; b < kTypes; ++b) G_[(e * kTypes + a) * kTypes + b] = 2.0 * (a <= b ? G[a][b] : G[b][a]) / norm;
       }
     }
+  });
 }
 
 double AvarCovariance::element(std::size_t e, const model::GyroNoise& n) const {

@@ -83,7 +83,9 @@ AllanResult fitted_points(const AllanResult& all) {
 }
 }  // namespace
 
-AvarCovariance fit_covariance(const AllanResult& result) { return AvarCovariance(fitted_points(result)); }
+AvarCovariance fit_covariance(const AllanResult& result, int threads) {
+  return AvarCovariance(fitted_points(result), false, threads);
+}
 
 NoiseFit fit_noise_terms(AllanResult& all, int max_iterations, bool nonnegative, const AvarCovariance* prepared) {
   AllanResult r = fitted_points(all);
@@ -102,13 +104,12 @@ NoiseFit fit_noise_terms(AllanResult& all, int max_iterations, bool nonnegative,
 
   // Whitening W with WᵀW = Σ⁻¹: the GLS problem min ‖W(Ac − b)‖² becomes an ordinary NNLS.
   Eigen::MatrixXd W;
-  auto whiten_diagonal = [&] {  // first pass: var(σ̂²) = 2σ̂⁴/edf, white-FM EDF
-    attach_confidence(r, model::GyroNoise{});
+  auto whiten_diagonal = [&] {  // first pass: var(σ̂²) = 2σ̂⁴/edf, white-FM EDF (attach_confidence's without a model)
     W = Eigen::MatrixXd::Zero(n, n);
     for (Eigen::Index i = 0; i < n; ++i) {
       const AllanPoint& p = r.points[static_cast<std::size_t>(i)];
       const double level = p.avar > 0.0 ? p.avar : std::numeric_limits<double>::min();
-      W(i, i) = 1.0 / (level * std::sqrt(2.0 / p.edf));
+      W(i, i) = 1.0 / (level * std::sqrt(2.0 / edf_overlapping(PowerLaw::white_fm, r.phase_points, p.m)));
     }
   };
   auto whiten_model = [&](const model::GyroNoise& m) {
@@ -142,7 +143,7 @@ NoiseFit fit_noise_terms(AllanResult& all, int max_iterations, bool nonnegative,
     current = from_squares(sol.c);
     if (converged) break;
   }
-  attach_confidence(all, current);
+  attach_confidence(all, current, &covariance);  // the same points when `all` has no more than the fit's
 
   // Covariance of the squares: (AᵀΣ⁻¹A)⁻¹ on the free terms, at the final model; for a term at
   // zero, its variance in the fit with all five free (a 1σ upper limit). If the model is rejected

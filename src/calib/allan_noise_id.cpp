@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "fogcal/calib/allan.hpp"
+#include "parallel_for.hpp"
 
 namespace fogcal::calib {
 
@@ -91,13 +92,14 @@ std::string noise_type_name(int alpha) {
   }
 }
 
-void identify_noise(const PhaseSource& phase, AllanResult& result, std::int64_t max_points) {
+void identify_noise(const PhaseSource& phase, AllanResult& result, std::int64_t max_points, int threads) {
   constexpr int kMaxDifferences = 2;  // for the Allan variances (d = 2 of the estimator)
-  for (AllanPoint& p : result.points) {
+  detail::parallel_for(result.points.size(), threads, [&](std::size_t i) {
+    AllanPoint& p = result.points[i];
     p.noise = NoiseType{};
     std::vector<double> z = decimated(phase, p.m, std::max<std::int64_t>(max_points, kMinNoiseIdPoints));
     p.noise.points = static_cast<std::int64_t>(z.size());
-    if (p.noise.points < kMinNoiseIdPoints) continue;
+    if (p.noise.points < kMinNoiseIdPoints) return;
     remove_quadratic(z);
     for (int d = 0;; ++d) {
       const double r1 = lag1_autocorrelation(z);
@@ -113,7 +115,7 @@ void identify_noise(const PhaseSource& phase, AllanResult& result, std::int64_t 
       for (std::size_t n = 0; n + 1 < z.size(); ++n) z[n] = z[n + 1] - z[n];  // numpy.diff
       z.pop_back();
     }
-  }
+  });
 }
 
 }  // namespace fogcal::calib

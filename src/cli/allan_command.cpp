@@ -434,8 +434,10 @@ int run(const AllanArguments& a) {
   d.confidence = st.confidence;
   d.threads = st.threads;
 
-  // The fit's covariance needs only the factors, N and τ0, and the PSD (--json) only the phase:
-  // both run beside the deviations.
+  // The deviations on every thread first; then the fit's covariance (it needs only the factors, N
+  // and τ0), the noise types and the PSD (--json), each shared among the threads too. (Run beside
+  // the deviations, the covariance left one of their two ranges behind: a tenth of the wall time.)
+  calib::AllanResult r = calib::allan_deviation(*in.phase, m, d);
   calib::AllanResult skeleton;
   skeleton.phase_points = in.samples + 1;
   skeleton.sample_period = tau0;
@@ -452,21 +454,21 @@ int run(const AllanArguments& a) {
                                     [](const auto& x, const auto& y) { return x.m == y.m; }),
                         skeleton.points.end());
   if (skeleton.points.empty()) throw bench::InputError(a.input + ": too few samples for any τ");
-  const auto policy = st.threads > 1 ? std::launch::async : std::launch::deferred;
-  auto covariance = std::async(policy, [&skeleton] { return calib::fit_covariance(skeleton); });
-  auto psd = std::async(a.json && st.threads > 1 ? std::launch::async : std::launch::deferred,
-                        [&] { return a.json ? calib::welch_psd(*in.phase, tau0, in.phase_scale, 0, kPsdSegments) : calib::Psd{}; });
-
-  calib::AllanResult r = calib::allan_deviation(*in.phase, m, d);
-  calib::identify_noise(*in.phase, r);
-  const calib::AvarCovariance prepared = covariance.get();
+  auto psd_job = std::async(a.json && st.threads > 1 ? std::launch::async : std::launch::deferred,
+                            [&] { return a.json ? calib::welch_psd(*in.phase, tau0, in.phase_scale, 0, kPsdSegments) : calib::Psd{}; });
+  const calib::AvarCovariance prepared = calib::fit_covariance(skeleton, st.threads);
+  calib::identify_noise(*in.phase, r, std::int64_t{1} << 16, st.threads);
+  const calib::Psd psd = psd_job.get();
+  // The phase is done with: its temporary file's pages are freed on a thread of their own while
+  // the fit runs and the output is written.
+  std::jthread release_phase([phase = std::move(in.phase)]() mutable { phase.reset(); });
   const calib::NoiseFit fit = calib::fit_noise_terms(r, 12, true, &prepared);
   const std::string warning = fit_warning(fit);
   if (!warning.empty()) std::fprintf(stderr, "fogcal: warning: %s: %s\n", a.input.c_str(), warning.c_str());
 
   if (!a.csv.empty()) bench::write_file_atomically(a.csv, csv_text(r, fit, *st.out));
   if (!a.svg.empty()) bench::write_file_atomically(a.svg, svg_text(r, fit, a.input + " [" + in.column + "]", *st.out, d.modified));
-  if (a.json) std::cout << json_output(a, st, in, r, fit, psd.get(), d.modified).dump(2) << "\n";
+  if (a.json) std::cout << json_output(a, st, in, r, fit, psd, d.modified).dump(2) << "\n";
   else print_table(a, st, in, r, fit, d.modified);
   return 0;
 }

@@ -13,7 +13,10 @@
 
 namespace fogcal::calib {
 
-/// Random-access phase (angle) samples x_0 … x_{n−1}, one sample period apart.
+class AvarCovariance;
+
+/// Random-access phase (angle) samples x_0 … x_{n−1}, one sample period apart. read() and release()
+/// may be called from several threads at once (the analyses share their work among threads).
 class PhaseSource {
  public:
   virtual ~PhaseSource() = default;
@@ -127,7 +130,9 @@ double chi2_quantile(double p, double dof);
 /// Fills edf and the χ² interval of every point, with the EDF of a mix of noise types
 /// (`model` is the identified noise: each τ's EDF combines the types by their share of σ²);
 /// likewise mdev_edf and the MDEV interval from the types' shares of Mod σ² when mvar > 0.
-void attach_confidence(AllanResult& result, const model::GyroNoise& model);
+/// `covariance`: an AvarCovariance of the same points, whose variances are then used instead of
+/// being computed again (one of another size is not used).
+void attach_confidence(AllanResult& result, const model::GyroNoise& model, const AvarCovariance* covariance = nullptr);
 
 // ---- Covariance of the σ̂²(τ) between τ ----
 
@@ -140,8 +145,9 @@ void attach_confidence(AllanResult& result, const model::GyroNoise& model);
 class AvarCovariance {
  public:
   /// `diagonal_only`: only the variances (O(points) instead of O(points²)); at() then has zeros
-  /// off the diagonal.
-  explicit AvarCovariance(const AllanResult& result, bool diagonal_only = false);
+  /// off the diagonal. `threads`: the pairs of τ are shared among that many threads (the same
+  /// result for any number).
+  explicit AvarCovariance(const AllanResult& result, bool diagonal_only = false, int threads = 1);
   /// n×n, row-major, (rad/s)⁴, n = result.points.size().
   std::vector<double> at(const model::GyroNoise& noise) const;
   /// The n variances only.
@@ -198,8 +204,9 @@ inline constexpr double kFitRejection = 0.01;
 /// the record length and τ0, so it can be built while the deviations are computed).
 NoiseFit fit_noise_terms(AllanResult& result, int max_iterations = 12, bool nonnegative = true,
                          const AvarCovariance* prepared = nullptr);
-/// The covariance fit_noise_terms uses for these points (m, τ, terms and τ0 are all it reads).
-AvarCovariance fit_covariance(const AllanResult& result);
+/// The covariance fit_noise_terms uses for these points (m, τ, terms and τ0 are all it reads), on
+/// `threads` threads.
+AvarCovariance fit_covariance(const AllanResult& result, int threads = 1);
 
 // ---- Noise type per τ ----
 
@@ -207,7 +214,9 @@ AvarCovariance fit_covariance(const AllanResult& result);
 std::string noise_type_name(int alpha);
 /// Fills every point's `noise`. At most `max_points` decimated points per τ (the record's start:
 /// m·max_points samples), which bounds the cost and the memory; δ's standard error is then
-/// ≈ 1/√max_points, far below the 0.25 between types.
-void identify_noise(const PhaseSource& phase, AllanResult& result, std::int64_t max_points = std::int64_t{1} << 16);
+/// ≈ 1/√max_points, far below the 0.25 between types. `threads`: the τ are shared among that many
+/// threads (the phase is read from all of them at once; the same result for any number).
+void identify_noise(const PhaseSource& phase, AllanResult& result, std::int64_t max_points = std::int64_t{1} << 16,
+                    int threads = 1);
 
 }  // namespace fogcal::calib
