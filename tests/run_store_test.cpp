@@ -834,6 +834,63 @@ TEST(RunStore, DamagedColumnChunkIsRefused) {
   }
 }
 
+// On two threads a gyro axis is read a batch of 32 rows at a time, each batch decoded by the
+// reader's worker and the reading thread while the next batch is fetched: every frame's count and
+// sequence in order, as on one thread, across batch boundaries (75 rows: two whole batches and a
+// short one); a damaged row decoded on either thread, in the first batch or a prefetched one, is
+// refused as a corrupt store.
+TEST(RunStore, GyroBatchesReadOnTwoThreadsAsOnOne) {
+  TempDir d;
+  const std::string path = d.file("runs.db");
+  std::mt19937_64 rng(15);
+  std::int64_t id = 0;
+  std::vector<wire::probe::DataFrame> want;
+  {
+    auto s = RunStore::open(path);
+    id = s->begin_run(sample_header(1));
+    for (int row = 0; row < 75; ++row) {
+      const std::vector<wire::probe::DataFrame> f = random_frames(rng, static_cast<std::uint32_t>(want.size()), row == 40 ? 17 : 4096);
+      s->append_frames(id, 0, 0, f);
+      want.insert(want.end(), f.begin(), f.end());
+    }
+  }
+  ASSERT_EQ(one_text(path, "SELECT count(*) FROM frame_chunks"), "75");
+  auto s = RunStore::open_existing(path);
+  for (int threads : {1, 2})
+    for (std::size_t pull : {1000u, 200000u}) {
+      auto reader = s->read_frames(id, 0, 0);
+      reader->set_threads(threads);
+      std::vector<std::uint32_t> seq(pull);
+      std::vector<std::int32_t> counts(pull);
+      std::vector<std::uint32_t> got_seq;
+      std::vector<std::int32_t> got;
+      const std::size_t first = reader->read_gyro(2, seq, counts);  // the first batch with its sequences
+      got_seq.assign(seq.begin(), seq.begin() + static_cast<std::ptrdiff_t>(first));
+      got.assign(counts.begin(), counts.begin() + static_cast<std::ptrdiff_t>(first));
+      while (const std::size_t n = reader->read_gyro_counts(2, counts))
+        got.insert(got.end(), counts.begin(), counts.begin() + static_cast<std::ptrdiff_t>(n));
+      ASSERT_EQ(got.size(), want.size()) << threads << " " << pull;
+      for (std::size_t k = 0; k < want.size(); ++k) ASSERT_EQ(got[k], want[k].gyro[2]) << threads << " " << k;
+      for (std::size_t k = 0; k < got_seq.size(); ++k) ASSERT_EQ(got_seq[k], want[k].sequence) << k;
+      EXPECT_THROW(reader->read(std::span<wire::probe::DataFrame>()), std::logic_error);
+    }
+  for (int damaged : {3, 31, 32, 50, 74}) {  // first batch (either half), second batch's first row, the prefetched batches
+    TempDir copy_dir;
+    const std::string copy = copy_dir.file("copy.db");
+    fs::copy_file(path, copy);
+    sqlite3* db = open_db(copy);
+    exec_sql(db, "UPDATE frame_chunks SET data = substr(data, 1, length(data) - 1) WHERE id = (SELECT id FROM frame_chunks "
+                 "ORDER BY id LIMIT 1 OFFSET " + std::to_string(damaged) + ")");
+    sqlite3_close(db);
+    auto c = RunStore::open_existing(copy);
+    auto reader = c->read_frames(id, 0, 0);
+    reader->set_threads(2);
+    std::vector<std::int32_t> counts(100000);
+    EXPECT_NE(error_of([&] { while (reader->read_gyro_counts(2, counts) > 0) {} }).find(copy + ": corrupt run store"), std::string::npos)
+        << damaged;
+  }
+}
+
 // Makes a store what an older fogcal wrote: version 4 (`zlib` frame chunks, no `columns`), version 3
 // (also no runs.probe_type), version 2 (fogcal 0.1 with solutions and uploads: `steps` without
 // stations, no attitude frames, no verifications) or version 1 (neither solutions nor uploads).

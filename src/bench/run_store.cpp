@@ -11,7 +11,11 @@
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
-#include <future>
+#include <atomic>
+#include <condition_variable>
+#include <functional>
+#include <mutex>
+#include <thread>
 #include <limits>
 #include <type_traits>
 #include <variant>
@@ -967,13 +971,18 @@ class SqliteRunStore final : public RunStore {
              "WHERE run = ?1 AND step = ?2 AND attempt = ?3 ORDER BY id") {
       s_.bind(1, run_id).bind(2, static_cast<std::int64_t>(step)).bind(3, std::int64_t{attempt});
     }
+    ~Reader() override { stop_worker(); }
+    Reader(const Reader&) = delete;
+    Reader& operator=(const Reader&) = delete;
+
     std::size_t read(std::span<wire::probe::DataFrame> out) override {
+      if (gyro_started_) throw std::logic_error("read after read_gyro");
       std::size_t n = 0;
       while (n < out.size()) {
         if (at_ == chunk_.size()) {
           chunk_.clear();
           at_ = 0;
-          if (!fetch(1)) break;
+          if (fetch(rows_, 1) == 0) break;
           decode_frames(rows_[0], chunk_);
           continue;
         }
@@ -1028,16 +1037,16 @@ class SqliteRunStore final : public RunStore {
     };
     static constexpr std::size_t kBatch = 32;  // rows a gyro batch inflates (≤ 131 072 frames, 1 MB decoded)
 
-    // Up to `rows` more rows into rows_ (their number in fetched_); false at the end.
-    bool fetch(std::size_t rows) {
-      if (rows_.size() < rows) rows_.resize(rows);
-      fetched_ = 0;
-      while (fetched_ < rows && !done_) {
+    // Up to `rows` more rows into `into`; their number (0 at the end).
+    std::size_t fetch(std::vector<Row>& into, std::size_t rows) {
+      if (into.size() < rows) into.resize(rows);
+      std::size_t fetched = 0;
+      while (fetched < rows && !done_) {
         if (!s_.step()) {
           done_ = true;  // (a finished statement is not stepped again: it would start over)
           break;
         }
-        Row& r = rows_[fetched_++];
+        Row& r = into[fetched++];
         r.count = static_cast<std::size_t>(s_.integer(0));
         r.encoding = s_.text(1);
         const auto raw_bytes = static_cast<std::size_t>(s_.integer(2));
@@ -1045,7 +1054,7 @@ class SqliteRunStore final : public RunStore {
         const auto data = s_.blob(3);
         r.data.assign(data.begin(), data.end());
       }
-      return fetched_ > 0;
+      return fetched;
     }
 
     // Every frame of a row, appended to out.
@@ -1093,43 +1102,111 @@ class SqliteRunStore final : public RunStore {
       }
     }
 
-    // The next batch of rows' sequences and gyro axis into sequence_, gyro_: the rows split
-    // between this thread and another when there are threads for it (the result is the same).
+    // The next batch of rows' sequences and gyro axis into sequence_, gyro_. With threads, a
+    // worker of this reader's own decodes the batch's rows while this thread fetches the next
+    // batch from SQLite, then helps it with the rows left (each row taken once, by either: the
+    // result is the same). Fetching, then decoding two halves on a thread started per batch had
+    // the stream waiting on one or the other most of the time (0.8 s for 10^8 frames, 55 % busy).
     bool next_batch(std::size_t axis) {
+      gyro_started_ = true;
       sequence_.clear();
       gyro_.clear();
       at_ = 0;
-      if (!fetch(threads_ > 1 ? kBatch : 1)) return false;
+      const bool parallel = threads_ > 1;
+      if (prefetched_ > 0) {  // fetched by the last call, as it decoded
+        std::swap(rows_, next_rows_);
+        fetched_ = std::exchange(prefetched_, 0);
+      } else {
+        fetched_ = fetch(rows_, parallel ? kBatch : 1);
+      }
+      if (fetched_ == 0) return false;
       std::vector<std::size_t> first(fetched_ + 1, 0);
       for (std::size_t k = 0; k < fetched_; ++k) first[k + 1] = first[k] + rows_[k].count;
       sequence_.resize(counts_only_ ? 0 : first[fetched_]);
       gyro_.resize(first[fetched_]);
-      auto rows = [&](std::size_t b, std::size_t e) {
-        for (std::size_t k = b; k < e; ++k)
-          decode_axis(rows_[k], axis,
-                      counts_only_ ? std::span<std::uint32_t>() : std::span(sequence_).subspan(first[k], rows_[k].count),
-                      std::span(gyro_).subspan(first[k], rows_[k].count));
+      auto row = [this, &first, axis](std::size_t k) {
+        decode_axis(rows_[k], axis,
+                    counts_only_ ? std::span<std::uint32_t>() : std::span(sequence_).subspan(first[k], rows_[k].count),
+                    std::span(gyro_).subspan(first[k], rows_[k].count));
       };
-      if (fetched_ > 1 && threads_ > 1) {
-        const std::size_t half = fetched_ / 2;
-        auto other = std::async(std::launch::async, rows, half, fetched_);
-        try {
-          rows(0, half);
-        } catch (...) {
-          other.wait();
-          throw;
-        }
-        other.get();
-      } else {
-        rows(0, fetched_);
+      if (!parallel) {
+        for (std::size_t k = 0; k < fetched_; ++k) row(k);
+        return true;
       }
+      Worker& w = worker();
+      std::atomic<std::size_t> next{0};
+      auto rows_left = [&] {
+        for (std::size_t k = next++; k < fetched_; k = next++) row(k);
+      };
+      {
+        std::lock_guard<std::mutex> lock(w.mutex);
+        w.job = rows_left;
+        w.error = nullptr;
+      }
+      w.changed.notify_all();
+      std::exception_ptr mine;
+      try {
+        prefetched_ = fetch(next_rows_, kBatch);
+        rows_left();
+      } catch (...) {
+        mine = std::current_exception();
+        next = fetched_;  // the worker takes no more rows
+      }
+      std::unique_lock<std::mutex> lock(w.mutex);
+      w.changed.wait(lock, [&] { return !w.job; });
+      if (mine) std::rethrow_exception(mine);
+      if (w.error) std::rethrow_exception(w.error);
       return true;
+    }
+
+    // The thread that decodes rows beside the reader's: one job at a time, cleared when done.
+    struct Worker {
+      std::mutex mutex;
+      std::condition_variable changed;
+      std::function<void()> job;
+      std::exception_ptr error;
+      bool stop = false;
+      std::thread thread;
+    };
+    Worker& worker() {
+      if (!worker_) {
+        worker_ = std::make_unique<Worker>();
+        worker_->thread = std::thread([w = worker_.get()] {
+          std::unique_lock<std::mutex> lock(w->mutex);
+          for (;;) {
+            w->changed.wait(lock, [&] { return w->stop || w->job; });
+            if (!w->job) return;
+            lock.unlock();
+            std::exception_ptr failed;
+            try {
+              w->job();
+            } catch (...) {
+              failed = std::current_exception();
+            }
+            lock.lock();
+            w->error = failed;
+            w->job = nullptr;
+            w->changed.notify_all();
+          }
+        });
+      }
+      return *worker_;
+    }
+    void stop_worker() {
+      if (!worker_) return;
+      {
+        std::lock_guard<std::mutex> lock(worker_->mutex);
+        worker_->stop = true;
+      }
+      worker_->changed.notify_all();
+      worker_->thread.join();
     }
 
     const SqliteRunStore& store_;
     Statement s_;
-    std::vector<Row> rows_;
-    std::size_t fetched_ = 0;
+    std::vector<Row> rows_, next_rows_;  // the batch being decoded; the next one, fetched meanwhile
+    std::size_t fetched_ = 0, prefetched_ = 0;
+    std::unique_ptr<Worker> worker_;
     std::vector<wire::probe::DataFrame> chunk_;
     std::vector<std::uint32_t> sequence_;
     std::vector<std::int32_t> gyro_;
@@ -1137,6 +1214,7 @@ class SqliteRunStore final : public RunStore {
     int threads_ = 1;
     bool done_ = false;
     bool counts_only_ = false;  // read_gyro_counts was called: the sequences are not decoded
+    bool gyro_started_ = false;  // a gyro batch was read (rows may have been fetched ahead)
   };
 
   int resolve_attempt(std::int64_t run_id, std::size_t step, int attempt) const {
