@@ -146,6 +146,7 @@ FOGCAL_INLINE void chain_sums(const double* const* p, std::int64_t n, double* ou
   }
 }
 
+constexpr std::int64_t kReleaseBlocks = 2;  // blocks of mapped windows released at once
 constexpr int kChain = 4;  // factors per chain kernel (16 vector registers hold its state in AVX2)
 
 FOGCAL_CLONES void sum_sq_second_difference_chain(const double* const* p, int g, std::int64_t n, double* out) {
@@ -436,11 +437,15 @@ class DeviationPass {
     if (modified_)
       for (std::size_t f = static_cast<std::size_t>(near_); f < F; ++f)
         if (b0 * L_ <= N_ - 3 * factors_[f]) w[f] = window_sum(b0 * L_, factors_[f]);
+    std::int64_t released = b0;  // the blocks before it are released
     for (std::int64_t b = b0; b < b1; ++b) {
       const std::int64_t i0 = b * L_;
-      if (whole && b > b0)  // the part of each window the next block does not read again
-        for (const Cluster& c : clusters)
-          if (c.base) phase_.release(i0 - L_ + c.first_offset, L_);
+      // The part of each window the next blocks do not read again, kReleaseBlocks blocks at a time:
+      // each release of a mapping is a TLB shootdown on the other threads' cores.
+      if (whole && b - released >= kReleaseBlocks) {
+        for (const Cluster& c : clusters) phase_.release(released * L_ + c.first_offset, (b - released) * L_);
+        released = b;
+      }
       for (Cluster& c : clusters) {
         const std::int64_t begin = i0 + c.first_offset;
         if (begin >= N_) {
@@ -479,7 +484,7 @@ class DeviationPass {
     }
     if (whole && b1 > b0)
       for (const Cluster& c : clusters)
-        if (c.base) phase_.release((b1 - 1) * L_ + c.first_offset, c.last_offset - c.first_offset + L_);
+        phase_.release(released * L_ + c.first_offset, (b1 - 1 - released) * L_ + c.last_offset - c.first_offset + L_);
     out.w_end = w;
   }
 

@@ -45,38 +45,65 @@ std::vector<double> decimated(const PhaseSource& phase, std::int64_t m, std::int
   return out;
 }
 
+// The sums below in double, four at a time (independent additions the compiler vectorises):
+// δ decides between types 0.25 apart, and 65 536 terms lose ~10^-14 of it. (They were long double,
+// x87, one at a time: 17 ms of a 10^7-sample record's 0.3 s; numpy, allantools' peer, sums in double.)
+constexpr std::size_t kLanes = 4;
+double lanes_total(const double (&l)[kLanes]) { return (l[0] + l[1]) + (l[2] + l[3]); }
+
 // x less its least-squares quadratic in the sample index (numpy.polyfit(t, x, 2)'s residual), with
 // the discrete orthogonal (Gram) polynomials 1, t − c, (t − c)² − (M² − 1)/12 over t = 0 … M−1.
 void remove_quadratic(std::vector<double>& x) {
-  const auto M = static_cast<long double>(x.size());
-  const long double c = (M - 1.0L) / 2.0L, q = (M * M - 1.0L) / 12.0L;
-  long double s0 = 0.0L, s1 = 0.0L, s2 = 0.0L;
-  for (std::size_t t = 0; t < x.size(); ++t) {
-    const long double p1 = static_cast<long double>(t) - c, p2 = p1 * p1 - q;
-    s0 += x[t];
-    s1 += x[t] * p1;
-    s2 += x[t] * p2;
+  const std::size_t n = x.size();
+  const auto M = static_cast<double>(n);
+  const double c = (M - 1.0) / 2.0, q = (M * M - 1.0) / 12.0;
+  double s0[kLanes] = {}, s1[kLanes] = {}, s2[kLanes] = {};
+  std::size_t t = 0;
+  for (; t + kLanes <= n; t += kLanes)
+    for (std::size_t j = 0; j < kLanes; ++j) {
+      const double p1 = static_cast<double>(t + j) - c, p2 = p1 * p1 - q;
+      s0[j] += x[t + j];
+      s1[j] += x[t + j] * p1;
+      s2[j] += x[t + j] * p2;
+    }
+  for (; t < n; ++t) {
+    const double p1 = static_cast<double>(t) - c, p2 = p1 * p1 - q;
+    s0[0] += x[t];
+    s1[0] += x[t] * p1;
+    s2[0] += x[t] * p2;
   }
-  const long double n1 = M * (M * M - 1.0L) / 12.0L, n2 = M * (M * M - 1.0L) * (M * M - 4.0L) / 180.0L;
-  const long double a0 = s0 / M, a1 = n1 > 0 ? s1 / n1 : 0.0L, a2 = n2 > 0 ? s2 / n2 : 0.0L;
-  for (std::size_t t = 0; t < x.size(); ++t) {
-    const long double p1 = static_cast<long double>(t) - c;
-    x[t] = static_cast<double>(x[t] - (a0 + a1 * p1 + a2 * (p1 * p1 - q)));
+  const double n1 = M * (M * M - 1.0) / 12.0, n2 = M * (M * M - 1.0) * (M * M - 4.0) / 180.0;
+  const double a0 = lanes_total(s0) / M, a1 = n1 > 0 ? lanes_total(s1) / n1 : 0.0, a2 = n2 > 0 ? lanes_total(s2) / n2 : 0.0;
+  for (t = 0; t < n; ++t) {
+    const double p1 = static_cast<double>(t) - c;
+    x[t] -= a0 + a1 * p1 + a2 * (p1 * p1 - q);
   }
 }
 
 // Riley & Greenhall's eq. (2): Σ (z_n − z̄)(z_{n+1} − z̄) / Σ (z_n − z̄)².
 double lag1_autocorrelation(const std::vector<double>& z) {
-  long double mean = 0.0L;
-  for (double v : z) mean += v;
-  mean /= static_cast<long double>(z.size());
-  long double a = 0.0L, b = 0.0L;
-  for (std::size_t n = 0; n < z.size(); ++n) {
-    const long double u = z[n] - mean;
-    b += u * u;
-    if (n + 1 < z.size()) a += u * (z[n + 1] - mean);
+  const std::size_t n = z.size();
+  double sum[kLanes] = {};
+  std::size_t i = 0;
+  for (; i + kLanes <= n; i += kLanes)
+    for (std::size_t j = 0; j < kLanes; ++j) sum[j] += z[i + j];
+  for (; i < n; ++i) sum[0] += z[i];
+  const double mean = lanes_total(sum) / static_cast<double>(n);
+  double a[kLanes] = {}, b[kLanes] = {};
+  i = 0;
+  for (; i + kLanes < n; i += kLanes)  // z[i + j + 1] within z
+    for (std::size_t j = 0; j < kLanes; ++j) {
+      const double u = z[i + j] - mean;
+      b[j] += u * u;
+      a[j] += u * (z[i + j + 1] - mean);
+    }
+  for (; i < n; ++i) {
+    const double u = z[i] - mean;
+    b[0] += u * u;
+    if (i + 1 < n) a[0] += u * (z[i + 1] - mean);
   }
-  return b > 0.0L ? static_cast<double>(a / b) : 0.0;
+  const double bb = lanes_total(b);
+  return bb > 0.0 ? lanes_total(a) / bb : 0.0;
 }
 
 }  // namespace
