@@ -71,7 +71,9 @@ struct SpillStore::Writer {
   std::thread thread;
 };
 
-constexpr std::size_t kMaxQueued = 4;  // buffers waiting for the writer before an append waits
+// Buffers waiting for the writer before an append waits: the memory part's 16 MB take the writer
+// ≈ 20 ms, in which a 10^7-line parse makes ≈ 9 MB more (with 4, both parsing threads stalled there).
+constexpr std::size_t kMaxQueued = 12;
 
 SpillStore::SpillStore(std::int64_t memory_values, bool background_writes)
     : limit_(std::max<std::int64_t>(1, memory_values)) {
