@@ -154,7 +154,7 @@ fogcal_e2e_test(kill_resume_test)
 
 # Internal headers are on no public include path: compiled with every include path a user of
 # fogcal_bench and fogcal_calib gets (those of full_fit_test), `#include "NAME"` is not found.
-foreach(header full_fit_model.hpp full_fit_ceres.hpp full_fit_diagnostics.hpp toml_reader.hpp)
+foreach(header full_fit_model.hpp full_fit_ceres.hpp full_fit_diagnostics.hpp parallel_for.hpp toml_reader.hpp)
   set(probe ${CMAKE_CURRENT_BINARY_DIR}/include_${header}.cpp)
   file(WRITE ${probe} "#include \"${header}\"\n")
   add_test(NAME InternalHeader.${header}IsPrivate
