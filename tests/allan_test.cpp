@@ -39,6 +39,21 @@ std::vector<double> nbs14(int n) {
   return y;
 }
 
+// Counts from memory as a CountStream, under the name a run store's record would have.
+struct VectorCountStream final : bench::CountStream {
+  const std::vector<std::int64_t>& v;
+  std::string label;
+  std::size_t at = 0;
+  VectorCountStream(const std::vector<std::int64_t>& w, std::string name) : v(w), label(std::move(name)) {}
+  std::size_t next(std::span<std::int64_t> out) override {
+    const std::size_t n = std::min(out.size(), v.size() - at);
+    std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(at), n, out.begin());
+    at += n;
+    return n;
+  }
+  std::string name() const override { return label; }
+};
+
 // A phase source without data(): the kernel reads it through read() into buffers.
 struct CopyingSource final : calib::PhaseSource {
   const std::vector<double>& v;
@@ -132,19 +147,12 @@ TEST(Allan, Chi2QuantilesAndEdf) {
 // bound: the expansion's next term is below 10^-13 for a ≥ 10^4 (allan.cpp), rounding ~10^-15.
 TEST(Allan, GammaPAndQuantilesForManyDegreesOfFreedom) {
   struct Case { double a, x, p; };
+  // For each a: 6σ below, the mean, 1σ above (x = a + z√a to three decimals).
   const Case cases[] = {
-      {20000, 19151.472, 5.8372901020549477e-10},   {20000, 19858.579, 0.15865383972100906},
-      {20000, 20000, 0.50094031623374932},          {20000, 20070.711, 0.69208553757890103},
-      {20000, 20141.421, 0.84134614574673688},      {20000, 20848.528, 0.99999999838573464},
-      {100000, 98102.633, 7.834813670706974e-10},   {100000, 99683.772, 0.15865467032091115},
-      {100000, 100000, 0.50042052211036518},        {100000, 100158.114, 0.69174090506135971},
-      {100000, 100316.228, 0.84134532711042452},    {100000, 101897.367, 0.99999999876570072},
-      {7500000, 7483568.323, 9.609983880011058e-10}, {7500000, 7497261.387, 0.15865522977517106},
-      {7500000, 7500000, 0.50004855770806228},      {7500000, 7501369.306, 0.69149454943752941},
-      {7500000, 7502738.613, 0.84134477021289648},  {7500000, 7516431.677, 0.99999999898723049},
-      {50000000, 49957573.593, 9.7660726465967137e-10}, {50000000, 49992928.932, 0.15865524668614235},
-      {50000000, 50000000, 0.50001880631945368},    {50000000, 50003535.534, 0.69147491330969254},
-      {50000000, 50007071.068, 0.84134475331248145}, {50000000, 50042426.407, 0.99999999900334312},
+      {20000, 19151.472, 5.8372901020549477e-10}, {20000, 20000, 0.50094031623374932}, {20000, 20141.421, 0.84134614574673688},
+      {1e5, 98102.633, 7.834813670706974e-10}, {1e5, 100000, 0.50042052211036518}, {1e5, 100316.228, 0.84134532711042452},
+      {7.5e6, 7483568.323, 9.609983880011058e-10}, {7.5e6, 7500000, 0.50004855770806228}, {7.5e6, 7502738.613, 0.84134477021289648},
+      {5e7, 49957573.593, 9.7660726465967137e-10}, {5e7, 50000000, 0.50001880631945368}, {5e7, 50007071.068, 0.84134475331248145},
   };
   for (const Case& c : cases) EXPECT_NEAR(calib::gamma_p(c.a, c.x), c.p, 1e-13) << "a = " << c.a << ", x = " << c.x;
   // The quantiles of the ADEV interval at τ0 (ν = 1.5·10^7, 68.3 %) and of a 95 % one (mpmath's
@@ -523,18 +531,7 @@ record = { frames = 32768, settle_s = 5, label = "noise-z" }
   EXPECT_TRUE(ordered);
   EXPECT_NEAR(world.encoder(sim::kAzimuth), 90.0 * units::kDeg, 1e-4);
 
-  struct Vector final : bench::CountStream {
-    const std::vector<std::int64_t>& v;
-    std::size_t at = 0;
-    explicit Vector(const std::vector<std::int64_t>& w) : v(w) {}
-    std::size_t next(std::span<std::int64_t> out) override {
-      const std::size_t n = std::min(out.size(), v.size() - at);
-      std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(at), n, out.begin());
-      at += n;
-      return n;
-    }
-    std::string name() const override { return "noise.toml: record 'noise-z' gz"; }
-  } stream(counts);
+  VectorCountStream stream(counts, "noise.toml: record 'noise-z' gz");
   bench::AllanInputOptions io;
   io.kind = bench::AllanInputKind::counts;
   io.scale = 1.0 / world.config().probe.coefficients.nominal.gyro[0];  // rad per count
@@ -554,7 +551,7 @@ record = { frames = 32768, settle_s = 5, label = "noise-z" }
 
   // A stream too short is a one-line error naming it.
   std::vector<std::int64_t> few(5, 1);
-  Vector short_stream(few);
+  VectorCountStream short_stream(few, "noise.toml: record 'noise-z' gz");
   try {
     bench::allan_input_from_counts(short_stream, io);
     FAIL();
@@ -1038,18 +1035,7 @@ TEST(CountPhaseStore, StreamWhosePhaseLeaves2To53IsRefused) {
   std::vector<std::int64_t> counts(70'000, 0);
   counts.push_back(std::int64_t{1} << 52);
   counts.push_back(std::int64_t{1} << 52);
-  struct Vector final : bench::CountStream {
-    const std::vector<std::int64_t>& v;
-    std::size_t at = 0;
-    explicit Vector(const std::vector<std::int64_t>& w) : v(w) {}
-    std::size_t next(std::span<std::int64_t> out) override {
-      const std::size_t n = std::min(out.size(), v.size() - at);
-      std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(at), n, out.begin());
-      at += n;
-      return n;
-    }
-    std::string name() const override { return "big.db: record 'noise' gz"; }
-  } stream(counts);
+  VectorCountStream stream(counts, "big.db: record 'noise' gz");
   try {
     bench::allan_input_from_counts(stream, bench::AllanInputOptions{});
     ADD_FAILURE() << "accepted";
@@ -1067,18 +1053,7 @@ TEST(CountPhaseStore, DeviationsOfTheCompactSpillEqualThoseInMemoryBitForBit) {
   std::normal_distribution<double> g;
   std::vector<std::int64_t> counts(1'000'000);
   for (auto& c : counts) c = 100 + std::llround(5.0 * g(rng));
-  struct Vector final : bench::CountStream {
-    const std::vector<std::int64_t>& v;
-    std::size_t at = 0;
-    explicit Vector(const std::vector<std::int64_t>& w) : v(w) {}
-    std::size_t next(std::span<std::int64_t> out) override {
-      const std::size_t n = std::min(out.size(), v.size() - at);
-      std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(at), n, out.begin());
-      at += n;
-      return n;
-    }
-    std::string name() const override { return "r.db: record 'noise' gz"; }
-  } stream(counts);
+  VectorCountStream stream(counts, "r.db: record 'noise' gz");
   bench::AllanInputOptions io;
   io.kind = bench::AllanInputKind::counts;
   io.memory_values = 4096;

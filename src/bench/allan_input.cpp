@@ -30,6 +30,7 @@
 #include <utility>
 
 #include "fogcal/bench/plan_file.hpp"
+#include "fogcal/model/kernel_attributes.hpp"
 
 namespace fogcal::bench {
 
@@ -53,6 +54,33 @@ int open_temporary() {
   if (fd < 0) throw std::runtime_error(system_error("cannot create a temporary file in " + dir));
   ::unlink(name.c_str());
   return fd;
+}
+
+// `size` bytes to the temporary file, at its end.
+void write_temporary(int fd, const void* data, std::size_t size) {
+  const auto* p = static_cast<const char*>(data);
+  while (size > 0) {
+    const ssize_t put = ::write(fd, p, size);
+    if (put < 0 && errno == EINTR) continue;
+    if (put <= 0) throw std::runtime_error(system_error("cannot write the temporary file"));
+    p += put;
+    size -= static_cast<std::size_t>(put);
+  }
+}
+
+// `size` bytes of the temporary file from `offset` into out (pread: copied from the page cache, so
+// nothing stays resident in this process).
+void read_temporary(int fd, void* out, std::size_t size, std::int64_t offset) {
+  auto* p = static_cast<char*>(out);
+  auto at = static_cast<off_t>(offset);
+  while (size > 0) {
+    const ssize_t got = ::pread(fd, p, size, at);
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0) throw std::runtime_error(system_error("cannot read the temporary file"));
+    p += got;
+    size -= static_cast<std::size_t>(got);
+    at += got;
+  }
 }
 
 }  // namespace
@@ -99,15 +127,7 @@ SpillStore::~SpillStore() {
 }
 
 void SpillStore::write_all(const std::vector<double>& values) {
-  const auto* p = reinterpret_cast<const char*>(values.data());
-  std::size_t left = values.size() * sizeof(double);
-  while (left > 0) {
-    const ssize_t put = ::write(fd_, p, left);
-    if (put < 0 && errno == EINTR) continue;
-    if (put <= 0) throw std::runtime_error(system_error("cannot write the temporary file"));
-    p += put;
-    left -= static_cast<std::size_t>(put);
-  }
+  write_temporary(fd_, values.data(), values.size() * sizeof(double));
 }
 
 void SpillStore::start_writer() {
@@ -204,18 +224,7 @@ void SpillStore::read(std::int64_t first, std::span<double> out) const {
     std::copy_n(buffer_.begin() + first, out.size(), out.begin());
     return;
   }
-  // pread, not the mapping: a copy does not make the pages resident in this process.
-  auto* p = reinterpret_cast<char*>(out.data());
-  std::size_t want = out.size_bytes();
-  auto offset = static_cast<off_t>(first * static_cast<std::int64_t>(sizeof(double)));
-  while (want > 0) {
-    const ssize_t got = ::pread(fd_, p, want, offset);
-    if (got < 0 && errno == EINTR) continue;
-    if (got <= 0) throw std::runtime_error(system_error("cannot read the temporary file"));
-    p += got;
-    want -= static_cast<std::size_t>(got);
-    offset += got;
-  }
+  read_temporary(fd_, out.data(), out.size_bytes(), first * static_cast<std::int64_t>(sizeof(double)));
 }
 
 void SpillStore::release(std::int64_t first, std::int64_t count) const {
@@ -230,17 +239,6 @@ void SpillStore::release(std::int64_t first, std::int64_t count) const {
 // ---- CountPhaseStore ----
 
 namespace {
-
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define FOGCAL_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
-#else
-#define FOGCAL_CLONES
-#endif
-#if defined(__GNUC__)
-#define FOGCAL_INLINE inline __attribute__((always_inline))
-#else
-#define FOGCAL_INLINE inline
-#endif
 
 using Int4 = std::int32_t __attribute__((vector_size(16)));
 using Word4 = std::uint32_t __attribute__((vector_size(16)));  // the prefix sums, wrapping
@@ -547,15 +545,7 @@ void CountPhaseStore::encode_block(std::int64_t n) {
 }
 
 void CountPhaseStore::flush_bytes() {
-  const auto* p = reinterpret_cast<const char*>(bytes_.data());
-  std::size_t left = bytes_.size();
-  while (left > 0) {
-    const ssize_t put = ::write(fd_, p, left);
-    if (put < 0 && errno == EINTR) continue;
-    if (put <= 0) throw std::runtime_error(system_error("cannot write the temporary file"));
-    p += put;
-    left -= static_cast<std::size_t>(put);
-  }
+  write_temporary(fd_, bytes_.data(), bytes_.size());
   bytes_.clear();
 }
 
@@ -579,19 +569,8 @@ void CountPhaseStore::read(std::int64_t first, std::span<double> out) const {
   if (fd_ < 0) {
     bytes = bytes_.data() + from;
   } else {
-    // pread, not a mapping: the bytes are copied from the page cache and nothing stays resident.
     scratch.resize(static_cast<std::size_t>(to - from));
-    auto* p = reinterpret_cast<char*>(scratch.data());
-    std::size_t want = scratch.size();
-    auto offset = static_cast<off_t>(from);
-    while (want > 0) {
-      const ssize_t got = ::pread(fd_, p, want, offset);
-      if (got < 0 && errno == EINTR) continue;
-      if (got <= 0) throw std::runtime_error(system_error("cannot read the temporary file"));
-      p += got;
-      want -= static_cast<std::size_t>(got);
-      offset += got;
-    }
+    read_temporary(fd_, scratch.data(), scratch.size(), from);
     bytes = scratch.data();
   }
   double* o = out.data();

@@ -997,23 +997,19 @@ class SqliteRunStore final : public RunStore {
       if (axis > 2) throw std::out_of_range("read_gyro: axis " + std::to_string(axis) + " is not 0, 1 or 2");
       if (counts_only_) throw std::logic_error("read_gyro after read_gyro_counts");
       const std::size_t want = std::min(sequence.size(), counts.size());
-      std::size_t n = 0;
-      while (n < want) {
-        if (at_ == gyro_.size()) {
-          if (!next_batch(axis)) break;
-          continue;
-        }
-        const std::size_t k = std::min(want - n, gyro_.size() - at_);
-        std::copy_n(sequence_.begin() + static_cast<std::ptrdiff_t>(at_), k, sequence.begin() + static_cast<std::ptrdiff_t>(n));
-        std::copy_n(gyro_.begin() + static_cast<std::ptrdiff_t>(at_), k, counts.begin() + static_cast<std::ptrdiff_t>(n));
-        n += k;
-        at_ += k;
-      }
-      return n;
+      return pull_gyro(axis, sequence.first(want), counts.first(want));
     }
     std::size_t read_gyro_counts(std::size_t axis, std::span<std::int32_t> counts) override {
       if (axis > 2) throw std::out_of_range("read_gyro_counts: axis " + std::to_string(axis) + " is not 0, 1 or 2");
       counts_only_ = true;  // the batches still to come without their sequences
+      return pull_gyro(axis, {}, counts);
+    }
+    void set_threads(int threads) override { threads_ = std::max(1, threads); }
+
+   private:
+    // Up to counts.size() frames' counts of the axis, and their sequences unless `sequence` is
+    // empty (else it is as long as counts), a batch of rows at a time.
+    std::size_t pull_gyro(std::size_t axis, std::span<std::uint32_t> sequence, std::span<std::int32_t> counts) {
       std::size_t n = 0;
       while (n < counts.size()) {
         if (at_ == gyro_.size()) {
@@ -1021,15 +1017,15 @@ class SqliteRunStore final : public RunStore {
           continue;
         }
         const std::size_t k = std::min(counts.size() - n, gyro_.size() - at_);
-        std::copy_n(gyro_.begin() + static_cast<std::ptrdiff_t>(at_), k, counts.begin() + static_cast<std::ptrdiff_t>(n));
+        const auto from = static_cast<std::ptrdiff_t>(at_), to = static_cast<std::ptrdiff_t>(n);
+        if (!sequence.empty()) std::copy_n(sequence_.begin() + from, k, sequence.begin() + to);
+        std::copy_n(gyro_.begin() + from, k, counts.begin() + to);
         n += k;
         at_ += k;
       }
       return n;
     }
-    void set_threads(int threads) override { threads_ = std::max(1, threads); }
 
-   private:
     struct Row {
       std::size_t count = 0;
       std::string encoding;

@@ -1,5 +1,6 @@
 // Overlapping and modified Allan variance in one blocked pass; EDF, χ² intervals. docs/allan.md.
 #include "fogcal/calib/allan.hpp"
+#include "fogcal/model/kernel_attributes.hpp"
 #include "parallel_for.hpp"
 
 #include <algorithm>
@@ -76,12 +77,6 @@ TauSpacing parse_tau_spacing(const std::string& s) {
 
 namespace {
 
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define FOGCAL_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
-#else
-#define FOGCAL_CLONES
-#endif
-
 // Σ (c_i − 2 b_i + a_i)², eight independent lanes so that it vectorizes without reassociation flags.
 FOGCAL_CLONES double sum_sq_second_difference(const double* a, const double* b, const double* c, std::int64_t n) {
   double s[8] = {};
@@ -98,11 +93,6 @@ FOGCAL_CLONES double sum_sq_second_difference(const double* a, const double* b, 
   return ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
 }
 
-#if defined(__GNUC__)
-#define FOGCAL_INLINE inline __attribute__((always_inline))
-#else
-#define FOGCAL_INLINE inline
-#endif
 
 // The same sums for a chain of G factors m, 2m, …, 2^(G−1)m at once: streams p[0] = x_i,
 // p[j] = x_{i+2^(j−1)m}, j = 1 … G+1; factor f uses p[0], p[f+1], p[f+2]. One load of each stream
