@@ -375,18 +375,26 @@ class DeviationPass {
   std::int64_t near_blocks() const { return near_ > 0 ? (N_ - 3 + L_near_) / L_near_ : 0; }
   int near() const { return near_; }
 
-  /// ADEV of every factor and MDEV of the far ones over blocks [b0, b1) (of L values), then the
-  /// near factors' MDEV over near blocks [n0, n1) (of L_near values).
-  PartialSums run(std::int64_t b0, std::int64_t b1, std::int64_t n0, std::int64_t n1) const {
-    const std::size_t F = factors_.size();
-    PartialSums out{std::vector<long double>(F, 0.0L), std::vector<long double>(F, 0.0L), std::vector<double>(F, 0.0),
-                    std::vector<char>(F, 0)};
+  /// ADEV of every factor and MDEV of the far ones over blocks [b0, b1) (of L values).
+  PartialSums run_blocks(std::int64_t b0, std::int64_t b1) const {
+    PartialSums out = empty_sums();
     blocked_pass(b0, b1, out);
+    return out;
+  }
+  /// The near factors' MDEV over near blocks [n0, n1) (of L_near values).
+  PartialSums run_near(std::int64_t n0, std::int64_t n1) const {
+    PartialSums out = empty_sums();
     near_pass(n0, n1, out);
     return out;
   }
 
  private:
+  PartialSums empty_sums() const {
+    const std::size_t F = factors_.size();
+    return {std::vector<long double>(F, 0.0L), std::vector<long double>(F, 0.0L), std::vector<double>(F, 0.0),
+            std::vector<char>(F, 0)};
+  }
+
   // W_j = Σ_{i=j}^{j+m−1} d_i, read in chunks (bounded memory): where a range's running sum starts.
   // A source with data() is read in place (a copy through read() cost as much as the sums).
   double window_sum(std::int64_t j, std::int64_t m) const {
@@ -528,15 +536,24 @@ AllanResult allan_deviation(const PhaseSource& phase, std::span<const std::int64
   std::erase_if(factors, [N](std::int64_t m) { return m < 1 || N - 2 * m < 1; });
   const DeviationPass pass(phase, factors, o);
 
-  // The record's blocks in `threads` contiguous ranges, one thread each; the sums are added in
-  // range order, so a thread count gives the same result every time.
+  // Jobs: the record's blocks in `threads` contiguous ranges of equal work (ADEV, far MDEV), then
+  // the near MDEV in chunks of kNearChunk near blocks, each independent of the others; the threads
+  // take them in that order, so the short chunks even out the threads' ends. The sums are added in
+  // job order: a thread count gives the same result every time.
+  constexpr std::int64_t kNearChunk = 4;
   const std::int64_t blocks = pass.blocks(), near_blocks = pass.near_blocks();
   const int threads = static_cast<int>(std::clamp<std::int64_t>(o.threads, 1, std::max<std::int64_t>(1, blocks / 4)));
   const std::vector<std::int64_t> starts = pass.range_starts(threads);
-  std::vector<PartialSums> parts(static_cast<std::size_t>(threads));
+  const std::int64_t chunks = (near_blocks + kNearChunk - 1) / kNearChunk;
+  std::vector<PartialSums> parts(static_cast<std::size_t>(threads + chunks));
   detail::parallel_for(parts.size(), threads, [&](std::size_t i) {  // a source's read error is rethrown
     const auto t = static_cast<std::int64_t>(i);
-    parts[i] = pass.run(starts[i], starts[i + 1], near_blocks * t / threads, near_blocks * (t + 1) / threads);
+    if (t < threads) {
+      parts[i] = pass.run_blocks(starts[i], starts[i + 1]);
+    } else {
+      const std::int64_t c = t - threads;
+      parts[i] = pass.run_near(c * kNearChunk, std::min(near_blocks, (c + 1) * kNearChunk));
+    }
   });
   const double tau0 = o.sample_period, s2 = o.phase_scale * o.phase_scale;
   for (std::size_t f = 0; f < factors.size(); ++f) {

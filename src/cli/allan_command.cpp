@@ -434,8 +434,8 @@ int run(const AllanArguments& a) {
   d.confidence = st.confidence;
   d.threads = st.threads;
 
-  // The deviations on every thread first; then the fit's covariance (it needs only the factors, N
-  // and τ0), the noise types and the PSD (--json), each shared among the threads too. (Run beside
+  // The deviations on every thread first; then the noise types and the PSD (--json), and the fit's
+  // covariance (it needs only the factors, N and τ0), each shared among the threads too. (Run beside
   // the deviations, the covariance left one of their two ranges behind: a tenth of the wall time.)
   calib::AllanResult r = calib::allan_deviation(*in.phase, m, d);
   calib::AllanResult skeleton;
@@ -456,12 +456,12 @@ int run(const AllanArguments& a) {
   if (skeleton.points.empty()) throw bench::InputError(a.input + ": too few samples for any τ");
   auto psd_job = std::async(a.json && st.threads > 1 ? std::launch::async : std::launch::deferred,
                             [&] { return a.json ? calib::welch_psd(*in.phase, tau0, in.phase_scale, 0, kPsdSegments) : calib::Psd{}; });
-  const calib::AvarCovariance prepared = calib::fit_covariance(skeleton, st.threads);
   calib::identify_noise(*in.phase, r, std::int64_t{1} << 16, st.threads);
   const calib::Psd psd = psd_job.get();
   // The phase is done with: its temporary file's pages are freed on a thread of their own while
-  // the fit runs and the output is written.
+  // the covariance and the fit run (freed last, they were the command's last 5 ms at 10^7).
   std::jthread release_phase([phase = std::move(in.phase)]() mutable { phase.reset(); });
+  const calib::AvarCovariance prepared = calib::fit_covariance(skeleton, st.threads);
   const calib::NoiseFit fit = calib::fit_noise_terms(r, 12, true, &prepared);
   const std::string warning = fit_warning(fit);
   if (!warning.empty()) std::fprintf(stderr, "fogcal: warning: %s: %s\n", a.input.c_str(), warning.c_str());
