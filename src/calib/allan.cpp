@@ -93,7 +93,6 @@ FOGCAL_CLONES double sum_sq_second_difference(const double* a, const double* b, 
   return ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
 }
 
-
 // The same sums for a chain of G factors m, 2m, …, 2^(G−1)m at once: streams p[0] = x_i,
 // p[j] = x_{i+2^(j−1)m}, j = 1 … G+1; factor f uses p[0], p[f+1], p[f+2]. One load of each stream
 // serves two factors and x_i serves all G, so a block is read from L1 once per chain instead of
@@ -615,9 +614,10 @@ namespace {
 // λ = x/a, ½η² = λ − 1 − ln λ, η of the sign of λ − 1, and
 //   c0 = 1/(λ−1) − 1/η,   c1 = 1/η³ − 1/(λ−1)³ − 1/(λ−1)² − 1/(12(λ−1)).
 // The next term is c2/a² with |c2| ≲ 0.005 here: below 1e-13 for a ≥ kTemmeA. Near λ = 1 the
-// differences cancel, so c0 and c1 come from their Taylor series in η there (DLMF 8.12.10–8.12.11
-// give the first terms; further ones from the closed forms, checked by the test against SciPy),
-// and ½η² from t − ln(1 + t) summed as a series (t = λ − 1), not as a difference.
+// differences cancel, so c0 and c1 come from their Taylor series in η there (DLMF 8.12.10–8.12.11;
+// at the switch, |η| = 2·10^-3, they agree with the closed forms, evaluated with mpmath, to 6·10^-15
+// and 8·10^-12: the next terms), and ½η² from t − ln(1 + t) summed as a series (t = λ − 1), not as
+// a difference.
 constexpr double kTemmeA = 1e4;
 double gamma_q_temme(double a, double x) {
   const double t = (x - a) / a;
