@@ -201,7 +201,8 @@ inline constexpr double kFitRejection = 0.01;
 /// `nonnegative = false` solves the unconstrained GLS (squares may come out negative; for tests of
 /// the covariance).
 /// `prepared`: fit_covariance() of the same points, computed beforehand (it needs only the factors,
-/// the record length and τ0, so it can be built while the deviations are computed).
+/// the record length and τ0, so it can be built while the deviations are computed); its diagonal
+/// also gives the final intervals' EDF when the fit used every point.
 NoiseFit fit_noise_terms(AllanResult& result, int max_iterations = 12, bool nonnegative = true,
                          const AvarCovariance* prepared = nullptr);
 /// The covariance fit_noise_terms uses for these points (m, τ, terms and τ0 are all it reads), on
