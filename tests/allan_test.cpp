@@ -713,9 +713,9 @@ TEST(AllanInput, OneLineRecordIsOneSeries) {
   EXPECT_EQ(input_error(word, o), word + ":1: value 3: expected a number, got 'x3'");
 }
 
-// The record reader's numbers (bench::read_decimal, with its fast path for common decimals, and
-// bench::read_decimal_in_line, the line parse's, which reads eight digits at a time and checks the
-// end only where it loads eight bytes) are std::from_chars's, bit for bit and to the same end:
+// The record reader's numbers (bench::read_decimal_in_line, the line parse's, with its fast path
+// for common decimals, which reads eight digits at a time and checks the end only where it loads
+// eight bytes) are std::from_chars's, bit for bit and to the same end:
 // formats at and past the fast path's edges (8, 15–21 digits, 2^53 ± 1, exponents ±22 and beyond,
 // subnormals, -0, 'E', "1.", "1e", ".5") and 12 000 random values in seven printf formats; in a
 // line, each followed by every way a field may end ('\n', "\r\n", tab, blank, ',', ';').
@@ -741,15 +741,7 @@ TEST(AllanInput, DecimalsReadAsFromChars) {
   }
   int differ = 0, read_in_line = 0;
   for (const std::string& t : v) {
-    const char* e = t.data() + t.size();
-    double want = 0.0, got = 0.0;
-    const auto [end, ec] = std::from_chars(t.data(), e, want);
-    const char* q = bench::read_decimal(t.data(), e, got);
-    ASSERT_EQ(q, ec == std::errc() ? end : nullptr) << t;
-    if (q) {
-      differ += std::bit_cast<std::uint64_t>(got) != std::bit_cast<std::uint64_t>(want);
-      EXPECT_EQ(std::bit_cast<std::uint64_t>(got), std::bit_cast<std::uint64_t>(want)) << t;
-    }
+    double want = 0.0;
     for (const std::string after : {"\n", "\r\n", "\t\n", " \n", ",\n", ";1\n", "\n1234567812345678\n"}) {
       const std::string line = t + after;  // as the line parse sees it: the field, then its line's end
       const char* le = line.data() + line.size();

@@ -398,13 +398,14 @@ __attribute__((target("avx2"))) void decode_window_avx2(const std::uint8_t* e, s
 // Values k0 … k1−1 of a block of residuals of `width` bytes (1, 2 or 4).
 void decode_window(int width, const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out);
 
-FOGCAL_CLONES void decode_window_1(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
+// Without AVX2 (where the CPU has it, decode_window takes the intrinsics above): no clones.
+void decode_window_1(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
   decode_window_body<std::int8_t>(e, k0, k1, ramp, slope, out);
 }
-FOGCAL_CLONES void decode_window_2(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
+void decode_window_2(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
   decode_window_body<std::int16_t>(e, k0, k1, ramp, slope, out);
 }
-FOGCAL_CLONES void decode_window_4(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
+void decode_window_4(const std::uint8_t* e, std::int64_t k0, std::int64_t k1, double ramp, double slope, double* out) {
   decode_window_body<std::int32_t>(e, k0, k1, ramp, slope, out);
 }
 
@@ -779,9 +780,7 @@ struct LineError {
 // one IEEE multiplication or division rounds the exact value correctly, as std::from_chars does
 // (Clinger's fast path; it covers printf's %.9e, %.17g and the like): the same double, bit for
 // bit. Anything else, or anything unusual, returns nullptr and is left to std::from_chars.
-// Every byte read is checked against e.
-const char* exact_decimal(const char* p, const char* e, double& v);
-// The same, for a number in a line: [p, e) ends in a byte that cannot continue a number.
+// [p, e) is in a line, which ends in a byte that cannot continue a number.
 [[gnu::always_inline]] inline const char* line_decimal(const char* p, const char* e, double& v);
 
 // Eight ASCII digits at once (SWAR, as in Lemire's fast_float): the test and the value of eight
@@ -803,12 +802,6 @@ inline std::uint64_t eight_digits_value(std::uint64_t x) {
 
 }  // namespace
 
-const char* read_decimal(const char* p, const char* e, double& v) {
-  if (const char* q = exact_decimal(p, e, v)) return q;
-  const auto [q, ec] = std::from_chars(p, e, v);
-  return ec == std::errc() ? q : nullptr;
-}
-
 const char* read_decimal_in_line(const char* p, const char* e, double& v) {
   if (const char* q = line_decimal(p, e, v)) return q;
   const auto [q, ec] = std::from_chars(p, e, v);
@@ -817,55 +810,7 @@ const char* read_decimal_in_line(const char* p, const char* e, double& v) {
 
 namespace {
 
-const char* exact_decimal(const char* p, const char* e, double& v) {
-  static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
-                                        1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
-  auto at = [&](const char* c, char ch) { return c < e && *c == ch; };
-  auto digit = [&](const char* c) { return c < e && static_cast<unsigned>(*c - '0') < 10u; };
-  // Digits from s on into m (wrapping is harmless: more than 19 digits are refused below).
-  auto digits_from = [&](const char*& s, std::uint64_t& m) {
-    const char* const start = s;
-    while (e - s >= 8) {
-      const std::uint64_t x = load8(s);
-      if (!eight_digits(x)) break;
-      m = m * 100000000u + eight_digits_value(x);
-      s += 8;
-    }
-    for (; digit(s); ++s) m = 10 * m + static_cast<unsigned>(*s - '0');
-    return static_cast<int>(s - start);
-  };
-  const char* s = p;
-  const bool negative = at(s, '-');
-  if (negative) ++s;
-  if (!digit(s)) return nullptr;  // ".5", "inf", "nan": from_chars
-  std::uint64_t m = 0;
-  int digits = digits_from(s, m), k = 0;
-  if (at(s, '.')) {
-    ++s;
-    if (!digit(s)) return nullptr;  // "1.": from_chars
-    const int fraction = digits_from(s, m);
-    digits += fraction;
-    k = -fraction;
-  }
-  if (digits > 19) return nullptr;  // m may have wrapped
-  if (at(s, 'e') || at(s, 'E')) {
-    const char* t = s + 1;
-    const bool minus = at(t, '-');
-    if (minus || at(t, '+')) ++t;
-    if (!digit(t)) return nullptr;  // "1e", "1e+": from_chars
-    int x = 0;
-    for (; digit(t); ++t)
-      if ((x = 10 * x + (*t - '0')) > 999) return nullptr;
-    k += minus ? -x : x;
-    s = t;
-  }
-  if (m > (std::uint64_t{1} << 53) || k < -22 || k > 22) return nullptr;
-  const double r = k < 0 ? static_cast<double>(m) / kPow10[-k] : static_cast<double>(m) * kPow10[k];
-  v = negative ? -r : r;
-  return s;
-}
-
-// exact_decimal's numbers for the line parse, shaped for its common cases: a one-digit
+// The line parse's decimals, shaped for their common cases: a one-digit
 // integer part (%e) and a two-digit exponent without a loop, the rest eight digits at a time, and
 // the digits' integer m built with as short a chain of dependent operations as possible (the
 // parse of a line overlaps the next one's only as far as that chain lets it). [p, e) ends in a

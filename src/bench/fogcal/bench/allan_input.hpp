@@ -124,14 +124,12 @@ struct AllanInput {
   std::string column;                 // the column's name, "1" (one column) or "line 1" (one line)
 };
 
-/// A number at [p, e) as a record's lines are read: what std::from_chars reads, the same double
-/// bit for bit, with an exact fast path for common decimals (≤ 19 digits making an integer
-/// ≤ 2^53, times 10^k with |k| ≤ 22). Returns the end of the number, or nullptr if there is none.
-const char* read_decimal(const char* p, const char* e, double& v);
-
-/// The same as read_decimal for a number inside a line that ends before e: [p, e) must end in a
-/// byte that cannot continue a number (the line's '\n'). Its fast path reads up to that byte without
-/// checking e, and eight digits at a time where eight bytes remain before e (the record's line parse).
+/// A number at p inside a line that ends before e, as a record's lines are read: what
+/// std::from_chars reads, the same double bit for bit, with an exact fast path for common decimals
+/// (≤ 19 digits making an integer ≤ 2^53, times 10^k with |k| ≤ 22). [p, e) must end in a byte that
+/// cannot continue a number (the line's '\n'): the fast path reads up to that byte without checking
+/// e, and eight digits at a time where eight bytes remain before e. Returns the end of the number,
+/// or nullptr if there is none.
 const char* read_decimal_in_line(const char* p, const char* e, double& v);
 
 /// Reads and checks a record. Throws InputError ("FILE:LINE: what is wrong").
