@@ -10,8 +10,10 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <mutex>
 #include <set>
+#include <thread>
 
 #include "e2e_harness.hpp"
 #include "fogcal/bench/plan_file.hpp"
@@ -98,6 +100,10 @@ TEST_P(FaultMatrix, EndsCompleteWithEveryInvariant) {
       ended = true;
       return;
     }
+    // As an operator's script would, a moment before resuming: a run that cannot reach a device
+    // exits at once, and six resumes straight after one another could all fall within the
+    // simulated probe's 500 ms unplug (they did once, on a loaded machine, and the run ended held).
+    std::this_thread::sleep_for(std::chrono::milliseconds(250));
     run = spawn(resume, (dir_ / ("run-" + std::to_string(exits.size()) + ".log")).string());
   };
 
