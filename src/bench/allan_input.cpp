@@ -865,13 +865,15 @@ namespace {
       for (; is_digit(*t); ++t)
         if ((x = 10 * x + (*t - '0')) > 999) return nullptr;
     }
-    k += minus ? -x : x;
+    k += (x ^ -static_cast<int>(minus)) + static_cast<int>(minus);  // ±x without a branch
     s = t;
   }
   if (m > (std::uint64_t{1} << 53) || k < -22 || k > 22) return nullptr;
   const double d = static_cast<double>(static_cast<std::int64_t>(m));  // m ≤ 2^53: exact, and a signed conversion
   const double r = k < 0 ? d / kPow10[-k] : d * kPow10[k];
-  v = negative ? -r : r;
+  // The sign as a bit, not a branch: half the values of a rate record are negative, at random,
+  // and a mispredicted branch a line cost a fifth of the parse ("-0" is −0.0, as from_chars).
+  v = std::bit_cast<double>(std::bit_cast<std::uint64_t>(r) | static_cast<std::uint64_t>(negative) << 63);
   return s;
 }
 
