@@ -1103,6 +1103,69 @@ class CountBlocks {
   std::int64_t trend_ = 0, base_ = 0;
 };
 
+// Knuth's TwoSum: a + b = s + err exactly (for doubles and, lane by lane, for their vectors;
+// by reference, since a vector passed by value has another ABI in the clone without AVX).
+template <class T>
+FOGCAL_INLINE void two_sum(const T& a, const T& b, T& s, T& err) {
+  const T sum = a + b, bb = sum - a;
+  err = (a - (sum - bb)) + (b - bb);
+  s = sum;
+}
+
+// l_i = Σ_{j≤i} (y_j − mean) as a double-double, rounded to double once (RateBlocks below); hi, lo:
+// the whole sum, unrounded. The chain of additions is cut in four:
+// four segments of q = n/4 values run in the lanes of one vector, twice: first for their sums (the
+// start of segment k is the double-double sum of those before it), then from those starts for the
+// prefix sums themselves; the rest after the segments as one chain. Three times faster than one
+// chain (whose every step waited for the previous addition), and l_i is the same double unless the
+// exact sum lies within ≈ 2^-100 of it of a rounding boundary.
+FOGCAL_CLONES void centred_prefix_sums(const double* __restrict y, std::size_t n, double mean, double* __restrict l,
+                                       double& hi_out, double& lo_out) {
+  const std::size_t q = n / 4;
+  const Double4 minus = {-mean, -mean, -mean, -mean};
+  Double4 hi = {}, lo = {};
+  for (std::size_t t = 0; t < q; ++t) {
+    const Double4 v = {y[t], y[q + t], y[2 * q + t], y[3 * q + t]};
+    Double4 d, d_err, s_err;
+    two_sum(v, minus, d, d_err);
+    two_sum(hi, d, hi, s_err);
+    lo += s_err + d_err;
+  }
+  double start_hi[4], start_lo[4], h = 0.0, w = 0.0;
+  for (int k = 0; k < 4; ++k) {
+    start_hi[k] = h;
+    start_lo[k] = w;
+    double err;
+    two_sum(h, static_cast<double>(hi[k]), h, err);
+    w += err + lo[k];
+  }
+  hi = Double4{start_hi[0], start_hi[1], start_hi[2], start_hi[3]};
+  lo = Double4{start_lo[0], start_lo[1], start_lo[2], start_lo[3]};
+  for (std::size_t t = 0; t < q; ++t) {
+    const Double4 v = {y[t], y[q + t], y[2 * q + t], y[3 * q + t]};
+    Double4 d, d_err, s_err;
+    two_sum(v, minus, d, d_err);
+    two_sum(hi, d, hi, s_err);
+    lo += s_err + d_err;
+    const Double4 r = hi + lo;
+    l[t] = r[0];
+    l[q + t] = r[1];
+    l[2 * q + t] = r[2];
+    l[3 * q + t] = r[3];
+  }
+  h = hi[3];
+  w = lo[3];
+  for (std::size_t i = 4 * q; i < n; ++i) {
+    double d, d_err, s_err;
+    two_sum(y[i], -mean, d, d_err);
+    two_sum(h, d, h, s_err);
+    w += s_err + d_err;
+    l[i] = h + w;
+  }
+  hi_out = h;
+  lo_out = w;
+}
+
 // Rates: the block's mean μ and its prefix sums L_i of y − μ, carried as a double-double (an
 // unevaluated sum hi + lo, ≈ 106 bits: every y − μ and every addition split exactly into its
 // rounded value and its error, the errors summed apart), each L_i rounded to double once; joined,
@@ -1122,27 +1185,14 @@ class RateBlocks : public PhaseJoiner {
     const std::size_t n = values.size();
     out.local.resize(n);
     const double* __restrict y = values.data();
-    double* __restrict l = out.local.data();
     double lane[4] = {0.0, 0.0, 0.0, 0.0};  // four sums: independent additions, vectorised
     std::size_t i = 0;
     for (; i + 4 <= n; i += 4)
       for (std::size_t j = 0; j < 4; ++j) lane[j] += y[i + j];
     for (; i < n; ++i) lane[0] += y[i];
     const double mean = n == 0 ? 0.0 : ((lane[0] + lane[1]) + (lane[2] + lane[3])) / static_cast<double>(n);
-    // Knuth's TwoSum: a + b = s + err exactly.
-    auto two_sum = [](double a, double b, double& err) {
-      const double s = a + b, bb = s - a;
-      err = (a - (s - bb)) + (b - bb);
-      return s;
-    };
     double hi = 0.0, lo = 0.0;
-    for (i = 0; i < n; ++i) {
-      double d_err, s_err;
-      const double d = two_sum(y[i], -mean, d_err);
-      hi = two_sum(hi, d, s_err);
-      lo += s_err + d_err;
-      l[i] = hi + lo;
-    }
+    centred_prefix_sums(y, n, mean, out.local.data(), hi, lo);
     out.mean = mean;
     out.total = static_cast<long double>(hi) + static_cast<long double>(lo);
     return true;
