@@ -914,23 +914,32 @@ const char* value_error(Value v) {
   return std::isfinite(v) ? nullptr : "";  // "": the field's text says it (expected a finite number)
 }
 
-// Whole lines [p, e) (e just after a '\n') of a one-value-per-line layout into sink(value);
-// `line` counts the lines passed. False on the first bad line, described in err.
-template <class Value, class Sink>
-bool parse_lines(const Layout& layout, const char* p, const char* e, std::int64_t& line, Sink& sink, LineError& err) {
+// Whole lines [p, e) (e just after a '\n') of a one-value-per-line layout, their values to out[count],
+// out[count + 1], …; `line` counts the lines passed. False on the first bad line, described in err.
+// (The layout's fields and both counters are copied into locals: through out they might alias, and
+// were loaded and stored again for every line.)
+template <class Value>
+bool parse_lines(const Layout& layout, const char* p, const char* e, std::int64_t& line, Value* out, std::size_t& count,
+                 LineError& err) {
   const char d = layout.delim;
+  const std::size_t column = layout.column;
+  const bool header = layout.header;
+  std::int64_t at = line;
+  std::size_t n = count;
   auto fail = [&](std::string what) {
-    err = {line, std::move(what)};
+    err = {at, std::move(what)};
+    line = at;
+    count = n;
     return false;
   };
   while (p < e) {
-    ++line;
+    ++at;
     while (blank(*p)) ++p;
     if (*p == '\n' || *p == '#') {  // empty or comment
       p = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p))) + 1;
       continue;
     }
-    for (std::size_t k = 0; k < layout.column; ++k) {  // to the chosen field
+    for (std::size_t k = 0; k < column; ++k) {  // to the chosen field
       if (d == ' ') {
         while (!blank(*p) && *p != '\n') ++p;
         while (blank(*p)) ++p;
@@ -951,17 +960,21 @@ bool parse_lines(const Layout& layout, const char* p, const char* e, std::int64_
       q = number<Value>(p, e, v);
       if (!q || !(*q == '\n' || *q == d || blank(*q))) return fail(expected<Value>(p, d));
       if (const char* bad = value_error(v)) return fail(*bad ? bad : expected<Value>(p, d));
-    } else if (!(*q == '\n' || *q == d || blank(*q))) {
+    } else if (*q != '\n' && *q != d && !blank(*q)) {
       return fail(expected<Value>(p, d));
     }
-    while (blank(*q)) ++q;
-    if (*q != '\n') {
-      if (!layout.header) return fail("more than one value on the line (a file without a header has one column)");
-      q = static_cast<const char*>(std::memchr(q, '\n', static_cast<std::size_t>(e - q)));
+    if (*q != '\n') {  // blanks, or more fields
+      while (blank(*q)) ++q;
+      if (*q != '\n') {
+        if (!header) return fail("more than one value on the line (a file without a header has one column)");
+        q = static_cast<const char*>(std::memchr(q, '\n', static_cast<std::size_t>(e - q)));
+      }
     }
-    sink(v);
+    out[n++] = v;
     p = q + 1;
   }
+  line = at;
+  count = n;
   return true;
 }
 
@@ -1270,14 +1283,13 @@ void parse_lines_in_blocks(const std::string& path, const MappedFile& file, cons
         capacity = room;
       }
       std::size_t n = 0;
-      auto keep = [out = values.get(), &n](Value v) { out[n++] = v; };
       std::int64_t block_lines = 0;
       LineError err;
-      bool ok = parse_lines<Value>(layout, begin + s, begin + whole, block_lines, keep, err);
+      bool ok = parse_lines<Value>(layout, begin + s, begin + whole, block_lines, values.get(), n, err);
       if (ok && whole < e) {
         tail.assign(begin + whole, begin + e);
         tail.push_back('\n');
-        ok = parse_lines<Value>(layout, tail.data(), tail.data() + tail.size(), block_lines, keep, err);
+        ok = parse_lines<Value>(layout, tail.data(), tail.data() + tail.size(), block_lines, values.get(), n, err);
       }
       file.release(s, e);
       const bool prepared = ok && Blocks::prepare(std::span<const Value>(values.get(), n), block);
