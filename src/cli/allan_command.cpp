@@ -16,6 +16,11 @@
 #include <limits>
 #include <thread>
 
+#if defined(__linux__)
+#include <pthread.h>
+#include <sched.h>
+#endif
+
 #include "fogcal/bench/allan_input.hpp"
 #include "fogcal/bench/allan_store_record.hpp"
 #include "fogcal/bench/atomic_file.hpp"
@@ -179,6 +184,15 @@ std::vector<std::int64_t> factors(const AllanArguments& a, const AllanSettings& 
 // ---- Outputs ----
 
 double term_in(const calib::Term& t, const RateUnit& u, int k) { return t.value / u.term_si[k]; }
+
+// The calling thread, and the threads it starts, to the lowest scheduling priority (Linux's
+// SCHED_IDLE): they run when a core has nothing else to run. Elsewhere, or refused: unchanged.
+void idle_priority() {
+#if defined(__linux__)
+  sched_param none{};
+  pthread_setschedparam(pthread_self(), SCHED_IDLE, &none);
+#endif
+}
 
 std::string fit_warning(const calib::NoiseFit& fit) {
   if (!fit.rejected) return {};
@@ -434,10 +448,6 @@ int run(const AllanArguments& a) {
   d.confidence = st.confidence;
   d.threads = st.threads;
 
-  // The deviations on every thread first; then the noise types and the PSD (--json), and the fit's
-  // covariance (it needs only the factors, N and τ0), each shared among the threads too. (Run beside
-  // the deviations, the covariance left one of their two ranges behind: a tenth of the wall time.)
-  calib::AllanResult r = calib::allan_deviation(*in.phase, m, d);
   calib::AllanResult skeleton;
   skeleton.phase_points = in.samples + 1;
   skeleton.sample_period = tau0;
@@ -454,6 +464,17 @@ int run(const AllanArguments& a) {
                                     [](const auto& x, const auto& y) { return x.m == y.m; }),
                         skeleton.points.end());
   if (skeleton.points.empty()) throw bench::InputError(a.input + ": too few samples for any τ");
+  // The deviations on every thread first; then the noise types and the PSD (--json), each shared
+  // among the threads too. The fit's covariance needs only the factors, N and τ0: it is made from the
+  // start on threads of the lowest priority (idle_priority), which take a core only when it would
+  // otherwise wait — the deviations' last jobs, the noise types' — and what is left once it is waited
+  // for. (At normal priority beside the deviations it left one of their two ranges behind: a tenth
+  // of the wall time.)
+  auto covariance_job = std::async(st.threads > 1 ? std::launch::async : std::launch::deferred, [&] {
+    if (st.threads > 1) idle_priority();
+    return calib::fit_covariance(skeleton, st.threads);
+  });
+  calib::AllanResult r = calib::allan_deviation(*in.phase, m, d);
   auto psd_job = std::async(a.json && st.threads > 1 ? std::launch::async : std::launch::deferred,
                             [&] { return a.json ? calib::welch_psd(*in.phase, tau0, in.phase_scale, 0, kPsdSegments) : calib::Psd{}; });
   calib::identify_noise(*in.phase, r, std::int64_t{1} << 16, st.threads);
@@ -461,7 +482,7 @@ int run(const AllanArguments& a) {
   // The phase is done with: its temporary file's pages are freed on a thread of their own while
   // the covariance and the fit run (freed last, they were the command's last 5 ms at 10^7).
   std::jthread release_phase([phase = std::move(in.phase)]() mutable { phase.reset(); });
-  const calib::AvarCovariance prepared = calib::fit_covariance(skeleton, st.threads);
+  const calib::AvarCovariance prepared = covariance_job.get();
   const calib::NoiseFit fit = calib::fit_noise_terms(r, 12, true, &prepared);
   const std::string warning = fit_warning(fit);
   if (!warning.empty()) std::fprintf(stderr, "fogcal: warning: %s: %s\n", a.input.c_str(), warning.c_str());
