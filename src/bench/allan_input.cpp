@@ -1221,7 +1221,10 @@ class RateBlocks : public PhaseJoiner {
     const long double c = b.mean - mean_;
     const double x0 = static_cast<double>(base_), s = static_cast<double>(step_), cd = static_cast<double>(c);
     x_.resize(b.local.size());
-    for (std::size_t i = 0; i < b.local.size(); ++i) x_[i] = x0 + s * (b.local[i] + cd * static_cast<double>(i + 1));
+    // i + 1 through 32 bits (a block holds fewer than 2^31 values): the packed conversion exists
+    // there, and the loop is vectorised (from 64 bits it ran one value at a time, 1.4 ns each).
+    const auto n = static_cast<std::int32_t>(b.local.size());
+    for (std::int32_t i = 0; i < n; ++i) x_[i] = x0 + s * (b.local[i] + cd * static_cast<double>(i + 1));
     phase_->append(x_);
     base_ += step_ * (b.total + c * static_cast<long double>(b.local.size()));
     return true;
