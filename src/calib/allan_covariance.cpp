@@ -10,7 +10,10 @@
 // c = (Q², N², B², K²), so the lag sums are kept per pair of types and the covariance at any model
 // is a quadratic form.
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
+#include <memory>
 #include <numbers>
 #include <utility>
 
@@ -23,12 +26,34 @@ namespace {
 
 constexpr int kTypes = 4;
 
+// ln|t| of integers t ≠ 0, remembered: a pair's lag sum takes the logarithm at the lattice
+// a·ma + b·mb + o (|a|, |b| ≤ 2, |o| ≤ 64) some three times over (nine stencil points for each of
+// nine kinks' lags); looked up, the same doubles. Direct-mapped: a collision only computes again.
+class IntegerLogs {
+ public:
+  IntegerLogs() { key_.fill(-1.0); }
+  double operator()(double t) {
+    const double a = std::abs(t);
+    const auto slot = static_cast<std::size_t>(static_cast<std::uint64_t>(a) % kSlots);
+    if (key_[slot] != a) {
+      key_[slot] = a;
+      value_[slot] = std::log(a);
+    }
+    return value_[slot];
+  }
+
+ private:
+  static constexpr std::size_t kSlots = 4093;  // prime: the lattice's strides spread over the slots
+  std::array<double, kSlots> key_, value_;
+};
+
 // The second difference with step m of each type's generalized covariance K (per unit c, in sample
 // units u; the τ0 powers are applied by the caller):
 //   white PM K = δ(u); white FM K = −|u|/2; flicker FM K = u² ln|u| / (2π); RW FM K = |u|³/12.
-// Written so that no large terms cancel when u ≫ m.
+// Written so that no large terms cancel when u ≫ m. u and m are integers.
 struct SecondDifference {
   double m;
+  IntegerLogs& ln;
   void operator()(double u, double out[kTypes]) const {
     out[0] = (u == 0.0 ? 1.0 : 0.0) - 2.0 * (u == m ? 1.0 : 0.0) + (u == 2.0 * m ? 1.0 : 0.0);
     out[1] = -0.5 * (std::abs(u) - 2.0 * std::abs(u - m) + std::abs(u - 2.0 * m));
@@ -36,9 +61,9 @@ struct SecondDifference {
     if (std::abs(v) > 64.0 * m) {
       // f = v² ln|v|: f(v+m) − 2f(v) + f(v−m) = m² f'' + m⁴ f''''/12 + m⁶ f⁽⁶⁾/360 + …
       const double r2 = (m / v) * (m / v);
-      out[2] = m * m * (2.0 * std::log(std::abs(v)) + 3.0 - r2 / 6.0 - r2 * r2 / 30.0) / (2.0 * std::numbers::pi);
+      out[2] = m * m * (2.0 * ln(v) + 3.0 - r2 / 6.0 - r2 * r2 / 30.0) / (2.0 * std::numbers::pi);
     } else {
-      auto f = [](double t) { return t == 0.0 ? 0.0 : t * t * std::log(std::abs(t)); };
+      auto f = [this](double t) { return t == 0.0 ? 0.0 : t * t * ln(t); };
       out[2] = (f(u) - 2.0 * f(u - m) + f(u - 2.0 * m)) / (2.0 * std::numbers::pi);
     }
     if (u >= 2.0 * m) out[3] = m * m * (u - m) / 2.0;  // |u|³ − 2|u−m|³ + |u−2m|³ = 6m²(u−m)
@@ -103,6 +128,7 @@ AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only, int thr
   detail::parallel_for(n_, threads, [&](std::size_t i) {
     std::vector<std::int64_t> nodes;
     std::vector<double> weights;
+    auto logs = std::make_unique<IntegerLogs>();
     for (std::size_t j = i; j < (diagonal_only ? i + 1 : n_); ++j) {
       // a: the smaller factor (its second difference is taken first), b: the larger.
       const AllanPoint& A = r.points[r.points[i].m <= r.points[j].m ? i : j];
@@ -116,7 +142,7 @@ AvarCovariance::AvarCovariance(const AllanResult& r, bool diagonal_only, int thr
       const std::int64_t hi = std::min<std::int64_t>(nb - 1, 2 * ma + tail);
       if (lo > hi) continue;
       lag_nodes(lo, hi, kinks, 9, nodes, weights);
-      const SecondDifference D{static_cast<double>(ma)};
+      const SecondDifference D{static_cast<double>(ma), *logs};
       const double mbd = static_cast<double>(mb);
       double G[kTypes][kTypes] = {}, g[kTypes] = {};
       for (std::size_t p = 0; p < nodes.size(); ++p) {
