@@ -803,6 +803,95 @@ TEST(AllanInput, DecoratedLinesReadTheSameValues) {
   EXPECT_LT(worst, 1e-15);  // the phase's rounding (≈ 1e-17); a misread last digit of %.9e moves y by ≥ 1e-14
 }
 
+// A file whose first line has printf's %.Pe shape is read through that shape's fast path (on x86-64
+// with SSE4.1; elsewhere the general one): for every P of the fast path (1 … 9) and two beyond it,
+// a file of %.Pe lines among which are lines without the shape (a '+', CRLF, 'E', a three-digit
+// exponent, blanks, comments, |k| > 22) gives the same phase, bit for bit, as the same lines each
+// after a blank, which only the general parse reads (one block each: the phase depends on the
+// values alone), and a bad line is named alike. Then a file of 3 MB on one and on three threads,
+// its first bad line named whichever thread meets it; and a file that has the shape only at its
+// start, read by the general parse after the 16th line without it.
+TEST(AllanInput, FixedPrecisionLinesReadAsTheGeneralParse) {
+  std::mt19937_64 rng(31);
+  std::normal_distribution<double> g;
+  std::uniform_int_distribution<int> decade(-30, 30);
+  bench::AllanInputOptions o;
+  o.sample_period = 0.01;
+  char b[64];
+  for (int P = 1; P <= 11; ++P) {
+    SCOPED_TRACE(P);
+    std::string shaped, general;
+    for (int i = 0; i < 20000; ++i) {
+      const double x = i % 101 == 0 ? -0.0 : i % 211 == 0 ? 0.0 : g(rng) * std::pow(10.0, decade(rng));
+      std::snprintf(b, sizeof b, "%.*e", P, x);
+      std::string field = b, end = "\n";
+      if (i % 97 == 3) field = (field[0] == '-' ? "" : "+") + field;
+      if (i % 89 == 5) end = "\r\n";
+      if (i % 83 == 7) field[field.find('e')] = 'E';
+      if (i % 79 == 9) std::snprintf(b, sizeof b, "%.*e", P, 1e-150 * g(rng)), field = b;
+      if (i % 73 == 11) end = " \t\n";
+      shaped += field + end;
+      general += " " + field + end;
+      if (i % 1009 == 13) shaped += "# comment\n", general += "# comment\n";
+      if (i % 1013 == 17) shaped += "\n", general += "\n";
+    }
+    ASSERT_LT(shaped.size(), std::size_t{1} << 20);
+    const auto want = phase_of(bench::load_allan_input(temp_file("fogcal_general.txt", general), o));
+    EXPECT_EQ(phase_of(bench::load_allan_input(temp_file("fogcal_shaped.txt", shaped), o)), want);
+    ASSERT_EQ(want.size(), 20001u);
+    auto insert_before_line = [](std::string& text, std::int64_t line, const std::string& what) {
+      std::size_t at = 0;
+      for (std::int64_t l = 1; l < line; ++l) at = text.find('\n', at) + 1;
+      text.insert(at, what);
+    };
+    for (const std::string bad : {"1.5e-0x", "1.500000000e-05x", "2.5e-05 3", "nan", "1.0e-05.5"}) {
+      std::string s = shaped, t = general;
+      const std::int64_t line_no = 10001;
+      insert_before_line(s, line_no, bad + "\n");
+      insert_before_line(t, line_no, " " + bad + "\n");
+      const std::string ps = temp_file("fogcal_shaped_bad.txt", s), pt = temp_file("fogcal_general_bad.txt", t);
+      const std::string es = input_error(ps, o), et = input_error(pt, o), at = ":" + std::to_string(line_no) + ": ";
+      ASSERT_EQ(et.substr(0, pt.size() + at.size()), pt + at) << et;
+      EXPECT_EQ(es, ps + at + et.substr(pt.size() + at.size())) << bad;
+    }
+  }
+  // Three blocks and more, on one and three threads.
+  std::string text;
+  for (int i = 0; i < 200000; ++i) {
+    std::snprintf(b, sizeof b, "%.9e\n", 2e-5 + 1e-4 * g(rng));
+    text += b;
+  }
+  const std::string path = temp_file("fogcal_shaped_long.txt", text);
+  o.threads = 1;
+  const auto one = phase_of(bench::load_allan_input(path, o));
+  ASSERT_EQ(one.size(), 200001u);
+  o.threads = 3;
+  EXPECT_EQ(phase_of(bench::load_allan_input(path, o)), one);
+  std::string bad = text;
+  const std::size_t at = bad.find('\n', 2'500'000) + 1, late = bad.find('\n', 2'900'000) + 1;
+  bad.replace(late + 4, 1, "x");
+  bad.replace(at + 4, 1, "y");
+  const std::int64_t line_no = std::count(bad.begin(), bad.begin() + static_cast<std::ptrdiff_t>(at), '\n') + 1;
+  for (int threads : {1, 2, 3}) {
+    o.threads = threads;
+    const std::string bad_path = temp_file("fogcal_shaped_long_bad.txt", bad);
+    const std::string e = input_error(bad_path, o);
+    EXPECT_EQ(e.substr(0, e.find(": expected")), bad_path + ":" + std::to_string(line_no)) << threads << ": " << e;
+  }
+  // The shape at the start only: after 16 lines without it, the general parse.
+  std::string mixed, plain;
+  for (int i = 0; i < 5000; ++i) {
+    const double x = 2e-5 + 1e-4 * g(rng);
+    std::snprintf(b, sizeof b, i < 3 ? "%.9e\n" : "%.17g\n", x);
+    mixed += b;
+    plain += " ";
+    plain += b;
+  }
+  o.threads = 1;
+  EXPECT_EQ(phase_of(bench::load_allan_input(temp_file("fogcal_shaped_then_not.txt", mixed), o)),
+            phase_of(bench::load_allan_input(temp_file("fogcal_plain_blank.txt", plain), o)));
+}
+
 // The rate phase keeps the precision docs/allan.md §Precision promises, against a binary128
 // reference, on two records of 600 000 samples (ten blocks, two threads): one whose mean (0.7 rad/s)
 // is 7·10^5 times its noise (1e-6 rad/s), and one of the benchmark's white noise (2e-5 + 1e-4·g

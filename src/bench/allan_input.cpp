@@ -978,6 +978,99 @@ bool parse_lines(const Layout& layout, const char* p, const char* e, std::int64_
   return true;
 }
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#define FOGCAL_FIXED_E 1
+// The line printf's %.Pe writes, [-]D.F…Fe±XX\n with P = 1 … 9 fraction digits (numpy.savetxt's
+// fmt="%.9e", most loggers' fixed precision): after its sign, P + 7 bytes in one 16-byte load,
+// recognised by two byte compares of the load at places fixed by P and read with SSSE3's
+// multiply-adds, two to three times faster than line_decimal (which a dependent chain of loads,
+// tests and multiplications makes ≈ 160 instructions a line). Its value is line_decimal's, bit for
+// bit: the same M (≤ 10 digits) and k, the same rounding (the check that |k| ≤ 22 included). Any
+// other line, and a line near the range's end, is read by parse_lines.
+// The shape's P if the line at p (which ends before e) has it, else 0.
+int fixed_precision(const char* p, const char* e) {
+  auto digit = [](char c) { return static_cast<unsigned>(c - '0') < 10u; };
+  const char* s = p + (p < e && *p == '-');
+  if (e - s < 16 || !digit(s[0]) || s[1] != '.') return 0;
+  int f = 0;
+  while (f < 10 && digit(s[2 + f])) ++f;
+  if (f < 1 || f > 9 || s[f + 2] != 'e' || (s[f + 3] != '-' && s[f + 3] != '+') || !digit(s[f + 4]) || !digit(s[f + 5]) ||
+      s[f + 6] != '\n')
+    return 0;
+  return f;
+}
+
+// parse_lines over [p, e) where the lines have the shape of precision P (1 … 9): the same values,
+// line count and first error. After kGiveUp lines without the shape the rest is parse_lines'.
+__attribute__((target("sse4.1"))) bool parse_lines_fixed(const Layout& layout, const char* p, const char* e, std::int64_t& line,
+                                                         double* out, std::size_t& count, LineError& err, int P) {
+  static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                                        1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+  constexpr int kGiveUp = 16;
+  // The P + 1 digits of M gathered to the end of 16 bytes (D, then the fraction past the '.'),
+  // zeros before them; the places of the digits and of '.', 'e' and '\n'.
+  alignas(16) std::int8_t gather[16], punct[16] = {};
+  for (int j = 0; j < 16; ++j) {
+    const int i = j - (16 - (P + 1));
+    gather[j] = static_cast<std::int8_t>(i < 0 ? -128 : i == 0 ? 0 : i + 1);
+  }
+  punct[1] = '.';
+  punct[P + 2] = 'e';
+  punct[P + 6] = '\n';
+  const unsigned window = (1u << (P + 7)) - 1;
+  const unsigned digit_bits = 1u | ((1u << P) - 1) << 2 | 3u << (P + 4), punct_bits = 1u << 1 | 1u << (P + 2) | 1u << (P + 6);
+  const __m128i to_gather = _mm_load_si128(reinterpret_cast<const __m128i*>(gather));
+  const __m128i to_match = _mm_load_si128(reinterpret_cast<const __m128i*>(punct));
+  const __m128i zero = _mm_set1_epi8('0'), nine = _mm_set1_epi8(9);
+  const __m128i tens = _mm_setr_epi8(10, 1, 10, 1, 10, 1, 10, 1, 10, 1, 10, 1, 10, 1, 10, 1);
+  const __m128i hundreds = _mm_setr_epi16(100, 1, 100, 1, 100, 1, 100, 1);
+  const __m128i ten_thousands = _mm_setr_epi16(10000, 1, 10000, 1, 10000, 1, 10000, 1);
+  std::int64_t at = line;
+  std::size_t n = count;
+  int misses = 0;
+  while (p < e) {
+    const bool negative = *p == '-';
+    const char* s = p + negative;
+    if (e - s >= 16) {
+      const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(s));
+      const __m128i t = _mm_sub_epi8(v, zero);
+      const auto digits = static_cast<unsigned>(_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_min_epu8(t, nine), t))) & window;
+      const auto marks = static_cast<unsigned>(_mm_movemask_epi8(_mm_cmpeq_epi8(v, to_match))) & punct_bits;
+      const char sign = s[P + 3];
+      if (digits == digit_bits && marks == punct_bits && (sign == '-' || sign == '+')) {
+        const bool minus = sign == '-';
+        const int x = 10 * (s[P + 4] - '0') + (s[P + 5] - '0');
+        const int k = ((x ^ -static_cast<int>(minus)) + static_cast<int>(minus)) - P;
+        if (k >= -22 && k <= 22) {
+          const __m128i quads = _mm_madd_epi16(_mm_maddubs_epi16(_mm_shuffle_epi8(t, to_gather), tens), hundreds);
+          const __m128i octs = _mm_madd_epi16(_mm_packus_epi32(quads, quads), ten_thousands);
+          const std::uint64_t m = std::uint64_t{static_cast<std::uint32_t>(_mm_cvtsi128_si32(octs))} * 100000000u +
+                                  static_cast<std::uint32_t>(_mm_extract_epi32(octs, 1));
+          const double d = static_cast<double>(static_cast<std::int64_t>(m));
+          const double r = k < 0 ? d / kPow10[-k] : d * kPow10[k];
+          out[n++] = std::bit_cast<double>(std::bit_cast<std::uint64_t>(r) | static_cast<std::uint64_t>(negative) << 63);
+          ++at;
+          p = s + P + 7;
+          continue;
+        }
+      }
+    }
+    // Not the shape: this line, or after kGiveUp such lines the rest, the general way.
+    const char* end = ++misses > kGiveUp ? e : static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p))) + 1;
+    const bool ok = parse_lines<double>(layout, p, end, at, out, n, err);
+    if (!ok || end == e) {
+      line = at;
+      count = n;
+      return ok;
+    }
+    p = end;
+  }
+  line = at;
+  count = n;
+  return true;
+}
+#endif
+
 // The first content line of [p, e) decides the layout (docs/allan-input.md): sets `data` to where
 // the values begin (after a header) and `lines` to the lines before it. Returns false for a file
 // without content.
@@ -1260,6 +1353,19 @@ void parse_lines_in_blocks(const std::string& path, const MappedFile& file, cons
     const char* nl = static_cast<const char*>(std::memchr(begin + pos, '\n', size - pos));
     return nl ? static_cast<std::size_t>(nl - begin) + 1 : size;
   };
+  // The %.Pe shape's fast path, if the first line has it (and the CPU SSE4.1).
+  int precision = 0;
+#ifdef FOGCAL_FIXED_E
+  if constexpr (std::is_same_v<Value, double>)
+    if (layout.column == 0 && __builtin_cpu_supports("sse4.1")) precision = fixed_precision(data, begin + size);
+#endif
+  auto parse = [&](const char* p, const char* e, std::int64_t& line, Value* out, std::size_t& n, LineError& err) {
+#ifdef FOGCAL_FIXED_E
+    if constexpr (std::is_same_v<Value, double>)
+      if (precision > 0) return parse_lines_fixed(layout, p, e, line, out, n, err, precision);
+#endif
+    return parse_lines<Value>(layout, p, e, line, out, n, err);
+  };
   std::atomic<std::size_t> next{0};
   std::mutex turn_mutex;
   std::condition_variable turn_changed;
@@ -1288,7 +1394,7 @@ void parse_lines_in_blocks(const std::string& path, const MappedFile& file, cons
       std::size_t n = 0;
       std::int64_t block_lines = 0;
       LineError err;
-      bool ok = parse_lines<Value>(layout, begin + s, begin + whole, block_lines, values.get(), n, err);
+      bool ok = parse(begin + s, begin + whole, block_lines, values.get(), n, err);
       if (ok && whole < e) {
         tail.assign(begin + whole, begin + e);
         tail.push_back('\n');
