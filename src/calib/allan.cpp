@@ -220,7 +220,9 @@ FOGCAL_CLONES double sum_sq_running(const double* x0, const double* x1, const do
 
 // One level of modified_octaves in one pass: Σ_{j<n} (s_{j+2m} − 2s_{j+m} + s_j)² and, for k < u,
 // s_k += s_{k+m}. Every s_k is read (as s_j, s_{j+m}, s_{j+2m}) before it is overwritten, also in
-// the vector loop: it writes s_k … s_{k+7} after loading s_k … s_{k+2m+7}.
+// the vector loop: it writes s_k … s_{k+7} after loading s_k … s_{k+2m+7}. Where no s_k is left to
+// double (the last level, u = 0) the sums go on in the vector lanes (one addition after another,
+// as they were, they took a fifth of the near MDEV's time).
 FOGCAL_CLONES double second_difference_and_double(double* s, std::int64_t m, std::int64_t n, std::int64_t u) {
   Lanes4 lo = {}, hi = {};
   const std::int64_t both = std::min(n, u);
@@ -239,6 +241,18 @@ FOGCAL_CLONES double second_difference_and_double(double* s, std::int64_t m, std
     const Lanes4 s0 = a0 + b0, s1 = a1 + b1;
     std::memcpy(s + k, &s0, sizeof s0);
     std::memcpy(s + k + 4, &s1, sizeof s1);
+  }
+  for (; k >= u && k + 8 <= n; k += 8) {  // no s_k left to double: the sums alone
+    Lanes4 a0, a1, b0, b1, c0, c1;
+    load4(a0, s + k);
+    load4(a1, s + k + 4);
+    load4(b0, s + k + m);
+    load4(b1, s + k + m + 4);
+    load4(c0, s + k + 2 * m);
+    load4(c1, s + k + 2 * m + 4);
+    const Lanes4 d0 = (c0 - (b0 + b0)) + a0, d1 = (c1 - (b1 + b1)) + a1;
+    lo += d0 * d0;
+    hi += d1 * d1;
   }
   double total = ((lo[0] + lo[1]) + (lo[2] + lo[3])) + ((hi[0] + hi[1]) + (hi[2] + hi[3]));
   for (std::int64_t j = k; j < n; ++j) {
