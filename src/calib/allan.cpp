@@ -77,6 +77,16 @@ TauSpacing parse_tau_spacing(const std::string& s) {
 
 namespace {
 
+// Σ ((c_i − 2 b_i) + a_i), eight independent lanes (vectorised) as below.
+FOGCAL_CLONES double sum_second_difference(const double* a, const double* b, const double* c, std::int64_t n) {
+  double s[8] = {};
+  std::int64_t i = 0;
+  for (; i + 8 <= n; i += 8)
+    for (int k = 0; k < 8; ++k) s[k] += (c[i + k] - 2.0 * b[i + k]) + a[i + k];
+  for (; i < n; ++i) s[0] += (c[i] - 2.0 * b[i]) + a[i];
+  return ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+}
+
 // Σ (c_i − 2 b_i + a_i)², eight independent lanes so that it vectorizes without reassociation flags.
 FOGCAL_CLONES double sum_sq_second_difference(const double* a, const double* b, const double* c, std::int64_t n) {
   double s[8] = {};
@@ -223,18 +233,27 @@ FOGCAL_CLONES double sum_sq_running(const double* x0, const double* x1, const do
 // the vector loop: it writes s_k … s_{k+7} after loading s_k … s_{k+2m+7}. Where no s_k is left to
 // double (the last level, u = 0) the sums go on in the vector lanes (one addition after another,
 // as they were, they took a fifth of the near MDEV's time).
-FOGCAL_CLONES double second_difference_and_double(double* s, std::int64_t m, std::int64_t n, std::int64_t u) {
+// From x less x0 when Offset (x ≠ s, nothing read is written), else in place (x = s).
+template <bool Offset>
+FOGCAL_INLINE double second_difference_and_double_body(const double* x, double x0, double* s, std::int64_t m, std::int64_t n,
+                                                       std::int64_t u) {
+  [[maybe_unused]] const Lanes4 o = {x0, x0, x0, x0};
+  auto load = [&](Lanes4& v, const double* q) __attribute__((always_inline)) {
+    load4(v, q);
+    if constexpr (Offset) v -= o;
+  };
+  auto at = [&](std::int64_t j) { return Offset ? x[j] - x0 : x[j]; };
   Lanes4 lo = {}, hi = {};
   const std::int64_t both = std::min(n, u);
   std::int64_t k = 0;
   for (; k + 8 <= both; k += 8) {
     Lanes4 a0, a1, b0, b1, c0, c1;
-    load4(a0, s + k);
-    load4(a1, s + k + 4);
-    load4(b0, s + k + m);
-    load4(b1, s + k + m + 4);
-    load4(c0, s + k + 2 * m);
-    load4(c1, s + k + 2 * m + 4);
+    load(a0, x + k);
+    load(a1, x + k + 4);
+    load(b0, x + k + m);
+    load(b1, x + k + m + 4);
+    load(c0, x + k + 2 * m);
+    load(c1, x + k + 2 * m + 4);
     const Lanes4 d0 = (c0 - (b0 + b0)) + a0, d1 = (c1 - (b1 + b1)) + a1;
     lo += d0 * d0;
     hi += d1 * d1;
@@ -244,36 +263,47 @@ FOGCAL_CLONES double second_difference_and_double(double* s, std::int64_t m, std
   }
   for (; k >= u && k + 8 <= n; k += 8) {  // no s_k left to double: the sums alone
     Lanes4 a0, a1, b0, b1, c0, c1;
-    load4(a0, s + k);
-    load4(a1, s + k + 4);
-    load4(b0, s + k + m);
-    load4(b1, s + k + m + 4);
-    load4(c0, s + k + 2 * m);
-    load4(c1, s + k + 2 * m + 4);
+    load(a0, x + k);
+    load(a1, x + k + 4);
+    load(b0, x + k + m);
+    load(b1, x + k + m + 4);
+    load(c0, x + k + 2 * m);
+    load(c1, x + k + 2 * m + 4);
     const Lanes4 d0 = (c0 - (b0 + b0)) + a0, d1 = (c1 - (b1 + b1)) + a1;
     lo += d0 * d0;
     hi += d1 * d1;
   }
   double total = ((lo[0] + lo[1]) + (lo[2] + lo[3])) + ((hi[0] + hi[1]) + (hi[2] + hi[3]));
   for (std::int64_t j = k; j < n; ++j) {
-    const double d = (s[j + 2 * m] - (s[j + m] + s[j + m])) + s[j];
+    const double d = (at(j + 2 * m) - (at(j + m) + at(j + m))) + at(j);
     total += d * d;
-    if (j < u) s[j] += s[j + m];
+    if (j < u) s[j] = at(j) + at(j + m);
   }
-  for (std::int64_t j = std::max(k, n); j < u; ++j) s[j] += s[j + m];
+  for (std::int64_t j = std::max(k, n); j < u; ++j) s[j] = at(j) + at(j + m);
   return total;
+}
+
+FOGCAL_CLONES double second_difference_and_double(double* s, std::int64_t m, std::int64_t n, std::int64_t u) {
+  return second_difference_and_double_body<false>(s, 0.0, s, m, n, u);
+}
+
+// The first level (m = 1) from the phase x itself, its s_k = x_k − x0 made as they are read (no copy).
+FOGCAL_CLONES double first_difference_level(const double* x, double x0, double* s, std::int64_t n, std::int64_t u) {
+  return second_difference_and_double_body<true>(x, x0, s, 1, n, u);
 }
 
 // Σ_j W_j² of the modified variance for the octave factors 1, 2, 4, …, 2^(levels−1) over one block,
 // from the moving sums S^(m)_k = Σ_{i<m} x_{k+i}: W_j = S_{j+2m} − 2S_{j+m} + S_j, and
-// S^(2m)_k = S^(m)_k + S^(m)_{k+m} (one vector add per value and level, no running sum). `s` holds
-// x_{i0+k} − x_{i0} for k < valid on entry (the constant cancels: it adds m·x_{i0} to every
-// S^(m)); it is overwritten level by level. terms[l] is the number of W_j of factor 2^l in this block.
-void modified_octaves(double* s, std::int64_t valid, int levels, const std::int64_t* terms, long double* totals) {
+// S^(2m)_k = S^(m)_k + S^(m)_{k+m} (one vector add per value and level, no running sum). S^(1)_k is
+// x_{i0+k} − x_{i0}, k < valid, read from x (the constant cancels: it adds m·x_{i0} to every
+// S^(m)); `s` (room for valid − 1 values) holds S^(2), S^(4), … level by level. terms[l] is the
+// number of W_j of factor 2^l in this block.
+void modified_octaves(const double* x, double* s, std::int64_t valid, int levels, const std::int64_t* terms, long double* totals) {
   for (int l = 0; l < levels; ++l) {
     const std::int64_t m = std::int64_t{1} << l;
     const std::int64_t next = l + 1 < levels ? valid - m : 0;  // values of S^(2m)
-    const double sum = second_difference_and_double(s, m, std::max<std::int64_t>(terms[l], 0), next);
+    const std::int64_t n = std::max<std::int64_t>(terms[l], 0);
+    const double sum = l == 0 ? first_difference_level(x, x[0], s, n, next) : second_difference_and_double(s, m, n, next);
     if (terms[l] > 0) totals[l] += sum;
     valid = next;
   }
@@ -426,9 +456,7 @@ class DeviationPass {
         pb = b.data();
         pc = c.data();
       }
-      double chunk = 0.0;  // chunks summed in double, the chunks in long double
-      for (std::int64_t i = 0; i < n; ++i) chunk += (pc[i] - 2.0 * pb[i]) + pa[i];
-      s += chunk;
+      s += sum_second_difference(pa, pb, pc, n);  // chunks summed in double, the chunks in long double
       if (whole)
         for (const std::int64_t lag : {std::int64_t{0}, m, 2 * m}) phase_.release(i0 + lag, n);
     }
@@ -514,11 +542,9 @@ class DeviationPass {
         phase_.read(i0, read);
         x = read.data();
       }
-      const double x0 = x[0];
-      for (std::int64_t k = 0; k < valid; ++k) moving[k] = x[k] - x0;
-      if (whole) phase_.release(i0, std::min(L_near_, valid));
       for (int l = 0; l < near_; ++l) terms[l] = std::min(L_near_, N_ - 3 * factors_[l] + 1 - i0);
-      modified_octaves(moving.data(), valid, near_, terms, out.mdev.data());
+      modified_octaves(x, moving.data(), valid, near_, terms, out.mdev.data());
+      if (whole) phase_.release(i0, std::min(L_near_, valid));
     }
     if (whole) phase_.release((n1 - 1) * L_near_, span);
   }
