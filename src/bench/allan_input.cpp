@@ -1230,13 +1230,14 @@ FOGCAL_CLONES void centred_prefix_sums(const double* __restrict y, std::size_t n
   const std::size_t q = n / 4;
   const Double4 minus = {-mean, -mean, -mean, -mean};
   Double4 hi = {}, lo = {};
-  for (std::size_t t = 0; t < q; ++t) {
+  auto add = [&](std::size_t t) __attribute__((always_inline)) {  // value t of each segment to hi + lo
     const Double4 v = {y[t], y[q + t], y[2 * q + t], y[3 * q + t]};
     Double4 d, d_err, s_err;
     two_sum(v, minus, d, d_err);
     two_sum(hi, d, hi, s_err);
     lo += s_err + d_err;
-  }
+  };
+  for (std::size_t t = 0; t < q; ++t) add(t);
   double start_hi[4], start_lo[4], h = 0.0, w = 0.0;
   for (int k = 0; k < 4; ++k) {
     start_hi[k] = h;
@@ -1248,11 +1249,7 @@ FOGCAL_CLONES void centred_prefix_sums(const double* __restrict y, std::size_t n
   hi = Double4{start_hi[0], start_hi[1], start_hi[2], start_hi[3]};
   lo = Double4{start_lo[0], start_lo[1], start_lo[2], start_lo[3]};
   for (std::size_t t = 0; t < q; ++t) {
-    const Double4 v = {y[t], y[q + t], y[2 * q + t], y[3 * q + t]};
-    Double4 d, d_err, s_err;
-    two_sum(v, minus, d, d_err);
-    two_sum(hi, d, hi, s_err);
-    lo += s_err + d_err;
+    add(t);
     const Double4 r = hi + lo;
     l[t] = r[0];
     l[q + t] = r[1];

@@ -244,10 +244,9 @@ FOGCAL_INLINE double second_difference_and_double_body(const double* x, double x
   };
   auto at = [&](std::int64_t j) { return Offset ? x[j] - x0 : x[j]; };
   Lanes4 lo = {}, hi = {};
-  const std::int64_t both = std::min(n, u);
-  std::int64_t k = 0;
-  for (; k + 8 <= both; k += 8) {
-    Lanes4 a0, a1, b0, b1, c0, c1;
+  // Eight second differences at k into the sums; a, b: s_k … s_{k+7} and s_{k+m} … s_{k+m+7}.
+  auto add = [&](std::int64_t k, Lanes4& a0, Lanes4& a1, Lanes4& b0, Lanes4& b1) __attribute__((always_inline)) {
+    Lanes4 c0, c1;
     load(a0, x + k);
     load(a1, x + k + 4);
     load(b0, x + k + m);
@@ -257,22 +256,17 @@ FOGCAL_INLINE double second_difference_and_double_body(const double* x, double x
     const Lanes4 d0 = (c0 - (b0 + b0)) + a0, d1 = (c1 - (b1 + b1)) + a1;
     lo += d0 * d0;
     hi += d1 * d1;
+  };
+  const std::int64_t both = std::min(n, u);
+  std::int64_t k = 0;
+  Lanes4 a0, a1, b0, b1;
+  for (; k + 8 <= both; k += 8) {
+    add(k, a0, a1, b0, b1);
     const Lanes4 s0 = a0 + b0, s1 = a1 + b1;
     std::memcpy(s + k, &s0, sizeof s0);
     std::memcpy(s + k + 4, &s1, sizeof s1);
   }
-  for (; k >= u && k + 8 <= n; k += 8) {  // no s_k left to double: the sums alone
-    Lanes4 a0, a1, b0, b1, c0, c1;
-    load(a0, x + k);
-    load(a1, x + k + 4);
-    load(b0, x + k + m);
-    load(b1, x + k + m + 4);
-    load(c0, x + k + 2 * m);
-    load(c1, x + k + 2 * m + 4);
-    const Lanes4 d0 = (c0 - (b0 + b0)) + a0, d1 = (c1 - (b1 + b1)) + a1;
-    lo += d0 * d0;
-    hi += d1 * d1;
-  }
+  for (; k >= u && k + 8 <= n; k += 8) add(k, a0, a1, b0, b1);  // no s_k left to double: the sums alone
   double total = ((lo[0] + lo[1]) + (lo[2] + lo[3])) + ((hi[0] + hi[1]) + (hi[2] + hi[3]));
   for (std::int64_t j = k; j < n; ++j) {
     const double d = (at(j + 2 * m) - (at(j + m) + at(j + m))) + at(j);
