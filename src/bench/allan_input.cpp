@@ -980,13 +980,13 @@ bool parse_lines(const Layout& layout, const char* p, const char* e, std::int64_
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #define FOGCAL_FIXED_E 1
-// The line printf's %.Pe writes, [-]D.F…Fe±XX\n with P = 1 … 9 fraction digits (numpy.savetxt's
-// fmt="%.9e", most loggers' fixed precision): after its sign, P + 7 bytes in one 16-byte load,
-// recognised by two byte compares of the load at places fixed by P and read with SSSE3's
-// multiply-adds, two to three times faster than line_decimal (which a dependent chain of loads,
-// tests and multiplications makes ≈ 160 instructions a line). Its value is line_decimal's, bit for
-// bit: the same M (≤ 10 digits) and k, the same rounding (the check that |k| ≤ 22 included). Any
-// other line, and a line near the range's end, is read by parse_lines.
+// The line printf's %.Pe writes, [-]D.F…Fe±XX\n with P = 1 … 9 fraction digits (C's "%.9e",
+// numpy.savetxt(fmt="%.9e")): after its sign, P + 7 bytes in one 16-byte load, recognised by two
+// byte compares of the load at places fixed by P and read with SSSE3's multiply-adds, about twice as
+// fast as line_decimal (≈ 160 instructions a line). Its value is line_decimal's, bit for bit: the
+// same M (≤ 10 digits) and k, the same rounding (the check that |k| ≤ 22 included). Any other line,
+// and a line near the range's end, is read by parse_lines.
+
 // The shape's P if the line at p (which ends before e) has it, else 0.
 int fixed_precision(const char* p, const char* e) {
   auto digit = [](char c) { return static_cast<unsigned>(c - '0') < 10u; };
@@ -1219,12 +1219,12 @@ FOGCAL_INLINE void two_sum(const T& a, const T& b, T& s, T& err) {
 }
 
 // l_i = Σ_{j≤i} (y_j − mean) as a double-double, rounded to double once (RateBlocks below); hi, lo:
-// the whole sum, unrounded. The chain of additions is cut in four:
-// four segments of q = n/4 values run in the lanes of one vector, twice: first for their sums (the
-// start of segment k is the double-double sum of those before it), then from those starts for the
-// prefix sums themselves; the rest after the segments as one chain. Three times faster than one
-// chain (whose every step waited for the previous addition), and l_i is the same double unless the
-// exact sum lies within ≈ 2^-100 of it of a rounding boundary.
+// the whole sum, unrounded. The chain of additions is cut in four: four segments of q = n/4 values
+// run in the lanes of one vector, twice: first for their sums (the start of segment k is the
+// double-double sum of those before it), then from those starts for the prefix sums themselves;
+// the rest after the segments as one chain. 1.7 times faster than one chain (whose every step
+// waited for the previous addition), and l_i is the same double unless the exact sum lies within
+// ≈ 2^-100 of it of a rounding boundary.
 FOGCAL_CLONES void centred_prefix_sums(const double* __restrict y, std::size_t n, double mean, double* __restrict l,
                                        double& hi_out, double& lo_out) {
   const std::size_t q = n / 4;
