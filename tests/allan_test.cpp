@@ -892,6 +892,62 @@ TEST(AllanInput, FixedPrecisionLinesReadAsTheGeneralParse) {
             phase_of(bench::load_allan_input(temp_file("fogcal_plain_blank.txt", plain), o)));
 }
 
+// Counts are read as std::from_chars reads them: 1 to 15 digits of random sizes (the line parse's
+// fast path), leading zeros, '+', blanks and CRLF around them give the same phase, bit for bit, and
+// its steps are the counts themselves less one constant (the trend), exactly; 16 digits and more,
+// and what is not an integer, are named as before.
+TEST(AllanInput, CountsReadAsFromChars) {
+  std::mt19937_64 rng(41);
+  std::uniform_int_distribution<int> size(0, 14);
+  std::vector<std::int64_t> c;
+  std::string plain, decorated;
+  char b[64];
+  for (int i = 0; i < 30000; ++i) {
+    std::int64_t v = static_cast<std::int64_t>(rng() % static_cast<std::uint64_t>(std::pow(10.0, size(rng) + 1)));
+    if (i % 2) v = -c.back();  // the phase stays small: each count undone by the next
+    else if (rng() % 2) v = -v;
+    c.push_back(v);
+    std::snprintf(b, sizeof b, "%lld", static_cast<long long>(v));
+    plain.append(b).push_back('\n');
+    std::string field = b;
+    if (i % 7 == 1) field.insert(field[0] == '-' ? 1 : 0, "000");
+    if (i % 11 == 2 && v >= 0) field = "+" + field;
+    if (i % 13 == 3) field = " \t" + field + " ";
+    decorated += field + (i % 17 == 4 ? "\r\n" : "\n");
+  }
+  ASSERT_LT(decorated.size(), std::size_t{1} << 20);  // one block: the phase depends on the counts alone
+  bench::AllanInputOptions o;
+  o.kind = bench::AllanInputKind::counts;
+  const auto x = phase_of(bench::load_allan_input(temp_file("fogcal_counts_plain.txt", plain), o));
+  EXPECT_EQ(phase_of(bench::load_allan_input(temp_file("fogcal_counts_decorated.txt", decorated), o)), x);
+  ASSERT_EQ(x.size(), c.size() + 1);
+  std::size_t wrong = 0;
+  for (std::size_t i = 0; i < c.size(); ++i)
+    wrong += static_cast<std::int64_t>(x[i + 1] - x[i]) - static_cast<std::int64_t>(x[1] - x[0]) != c[i] - c[0];
+  EXPECT_EQ(wrong, 0u);
+  const std::pair<std::string, std::string> bad[] = {
+      {"1.5", "expected an integer count, got '1.5'"},
+      {"12a", "expected an integer count, got '12a'"},
+      {"--5", "expected an integer count, got '--5'"},
+      {"+-5", "expected an integer count, got '+-5'"},
+      {"-", "expected an integer count, got '-'"},
+      {"99999999999999999999", "expected an integer count, got '99999999999999999999'"},
+      {"4503599627370497", "count out of range (|c| > 2^52)"},
+      {"-0004503599627370497", "count out of range (|c| > 2^52)"},
+      {"12 13", "more than one value on the line (a file without a header has one column)"}};
+  for (const auto& [line, what] : bad) {
+    const std::string path = temp_file("fogcal_counts_bad.txt", "5\n-5\n" + line + "\n7\n");
+    EXPECT_EQ(input_error(path, o), path + ":3: " + what);
+  }
+  // ±2^52 itself is within range (16 digits: from_chars), "-0" is 0.
+  const auto edge = phase_of(bench::load_allan_input(
+      temp_file("fogcal_counts_edge.txt", "0\n4503599627370496\n-4503599627370496\n-0\n1\n-1\n00\n-00000000000000\n"), o));
+  ASSERT_EQ(edge.size(), 9u);
+  const std::int64_t want[] = {0, 4503599627370496, -4503599627370496, 0, 1, -1, 0, 0};
+  for (std::size_t i = 0; i < 8; ++i)
+    EXPECT_EQ(static_cast<std::int64_t>(edge[i + 1] - edge[i]) - static_cast<std::int64_t>(edge[1] - edge[0]), want[i]) << i;
+}
+
 // The rate phase keeps the precision docs/allan.md §Precision promises, against a binary128
 // reference, on two records of 600 000 samples (ten blocks, two threads): one whose mean (0.7 rad/s)
 // is 7·10^5 times its noise (1e-6 rad/s), and one of the benchmark's white noise (2e-5 + 1e-4·g

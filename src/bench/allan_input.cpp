@@ -877,6 +877,40 @@ namespace {
   return s;
 }
 
+// The common count [-]D…D with at most 15 digits (|c| < 10^15 < 2^52: within range), as
+// std::from_chars reads it (leading zeros too); anything else returns nullptr and is left to
+// from_chars and the range check. Up to seven digits with one eight-byte load and no branch on how
+// many there are (a count record's values straddle a power of ten: 97, 103, …). [p, e) as
+// line_decimal's.
+[[gnu::always_inline]] inline const char* line_integer(const char* p, const char* e, std::int64_t& v) {
+  const char* s = p;
+  const bool negative = *s == '-';
+  s += negative;
+  auto signed_value = [negative](std::uint64_t m) {
+    const auto k = static_cast<std::int64_t>(m);
+    return (k ^ -static_cast<std::int64_t>(negative)) + static_cast<std::int64_t>(negative);  // ±m, no branch
+  };
+  if (e - s >= 8) {
+    const std::uint64_t x = load8(s);
+    // Zero in a byte that is a digit (high nibble 3, low nibble ≤ 9; no carry between bytes).
+    const std::uint64_t other = ((x & 0xF0F0F0F0F0F0F0F0u) ^ 0x3030303030303030u) |
+                                (((x & 0x0F0F0F0F0F0F0F0Fu) + 0x0606060606060606u) & 0xF0F0F0F0F0F0F0F0u);
+    if (other != 0) {
+      const int n = std::countr_zero(other) / 8;  // the digits before the first other byte
+      if (n == 0) return nullptr;
+      // The n digits moved up, '0's before them: an eight-digit number of the same value.
+      v = signed_value(eight_digits_value(x << (64 - 8 * n) | 0x3030303030303030u >> (8 * n)));
+      return s + n;
+    }
+  }
+  std::uint64_t m = 0;
+  int digits = 0;
+  for (; digits <= 15 && static_cast<unsigned>(s[digits] - '0') < 10u; ++digits) m = 10 * m + static_cast<unsigned>(s[digits] - '0');
+  if (digits == 0 || digits > 15) return nullptr;
+  v = signed_value(m);
+  return s + digits;
+}
+
 // Parses a number at p (after an optional '+') of a line that ends before e; returns the end of
 // it, or nullptr.
 template <class Value>
@@ -952,10 +986,11 @@ bool parse_lines(const Layout& layout, const char* p, const char* e, std::int64_
     while (blank(*p)) ++p;
     if ((d != ' ' && *p == d) || *p == '\n') return fail("missing column '" + layout.name + "'");
     Value v;
-    // The fast path's decimals are finite by construction (|M·10^k| < 2^53·10^22): no check on the
-    // value, whose division is then on no branch's way.
+    // The fast paths' values are finite (|M·10^k| < 2^53·10^22), or counts within range (< 10^15), by
+    // construction: no check on the value, whose division is then on no branch's way.
     const char* q = nullptr;
     if constexpr (std::is_same_v<Value, double>) q = line_decimal(p, e, v);
+    else q = line_integer(p, e, v);
     if (!q) {
       q = number<Value>(p, e, v);
       if (!q || !(*q == '\n' || *q == d || blank(*q))) return fail(expected<Value>(p, d));
