@@ -800,6 +800,24 @@ inline std::uint64_t eight_digits_value(std::uint64_t x) {
   return (((x & 0x000000FF000000FFu) * 0x000F424000000064u) + (((x >> 16) & 0x000000FF000000FFu) * 0x0000271000000001u)) >> 32;
 }
 
+// ±x as `minus` says, without a branch (the sign of a value is at random in a noise record).
+template <class T>
+FOGCAL_INLINE T plus_or_minus(T x, bool minus) {
+  return (x ^ -static_cast<T>(minus)) + static_cast<T>(minus);
+}
+
+// ±M·10^k for M ≤ 2^53 and |k| ≤ 22: M and 10^|k| are exact doubles, and one IEEE multiplication or
+// division rounds the exact value correctly (Clinger). The sign as a bit, not a branch: half the
+// values of a rate record are negative, at random, and a mispredicted branch a line cost a fifth of
+// the parse ("-0" is −0.0, as from_chars).
+FOGCAL_INLINE double exact_scaled(std::uint64_t m, int k, bool negative) {
+  static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                                        1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+  const double d = static_cast<double>(static_cast<std::int64_t>(m));  // m ≤ 2^53: exact, and a signed conversion
+  const double r = k < 0 ? d / kPow10[-k] : d * kPow10[k];
+  return std::bit_cast<double>(std::bit_cast<std::uint64_t>(r) | static_cast<std::uint64_t>(negative) << 63);
+}
+
 }  // namespace
 
 const char* read_decimal_in_line(const char* p, const char* e, double& v) {
@@ -816,8 +834,6 @@ namespace {
 // parse of a line overlaps the next one's only as far as that chain lets it). [p, e) ends in a
 // byte that cannot continue a number; each eight-byte load checks e.
 [[gnu::always_inline]] inline const char* line_decimal(const char* p, const char* e, double& v) {
-  static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
-                                        1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
   auto is_digit = [](char c) { return static_cast<unsigned>(c - '0') < 10u; };
   // Wrapping is harmless: more than 19 digits are refused.
   auto digits_from = [&](const char*& s, std::uint64_t& m) __attribute__((always_inline)) {
@@ -865,15 +881,11 @@ namespace {
       for (; is_digit(*t); ++t)
         if ((x = 10 * x + (*t - '0')) > 999) return nullptr;
     }
-    k += (x ^ -static_cast<int>(minus)) + static_cast<int>(minus);  // ±x without a branch
+    k += plus_or_minus(x, minus);
     s = t;
   }
   if (m > (std::uint64_t{1} << 53) || k < -22 || k > 22) return nullptr;
-  const double d = static_cast<double>(static_cast<std::int64_t>(m));  // m ≤ 2^53: exact, and a signed conversion
-  const double r = k < 0 ? d / kPow10[-k] : d * kPow10[k];
-  // The sign as a bit, not a branch: half the values of a rate record are negative, at random,
-  // and a mispredicted branch a line cost a fifth of the parse ("-0" is −0.0, as from_chars).
-  v = std::bit_cast<double>(std::bit_cast<std::uint64_t>(r) | static_cast<std::uint64_t>(negative) << 63);
+  v = exact_scaled(m, k, negative);
   return s;
 }
 
@@ -886,10 +898,7 @@ namespace {
   const char* s = p;
   const bool negative = *s == '-';
   s += negative;
-  auto signed_value = [negative](std::uint64_t m) {
-    const auto k = static_cast<std::int64_t>(m);
-    return (k ^ -static_cast<std::int64_t>(negative)) + static_cast<std::int64_t>(negative);  // ±m, no branch
-  };
+  auto signed_value = [negative](std::uint64_t m) { return plus_or_minus(static_cast<std::int64_t>(m), negative); };
   if (e - s >= 8) {
     const std::uint64_t x = load8(s);
     // Zero in a byte that is a digit (high nibble 3, low nibble ≤ 9; no carry between bytes).
@@ -1039,8 +1048,6 @@ int fixed_precision(const char* p, const char* e) {
 // line count and first error. After kGiveUp lines without the shape the rest is parse_lines'.
 __attribute__((target("sse4.1"))) bool parse_lines_fixed(const Layout& layout, const char* p, const char* e, std::int64_t& line,
                                                          double* out, std::size_t& count, LineError& err, int P) {
-  static constexpr double kPow10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
-                                        1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
   constexpr int kGiveUp = 16;
   // The P + 1 digits of M gathered to the end of 16 bytes (D, then the fraction past the '.'),
   // zeros before them; the places of the digits and of '.', 'e' and '\n'.
@@ -1075,15 +1082,13 @@ __attribute__((target("sse4.1"))) bool parse_lines_fixed(const Layout& layout, c
       if (digits == digit_bits && marks == punct_bits && (sign == '-' || sign == '+')) {
         const bool minus = sign == '-';
         const int x = 10 * (s[P + 4] - '0') + (s[P + 5] - '0');
-        const int k = ((x ^ -static_cast<int>(minus)) + static_cast<int>(minus)) - P;
+        const int k = plus_or_minus(x, minus) - P;
         if (k >= -22 && k <= 22) {
           const __m128i quads = _mm_madd_epi16(_mm_maddubs_epi16(_mm_shuffle_epi8(t, to_gather), tens), hundreds);
           const __m128i octs = _mm_madd_epi16(_mm_packus_epi32(quads, quads), ten_thousands);
           const std::uint64_t m = std::uint64_t{static_cast<std::uint32_t>(_mm_cvtsi128_si32(octs))} * 100000000u +
                                   static_cast<std::uint32_t>(_mm_extract_epi32(octs, 1));
-          const double d = static_cast<double>(static_cast<std::int64_t>(m));
-          const double r = k < 0 ? d / kPow10[-k] : d * kPow10[k];
-          out[n++] = std::bit_cast<double>(std::bit_cast<std::uint64_t>(r) | static_cast<std::uint64_t>(negative) << 63);
+          out[n++] = exact_scaled(m, k, negative);
           ++at;
           p = s + P + 7;
           continue;
